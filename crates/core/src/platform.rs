@@ -1,0 +1,42 @@
+//! Components of the platform controller: its gains, reference, estimate and outputs.
+
+use bevy_ecs::prelude::*;
+use ferroclimb_control::{PlatformGains, PlatformStep};
+use ferroclimb_model::{ReferenceTrajectory, Twist};
+
+/// The adaptive sliding-mode controller of the platform (§3.2) and its gains.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct PlatformController {
+    /// The controller's name in the scene (e.g. `new`, `traditional`).
+    pub name: &'static str,
+    /// Gains and laws.
+    pub gains: PlatformGains,
+}
+
+/// The trajectory the platform tracks.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct PlatformReference(pub ReferenceTrajectory);
+
+/// d̂, the controller's estimate of the centroid offset d, m (eq. 8).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct CentroidEstimate(pub f64);
+
+/// The unicycle command (v, ω) the controller asks of the platform.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct PlatformCommand(pub Twist);
+
+/// Everything the last control step computed, for the record. `None` before the first step
+/// and while the controller is faulted.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct PlatformTelemetry(pub Option<TelemetrySample>);
+
+/// One control step as recorded: the step and the d̂ and reference it used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TelemetrySample {
+    /// The step's outputs.
+    pub step: PlatformStep,
+    /// d̂ used at this step (before the update).
+    pub d_hat_used: f64,
+    /// The reference at this step.
+    pub reference: ferroclimb_model::ReferenceSample,
+}

@@ -1,0 +1,18 @@
+//! Pure models of the wall-climbing welding robot (Cui et al., Processes 2024, 12, 881).
+//!
+//! Owns the platform kinematics and error dynamics (eq. 1–4), the reference trajectories of
+//! §4.1, the wheel/unicycle conversion, magnet pull curves, seeded noise and a fixed-step RK4
+//! integrator.
+//!
+//! Architecture invariant: plain functions over nalgebra types. Nothing here knows about the
+//! ECS, processes, files or scenes; everything is testable and benchmarkable alone.
+
+pub mod integrate;
+pub mod magnet;
+pub mod noise;
+pub mod platform;
+pub mod reference;
+
+pub use integrate::rk4_step;
+pub use platform::{DiffDrive, Pose, TrackingError, Twist};
+pub use reference::{ReferenceSample, ReferenceTrajectory};
