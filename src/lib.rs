@@ -1,1 +1,33 @@
-//! tmp
+//! ferroclimb: a plugin-based ECS framework for a magnetic wall-climbing welding robot.
+//!
+//! This facade builds a run from a scene: it picks the plugins the scene names (backend,
+//! controllers, recording), spawns the robot and steps the fixed-rate `Tick` schedule.
+//! `ferroclimb::prelude` re-exports what a plugin author or a test needs.
+//!
+//! Architecture invariant: the facade wires plugins together; it holds no math (that is in
+//! `ferroclimb-model` and `ferroclimb-control`) and writes no files (that is
+//! `ferroclimb-report`).
+
+pub mod bare;
+pub mod sim;
+
+pub use ferroclimb_control as control;
+pub use ferroclimb_core as core;
+pub use ferroclimb_model as model;
+pub use ferroclimb_report as report;
+pub use ferroclimb_scene as scene;
+pub use sim::{ControllerRun, RunError, Simulation, run_scene};
+
+/// What plugin authors and tests usually need.
+pub mod prelude {
+    pub use ferroclimb_core::{
+        ControlClock, Fault, FaultCause, PlatformSample, PlatformTrace, Safety, SafetyPlugin, Tick, TickPlugin,
+        TickRunner, TickSet, ecs::*, platform::*, robot::*,
+    };
+    pub use ferroclimb_plugin_control::PlatformControlPlugin;
+    pub use ferroclimb_record::TracePlugin;
+    pub use ferroclimb_scene::{LoadedScene, Scene, SceneError, load};
+    pub use ferroclimb_sim_model::ModelBackendPlugin;
+
+    pub use crate::sim::{ControllerRun, Simulation, run_scene};
+}

@@ -64,7 +64,11 @@ pub fn high_frequency_rms(u: &[f64], dt: f64, cutoff_hz: f64) -> f64 {
 
 /// Max |x| over samples with t ≥ `from`.
 pub fn max_abs_after(t: &[f64], x: &[f64], from: f64) -> f64 {
-    t.iter().zip(x).filter(|(ti, _)| **ti >= from).map(|(_, v)| v.abs()).fold(0.0, f64::max)
+    t.iter()
+        .zip(x)
+        .filter(|(ti, _)| **ti >= from)
+        .map(|(_, v)| v.abs())
+        .fold(0.0, f64::max)
 }
 
 /// RMS of x over samples with t in [from, to].
@@ -92,9 +96,15 @@ mod tests {
         assert_eq!(settling_time(&t, &[0.0, 0.0, 0.0, 0.0, 0.0], 0.1), Settling::At(0.0));
         assert_eq!(settling_time(&t, &[1.0, 0.5, 0.05, 0.2, 0.01], 0.1), Settling::At(4.0));
         assert_eq!(settling_time(&t, &[1.0, 0.05, 0.0, 0.0, 0.2], 0.1), Settling::Never);
-        assert_eq!(settling_time(&t, &[1.0, -0.5, 0.05, -0.05, 0.01], 0.1), Settling::At(2.0));
+        assert_eq!(
+            settling_time(&t, &[1.0, -0.5, 0.05, -0.05, 0.01], 0.1),
+            Settling::At(2.0)
+        );
         // A NaN sample never counts as settled.
-        assert_eq!(settling_time(&t, &[0.0, f64::NAN, 0.0, 0.0, 0.0], 0.1), Settling::At(2.0));
+        assert_eq!(
+            settling_time(&t, &[0.0, f64::NAN, 0.0, 0.0, 0.0], 0.1),
+            Settling::At(2.0)
+        );
     }
 
     #[test]
@@ -102,7 +112,10 @@ mod tests {
         let dt = 1e-3;
         let t = times(10_000, dt);
         let slow: Vec<f64> = t.iter().map(|t| (2.0 * std::f64::consts::PI * 5.0 * t).sin()).collect();
-        let fast: Vec<f64> = t.iter().map(|t| 0.3 * (2.0 * std::f64::consts::PI * 200.0 * t).sin()).collect();
+        let fast: Vec<f64> = t
+            .iter()
+            .map(|t| 0.3 * (2.0 * std::f64::consts::PI * 200.0 * t).sin())
+            .collect();
         let both: Vec<f64> = slow.iter().zip(&fast).map(|(a, b)| a + b + 7.0).collect();
         assert!(high_frequency_rms(&slow, dt, 50.0) < 1e-9);
         // RMS of a sine of amplitude A is A/√2; the slow tone and the offset are removed.

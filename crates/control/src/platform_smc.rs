@@ -53,7 +53,12 @@ impl SlidingSurface {
     pub fn new(e: &TrackingError, v_d: f64) -> Self {
         let p = v_d * e.y;
         let q = 1.0 + p * p;
-        Self { s1: e.x, s2: e.z + p.atan(), a_vd: e.y / q, a_ye: v_d / q }
+        Self {
+            s1: e.x,
+            s2: e.z + p.atan(),
+            a_vd: e.y / q,
+            a_ye: v_d / q,
+        }
     }
 }
 
@@ -107,7 +112,9 @@ pub fn control(
     let (sin, cos) = e.z.sin_cos();
     let denominator = 1.0 + sf.a_ye * e.x + sf.a_ye * d_hat;
     if !denominator.is_finite() {
-        return Err(PlatformFault::NonFinite { quantity: "eq. 7 denominator" });
+        return Err(PlatformFault::NonFinite {
+            quantity: "eq. 7 denominator",
+        });
     }
     if denominator.abs() < gains.min_denominator {
         return Err(PlatformFault::SingularDenominator { denominator, d_hat });
@@ -118,7 +125,9 @@ pub fn control(
     let v = e.y * omega + v_d * cos - d_hat * w_d * sin - gains.law_v.rate(sf.s1);
     let twist = Twist::new(v, omega);
     if !twist.is_finite() {
-        return Err(PlatformFault::NonFinite { quantity: "command (v, ω)" });
+        return Err(PlatformFault::NonFinite {
+            quantity: "command (v, ω)",
+        });
     }
     Ok((twist, sf))
 }
@@ -137,8 +146,7 @@ pub fn adaptive_rate(
         AdaptiveLaw::Derived => twist.omega,
         AdaptiveLaw::Printed => w_d,
     };
-    let d_tilde_rate =
-        gains.gamma * (sf.s1 * w_d * sin - sf.s2 * sf.a_ye * w_d * cos + sf.s2 * sf.a_ye * last);
+    let d_tilde_rate = gains.gamma * (sf.s1 * w_d * sin - sf.s2 * sf.a_ye * w_d * cos + sf.s2 * sf.a_ye * last);
     -d_tilde_rate
 }
 
@@ -151,7 +159,9 @@ pub fn step(
     dt: f64,
 ) -> Result<PlatformStep, PlatformFault> {
     if !(pose.iter().all(|c| c.is_finite())) {
-        return Err(PlatformFault::NonFinite { quantity: "pose measurement" });
+        return Err(PlatformFault::NonFinite {
+            quantity: "pose measurement",
+        });
     }
     if !d_hat.is_finite() {
         return Err(PlatformFault::NonFinite { quantity: "d̂" });
@@ -159,7 +169,13 @@ pub fn step(
     let error = tracking_error(pose, &reference.pose);
     let (twist, surface) = control(gains, &error, reference, d_hat)?;
     let d_hat_rate = adaptive_rate(gains, &error, &surface, twist, reference);
-    Ok(PlatformStep { error, surface, twist, d_hat_rate, d_hat: d_hat + dt * d_hat_rate })
+    Ok(PlatformStep {
+        error,
+        surface,
+        twist,
+        d_hat_rate,
+        d_hat: d_hat + dt * d_hat_rate,
+    })
 }
 
 /// ṡ along the true error dynamics (eq. 4 with the true d): ṡ1 = ẋ_e,
@@ -180,8 +196,22 @@ mod tests {
 
     fn paper_gains(adaptive: AdaptiveLaw) -> PlatformGains {
         PlatformGains {
-            law_v: ReachingLaw::New(NewReachingLaw { k1: 1.0, k2: 0.89, k3: 1.5, a: 1.7, b: 0.5, alpha: 0.5 }),
-            law_omega: ReachingLaw::New(NewReachingLaw { k1: 1.1, k2: 0.89, k3: 0.9, a: 1.6, b: 0.5, alpha: 0.5 }),
+            law_v: ReachingLaw::New(NewReachingLaw {
+                k1: 1.0,
+                k2: 0.89,
+                k3: 1.5,
+                a: 1.7,
+                b: 0.5,
+                alpha: 0.5,
+            }),
+            law_omega: ReachingLaw::New(NewReachingLaw {
+                k1: 1.1,
+                k2: 0.89,
+                k3: 0.9,
+                a: 1.6,
+                b: 0.5,
+                alpha: 0.5,
+            }),
             gamma: 0.1,
             adaptive,
             min_denominator: 1e-6,
@@ -189,7 +219,11 @@ mod tests {
     }
 
     fn reference(v_d: f64, w_d: f64, dv_d: f64) -> ReferenceSample {
-        ReferenceSample { pose: Pose::zeros(), twist: Twist::new(v_d, w_d), dv_d }
+        ReferenceSample {
+            pose: Pose::zeros(),
+            twist: Twist::new(v_d, w_d),
+            dv_d,
+        }
     }
 
     proptest! {
@@ -233,7 +267,11 @@ mod tests {
     fn lyapunov_function_decreases_along_the_closed_loop() {
         let g = paper_gains(AdaptiveLaw::Derived);
         let d = 0.025;
-        let traj = ReferenceTrajectory::Consistent { start: Pose::new(1.0, 0.0, 0.0), twist: Twist::new(1.5, 1.0), d };
+        let traj = ReferenceTrajectory::Consistent {
+            start: Pose::new(1.0, 0.0, 0.0),
+            twist: Twist::new(1.5, 1.0),
+            d,
+        };
         // State: robot pose and d̂; the reference is evaluated in closed form.
         let f = |t: f64, x: &Vector4<f64>| {
             let r = traj.at(t);
@@ -275,7 +313,12 @@ mod tests {
         let g = paper_gains(AdaptiveLaw::Derived);
         let r = reference(1.0, 1.0, 0.0);
         let err = step(&g, &Pose::new(f64::NAN, 0.0, 0.0), &r, 0.06, 1e-3).unwrap_err();
-        assert_eq!(err, PlatformFault::NonFinite { quantity: "pose measurement" });
+        assert_eq!(
+            err,
+            PlatformFault::NonFinite {
+                quantity: "pose measurement"
+            }
+        );
     }
 
     #[test]
@@ -286,6 +329,9 @@ mod tests {
         let (u, sf) = control(&gd, &e, &r, 0.06).unwrap();
         assert_ne!(adaptive_rate(&gd, &e, &sf, u, &r), adaptive_rate(&gp, &e, &sf, u, &r));
         let u_at_wd = Twist::new(u.v, r.twist.omega);
-        assert_eq!(adaptive_rate(&gd, &e, &sf, u_at_wd, &r), adaptive_rate(&gp, &e, &sf, u_at_wd, &r));
+        assert_eq!(
+            adaptive_rate(&gd, &e, &sf, u_at_wd, &r),
+            adaptive_rate(&gp, &e, &sf, u_at_wd, &r)
+        );
     }
 }

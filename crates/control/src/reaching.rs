@@ -75,8 +75,14 @@ mod tests {
     use proptest::prelude::*;
 
     /// Table 2, v row (EQUATIONS.md §1), α = 0.5.
-    pub(crate) const V_ROW: NewReachingLaw =
-        NewReachingLaw { k1: 1.0, k2: 0.89, k3: 1.5, a: 1.7, b: 0.5, alpha: 0.5 };
+    pub(crate) const V_ROW: NewReachingLaw = NewReachingLaw {
+        k1: 1.0,
+        k2: 0.89,
+        k3: 1.5,
+        a: 1.7,
+        b: 0.5,
+        alpha: 0.5,
+    };
 
     #[test]
     fn new_law_is_continuous_at_the_switch_point() {

@@ -5,10 +5,10 @@ use ferroclimb_control::{PlatformGains, PlatformStep};
 use ferroclimb_model::{ReferenceTrajectory, Twist};
 
 /// The adaptive sliding-mode controller of the platform (§3.2) and its gains.
-#[derive(Component, Clone, Copy, Debug, PartialEq)]
+#[derive(Component, Clone, Debug, PartialEq)]
 pub struct PlatformController {
     /// The controller's name in the scene (e.g. `new`, `traditional`).
-    pub name: &'static str,
+    pub name: String,
     /// Gains and laws.
     pub gains: PlatformGains,
 }

@@ -188,6 +188,8 @@ pub struct Sensor {
     pub rate_hz: f64,
     /// Standard deviation of zero-mean Gaussian noise, in the measured quantity's units.
     pub noise_std: f64,
+    /// Ticks between samples (1/(rate·dt), a whole number): the reading is held in between.
+    pub divider: u32,
 }
 
 /// The latest pose measurement (x, y, θ) of the controlled point.

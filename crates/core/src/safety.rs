@@ -17,7 +17,11 @@ pub enum FaultCause {
     /// A sensor reading was NaN or infinite.
     NonFiniteSensor { sensor: &'static str, value: f64 },
     /// A sensor reading was outside its valid range.
-    SensorOutOfRange { sensor: &'static str, value: f64, limit: f64 },
+    SensorOutOfRange {
+        sensor: &'static str,
+        value: f64,
+        limit: f64,
+    },
     /// The platform controller refused to compute a command.
     Controller(PlatformFault),
 }
@@ -61,7 +65,11 @@ impl Safety {
     /// Latches `cause` at the clock's current tick unless a fault is already latched.
     pub fn latch(&mut self, cause: FaultCause, clock: &ControlClock) {
         if self.latched.is_none() {
-            let fault = Fault { cause, tick: clock.tick, t: clock.now() };
+            let fault = Fault {
+                cause,
+                tick: clock.tick,
+                t: clock.now(),
+            };
             tracing::error!(%fault, "entering safe state");
             self.latched = Some(fault);
         }
@@ -122,16 +130,26 @@ mod tests {
         let mut app = App::empty();
         app.add_plugins((TickPlugin { dt: 1e-3 }, SafetyPlugin));
         let w = app.world_mut().spawn(WheelSpeedCommand(3.0)).id();
-        let l = app.world_mut().spawn((LiftLegExtension(0.04), LiftLegTarget(0.09))).id();
-        let j = app.world_mut().spawn((JointState { q: 0.7, dq: 0.1 }, ArmJointCommand::Torque(5.0))).id();
+        let l = app
+            .world_mut()
+            .spawn((LiftLegExtension(0.04), LiftLegTarget(0.09)))
+            .id();
+        let j = app
+            .world_mut()
+            .spawn((JointState { q: 0.7, dq: 0.1 }, ArmJointCommand::Torque(5.0)))
+            .id();
         let mut runner = TickRunner::new(&mut app).unwrap();
         runner.step(app.world_mut());
         assert_eq!(app.world().get::<WheelSpeedCommand>(w), Some(&WheelSpeedCommand(3.0)));
 
         let clock = *app.world().resource::<ControlClock>();
-        app.world_mut()
-            .resource_mut::<Safety>()
-            .latch(FaultCause::NonFiniteSensor { sensor: "pose", value: f64::NAN }, &clock);
+        app.world_mut().resource_mut::<Safety>().latch(
+            FaultCause::NonFiniteSensor {
+                sensor: "pose",
+                value: f64::NAN,
+            },
+            &clock,
+        );
         runner.step(app.world_mut());
         let world = app.world();
         assert_eq!(world.get::<WheelSpeedCommand>(w), Some(&WheelSpeedCommand(0.0)));
@@ -145,8 +163,21 @@ mod tests {
     fn first_fault_wins() {
         let clock = ControlClock::new(1e-3);
         let mut s = Safety::default();
-        s.latch(FaultCause::NonFiniteSensor { sensor: "pose", value: f64::INFINITY }, &clock);
-        s.latch(FaultCause::SensorOutOfRange { sensor: "pose", value: 9.0, limit: 1.0 }, &clock);
+        s.latch(
+            FaultCause::NonFiniteSensor {
+                sensor: "pose",
+                value: f64::INFINITY,
+            },
+            &clock,
+        );
+        s.latch(
+            FaultCause::SensorOutOfRange {
+                sensor: "pose",
+                value: 9.0,
+                limit: 1.0,
+            },
+            &clock,
+        );
         assert!(matches!(s.fault().unwrap().cause, FaultCause::NonFiniteSensor { .. }));
     }
 }

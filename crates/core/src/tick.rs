@@ -101,12 +101,19 @@ pub struct TickRunner {
 }
 
 impl TickRunner {
-    /// Finishes the app's plugins, takes its `Tick` schedule out and builds it, so an
-    /// ambiguous order or a cycle is an error here rather than a panic at the first tick.
+    /// Finishes the app's plugins, runs its `Startup` schedule once, takes its `Tick`
+    /// schedule out and builds it, so an ambiguous order or a cycle is an error here rather
+    /// than a panic at the first tick.
     pub fn new(app: &mut App) -> Result<Self, ScheduleError> {
         app.finish();
         app.cleanup();
         let world = app.world_mut();
+        if let Some(mut startup) = world.resource_mut::<Schedules>().remove(bevy_app::Startup) {
+            if let Err(e) = startup.initialize(world) {
+                return Err(ScheduleError(e.to_string(startup.graph(), world)));
+            }
+            startup.run(world);
+        }
         let mut schedule = world
             .resource_mut::<Schedules>()
             .remove(Tick)
@@ -154,22 +161,26 @@ mod tests {
         #[derive(Resource, Default)]
         struct Order(Vec<&'static str>);
         let mut app = App::empty();
-        app.add_plugins(TickPlugin { dt: 0.5 }).init_resource::<Order>().add_systems(
-            Tick,
-            (
-                (|mut o: ResMut<Order>| o.0.push("record")).in_set(TickSet::Record),
-                (|mut o: ResMut<Order>| o.0.push("sense")).in_set(TickSet::Sense),
-                (|mut o: ResMut<Order>| o.0.push("world")).in_set(TickSet::World),
-                (|mut o: ResMut<Order>| o.0.push("control")).in_set(TickSet::Control),
-            ),
-        );
+        app.add_plugins(TickPlugin { dt: 0.5 })
+            .init_resource::<Order>()
+            .add_systems(
+                Tick,
+                (
+                    (|mut o: ResMut<Order>| o.0.push("record")).in_set(TickSet::Record),
+                    (|mut o: ResMut<Order>| o.0.push("sense")).in_set(TickSet::Sense),
+                    (|mut o: ResMut<Order>| o.0.push("world")).in_set(TickSet::World),
+                    (|mut o: ResMut<Order>| o.0.push("control")).in_set(TickSet::Control),
+                ),
+            );
         let mut runner = TickRunner::new(&mut app).unwrap();
         runner.step(app.world_mut());
         runner.step(app.world_mut());
         let w = app.world();
         assert_eq!(
             w.resource::<Order>().0,
-            ["sense", "control", "world", "record", "sense", "control", "world", "record"]
+            [
+                "sense", "control", "world", "record", "sense", "control", "world", "record"
+            ]
         );
         assert_eq!(w.resource::<ControlClock>().now(), 1.0);
     }

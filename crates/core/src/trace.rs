@@ -33,6 +33,8 @@ pub struct PlatformTrace {
 impl PlatformTrace {
     /// An empty trace with room for `ticks` samples.
     pub fn with_capacity(ticks: usize) -> Self {
-        Self { samples: Vec::with_capacity(ticks) }
+        Self {
+            samples: Vec::with_capacity(ticks),
+        }
     }
 }

@@ -10,7 +10,9 @@ pub struct NoiseSource {
 impl NoiseSource {
     /// A stream for `seed`; `stream` separates independent sensors under one seed.
     pub fn new(seed: u64, stream: u64) -> Self {
-        let mut s = Self { state: seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03) };
+        let mut s = Self {
+            state: seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03),
+        };
         s.next_u64();
         s
     }
@@ -45,9 +47,24 @@ mod tests {
 
     #[test]
     fn same_seed_same_stream_and_streams_differ() {
-        let a: Vec<u64> = (0..4).map({ let mut n = NoiseSource::new(7, 0); move |_| n.next_u64() }).collect();
-        let b: Vec<u64> = (0..4).map({ let mut n = NoiseSource::new(7, 0); move |_| n.next_u64() }).collect();
-        let c: Vec<u64> = (0..4).map({ let mut n = NoiseSource::new(7, 1); move |_| n.next_u64() }).collect();
+        let a: Vec<u64> = (0..4)
+            .map({
+                let mut n = NoiseSource::new(7, 0);
+                move |_| n.next_u64()
+            })
+            .collect();
+        let b: Vec<u64> = (0..4)
+            .map({
+                let mut n = NoiseSource::new(7, 0);
+                move |_| n.next_u64()
+            })
+            .collect();
+        let c: Vec<u64> = (0..4)
+            .map({
+                let mut n = NoiseSource::new(7, 1);
+                move |_| n.next_u64()
+            })
+            .collect();
         assert_eq!(a, b);
         assert_ne!(a, c);
     }

@@ -29,11 +29,7 @@ impl Twist {
 /// Kinematics, eq. (2): q̇ = (v cosθ − d ω sinθ, v sinθ + d ω cosθ, ω).
 pub fn kinematics(q: &Pose, u: Twist, d: f64) -> Pose {
     let (sin, cos) = q.z.sin_cos();
-    Vector3::new(
-        u.v * cos - d * u.omega * sin,
-        u.v * sin + d * u.omega * cos,
-        u.omega,
-    )
+    Vector3::new(u.v * cos - d * u.omega * sin, u.v * sin + d * u.omega * cos, u.omega)
 }
 
 /// Residual of the non-holonomic constraint, eq. (1): ẏ cosθ − ẋ sinθ − d θ̇ (zero on eq. 2).

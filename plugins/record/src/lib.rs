@@ -1,1 +1,46 @@
-//! tmp
+//! Records each tick of the platform into the in-memory `PlatformTrace`.
+//!
+//! Owns only the Record-set system; writing files is the report crate's job, so the tick
+//! never does I/O. The trace is preallocated for the run, so recording does not allocate.
+
+use ferroclimb_core::{
+    ControlClock, PlatformSample, PlatformTrace, Tick, TickSet, ecs::*, platform::PlatformTelemetry,
+    robot::PoseMeasurement,
+};
+
+/// Records one `PlatformSample` per tick in which the controller produced a step.
+#[derive(Clone, Copy, Debug)]
+pub struct TracePlugin {
+    /// Number of ticks to reserve room for.
+    pub ticks: usize,
+}
+
+impl Plugin for TracePlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(PlatformTrace::with_capacity(self.ticks))
+            .add_systems(Tick, record_platform.in_set(TickSet::Record));
+    }
+}
+
+fn record_platform(
+    telemetry: Query<&PlatformTelemetry>,
+    poses: Query<&PoseMeasurement>,
+    clock: Res<ControlClock>,
+    mut trace: ResMut<PlatformTrace>,
+) {
+    let (Ok(telemetry), Ok(pose)) = (telemetry.single(), poses.single()) else {
+        return;
+    };
+    let Some(sample) = telemetry.0 else { return };
+    let (step, r) = (sample.step, sample.reference);
+    trace.samples.push(PlatformSample {
+        t: clock.now(),
+        pose: pose.0.into(),
+        pose_d: r.pose.into(),
+        error: step.error.into(),
+        s: [step.surface.s1, step.surface.s2],
+        twist: [step.twist.v, step.twist.omega],
+        twist_d: [r.twist.v, r.twist.omega],
+        d_hat: sample.d_hat_used,
+    });
+}

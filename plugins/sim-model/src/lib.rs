@@ -1,1 +1,134 @@
-//! tmp
+//! The model backend: integrates the exact platform kinematics of `ferroclimb-model`.
+//!
+//! Owns the true platform state (pose, true centroid offset d), which no other crate can see;
+//! it reads wheel speed and lift-leg commands and writes pose, encoder, leg and magnet-gap
+//! measurements. Discretisation as EQUATIONS.md §1: (v, ω) held over the step, pose by RK4.
+//! The arm is not integrated here yet (its dynamics come with the arm plugin).
+
+use ferroclimb_core::{
+    ControlClock, Tick, TickSet,
+    ecs::*,
+    robot::{
+        Body, DriveGeometry, InitialPose, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, PoseMeasurement,
+        Sensor, SensorKind, Side, Wheel, WheelSpeed, WheelSpeedCommand,
+    },
+};
+use ferroclimb_model::{DiffDrive, Pose, Twist, noise::NoiseSource, platform::kinematics, rk4_step};
+
+/// Simulates the platform with the exact kinematic model (the paper's reproduction).
+#[derive(Clone, Copy, Debug)]
+pub struct ModelBackendPlugin {
+    /// Seed of the measurement noise.
+    pub seed: u64,
+}
+
+impl Plugin for ModelBackendPlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(Seed(self.seed))
+            .add_systems(bevy_app::Startup, init_platform)
+            .add_systems(
+                Tick,
+                (
+                    measure.in_set(TickSet::Sense),
+                    (integrate_platform, move_lift_legs).in_set(TickSet::World),
+                ),
+            );
+    }
+}
+
+#[derive(Resource, Clone, Copy)]
+struct Seed(u64);
+
+/// Ground truth of the platform. Private: controllers only see measurements.
+#[derive(Resource)]
+struct TruePlatform {
+    pose: Pose,
+    d: f64,
+    drive: DiffDrive,
+    noise: NoiseSource,
+    pose_noise_std: f64,
+    pose_divider: u64,
+}
+
+fn init_platform(
+    mut commands: Commands,
+    seed: Res<Seed>,
+    robot: Query<(&Body, &InitialPose, &DriveGeometry)>,
+    sensors: Query<&Sensor>,
+) {
+    let Ok((body, initial, drive)) = robot.single() else {
+        tracing::error!("model backend: the scene has no single robot with a body, initial pose and drive");
+        return;
+    };
+    let pose_sensor = sensors.iter().find(|s| s.kind == SensorKind::Pose);
+    let pose_noise_std = pose_sensor.map_or(0.0, |s| s.noise_std);
+    let pose_divider = pose_sensor.map_or(1, |s| u64::from(s.divider.max(1)));
+    commands.insert_resource(TruePlatform {
+        pose: initial.0,
+        d: body.centroid_offset,
+        drive: drive.0,
+        noise: NoiseSource::new(seed.0, 1),
+        pose_noise_std,
+        pose_divider,
+    });
+}
+
+/// Sense: pose with the sensor's noise at the sensor's rate (held in between), ideal
+/// encoders, gaps from leg extensions.
+fn measure(
+    mut truth: ResMut<TruePlatform>,
+    clock: Res<ControlClock>,
+    mut poses: Query<&mut PoseMeasurement>,
+    mut encoders: Query<(Option<&WheelSpeedCommand>, &mut WheelSpeed)>,
+    legs: Query<(&LiftLeg, &LiftLegExtension)>,
+    mut magnets: Query<(&Magnet, &mut MagnetGap)>,
+) {
+    let truth = &mut *truth;
+    let sample_pose = clock.tick % truth.pose_divider == 0;
+    for mut pose in poses.iter_mut().filter(|_| sample_pose) {
+        let std = truth.pose_noise_std;
+        let noise = Pose::new(
+            truth.noise.gaussian(std),
+            truth.noise.gaussian(std),
+            truth.noise.gaussian(std),
+        );
+        pose.0 = truth.pose + noise;
+    }
+    for (cmd, mut speed) in &mut encoders {
+        speed.0 = cmd.map_or(0.0, |c| c.0);
+    }
+    for (magnet, mut gap) in &mut magnets {
+        let ext = legs
+            .iter()
+            .find(|(l, _)| l.pair == magnet.pair)
+            .map_or(0.0, |(_, e)| e.0);
+        gap.0 = magnet.rest_gap + ext;
+    }
+}
+
+/// World: (v, ω) from the driven wheels, held over dt; pose integrated by RK4 with the true d.
+fn integrate_platform(
+    mut truth: ResMut<TruePlatform>,
+    wheels: Query<(&Wheel, &WheelSpeedCommand)>,
+    clock: Res<ControlClock>,
+) {
+    let (mut sum, mut count) = ([0.0; 2], [0u32; 2]);
+    for (wheel, cmd) in wheels.iter().filter(|(w, _)| w.driven) {
+        let i = usize::from(wheel.side == Side::Right);
+        sum[i] += cmd.0;
+        count[i] += 1;
+    }
+    let side = |i: usize| if count[i] == 0 { 0.0 } else { sum[i] / count[i] as f64 };
+    let u: Twist = truth.drive.twist(side(0), side(1));
+    let d = truth.d;
+    truth.pose = rk4_step(|_, q| kinematics(q, u, d), clock.now(), &truth.pose, clock.dt());
+}
+
+/// World: each leg moves toward its target at its rated speed, within its stroke.
+fn move_lift_legs(mut legs: Query<(&LiftLeg, &LiftLegTarget, &mut LiftLegExtension)>, clock: Res<ControlClock>) {
+    for (leg, target, mut ext) in &mut legs {
+        let goal = target.0.clamp(0.0, leg.stroke);
+        let step = leg.speed * clock.dt();
+        ext.0 += (goal - ext.0).clamp(-step, step);
+    }
+}

@@ -1,1 +1,177 @@
-fn main(){}
+//! `ferroclimb`: run, check and expand scenes, and benchmark the tick.
+//!
+//! The CLI prints results on stdout; events go through `tracing` on stderr (`RUST_LOG`).
+
+mod bench;
+
+use std::{path::PathBuf, process::ExitCode};
+
+use clap::{Parser, Subcommand};
+use ferroclimb::{
+    report::{self, RunRecord},
+    scene::{self, LoadedScene},
+};
+
+#[derive(Parser)]
+#[command(name = "ferroclimb", version, about = "Run and inspect ferroclimb scenes")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run every controller of a scene and write CSVs, metrics.json and plots.
+    Run {
+        /// The scene file.
+        scene: PathBuf,
+        /// Output folder (default: the scene's run.output, else out/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Check a scene: parse, resolve includes, validate.
+    Check {
+        /// The scene file.
+        scene: PathBuf,
+    },
+    /// Scene tools.
+    Scene {
+        #[command(subcommand)]
+        command: SceneCommand,
+    },
+    /// Benchmark the control tick and a whole run (build with --release).
+    Bench {
+        /// The scene whose first controller is benchmarked.
+        #[arg(default_value = "scenes/paper_platform.ron")]
+        scene: PathBuf,
+        /// Repetitions of the whole-run benchmarks.
+        #[arg(long, default_value_t = 30)]
+        runs: usize,
+    },
+}
+
+#[derive(Subcommand)]
+enum SceneCommand {
+    /// Print the scene with includes inlined and every default written out.
+    Expand {
+        /// The scene file.
+        scene: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run { scene, out } => run(&scene, out),
+        Command::Check { scene } => check(&scene),
+        Command::Scene {
+            command: SceneCommand::Expand { scene },
+        } => scene::load(&scene)
+            .map(|s| print!("{}", scene::expand(&s.scene)))
+            .map_err(|e| e.to_string()),
+        Command::Bench { scene, runs } => bench::run(&scene, runs),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn check(path: &std::path::Path) -> Result<(), String> {
+    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let s = &loaded.scene;
+    println!(
+        "ok: {}: scene `{}`, {} controller(s), {} ticks of {} s",
+        path.display(),
+        s.name,
+        s.controllers.len(),
+        ferroclimb::sim::ticks(s),
+        s.run.dt
+    );
+    Ok(())
+}
+
+/// The output folder: `--out`, else the scene's `run.output`, else `out/<scene name>`.
+fn output_dir(loaded: &LoadedScene, out: Option<PathBuf>) -> PathBuf {
+    out.unwrap_or_else(|| {
+        let configured = &loaded.scene.run.output;
+        if configured.is_empty() {
+            PathBuf::from("out").join(&loaded.scene.name)
+        } else {
+            PathBuf::from(configured)
+        }
+    })
+}
+
+fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
+    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let s = &loaded.scene;
+    let dir = output_dir(&loaded, out);
+    tracing::info!(scene = %s.name, out = %dir.display(), "running");
+    let runs = ferroclimb::run_scene(s).map_err(|e| e.to_string())?;
+    let records: Vec<RunRecord<'_>> = runs
+        .iter()
+        .map(|r| RunRecord {
+            name: &r.name,
+            samples: &r.samples,
+            fault: r.fault.as_ref().map(|f| f.to_string()),
+        })
+        .collect();
+    let outputs = report::write_platform_outputs(
+        &dir,
+        &s.name,
+        s.run.dt.get(),
+        s.robot.body.centroid_offset.get(),
+        &records,
+        &scene::expand(s),
+    )
+    .map_err(|e| e.to_string())?;
+
+    println!(
+        "scene `{}`: {} controller(s), output in {}",
+        s.name,
+        runs.len(),
+        dir.display()
+    );
+    for r in &runs {
+        let m = &outputs.controllers[&r.name];
+        let st = |sig: &str| match m.settling_at(sig, 0.01).and_then(report::Settling::time) {
+            Some(t) => format!("{t:.3} s"),
+            None => "never".into(),
+        };
+        println!(
+            "  {:<12} {} ticks, t(|e|<0.01): x_e {}, y_e {}, θ_e {}; d̂ end {:.5} m; HFrms>50Hz v {:.2e}, ω {:.2e}",
+            r.name,
+            m.ticks,
+            st("x_e"),
+            st("y_e"),
+            st("theta_e"),
+            m.d_hat_final.unwrap_or(f64::NAN),
+            m.hf_rms_above_50hz["v"],
+            m.hf_rms_above_50hz["omega"],
+        );
+    }
+    if !outputs.claims.is_empty() {
+        println!();
+        print!("{}", report::table(&outputs.claims));
+    }
+    let faults: Vec<String> = runs
+        .iter()
+        .filter_map(|r| r.fault.as_ref().map(|f| format!("controller `{}`: {f}", r.name)))
+        .collect();
+    if faults.is_empty() {
+        Ok(())
+    } else {
+        Err(faults.join("; "))
+    }
+}

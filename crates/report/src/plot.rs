@@ -1,0 +1,205 @@
+//! PNG plots in the manner of the paper's Figures 7–10.
+
+use std::{path::Path, sync::Once};
+
+use ferroclimb_core::PlatformSample;
+use plotters::{prelude::*, style::FontStyle};
+
+use crate::ReportError;
+
+static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+
+/// One controller's trace, named.
+pub struct Series<'a> {
+    /// Controller name (legend).
+    pub name: &'a str,
+    /// Its samples.
+    pub samples: &'a [PlatformSample],
+}
+
+fn register_font() {
+    REGISTER.call_once(|| {
+        // The font is compiled in; failing to parse it would be a build defect, and plots
+        // would only lose their text.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn plot_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
+    ReportError::Plot {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// A grid of time plots: one panel per (title, signal), every controller in each panel.
+fn time_panels(
+    path: &Path,
+    caption: &str,
+    panels: &[(&str, &dyn Fn(&PlatformSample) -> f64)],
+    runs: &[Series<'_>],
+) -> Result<(), ReportError> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 300 * panels.len() as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let root = root
+        .titled(caption, ("sans-serif", 22))
+        .map_err(|e| plot_err(path, e))?;
+    let areas = root.split_evenly((panels.len(), 1));
+    for ((title, f), area) in panels.iter().zip(areas.iter()) {
+        let (mut lo, mut hi, mut t_end) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for r in runs {
+            for s in r.samples {
+                let v = f(s);
+                lo = lo.min(v);
+                hi = hi.max(v);
+                t_end = t_end.max(s.t);
+            }
+        }
+        if !(lo.is_finite() && hi.is_finite()) {
+            continue;
+        }
+        let pad = ((hi - lo) * 0.05).max(1e-9);
+        let mut chart = ChartBuilder::on(area)
+            .caption(*title, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end.max(1e-9), (lo - pad)..(hi + pad))
+            .map_err(|e| plot_err(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .draw()
+            .map_err(|e| plot_err(path, e))?;
+        for (i, r) in runs.iter().enumerate() {
+            let color = COLORS[i % COLORS.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    r.samples.iter().map(|s| (s.t, f(s))),
+                    color.stroke_width(2),
+                ))
+                .map_err(|e| plot_err(path, e))?
+                .label(r.name)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| plot_err(path, e))?;
+    }
+    root.present().map_err(|e| plot_err(path, e))
+}
+
+/// Figure 7: trajectory errors x_e, y_e, θ_e.
+pub fn tracking_errors(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
+    time_panels(
+        path,
+        "Trajectory error convergence (Fig. 7)",
+        &[
+            ("x_e [m]", &|s| s.error[0]),
+            ("y_e [m]", &|s| s.error[1]),
+            ("θ_e [rad]", &|s| s.error[2]),
+        ],
+        runs,
+    )
+}
+
+/// Figure 8: centroid-offset estimate d̂.
+pub fn centroid_estimate(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
+    time_panels(
+        path,
+        "Centroid distance convergence (Fig. 8)",
+        &[("d̂ [m]", &|s| s.d_hat)],
+        runs,
+    )
+}
+
+/// Figure 9: velocity errors v_e = v_d − v and ω_e = ω_d − ω.
+pub fn velocity_errors(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
+    time_panels(
+        path,
+        "Velocity error convergence (Fig. 9)",
+        &[
+            ("v_e [m/s]", &|s| s.twist_d[0] - s.twist[0]),
+            ("ω_e [rad/s]", &|s| s.twist_d[1] - s.twist[1]),
+        ],
+        runs,
+    )
+}
+
+/// Figure 10: the path in the plane against the reference.
+pub fn trajectory(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
+    register_font();
+    let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for s in runs.iter().flat_map(|r| r.samples) {
+        for p in [s.pose, s.pose_d] {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+    }
+    if !(lo[0].is_finite() && hi[0].is_finite()) {
+        return root.present().map_err(|e| plot_err(path, e));
+    }
+    // Equal scales on both axes so circles look like circles.
+    let span = (hi[0] - lo[0]).max(hi[1] - lo[1]) * 1.1 + 1e-9;
+    let (cx, cy) = ((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Trajectory tracking (Fig. 10)", ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(
+            (cx - span / 2.0)..(cx + span / 2.0),
+            (cy - span / 2.0)..(cy + span / 2.0),
+        )
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    if let Some(first) = runs.first() {
+        chart
+            .draw_series(LineSeries::new(
+                first.samples.iter().map(|s| (s.pose_d[0], s.pose_d[1])),
+                BLACK.stroke_width(1),
+            ))
+            .map_err(|e| plot_err(path, e))?
+            .label("reference")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+    }
+    for (i, r) in runs.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                r.samples.iter().map(|s| (s.pose[0], s.pose[1])),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| plot_err(path, e))?
+            .label(r.name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    root.present().map_err(|e| plot_err(path, e))
+}

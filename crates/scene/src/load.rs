@@ -1,0 +1,227 @@
+//! Reading a scene: parse, resolve includes with parameters, validate.
+
+use std::{
+    collections::BTreeMap,
+    path::{Path, PathBuf},
+};
+
+use ron::{extensions::Extensions, options::Options};
+use serde::de::DeserializeOwned;
+
+use crate::{
+    error::SceneError,
+    locate::Locator,
+    schema::{ParamValue, Part, Scene},
+    validate,
+};
+
+/// A scene read from a file, with every include resolved and every check passed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoadedScene {
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// The scene; every `Part` is `Inline`.
+    pub scene: Scene,
+}
+
+/// RON options used for scenes and for printing them back.
+pub fn ron_options() -> Options {
+    Options::default().with_default_extension(Extensions::UNWRAP_VARIANT_NEWTYPES | Extensions::IMPLICIT_SOME)
+}
+
+/// Reads, resolves and validates the scene at `path`.
+pub fn load(path: impl AsRef<Path>) -> Result<LoadedScene, SceneError> {
+    let path = path.as_ref();
+    let text =
+        std::fs::read_to_string(path).map_err(|e| SceneError::at(path, None, format!("cannot read the scene: {e}")))?;
+    load_str(path, &text)
+}
+
+/// Parses, resolves and validates scene `text`, reporting errors against `path`; includes
+/// are resolved relative to `path`'s folder.
+pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
+    let mut scene: Scene = parse(path, text, &Substitutions::default())?;
+    let parent = IncludeSite {
+        path,
+        locator: Locator::new(text),
+    };
+    let mut seen = BTreeMap::new();
+    for part in &mut scene.robot.wheel_pairs {
+        parent.resolve(part, &mut seen)?;
+    }
+    for part in &mut scene.robot.lift_legs {
+        parent.resolve(part, &mut seen)?;
+    }
+    validate::scene(&scene, path, &parent.locator)?;
+    Ok(LoadedScene {
+        path: path.to_path_buf(),
+        scene,
+    })
+}
+
+/// The scene written back as RON, with includes inlined and every default written out.
+pub fn expand(scene: &Scene) -> String {
+    let pretty = ron::ser::PrettyConfig::new()
+        .struct_names(true)
+        .indentor("    ".to_string());
+    match ron_options().to_string_pretty(scene, pretty) {
+        Ok(s) => s,
+        // Serialising plain data to a String cannot fail; say so rather than panic.
+        Err(e) => format!("// the scene could not be printed: {e}"),
+    }
+}
+
+fn parse<T: DeserializeOwned>(path: &Path, text: &str, subs: &Substitutions) -> Result<T, SceneError> {
+    ron_options().from_str(text).map_err(|e| {
+        let (line, col) = (e.span.start.line, e.span.start.col);
+        let (position, note) = subs.original_position(line, col);
+        let err = SceneError::at(path, Some(position), e.code.to_string());
+        match note {
+            Some(n) => err.with_note(n),
+            None => err,
+        }
+    })
+}
+
+/// The including file: where include errors are reported.
+struct IncludeSite<'a> {
+    path: &'a Path,
+    locator: Locator,
+}
+
+impl IncludeSite<'_> {
+    /// Replaces an `Include` by the part it names. `seen` counts includes of each file so an
+    /// error points at the right one.
+    fn resolve<T: DeserializeOwned>(
+        &self,
+        part: &mut Part<T>,
+        seen: &mut BTreeMap<String, usize>,
+    ) -> Result<(), SceneError> {
+        let Part::Include { file, params } = part else {
+            return Ok(());
+        };
+        let nth = seen.entry(file.clone()).or_insert(0);
+        let site = self.locator.string(file, *nth);
+        *nth += 1;
+        let here = match site {
+            Some((l, c)) => format!("{}:{l}:{c}", self.path.display()),
+            None => self.path.display().to_string(),
+        };
+        let target = self.path.parent().unwrap_or(Path::new(".")).join(&*file);
+        let template = std::fs::read_to_string(&target).map_err(|e| {
+            SceneError::at(
+                self.path,
+                site,
+                format!("cannot read included file `{}`: {e}", target.display()),
+            )
+        })?;
+        let (text, subs) = substitute(&template, params, &target, &here, (self.path, site))?;
+        let value = parse::<T>(&target, &text, &subs).map_err(|e| e.with_note(format!("included from {here}")))?;
+        *part = Part::Inline(value);
+        Ok(())
+    }
+}
+
+/// Where `${name}` was replaced, so positions in the substituted text map back to the template.
+#[derive(Default)]
+struct Substitutions {
+    /// (line, column in the substituted text, column in the template, template length,
+    /// value length, parameter name).
+    spans: Vec<(usize, usize, usize, usize, usize, String)>,
+}
+
+impl Substitutions {
+    fn original_position(&self, line: usize, col: usize) -> ((usize, usize), Option<String>) {
+        let mut shift: isize = 0;
+        for (_, new_col, old_col, old_len, new_len, name) in self.spans.iter().filter(|s| s.0 == line) {
+            if col >= *new_col && col < new_col + new_len {
+                return ((line, *old_col), Some(format!("in the value of parameter `{name}`")));
+            }
+            if col >= new_col + new_len {
+                shift += *new_len as isize - *old_len as isize;
+            }
+        }
+        ((line, (col as isize - shift).max(1) as usize), None)
+    }
+}
+
+fn param_text(v: &ParamValue) -> String {
+    match v {
+        ParamValue::Bool(b) => b.to_string(),
+        ParamValue::Int(i) => i.to_string(),
+        ParamValue::Number(x) => format!("{x:?}"),
+        ParamValue::Text(s) => s.clone(),
+    }
+}
+
+/// Replaces every `${name}` in `template` by its parameter. Every parameter used must be
+/// given, and every parameter given must be used.
+fn substitute(
+    template: &str,
+    params: &BTreeMap<String, ParamValue>,
+    file: &Path,
+    site: &str,
+    (parent, site_position): (&Path, Option<(usize, usize)>),
+) -> Result<(String, Substitutions), SceneError> {
+    let mut out = String::with_capacity(template.len());
+    let mut subs = Substitutions::default();
+    let mut used = BTreeMap::new();
+    for (i, line) in template.split_inclusive('\n').enumerate() {
+        let mut rest = line;
+        let (mut old_col, mut new_col) = (1usize, 1usize);
+        while let Some(start) = rest.find("${") {
+            let before = &rest[..start];
+            out.push_str(before);
+            old_col += before.chars().count();
+            new_col += before.chars().count();
+            let Some(len) = rest[start..].find('}') else {
+                return Err(SceneError::at(
+                    file,
+                    Some((i + 1, old_col)),
+                    "unclosed `${`, expected `${name}`",
+                ));
+            };
+            let name = &rest[start + 2..start + len];
+            let Some(value) = params.get(name) else {
+                let given: Vec<&str> = params.keys().map(String::as_str).collect();
+                return Err(SceneError::at(
+                    file,
+                    Some((i + 1, old_col)),
+                    format!("parameter `{name}` is not given; the include passes: {}", list(&given)),
+                )
+                .with_note(format!("included from {site}")));
+            };
+            used.insert(name.to_string(), ());
+            let text = param_text(value);
+            let (old_len, new_len) = (len + 1, text.chars().count());
+            subs.spans
+                .push((i + 1, new_col, old_col, old_len, new_len, name.to_string()));
+            out.push_str(&text);
+            old_col += old_len;
+            new_col += new_len;
+            rest = &rest[start + len + 1..];
+        }
+        out.push_str(rest);
+    }
+    if let Some(unused) = params.keys().find(|k| !used.contains_key(*k)) {
+        let wanted: Vec<&str> = used.keys().map(String::as_str).collect();
+        return Err(SceneError::at(
+            parent,
+            site_position,
+            format!(
+                "parameter `{unused}` is given but `{}` does not use it; it uses: {}",
+                file.display(),
+                list(&wanted)
+            ),
+        ));
+    }
+    Ok((out, subs))
+}
+
+fn list(names: &[&str]) -> String {
+    if names.is_empty() {
+        "none".into()
+    } else {
+        names.join(", ")
+    }
+}

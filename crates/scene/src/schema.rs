@@ -1,0 +1,465 @@
+//! The scene schema: what a `.ron` scene may contain. Unknown keys are errors; every default
+//! is a named function so `ferroclimb scene expand` can print it.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::values::{AboveOne, Fraction, NonNegative, Positive, Real};
+
+/// A whole scene: the robot, its world, the backend that simulates or drives it, the
+/// controllers to run and the run settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Name of the scene, used for the default output folder.
+    pub name: String,
+    /// The robot.
+    pub robot: Robot,
+    /// The surface and gravity.
+    #[serde(default)]
+    pub world: World,
+    /// What moves the robot: a simulator or hardware.
+    pub backend: Backend,
+    /// Controllers; `run` runs the scene once per controller.
+    pub controllers: Vec<Controller>,
+    /// Step, duration, seed and output.
+    pub run: Run,
+}
+
+/// A part written in place or included from another file with parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Part<T> {
+    /// `Include(file: "parts/x.ron", params: {"name": value})`: the file is a template in which
+    /// `${name}` is replaced by the parameter's value before it is parsed.
+    Include {
+        /// Path relative to the including file.
+        file: String,
+        /// Template parameters.
+        #[serde(default)]
+        params: BTreeMap<String, ParamValue>,
+    },
+    /// The part itself.
+    Inline(T),
+}
+
+/// A template parameter: a number, a boolean, or text inserted as written (e.g. `Front`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ParamValue {
+    /// A boolean.
+    Bool(bool),
+    /// An integer.
+    Int(i64),
+    /// A number.
+    Number(f64),
+    /// Text, inserted as written.
+    Text(String),
+}
+
+/// The robot: body, wheel pairs, lift legs, arm and sensors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Robot {
+    /// The chassis.
+    pub body: Body,
+    /// Initial pose of the controlled point.
+    pub initial_pose: PoseSpec,
+    /// Exactly three pairs: Front, Middle and Rear.
+    pub wheel_pairs: Vec<Part<WheelPairSpec>>,
+    /// Exactly three legs, one per pair.
+    pub lift_legs: Vec<Part<LiftLegSpec>>,
+    /// The 5-DOF welding arm.
+    pub arm: Arm,
+    /// Sensors; a `Pose` sensor is required by the platform controller.
+    pub sensors: Vec<SensorSpec>,
+}
+
+/// The chassis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Body {
+    /// Mass, kg.
+    pub mass: Positive,
+    /// Length, width, height, m.
+    pub size: (Positive, Positive, Positive),
+    /// d, true centroid offset ahead of the geometric centre, m (only backends read it).
+    pub centroid_offset: Real,
+    /// Payload, N.
+    #[serde(default = "zero")]
+    pub payload: NonNegative,
+}
+
+/// A planar pose.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Pose")]
+pub struct PoseSpec {
+    /// x, m.
+    pub x: Real,
+    /// y, m.
+    pub y: Real,
+    /// θ, rad.
+    pub theta: Real,
+}
+
+/// Names of the wheel pairs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename = "Pair")]
+pub enum PairName {
+    /// Leading pair.
+    Front,
+    /// Middle pair.
+    Middle,
+    /// Trailing pair.
+    Rear,
+}
+
+/// Two wheels on one axle, each with a magnet under its motor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "WheelPair")]
+pub struct WheelPairSpec {
+    /// Which pair.
+    pub pair: PairName,
+    /// Axle position along the forward axis from the geometric centre, m.
+    pub axle_x: Real,
+    /// Distance between the left and right wheels (2b), m.
+    pub track: Positive,
+    /// Wheel radius r, m.
+    pub radius: Positive,
+    /// True if both wheels have servo drives; false for passive casters.
+    pub driven: bool,
+    /// The magnets of this pair.
+    pub magnet: MagnetSpec,
+}
+
+/// A permanent magnet.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Magnet")]
+pub struct MagnetSpec {
+    /// Pull force against air gap.
+    pub pull: PullSpec,
+    /// Air gap with the leg retracted, m.
+    pub rest_gap: NonNegative,
+}
+
+/// Pull force of a magnet against its air gap.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Pull")]
+pub enum PullSpec {
+    /// F(g) = f0 / (1 + g/g0)², N.
+    InverseSquare {
+        /// Pull at zero gap, N.
+        f0: Positive,
+        /// Gap at which the pull falls to a quarter, m.
+        g0: Positive,
+    },
+    /// Measured (gap m, force N) points, gaps strictly increasing.
+    Table(Vec<(NonNegative, NonNegative)>),
+}
+
+/// An electric lift leg.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "LiftLeg")]
+pub struct LiftLegSpec {
+    /// The pair it lifts.
+    pub pair: PairName,
+    /// Stroke, m.
+    pub stroke: Positive,
+    /// Extension speed, m/s.
+    pub speed: Positive,
+}
+
+/// The 5-DOF arm.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Arm {
+    /// Joints from the base: Rotary, Pitch, Pitch, Pitch, Rotary.
+    pub joints: Vec<ArmJointSpec>,
+}
+
+/// Kind of arm joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename = "JointKind")]
+pub enum JointKindName {
+    /// Rotation about its own axis.
+    Rotary,
+    /// Pitch in the arm plane.
+    Pitch,
+}
+
+/// One arm joint and the link after it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "ArmJoint")]
+pub struct ArmJointSpec {
+    /// Rotary or pitch.
+    pub kind: JointKindName,
+    /// (lower, upper) limits, rad.
+    pub limits: (Real, Real),
+    /// Initial position, rad.
+    #[serde(default = "zero_real")]
+    pub initial: Real,
+    /// Link length, m.
+    pub link_length: NonNegative,
+    /// Link mass, kg.
+    pub link_mass: NonNegative,
+}
+
+/// A sensor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Sensor")]
+pub enum SensorSpec {
+    /// Localisation of the controlled point (x, y, θ).
+    Pose {
+        /// Rate, Hz.
+        rate_hz: Positive,
+        /// Noise standard deviation (m and rad).
+        #[serde(default = "zero")]
+        noise_std: NonNegative,
+    },
+    /// Wheel encoders.
+    Encoders {
+        /// Rate, Hz.
+        rate_hz: Positive,
+    },
+    /// IMU.
+    Imu {
+        /// Rate, Hz.
+        rate_hz: Positive,
+        /// Noise standard deviation.
+        #[serde(default = "zero")]
+        noise_std: NonNegative,
+    },
+    /// Forward lidar distance.
+    Lidar {
+        /// Rate, Hz.
+        rate_hz: Positive,
+        /// Maximum range, m.
+        range: Positive,
+        /// Noise standard deviation, m.
+        #[serde(default = "zero")]
+        noise_std: NonNegative,
+    },
+}
+
+/// The world: the steel surface and gravity. The kinematic model backend does not use it
+/// (it has no forces); physics backends do.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct World {
+    /// Gravity vector in the world frame, m/s².
+    #[serde(default = "default_gravity")]
+    pub gravity: (Real, Real, Real),
+    /// The steel surface the robot is on.
+    #[serde(default = "default_surface")]
+    pub surface: Surface,
+}
+
+impl Default for World {
+    fn default() -> Self {
+        Self {
+            gravity: default_gravity(),
+            surface: default_surface(),
+        }
+    }
+}
+
+/// The steel surface.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Surface {
+    /// A plane through the origin with this normal (pointing away from the steel).
+    Plane {
+        /// Normal vector.
+        normal: (Real, Real, Real),
+    },
+    /// A cylindrical hull of this radius, axis along the world z.
+    Cylinder {
+        /// Radius, m.
+        radius: Positive,
+    },
+}
+
+/// What moves the robot.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Backend {
+    /// The exact kinematic model (the paper's reproduction).
+    Model,
+}
+
+/// A controller to run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Controller {
+    /// The adaptive sliding-mode platform controller (§3.2).
+    Platform(PlatformController),
+}
+
+impl Controller {
+    /// The controller's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Platform(p) => &p.name,
+        }
+    }
+}
+
+/// The adaptive platform controller (eq. 5–8).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlatformController {
+    /// Name; also the CSV file name. Letters, digits, `_` and `-`.
+    pub name: String,
+    /// The trajectory to track.
+    pub reference: Reference,
+    /// R1, the reaching law of s1 (v row of Table 2).
+    pub law_v: ReachingLawSpec,
+    /// R2, the reaching law of s2 (ω row of Table 2).
+    pub law_omega: ReachingLawSpec,
+    /// γ, adaptation gain.
+    pub gamma: Positive,
+    /// d̂(0), initial estimate of the centroid offset, m.
+    pub d_hat0: Real,
+    /// Which adaptive law (eq. 8).
+    #[serde(default)]
+    pub adaptive_law: AdaptiveLawName,
+    /// Smallest |denominator| of eq. 7 before the controller faults.
+    #[serde(default = "default_min_denominator")]
+    pub min_denominator: Positive,
+    /// Largest |x|, |y| a pose measurement may report before it is treated as broken, m.
+    #[serde(default = "default_position_limit")]
+    pub position_limit: Positive,
+}
+
+/// Reference trajectories.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Reference {
+    /// The platform model driven by constant (v_d, ω_d) with offset d from `start`.
+    Consistent {
+        /// Start pose.
+        start: PoseSpec,
+        /// v_d, m/s.
+        v_d: Real,
+        /// ω_d, rad/s.
+        omega_d: Real,
+        /// d of the reference model, m.
+        d: Real,
+    },
+    /// The paper's printed x_d = cos t, y_d = sin t, θ_d = t (inconsistent with v_d, ω_d).
+    Literal {
+        /// v_d, m/s.
+        v_d: Real,
+        /// ω_d, rad/s.
+        omega_d: Real,
+    },
+}
+
+/// Reaching laws.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "ReachingLaw")]
+pub enum ReachingLawSpec {
+    /// The new law, eq. (6).
+    New {
+        /// k1 > 0.
+        k1: Positive,
+        /// k2 > 0.
+        k2: Positive,
+        /// k3 > 0.
+        k3: Positive,
+        /// a > 1.
+        a: AboveOne,
+        /// 0 < b < 1.
+        b: Fraction,
+        /// 0 < α < 1.
+        #[serde(default = "default_alpha")]
+        alpha: Fraction,
+    },
+    /// R(s) = −k sgn s.
+    ConstantRate {
+        /// k > 0.
+        k: Positive,
+    },
+    /// R(s) = −ε sgn s − k s.
+    Exponential {
+        /// ε > 0.
+        epsilon: Positive,
+        /// k > 0.
+        k: Positive,
+    },
+    /// R(s) = −k |s|^α sgn s.
+    Power {
+        /// k > 0.
+        k: Positive,
+        /// 0 < α < 1.
+        alpha: Fraction,
+    },
+}
+
+/// Adaptive law variants (eq. 8).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename = "AdaptiveLaw")]
+pub enum AdaptiveLawName {
+    /// The law the Lyapunov proof needs (ω in the last term).
+    #[default]
+    Derived,
+    /// The law as printed (ω_d in the last term).
+    Printed,
+}
+
+/// Run settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    /// Control period dt, s. It must divide the duration.
+    pub dt: Positive,
+    /// Duration, s.
+    pub duration: Positive,
+    /// Seed of every random draw in the run.
+    #[serde(default)]
+    pub seed: u64,
+    /// Output folder; `--out` overrides it. Empty means `out/<scene name>`.
+    #[serde(default)]
+    pub output: String,
+}
+
+fn zero() -> NonNegative {
+    NonNegative::new(0.0).expect("0 is non-negative")
+}
+
+fn zero_real() -> Real {
+    Real::new(0.0).expect("0 is finite")
+}
+
+fn default_gravity() -> (Real, Real, Real) {
+    let r = |v| Real::new(v).expect("finite");
+    (r(0.0), r(-9.81), r(0.0))
+}
+
+fn default_surface() -> Surface {
+    let r = |v| Real::new(v).expect("finite");
+    Surface::Plane {
+        normal: (r(0.0), r(0.0), r(1.0)),
+    }
+}
+
+fn default_alpha() -> Fraction {
+    Fraction::new(0.5).expect("0.5 is a fraction")
+}
+
+fn default_min_denominator() -> Positive {
+    Positive::new(1e-3).expect("positive")
+}
+
+fn default_position_limit() -> Positive {
+    Positive::new(1e3).expect("positive")
+}

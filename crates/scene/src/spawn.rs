@@ -1,0 +1,234 @@
+//! Turning a resolved scene into entities and the pure-math parameter structs.
+
+use bevy_ecs::prelude::*;
+use ferroclimb_control::{AdaptiveLaw, NewReachingLaw, PlatformGains, ReachingLaw};
+use ferroclimb_core::{
+    platform::{CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry},
+    robot::{
+        ArmJoint, ArmJointCommand, Body, DriveGeometry, InitialPose, JointKind, JointState, LiftLeg, LiftLegExtension,
+        LiftLegTarget, Magnet, MagnetGap, PoseMeasurement, Robot, Sensor, SensorKind, Side, Wheel, WheelPair,
+        WheelSpeed, WheelSpeedCommand,
+    },
+};
+use ferroclimb_model::{DiffDrive, Pose, ReferenceTrajectory, Twist, magnet::PullCurve};
+
+use crate::{
+    schema::{self, AdaptiveLawName, JointKindName, PairName, Part, PullSpec, ReachingLawSpec, Reference, SensorSpec},
+    validate::sensor_rate,
+};
+
+/// The wheel pair of a scene name.
+pub fn wheel_pair(p: PairName) -> WheelPair {
+    match p {
+        PairName::Front => WheelPair::Front,
+        PairName::Middle => WheelPair::Middle,
+        PairName::Rear => WheelPair::Rear,
+    }
+}
+
+/// A pose from its scene form.
+pub fn pose(p: &schema::PoseSpec) -> Pose {
+    Pose::new(p.x.get(), p.y.get(), p.theta.get())
+}
+
+/// The reaching law of a scene entry.
+pub fn reaching_law(spec: &ReachingLawSpec) -> ReachingLaw {
+    match *spec {
+        ReachingLawSpec::New {
+            k1,
+            k2,
+            k3,
+            a,
+            b,
+            alpha,
+        } => ReachingLaw::New(NewReachingLaw {
+            k1: k1.get(),
+            k2: k2.get(),
+            k3: k3.get(),
+            a: a.get(),
+            b: b.get(),
+            alpha: alpha.get(),
+        }),
+        ReachingLawSpec::ConstantRate { k } => ReachingLaw::ConstantRate { k: k.get() },
+        ReachingLawSpec::Exponential { epsilon, k } => ReachingLaw::Exponential {
+            epsilon: epsilon.get(),
+            k: k.get(),
+        },
+        ReachingLawSpec::Power { k, alpha } => ReachingLaw::Power {
+            k: k.get(),
+            alpha: alpha.get(),
+        },
+    }
+}
+
+/// The gains of a platform controller entry.
+pub fn platform_gains(spec: &schema::PlatformController) -> PlatformGains {
+    PlatformGains {
+        law_v: reaching_law(&spec.law_v),
+        law_omega: reaching_law(&spec.law_omega),
+        gamma: spec.gamma.get(),
+        adaptive: match spec.adaptive_law {
+            AdaptiveLawName::Derived => AdaptiveLaw::Derived,
+            AdaptiveLawName::Printed => AdaptiveLaw::Printed,
+        },
+        min_denominator: spec.min_denominator.get(),
+    }
+}
+
+/// The reference trajectory of a platform controller entry.
+pub fn reference(spec: &Reference) -> ReferenceTrajectory {
+    match spec {
+        Reference::Consistent { start, v_d, omega_d, d } => ReferenceTrajectory::Consistent {
+            start: pose(start),
+            twist: Twist::new(v_d.get(), omega_d.get()),
+            d: d.get(),
+        },
+        Reference::Literal { v_d, omega_d } => ReferenceTrajectory::Literal {
+            twist: Twist::new(v_d.get(), omega_d.get()),
+        },
+    }
+}
+
+fn pull_curve(spec: &PullSpec) -> PullCurve {
+    match spec {
+        PullSpec::InverseSquare { f0, g0 } => PullCurve::InverseSquare {
+            f0: f0.get(),
+            g0: g0.get(),
+        },
+        PullSpec::Table(points) => PullCurve::Table(points.iter().map(|(g, f)| (g.get(), f.get())).collect()),
+    }
+}
+
+/// Spawns the whole robot of a validated scene: body, six wheels, three lift legs, six
+/// magnets, five arm joints and the sensors. Returns the robot's root entity.
+pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity {
+    let r = &scene.robot;
+    let pairs: Vec<&schema::WheelPairSpec> = r.wheel_pairs.iter().filter_map(inline).collect();
+    // Validation guarantees a driven pair; the fallback only keeps this total.
+    let drive = pairs.iter().find(|w| w.driven).map_or(
+        DiffDrive {
+            wheel_radius: 1.0,
+            half_track: 1.0,
+        },
+        |w| DiffDrive {
+            wheel_radius: w.radius.get(),
+            half_track: w.track.get() / 2.0,
+        },
+    );
+    let b = &r.body;
+    let root = world
+        .spawn((
+            Robot,
+            Body {
+                mass: b.mass.get(),
+                size: [b.size.0.get(), b.size.1.get(), b.size.2.get()],
+                centroid_offset: b.centroid_offset.get(),
+                payload: b.payload.get(),
+            },
+            DriveGeometry(drive),
+            InitialPose(pose(&r.initial_pose)),
+        ))
+        .id();
+    for w in &pairs {
+        for (side, sign) in [(Side::Left, 1.0), (Side::Right, -1.0)] {
+            let wheel = Wheel {
+                pair: wheel_pair(w.pair),
+                side,
+                radius: w.radius.get(),
+                axle_x: w.axle_x.get(),
+                lateral_y: sign * w.track.get() / 2.0,
+                driven: w.driven,
+            };
+            let mut e = world.spawn((wheel, WheelSpeed(0.0)));
+            if w.driven {
+                e.insert(WheelSpeedCommand(0.0));
+            }
+            world.spawn((
+                Magnet {
+                    pair: wheel_pair(w.pair),
+                    side,
+                    pull: pull_curve(&w.magnet.pull),
+                    rest_gap: w.magnet.rest_gap.get(),
+                },
+                MagnetGap(w.magnet.rest_gap.get()),
+            ));
+        }
+    }
+    for leg in r.lift_legs.iter().filter_map(inline) {
+        world.spawn((
+            LiftLeg {
+                pair: wheel_pair(leg.pair),
+                stroke: leg.stroke.get(),
+                speed: leg.speed.get(),
+            },
+            LiftLegTarget(0.0),
+            LiftLegExtension(0.0),
+        ));
+    }
+    for (i, j) in r.arm.joints.iter().enumerate() {
+        world.spawn((
+            ArmJoint {
+                index: i as u8 + 1,
+                kind: match j.kind {
+                    JointKindName::Rotary => JointKind::Rotary,
+                    JointKindName::Pitch => JointKind::Pitch,
+                },
+                limits: [j.limits.0.get(), j.limits.1.get()],
+                link_length: j.link_length.get(),
+                link_mass: j.link_mass.get(),
+            },
+            JointState {
+                q: j.initial.get(),
+                dq: 0.0,
+            },
+            ArmJointCommand::Hold(j.initial.get()),
+        ));
+    }
+    for s in &r.sensors {
+        let (kind, noise_std) = match s {
+            SensorSpec::Pose { noise_std, .. } => (SensorKind::Pose, noise_std.get()),
+            SensorSpec::Encoders { .. } => (SensorKind::Encoders, 0.0),
+            SensorSpec::Imu { noise_std, .. } => (SensorKind::Imu, noise_std.get()),
+            SensorSpec::Lidar { noise_std, .. } => (SensorKind::Lidar, noise_std.get()),
+        };
+        let sensor = Sensor {
+            kind,
+            rate_hz: sensor_rate(s),
+            noise_std,
+            divider: sensor_divider(sensor_rate(s), dt),
+        };
+        let mut e = world.spawn(sensor);
+        if kind == SensorKind::Pose {
+            e.insert(PoseMeasurement(pose(&r.initial_pose)));
+        }
+    }
+    root
+}
+
+/// Ticks between samples of a sensor of `rate_hz` at period `dt` (validated to be whole).
+fn sensor_divider(rate_hz: f64, dt: f64) -> u32 {
+    (1.0 / (rate_hz * dt)).round().max(1.0) as u32
+}
+
+/// Spawns a platform controller with its reference and initial estimate d̂(0).
+pub fn spawn_platform_controller(world: &mut World, spec: &schema::PlatformController) -> Entity {
+    world
+        .spawn((
+            PlatformController {
+                name: spec.name.clone(),
+                gains: platform_gains(spec),
+            },
+            PlatformReference(reference(&spec.reference)),
+            CentroidEstimate(spec.d_hat0.get()),
+            PlatformCommand::default(),
+            PlatformTelemetry::default(),
+        ))
+        .id()
+}
+
+fn inline<T>(p: &Part<T>) -> Option<&T> {
+    match p {
+        Part::Inline(t) => Some(t),
+        Part::Include { .. } => None,
+    }
+}

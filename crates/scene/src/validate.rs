@@ -1,0 +1,197 @@
+//! Checks that span several values; single values check themselves while parsing.
+
+use std::{collections::BTreeSet, path::Path};
+
+use crate::{
+    error::SceneError,
+    locate::Locator,
+    schema::{JointKindName, Part, PullSpec, Scene, SensorSpec, Surface},
+};
+
+/// The most ticks one run may have (the trace is kept in memory).
+pub const MAX_TICKS: u64 = 100_000_000;
+
+/// Checks a resolved scene; errors point at the key they concern in `path`.
+pub fn scene(scene: &Scene, path: &Path, at: &Locator) -> Result<(), SceneError> {
+    let err = |keys: &[&str], msg: String| SceneError::at(path, at.key(keys), msg);
+
+    if scene.name.trim().is_empty() {
+        return Err(err(&["name"], "name is empty; expected the scene's name".into()));
+    }
+
+    // Run: dt must divide the duration into a whole number of ticks.
+    let (dt, duration) = (scene.run.dt.get(), scene.run.duration.get());
+    let steps = duration / dt;
+    if (steps - steps.round()).abs() > 1e-9 * steps.max(1.0) {
+        return Err(err(
+            &["run", "duration"],
+            format!("run.duration {duration} s is {steps} steps of dt = {dt} s; expected a whole number of steps"),
+        ));
+    }
+    if steps.round() < 1.0 || steps.round() > MAX_TICKS as f64 {
+        return Err(err(
+            &["run", "duration"],
+            format!("run.duration / dt = {} ticks; expected 1 to {MAX_TICKS}", steps.round()),
+        ));
+    }
+
+    // Wheel pairs and legs: Front, Middle and Rear once each.
+    let robot = &scene.robot;
+    let pairs: Vec<_> = robot.wheel_pairs.iter().filter_map(inline).map(|w| w.pair).collect();
+    once_each(&pairs).map_err(|m| err(&["robot", "wheel_pairs"], format!("robot.wheel_pairs: {m}")))?;
+    let legs: Vec<_> = robot.lift_legs.iter().filter_map(inline).map(|l| l.pair).collect();
+    once_each(&legs).map_err(|m| err(&["robot", "lift_legs"], format!("robot.lift_legs: {m}")))?;
+    let driven: Vec<_> = robot
+        .wheel_pairs
+        .iter()
+        .filter_map(inline)
+        .filter(|w| w.driven)
+        .collect();
+    let Some(first) = driven.first() else {
+        return Err(err(
+            &["robot", "wheel_pairs"],
+            "robot.wheel_pairs: no pair is driven; expected at least one with driven: true".into(),
+        ));
+    };
+    if driven
+        .iter()
+        .any(|w| w.track != first.track || w.radius != first.radius)
+    {
+        return Err(err(
+            &["robot", "wheel_pairs"],
+            "robot.wheel_pairs: driven pairs have different track or radius; expected one drive geometry".into(),
+        ));
+    }
+    for w in robot.wheel_pairs.iter().filter_map(inline) {
+        if let PullSpec::Table(points) = &w.magnet.pull
+            && (points.len() < 2 || points.windows(2).any(|p| p[1].0 <= p[0].0))
+        {
+            return Err(err(
+                &["robot", "wheel_pairs"],
+                format!(
+                    "robot.wheel_pairs: magnet pull table of pair {:?} needs 2 or more points with strictly increasing gaps",
+                    w.pair
+                ),
+            ));
+        }
+    }
+
+    // Arm: rotary, pitch, pitch, pitch, rotary, each starting within its limits.
+    use JointKindName::{Pitch, Rotary};
+    let kinds: Vec<_> = robot.arm.joints.iter().map(|j| j.kind).collect();
+    if kinds != [Rotary, Pitch, Pitch, Pitch, Rotary] {
+        return Err(err(
+            &["robot", "arm", "joints"],
+            format!("robot.arm.joints are {kinds:?}; expected [Rotary, Pitch, Pitch, Pitch, Rotary]"),
+        ));
+    }
+    for (i, j) in robot.arm.joints.iter().enumerate() {
+        let (lo, hi, q) = (j.limits.0.get(), j.limits.1.get(), j.initial.get());
+        if !(lo < hi && lo <= q && q <= hi) {
+            return Err(err(
+                &["robot", "arm", "joints"],
+                format!(
+                    "robot.arm.joints[{i}]: limits ({lo}, {hi}) and initial {q}; expected lower < upper and initial within them"
+                ),
+            ));
+        }
+    }
+
+    // Sensors sample on whole ticks.
+    for s in &robot.sensors {
+        let rate = sensor_rate(s);
+        let divider = 1.0 / (rate * dt);
+        if divider < 1.0 - 1e-9 || (divider - divider.round()).abs() > 1e-6 * divider {
+            return Err(err(
+                &["robot", "sensors"],
+                format!("robot.sensors: rate {rate} Hz with dt = {dt} s; expected 1/dt divided by a whole number"),
+            ));
+        }
+    }
+
+    if let Surface::Plane { normal } = &scene.world.surface
+        && normal.0.get() == 0.0
+        && normal.1.get() == 0.0
+        && normal.2.get() == 0.0
+    {
+        return Err(err(
+            &["world", "surface", "normal"],
+            "world.surface.normal is zero; expected a direction".into(),
+        ));
+    }
+
+    // Controllers: at least one, unique file-safe names, a pose sensor to feed them.
+    if scene.controllers.is_empty() {
+        return Err(err(
+            &["controllers"],
+            "controllers is empty; expected at least one controller".into(),
+        ));
+    }
+    let mut names = BTreeSet::new();
+    for c in &scene.controllers {
+        let name = c.name();
+        let safe = !name.is_empty()
+            && name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
+        if !safe {
+            return Err(err(
+                &["controllers", "name"],
+                format!("controller name `{name}`; expected letters, digits, `_` or `-` (it names the CSV file)"),
+            ));
+        }
+        if !names.insert(name) {
+            return Err(err(
+                &["controllers"],
+                format!("controller name `{name}` is used twice; expected unique names"),
+            ));
+        }
+        if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
+            return Err(err(
+                &["robot", "sensors"],
+                format!("controller `{name}` needs a pose measurement; expected a Pose sensor in robot.sensors"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The rate of a sensor, Hz.
+pub fn sensor_rate(s: &SensorSpec) -> f64 {
+    match s {
+        SensorSpec::Pose { rate_hz, .. }
+        | SensorSpec::Encoders { rate_hz }
+        | SensorSpec::Imu { rate_hz, .. }
+        | SensorSpec::Lidar { rate_hz, .. } => rate_hz.get(),
+    }
+}
+
+fn inline<T>(p: &Part<T>) -> Option<&T> {
+    match p {
+        Part::Inline(t) => Some(t),
+        Part::Include { .. } => None,
+    }
+}
+
+fn once_each(pairs: &[crate::schema::PairName]) -> Result<(), String> {
+    use crate::schema::PairName::{Front, Middle, Rear};
+    for p in [Front, Middle, Rear] {
+        match pairs.iter().filter(|q| **q == p).count() {
+            1 => {}
+            0 => {
+                return Err(format!(
+                    "pair {p:?} is missing; expected Front, Middle and Rear once each"
+                ));
+            }
+            n => {
+                return Err(format!(
+                    "pair {p:?} is given {n} times; expected Front, Middle and Rear once each"
+                ));
+            }
+        }
+    }
+    if pairs.len() != 3 {
+        return Err(format!("{} entries; expected 3 (Front, Middle, Rear)", pairs.len()));
+    }
+    Ok(())
+}

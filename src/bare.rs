@@ -1,0 +1,80 @@
+//! The same platform run as `Simulation`, as a plain loop over the pure functions: the
+//! baseline that the ECS's overhead is measured against, and a check that the ECS adds
+//! nothing to the numbers.
+
+use ferroclimb_control::{PlatformGains, platform_smc};
+use ferroclimb_core::PlatformSample;
+use ferroclimb_model::{DiffDrive, Pose, ReferenceTrajectory, platform::kinematics, rk4_step};
+
+/// The state of a bare platform run.
+#[derive(Clone, Debug)]
+pub struct BarePlatform {
+    /// Controller gains.
+    pub gains: PlatformGains,
+    /// Reference.
+    pub reference: ReferenceTrajectory,
+    /// Drive geometry.
+    pub drive: DiffDrive,
+    /// True pose.
+    pub pose: Pose,
+    /// True centroid offset d.
+    pub d: f64,
+    /// d̂.
+    pub d_hat: f64,
+    /// dt.
+    pub dt: f64,
+    /// Tick index.
+    pub tick: u64,
+}
+
+impl BarePlatform {
+    /// One tick: measure, control, convert to wheel speeds and back, integrate. Returns the
+    /// recorded sample, or `None` if the controller faulted.
+    #[inline]
+    pub fn tick(&mut self) -> Option<PlatformSample> {
+        let t = self.tick as f64 * self.dt;
+        let r = self.reference.at(t);
+        let out = platform_smc::step(&self.gains, &self.pose, &r, self.d_hat, self.dt).ok()?;
+        let (left, right) = self.drive.wheel_speeds(out.twist);
+        let u = self.drive.twist(left, right);
+        let sample = PlatformSample {
+            t,
+            pose: self.pose.into(),
+            pose_d: r.pose.into(),
+            error: out.error.into(),
+            s: [out.surface.s1, out.surface.s2],
+            twist: [out.twist.v, out.twist.omega],
+            twist_d: [r.twist.v, r.twist.omega],
+            d_hat: self.d_hat,
+        };
+        self.d_hat = out.d_hat;
+        let d = self.d;
+        self.pose = rk4_step(|_, q| kinematics(q, u, d), t, &self.pose, self.dt);
+        self.tick += 1;
+        Some(sample)
+    }
+}
+
+/// A bare run of the scene's `index`-th controller (a platform controller), with the scene's
+/// model backend; `None` if that controller is not a platform controller.
+pub fn from_scene(scene: &ferroclimb_scene::Scene, index: usize) -> Option<BarePlatform> {
+    use ferroclimb_scene::{schema::Controller, spawn};
+    let Controller::Platform(spec) = scene.controllers.get(index)?;
+    let driven = scene.robot.wheel_pairs.iter().find_map(|p| match p {
+        ferroclimb_scene::schema::Part::Inline(w) if w.driven => Some(w),
+        _ => None,
+    })?;
+    Some(BarePlatform {
+        gains: spawn::platform_gains(spec),
+        reference: spawn::reference(&spec.reference),
+        drive: DiffDrive {
+            wheel_radius: driven.radius.get(),
+            half_track: driven.track.get() / 2.0,
+        },
+        pose: spawn::pose(&scene.robot.initial_pose),
+        d: scene.robot.body.centroid_offset.get(),
+        d_hat: spec.d_hat0.get(),
+        dt: scene.run.dt.get(),
+        tick: 0,
+    })
+}
