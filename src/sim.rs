@@ -6,10 +6,10 @@ use ferroclimb_plugin_control::PlatformControlPlugin;
 use ferroclimb_record::TracePlugin;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, Controller},
+    schema::{Backend, Controller, InjectedFault},
     spawn,
 };
-use ferroclimb_sim_model::ModelBackendPlugin;
+use ferroclimb_sim_model::{ModelBackendPlugin, PoseFault};
 
 /// A run could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -51,8 +51,24 @@ impl Simulation {
         let ticks = ticks(scene);
         let mut app = App::empty();
         app.add_plugins((TickPlugin { dt }, SafetyPlugin, TracePlugin { ticks: ticks as usize }));
-        match scene.backend {
-            Backend::Model => app.add_plugins(ModelBackendPlugin { seed: scene.run.seed }),
+        match &scene.backend {
+            Backend::Model { inject } => {
+                let tick = |at: f64| (at / dt).round() as u64;
+                let inject = inject
+                    .iter()
+                    .map(|f| match *f {
+                        InjectedFault::NonFinitePose { at } => PoseFault::NonFinite { tick: tick(at.get()) },
+                        InjectedFault::PoseOffset { at, dx } => PoseFault::Offset {
+                            tick: tick(at.get()),
+                            dx: dx.get(),
+                        },
+                    })
+                    .collect();
+                app.add_plugins(ModelBackendPlugin {
+                    seed: scene.run.seed,
+                    inject,
+                })
+            }
         };
         match controller {
             Controller::Platform(spec) => {

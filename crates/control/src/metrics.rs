@@ -30,7 +30,8 @@ impl Settling {
 /// Settling time t(|x| < thr) over samples `x` taken at times `t`.
 pub fn settling_time(t: &[f64], x: &[f64], threshold: f64) -> Settling {
     debug_assert_eq!(t.len(), x.len());
-    match x.iter().rposition(|v| !(v.abs() < threshold)) {
+    // A NaN sample counts as not settled.
+    match x.iter().rposition(|v| v.abs() >= threshold || v.is_nan()) {
         None => Settling::At(t.first().copied().unwrap_or(0.0)),
         Some(last) if last + 1 == x.len() => Settling::Never,
         Some(last) => Settling::At(t[last + 1]),

@@ -96,22 +96,27 @@ pub fn platform_claims(new: &PlatformMetrics, traditional: &PlatformMetrics, d_t
         verdict: Verdict::of(within(new, &twist, 0.01, 1.0)),
     });
 
-    let hf = |m: &PlatformMetrics, k: &str| m.hf_rms_above_50hz.get(k).copied().unwrap_or(f64::NAN);
-    let tv = |m: &PlatformMetrics, k: &str| m.total_variation.get(k).copied().unwrap_or(f64::NAN);
-    let ratio_v = hf(new, "v") / hf(traditional, "v");
-    let ratio_w = hf(new, "omega") / hf(traditional, "omega");
+    let get = |map: &std::collections::BTreeMap<&'static str, f64>, k: &str| map.get(k).copied().unwrap_or(f64::NAN);
+    let (hf_n, hf_t) = (&new.hf_rms_above_50hz_after_2s, &traditional.hf_rms_above_50hz_after_2s);
+    let ratio_v = get(hf_n, "v") / get(hf_t, "v");
+    let ratio_w = get(hf_n, "omega") / get(hf_t, "omega");
     claims.push(Claim {
-        claim: "the new reaching law removes chattering (HFrms > 50 Hz at most 1/10 of traditional)".into(),
+        claim: "the new reaching law removes chattering (HFrms > 50 Hz on t ≥ 2 s at most 1/10 of traditional)".into(),
         measured: format!(
-            "HFrms v {:.2e} vs {:.2e} (×{ratio_v:.3}), ω {:.2e} vs {:.2e} (×{ratio_w:.3}); TV v {:.3} vs {:.3}, ω {:.3} vs {:.3}",
-            hf(new, "v"),
-            hf(traditional, "v"),
-            hf(new, "omega"),
-            hf(traditional, "omega"),
-            tv(new, "v"),
-            tv(traditional, "v"),
-            tv(new, "omega"),
-            tv(traditional, "omega"),
+            "t ≥ 2 s: HFrms v {:.2e} vs {:.2e} (×{ratio_v:.1e}), ω {:.2e} vs {:.2e} (×{ratio_w:.1e}), \
+             TV v {:.3} vs {:.1}, ω {:.3} vs {:.1}; whole run incl. the t = 0 transient: HFrms v {:.2e} vs {:.2e}, ω {:.2e} vs {:.2e}",
+            get(hf_n, "v"),
+            get(hf_t, "v"),
+            get(hf_n, "omega"),
+            get(hf_t, "omega"),
+            get(&new.total_variation_after_2s, "v"),
+            get(&traditional.total_variation_after_2s, "v"),
+            get(&new.total_variation_after_2s, "omega"),
+            get(&traditional.total_variation_after_2s, "omega"),
+            get(&new.hf_rms_above_50hz, "v"),
+            get(&traditional.hf_rms_above_50hz, "v"),
+            get(&new.hf_rms_above_50hz, "omega"),
+            get(&traditional.hf_rms_above_50hz, "omega"),
         ),
         verdict: Verdict::of(ratio_v <= 0.1 && ratio_w <= 0.1),
     });

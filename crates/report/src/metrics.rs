@@ -54,6 +54,11 @@ pub struct PlatformMetrics {
     pub total_variation: BySignal<f64>,
     /// RMS of v and ω above 50 Hz (mean removed).
     pub hf_rms_above_50hz: BySignal<f64>,
+    /// Total variation of v and ω on t ≥ 2 s, after the initial transient: the chattering
+    /// that stays on the sliding surface.
+    pub total_variation_after_2s: BySignal<f64>,
+    /// HFrms(> 50 Hz) of v and ω on t ≥ 2 s.
+    pub hf_rms_above_50hz_after_2s: BySignal<f64>,
     /// Max |x_e|, |y_e|, |θ_e| after 2 s.
     pub max_error_after_2s: BySignal<f64>,
     /// RMS of x_e, y_e, θ_e after 2 s.
@@ -99,6 +104,7 @@ impl PlatformMetrics {
             settling.insert(name, per);
         }
         let end = c.t.last().copied().unwrap_or(0.0);
+        let from_2s = c.t.partition_point(|t| *t < 2.0);
         let each = |names: &[&'static str], f: &dyn Fn(&[f64]) -> f64| -> BySignal<f64> {
             names.iter().map(|n| (*n, f(sig(n)))).collect()
         };
@@ -108,6 +114,10 @@ impl PlatformMetrics {
             d_hat_final: samples.last().map(|s| s.d_hat),
             total_variation: each(&["v", "omega"], &m::total_variation),
             hf_rms_above_50hz: each(&["v", "omega"], &|u| m::high_frequency_rms(u, dt, 50.0)),
+            total_variation_after_2s: each(&["v", "omega"], &|u| m::total_variation(&u[from_2s.min(u.len())..])),
+            hf_rms_above_50hz_after_2s: each(&["v", "omega"], &|u| {
+                m::high_frequency_rms(&u[from_2s.min(u.len())..], dt, 50.0)
+            }),
             max_error_after_2s: each(&["x_e", "y_e", "theta_e"], &|x| m::max_abs_after(&c.t, x, 2.0)),
             rms_error_after_2s: each(&["x_e", "y_e", "theta_e"], &|x| m::rms_between(&c.t, x, 2.0, end)),
             fault,

@@ -40,13 +40,11 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
     }
 }
 
+/// One panel of a time plot: its title and the signal it shows.
+type Panel<'a> = (&'a str, &'a dyn Fn(&PlatformSample) -> f64);
+
 /// A grid of time plots: one panel per (title, signal), every controller in each panel.
-fn time_panels(
-    path: &Path,
-    caption: &str,
-    panels: &[(&str, &dyn Fn(&PlatformSample) -> f64)],
-    runs: &[Series<'_>],
-) -> Result<(), ReportError> {
+fn time_panels(path: &Path, caption: &str, panels: &[Panel<'_>], runs: &[Series<'_>]) -> Result<(), ReportError> {
     register_font();
     let root = BitMapBackend::new(path, (1000, 300 * panels.len() as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;

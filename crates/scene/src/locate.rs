@@ -128,6 +128,15 @@ impl Locator {
         found
     }
 
+    /// The last key that starts before (line, col): the key whose value is there.
+    pub fn key_before(&self, line: usize, col: usize) -> Option<&str> {
+        self.tokens
+            .iter()
+            .rev()
+            .find(|t| t.is_key && (t.line, t.col) < (line, col))
+            .map(|t| t.text.as_str())
+    }
+
     /// Position of the `nth` (0-based) string literal equal to `s`.
     pub fn string(&self, s: &str, nth: usize) -> Option<(usize, usize)> {
         self.tokens
@@ -150,5 +159,7 @@ mod tests {
         assert_eq!(l.key(&["run", "duration"]), Some((4, 24)));
         assert_eq!(l.key(&["run", "missing"]), Some((3, 3)));
         assert_eq!(l.string("run: x", 0), Some((2, 8)));
+        assert_eq!(l.key_before(4, 9), Some("dt"));
+        assert_eq!(l.key_before(1, 1), None);
     }
 }

@@ -292,7 +292,29 @@ pub enum Surface {
 #[serde(deny_unknown_fields)]
 pub enum Backend {
     /// The exact kinematic model (the paper's reproduction).
-    Model,
+    Model {
+        /// Sensor faults to inject, for testing the safe state.
+        #[serde(default)]
+        inject: Vec<InjectedFault>,
+    },
+}
+
+/// A sensor fault the simulator injects at a given time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum InjectedFault {
+    /// From time `at` on, the pose sensor reports x = NaN.
+    NonFinitePose {
+        /// Time, s.
+        at: NonNegative,
+    },
+    /// From time `at` on, the pose sensor reports x offset by `dx` m.
+    PoseOffset {
+        /// Time, s.
+        at: NonNegative,
+        /// Offset, m.
+        dx: Real,
+    },
 }
 
 /// A controller to run.

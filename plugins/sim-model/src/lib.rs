@@ -16,15 +16,30 @@ use ferroclimb_core::{
 use ferroclimb_model::{DiffDrive, Pose, Twist, noise::NoiseSource, platform::kinematics, rk4_step};
 
 /// Simulates the platform with the exact kinematic model (the paper's reproduction).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct ModelBackendPlugin {
     /// Seed of the measurement noise.
     pub seed: u64,
+    /// Pose-sensor faults to inject, for testing the safe state.
+    pub inject: Vec<PoseFault>,
 }
+
+/// A pose-sensor fault injected from a tick on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PoseFault {
+    /// x reads NaN from `tick` on.
+    NonFinite { tick: u64 },
+    /// x reads `dx` m too far from `tick` on.
+    Offset { tick: u64, dx: f64 },
+}
+
+#[derive(Resource, Clone, Default)]
+struct InjectedFaults(Vec<PoseFault>);
 
 impl Plugin for ModelBackendPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(Seed(self.seed))
+            .insert_resource(InjectedFaults(self.inject.clone()))
             .add_systems(bevy_app::Startup, init_platform)
             .add_systems(
                 Tick,
@@ -78,13 +93,14 @@ fn init_platform(
 fn measure(
     mut truth: ResMut<TruePlatform>,
     clock: Res<ControlClock>,
+    faults: Res<InjectedFaults>,
     mut poses: Query<&mut PoseMeasurement>,
     mut encoders: Query<(Option<&WheelSpeedCommand>, &mut WheelSpeed)>,
     legs: Query<(&LiftLeg, &LiftLegExtension)>,
     mut magnets: Query<(&Magnet, &mut MagnetGap)>,
 ) {
     let truth = &mut *truth;
-    let sample_pose = clock.tick % truth.pose_divider == 0;
+    let sample_pose = clock.tick.is_multiple_of(truth.pose_divider);
     for mut pose in poses.iter_mut().filter(|_| sample_pose) {
         let std = truth.pose_noise_std;
         let noise = Pose::new(
@@ -93,6 +109,13 @@ fn measure(
             truth.noise.gaussian(std),
         );
         pose.0 = truth.pose + noise;
+        for fault in &faults.0 {
+            match *fault {
+                PoseFault::NonFinite { tick } if clock.tick >= tick => pose.0.x = f64::NAN,
+                PoseFault::Offset { tick, dx } if clock.tick >= tick => pose.0.x += dx,
+                _ => {}
+            }
+        }
     }
     for (cmd, mut speed) in &mut encoders {
         speed.0 = cmd.map_or(0.0, |c| c.0);

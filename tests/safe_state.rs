@@ -1,0 +1,95 @@
+//! Faults put the robot in its safe state and say why: a NaN or out-of-range sensor value,
+//! and a controller singularity.
+
+mod common;
+
+use common::{edited_scene, scene_dir};
+use ferroclimb::{prelude::*, scene};
+
+fn simulation(test: &str, from: &str, to: &str) -> Simulation {
+    let dir = scene_dir(test);
+    let loaded = scene::load(edited_scene(&dir, "scene.ron", from, to)).unwrap();
+    let controller = loaded.scene.controllers[0].clone();
+    Simulation::new(&loaded.scene, &controller).unwrap()
+}
+
+fn assert_safe(sim: &mut Simulation) {
+    let world = sim.world_mut();
+    let wheels: Vec<f64> = world.query::<&WheelSpeedCommand>().iter(world).map(|w| w.0).collect();
+    assert_eq!(wheels, [0.0, 0.0], "driven wheels stopped");
+    for (ext, target) in world.query::<(&LiftLegExtension, &LiftLegTarget)>().iter(world) {
+        assert_eq!(ext.0, target.0, "legs hold");
+    }
+    for (state, cmd) in world.query::<(&JointState, &ArmJointCommand)>().iter(world) {
+        assert_eq!(*cmd, ArmJointCommand::Hold(state.q), "arm holds");
+    }
+    let magnets = world.query::<(&Magnet, &MagnetGap)>().iter(world).count();
+    assert_eq!(magnets, 6, "magnets stay on the robot");
+}
+
+#[test]
+fn nan_pose_latches_a_fault_and_stops_the_wheels() {
+    let mut sim = simulation(
+        "nan-pose",
+        "backend: Model()",
+        "backend: Model(inject: [NonFinitePose(at: 0.5)])",
+    );
+    for _ in 0..500 {
+        sim.step();
+    }
+    assert!(!sim.world().resource::<Safety>().is_faulted());
+    sim.step();
+    let fault = sim
+        .world()
+        .resource::<Safety>()
+        .fault()
+        .cloned()
+        .expect("fault latched");
+    assert_eq!(
+        fault.to_string(),
+        "fault at t = 0.500 s (tick 500): pose x reading is NaN"
+    );
+    assert_safe(&mut sim);
+    // It stays latched and safe on later ticks, and the encoders read the stop.
+    for _ in 0..10 {
+        sim.step();
+    }
+    assert_safe(&mut sim);
+    let world = sim.world_mut();
+    assert!(world.query::<&WheelSpeed>().iter(world).all(|w| w.0 == 0.0));
+    let run = sim.finish();
+    assert_eq!(run.samples.len(), 500, "nothing recorded from the faulted tick on");
+    assert!(run.samples.iter().all(|s| s.twist.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn out_of_range_pose_latches_a_fault() {
+    let mut sim = simulation(
+        "jump-pose",
+        "backend: Model()",
+        "backend: Model(inject: [PoseOffset(at: 0.25, dx: 5000.0)])",
+    );
+    let run = {
+        for _ in 0..300 {
+            sim.step();
+        }
+        assert_safe(&mut sim);
+        sim.finish()
+    };
+    let fault = run.fault.expect("fault");
+    assert_eq!(fault.tick, 250);
+    assert!(fault.to_string().ends_with("is outside ±1000"), "{fault}");
+}
+
+#[test]
+fn controller_singularity_is_a_fault_not_a_nan() {
+    // At t = 0 the eq. 7 denominator is 1 + A_ye (x_e + d̂) ≈ 0.1686 + 0.96 d̂: zero near −0.1756.
+    let sim = simulation("singular", "d_hat0: 0.06,", "d_hat0: -0.1756,");
+    let run = sim.run();
+    let fault = run.fault.expect("fault");
+    assert_eq!(fault.tick, 0);
+    let text = fault.to_string();
+    assert!(text.contains("platform controller: eq. 7 denominator"), "{text}");
+    assert!(text.contains("is too close to zero (d̂ = -0.1756)"), "{text}");
+    assert!(run.samples.is_empty());
+}

@@ -1,0 +1,187 @@
+//! Bad scenes give one clear error naming file, line and column, what was found and what was
+//! expected.
+
+mod common;
+
+use common::{edited_scene, position_of, scene_dir};
+use ferroclimb::scene;
+
+/// Loads the edited scene and returns the error text, with the temp folder stripped.
+fn error_of(test: &str, from: &str, to: &str) -> (String, String) {
+    let dir = scene_dir(test);
+    let path = edited_scene(&dir, "scene.ron", from, to);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    let prefix = format!("{}/", dir.display());
+    (err.replace(&prefix, ""), text)
+}
+
+#[test]
+fn malformed_ron() {
+    let (err, text) = error_of(
+        "malformed",
+        "gamma: 0.1,\n            d_hat0",
+        "gamma: 0.1\n            d_hat0",
+    );
+    let (l, c) = position_of(&text, "d_hat0");
+    assert_eq!(err, format!("scene.ron:{l}:{c}: expected comma, found `d_hat0:`"));
+}
+
+#[test]
+fn unknown_key() {
+    let (err, text) = error_of("unknown-key", "d_hat0: 0.06,", "d_hat0: 0.06, dhat_typo: 1.0,");
+    let (l, c) = position_of(&text, "dhat_typo");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: Unexpected field named `dhat_typo` in `Platform`, expected one of `name`, `reference`, \
+             `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, or `position_limit` instead"
+        )
+    );
+}
+
+#[test]
+fn unknown_variant_in_an_included_part_names_the_parameter() {
+    let (err, text) = error_of(
+        "bad-param",
+        "\"pair\": \"Front\", \"axle_x\": 0.30",
+        "\"pair\": \"Centre\", \"axle_x\": 0.30",
+    );
+    let (l, c) = position_of(&text, "\"parts/wheel_pair.ron\"");
+    let (pl, pc) = position_of(
+        &std::fs::read_to_string("scenes/parts/wheel_pair.ron").unwrap(),
+        "${pair}",
+    );
+    assert_eq!(
+        err,
+        format!(
+            "parts/wheel_pair.ron:{pl}:{pc}: Unexpected variant named `Centre` in enum `Pair`, expected one of `Front`, \
+             `Middle`, or `Rear` instead\n  note: in the value of parameter `pair`\n  note: included from scene.ron:{l}:{c}"
+        )
+    );
+}
+
+#[test]
+fn parameter_out_of_range() {
+    let (err, text) = error_of("range", "a: 1.7,", "a: 0.7,");
+    let (l, c) = position_of(&text, "0.7,");
+    assert_eq!(
+        err,
+        format!("scene.ron:{l}:{c}: `a`: found 0.7, expected a finite number > 1")
+    );
+    let (err, text) = error_of(
+        "range-b",
+        "b: 0.5, alpha: 0.5),\n            law_omega",
+        "b: 1.5, alpha: 0.5),\n            law_omega",
+    );
+    let (l, c) = position_of(&text, "1.5, alpha");
+    assert_eq!(
+        err,
+        format!("scene.ron:{l}:{c}: `b`: found 1.5, expected a number with 0 < x < 1")
+    );
+}
+
+#[test]
+fn missing_include() {
+    let (err, text) = error_of(
+        "missing-include",
+        "\"parts/lift_leg.ron\", params: {\"pair\": \"Rear\"}",
+        "\"parts/lift_legs.ron\", params: {\"pair\": \"Rear\"}",
+    );
+    let (l, c) = position_of(&text, "\"parts/lift_legs.ron\"");
+    assert!(
+        err.starts_with(&format!("scene.ron:{l}:{c}: cannot read included file `"))
+            && err.contains("parts/lift_legs.ron"),
+        "{err}"
+    );
+}
+
+#[test]
+fn unused_include_parameter() {
+    let (err, text) = error_of(
+        "unused-param",
+        "{\"pair\": \"Rear\"}",
+        "{\"pair\": \"Rear\", \"stroke\": 0.2}",
+    );
+    let needle = "\"parts/lift_leg.ron\", params: {\"pair\": \"Rear\"";
+    let (l, c) = position_of(&text, needle);
+    assert!(
+        err.starts_with(&format!("scene.ron:{l}:{c}: parameter `stroke` is given but `")),
+        "{err}"
+    );
+    assert!(
+        err.ends_with("parts/lift_leg.ron` does not use it; it uses: pair"),
+        "{err}"
+    );
+}
+
+#[test]
+fn non_finite_number() {
+    for bad in ["NaN", "inf", "-inf"] {
+        let (err, text) = error_of("non-finite", "gamma: 0.1,", &format!("gamma: {bad},"));
+        let (l, c) = position_of(&text, &format!("{bad},"));
+        assert_eq!(
+            err,
+            format!("scene.ron:{l}:{c}: `gamma`: found {bad}, expected a finite number > 0")
+        );
+    }
+}
+
+#[test]
+fn dt_that_does_not_divide_the_duration() {
+    let (err, text) = error_of("dt", "dt: 0.001,", "dt: 0.003,");
+    let (l, c) = position_of(&text, "duration: 10.0");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: run.duration 10 s is 3333.3333333333335 steps of dt = 0.003 s; expected a whole number of steps"
+        )
+    );
+}
+
+#[test]
+fn duplicated_wheel_pair() {
+    let (err, text) = error_of(
+        "dup-pair",
+        "\"pair\": \"Rear\", \"axle_x\"",
+        "\"pair\": \"Front\", \"axle_x\"",
+    );
+    let (l, c) = position_of(&text, "wheel_pairs");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: robot.wheel_pairs: pair Front is given 2 times; expected Front, Middle and Rear once each"
+        )
+    );
+}
+
+#[test]
+fn sensor_rate_that_is_not_a_tick_divider() {
+    let (err, text) = error_of("rate", "Lidar(rate_hz: 50.0", "Lidar(rate_hz: 30.0");
+    let (l, c) = position_of(&text, "sensors");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: robot.sensors: rate 30 Hz with dt = 0.001 s; expected 1/dt divided by a whole number"
+        )
+    );
+}
+
+#[test]
+fn missing_scene_file() {
+    let err = scene::load("no/such/scene.ron").unwrap_err().to_string();
+    assert!(err.starts_with("no/such/scene.ron: cannot read the scene: "), "{err}");
+}
+
+#[test]
+fn expanded_scene_reads_back_to_the_same_scene() {
+    let loaded = scene::load("scenes/paper_platform.ron").unwrap();
+    let text = scene::expand(&loaded.scene);
+    assert!(
+        text.contains("min_denominator: 0.001"),
+        "defaults are written out:\n{text}"
+    );
+    assert!(!text.contains("Include("), "includes are inlined:\n{text}");
+    let again = scene::load_str(std::path::Path::new("expanded.ron"), &text).unwrap();
+    assert_eq!(again.scene, loaded.scene);
+}
