@@ -4,7 +4,7 @@
 
 use ferroclimb_control::{PlatformGains, platform_smc};
 use ferroclimb_core::PlatformSample;
-use ferroclimb_model::{DiffDrive, Pose, ReferenceTrajectory, platform::kinematics, rk4_step};
+use ferroclimb_model::{DiffDrive, Pose, ReferenceTrajectory, platform::kinematics_rk4_step};
 
 /// The state of a bare platform run.
 #[derive(Clone, Debug)]
@@ -49,7 +49,7 @@ impl BarePlatform {
         };
         self.d_hat = out.d_hat;
         let d = self.d;
-        self.pose = rk4_step(|_, q| kinematics(q, u, d), t, &self.pose, self.dt);
+        self.pose = kinematics_rk4_step(&self.pose, u, d, self.dt);
         self.tick += 1;
         Some(sample)
     }

@@ -107,9 +107,20 @@ pub fn control(
     reference: &ReferenceSample,
     d_hat: f64,
 ) -> Result<(Twist, SlidingSurface), PlatformFault> {
+    control_with(gains, e, e.z.sin_cos(), reference, d_hat)
+}
+
+/// Eq. (7) with sin θ_e and cos θ_e already computed.
+#[inline]
+fn control_with(
+    gains: &PlatformGains,
+    e: &TrackingError,
+    (sin, cos): (f64, f64),
+    reference: &ReferenceSample,
+    d_hat: f64,
+) -> Result<(Twist, SlidingSurface), PlatformFault> {
     let (v_d, w_d) = (reference.twist.v, reference.twist.omega);
     let sf = SlidingSurface::new(e, v_d);
-    let (sin, cos) = e.z.sin_cos();
     let denominator = 1.0 + sf.a_ye * e.x + sf.a_ye * d_hat;
     if !denominator.is_finite() {
         return Err(PlatformFault::NonFinite {
@@ -140,8 +151,19 @@ pub fn adaptive_rate(
     twist: Twist,
     reference: &ReferenceSample,
 ) -> f64 {
+    adaptive_rate_with(gains, e.z.sin_cos(), sf, twist, reference)
+}
+
+/// Eq. (8) with sin θ_e and cos θ_e already computed.
+#[inline]
+fn adaptive_rate_with(
+    gains: &PlatformGains,
+    (sin, cos): (f64, f64),
+    sf: &SlidingSurface,
+    twist: Twist,
+    reference: &ReferenceSample,
+) -> f64 {
     let w_d = reference.twist.omega;
-    let (sin, cos) = e.z.sin_cos();
     let last = match gains.adaptive {
         AdaptiveLaw::Derived => twist.omega,
         AdaptiveLaw::Printed => w_d,
@@ -167,8 +189,9 @@ pub fn step(
         return Err(PlatformFault::NonFinite { quantity: "d̂" });
     }
     let error = tracking_error(pose, &reference.pose);
-    let (twist, surface) = control(gains, &error, reference, d_hat)?;
-    let d_hat_rate = adaptive_rate(gains, &error, &surface, twist, reference);
+    let sin_cos = error.z.sin_cos();
+    let (twist, surface) = control_with(gains, &error, sin_cos, reference, d_hat)?;
+    let d_hat_rate = adaptive_rate_with(gains, sin_cos, &surface, twist, reference);
     Ok(PlatformStep {
         error,
         surface,
@@ -190,28 +213,14 @@ pub fn surface_rate(e: &TrackingError, twist: Twist, reference: &ReferenceSample
 mod tests {
     use super::*;
     use crate::reaching::{NewReachingLaw, ReachingLaw};
-    use ferroclimb_model::{Pose, ReferenceTrajectory, rk4_step};
+    use ferroclimb_model::{ConstantTwistPath, Pose, ReferenceTrajectory, rk4_step};
     use nalgebra::Vector4;
     use proptest::prelude::*;
 
     fn paper_gains(adaptive: AdaptiveLaw) -> PlatformGains {
         PlatformGains {
-            law_v: ReachingLaw::New(NewReachingLaw {
-                k1: 1.0,
-                k2: 0.89,
-                k3: 1.5,
-                a: 1.7,
-                b: 0.5,
-                alpha: 0.5,
-            }),
-            law_omega: ReachingLaw::New(NewReachingLaw {
-                k1: 1.1,
-                k2: 0.89,
-                k3: 0.9,
-                a: 1.6,
-                b: 0.5,
-                alpha: 0.5,
-            }),
+            law_v: ReachingLaw::New(NewReachingLaw::new(1.0, 0.89, 1.5, 1.7, 0.5, 0.5)),
+            law_omega: ReachingLaw::New(NewReachingLaw::new(1.1, 0.89, 0.9, 1.6, 0.5, 0.5)),
             gamma: 0.1,
             adaptive,
             min_denominator: 1e-6,
@@ -267,11 +276,11 @@ mod tests {
     fn lyapunov_function_decreases_along_the_closed_loop() {
         let g = paper_gains(AdaptiveLaw::Derived);
         let d = 0.025;
-        let traj = ReferenceTrajectory::Consistent {
-            start: Pose::new(1.0, 0.0, 0.0),
-            twist: Twist::new(1.5, 1.0),
+        let traj = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
+            Pose::new(1.0, 0.0, 0.0),
+            Twist::new(1.5, 1.0),
             d,
-        };
+        ));
         // State: robot pose and d̂; the reference is evaluated in closed form.
         let f = |t: f64, x: &Vector4<f64>| {
             let r = traj.at(t);

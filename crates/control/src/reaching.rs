@@ -11,7 +11,8 @@ pub fn sgn(s: f64) -> f64 {
     }
 }
 
-/// Parameters of the new reaching law, eq. (6), one row of Table 2.
+/// Parameters of the new reaching law, eq. (6), one row of Table 2. Built with
+/// [`NewReachingLaw::new`], which caches ln a so the tick computes no logarithm.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NewReachingLaw {
     /// k1 > 0, gain of the exponential-power term.
@@ -26,21 +27,48 @@ pub struct NewReachingLaw {
     pub b: f64,
     /// 0 < α < 1, exponent of the power term.
     pub alpha: f64,
+    /// ln a, cached.
+    ln_a: f64,
+}
+
+/// x^e, with the common e = 1/2 as a square root (several times cheaper than `powf`).
+#[inline]
+fn pow(x: f64, e: f64) -> f64 {
+    if e == 0.5 { x.sqrt() } else { x.powf(e) }
 }
 
 impl NewReachingLaw {
+    /// A law from one row of Table 2.
+    pub fn new(k1: f64, k2: f64, k3: f64, a: f64, b: f64, alpha: f64) -> Self {
+        Self {
+            k1,
+            k2,
+            k3,
+            a,
+            b,
+            alpha,
+            ln_a: a.ln(),
+        }
+    }
+
     /// |s| = log_a 2, where the exponent β switches from b to |s| (and a^|s| − 1 = 1).
     pub fn switch_point(&self) -> f64 {
-        2f64.ln() / self.a.ln()
+        std::f64::consts::LN_2 / self.ln_a
     }
 
     /// New reaching law, eq. (6): R(s) = −k1 (a^|s| − 1)^β sgn s − k2 |s|^α sgn s − k3 s,
     /// β = b below |s| = log_a 2 and β = |s| above, so R is continuous there.
+    #[inline]
     pub fn rate(&self, s: f64) -> f64 {
         let m = s.abs();
-        let beta = if m < self.switch_point() { self.b } else { m };
+        if m == 0.0 {
+            return 0.0;
+        }
+        // a^|s| as exp(|s| ln a); |s| < log_a 2 is |s| ln a < ln 2.
+        let x = m * self.ln_a;
+        let beta = if x < std::f64::consts::LN_2 { self.b } else { m };
         let sg = sgn(s);
-        -self.k1 * (self.a.powf(m) - 1.0).powf(beta) * sg - self.k2 * m.powf(self.alpha) * sg - self.k3 * s
+        -self.k1 * pow(x.exp_m1(), beta) * sg - self.k2 * pow(m, self.alpha) * sg - self.k3 * s
     }
 }
 
@@ -75,18 +103,13 @@ mod tests {
     use proptest::prelude::*;
 
     /// Table 2, v row (EQUATIONS.md §1), α = 0.5.
-    pub(crate) const V_ROW: NewReachingLaw = NewReachingLaw {
-        k1: 1.0,
-        k2: 0.89,
-        k3: 1.5,
-        a: 1.7,
-        b: 0.5,
-        alpha: 0.5,
-    };
+    fn v_row() -> NewReachingLaw {
+        NewReachingLaw::new(1.0, 0.89, 1.5, 1.7, 0.5, 0.5)
+    }
 
     #[test]
     fn new_law_is_continuous_at_the_switch_point() {
-        let law = V_ROW;
+        let law = v_row();
         let p = law.switch_point();
         let eps = 1e-9;
         for sign in [1.0, -1.0] {
@@ -97,9 +120,24 @@ mod tests {
     }
 
     #[test]
+    fn new_law_matches_its_literal_formula() {
+        let law = v_row();
+        for s in [-3.0, -0.8, -1e-6, 1e-9, 0.3, 0.999, 1.4, 5.0] {
+            let m: f64 = f64::abs(s);
+            let beta = if m < 2f64.ln() / law.a.ln() { law.b } else { m };
+            let literal =
+                -law.k1 * (law.a.powf(m) - 1.0).powf(beta) * sgn(s) - law.k2 * m.powf(law.alpha) * sgn(s) - law.k3 * s;
+            assert!(
+                (law.rate(s) - literal).abs() <= 1e-12 * literal.abs().max(1e-12),
+                "s = {s}"
+            );
+        }
+    }
+
+    #[test]
     fn laws_vanish_on_the_surface() {
         for law in [
-            ReachingLaw::New(V_ROW),
+            ReachingLaw::New(v_row()),
             ReachingLaw::ConstantRate { k: 1.0 },
             ReachingLaw::Exponential { epsilon: 0.5, k: 2.0 },
             ReachingLaw::Power { k: 1.0, alpha: 0.5 },
@@ -114,7 +152,7 @@ mod tests {
         fn laws_attract_and_are_odd(s in -20.0..20.0f64) {
             prop_assume!(s != 0.0);
             for law in [
-                ReachingLaw::New(V_ROW),
+                ReachingLaw::New(v_row()),
                 ReachingLaw::ConstantRate { k: 1.0 },
                 ReachingLaw::Exponential { epsilon: 0.5, k: 2.0 },
                 ReachingLaw::Power { k: 1.0, alpha: 0.5 },
@@ -127,8 +165,9 @@ mod tests {
         /// The new law is at least as fast as its linear and power parts alone.
         #[test]
         fn new_law_dominates_its_parts(s in 0.0..10.0f64) {
-            let r = V_ROW.rate(s).abs();
-            prop_assert!(r + 1e-12 >= V_ROW.k3 * s + V_ROW.k2 * s.powf(V_ROW.alpha));
+            let law = v_row();
+            let r = law.rate(s).abs();
+            prop_assert!(r + 1e-12 >= law.k3 * s + law.k2 * s.powf(law.alpha));
         }
     }
 }

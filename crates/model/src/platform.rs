@@ -32,6 +32,26 @@ pub fn kinematics(q: &Pose, u: Twist, d: f64) -> Pose {
     Vector3::new(u.v * cos - d * u.omega * sin, u.v * sin + d * u.omega * cos, u.omega)
 }
 
+/// One classical RK4 step of eq. (2) with (v, ω) held over `h`: the same stages as
+/// [`crate::rk4_step`] on [`kinematics`], but since θ̇ = ω is constant the stage headings are
+/// θ, θ + hω/2 (twice) and θ + hω, and their sines and cosines come from one `sin_cos` of
+/// θ and one of hω/2 by angle addition.
+#[inline]
+pub fn kinematics_rk4_step(q: &Pose, u: Twist, d: f64, h: f64) -> Pose {
+    let (s0, c0) = q.z.sin_cos();
+    let (sd, cd) = (0.5 * h * u.omega).sin_cos();
+    let (s1, c1) = (s0 * cd + c0 * sd, c0 * cd - s0 * sd);
+    let (s2, c2) = (s1 * cd + c1 * sd, c1 * cd - s1 * sd);
+    let rate = |s: f64, c: f64| (u.v * c - d * u.omega * s, u.v * s + d * u.omega * c);
+    let (k1, k2, k4) = (rate(s0, c0), rate(s1, c1), rate(s2, c2));
+    // k3 = k2: the stage-2 and stage-3 headings are equal and the rate depends on θ only.
+    Pose::new(
+        q.x + (k1.0 + 4.0 * k2.0 + k4.0) * (h / 6.0),
+        q.y + (k1.1 + 4.0 * k2.1 + k4.1) * (h / 6.0),
+        q.z + u.omega * h,
+    )
+}
+
 /// Residual of the non-holonomic constraint, eq. (1): ẏ cosθ − ẋ sinθ − d θ̇ (zero on eq. 2).
 pub fn nonholonomic_residual(q: &Pose, q_dot: &Pose, d: f64) -> f64 {
     let (sin, cos) = q.z.sin_cos();
@@ -133,6 +153,18 @@ mod tests {
             let numeric = (fwd - back) / (2.0 * h);
             let analytic = error_dynamics(&tracking_error(&q0, &qd0), u, u_d, d);
             prop_assert!((numeric - analytic).norm() < 1e-5, "numeric {numeric} analytic {analytic}");
+        }
+
+        #[test]
+        fn specialised_rk4_equals_the_generic_one(
+            x in -5.0..5.0f64, y in -5.0..5.0f64, th in -4.0..4.0f64,
+            v in -2.0..2.0f64, w in -20.0..20.0f64, d in -0.2..0.2f64, h in 1e-4..0.05f64,
+        ) {
+            let q = Pose::new(x, y, th);
+            let u = Twist::new(v, w);
+            let generic = rk4_step(|_, p| kinematics(p, u, d), 0.0, &q, h);
+            let special = kinematics_rk4_step(&q, u, d, h);
+            prop_assert!((generic - special).norm() < 1e-14 * (1.0 + q.norm()), "{generic} vs {special}");
         }
 
         #[test]

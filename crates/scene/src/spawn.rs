@@ -10,7 +10,7 @@ use ferroclimb_core::{
         WheelSpeed, WheelSpeedCommand,
     },
 };
-use ferroclimb_model::{DiffDrive, Pose, ReferenceTrajectory, Twist, magnet::PullCurve};
+use ferroclimb_model::{ConstantTwistPath, DiffDrive, Pose, ReferenceTrajectory, Twist, magnet::PullCurve};
 
 use crate::{
     schema::{self, AdaptiveLawName, JointKindName, PairName, Part, PullSpec, ReachingLawSpec, Reference, SensorSpec},
@@ -41,14 +41,14 @@ pub fn reaching_law(spec: &ReachingLawSpec) -> ReachingLaw {
             a,
             b,
             alpha,
-        } => ReachingLaw::New(NewReachingLaw {
-            k1: k1.get(),
-            k2: k2.get(),
-            k3: k3.get(),
-            a: a.get(),
-            b: b.get(),
-            alpha: alpha.get(),
-        }),
+        } => ReachingLaw::New(NewReachingLaw::new(
+            k1.get(),
+            k2.get(),
+            k3.get(),
+            a.get(),
+            b.get(),
+            alpha.get(),
+        )),
         ReachingLawSpec::ConstantRate { k } => ReachingLaw::ConstantRate { k: k.get() },
         ReachingLawSpec::Exponential { epsilon, k } => ReachingLaw::Exponential {
             epsilon: epsilon.get(),
@@ -78,11 +78,11 @@ pub fn platform_gains(spec: &schema::PlatformController) -> PlatformGains {
 /// The reference trajectory of a platform controller entry.
 pub fn reference(spec: &Reference) -> ReferenceTrajectory {
     match spec {
-        Reference::Consistent { start, v_d, omega_d, d } => ReferenceTrajectory::Consistent {
-            start: pose(start),
-            twist: Twist::new(v_d.get(), omega_d.get()),
-            d: d.get(),
-        },
+        Reference::Consistent { start, v_d, omega_d, d } => ReferenceTrajectory::Consistent(ConstantTwistPath::new(
+            pose(start),
+            Twist::new(v_d.get(), omega_d.get()),
+            d.get(),
+        )),
         Reference::Literal { v_d, omega_d } => ReferenceTrajectory::Literal {
             twist: Twist::new(v_d.get(), omega_d.get()),
         },

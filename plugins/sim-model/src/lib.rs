@@ -13,7 +13,7 @@ use ferroclimb_core::{
         Sensor, SensorKind, Side, Wheel, WheelSpeed, WheelSpeedCommand,
     },
 };
-use ferroclimb_model::{DiffDrive, Pose, Twist, noise::NoiseSource, platform::kinematics, rk4_step};
+use ferroclimb_model::{DiffDrive, Pose, Twist, noise::NoiseSource, platform::kinematics_rk4_step};
 
 /// Simulates the platform with the exact kinematic model (the paper's reproduction).
 #[derive(Clone, Debug, Default)]
@@ -144,7 +144,7 @@ fn integrate_platform(
     let side = |i: usize| if count[i] == 0 { 0.0 } else { sum[i] / count[i] as f64 };
     let u: Twist = truth.drive.twist(side(0), side(1));
     let d = truth.d;
-    truth.pose = rk4_step(|_, q| kinematics(q, u, d), clock.now(), &truth.pose, clock.dt());
+    truth.pose = kinematics_rk4_step(&truth.pose, u, d, clock.dt());
 }
 
 /// World: each leg moves toward its target at its rated speed, within its stroke.
