@@ -128,3 +128,89 @@ fn command_wheels(
         };
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferroclimb_control::{AdaptiveLaw, PlatformGains, ReachingLaw};
+    use ferroclimb_core::{SafetyPlugin, TickPlugin, TickRunner, WheelPair};
+    use ferroclimb_model::{DiffDrive, Pose, ReferenceTrajectory, Twist};
+
+    fn app(pose: Pose) -> (App, TickRunner) {
+        let mut app = App::empty();
+        app.add_plugins((
+            TickPlugin { dt: 1e-3 },
+            SafetyPlugin,
+            PlatformControlPlugin { position_limit: 10.0 },
+        ));
+        let w = app.world_mut();
+        let law = ReachingLaw::ConstantRate { k: 1.0 };
+        w.spawn((
+            PlatformController {
+                name: "test".into(),
+                gains: PlatformGains {
+                    law_v: law,
+                    law_omega: law,
+                    gamma: 0.1,
+                    adaptive: AdaptiveLaw::Derived,
+                    min_denominator: 1e-3,
+                },
+            },
+            PlatformReference(ReferenceTrajectory::Literal {
+                twist: Twist::new(1.0, 0.0),
+            }),
+            CentroidEstimate(0.0),
+            PlatformCommand::default(),
+            PlatformTelemetry::default(),
+        ));
+        w.spawn(PoseMeasurement(pose));
+        w.spawn(DriveGeometry(DiffDrive {
+            wheel_radius: 0.1,
+            half_track: 0.25,
+        }));
+        for side in [Side::Left, Side::Right] {
+            let wheel = Wheel {
+                pair: WheelPair::Middle,
+                side,
+                radius: 0.1,
+                axle_x: 0.0,
+                lateral_y: 0.0,
+                driven: true,
+            };
+            w.spawn((wheel, WheelSpeedCommand(0.0)));
+        }
+        let runner = TickRunner::new(&mut app).unwrap();
+        (app, runner)
+    }
+
+    #[test]
+    fn command_reaches_the_wheels_by_side() {
+        let (mut app, mut runner) = app(Pose::new(1.0, 0.0, 0.0));
+        runner.step(app.world_mut());
+        let w = app.world_mut();
+        let cmd = w.query::<&PlatformCommand>().single(w).unwrap().0;
+        assert!(cmd.is_finite() && cmd.v != 0.0);
+        let (l, r) = DiffDrive {
+            wheel_radius: 0.1,
+            half_track: 0.25,
+        }
+        .wheel_speeds(cmd);
+        let speeds: Vec<(Side, f64)> = w
+            .query::<(&Wheel, &WheelSpeedCommand)>()
+            .iter(w)
+            .map(|(wh, s)| (wh.side, s.0))
+            .collect();
+        assert_eq!(speeds, [(Side::Left, l), (Side::Right, r)]);
+    }
+
+    #[test]
+    fn out_of_range_pose_faults_before_the_controller_runs() {
+        let (mut app, mut runner) = app(Pose::new(11.0, 0.0, 0.0));
+        runner.step(app.world_mut());
+        let w = app.world_mut();
+        let fault = w.resource::<Safety>().fault().unwrap().to_string();
+        assert_eq!(fault, "fault at t = 0.000 s (tick 0): pose x reading 11 is outside ±10");
+        assert_eq!(w.query::<&PlatformTelemetry>().single(w).unwrap().0, None);
+        assert_eq!(w.query::<&PlatformCommand>().single(w).unwrap().0, Twist::default());
+    }
+}

@@ -155,3 +155,89 @@ fn move_lift_legs(mut legs: Query<(&LiftLeg, &LiftLegTarget, &mut LiftLegExtensi
         ext.0 += (goal - ext.0).clamp(-step, step);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferroclimb_core::{
+        TickPlugin, TickRunner, WheelPair,
+        robot::{Body, DriveGeometry, InitialPose},
+    };
+
+    fn app_with_robot(inject: Vec<PoseFault>) -> (App, TickRunner) {
+        let mut app = App::empty();
+        app.add_plugins((TickPlugin { dt: 0.01 }, ModelBackendPlugin { seed: 0, inject }));
+        let w = app.world_mut();
+        w.spawn((
+            Body {
+                mass: 80.0,
+                size: [0.78, 0.3, 0.45],
+                centroid_offset: 0.0,
+                payload: 0.0,
+            },
+            DriveGeometry(DiffDrive {
+                wheel_radius: 0.05,
+                half_track: 0.2,
+            }),
+            InitialPose(Pose::new(0.0, 0.0, 0.0)),
+        ));
+        w.spawn(PoseMeasurement::default());
+        w.spawn(Sensor {
+            kind: SensorKind::Pose,
+            rate_hz: 100.0,
+            noise_std: 0.0,
+            divider: 1,
+        });
+        for (side, speed) in [(Side::Left, 10.0), (Side::Right, 10.0)] {
+            let wheel = Wheel {
+                pair: WheelPair::Middle,
+                side,
+                radius: 0.05,
+                axle_x: 0.0,
+                lateral_y: 0.0,
+                driven: true,
+            };
+            w.spawn((wheel, WheelSpeedCommand(speed), WheelSpeed(0.0)));
+        }
+        w.spawn((
+            LiftLeg {
+                pair: WheelPair::Front,
+                stroke: 0.1,
+                speed: 0.02,
+            },
+            LiftLegTarget(0.5),
+            LiftLegExtension(0.0),
+        ));
+        let runner = TickRunner::new(&mut app).unwrap();
+        (app, runner)
+    }
+
+    #[test]
+    fn driven_wheels_move_the_platform_and_legs_are_rate_limited_to_their_stroke() {
+        let (mut app, mut runner) = app_with_robot(Vec::new());
+        for _ in 0..100 {
+            runner.step(app.world_mut());
+        }
+        // 10 rad/s × 0.05 m = 0.5 m/s straight ahead for 1 s; measured at the start of tick 100.
+        runner.step(app.world_mut());
+        let w = app.world_mut();
+        let pose = w.query::<&PoseMeasurement>().single(w).unwrap().0;
+        assert!((pose.x - 0.5).abs() < 1e-12 && pose.y.abs() < 1e-12, "{pose}");
+        // 0.02 m/s for 1.01 s, well below the 0.1 m stroke the 0.5 m target is clamped to.
+        let ext = w.query::<&LiftLegExtension>().single(w).unwrap().0;
+        assert!((ext - 0.0202).abs() < 1e-12, "{ext}");
+        let encoders: Vec<f64> = w.query::<&WheelSpeed>().iter(w).map(|s| s.0).collect();
+        assert_eq!(encoders, [10.0, 10.0]);
+    }
+
+    #[test]
+    fn injected_fault_corrupts_the_measurement_from_its_tick() {
+        let (mut app, mut runner) = app_with_robot(vec![PoseFault::NonFinite { tick: 3 }]);
+        for k in 0..5 {
+            runner.step(app.world_mut());
+            let w = app.world_mut();
+            let x = w.query::<&PoseMeasurement>().single(w).unwrap().0.x;
+            assert_eq!(x.is_nan(), k >= 3, "tick {k}: {x}");
+        }
+    }
+}
