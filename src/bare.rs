@@ -3,7 +3,7 @@
 //! nothing to the numbers.
 
 use ferroclimb_control::{PlatformGains, platform_smc};
-use ferroclimb_core::PlatformSample;
+use ferroclimb_core::{PlatformSample, platform::TelemetrySample};
 use ferroclimb_model::{DiffDrive, Pose, ReferenceTrajectory, platform::kinematics_rk4_step};
 
 /// The state of a bare platform run.
@@ -37,16 +37,15 @@ impl BarePlatform {
         let out = platform_smc::step(&self.gains, &self.pose, &r, self.d_hat, self.dt).ok()?;
         let (left, right) = self.drive.wheel_speeds(out.twist);
         let u = self.drive.twist(left, right);
-        let sample = PlatformSample {
+        let sample = PlatformSample::new(
             t,
-            pose: self.pose.into(),
-            pose_d: r.pose.into(),
-            error: out.error.into(),
-            s: [out.surface.s1, out.surface.s2],
-            twist: [out.twist.v, out.twist.omega],
-            twist_d: [r.twist.v, r.twist.omega],
-            d_hat: self.d_hat,
-        };
+            self.pose,
+            &TelemetrySample {
+                step: out,
+                d_hat_used: self.d_hat,
+                reference: r,
+            },
+        );
         self.d_hat = out.d_hat;
         let d = self.d;
         self.pose = kinematics_rk4_step(&self.pose, u, d, self.dt);

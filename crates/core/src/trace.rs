@@ -23,6 +23,23 @@ pub struct PlatformSample {
     pub d_hat: f64,
 }
 
+impl PlatformSample {
+    /// The sample of tick time `t` from the measured pose and the controller's telemetry.
+    pub fn new(t: f64, pose: ferroclimb_model::Pose, telemetry: &crate::platform::TelemetrySample) -> Self {
+        let (step, r) = (telemetry.step, telemetry.reference);
+        Self {
+            t,
+            pose: pose.into(),
+            pose_d: r.pose.into(),
+            error: step.error.into(),
+            s: [step.surface.s1, step.surface.s2],
+            twist: [step.twist.v, step.twist.omega],
+            twist_d: [r.twist.v, r.twist.omega],
+            d_hat: telemetry.d_hat_used,
+        }
+    }
+}
+
 /// All samples of a run, preallocated so recording does not allocate in the tick.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct PlatformTrace {

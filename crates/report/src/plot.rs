@@ -3,7 +3,7 @@
 use std::{path::Path, sync::Once};
 
 use ferroclimb_core::PlatformSample;
-use plotters::{prelude::*, style::FontStyle};
+use plotters::{coord::types::RangedCoordf64, prelude::*, style::FontStyle};
 
 use crate::ReportError;
 
@@ -78,25 +78,32 @@ fn time_panels(path: &Path, caption: &str, panels: &[Panel<'_>], runs: &[Series<
             .x_desc("t [s]")
             .draw()
             .map_err(|e| plot_err(path, e))?;
-        for (i, r) in runs.iter().enumerate() {
-            let color = COLORS[i % COLORS.len()];
-            chart
-                .draw_series(LineSeries::new(
-                    r.samples.iter().map(|s| (s.t, f(s))),
-                    color.stroke_width(2),
-                ))
-                .map_err(|e| plot_err(path, e))?
-                .label(r.name)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| plot_err(path, e))?;
+        draw_runs(&mut chart, path, runs, |s| (s.t, f(s)))?;
     }
     root.present().map_err(|e| plot_err(path, e))
+}
+
+/// One line per run, in the run's colour, and the legend.
+fn draw_runs<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    path: &Path,
+    runs: &[Series<'_>],
+    point: impl Fn(&PlatformSample) -> (f64, f64),
+) -> Result<(), ReportError> {
+    for (i, r) in runs.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(LineSeries::new(r.samples.iter().map(&point), color.stroke_width(2)))
+            .map_err(|e| plot_err(path, e))?
+            .label(r.name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_err(path, e))
 }
 
 /// Figure 7: trajectory errors x_e, y_e, θ_e.
@@ -182,22 +189,6 @@ pub fn trajectory(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
             .label("reference")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
     }
-    for (i, r) in runs.iter().enumerate() {
-        let color = COLORS[i % COLORS.len()];
-        chart
-            .draw_series(LineSeries::new(
-                r.samples.iter().map(|s| (s.pose[0], s.pose[1])),
-                color.stroke_width(2),
-            ))
-            .map_err(|e| plot_err(path, e))?
-            .label(r.name)
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    draw_runs(&mut chart, path, runs, |s| (s.pose[0], s.pose[1]))?;
     root.present().map_err(|e| plot_err(path, e))
 }

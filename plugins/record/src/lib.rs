@@ -32,15 +32,5 @@ fn record_platform(
         return;
     };
     let Some(sample) = telemetry.0 else { return };
-    let (step, r) = (sample.step, sample.reference);
-    trace.samples.push(PlatformSample {
-        t: clock.now(),
-        pose: pose.0.into(),
-        pose_d: r.pose.into(),
-        error: step.error.into(),
-        s: [step.surface.s1, step.surface.s2],
-        twist: [step.twist.v, step.twist.omega],
-        twist_d: [r.twist.v, r.twist.omega],
-        d_hat: sample.d_hat_used,
-    });
+    trace.samples.push(PlatformSample::new(clock.now(), pose.0, &sample));
 }

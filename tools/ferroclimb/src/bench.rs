@@ -3,7 +3,7 @@
 
 use std::{hint::black_box, path::Path, time::Instant};
 
-use ferroclimb::{Simulation, bare, report, scene};
+use ferroclimb::{Simulation, bare, scene};
 
 /// Summary statistics of timings, in ns.
 struct Stats {
@@ -106,26 +106,7 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
     let dir = std::env::temp_dir().join(format!("ferroclimb-bench-{}", std::process::id()));
     for _ in 0..runs.clamp(1, 10) {
         let t0 = Instant::now();
-        let loaded = scene::load(path).map_err(|e| e.to_string())?;
-        let sc = &loaded.scene;
-        let results = ferroclimb::run_scene(sc).map_err(|e| e.to_string())?;
-        let records: Vec<report::RunRecord<'_>> = results
-            .iter()
-            .map(|r| report::RunRecord {
-                name: &r.name,
-                samples: &r.samples,
-                fault: None,
-            })
-            .collect();
-        report::write_platform_outputs(
-            &dir,
-            &sc.name,
-            sc.run.dt.get(),
-            sc.robot.body.centroid_offset.get(),
-            &records,
-            &scene::expand(sc),
-        )
-        .map_err(|e| e.to_string())?;
+        black_box(crate::execute(path, Some(dir.clone()))?);
         e2e.push(t0.elapsed().as_nanos() as f64);
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -113,7 +113,16 @@ fn output_dir(loaded: &LoadedScene, out: Option<PathBuf>) -> PathBuf {
     })
 }
 
-fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
+/// A finished `ferroclimb run`: the scene, each controller's run and the files written.
+pub(crate) struct Executed {
+    loaded: LoadedScene,
+    runs: Vec<ferroclimb::ControllerRun>,
+    outputs: report::Outputs,
+    dir: PathBuf,
+}
+
+/// Loads the scene, runs every controller and writes the outputs.
+pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Executed, String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
     let s = &loaded.scene;
     let dir = output_dir(&loaded, out);
@@ -136,7 +145,22 @@ fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
         &scene::expand(s),
     )
     .map_err(|e| e.to_string())?;
+    Ok(Executed {
+        loaded,
+        runs,
+        outputs,
+        dir,
+    })
+}
 
+fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
+    let Executed {
+        loaded,
+        runs,
+        outputs,
+        dir,
+    } = execute(path, out)?;
+    let s = &loaded.scene;
     println!(
         "scene `{}`: {} controller(s), output in {}",
         s.name,
