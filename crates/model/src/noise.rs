@@ -31,6 +31,11 @@ impl NoiseSource {
         ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
     }
 
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+
     /// A zero-mean Gaussian sample with standard deviation `std`.
     pub fn gaussian(&mut self, std: f64) -> f64 {
         if std == 0.0 {
