@@ -77,3 +77,45 @@ pub fn from_scene(scene: &ferroclimb_scene::Scene, index: usize) -> Option<BareP
         tick: 0,
     })
 }
+
+/// A bare run of the arm's joints 2 and 3: plant, controller and compensator as a plain loop.
+#[derive(Clone, Debug)]
+pub struct BareArm {
+    /// The true arm.
+    pub plant: ferroclimb_model::arm::TwoLinkArm,
+    /// Controller gains (with the nominal model).
+    pub gains: ferroclimb_control::arm_smc::ArmGains,
+    /// The reference.
+    pub reference: ferroclimb_model::arm::JointSinusoid,
+    /// The CNN, if the controller has one.
+    pub compensator: Option<ferroclimb_control::cnn::CnnCompensator>,
+    /// Disturbance d(t) = amplitude · sin(ω t).
+    pub disturbance: (ferroclimb_model::arm::Joints2, f64),
+    /// State (q2, q3, q̇2, q̇3).
+    pub state: nalgebra::Vector4<f64>,
+    /// dt.
+    pub dt: f64,
+    /// Tick index.
+    pub tick: u64,
+}
+
+impl BareArm {
+    /// One tick: measure, control (eq. 27, CNN forward and update), integrate with RK4 and
+    /// the disturbance evaluated inside the step. `None` when the controller faults.
+    pub fn tick(&mut self) -> Option<ferroclimb_core::ArmSample> {
+        use ferroclimb_model::arm::Joints2;
+        let t = self.tick as f64 * self.dt;
+        let (q, dq) = (
+            Joints2::new(self.state[0], self.state[1]),
+            Joints2::new(self.state[2], self.state[3]),
+        );
+        let r = self.reference.at(t);
+        let out =
+            ferroclimb_control::arm_smc::step(&self.gains, &q, &dq, &r, self.compensator.as_mut(), self.dt).ok()?;
+        let sample = ferroclimb_core::ArmSample::new(t, q.into(), dq.into(), &r, &out);
+        self.state =
+            ferroclimb_model::arm::integrate(&self.plant, &self.state, &out.tau, self.disturbance, t, self.dt)?;
+        self.tick += 1;
+        Some(sample)
+    }
+}

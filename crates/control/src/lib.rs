@@ -7,6 +7,7 @@
 //! Architecture invariant: plain functions and small structs over nalgebra types. No ECS, no
 //! I/O, no allocation in the per-tick functions.
 
+pub mod arm_smc;
 pub mod cnn;
 pub mod metrics;
 pub mod platform_smc;

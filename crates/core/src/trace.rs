@@ -55,3 +55,65 @@ impl PlatformTrace {
         }
     }
 }
+
+/// One control tick of the arm (joints 2 and 3), as written to `<controller>.csv`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmSample {
+    /// t_k, s.
+    pub t: f64,
+    /// Measured (q2, q3).
+    pub q: [f64; 2],
+    /// Desired (q2_d, q3_d).
+    pub q_d: [f64; 2],
+    /// Measured (q̇2, q̇3).
+    pub dq: [f64; 2],
+    /// e = q − q_d.
+    pub e: [f64; 2],
+    /// ė = q̇ − q̇_d.
+    pub de: [f64; 2],
+    /// s = ė + Λ e.
+    pub s: [f64; 2],
+    /// V_D, the compensator's output.
+    pub v_d: [f64; 2],
+    /// τ, N·m.
+    pub tau: [f64; 2],
+}
+
+impl ArmSample {
+    /// The sample of tick time `t` from the measured state and the controller's step.
+    pub fn new(
+        t: f64,
+        q: [f64; 2],
+        dq: [f64; 2],
+        reference: &ferroclimb_model::arm::JointReferenceSample,
+        step: &ferroclimb_control::arm_smc::ArmStep,
+    ) -> Self {
+        Self {
+            t,
+            q,
+            q_d: reference.q.into(),
+            dq,
+            e: step.e.into(),
+            de: step.de.into(),
+            s: step.s.into(),
+            v_d: step.v_d.into(),
+            tau: step.tau.into(),
+        }
+    }
+}
+
+/// All arm samples of a run, preallocated.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct ArmTrace {
+    /// The samples in tick order.
+    pub samples: Vec<ArmSample>,
+}
+
+impl ArmTrace {
+    /// An empty trace with room for `ticks` samples.
+    pub fn with_capacity(ticks: usize) -> Self {
+        Self {
+            samples: Vec::with_capacity(ticks),
+        }
+    }
+}

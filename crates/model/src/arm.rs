@@ -157,6 +157,17 @@ mod tests {
     }
 
     #[test]
+    fn paper_reference_is_cos_and_sin_with_its_derivatives() {
+        let r = JointSinusoid::paper();
+        for t in [0.0, 0.7, 3.0, 9.5] {
+            let x = r.at(t);
+            assert!((x.q - Vector2::new(t.cos(), t.sin())).norm() < 1e-15);
+            assert!((x.dq - Vector2::new(-t.sin(), t.cos())).norm() < 1e-15);
+            assert!((x.ddq - Vector2::new(-t.cos(), -t.sin())).norm() < 1e-15);
+        }
+    }
+
+    #[test]
     fn nominal_model_scales_every_term() {
         let nominal = PAPER.with_mass_scale(0.8);
         let (q, dq) = (Vector2::new(0.3, -1.2), Vector2::new(0.7, 2.0));
@@ -164,4 +175,76 @@ mod tests {
         assert!((nominal.coriolis(&q, &dq) - PAPER.coriolis(&q, &dq) * 0.8).norm() < 1e-12);
         assert!((nominal.gravity(&q) - PAPER.gravity(&q) * 0.8).norm() < 1e-12);
     }
+}
+
+/// Desired joint positions, velocities and accelerations at one instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointReferenceSample {
+    /// q_d.
+    pub q: Joints2,
+    /// q̇_d.
+    pub dq: Joints2,
+    /// q̈_d.
+    pub ddq: Joints2,
+}
+
+/// A sinusoidal joint reference q_d,i = offset_i + A_i cos(ω t + φ_i).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointSinusoid {
+    /// Offsets, rad.
+    pub offset: Joints2,
+    /// Amplitudes A_i, rad.
+    pub amplitude: Joints2,
+    /// ω, rad/s.
+    pub omega: f64,
+    /// Phases φ_i, rad.
+    pub phase: Joints2,
+}
+
+impl JointSinusoid {
+    /// §4.3: q_d = (cos t, sin t).
+    pub fn paper() -> Self {
+        Self {
+            offset: Joints2::zeros(),
+            amplitude: Joints2::new(1.0, 1.0),
+            omega: 1.0,
+            phase: Joints2::new(0.0, -std::f64::consts::FRAC_PI_2),
+        }
+    }
+
+    /// The reference at time t.
+    pub fn at(&self, t: f64) -> JointReferenceSample {
+        let w = self.omega;
+        let (s2, c2) = (w * t + self.phase.x).sin_cos();
+        let (s3, c3) = (w * t + self.phase.y).sin_cos();
+        let (a, o) = (self.amplitude, self.offset);
+        JointReferenceSample {
+            q: Joints2::new(o.x + a.x * c2, o.y + a.y * c3),
+            dq: Joints2::new(-a.x * w * s2, -a.y * w * s3),
+            ddq: Joints2::new(-a.x * w * w * c2, -a.y * w * w * c3),
+        }
+    }
+}
+
+/// One RK4 step of the arm state x = (q2, q3, q̇2, q̇3) under torque τ held over `h`, with
+/// the disturbance d(t) = amplitude · sin(ω t) evaluated inside the step (at each stage).
+pub fn integrate(
+    arm: &TwoLinkArm,
+    x: &nalgebra::Vector4<f64>,
+    tau: &Joints2,
+    (amplitude, omega): (Joints2, f64),
+    t: f64,
+    h: f64,
+) -> Option<nalgebra::Vector4<f64>> {
+    let f = |t: f64, x: &nalgebra::Vector4<f64>| {
+        let (q, dq) = (Joints2::new(x[0], x[1]), Joints2::new(x[2], x[3]));
+        let d = amplitude * (omega * t).sin();
+        // A singular M (impossible for positive masses) poisons the step, which is refused below.
+        let ddq = arm
+            .acceleration(&q, &dq, tau, &d)
+            .unwrap_or(Joints2::new(f64::NAN, f64::NAN));
+        nalgebra::Vector4::new(dq.x, dq.y, ddq.x, ddq.y)
+    };
+    let next = crate::rk4_step(f, t, x, h);
+    next.iter().all(|v| v.is_finite()).then_some(next)
 }
