@@ -9,6 +9,9 @@
 //! Learning minimises L = Σ s_i ṡ_i (eq. 23) with ∂L/∂V_D = −s, by θ ← θ − r·scale·∂L/∂θ
 //! (eq. 24). Every buffer is allocated when the network is built; a tick allocates nothing.
 
+// The loops keep the equations' indices (i, j, k, p, q, r) so they can be read against them.
+#![allow(clippy::needless_range_loop)]
+
 use core::fmt;
 
 use ferroclimb_model::noise::NoiseSource;
@@ -434,7 +437,7 @@ impl CnnCompensator {
     pub fn compensate(&mut self) -> Result<&[f64], CnnError> {
         let limit = self.learning.output_limit;
         self.forward();
-        match self.out.iter().find(|v| !(v.abs() <= limit)) {
+        match self.out.iter().find(|v| v.abs() > limit || v.is_nan()) {
             Some(&output) => Err(CnnError::Diverged { output, limit }),
             None => Ok(&self.out),
         }
