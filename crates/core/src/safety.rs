@@ -1,6 +1,10 @@
 //! Latched faults and the safe state: wheels stop, legs hold, magnets stay engaged, arm holds.
 
 use core::fmt;
+use std::sync::{
+    Mutex,
+    atomic::{AtomicBool, Ordering},
+};
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
@@ -56,12 +60,50 @@ impl fmt::Display for Fault {
 }
 
 /// The robot's safety state. The first fault latches; later ones are not recorded over it.
-#[derive(Resource, Clone, Debug, Default, PartialEq)]
+///
+/// Systems report faults through `Res<Safety>` (`report`): reporting is commutative, so
+/// fault detectors in different plugins need no order between them. The guard, in
+/// `SafeStateGuard`, latches the first report of the tick in a fixed order (by cause text),
+/// so the latched fault does not depend on which detector ran first.
+#[derive(Resource, Debug, Default)]
 pub struct Safety {
     latched: Option<Fault>,
+    reports: Mutex<Vec<Fault>>,
+    pending: AtomicBool,
 }
 
 impl Safety {
+    /// Reports a fault from a system that only reads `Safety`; it latches at this tick's guard,
+    /// and `is_faulted` is true from now on.
+    pub fn report(&self, cause: FaultCause, clock: &ControlClock) {
+        if self.latched.is_some() {
+            return;
+        }
+        let fault = Fault {
+            cause,
+            tick: clock.tick,
+            t: clock.now(),
+        };
+        // A poisoned lock only means another reporter panicked; the list is still usable.
+        self.reports.lock().unwrap_or_else(|e| e.into_inner()).push(fault);
+        self.pending.store(true, Ordering::Release);
+    }
+
+    /// Latches the first of this tick's reports, ordered by their text.
+    fn settle(&mut self) {
+        if !self.pending.swap(false, Ordering::AcqRel) {
+            return;
+        }
+        let mut reports = std::mem::take(self.reports.get_mut().unwrap_or_else(|e| e.into_inner()));
+        reports.sort_by_cached_key(|f| f.cause.to_string());
+        if let Some(first) = reports.into_iter().next()
+            && self.latched.is_none()
+        {
+            tracing::error!(fault = %first, "entering safe state");
+            self.latched = Some(first);
+        }
+    }
+
     /// Latches `cause` at the clock's current tick unless a fault is already latched.
     pub fn latch(&mut self, cause: FaultCause, clock: &ControlClock) {
         if self.latched.is_none() {
@@ -80,9 +122,9 @@ impl Safety {
         self.latched.as_ref()
     }
 
-    /// True while a fault is latched.
+    /// True while a fault is latched or reported this tick.
     pub fn is_faulted(&self) -> bool {
-        self.latched.is_some()
+        self.latched.is_some() || self.pending.load(Ordering::Acquire)
     }
 }
 
@@ -99,11 +141,12 @@ impl Plugin for SafetyPlugin {
 /// While a fault is latched: wheels stop, legs hold their measured extension (so magnets stay
 /// where they are), arm joints hold their measured position.
 fn enforce_safe_state(
-    safety: Res<Safety>,
+    mut safety: ResMut<Safety>,
     mut wheels: Query<&mut WheelSpeedCommand>,
     mut legs: Query<(&LiftLegExtension, &mut LiftLegTarget)>,
     mut joints: Query<(&JointState, &mut ArmJointCommand)>,
 ) {
+    safety.settle();
     if !safety.is_faulted() {
         return;
     }
@@ -157,6 +200,29 @@ mod tests {
         assert_eq!(world.get::<ArmJointCommand>(j), Some(&ArmJointCommand::Hold(0.7)));
         let fault = world.resource::<Safety>().fault().unwrap();
         assert_eq!(fault.to_string(), "fault at t = 0.001 s (tick 1): pose reading is NaN");
+    }
+
+    #[test]
+    fn reports_of_one_tick_latch_in_a_fixed_order() {
+        let clock = ControlClock::new(1e-3);
+        let (mut a, mut b) = (Safety::default(), Safety::default());
+        let x = FaultCause::NonFiniteSensor {
+            sensor: "q2",
+            value: f64::NAN,
+        };
+        let y = FaultCause::SensorOutOfRange {
+            sensor: "pose x",
+            value: 9.0,
+            limit: 1.0,
+        };
+        a.report(x.clone(), &clock);
+        a.report(y.clone(), &clock);
+        b.report(y, &clock);
+        b.report(x, &clock);
+        assert!(a.is_faulted() && a.fault().is_none(), "reported, not yet latched");
+        a.settle();
+        b.settle();
+        assert_eq!(a.fault(), b.fault());
     }
 
     #[test]

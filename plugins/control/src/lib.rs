@@ -45,19 +45,14 @@ impl Plugin for PlatformControlPlugin {
 }
 
 /// A NaN, infinite or out-of-range pose latches a fault before the controller sees it.
-fn check_pose(
-    poses: Query<&PoseMeasurement>,
-    limit: Res<PoseLimit>,
-    clock: Res<ControlClock>,
-    mut safety: ResMut<Safety>,
-) {
+fn check_pose(poses: Query<&PoseMeasurement>, limit: Res<PoseLimit>, clock: Res<ControlClock>, safety: Res<Safety>) {
     for pose in &poses {
         for (i, &value) in pose.0.iter().enumerate() {
             let sensor = ["pose x", "pose y", "pose θ"][i];
             if !value.is_finite() {
-                safety.latch(FaultCause::NonFiniteSensor { sensor, value }, &clock);
+                safety.report(FaultCause::NonFiniteSensor { sensor, value }, &clock);
             } else if i < 2 && value.abs() > limit.0 {
-                safety.latch(
+                safety.report(
                     FaultCause::SensorOutOfRange {
                         sensor,
                         value,
@@ -82,7 +77,7 @@ fn track_reference(
     mut controllers: Query<ControllerQuery>,
     poses: Query<&PoseMeasurement>,
     clock: Res<ControlClock>,
-    mut safety: ResMut<Safety>,
+    safety: Res<Safety>,
 ) {
     let Ok(pose) = poses.single() else { return };
     for (ctrl, reference, mut d_hat, mut cmd, mut telemetry) in &mut controllers {
@@ -103,7 +98,7 @@ fn track_reference(
                 cmd.0 = out.twist;
             }
             Err(fault) => {
-                safety.latch(FaultCause::Controller(fault), &clock);
+                safety.report(FaultCause::Controller(fault), &clock);
                 cmd.0 = Default::default();
                 telemetry.0 = None;
             }
