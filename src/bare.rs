@@ -58,7 +58,9 @@ impl BarePlatform {
 /// model backend; `None` if that controller is not a platform controller.
 pub fn from_scene(scene: &ferroclimb_scene::Scene, index: usize) -> Option<BarePlatform> {
     use ferroclimb_scene::{schema::Controller, spawn};
-    let Controller::Platform(spec) = scene.controllers.get(index)?;
+    let Controller::Platform(spec) = scene.controllers.get(index)? else {
+        return None;
+    };
     let driven = scene.robot.wheel_pairs.iter().find_map(|p| match p {
         ferroclimb_scene::schema::Part::Inline(w) if w.driven => Some(w),
         _ => None,
@@ -118,4 +120,38 @@ impl BareArm {
         self.tick += 1;
         Some(sample)
     }
+}
+
+/// A bare run of a planned arm run of the scene; `None` if it is not an arm controller.
+pub fn arm_from_scene(scene: &ferroclimb_scene::Scene, plan: &crate::RunPlan) -> Option<BareArm> {
+    use ferroclimb_scene::{
+        schema::{Backend, Compensator, Controller, Disturbance},
+        spawn,
+    };
+    let Controller::Arm(spec) = &plan.controller else {
+        return None;
+    };
+    let joints = &scene.robot.arm.joints;
+    let (q2, q3) = (joints.get(1)?.initial.get(), joints.get(2)?.initial.get());
+    let Backend::Model { arm_disturbance, .. } = &scene.backend;
+    let disturbance = match arm_disturbance {
+        Disturbance::None => (ferroclimb_model::arm::Joints2::zeros(), 0.0),
+        Disturbance::Sine { amplitude, omega } => (
+            ferroclimb_model::arm::Joints2::new(amplitude.0.get(), amplitude.1.get()),
+            omega.get(),
+        ),
+    };
+    Some(BareArm {
+        plant: spawn::arm_plant(scene)?,
+        gains: spawn::arm_gains(scene, spec, plan.mass_scale)?,
+        reference: spawn::joint_reference(&spec.reference),
+        compensator: match &spec.compensator {
+            Compensator::None => None,
+            Compensator::Cnn(c) => Some(spawn::cnn(c).ok()?),
+        },
+        disturbance,
+        state: nalgebra::Vector4::new(q2, q3, 0.0, 0.0),
+        dt: scene.run.dt.get(),
+        tick: 0,
+    })
 }

@@ -16,7 +16,7 @@ pub use ferroclimb_core as core;
 pub use ferroclimb_model as model;
 pub use ferroclimb_report as report;
 pub use ferroclimb_scene as scene;
-pub use sim::{ControllerRun, RunError, Simulation, run_scene};
+pub use sim::{ControllerRun, RunError, RunKind, RunPlan, Simulation, plan, run_scene};
 
 /// What plugin authors and tests usually need.
 pub mod prelude {
@@ -24,7 +24,7 @@ pub mod prelude {
         ControlClock, Fault, FaultCause, PlatformSample, PlatformTrace, Safety, SafetyPlugin, Tick, TickPlugin,
         TickRunner, TickSet, ecs::*, platform::*, robot::*,
     };
-    pub use ferroclimb_plugin_control::PlatformControlPlugin;
+    pub use ferroclimb_plugin_control::{ArmControlPlugin, PlatformControlPlugin};
     pub use ferroclimb_record::TracePlugin;
     pub use ferroclimb_scene::{LoadedScene, Scene, SceneError, load};
     pub use ferroclimb_sim_model::ModelBackendPlugin;

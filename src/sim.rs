@@ -1,12 +1,17 @@
 //! A run of one controller of a scene, through the ECS.
 
 use bevy_app::App;
-use ferroclimb_core::{Fault, PlatformSample, PlatformTrace, Safety, SafetyPlugin, TickPlugin, TickRunner};
-use ferroclimb_plugin_control::PlatformControlPlugin;
+use ferroclimb_control::cnn::{CnnShape, CnnWeights};
+use ferroclimb_core::{
+    ArmSample, ArmTrace, Fault, PlatformSample, PlatformTrace, Safety, SafetyPlugin, TickPlugin, TickRunner,
+    arm::ArmCompensator,
+};
+use ferroclimb_model::arm::Joints2;
+use ferroclimb_plugin_control::{ArmControlPlugin, PlatformControlPlugin};
 use ferroclimb_record::TracePlugin;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, Controller, InjectedFault},
+    schema::{Backend, Controller, Disturbance, InjectedFault},
     spawn,
 };
 use ferroclimb_sim_model::{ModelBackendPlugin, PoseFault};
@@ -17,17 +22,73 @@ pub enum RunError {
     /// The plugins the scene selected do not form a valid tick schedule.
     #[error(transparent)]
     Schedule(#[from] ferroclimb_core::tick::ScheduleError),
+    /// A controller could not be built from its scene entry.
+    #[error(transparent)]
+    Scene(#[from] ferroclimb_scene::SceneError),
+}
+
+/// One run of a scene: a controller, its name, and for arm controllers the nominal-mass scale.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunPlan {
+    /// The run's name (the controller's, with `@<scale>` in a sweep).
+    pub name: String,
+    /// The controller.
+    pub controller: Controller,
+    /// Nominal model = scale × true masses (arm controllers).
+    pub mass_scale: f64,
+}
+
+/// Every run of a scene: one per controller, or for arm controllers one per scale of
+/// `run.nominal_mass_sweep` when it is set.
+pub fn plan(scene: &Scene) -> Vec<RunPlan> {
+    let sweep = &scene.run.nominal_mass_sweep;
+    let mut plans = Vec::new();
+    for c in &scene.controllers {
+        match c {
+            Controller::Arm(arm) if !sweep.is_empty() => plans.extend(sweep.iter().map(|k| RunPlan {
+                name: format!("{}@{}", arm.name, k.get()),
+                controller: c.clone(),
+                mass_scale: k.get(),
+            })),
+            Controller::Arm(arm) => plans.push(RunPlan {
+                name: arm.name.clone(),
+                controller: c.clone(),
+                mass_scale: arm.nominal_mass_scale.get(),
+            }),
+            Controller::Platform(p) => plans.push(RunPlan {
+                name: p.name.clone(),
+                controller: c.clone(),
+                mass_scale: 1.0,
+            }),
+        }
+    }
+    plans
+}
+
+/// What a run controlled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunKind {
+    /// The platform: `samples` holds the trace.
+    Platform,
+    /// The arm: `arm` holds the trace.
+    Arm,
 }
 
 /// The outcome of one controller's run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerRun {
-    /// The controller's name.
+    /// The run's name.
     pub name: String,
-    /// One sample per control tick until the end or the fault.
+    /// Platform or arm.
+    pub kind: RunKind,
+    /// Platform samples, one per control tick until the end or the fault (platform controllers).
     pub samples: Vec<PlatformSample>,
+    /// Arm samples, one per control tick until the end or the fault (arm controllers).
+    pub arm: Vec<ArmSample>,
     /// The fault that stopped the run early, if any.
     pub fault: Option<Fault>,
+    /// The CNN's shape and weights at the end of the run, if the controller learns.
+    pub learned: Option<(CnnShape, CnnWeights)>,
 }
 
 /// One controller of a scene, ready to step: the app with the scene's plugins and entities.
@@ -36,6 +97,7 @@ pub struct Simulation {
     runner: TickRunner,
     ticks: u64,
     name: String,
+    kind: RunKind,
 }
 
 /// Number of ticks in a scene's run (validated to be whole).
@@ -44,15 +106,30 @@ pub fn ticks(scene: &Scene) -> u64 {
 }
 
 impl Simulation {
-    /// Builds the app for `controller`: tick schedule, safety, recording, the scene's backend
-    /// and the controller's plugin, then spawns the robot.
+    /// Builds the app for `controller` with its own nominal model (see [`Simulation::planned`]).
     pub fn new(scene: &Scene, controller: &Controller) -> Result<Self, RunError> {
+        let plan = plan(scene).into_iter().find(|p| p.name == controller.name());
+        let plan = plan.unwrap_or(RunPlan {
+            name: controller.name().into(),
+            controller: controller.clone(),
+            mass_scale: 0.8,
+        });
+        Self::planned(scene, &plan)
+    }
+
+    /// Builds the app for one planned run: tick schedule, safety, recording, the scene's
+    /// backend and the controller's plugin, then spawns the robot.
+    pub fn planned(scene: &Scene, plan: &RunPlan) -> Result<Self, RunError> {
+        let controller = &plan.controller;
         let dt = scene.run.dt.get();
         let ticks = ticks(scene);
         let mut app = App::empty();
         app.add_plugins((TickPlugin { dt }, SafetyPlugin, TracePlugin { ticks: ticks as usize }));
         match &scene.backend {
-            Backend::Model { inject } => {
+            Backend::Model {
+                inject,
+                arm_disturbance,
+            } => {
                 let tick = |at: f64| (at / dt).round() as u64;
                 let inject = inject
                     .iter()
@@ -64,9 +141,16 @@ impl Simulation {
                         },
                     })
                     .collect();
+                let arm_disturbance = match arm_disturbance {
+                    Disturbance::None => (Joints2::zeros(), 0.0),
+                    Disturbance::Sine { amplitude, omega } => {
+                        (Joints2::new(amplitude.0.get(), amplitude.1.get()), omega.get())
+                    }
+                };
                 app.add_plugins(ModelBackendPlugin {
                     seed: scene.run.seed,
                     inject,
+                    arm_disturbance,
                 })
             }
         };
@@ -77,6 +161,10 @@ impl Simulation {
                 });
                 spawn::spawn_platform_controller(app.world_mut(), spec);
             }
+            Controller::Arm(spec) => {
+                app.add_plugins(ArmControlPlugin);
+                spawn::spawn_arm_controller(app.world_mut(), scene, spec, &plan.name, plan.mass_scale)?;
+            }
         }
         spawn::spawn_robot(app.world_mut(), scene, dt);
         let runner = TickRunner::new(&mut app)?;
@@ -84,7 +172,11 @@ impl Simulation {
             app,
             runner,
             ticks,
-            name: controller.name().to_string(),
+            name: plan.name.clone(),
+            kind: match controller {
+                Controller::Platform(_) => RunKind::Platform,
+                Controller::Arm(_) => RunKind::Arm,
+            },
         })
     }
 
@@ -118,20 +210,27 @@ impl Simulation {
     pub fn finish(mut self) -> ControllerRun {
         let world = self.app.world_mut();
         let samples = std::mem::take(&mut world.resource_mut::<PlatformTrace>().samples);
+        let arm = std::mem::take(&mut world.resource_mut::<ArmTrace>().samples);
         let fault = world.resource::<Safety>().fault().cloned();
+        let learned = world
+            .query::<&ArmCompensator>()
+            .iter(world)
+            .find_map(|c| c.0.as_ref().map(|cnn| (*cnn.shape(), cnn.weights().clone())));
         ControllerRun {
             name: self.name,
+            kind: self.kind,
             samples,
+            arm,
             fault,
+            learned,
         }
     }
 }
 
-/// Runs every controller of the scene, one after another, each in its own app.
+/// Runs every planned run of the scene, one after another, each in its own app.
 pub fn run_scene(scene: &Scene) -> Result<Vec<ControllerRun>, RunError> {
-    scene
-        .controllers
+    plan(scene)
         .iter()
-        .map(|c| Simulation::new(scene, c).map(Simulation::run))
+        .map(|p| Simulation::planned(scene, p).map(Simulation::run))
         .collect()
 }

@@ -8,6 +8,7 @@
 //! Architecture invariant: no math and no I/O. Plugins meet here, in components and
 //! resources; they never call each other.
 
+pub mod arm;
 pub mod platform;
 pub mod robot;
 pub mod safety;

@@ -8,7 +8,7 @@ use std::sync::{
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferroclimb_control::PlatformFault;
+use ferroclimb_control::{PlatformFault, arm_smc::ArmFault};
 
 use crate::{
     robot::{ArmJointCommand, JointState, LiftLegExtension, LiftLegTarget, WheelSpeedCommand},
@@ -28,6 +28,8 @@ pub enum FaultCause {
     },
     /// The platform controller refused to compute a command.
     Controller(PlatformFault),
+    /// The arm controller refused to compute a torque.
+    Arm(ArmFault),
 }
 
 impl fmt::Display for FaultCause {
@@ -38,6 +40,7 @@ impl fmt::Display for FaultCause {
                 write!(f, "{sensor} reading {value} is outside ±{limit}")
             }
             Self::Controller(e) => write!(f, "platform controller: {e}"),
+            Self::Arm(e) => write!(f, "arm controller: {e}"),
         }
     }
 }

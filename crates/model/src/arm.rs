@@ -161,7 +161,7 @@ mod tests {
         let r = JointSinusoid::paper();
         for t in [0.0, 0.7, 3.0, 9.5] {
             let x = r.at(t);
-            assert!((x.q - Vector2::new(t.cos(), t.sin())).norm() < 1e-15);
+            assert_eq!(x.q, Vector2::new(t.cos(), t.sin()));
             assert!((x.dq - Vector2::new(-t.sin(), t.cos())).norm() < 1e-15);
             assert!((x.ddq - Vector2::new(-t.cos(), -t.sin())).norm() < 1e-15);
         }
@@ -188,17 +188,17 @@ pub struct JointReferenceSample {
     pub ddq: Joints2,
 }
 
-/// A sinusoidal joint reference q_d,i = offset_i + A_i cos(ω t + φ_i).
+/// A sinusoidal joint reference q_d,i = offset_i + a_i cos ω t + b_i sin ω t.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointSinusoid {
     /// Offsets, rad.
     pub offset: Joints2,
-    /// Amplitudes A_i, rad.
-    pub amplitude: Joints2,
+    /// Cosine amplitudes a_i, rad.
+    pub cos: Joints2,
+    /// Sine amplitudes b_i, rad.
+    pub sin: Joints2,
     /// ω, rad/s.
     pub omega: f64,
-    /// Phases φ_i, rad.
-    pub phase: Joints2,
 }
 
 impl JointSinusoid {
@@ -206,22 +206,21 @@ impl JointSinusoid {
     pub fn paper() -> Self {
         Self {
             offset: Joints2::zeros(),
-            amplitude: Joints2::new(1.0, 1.0),
+            cos: Joints2::new(1.0, 0.0),
+            sin: Joints2::new(0.0, 1.0),
             omega: 1.0,
-            phase: Joints2::new(0.0, -std::f64::consts::FRAC_PI_2),
         }
     }
 
     /// The reference at time t.
     pub fn at(&self, t: f64) -> JointReferenceSample {
         let w = self.omega;
-        let (s2, c2) = (w * t + self.phase.x).sin_cos();
-        let (s3, c3) = (w * t + self.phase.y).sin_cos();
-        let (a, o) = (self.amplitude, self.offset);
+        let (s, c) = (w * t).sin_cos();
+        let (a, b) = (self.cos, self.sin);
         JointReferenceSample {
-            q: Joints2::new(o.x + a.x * c2, o.y + a.y * c3),
-            dq: Joints2::new(-a.x * w * s2, -a.y * w * s3),
-            ddq: Joints2::new(-a.x * w * w * c2, -a.y * w * w * c3),
+            q: self.offset + a * c + b * s,
+            dq: (b * c - a * s) * w,
+            ddq: -(a * c + b * s) * (w * w),
         }
     }
 }

@@ -140,7 +140,7 @@ pub fn platform_claims(new: &PlatformMetrics, traditional: &PlatformMetrics, d_t
 
 /// The claims as a plain-text table.
 pub fn table(claims: &[Claim]) -> String {
-    let mut out = String::from("| claim (§4.1) | measured | verdict |\n|---|---|---|\n");
+    let mut out = String::from("| claim | measured | verdict |\n|---|---|---|\n");
     for c in claims {
         out.push_str(&format!("| {} | {} | {} |\n", c.claim, c.measured, c.verdict.as_str()));
     }

@@ -6,6 +6,7 @@
 //! Architecture invariant: reads traces, never the ECS world; the metrics themselves are
 //! the pure functions of `ferroclimb_control::metrics`.
 
+pub mod arm;
 pub mod claims;
 pub mod csv;
 pub mod metrics;
@@ -40,17 +41,36 @@ use std::{
     path::{Path, PathBuf},
 };
 
-use ferroclimb_core::PlatformSample;
+use ferroclimb_core::{ArmSample, PlatformSample};
 use serde::Serialize;
+
+/// A finished trace of either kind.
+#[derive(Clone, Copy)]
+pub enum TraceRef<'a> {
+    /// A platform controller's samples.
+    Platform(&'a [PlatformSample]),
+    /// An arm controller's samples.
+    Arm(&'a [ArmSample]),
+}
 
 /// One controller's finished run, as the report needs it.
 pub struct RunRecord<'a> {
-    /// Controller name.
+    /// Run name.
     pub name: &'a str,
     /// Its samples.
-    pub samples: &'a [PlatformSample],
+    pub trace: TraceRef<'a>,
     /// The fault that ended it early, if any.
     pub fault: Option<String>,
+}
+
+/// The metrics of one run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum ControllerMetrics {
+    /// A platform run.
+    Platform(PlatformMetrics),
+    /// An arm run.
+    Arm(arm::ArmMetrics),
 }
 
 /// What a report wrote and computed.
@@ -60,18 +80,19 @@ pub struct Outputs {
     pub scene: String,
     /// Control period, s.
     pub dt: f64,
-    /// Metrics per controller.
-    pub controllers: BTreeMap<String, PlatformMetrics>,
-    /// The §4.1 claims, when the scene has controllers `new` and `traditional`.
+    /// Metrics per run.
+    pub controllers: BTreeMap<String, ControllerMetrics>,
+    /// The paper's claims: §4.1 when the scene has `new` and `traditional`, §4.3 when it has
+    /// `cnn` and `smc`.
     pub claims: Vec<Claim>,
     /// Files written.
     #[serde(skip)]
     pub files: Vec<PathBuf>,
 }
 
-/// Writes `<name>.csv` per controller, `metrics.json`, the Figure 7–10 plots and
-/// `scene.ron` (the expanded scene the run used) into `dir`.
-pub fn write_platform_outputs(
+/// Writes `<name>.csv` per run, `metrics.json`, the paper's figures for each kind of run
+/// (7–10 for the platform, 12–14 for the arm) and `scene.ron` (the expanded scene) into `dir`.
+pub fn write_outputs(
     dir: &Path,
     scene: &str,
     dt: f64,
@@ -90,21 +111,48 @@ pub fn write_platform_outputs(
     };
     put("scene.ron", expanded_scene.as_bytes(), &mut files)?;
     let mut controllers = BTreeMap::new();
+    let (mut platform, mut arms) = (Vec::new(), Vec::new());
     for r in runs {
-        put(
-            &format!("{}.csv", r.name),
-            csv::platform_csv(r.samples).as_bytes(),
-            &mut files,
-        )?;
-        controllers.insert(
-            r.name.to_string(),
-            PlatformMetrics::compute(r.samples, dt, d_true, r.fault.clone()),
-        );
+        let (text, metrics) = match r.trace {
+            TraceRef::Platform(s) => {
+                platform.push(plot::Series {
+                    name: r.name,
+                    samples: s,
+                });
+                (
+                    csv::platform_csv(s),
+                    ControllerMetrics::Platform(PlatformMetrics::compute(s, dt, d_true, r.fault.clone())),
+                )
+            }
+            TraceRef::Arm(s) => {
+                arms.push(plot::Series {
+                    name: r.name,
+                    samples: s,
+                });
+                (
+                    arm::arm_csv(s),
+                    ControllerMetrics::Arm(arm::ArmMetrics::compute(s, dt, r.fault.clone())),
+                )
+            }
+        };
+        put(&format!("{}.csv", r.name), text.as_bytes(), &mut files)?;
+        controllers.insert(r.name.to_string(), metrics);
     }
-    let claims = match (controllers.get("new"), controllers.get("traditional")) {
-        (Some(n), Some(t)) => platform_claims(n, t, d_true),
-        _ => Vec::new(),
-    };
+    let mut claims = Vec::new();
+    if let (Some(ControllerMetrics::Platform(n)), Some(ControllerMetrics::Platform(t))) =
+        (controllers.get("new"), controllers.get("traditional"))
+    {
+        claims.extend(platform_claims(n, t, d_true));
+    }
+    if let (Some(ControllerMetrics::Arm(c)), Some(ControllerMetrics::Arm(s))) =
+        (controllers.get("cnn"), controllers.get("smc"))
+    {
+        let robust = match controllers.get("smc_robust") {
+            Some(ControllerMetrics::Arm(r)) => Some(r),
+            _ => None,
+        };
+        claims.extend(arm::arm_claims(c, s, robust));
+    }
     let outputs = Outputs {
         scene: scene.to_string(),
         dt,
@@ -118,24 +166,29 @@ pub fn write_platform_outputs(
     })?;
     put("metrics.json", json.as_bytes(), &mut files)?;
 
-    let series: Vec<plot::Series<'_>> = runs
-        .iter()
-        .map(|r| plot::Series {
-            name: r.name,
-            samples: r.samples,
-        })
-        .collect();
-    type Figure = fn(&Path, &[plot::Series<'_>]) -> Result<(), ReportError>;
-    let figures: [(&str, Figure); 4] = [
-        ("fig7_tracking_errors.png", plot::tracking_errors),
-        ("fig8_centroid_estimate.png", plot::centroid_estimate),
-        ("fig9_velocity_errors.png", plot::velocity_errors),
-        ("fig10_trajectory.png", plot::trajectory),
-    ];
-    for (name, draw) in figures {
-        let path = dir.join(name);
-        draw(&path, &series)?;
-        files.push(path);
+    type Figure<T> = fn(&Path, &[plot::Series<'_, T>]) -> Result<(), ReportError>;
+    if !platform.is_empty() {
+        let figures: [(&str, Figure<PlatformSample>); 4] = [
+            ("fig7_tracking_errors.png", plot::tracking_errors),
+            ("fig8_centroid_estimate.png", plot::centroid_estimate),
+            ("fig9_velocity_errors.png", plot::velocity_errors),
+            ("fig10_trajectory.png", plot::trajectory),
+        ];
+        for (name, draw) in figures {
+            draw(&dir.join(name), &platform)?;
+            files.push(dir.join(name));
+        }
+    }
+    if !arms.is_empty() {
+        let figures: [(&str, Figure<ArmSample>); 3] = [
+            ("fig12_joint_tracking.png", plot::joint_tracking),
+            ("fig13_joint_errors.png", plot::joint_errors),
+            ("fig14_joint_torques.png", plot::joint_torques),
+        ];
+        for (name, draw) in figures {
+            draw(&dir.join(name), &arms)?;
+            files.push(dir.join(name));
+        }
     }
     Ok(Outputs { files, ..outputs })
 }

@@ -2,7 +2,7 @@
 
 use std::{path::Path, sync::Once};
 
-use ferroclimb_core::PlatformSample;
+use ferroclimb_core::{ArmSample, PlatformSample};
 use plotters::{coord::types::RangedCoordf64, prelude::*, style::FontStyle};
 
 use crate::ReportError;
@@ -18,11 +18,29 @@ const COLORS: [RGBColor; 4] = [
 ];
 
 /// One controller's trace, named.
-pub struct Series<'a> {
+pub struct Series<'a, T = PlatformSample> {
     /// Controller name (legend).
     pub name: &'a str,
     /// Its samples.
-    pub samples: &'a [PlatformSample],
+    pub samples: &'a [T],
+}
+
+/// A sample with a time stamp.
+pub trait Timed {
+    /// t, s.
+    fn t(&self) -> f64;
+}
+
+impl Timed for PlatformSample {
+    fn t(&self) -> f64 {
+        self.t
+    }
+}
+
+impl Timed for ArmSample {
+    fn t(&self) -> f64 {
+        self.t
+    }
 }
 
 fn register_font() {
@@ -40,11 +58,17 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
     }
 }
 
-/// One panel of a time plot: its title and the signal it shows.
-type Panel<'a> = (&'a str, &'a dyn Fn(&PlatformSample) -> f64);
+/// One panel of a time plot: its title, the signal it shows and, optionally, a reference
+/// drawn in black from the first run.
+type Panel<'a, T> = (&'a str, &'a dyn Fn(&T) -> f64, Option<&'a dyn Fn(&T) -> f64>);
 
 /// A grid of time plots: one panel per (title, signal), every controller in each panel.
-fn time_panels(path: &Path, caption: &str, panels: &[Panel<'_>], runs: &[Series<'_>]) -> Result<(), ReportError> {
+fn time_panels<T: Timed>(
+    path: &Path,
+    caption: &str,
+    panels: &[Panel<'_, T>],
+    runs: &[Series<'_, T>],
+) -> Result<(), ReportError> {
     register_font();
     let root = BitMapBackend::new(path, (1000, 300 * panels.len() as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
@@ -52,14 +76,14 @@ fn time_panels(path: &Path, caption: &str, panels: &[Panel<'_>], runs: &[Series<
         .titled(caption, ("sans-serif", 22))
         .map_err(|e| plot_err(path, e))?;
     let areas = root.split_evenly((panels.len(), 1));
-    for ((title, f), area) in panels.iter().zip(areas.iter()) {
+    for ((title, f, reference), area) in panels.iter().zip(areas.iter()) {
         let (mut lo, mut hi, mut t_end) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
         for r in runs {
             for s in r.samples {
                 let v = f(s);
                 lo = lo.min(v);
                 hi = hi.max(v);
-                t_end = t_end.max(s.t);
+                t_end = t_end.max(s.t());
             }
         }
         if !(lo.is_finite() && hi.is_finite()) {
@@ -78,17 +102,27 @@ fn time_panels(path: &Path, caption: &str, panels: &[Panel<'_>], runs: &[Series<
             .x_desc("t [s]")
             .draw()
             .map_err(|e| plot_err(path, e))?;
-        draw_runs(&mut chart, path, runs, |s| (s.t, f(s)))?;
+        if let (Some(reference), Some(first)) = (reference, runs.first()) {
+            chart
+                .draw_series(LineSeries::new(
+                    first.samples.iter().map(|s| (s.t(), reference(s))),
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(|e| plot_err(path, e))?
+                .label("reference")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+        }
+        draw_runs(&mut chart, path, runs, |s| (s.t(), f(s)))?;
     }
     root.present().map_err(|e| plot_err(path, e))
 }
 
 /// One line per run, in the run's colour, and the legend.
-fn draw_runs<'a, DB: DrawingBackend + 'a>(
+fn draw_runs<'a, DB: DrawingBackend + 'a, T>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
     path: &Path,
-    runs: &[Series<'_>],
-    point: impl Fn(&PlatformSample) -> (f64, f64),
+    runs: &[Series<'_, T>],
+    point: impl Fn(&T) -> (f64, f64),
 ) -> Result<(), ReportError> {
     for (i, r) in runs.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
@@ -108,39 +142,27 @@ fn draw_runs<'a, DB: DrawingBackend + 'a>(
 
 /// Figure 7: trajectory errors x_e, y_e, θ_e.
 pub fn tracking_errors(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
-    time_panels(
-        path,
-        "Trajectory error convergence (Fig. 7)",
-        &[
-            ("x_e [m]", &|s| s.error[0]),
-            ("y_e [m]", &|s| s.error[1]),
-            ("θ_e [rad]", &|s| s.error[2]),
-        ],
-        runs,
-    )
+    let panels: [Panel<'_, PlatformSample>; 3] = [
+        ("x_e [m]", &|s| s.error[0], None),
+        ("y_e [m]", &|s| s.error[1], None),
+        ("θ_e [rad]", &|s| s.error[2], None),
+    ];
+    time_panels(path, "Trajectory error convergence (Fig. 7)", &panels, runs)
 }
 
 /// Figure 8: centroid-offset estimate d̂.
 pub fn centroid_estimate(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
-    time_panels(
-        path,
-        "Centroid distance convergence (Fig. 8)",
-        &[("d̂ [m]", &|s| s.d_hat)],
-        runs,
-    )
+    let panels: [Panel<'_, PlatformSample>; 1] = [("d̂ [m]", &|s| s.d_hat, None)];
+    time_panels(path, "Centroid distance convergence (Fig. 8)", &panels, runs)
 }
 
 /// Figure 9: velocity errors v_e = v_d − v and ω_e = ω_d − ω.
 pub fn velocity_errors(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
-    time_panels(
-        path,
-        "Velocity error convergence (Fig. 9)",
-        &[
-            ("v_e [m/s]", &|s| s.twist_d[0] - s.twist[0]),
-            ("ω_e [rad/s]", &|s| s.twist_d[1] - s.twist[1]),
-        ],
-        runs,
-    )
+    let panels: [Panel<'_, PlatformSample>; 2] = [
+        ("v_e [m/s]", &|s| s.twist_d[0] - s.twist[0], None),
+        ("ω_e [rad/s]", &|s| s.twist_d[1] - s.twist[1], None),
+    ];
+    time_panels(path, "Velocity error convergence (Fig. 9)", &panels, runs)
 }
 
 /// Figure 10: the path in the plane against the reference.
@@ -191,4 +213,30 @@ pub fn trajectory(path: &Path, runs: &[Series<'_>]) -> Result<(), ReportError> {
     }
     draw_runs(&mut chart, path, runs, |s| (s.pose[0], s.pose[1]))?;
     root.present().map_err(|e| plot_err(path, e))
+}
+
+/// Figure 12: joints 2 and 3 against their reference.
+pub fn joint_tracking(path: &Path, runs: &[Series<'_, ArmSample>]) -> Result<(), ReportError> {
+    let panels: [Panel<'_, ArmSample>; 2] = [
+        ("q2 [rad]", &|s| s.q[0], Some(&|s| s.q_d[0])),
+        ("q3 [rad]", &|s| s.q[1], Some(&|s| s.q_d[1])),
+    ];
+    time_panels(path, "Joint tracking (Fig. 12)", &panels, runs)
+}
+
+/// Figure 13: joint tracking errors.
+pub fn joint_errors(path: &Path, runs: &[Series<'_, ArmSample>]) -> Result<(), ReportError> {
+    let panels: [Panel<'_, ArmSample>; 2] = [("e2 [rad]", &|s| s.e[0], None), ("e3 [rad]", &|s| s.e[1], None)];
+    time_panels(path, "Joint tracking errors (Fig. 13)", &panels, runs)
+}
+
+/// Figure 14: joint torques, and the CNN's compensation V_D.
+pub fn joint_torques(path: &Path, runs: &[Series<'_, ArmSample>]) -> Result<(), ReportError> {
+    let panels: [Panel<'_, ArmSample>; 4] = [
+        ("τ2 [N·m]", &|s| s.tau[0], None),
+        ("τ3 [N·m]", &|s| s.tau[1], None),
+        ("V_D2 [rad/s²]", &|s| s.v_d[0], None),
+        ("V_D3 [rad/s²]", &|s| s.v_d[1], None),
+    ];
+    time_panels(path, "Control torques (Fig. 14)", &panels, runs)
 }

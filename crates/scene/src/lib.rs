@@ -14,6 +14,7 @@ pub mod schema;
 pub mod spawn;
 pub mod validate;
 pub mod values;
+pub mod weights;
 
 pub use error::SceneError;
 pub use load::{LoadedScene, expand, load, load_str};

@@ -53,10 +53,44 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
         parent.resolve(part, &mut seen)?;
     }
     validate::scene(&scene, path, &parent.locator)?;
+    resolve_weights(&mut scene, path, &parent.locator)?;
     Ok(LoadedScene {
         path: path.to_path_buf(),
         scene,
     })
+}
+
+/// Makes every CNN weights file path absolute (relative paths are relative to the scene) and
+/// checks that it loads with the controller's shape, so `check` reports a bad file.
+fn resolve_weights(scene: &mut Scene, path: &Path, at: &Locator) -> Result<(), SceneError> {
+    use crate::schema::{Compensator, Controller, WeightsInit};
+    let base = path.parent().unwrap_or(Path::new("."));
+    for c in &mut scene.controllers {
+        let Controller::Arm(arm) = c else { continue };
+        let Compensator::Cnn(cnn) = &mut arm.compensator else {
+            continue;
+        };
+        let WeightsInit::File(file) = &mut cnn.init else {
+            continue;
+        };
+        let site = at.string(file, 0);
+        let here = match site {
+            Some((l, col)) => format!("{}:{l}:{col}", path.display()),
+            None => path.display().to_string(),
+        };
+        let target = base.join(&*file);
+        let absolute = std::fs::canonicalize(&target).map_err(|e| {
+            SceneError::at(
+                path,
+                site,
+                format!("cannot read weights file `{}`: {e}", target.display()),
+            )
+        })?;
+        crate::weights::load_weights(&absolute, &crate::spawn::cnn_shape(&cnn.shape))
+            .map_err(|e| e.with_note(format!("initial weights of controller `{}`, given at {here}", arm.name)))?;
+        *file = absolute.display().to_string();
+    }
+    Ok(())
 }
 
 /// The scene written back as RON, with includes inlined and every default written out.
@@ -82,6 +116,12 @@ fn parse<T: DeserializeOwned>(path: &Path, text: &str, subs: &Substitutions) -> 
             None => err,
         }
     })
+}
+
+/// A RON error in `text` (from `path`) as a scene error.
+pub(crate) fn parse_error(path: &Path, text: &str, e: &ron::error::SpannedError) -> SceneError {
+    let (line, col) = (e.span.start.line, e.span.start.col);
+    SceneError::at(path, Some((line, col)), describe(&e.code, text, line, col))
 }
 
 /// ron's message, with the key whose value was refused, or the text that was found where

@@ -296,6 +296,25 @@ pub enum Backend {
         /// Sensor faults to inject, for testing the safe state.
         #[serde(default)]
         inject: Vec<InjectedFault>,
+        /// Disturbance torque on arm joints 2 and 3.
+        #[serde(default)]
+        arm_disturbance: Disturbance,
+    },
+}
+
+/// A disturbance torque d(t) on arm joints 2 and 3.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Disturbance {
+    /// No disturbance.
+    #[default]
+    None,
+    /// d(t) = amplitude · sin(ω t), N·m (§4.3: amplitude (0.1, 0.1), ω = 1).
+    Sine {
+        /// Amplitude on joints 2 and 3, N·m.
+        amplitude: (Real, Real),
+        /// ω, rad/s.
+        omega: Real,
     },
 }
 
@@ -323,6 +342,8 @@ pub enum InjectedFault {
 pub enum Controller {
     /// The adaptive sliding-mode platform controller (§3.2).
     Platform(PlatformController),
+    /// The sliding-mode arm controller with optional CNN compensation (§3.5).
+    Arm(ArmController),
 }
 
 impl Controller {
@@ -330,8 +351,153 @@ impl Controller {
     pub fn name(&self) -> &str {
         match self {
             Self::Platform(p) => &p.name,
+            Self::Arm(a) => &a.name,
         }
     }
+}
+
+/// The arm controller of eq. (27) on joints 2 and 3.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmController {
+    /// Name; also the CSV file name. Letters, digits, `_` and `-`.
+    pub name: String,
+    /// The joint trajectory to track.
+    #[serde(default)]
+    pub reference: JointReference,
+    /// Λ = diag(λ2, λ3).
+    #[serde(default = "default_lambda")]
+    pub lambda: (Positive, Positive),
+    /// β.
+    #[serde(default = "default_beta")]
+    pub beta: Positive,
+    /// η.
+    #[serde(default = "default_eta")]
+    pub eta: NonNegative,
+    /// The nominal model M0 = k M (eq. 11–12): the controller's belief about the link masses.
+    #[serde(default = "default_nominal_mass_scale")]
+    pub nominal_mass_scale: Positive,
+    /// Largest |τ| the controller may command before it faults, N·m.
+    #[serde(default = "default_torque_limit")]
+    pub torque_limit: Positive,
+    /// The compensator V_D.
+    #[serde(default)]
+    pub compensator: Compensator,
+}
+
+/// Joint trajectories.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum JointReference {
+    /// §4.3: q_d = (cos t, sin t).
+    #[default]
+    Paper,
+    /// q_d,i = offset_i + cos_i cos ω t + sin_i sin ω t.
+    Sinusoid {
+        /// Offsets, rad.
+        offset: (Real, Real),
+        /// Cosine amplitudes, rad.
+        cos: (Real, Real),
+        /// Sine amplitudes, rad.
+        sin: (Real, Real),
+        /// ω, rad/s.
+        omega: Real,
+    },
+}
+
+/// What compensates the model uncertainty.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Compensator {
+    /// V_D = 0: plain (or, with a large η, robust) SMC.
+    #[default]
+    None,
+    /// The online-learning CNN of §3.4.
+    Cnn(CnnSpec),
+}
+
+/// The CNN compensator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CnnSpec {
+    /// Network shape; Table 3 by default.
+    #[serde(default)]
+    pub shape: CnnShapeSpec,
+    /// Initial weights.
+    pub init: WeightsInit,
+    /// r_w.
+    #[serde(default = "default_rate")]
+    pub rate_weights: Positive,
+    /// r_b.
+    #[serde(default = "default_rate")]
+    pub rate_biases: Positive,
+    /// Per time (scale dt) or per sample (scale 1).
+    #[serde(default)]
+    pub update: UpdateName,
+    /// Which layers learn.
+    #[serde(default)]
+    pub layers: LayersName,
+    /// Inference-mode batch normalisation with this ε after each convolution, or none.
+    #[serde(default)]
+    pub batch_norm: Option<Positive>,
+    /// Largest |V_D| before the network counts as diverged.
+    #[serde(default = "default_output_limit")]
+    pub output_limit: Positive,
+}
+
+/// The CNN's shape.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CnnShapeSpec {
+    /// z, delayed errors in the input.
+    pub delays: u8,
+    /// M1, conv1 kernels.
+    pub conv1_kernels: u8,
+    /// Width of a conv1 kernel (its height is the 2 joints).
+    pub conv1_width: u8,
+    /// M2, conv2 kernels.
+    pub conv2_kernels: u8,
+}
+
+impl Default for CnnShapeSpec {
+    fn default() -> Self {
+        Self {
+            delays: 5,
+            conv1_kernels: 5,
+            conv1_width: 2,
+            conv2_kernels: 5,
+        }
+    }
+}
+
+/// Where the initial weights come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum WeightsInit {
+    /// A weights file (relative to the scene), e.g. `cnn_init_seed0.ron` or a run's saved weights.
+    File(String),
+    /// U[−1, 1] from this seed.
+    Uniform(u64),
+}
+
+/// Update scale names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum UpdateName {
+    /// θ̇ = −r ∂L/∂θ (scale dt).
+    #[default]
+    PerTime,
+    /// One step of r per sample.
+    PerSample,
+}
+
+/// Learned-layer names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LayersName {
+    /// Every layer learns.
+    #[default]
+    All,
+    /// Only the output layer learns.
+    OutputOnly,
 }
 
 /// The adaptive platform controller (eq. 5–8).
@@ -452,6 +618,10 @@ pub struct Run {
     /// Output folder; `--out` overrides it. Empty means `out/<scene name>`.
     #[serde(default)]
     pub output: String,
+    /// Robustness sweep: run every arm controller once per nominal-mass scale (named
+    /// `<name>@<scale>`), instead of once at its own `nominal_mass_scale`.
+    #[serde(default)]
+    pub nominal_mass_sweep: Vec<Positive>,
 }
 
 fn zero() -> NonNegative {
@@ -484,4 +654,35 @@ fn default_min_denominator() -> Positive {
 
 fn default_position_limit() -> Positive {
     Positive::new(1e3).expect("positive")
+}
+
+fn default_lambda() -> (Positive, Positive) {
+    (
+        Positive::new(10.0).expect("positive"),
+        Positive::new(10.0).expect("positive"),
+    )
+}
+
+fn default_beta() -> Positive {
+    Positive::new(100.0).expect("positive")
+}
+
+fn default_eta() -> NonNegative {
+    NonNegative::new(1.0).expect("non-negative")
+}
+
+fn default_nominal_mass_scale() -> Positive {
+    Positive::new(0.8).expect("positive")
+}
+
+fn default_torque_limit() -> Positive {
+    Positive::new(1000.0).expect("positive")
+}
+
+fn default_rate() -> Positive {
+    Positive::new(5.0).expect("positive")
+}
+
+fn default_output_limit() -> Positive {
+    Positive::new(1e4).expect("positive")
 }

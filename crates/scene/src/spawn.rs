@@ -103,6 +103,8 @@ fn pull_curve(spec: &PullSpec) -> PullCurve {
 /// magnets, five arm joints and the sensors. Returns the robot's root entity.
 pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity {
     let r = &scene.robot;
+    let (gx, gy, gz) = &scene.world.gravity;
+    world.insert_resource(ferroclimb_core::arm::Gravity([gx.get(), gy.get(), gz.get()]));
     let pairs: Vec<&schema::WheelPairSpec> = r.wheel_pairs.iter().filter_map(inline).collect();
     // Validation guarantees a driven pair; the fallback only keeps this total.
     let drive = pairs.iter().find(|w| w.driven).map_or(
@@ -231,4 +233,119 @@ fn inline<T>(p: &Part<T>) -> Option<&T> {
         Part::Inline(t) => Some(t),
         Part::Include { .. } => None,
     }
+}
+
+/// The true arm plant of joints 2 and 3: their link masses and lengths and |g| of the world.
+pub fn arm_plant(scene: &schema::Scene) -> Option<ferroclimb_model::arm::TwoLinkArm> {
+    let j = &scene.robot.arm.joints;
+    let (j2, j3) = (j.get(1)?, j.get(2)?);
+    let (gx, gy, gz) = &scene.world.gravity;
+    let g = (gx.get().powi(2) + gy.get().powi(2) + gz.get().powi(2)).sqrt();
+    Some(ferroclimb_model::arm::TwoLinkArm {
+        m2: j2.link_mass.get(),
+        m3: j3.link_mass.get(),
+        a2: j2.link_length.get(),
+        a3: j3.link_length.get(),
+        g,
+    })
+}
+
+/// The joint reference of an arm controller entry.
+pub fn joint_reference(spec: &schema::JointReference) -> ferroclimb_model::arm::JointSinusoid {
+    use ferroclimb_model::arm::{JointSinusoid, Joints2};
+    match spec {
+        schema::JointReference::Paper => JointSinusoid::paper(),
+        schema::JointReference::Sinusoid {
+            offset,
+            cos,
+            sin,
+            omega,
+        } => JointSinusoid {
+            offset: Joints2::new(offset.0.get(), offset.1.get()),
+            cos: Joints2::new(cos.0.get(), cos.1.get()),
+            sin: Joints2::new(sin.0.get(), sin.1.get()),
+            omega: omega.get(),
+        },
+    }
+}
+
+/// The gains of an arm controller entry with the nominal model at `mass_scale` × the true one.
+pub fn arm_gains(
+    scene: &schema::Scene,
+    spec: &schema::ArmController,
+    mass_scale: f64,
+) -> Option<ferroclimb_control::arm_smc::ArmGains> {
+    Some(ferroclimb_control::arm_smc::ArmGains {
+        lambda: ferroclimb_model::arm::Joints2::new(spec.lambda.0.get(), spec.lambda.1.get()),
+        beta: spec.beta.get(),
+        eta: spec.eta.get(),
+        nominal: arm_plant(scene)?.with_mass_scale(mass_scale),
+        torque_limit: spec.torque_limit.get(),
+    })
+}
+
+/// The CNN's shape from its scene entry (two joints).
+pub fn cnn_shape(spec: &schema::CnnShapeSpec) -> ferroclimb_control::cnn::CnnShape {
+    ferroclimb_control::cnn::CnnShape {
+        joints: 2,
+        delays: spec.delays.into(),
+        conv1_kernels: spec.conv1_kernels.into(),
+        conv1_width: spec.conv1_width.into(),
+        conv2_kernels: spec.conv2_kernels.into(),
+    }
+}
+
+/// Builds the CNN of a compensator entry, loading its initial weights.
+pub fn cnn(spec: &schema::CnnSpec) -> Result<ferroclimb_control::cnn::CnnCompensator, crate::SceneError> {
+    use ferroclimb_control::cnn::{CnnCompensator, CnnLearning, CnnWeights, LearnedLayers, UpdateScale};
+    let shape = cnn_shape(&spec.shape);
+    let weights = match &spec.init {
+        schema::WeightsInit::File(path) => crate::weights::load_weights(std::path::Path::new(path), &shape)?,
+        schema::WeightsInit::Uniform(seed) => CnnWeights::uniform(&shape, *seed),
+    };
+    let learning = CnnLearning {
+        rate_weights: spec.rate_weights.get(),
+        rate_biases: spec.rate_biases.get(),
+        scale: match spec.update {
+            schema::UpdateName::PerTime => UpdateScale::PerTime,
+            schema::UpdateName::PerSample => UpdateScale::PerSample,
+        },
+        layers: match spec.layers {
+            schema::LayersName::All => LearnedLayers::All,
+            schema::LayersName::OutputOnly => LearnedLayers::OutputOnly,
+        },
+        batch_norm: spec.batch_norm.map(|e| e.get()),
+        output_limit: spec.output_limit.get(),
+    };
+    CnnCompensator::new(shape, learning, weights)
+        .map_err(|e| crate::SceneError::at("<cnn>", None, format!("the CNN cannot be built: {e}")))
+}
+
+/// Spawns an arm controller with its nominal model at `mass_scale`, and the world's gravity.
+pub fn spawn_arm_controller(
+    world: &mut World,
+    scene: &schema::Scene,
+    spec: &schema::ArmController,
+    name: &str,
+    mass_scale: f64,
+) -> Result<Entity, crate::SceneError> {
+    use ferroclimb_core::arm::{ArmCompensator, ArmController, ArmReference, ArmTelemetry};
+    let gains = arm_gains(scene, spec, mass_scale)
+        .ok_or_else(|| crate::SceneError::at("<scene>", None, "the arm has no joints 2 and 3"))?;
+    let compensator = match &spec.compensator {
+        schema::Compensator::None => None,
+        schema::Compensator::Cnn(c) => Some(cnn(c)?),
+    };
+    Ok(world
+        .spawn((
+            ArmController {
+                name: name.to_string(),
+                gains,
+                joints: [2, 3],
+            },
+            ArmReference(joint_reference(&spec.reference)),
+            ArmCompensator(compensator),
+            ArmTelemetry::default(),
+        ))
+        .id())
 }

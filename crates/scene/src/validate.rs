@@ -5,7 +5,7 @@ use std::{collections::BTreeSet, path::Path};
 use crate::{
     error::SceneError,
     locate::Locator,
-    schema::{JointKindName, Part, PullSpec, Scene, SensorSpec, Surface},
+    schema::{Compensator, Controller, JointKindName, Part, PullSpec, Scene, SensorSpec, Surface},
 };
 
 /// The most ticks one run may have (the trace is kept in memory).
@@ -146,12 +146,55 @@ pub fn scene(scene: &Scene, path: &Path, at: &Locator) -> Result<(), SceneError>
                 format!("controller name `{name}` is used twice; expected unique names"),
             ));
         }
-        if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
-            return Err(err(
-                &["robot", "sensors"],
-                format!("controller `{name}` needs a pose measurement; expected a Pose sensor in robot.sensors"),
-            ));
+        match c {
+            Controller::Platform(_) => {
+                if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
+                    return Err(err(
+                        &["robot", "sensors"],
+                        format!(
+                            "controller `{name}` needs a pose measurement; expected a Pose sensor in robot.sensors"
+                        ),
+                    ));
+                }
+            }
+            Controller::Arm(arm) => {
+                let links = &robot.arm.joints[1..3];
+                if links
+                    .iter()
+                    .any(|j| j.link_mass.get() <= 0.0 || j.link_length.get() <= 0.0)
+                {
+                    return Err(err(
+                        &["robot", "arm", "joints"],
+                        format!(
+                            "controller `{name}` drives joints 2 and 3; expected their link_mass and link_length > 0"
+                        ),
+                    ));
+                }
+                if let Compensator::Cnn(cnn) = &arm.compensator {
+                    let s = &cnn.shape;
+                    if s.delays == 0
+                        || s.conv1_kernels == 0
+                        || s.conv2_kernels == 0
+                        || s.conv1_width == 0
+                        || s.conv1_width > s.delays
+                    {
+                        return Err(err(
+                            &["controllers", "shape"],
+                            format!(
+                                "controller `{name}`: CNN shape {s:?}; expected every size >= 1 and conv1_width <= delays"
+                            ),
+                        ));
+                    }
+                }
+            }
         }
+    }
+    let arms = scene.controllers.iter().any(|c| matches!(c, Controller::Arm(_)));
+    if !scene.run.nominal_mass_sweep.is_empty() && !arms {
+        return Err(err(
+            &["run", "nominal_mass_sweep"],
+            "run.nominal_mass_sweep is set but the scene has no arm controller to sweep".into(),
+        ));
     }
     Ok(())
 }

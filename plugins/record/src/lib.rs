@@ -1,14 +1,15 @@
-//! Records each tick of the platform into the in-memory `PlatformTrace`.
+//! Records each tick of the platform and the arm into the in-memory `PlatformTrace` and
+//! `ArmTrace`.
 //!
 //! Owns only the Record-set system; writing files is the report crate's job, so the tick
 //! never does I/O. The trace is preallocated for the run, so recording does not allocate.
 
 use ferroclimb_core::{
-    ControlClock, PlatformSample, PlatformTrace, Tick, TickSet, ecs::*, platform::PlatformTelemetry,
-    robot::PoseMeasurement,
+    ArmSample, ArmTrace, ControlClock, PlatformSample, PlatformTrace, Tick, TickSet, arm::ArmTelemetry, ecs::*,
+    platform::PlatformTelemetry, robot::PoseMeasurement,
 };
 
-/// Records one `PlatformSample` per tick in which the controller produced a step.
+/// Records one sample per tick in which a controller produced a step.
 #[derive(Clone, Copy, Debug)]
 pub struct TracePlugin {
     /// Number of ticks to reserve room for.
@@ -18,7 +19,8 @@ pub struct TracePlugin {
 impl Plugin for TracePlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(PlatformTrace::with_capacity(self.ticks))
-            .add_systems(Tick, record_platform.in_set(TickSet::Record));
+            .insert_resource(ArmTrace::with_capacity(self.ticks))
+            .add_systems(Tick, (record_platform, record_arm).in_set(TickSet::Record));
     }
 }
 
@@ -33,4 +35,16 @@ fn record_platform(
     };
     let Some(sample) = telemetry.0 else { return };
     trace.samples.push(PlatformSample::new(clock.now(), pose.0, &sample));
+}
+
+fn record_arm(telemetry: Query<&ArmTelemetry>, clock: Res<ControlClock>, mut trace: ResMut<ArmTrace>) {
+    let Ok(telemetry) = telemetry.single() else { return };
+    let Some(sample) = telemetry.0 else { return };
+    trace.samples.push(ArmSample::new(
+        clock.now(),
+        sample.q,
+        sample.dq,
+        &sample.reference,
+        &sample.step,
+    ));
 }

@@ -3,7 +3,9 @@
 //! Owns the true platform state (pose, true centroid offset d), which no other crate can see;
 //! it reads wheel speed and lift-leg commands and writes pose, encoder, leg and magnet-gap
 //! measurements. Discretisation as EQUATIONS.md §1: (v, ω) held over the step, pose by RK4.
-//! The arm is not integrated here yet (its dynamics come with the arm plugin).
+//! Arm joints 2 and 3 follow eq. (10) (EQUATIONS.md §2: τ held, RK4, the disturbance evaluated
+//! inside the step); joints 1, 4 and 5 stay where the scene puts them. A `Hold` command brakes
+//! the arm: both joints stop where they are.
 
 use ferroclimb_core::{
     ControlClock, Tick, TickSet,
@@ -13,7 +15,17 @@ use ferroclimb_core::{
         Sensor, SensorKind, Side, Wheel, WheelSpeed, WheelSpeedCommand,
     },
 };
-use ferroclimb_model::{DiffDrive, Pose, Twist, noise::NoiseSource, platform::kinematics_rk4_step};
+use ferroclimb_core::{
+    arm::Gravity,
+    robot::{ArmJoint, ArmJointCommand, JointState},
+};
+use ferroclimb_model::{
+    DiffDrive, Pose, Twist,
+    arm::{self, Joints2, TwoLinkArm},
+    noise::NoiseSource,
+    platform::kinematics_rk4_step,
+};
+use nalgebra::Vector4;
 
 /// Simulates the platform with the exact kinematic model (the paper's reproduction).
 #[derive(Clone, Debug, Default)]
@@ -22,6 +34,8 @@ pub struct ModelBackendPlugin {
     pub seed: u64,
     /// Pose-sensor faults to inject, for testing the safe state.
     pub inject: Vec<PoseFault>,
+    /// Disturbance torque on joints 2 and 3: d(t) = amplitude · sin(ω t), (amplitude, ω).
+    pub arm_disturbance: (Joints2, f64),
 }
 
 /// A pose-sensor fault injected from a tick on.
@@ -40,12 +54,13 @@ impl Plugin for ModelBackendPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(Seed(self.seed))
             .insert_resource(InjectedFaults(self.inject.clone()))
-            .add_systems(bevy_app::Startup, init_platform)
+            .insert_resource(ArmDisturbance(self.arm_disturbance))
+            .add_systems(bevy_app::Startup, (init_platform, init_arm))
             .add_systems(
                 Tick,
                 (
-                    measure.in_set(TickSet::Sense),
-                    (integrate_platform, move_lift_legs).in_set(TickSet::World),
+                    (measure, measure_arm).in_set(TickSet::Sense),
+                    (integrate_platform, move_lift_legs, integrate_arm).in_set(TickSet::World),
                 ),
             );
     }
@@ -53,6 +68,99 @@ impl Plugin for ModelBackendPlugin {
 
 #[derive(Resource, Clone, Copy)]
 struct Seed(u64);
+
+#[derive(Resource, Clone, Copy)]
+struct ArmDisturbance((Joints2, f64));
+
+/// Ground truth of arm joints 2 and 3: the plant and x = (q2, q3, q̇2, q̇3).
+#[derive(Resource)]
+struct TrueArm {
+    plant: TwoLinkArm,
+    state: Vector4<f64>,
+}
+
+fn init_arm(mut commands: Commands, joints: Query<(&ArmJoint, &JointState)>, gravity: Option<Res<Gravity>>) {
+    let get = |n: u8| joints.iter().find(|(j, _)| j.index == n);
+    let (Some((j2, s2)), Some((j3, s3))) = (get(2), get(3)) else {
+        return;
+    };
+    let Some(gravity) = gravity else {
+        tracing::error!("model backend: no Gravity resource; the arm is not simulated");
+        return;
+    };
+    let g = gravity.0.iter().map(|c| c * c).sum::<f64>().sqrt();
+    let plant = TwoLinkArm {
+        m2: j2.link_mass,
+        m3: j3.link_mass,
+        a2: j2.link_length,
+        a3: j3.link_length,
+        g,
+    };
+    commands.insert_resource(TrueArm {
+        plant,
+        state: Vector4::new(s2.q, s3.q, s2.dq, s3.dq),
+    });
+}
+
+/// Sense: joints 2 and 3 read their true position and velocity.
+fn measure_arm(truth: Option<Res<TrueArm>>, mut joints: Query<(&ArmJoint, &mut JointState)>) {
+    let Some(truth) = truth else { return };
+    for (joint, mut state) in &mut joints {
+        match joint.index {
+            2 => {
+                *state = JointState {
+                    q: truth.state[0],
+                    dq: truth.state[2],
+                }
+            }
+            3 => {
+                *state = JointState {
+                    q: truth.state[1],
+                    dq: truth.state[3],
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// World: eq. (10) over dt with the commanded torques, or braked if either joint holds.
+fn integrate_arm(
+    truth: Option<ResMut<TrueArm>>,
+    joints: Query<(&ArmJoint, &ArmJointCommand)>,
+    disturbance: Res<ArmDisturbance>,
+    clock: Res<ControlClock>,
+) {
+    let Some(mut truth) = truth else { return };
+    let command = |n: u8| joints.iter().find(|(j, _)| j.index == n).map(|(_, c)| *c);
+    match (command(2), command(3)) {
+        (Some(ArmJointCommand::Torque(t2)), Some(ArmJointCommand::Torque(t3))) => {
+            let next = arm::integrate(
+                &truth.plant,
+                &truth.state,
+                &Joints2::new(t2, t3),
+                disturbance.0,
+                clock.now(),
+                clock.dt(),
+            );
+            match next {
+                Some(x) => truth.state = x,
+                // The plant cannot produce a non-finite state from finite torques; brake if it did.
+                None => {
+                    tracing::error!(tick = clock.tick, "arm integration gave a non-finite state; braking");
+                    truth.state = Vector4::new(truth.state[0], truth.state[1], 0.0, 0.0);
+                }
+            }
+        }
+        (c2, c3) => {
+            let hold = |c: Option<ArmJointCommand>, q: f64| match c {
+                Some(ArmJointCommand::Hold(target)) => target,
+                _ => q,
+            };
+            truth.state = Vector4::new(hold(c2, truth.state[0]), hold(c3, truth.state[1]), 0.0, 0.0);
+        }
+    }
+}
 
 /// Ground truth of the platform. Private: controllers only see measurements.
 #[derive(Resource)]
@@ -166,7 +274,14 @@ mod tests {
 
     fn app_with_robot(inject: Vec<PoseFault>) -> (App, TickRunner) {
         let mut app = App::empty();
-        app.add_plugins((TickPlugin { dt: 0.01 }, ModelBackendPlugin { seed: 0, inject }));
+        app.add_plugins((
+            TickPlugin { dt: 0.01 },
+            ModelBackendPlugin {
+                seed: 0,
+                inject,
+                ..Default::default()
+            },
+        ));
         let w = app.world_mut();
         w.spawn((
             Body {

@@ -8,7 +8,8 @@ use std::{path::PathBuf, process::ExitCode};
 
 use clap::{Parser, Subcommand};
 use ferroclimb::{
-    report::{self, RunRecord},
+    RunKind,
+    report::{self, ControllerMetrics, RunRecord, TraceRef},
     scene::{self, LoadedScene},
 };
 
@@ -132,11 +133,14 @@ pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Ex
         .iter()
         .map(|r| RunRecord {
             name: &r.name,
-            samples: &r.samples,
+            trace: match r.kind {
+                RunKind::Platform => TraceRef::Platform(&r.samples),
+                RunKind::Arm => TraceRef::Arm(&r.arm),
+            },
             fault: r.fault.as_ref().map(|f| f.to_string()),
         })
         .collect();
-    let outputs = report::write_platform_outputs(
+    let outputs = report::write_outputs(
         &dir,
         &s.name,
         s.run.dt.get(),
@@ -145,6 +149,14 @@ pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Ex
         &scene::expand(s),
     )
     .map_err(|e| e.to_string())?;
+    // Learned CNN weights, so a later scene can start from them (`init: File(...)`).
+    for r in &runs {
+        if let Some((shape, weights)) = &r.learned {
+            let path = dir.join(format!("{}_weights.ron", r.name));
+            report::csv::write_atomic(&path, scene::weights::weights_text(weights, shape).as_bytes())
+                .map_err(|e| e.to_string())?;
+        }
+    }
     Ok(Executed {
         loaded,
         runs,
@@ -161,29 +173,39 @@ fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
         dir,
     } = execute(path, out)?;
     let s = &loaded.scene;
-    println!(
-        "scene `{}`: {} controller(s), output in {}",
-        s.name,
-        runs.len(),
-        dir.display()
-    );
+    println!("scene `{}`: {} run(s), output in {}", s.name, runs.len(), dir.display());
+    let show = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.3} s"));
     for r in &runs {
-        let m = &outputs.controllers[&r.name];
-        let st = |sig: &str| match m.settling_at(sig, 0.01).and_then(report::Settling::time) {
-            Some(t) => format!("{t:.3} s"),
-            None => "never".into(),
-        };
-        println!(
-            "  {:<12} {} ticks, t(|e|<0.01): x_e {}, y_e {}, θ_e {}; d̂ end {:.5} m; HFrms>50Hz v {:.2e}, ω {:.2e}",
-            r.name,
-            m.ticks,
-            st("x_e"),
-            st("y_e"),
-            st("theta_e"),
-            m.d_hat_final.unwrap_or(f64::NAN),
-            m.hf_rms_above_50hz["v"],
-            m.hf_rms_above_50hz["omega"],
-        );
+        match &outputs.controllers[&r.name] {
+            ControllerMetrics::Platform(m) => {
+                let st = |sig: &str| show(m.settling_at(sig, 0.01).and_then(report::Settling::time));
+                println!(
+                    "  {:<24} {} ticks, t(|e|<0.01): x_e {}, y_e {}, θ_e {}; d̂ end {:.5} m; HFrms>50Hz v {:.2e}, ω {:.2e}",
+                    r.name,
+                    m.ticks,
+                    st("x_e"),
+                    st("y_e"),
+                    st("theta_e"),
+                    m.d_hat_final.unwrap_or(f64::NAN),
+                    m.hf_rms_above_50hz["v"],
+                    m.hf_rms_above_50hz["omega"],
+                );
+            }
+            ControllerMetrics::Arm(m) => println!(
+                "  {:<24} {} ticks, t(max|e|<0.01) {}, t(max|e|<0.001) {}; max|e| after 0.5 s {:.2e}, after 1 s {:.2e}; \
+                 RMS e [1,10] s {:.2e} / {:.2e}; TV τ [1,10] s {:.1} / {:.1}",
+                r.name,
+                m.ticks,
+                show(m.settling_at("e", 0.01)),
+                show(m.settling_at("e", 0.001)),
+                m.max_error_after_0_5s,
+                m.max_error_after_1s,
+                m.rms_error_1_10s["e2"],
+                m.rms_error_1_10s["e3"],
+                m.total_variation_tau_1_10s["tau2"],
+                m.total_variation_tau_1_10s["tau3"],
+            ),
+        }
     }
     if !outputs.claims.is_empty() {
         println!();

@@ -58,7 +58,7 @@ fn run_writes_csvs_metrics_plots_and_prints_the_claims() {
         let bytes = std::fs::read(out.join(format!("{png}.png"))).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{png}");
     }
-    assert!(stdout.contains("| claim (§4.1) | measured | verdict |"), "{stdout}");
+    assert!(stdout.contains("| claim | measured | verdict |"), "{stdout}");
     let expanded = std::fs::read_to_string(out.join("scene.ron")).unwrap();
     assert!(
         expanded.contains("Inline(\n                pair: Front,"),

@@ -1,0 +1,45 @@
+//! Components of the arm controller: gains, reference, the CNN compensator and outputs.
+
+use bevy_ecs::prelude::*;
+use ferroclimb_control::{arm_smc::ArmGains, arm_smc::ArmStep, cnn::CnnCompensator};
+use ferroclimb_model::arm::{JointReferenceSample, JointSinusoid};
+
+/// The sliding-mode controller of arm joints 2 and 3 (§3.5, eq. 27).
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct ArmController {
+    /// The controller's name in the scene.
+    pub name: String,
+    /// Gains and nominal model.
+    pub gains: ArmGains,
+    /// The joint numbers it drives (2 and 3 in the paper).
+    pub joints: [u8; 2],
+}
+
+/// The joint trajectory the arm tracks.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct ArmReference(pub JointSinusoid);
+
+/// The CNN compensator's weights and delay line, or `None` for plain SMC.
+#[derive(Component, Clone, Debug)]
+pub struct ArmCompensator(pub Option<CnnCompensator>);
+
+/// The last arm control step, for the record. `None` before the first step and while faulted.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct ArmTelemetry(pub Option<ArmTelemetrySample>);
+
+/// One arm control step as recorded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmTelemetrySample {
+    /// Measured (q, q̇) of the two joints.
+    pub q: [f64; 2],
+    /// Measured q̇.
+    pub dq: [f64; 2],
+    /// The reference used.
+    pub reference: JointReferenceSample,
+    /// The step's outputs.
+    pub step: ArmStep,
+}
+
+/// Gravity of the world, m/s², for backends with forces.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct Gravity(pub [f64; 3]);
