@@ -63,23 +63,23 @@ pub fn high_frequency_rms(u: &[f64], dt: f64, cutoff_hz: f64) -> f64 {
     (power / (n as f64 * n as f64)).sqrt()
 }
 
-/// Max |x| over samples with t ≥ `from`.
-pub fn max_abs_after(t: &[f64], x: &[f64], from: f64) -> f64 {
+/// Max |x| over samples with t ≥ `from`; `None` if there are none (a run that ended early).
+pub fn max_abs_after(t: &[f64], x: &[f64], from: f64) -> Option<f64> {
     t.iter()
         .zip(x)
         .filter(|(ti, _)| **ti >= from)
         .map(|(_, v)| v.abs())
-        .fold(0.0, f64::max)
+        .reduce(f64::max)
 }
 
-/// RMS of x over samples with t in [from, to].
-pub fn rms_between(t: &[f64], x: &[f64], from: f64, to: f64) -> f64 {
+/// RMS of x over samples with t in [from, to]; `None` if there are none.
+pub fn rms_between(t: &[f64], x: &[f64], from: f64, to: f64) -> Option<f64> {
     let (sum, n) = t
         .iter()
         .zip(x)
         .filter(|(ti, _)| **ti >= from && **ti <= to)
         .fold((0.0, 0usize), |(s, n), (_, v)| (s + v * v, n + 1));
-    if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
+    (n > 0).then(|| (sum / n as f64).sqrt())
 }
 
 #[cfg(test)]
@@ -128,8 +128,10 @@ mod tests {
     fn windows_pick_the_right_samples() {
         let t = times(11, 0.1);
         let x: Vec<f64> = t.iter().map(|t| if *t < 0.45 { 10.0 } else { 2.0 }).collect();
-        assert_eq!(max_abs_after(&t, &x, 0.5), 2.0);
-        assert!((rms_between(&t, &x, 0.5, 1.0) - 2.0).abs() < 1e-12);
+        assert_eq!(max_abs_after(&t, &x, 0.5), Some(2.0));
+        assert!((rms_between(&t, &x, 0.5, 1.0).unwrap() - 2.0).abs() < 1e-12);
+        assert_eq!(max_abs_after(&t, &x, 5.0), None);
+        assert_eq!(rms_between(&t, &x, 5.0, 6.0), None);
     }
 
     proptest! {

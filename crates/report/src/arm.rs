@@ -43,16 +43,17 @@ pub struct ArmMetrics {
     /// Settling of |e2|, |e3|, of both together (`e`, the larger of the two) and of both
     /// velocity errors together (`de`), per threshold.
     pub settling: BySignal<BTreeMap<String, Settling>>,
-    /// Max |e| over both joints after 0.5 s.
-    pub max_error_after_0_5s: f64,
+    /// Max |e| over both joints after 0.5 s (`null` if the run ended before; so for every
+    /// window below).
+    pub max_error_after_0_5s: Option<f64>,
     /// Max |e| over both joints after 1 s.
-    pub max_error_after_1s: f64,
+    pub max_error_after_1s: Option<f64>,
     /// RMS of e2 and e3 on [1, 10] s.
-    pub rms_error_1_10s: BySignal<f64>,
+    pub rms_error_1_10s: BySignal<Option<f64>>,
     /// Total variation of τ2 and τ3 on [1, 10] s.
-    pub total_variation_tau_1_10s: BySignal<f64>,
+    pub total_variation_tau_1_10s: BySignal<Option<f64>>,
     /// HFrms(> 50 Hz) of τ2 and τ3 on [1, 10] s.
-    pub hf_rms_tau_above_50hz_1_10s: BySignal<f64>,
+    pub hf_rms_tau_above_50hz_1_10s: BySignal<Option<f64>>,
     /// Max |τ| over the run, N·m.
     pub max_abs_tau: f64,
     /// The latched fault that ended the run early, if any.
@@ -101,11 +102,23 @@ impl ArmMetrics {
                 .collect(),
             total_variation_tau_1_10s: [("tau2", &tau[0]), ("tau3", &tau[1])]
                 .into_iter()
-                .map(|(n, x)| (n, m::total_variation(&window(x))))
+                .map(|(n, x)| {
+                    (
+                        n,
+                        Some(window(x)).filter(|w| w.len() > 1).map(|w| m::total_variation(&w)),
+                    )
+                })
                 .collect(),
             hf_rms_tau_above_50hz_1_10s: [("tau2", &tau[0]), ("tau3", &tau[1])]
                 .into_iter()
-                .map(|(n, x)| (n, m::high_frequency_rms(&window(x), dt, 50.0)))
+                .map(|(n, x)| {
+                    (
+                        n,
+                        Some(window(x))
+                            .filter(|w| w.len() > 1)
+                            .map(|w| m::high_frequency_rms(&w, dt, 50.0)),
+                    )
+                })
                 .collect(),
             max_abs_tau: tau.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs())),
             fault,
@@ -122,6 +135,20 @@ fn show(t: Option<f64>) -> String {
     t.map_or("never".into(), |t| format!("{t:.3} s"))
 }
 
+/// A number, or `n/a` for a window the run did not reach.
+fn num(x: Option<f64>) -> String {
+    x.map_or("n/a".into(), |v| format!("{v:.2e}"))
+}
+
+/// The sum, or the largest, of a map's values; `None` if any is missing.
+fn sum(map: &BySignal<Option<f64>>) -> Option<f64> {
+    map.values().copied().sum()
+}
+
+fn largest(map: &BySignal<Option<f64>>) -> Option<f64> {
+    map.values().try_fold(0.0f64, |a, b| b.map(|b| a.max(b)))
+}
+
 /// The §4.3 claims for `cnn` against the traditional `smc` (and `smc_robust` if present).
 pub fn arm_claims(cnn: &ArmMetrics, smc: &ArmMetrics, robust: Option<&ArmMetrics>) -> Vec<Claim> {
     let mut claims = Vec::new();
@@ -129,12 +156,12 @@ pub fn arm_claims(cnn: &ArmMetrics, smc: &ArmMetrics, robust: Option<&ArmMetrics
     claims.push(Claim {
         claim: "q2, q3 converge within 0.5 s with errors not above 0.01".into(),
         measured: format!(
-            "t(max|e|<0.01) {}; max |e| after 0.5 s {:.2e}, after 1 s {:.2e} (smc {:.2e}, {:.2e})",
+            "t(max|e|<0.01) {}; max |e| after 0.5 s {}, after 1 s {} (smc {}, {})",
             show(te),
-            cnn.max_error_after_0_5s,
-            cnn.max_error_after_1s,
-            smc.max_error_after_0_5s,
-            smc.max_error_after_1s
+            num(cnn.max_error_after_0_5s),
+            num(cnn.max_error_after_1s),
+            num(smc.max_error_after_0_5s),
+            num(smc.max_error_after_1s)
         ),
         verdict: if te.is_some_and(|t| t <= 0.5) {
             Verdict::Holds
@@ -155,36 +182,36 @@ pub fn arm_claims(cnn: &ArmMetrics, smc: &ArmMetrics, robust: Option<&ArmMetrics
             Verdict::DoesNotHold
         },
     });
-    let tv = |m: &ArmMetrics| m.total_variation_tau_1_10s.values().sum::<f64>();
-    let hf = |m: &ArmMetrics| m.hf_rms_tau_above_50hz_1_10s.values().fold(0.0f64, |a, b| a.max(*b));
+    let tv = |m: &ArmMetrics| sum(&m.total_variation_tau_1_10s);
+    let hf = |m: &ArmMetrics| largest(&m.hf_rms_tau_above_50hz_1_10s);
     let robust_text = robust.map_or(String::new(), |r| {
-        format!("; smc_robust TV {:.1}, HFrms {:.2e}", tv(r), hf(r))
+        format!("; smc_robust TV {}, HFrms {}", num(tv(r)), num(hf(r)))
     });
     claims.push(Claim {
         claim: "the CNN-SMC control signal is smoother than the traditional SMC's (TV of τ on [1, 10] s)".into(),
         measured: format!(
-            "TV τ2+τ3: cnn {:.3}, smc {:.3}; HFrms(>50 Hz) max: cnn {:.2e}, smc {:.2e}{robust_text}",
-            tv(cnn),
-            tv(smc),
-            hf(cnn),
-            hf(smc)
+            "TV τ2+τ3: cnn {}, smc {}; HFrms(>50 Hz) max: cnn {}, smc {}{robust_text}",
+            num(tv(cnn)),
+            num(tv(smc)),
+            num(hf(cnn)),
+            num(hf(smc))
         ),
-        verdict: if tv(cnn) < tv(smc) {
+        verdict: if matches!((tv(cnn), tv(smc)), (Some(a), Some(b)) if a < b) {
             Verdict::Holds
         } else {
             Verdict::DoesNotHold
         },
     });
-    let rms = |m: &ArmMetrics| m.rms_error_1_10s.values().fold(0.0f64, |a, b| a.max(*b));
-    let robust_rms = robust.map_or(String::new(), |r| format!(", smc_robust {:.2e}", rms(r)));
+    let rms = |m: &ArmMetrics| largest(&m.rms_error_1_10s);
+    let robust_rms = robust.map_or(String::new(), |r| format!(", smc_robust {}", num(rms(r))));
     claims.push(Claim {
         claim: "the CNN compensation tracks more accurately than the traditional SMC (RMS e on [1, 10] s)".into(),
         measured: format!(
-            "max over joints of RMS e: cnn {:.2e}, smc {:.2e}{robust_rms}",
-            rms(cnn),
-            rms(smc)
+            "max over joints of RMS e: cnn {}, smc {}{robust_rms}",
+            num(rms(cnn)),
+            num(rms(smc))
         ),
-        verdict: if rms(cnn) < rms(smc) {
+        verdict: if matches!((rms(cnn), rms(smc)), (Some(a), Some(b)) if a < b) {
             Verdict::Holds
         } else {
             Verdict::DoesNotHold

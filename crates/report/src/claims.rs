@@ -70,7 +70,7 @@ pub fn platform_claims(new: &PlatformMetrics, traditional: &PlatformMetrics, d_t
             show(new.settling_at("x_e", 0.01)),
             show(new.settling_at("y_e", 0.01)),
             show(new.settling_at("theta_e", 0.01)),
-            new.max_error_after_2s.values().fold(0.0f64, |a, b| a.max(*b)),
+            new.max_error_after_2s.values().flatten().fold(0.0f64, |a, b| a.max(*b)),
         ),
         verdict: Verdict::of(within(new, &pose, 0.01, 2.0)),
     });

@@ -59,10 +59,10 @@ pub struct PlatformMetrics {
     pub total_variation_after_2s: BySignal<f64>,
     /// HFrms(> 50 Hz) of v and ω on t ≥ 2 s.
     pub hf_rms_above_50hz_after_2s: BySignal<f64>,
-    /// Max |x_e|, |y_e|, |θ_e| after 2 s.
-    pub max_error_after_2s: BySignal<f64>,
-    /// RMS of x_e, y_e, θ_e after 2 s.
-    pub rms_error_after_2s: BySignal<f64>,
+    /// Max |x_e|, |y_e|, |θ_e| after 2 s (`null` if the run ended before).
+    pub max_error_after_2s: BySignal<Option<f64>>,
+    /// RMS of x_e, y_e, θ_e after 2 s (`null` if the run ended before).
+    pub rms_error_after_2s: BySignal<Option<f64>>,
     /// The latched fault that ended the run early, if any.
     pub fault: Option<String>,
 }
@@ -118,8 +118,12 @@ impl PlatformMetrics {
             hf_rms_above_50hz_after_2s: each(&["v", "omega"], &|u| {
                 m::high_frequency_rms(&u[from_2s.min(u.len())..], dt, 50.0)
             }),
-            max_error_after_2s: each(&["x_e", "y_e", "theta_e"], &|x| m::max_abs_after(&c.t, x, 2.0)),
-            rms_error_after_2s: each(&["x_e", "y_e", "theta_e"], &|x| m::rms_between(&c.t, x, 2.0, end)),
+            max_error_after_2s: ["x_e", "y_e", "theta_e"]
+                .map(|n| (n, m::max_abs_after(&c.t, sig(n), 2.0)))
+                .into(),
+            rms_error_after_2s: ["x_e", "y_e", "theta_e"]
+                .map(|n| (n, m::rms_between(&c.t, sig(n), 2.0, end)))
+                .into(),
             fault,
         }
     }

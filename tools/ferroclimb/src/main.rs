@@ -175,6 +175,7 @@ fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
     let s = &loaded.scene;
     println!("scene `{}`: {} run(s), output in {}", s.name, runs.len(), dir.display());
     let show = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.3} s"));
+    let num = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{v:.2e}"));
     for r in &runs {
         match &outputs.controllers[&r.name] {
             ControllerMetrics::Platform(m) => {
@@ -192,18 +193,18 @@ fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
                 );
             }
             ControllerMetrics::Arm(m) => println!(
-                "  {:<24} {} ticks, t(max|e|<0.01) {}, t(max|e|<0.001) {}; max|e| after 0.5 s {:.2e}, after 1 s {:.2e}; \
-                 RMS e [1,10] s {:.2e} / {:.2e}; TV τ [1,10] s {:.1} / {:.1}",
+                "  {:<24} {} ticks, t(max|e|<0.01) {}, t(max|e|<0.001) {}; max|e| after 0.5 s {}, after 1 s {}; \
+                 RMS e [1,10] s {} / {}; TV τ [1,10] s {} / {}",
                 r.name,
                 m.ticks,
                 show(m.settling_at("e", 0.01)),
                 show(m.settling_at("e", 0.001)),
-                m.max_error_after_0_5s,
-                m.max_error_after_1s,
-                m.rms_error_1_10s["e2"],
-                m.rms_error_1_10s["e3"],
-                m.total_variation_tau_1_10s["tau2"],
-                m.total_variation_tau_1_10s["tau3"],
+                num(m.max_error_after_0_5s),
+                num(m.max_error_after_1s),
+                num(m.rms_error_1_10s["e2"]),
+                num(m.rms_error_1_10s["e3"]),
+                num(m.total_variation_tau_1_10s["tau2"]),
+                num(m.total_variation_tau_1_10s["tau3"]),
             ),
         }
     }
