@@ -146,13 +146,14 @@ mod tests {
         ) {
             let (q0, qd0) = (Pose::new(x, y, th), Pose::new(xd, yd, thd));
             let (u, u_d) = (Twist::new(v, w), Twist::new(vd, wd));
-            let h = 1e-3;
+            // Central differences: truncation error O(h²), rounding O(ε/h).
+            let h = 1e-4;
             // Step both systems back and forth by h with RK4 from the same point.
             let fwd = closed_form_error(h, q0, qd0, u, u_d, d);
             let back = closed_form_error(h, q0, qd0, Twist::new(-v, -w), Twist::new(-vd, -wd), d);
             let numeric = (fwd - back) / (2.0 * h);
             let analytic = error_dynamics(&tracking_error(&q0, &qd0), u, u_d, d);
-            prop_assert!((numeric - analytic).norm() < 1e-5, "numeric {numeric} analytic {analytic}");
+            prop_assert!((numeric - analytic).norm() < 1e-6, "numeric {numeric} analytic {analytic}");
         }
 
         #[test]

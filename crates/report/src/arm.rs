@@ -43,6 +43,8 @@ pub struct ArmMetrics {
     /// Settling of |e2|, |e3|, of both together (`e`, the larger of the two) and of both
     /// velocity errors together (`de`), per threshold.
     pub settling: BySignal<BTreeMap<String, Settling>>,
+    /// Max |e| over both joints on [0, 0.5] s: the transient a warm start changes.
+    pub max_error_until_0_5s: Option<f64>,
     /// Max |e| over both joints after 0.5 s (`null` if the run ended before; so for every
     /// window below).
     pub max_error_after_0_5s: Option<f64>,
@@ -94,6 +96,12 @@ impl ArmMetrics {
         Self {
             ticks: samples.len(),
             settling,
+            max_error_until_0_5s: t
+                .iter()
+                .zip(both)
+                .filter(|(ti, _)| **ti <= 0.5)
+                .map(|(_, v)| *v)
+                .reduce(f64::max),
             max_error_after_0_5s: m::max_abs_after(&t, both, 0.5),
             max_error_after_1s: m::max_abs_after(&t, both, 1.0),
             rms_error_1_10s: [("e2", &signals["e2"]), ("e3", &signals["e3"])]

@@ -193,12 +193,13 @@ fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
                 );
             }
             ControllerMetrics::Arm(m) => println!(
-                "  {:<24} {} ticks, t(max|e|<0.01) {}, t(max|e|<0.001) {}; max|e| after 0.5 s {}, after 1 s {}; \
+                "  {:<24} {} ticks, t(max|e|<0.01) {}, t(max|e|<0.001) {}; max|e| on [0,0.5] s {}, after 0.5 s {}, after 1 s {}; \
                  RMS e [1,10] s {} / {}; TV τ [1,10] s {} / {}",
                 r.name,
                 m.ticks,
                 show(m.settling_at("e", 0.01)),
                 show(m.settling_at("e", 0.001)),
+                num(m.max_error_until_0_5s),
                 num(m.max_error_after_0_5s),
                 num(m.max_error_after_1s),
                 num(m.rms_error_1_10s["e2"]),
