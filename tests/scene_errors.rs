@@ -16,6 +16,20 @@ fn error_of(test: &str, from: &str, to: &str) -> (String, String) {
     (err.replace(&prefix, ""), text)
 }
 
+/// Loads the paper scene with its shared robot (`parts/paper_robot.ron`) edited; returns the
+/// error text (temp folder stripped) and the robot file's text as the robot's parameters make it.
+fn robot_error_of(test: &str, from: &str, to: &str) -> (String, String) {
+    let dir = scene_dir(test);
+    let path = edited_scene(&dir, "scene.ron", "", "");
+    let robot = common::edit_part(&dir, "paper_robot.ron", from, to);
+    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    let prefix = format!("{}/", dir.display());
+    (
+        err.replace(&prefix, ""),
+        robot.replace("${q2}", "0.0").replace("${q3}", "0.0"),
+    )
+}
+
 #[test]
 fn malformed_ron() {
     let (err, text) = error_of(
@@ -42,12 +56,13 @@ fn unknown_key() {
 
 #[test]
 fn unknown_variant_in_an_included_part_names_the_parameter() {
-    let (err, text) = error_of(
+    let (err, robot) = robot_error_of(
         "bad-param",
         "\"pair\": \"Front\", \"axle_x\": 0.30",
         "\"pair\": \"Centre\", \"axle_x\": 0.30",
     );
-    let (l, c) = position_of(&text, "\"parts/wheel_pair.ron\"");
+    let (l, c) = position_of(&robot, "\"wheel_pair.ron\"");
+    let (sl, sc) = position_of(&common::paper_platform_text(), "\"parts/paper_robot.ron\"");
     let (pl, pc) = position_of(
         &std::fs::read_to_string("scenes/parts/wheel_pair.ron").unwrap(),
         "${pair}",
@@ -56,7 +71,8 @@ fn unknown_variant_in_an_included_part_names_the_parameter() {
         err,
         format!(
             "parts/wheel_pair.ron:{pl}:{pc}: Unexpected variant named `Centre` in enum `Pair`, expected one of `Front`, \
-             `Middle`, or `Rear` instead\n  note: in the value of parameter `pair`\n  note: included from scene.ron:{l}:{c}"
+             `Middle`, or `Rear` instead\n  note: in the value of parameter `pair`\n  note: included from \
+             parts/paper_robot.ron:{l}:{c}\n  note: included from scene.ron:{sl}:{sc}"
         )
     );
 }
@@ -83,14 +99,14 @@ fn parameter_out_of_range() {
 
 #[test]
 fn missing_include() {
-    let (err, text) = error_of(
+    let (err, robot) = robot_error_of(
         "missing-include",
-        "\"parts/lift_leg.ron\", params: {\"pair\": \"Rear\"}",
-        "\"parts/lift_legs.ron\", params: {\"pair\": \"Rear\"}",
+        "\"lift_leg.ron\", params: {\"pair\": \"Rear\"}",
+        "\"lift_legs.ron\", params: {\"pair\": \"Rear\"}",
     );
-    let (l, c) = position_of(&text, "\"parts/lift_legs.ron\"");
+    let (l, c) = position_of(&robot, "\"lift_legs.ron\"");
     assert!(
-        err.starts_with(&format!("scene.ron:{l}:{c}: cannot read included file `"))
+        err.starts_with(&format!("parts/paper_robot.ron:{l}:{c}: cannot read included file `"))
             && err.contains("parts/lift_legs.ron"),
         "{err}"
     );
@@ -98,19 +114,20 @@ fn missing_include() {
 
 #[test]
 fn unused_include_parameter() {
-    let (err, text) = error_of(
+    let (err, robot) = robot_error_of(
         "unused-param",
         "{\"pair\": \"Rear\"}",
         "{\"pair\": \"Rear\", \"stroke\": 0.2}",
     );
-    let needle = "\"parts/lift_leg.ron\", params: {\"pair\": \"Rear\"";
-    let (l, c) = position_of(&text, needle);
+    let (l, c) = position_of(&robot, "\"lift_leg.ron\", params: {\"pair\": \"Rear\"");
     assert!(
-        err.starts_with(&format!("scene.ron:{l}:{c}: parameter `stroke` is given but `")),
+        err.starts_with(&format!(
+            "parts/paper_robot.ron:{l}:{c}: parameter `stroke` is given but `"
+        )),
         "{err}"
     );
     assert!(
-        err.ends_with("parts/lift_leg.ron` does not use it; it uses: pair"),
+        err.contains("parts/lift_leg.ron` does not use it; it uses: pair"),
         "{err}"
     );
 }
@@ -141,28 +158,28 @@ fn dt_that_does_not_divide_the_duration() {
 
 #[test]
 fn duplicated_wheel_pair() {
-    let (err, text) = error_of(
+    let (err, robot) = robot_error_of(
         "dup-pair",
         "\"pair\": \"Rear\", \"axle_x\"",
         "\"pair\": \"Front\", \"axle_x\"",
     );
-    let (l, c) = position_of(&text, "wheel_pairs");
+    let (l, c) = position_of(&robot, "wheel_pairs");
     assert_eq!(
         err,
         format!(
-            "scene.ron:{l}:{c}: robot.wheel_pairs: pair Front is given 2 times; expected Front, Middle and Rear once each"
+            "parts/paper_robot.ron:{l}:{c}: robot.wheel_pairs: pair Front is given 2 times; expected Front, Middle and Rear once each"
         )
     );
 }
 
 #[test]
 fn sensor_rate_that_is_not_a_tick_divider() {
-    let (err, text) = error_of("rate", "Lidar(rate_hz: 50.0", "Lidar(rate_hz: 30.0");
-    let (l, c) = position_of(&text, "sensors");
+    let (err, robot) = robot_error_of("rate", "Lidar(rate_hz: 50.0", "Lidar(rate_hz: 30.0");
+    let (l, c) = position_of(&robot, "sensors");
     assert_eq!(
         err,
         format!(
-            "scene.ron:{l}:{c}: robot.sensors: rate 30 Hz with dt = 0.001 s; expected 1/dt divided by a whole number"
+            "parts/paper_robot.ron:{l}:{c}: robot.sensors: rate 30 Hz with dt = 0.001 s; expected 1/dt divided by a whole number"
         )
     );
 }

@@ -44,3 +44,13 @@ pub fn position_of(text: &str, needle: &str) -> (usize, usize) {
     let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, col)
 }
+
+/// Edits `parts/<part>` in `dir` (a folder from `scene_dir`): `from` must occur.
+pub fn edit_part(dir: &Path, part: &str, from: &str, to: &str) -> String {
+    let path = dir.join("parts").join(part);
+    let text = std::fs::read_to_string(&path).expect("part");
+    assert!(text.contains(from), "parts/{part} has no `{from}`");
+    let edited = text.replacen(from, to, 1);
+    std::fs::write(&path, &edited).expect("write part");
+    edited
+}

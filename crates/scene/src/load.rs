@@ -11,7 +11,7 @@ use serde::de::DeserializeOwned;
 use crate::{
     error::SceneError,
     locate::Locator,
-    schema::{ParamValue, Part, Scene},
+    schema::{ParamValue, Part, Robot, Scene, SceneFile},
     validate,
 };
 
@@ -40,19 +40,53 @@ pub fn load(path: impl AsRef<Path>) -> Result<LoadedScene, SceneError> {
 /// Parses, resolves and validates scene `text`, reporting errors against `path`; includes
 /// are resolved relative to `path`'s folder.
 pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
-    let mut scene: Scene = parse(path, text, &Substitutions::default())?;
+    let file: SceneFile = parse(path, text, &Substitutions::default())?;
     let parent = IncludeSite {
-        path,
+        path: path.to_path_buf(),
         locator: Locator::new(text),
     };
     let mut seen = BTreeMap::new();
-    for part in &mut scene.robot.wheel_pairs {
-        parent.resolve(part, &mut seen)?;
+    // The robot may itself be included; its parts are then relative to the robot's file.
+    let mut robot_include_at: Option<String> = None;
+    let (mut robot, robot_site) = match file.robot {
+        Part::Inline(robot) => (robot, None),
+        Part::Include { file, params } => {
+            robot_include_at = parent
+                .locator
+                .string(&file, 0)
+                .map(|(l, c)| format!("{}:{l}:{c}", path.display()));
+            let (robot, site) = parent.include::<Robot>(&file, &params, &mut seen)?;
+            (robot, Some(site))
+        }
+    };
+    let site = robot_site.as_ref().unwrap_or(&parent);
+    let mut seen_in_robot = BTreeMap::new();
+    let seen_parts = if robot_site.is_some() {
+        &mut seen_in_robot
+    } else {
+        &mut seen
+    };
+    // Errors in the robot's own includes also say where the robot was included from.
+    let robot_note = |e: SceneError| match (&robot_site, &robot_include_at) {
+        (Some(_), Some(at)) => e.with_note(format!("included from {at}")),
+        _ => e,
+    };
+    for part in &mut robot.wheel_pairs {
+        site.resolve(part, seen_parts).map_err(robot_note)?;
     }
-    for part in &mut scene.robot.lift_legs {
-        parent.resolve(part, &mut seen)?;
+    for part in &mut robot.lift_legs {
+        site.resolve(part, seen_parts).map_err(robot_note)?;
     }
-    validate::scene(&scene, path, &parent.locator)?;
+    let mut scene = Scene {
+        name: file.name,
+        robot,
+        world: file.world,
+        backend: file.backend,
+        controllers: file.controllers,
+        run: file.run,
+    };
+    let robot_at = robot_site.as_ref().map(|r| (r.path.as_path(), &r.locator));
+    validate::scene(&scene, (path, &parent.locator), robot_at)?;
     resolve_weights(&mut scene, path, &parent.locator)?;
     Ok(LoadedScene {
         path: path.to_path_buf(),
@@ -98,7 +132,7 @@ pub fn expand(scene: &Scene) -> String {
     let pretty = ron::ser::PrettyConfig::new()
         .struct_names(true)
         .indentor("    ".to_string());
-    match ron_options().to_string_pretty(scene, pretty) {
+    match ron_options().to_string_pretty(&scene.to_file(), pretty) {
         Ok(s) => s,
         // Serialising plain data to a String cannot fail; say so rather than panic.
         Err(e) => format!("// the scene could not be printed: {e}"),
@@ -173,12 +207,12 @@ fn found_at(text: &str, line: usize, col: usize) -> Option<String> {
 }
 
 /// The including file: where include errors are reported.
-struct IncludeSite<'a> {
-    path: &'a Path,
+struct IncludeSite {
+    path: PathBuf,
     locator: Locator,
 }
 
-impl IncludeSite<'_> {
+impl IncludeSite {
     /// Replaces an `Include` by the part it names. `seen` counts includes of each file so an
     /// error points at the right one.
     fn resolve<T: DeserializeOwned>(
@@ -186,28 +220,46 @@ impl IncludeSite<'_> {
         part: &mut Part<T>,
         seen: &mut BTreeMap<String, usize>,
     ) -> Result<(), SceneError> {
-        let Part::Include { file, params } = part else {
+        let Part::Include { file, params } = &*part else {
             return Ok(());
         };
-        let nth = seen.entry(file.clone()).or_insert(0);
+        let (value, _) = self.include(file, params, seen)?;
+        *part = Part::Inline(value);
+        Ok(())
+    }
+
+    /// Reads, substitutes and parses an `Include`; returns the value and the included file as
+    /// a site for the includes inside it.
+    fn include<T: DeserializeOwned>(
+        &self,
+        file: &str,
+        params: &BTreeMap<String, ParamValue>,
+        seen: &mut BTreeMap<String, usize>,
+    ) -> Result<(T, IncludeSite), SceneError> {
+        let nth = seen.entry(file.to_string()).or_insert(0);
         let site = self.locator.string(file, *nth);
         *nth += 1;
         let here = match site {
             Some((l, c)) => format!("{}:{l}:{c}", self.path.display()),
             None => self.path.display().to_string(),
         };
-        let target = self.path.parent().unwrap_or(Path::new(".")).join(&*file);
+        let target = self.path.parent().unwrap_or(Path::new(".")).join(file);
         let template = std::fs::read_to_string(&target).map_err(|e| {
             SceneError::at(
-                self.path,
+                &self.path,
                 site,
                 format!("cannot read included file `{}`: {e}", target.display()),
             )
         })?;
-        let (text, subs) = substitute(&template, params, &target, &here, (self.path, site))?;
+        let (text, subs) = substitute(&template, params, &target, &here, (&self.path, site))?;
         let value = parse::<T>(&target, &text, &subs).map_err(|e| e.with_note(format!("included from {here}")))?;
-        *part = Part::Inline(value);
-        Ok(())
+        Ok((
+            value,
+            IncludeSite {
+                locator: Locator::new(&text),
+                path: target,
+            },
+        ))
     }
 }
 

@@ -11,11 +11,12 @@ use crate::values::{AboveOne, Fraction, NonNegative, Positive, Real};
 /// controllers to run and the run settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Scene {
+pub struct Scene<R = Robot> {
     /// Name of the scene, used for the default output folder.
     pub name: String,
-    /// The robot.
-    pub robot: Robot,
+    /// The robot: written in place as `Inline(Robot(...))`, or `Include(file: ..., params: ...)`
+    /// to share one robot between scenes. After loading it is always the resolved `Robot`.
+    pub robot: R,
     /// The surface and gravity.
     #[serde(default)]
     pub world: World,
@@ -25,6 +26,23 @@ pub struct Scene {
     pub controllers: Vec<Controller>,
     /// Step, duration, seed and output.
     pub run: Run,
+}
+
+/// A scene as written in its file, before its robot include is resolved.
+pub type SceneFile = Scene<Part<Robot>>;
+
+impl Scene {
+    /// The same scene with its robot written in place, as a file would hold it.
+    pub fn to_file(&self) -> SceneFile {
+        Scene {
+            name: self.name.clone(),
+            robot: Part::Inline(self.robot.clone()),
+            world: self.world.clone(),
+            backend: self.backend.clone(),
+            controllers: self.controllers.clone(),
+            run: self.run.clone(),
+        }
+    }
 }
 
 /// A part written in place or included from another file with parameters.

@@ -11,9 +11,17 @@ use crate::{
 /// The most ticks one run may have (the trace is kept in memory).
 pub const MAX_TICKS: u64 = 100_000_000;
 
-/// Checks a resolved scene; errors point at the key they concern in `path`.
-pub fn scene(scene: &Scene, path: &Path, at: &Locator) -> Result<(), SceneError> {
-    let err = |keys: &[&str], msg: String| SceneError::at(path, at.key(keys), msg);
+/// Checks a resolved scene; errors point at the key they concern: in the scene file, or for
+/// `robot.*` keys in the robot's own file when the robot was included.
+pub fn scene(
+    scene: &Scene,
+    (path, at): (&Path, &Locator),
+    robot_file: Option<(&Path, &Locator)>,
+) -> Result<(), SceneError> {
+    let err = |keys: &[&str], msg: String| match (keys.first(), robot_file) {
+        (Some(&"robot"), Some((file, robot_at))) => SceneError::at(file, robot_at.key(&keys[1..]), msg),
+        _ => SceneError::at(path, at.key(keys), msg),
+    };
 
     if scene.name.trim().is_empty() {
         return Err(err(&["name"], "name is empty; expected the scene's name".into()));

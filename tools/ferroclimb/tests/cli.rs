@@ -107,7 +107,7 @@ fn scene_expand_prints_a_scene_that_checks() {
 fn a_faulted_run_exits_non_zero_and_keeps_what_it_recorded() {
     let dir = temp("fault");
     std::fs::create_dir_all(dir.join("parts")).unwrap();
-    for part in ["wheel_pair.ron", "lift_leg.ron"] {
+    for part in ["wheel_pair.ron", "lift_leg.ron", "paper_robot.ron"] {
         std::fs::copy(root().join("scenes/parts").join(part), dir.join("parts").join(part)).unwrap();
     }
     let text = std::fs::read_to_string(root().join("scenes/paper_platform.ron")).unwrap();
