@@ -124,7 +124,16 @@ impl Simulation {
         let dt = scene.run.dt.get();
         let ticks = ticks(scene);
         let mut app = App::empty();
-        app.add_plugins((TickPlugin { dt }, SafetyPlugin, TracePlugin { ticks: ticks as usize }));
+        let arm = matches!(controller, Controller::Arm(_));
+        app.add_plugins((
+            TickPlugin { dt },
+            SafetyPlugin,
+            TracePlugin {
+                ticks: ticks as usize,
+                platform: !arm,
+                arm,
+            },
+        ));
         match &scene.backend {
             Backend::Model {
                 inject,
@@ -151,6 +160,7 @@ impl Simulation {
                     seed: scene.run.seed,
                     inject,
                     arm_disturbance,
+                    simulate_arm: arm,
                 })
             }
         };

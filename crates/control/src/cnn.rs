@@ -258,6 +258,8 @@ pub struct CnnCompensator {
     out: Vec<f64>,
     delta1: Vec<f64>,
     delta2: Vec<f64>,
+    v1_sum: Vec<f64>,
+    back1: Vec<f64>,
     bn: f64,
 }
 
@@ -285,6 +287,8 @@ impl CnnCompensator {
             out: vec![0.0; n],
             delta1: vec![0.0; m1 * w],
             delta2: vec![0.0; m2],
+            v1_sum: vec![0.0; w],
+            back1: vec![0.0; w],
             bn: learning.batch_norm.map_or(1.0, |eps| 1.0 / (1.0 + eps).sqrt()),
         })
     }
@@ -316,6 +320,10 @@ impl CnnCompensator {
     }
 
     /// Forward pass on the current history: V_D (eq. 17–22).
+    ///
+    /// conv2 sums kernel k over every input map (eq. 20), so z2(k) = b2(k) + Σ_p w2(k, p)
+    /// Σ_j V1(j, p): the map sum is formed once. Loops run over the independent output
+    /// positions innermost, so the additions do not wait on each other.
     pub fn forward(&mut self) -> &[f64] {
         let CnnShape {
             joints: n,
@@ -327,33 +335,36 @@ impl CnnCompensator {
         let w = self.shape.map_width();
         let wt = &self.weights;
         for j in 0..m1 {
-            for c in 0..w {
-                let mut acc = wt.b1[j];
-                for r in 0..n {
-                    for q in 0..k {
-                        acc += wt.w1[(j * n + r) * k + q] * self.history[r * z + c + q];
+            let z1 = &mut self.z1[j * w..(j + 1) * w];
+            z1.fill(wt.b1[j]);
+            for r in 0..n {
+                let row = &self.history[r * z..(r + 1) * z];
+                for q in 0..k {
+                    let weight = wt.w1[(j * n + r) * k + q];
+                    for (acc, x) in z1.iter_mut().zip(&row[q..q + w]) {
+                        *acc += weight * x;
                     }
                 }
-                self.z1[j * w + c] = acc;
-                self.v1[j * w + c] = (self.bn * acc).max(0.0);
+            }
+            for (v, acc) in self.v1[j * w..(j + 1) * w].iter_mut().zip(z1.iter()) {
+                *v = (self.bn * acc).max(0.0);
+            }
+        }
+        self.v1_sum.fill(0.0);
+        for j in 0..m1 {
+            for (sum, v) in self.v1_sum.iter_mut().zip(&self.v1[j * w..(j + 1) * w]) {
+                *sum += v;
             }
         }
         for kk in 0..m2 {
-            let mut acc = wt.b2[kk];
-            for j in 0..m1 {
-                for p in 0..w {
-                    acc += wt.w2[kk * w + p] * self.v1[j * w + p];
-                }
-            }
+            let kernel = &wt.w2[kk * w..(kk + 1) * w];
+            let acc = wt.b2[kk] + kernel.iter().zip(&self.v1_sum).map(|(a, b)| a * b).sum::<f64>();
             self.z2[kk] = acc;
             self.vv[kk] = (self.bn * acc).max(0.0);
         }
         for i in 0..n {
-            let mut acc = wt.bv[i];
-            for kk in 0..m2 {
-                acc += wt.wv[i * m2 + kk] * self.vv[kk];
-            }
-            self.out[i] = acc;
+            let row = &wt.wv[i * m2..(i + 1) * m2];
+            self.out[i] = wt.bv[i] + row.iter().zip(&self.vv).map(|(a, b)| a * b).sum::<f64>();
         }
         &self.out
     }
@@ -375,27 +386,35 @@ impl CnnCompensator {
             }
             g.bv[i] = -s[i];
         }
+        // Σ_j V1(j, p) was formed by the forward pass.
         for kk in 0..m2 {
             let back: f64 = (0..n).map(|i| -s[i] * wt.wv[i * m2 + kk]).sum();
             self.delta2[kk] = if self.z2[kk] > 0.0 { back * self.bn } else { 0.0 };
             for p in 0..w {
-                g.w2[kk * w + p] = self.delta2[kk] * (0..m1).map(|j| self.v1[j * w + p]).sum::<f64>();
+                g.w2[kk * w + p] = self.delta2[kk] * self.v1_sum[p];
             }
             g.b2[kk] = self.delta2[kk];
         }
+        // Σ_k δ2(k) w2(k, c) is the same for every conv1 map j; only the ReLU mask differs.
+        for c in 0..w {
+            self.back1[c] = (0..m2).map(|kk| self.delta2[kk] * wt.w2[kk * w + c]).sum();
+        }
         for j in 0..m1 {
             for c in 0..w {
-                let back: f64 = (0..m2).map(|kk| self.delta2[kk] * wt.w2[kk * w + c]).sum();
-                self.delta1[j * w + c] = if self.z1[j * w + c] > 0.0 { back * self.bn } else { 0.0 };
+                self.delta1[j * w + c] = if self.z1[j * w + c] > 0.0 {
+                    self.back1[c] * self.bn
+                } else {
+                    0.0
+                };
             }
+            let delta = &self.delta1[j * w..(j + 1) * w];
             for r in 0..n {
+                let row = &self.history[r * z..(r + 1) * z];
                 for q in 0..k {
-                    g.w1[(j * n + r) * k + q] = (0..w)
-                        .map(|c| self.delta1[j * w + c] * self.history[r * z + c + q])
-                        .sum();
+                    g.w1[(j * n + r) * k + q] = delta.iter().zip(&row[q..q + w]).map(|(d, x)| d * x).sum();
                 }
             }
-            g.b1[j] = (0..w).map(|c| self.delta1[j * w + c]).sum();
+            g.b1[j] = delta.iter().sum();
         }
     }
 

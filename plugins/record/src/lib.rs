@@ -14,13 +14,23 @@ use ferroclimb_core::{
 pub struct TracePlugin {
     /// Number of ticks to reserve room for.
     pub ticks: usize,
+    /// Record the platform controller.
+    pub platform: bool,
+    /// Record the arm controller.
+    pub arm: bool,
 }
 
 impl Plugin for TracePlugin {
     fn build(&self, app: &mut App) {
-        app.insert_resource(PlatformTrace::with_capacity(self.ticks))
-            .insert_resource(ArmTrace::with_capacity(self.ticks))
-            .add_systems(Tick, (record_platform, record_arm).in_set(TickSet::Record));
+        let room = |on: bool| if on { self.ticks } else { 0 };
+        app.insert_resource(PlatformTrace::with_capacity(room(self.platform)))
+            .insert_resource(ArmTrace::with_capacity(room(self.arm)));
+        if self.platform {
+            app.add_systems(Tick, record_platform.in_set(TickSet::Record));
+        }
+        if self.arm {
+            app.add_systems(Tick, record_arm.in_set(TickSet::Record));
+        }
     }
 }
 

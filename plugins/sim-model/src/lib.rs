@@ -36,6 +36,9 @@ pub struct ModelBackendPlugin {
     pub inject: Vec<PoseFault>,
     /// Disturbance torque on joints 2 and 3: d(t) = amplitude · sin(ω t), (amplitude, ω).
     pub arm_disturbance: (Joints2, f64),
+    /// Simulate arm joints 2 and 3 (eq. 10). Off, the arm stays where the scene puts it and
+    /// its systems are not scheduled at all (each costs about 0.1 µs a tick).
+    pub simulate_arm: bool,
 }
 
 /// A pose-sensor fault injected from a tick on.
@@ -55,14 +58,20 @@ impl Plugin for ModelBackendPlugin {
         app.insert_resource(Seed(self.seed))
             .insert_resource(InjectedFaults(self.inject.clone()))
             .insert_resource(ArmDisturbance(self.arm_disturbance))
-            .add_systems(bevy_app::Startup, (init_platform, init_arm))
+            .add_systems(bevy_app::Startup, init_platform)
             .add_systems(
                 Tick,
                 (
-                    (measure, measure_arm).in_set(TickSet::Sense),
-                    (integrate_platform, move_lift_legs, integrate_arm).in_set(TickSet::World),
+                    measure.in_set(TickSet::Sense),
+                    (integrate_platform, move_lift_legs).in_set(TickSet::World),
                 ),
             );
+        if self.simulate_arm {
+            app.add_systems(bevy_app::Startup, init_arm).add_systems(
+                Tick,
+                (measure_arm.in_set(TickSet::Sense), integrate_arm.in_set(TickSet::World)),
+            );
+        }
     }
 }
 

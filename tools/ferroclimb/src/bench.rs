@@ -3,7 +3,13 @@
 
 use std::{hint::black_box, path::Path, time::Instant};
 
-use ferroclimb::{Simulation, bare, scene};
+use ferroclimb::{
+    Simulation, bare,
+    scene::{
+        self,
+        schema::{Compensator, Controller},
+    },
+};
 
 /// Summary statistics of timings, in ns.
 struct Stats {
@@ -40,30 +46,101 @@ fn show(label: &str, unit: &str, scale: f64, s: &Stats) {
 pub fn run(path: &Path, runs: usize) -> Result<(), String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
     let s = &loaded.scene;
-    let controller = s.controllers.first().ok_or("the scene has no controller")?;
+    let plan = ferroclimb::plan(s)
+        .into_iter()
+        .next()
+        .ok_or("the scene has no controller")?;
     let ticks = ferroclimb::sim::ticks(s) as usize;
     if cfg!(debug_assertions) {
         println!("warning: debug build; build with --release for meaningful numbers");
     }
     println!(
-        "scene `{}`, controller `{}`, {ticks} ticks per run, {runs} runs\n",
-        s.name,
-        controller.name()
+        "scene `{}`, run `{}`, {ticks} ticks per run, {runs} runs\n",
+        s.name, plan.name
     );
+    match &plan.controller {
+        Controller::Platform(_) => {
+            let bare = || bare::from_scene(s, 0).ok_or("the first controller is not a platform controller");
+            compare(s, &plan, ticks, runs, bare, |b| {
+                black_box(b.tick());
+            })?;
+        }
+        Controller::Arm(spec) => {
+            if let Compensator::Cnn(cnn) = &spec.compensator {
+                cnn_tick(cnn, runs)?;
+            }
+            let bare = || bare::arm_from_scene(s, &plan).ok_or("the first controller is not an arm controller");
+            compare(s, &plan, ticks, runs, bare, |b| {
+                black_box(b.tick());
+            })?;
+        }
+    }
+    // End to end: load, run every controller, write CSVs, metrics and plots.
+    let dir = std::env::temp_dir().join(format!("ferroclimb-bench-{}", std::process::id()));
+    let mut e2e = Vec::new();
+    for _ in 0..runs.clamp(1, 10) {
+        let t0 = Instant::now();
+        black_box(crate::execute(path, Some(dir.clone()))?);
+        e2e.push(t0.elapsed().as_nanos() as f64);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    println!(
+        "end to end (load, {} run(s), CSVs + metrics.json + PNGs):",
+        ferroclimb::plan(s).len()
+    );
+    show("  ferroclimb run", "ms", 1e6, &stats(e2e));
+    Ok(())
+}
 
+/// One CNN tick (push e, forward, gradient step) on the scene's network, bare.
+fn cnn_tick(spec: &scene::schema::CnnSpec, runs: usize) -> Result<(), String> {
+    const BATCH: usize = 1000;
+    let mut cnn = scene::spawn::cnn(spec).map_err(|e| e.to_string())?;
+    let mut ns = Vec::new();
+    let mut k = 0u64;
+    for _ in 0..runs.max(3) * 10 {
+        let t0 = Instant::now();
+        for _ in 0..BATCH {
+            // Small, varying errors keep the network in its operating range.
+            let x = (k as f64 * 1e-3).sin() * 1e-2;
+            cnn.push_error(&[x, -x]);
+            black_box(cnn.compensate().map_err(|e| e.to_string())?);
+            cnn.learn(&[x, 0.5 * x], 1e-3).map_err(|e| e.to_string())?;
+            k += 1;
+        }
+        ns.push(t0.elapsed().as_nanos() as f64 / BATCH as f64);
+    }
+    println!(
+        "CNN forward + backward + update, {} parameters (mean of {BATCH}-tick batches):",
+        cnn.shape().parameters()
+    );
+    show("  CnnCompensator", "ns", 1.0, &stats(ns));
+    println!();
+    Ok(())
+}
+
+/// The tick, bare against the ECS, and whole runs of both.
+fn compare<B>(
+    s: &scene::Scene,
+    plan: &ferroclimb::RunPlan,
+    ticks: usize,
+    runs: usize,
+    new_bare: impl Fn() -> Result<B, &'static str>,
+    tick: impl Fn(&mut B),
+) -> Result<(), String> {
     // Per tick: batches of 100 consecutive ticks, timed as a batch, over fresh runs.
     const BATCH: usize = 100;
     let (mut bare_tick, mut ecs_tick) = (Vec::new(), Vec::new());
     for _ in 0..runs.max(3) {
-        let mut b = bare::from_scene(s, 0).ok_or("the first controller is not a platform controller")?;
+        let mut b = new_bare()?;
         for _ in 0..ticks / BATCH {
             let t0 = Instant::now();
             for _ in 0..BATCH {
-                black_box(b.tick());
+                tick(&mut b);
             }
             bare_tick.push(t0.elapsed().as_nanos() as f64 / BATCH as f64);
         }
-        let mut sim = Simulation::new(s, controller).map_err(|e| e.to_string())?;
+        let mut sim = Simulation::planned(s, plan).map_err(|e| e.to_string())?;
         for _ in 0..ticks / BATCH {
             let t0 = Instant::now();
             for _ in 0..BATCH {
@@ -84,41 +161,25 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
     );
 
     // Whole run, compute only.
-    let (mut bare_run, mut ecs_run, mut e2e) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut bare_run, mut ecs_run) = (Vec::new(), Vec::new());
     for _ in 0..runs {
         let t0 = Instant::now();
-        let mut b = bare::from_scene(s, 0).ok_or("not a platform controller")?;
-        let mut samples = Vec::with_capacity(ticks);
+        let mut b = new_bare()?;
         for _ in 0..ticks {
-            if let Some(x) = b.tick() {
-                samples.push(x);
-            }
+            tick(&mut b);
         }
-        black_box(&samples);
+        black_box(&b);
         bare_run.push(t0.elapsed().as_nanos() as f64);
 
         let t0 = Instant::now();
-        let sim = Simulation::new(s, controller).map_err(|e| e.to_string())?;
+        let sim = Simulation::planned(s, plan).map_err(|e| e.to_string())?;
         black_box(sim.run());
         ecs_run.push(t0.elapsed().as_nanos() as f64);
     }
-    // End to end: load the scene, run every controller, write CSVs, metrics and plots.
-    let dir = std::env::temp_dir().join(format!("ferroclimb-bench-{}", std::process::id()));
-    for _ in 0..runs.clamp(1, 10) {
-        let t0 = Instant::now();
-        black_box(crate::execute(path, Some(dir.clone()))?);
-        e2e.push(t0.elapsed().as_nanos() as f64);
-    }
-    let _ = std::fs::remove_dir_all(&dir);
-    let (br, er, ee) = (stats(bare_run), stats(ecs_run), stats(e2e));
+    let (br, er) = (stats(bare_run), stats(ecs_run));
     println!("one whole run of {ticks} ticks, compute only:");
     show("  bare functions", "ms", 1e6, &br);
     show("  ECS (build app + run + trace)", "ms", 1e6, &er);
     println!("  ECS / bare = {:.2}x\n", er.median / br.median);
-    println!(
-        "end to end (load, {} controllers, CSV + metrics.json + 4 PNG):",
-        s.controllers.len()
-    );
-    show("  ferroclimb run", "ms", 1e6, &ee);
     Ok(())
 }
