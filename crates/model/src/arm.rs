@@ -75,11 +75,21 @@ impl TwoLinkArm {
         0.5 * dq.dot(&(self.mass_matrix(q) * dq))
     }
 
-    /// Forward dynamics of eq. (10): q̈ = M⁻¹ (τ + d − C q̇ − G). `None` if M is singular,
-    /// which it never is for positive masses and lengths.
+    /// Forward dynamics of eq. (10): q̈ = M⁻¹ (τ + d − C q̇ − G), the 2 × 2 system solved in
+    /// closed form. `None` if M is singular, which it never is for positive masses and lengths.
     pub fn acceleration(&self, q: &Joints2, dq: &Joints2, tau: &Joints2, d: &Joints2) -> Option<Joints2> {
-        let rhs = tau + d - self.coriolis(q, dq) * dq - self.gravity(q);
-        self.mass_matrix(q).lu().solve(&rhs)
+        let [h1, h2, h3, h4, h5] = self.h();
+        let (s3, c3) = q.y.sin_cos();
+        let (c2, c23) = (q.x.cos(), (q.x + q.y).cos());
+        let (m00, m01, m11) = (h1 + h2 + 2.0 * h3 * c3, h2 + h3 * c3, h2);
+        // C q̇ with C = H3 sin q3 [[−q̇3, −(q̇2 + q̇3)], [q̇2, 0]].
+        let k = h3 * s3;
+        let c_dq = Joints2::new(-k * dq.y * dq.x - k * (dq.x + dq.y) * dq.y, k * dq.x * dq.x);
+        let g = Joints2::new(h4 * self.g * c2 + h5 * self.g * c23, h5 * self.g * c23);
+        let r = tau + d - c_dq - g;
+        let det = m00 * m11 - m01 * m01;
+        (det != 0.0 && det.is_finite())
+            .then(|| Joints2::new((m11 * r.x - m01 * r.y) / det, (m00 * r.y - m01 * r.x) / det))
     }
 }
 
@@ -164,6 +174,19 @@ mod tests {
             assert_eq!(x.q, Vector2::new(t.cos(), t.sin()));
             assert!((x.dq - Vector2::new(-t.sin(), t.cos())).norm() < 1e-15);
             assert!((x.ddq - Vector2::new(-t.cos(), -t.sin())).norm() < 1e-15);
+        }
+    }
+
+    proptest! {
+        /// The closed-form solve equals M⁻¹ (τ + d − C q̇ − G) from the matrices.
+        #[test]
+        fn acceleration_solves_eq_10(q in proptest::array::uniform2(-3.0..3.0f64), dq in proptest::array::uniform2(-5.0..5.0f64),
+                                     tau in proptest::array::uniform2(-50.0..50.0f64)) {
+            let (q, dq, tau) = (Vector2::from(q), Vector2::from(dq), Vector2::from(tau));
+            let d = Vector2::new(0.1, -0.1);
+            let ddq = PAPER.acceleration(&q, &dq, &tau, &d).unwrap();
+            let residual = PAPER.mass_matrix(&q) * ddq + PAPER.coriolis(&q, &dq) * dq + PAPER.gravity(&q) - tau - d;
+            prop_assert!(residual.norm() < 1e-9 * (1.0 + tau.norm()), "{residual}");
         }
     }
 

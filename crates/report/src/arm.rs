@@ -157,19 +157,31 @@ fn largest(map: &BySignal<Option<f64>>) -> Option<f64> {
     map.values().try_fold(0.0f64, |a, b| b.map(|b| a.max(b)))
 }
 
-/// The §4.3 claims for `cnn` against the traditional `smc` (and `smc_robust` if present).
-pub fn arm_claims(cnn: &ArmMetrics, smc: &ArmMetrics, robust: Option<&ArmMetrics>) -> Vec<Claim> {
+/// The §4.3 claims for `cnn` against the traditional `smc`, with `smc_robust` and the
+/// output-layer-per-sample CNN (`variant`) shown beside them when present.
+pub fn arm_claims(
+    cnn: &ArmMetrics,
+    smc: &ArmMetrics,
+    robust: Option<&ArmMetrics>,
+    variant: Option<&ArmMetrics>,
+) -> Vec<Claim> {
     let mut claims = Vec::new();
     let (te, tde) = (cnn.settling_at("e", 0.01), cnn.settling_at("de", 0.01));
+    let also = |sig: &str| {
+        variant.map_or(String::new(), |v| {
+            format!("; cnn_output_per_sample {}", show(v.settling_at(sig, 0.01)))
+        })
+    };
     claims.push(Claim {
         claim: "q2, q3 converge within 0.5 s with errors not above 0.01".into(),
         measured: format!(
-            "t(max|e|<0.01) {}; max |e| after 0.5 s {}, after 1 s {} (smc {}, {})",
+            "t(max|e|<0.01) {}; max |e| after 0.5 s {}, after 1 s {} (smc {}, {}){}",
             show(te),
             num(cnn.max_error_after_0_5s),
             num(cnn.max_error_after_1s),
             num(smc.max_error_after_0_5s),
-            num(smc.max_error_after_1s)
+            num(smc.max_error_after_1s),
+            also("e")
         ),
         verdict: if te.is_some_and(|t| t <= 0.5) {
             Verdict::Holds
@@ -180,9 +192,10 @@ pub fn arm_claims(cnn: &ArmMetrics, smc: &ArmMetrics, robust: Option<&ArmMetrics
     claims.push(Claim {
         claim: "q̇2, q̇3 converge within 0.5 s with errors not above 0.01".into(),
         measured: format!(
-            "t(max|ė|<0.01) {} (smc {})",
+            "t(max|ė|<0.01) {} (smc {}){}",
             show(tde),
-            show(smc.settling_at("de", 0.01))
+            show(smc.settling_at("de", 0.01)),
+            also("de")
         ),
         verdict: if tde.is_some_and(|t| t <= 0.5) {
             Verdict::Holds

@@ -151,7 +151,11 @@ pub fn write_outputs(
             Some(ControllerMetrics::Arm(r)) => Some(r),
             _ => None,
         };
-        claims.extend(arm::arm_claims(c, s, robust));
+        let variant = match controllers.get("cnn_output_per_sample") {
+            Some(ControllerMetrics::Arm(v)) => Some(v),
+            _ => None,
+        };
+        claims.extend(arm::arm_claims(c, s, robust, variant));
     }
     let outputs = Outputs {
         scene: scene.to_string(),
