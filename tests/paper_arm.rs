@@ -197,3 +197,29 @@ fn a_diverging_learning_rate_faults_and_the_arm_holds() {
             .all(|s| s.tau.iter().all(|t| t.is_finite() && t.abs() <= 1000.0))
     );
 }
+
+#[test]
+fn the_robot_carries_its_arm_geometry_from_the_scene() {
+    use ferroclimb::{core::arm::ArmKinematics, model::arm5::Joints5};
+    let s = paper_arm();
+    let mut sim = Simulation::planned(&s.scene, &plan(&s.scene)[0]).unwrap();
+    let world = sim.world_mut();
+    let geometry = world.query::<&ArmKinematics>().single(world).unwrap().0;
+    // paper_robot.ron: base 0.10 m, a2 = 0.23 m, a3 = 0.27 m, link 4 + torch 0.10 + 0.05 m.
+    assert_eq!(
+        (geometry.base_height, geometry.a2, geometry.a3, geometry.tool),
+        (0.10, 0.23, 0.27, 0.15000000000000002)
+    );
+    // Stretched out horizontally the torch tip is a2 + a3 + tool ahead, at the base height.
+    let tip = geometry.tip(&Joints5::zeros());
+    assert!(
+        (tip.x - 0.65).abs() < 1e-12 && tip.y.abs() < 1e-12 && (tip.z - 0.10).abs() < 1e-12,
+        "{tip}"
+    );
+    // The torch reaches a point of the workspace by IK within the joint limits.
+    let target = geometry.forward(&Joints5::new(0.3, 0.4, 0.8, -0.6, 0.2));
+    let q = geometry
+        .inverse(&target, &Joints5::new(0.2, 0.5, 0.6, -0.4, 0.0), 0.02, 1e-10)
+        .unwrap();
+    assert!((geometry.forward(&q) - target).norm() < 1e-9);
+}

@@ -43,3 +43,7 @@ pub struct ArmTelemetrySample {
 /// Gravity of the world, m/s², for backends with forces.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct Gravity(pub [f64; 3]);
+
+/// The 5-DOF arm's geometry, for forward and inverse kinematics of the torch.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct ArmKinematics(pub ferroclimb_model::arm5::ArmGeometry);

@@ -131,6 +131,11 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
             InitialPose(pose(&r.initial_pose)),
         ))
         .id();
+    if let Some(geometry) = arm_geometry(scene) {
+        world
+            .entity_mut(root)
+            .insert(ferroclimb_core::arm::ArmKinematics(geometry));
+    }
     for w in &pairs {
         for (side, sign) in [(Side::Left, 1.0), (Side::Right, -1.0)] {
             let wheel = Wheel {
@@ -348,4 +353,21 @@ pub fn spawn_arm_controller(
             ArmTelemetry::default(),
         ))
         .id())
+}
+
+/// The 5-DOF arm's kinematic geometry from the scene: joint 1's link is the base height, links
+/// 2 and 3 are a2 and a3, links 4 and 5 (on the torch axis) make the tool length.
+pub fn arm_geometry(scene: &schema::Scene) -> Option<ferroclimb_model::arm5::ArmGeometry> {
+    let j = &scene.robot.arm.joints;
+    if j.len() != 5 {
+        return None;
+    }
+    let len = |i: usize| j[i].link_length.get();
+    Some(ferroclimb_model::arm5::ArmGeometry {
+        base_height: len(0),
+        a2: len(1),
+        a3: len(2),
+        tool: len(3) + len(4),
+        limits: std::array::from_fn(|i| (j[i].limits.0.get(), j[i].limits.1.get())),
+    })
 }

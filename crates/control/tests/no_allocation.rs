@@ -1,0 +1,108 @@
+//! The control tick allocates nothing: a counting allocator around the CNN and arm SMC tick.
+
+use std::{
+    alloc::{GlobalAlloc, Layout, System},
+    sync::atomic::{AtomicUsize, Ordering},
+};
+
+use ferroclimb_control::{
+    arm_smc::{self, ArmGains},
+    cnn::{CnnCompensator, CnnLearning, CnnShape, CnnWeights, LearnedLayers, UpdateScale},
+};
+use ferroclimb_model::arm::{JointSinusoid, Joints2, TwoLinkArm};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+// One test only: the counter is global, and a second test running in parallel would allocate.
+#[test]
+fn control_ticks_do_not_allocate() {
+    arm_tick_with_its_cnn();
+    platform_tick();
+}
+
+fn arm_tick_with_its_cnn() {
+    let shape = CnnShape::PAPER;
+    let learning = CnnLearning {
+        rate_weights: 5.0,
+        rate_biases: 5.0,
+        scale: UpdateScale::PerTime,
+        layers: LearnedLayers::All,
+        batch_norm: Some(1e-5),
+        output_limit: 1e4,
+    };
+    let mut cnn = CnnCompensator::new(shape, learning, CnnWeights::uniform(&shape, 0)).unwrap();
+    let plant = TwoLinkArm {
+        m2: 2.5,
+        m3: 4.0,
+        a2: 0.23,
+        a3: 0.27,
+        g: 9.8,
+    };
+    let gains = ArmGains {
+        lambda: Joints2::new(10.0, 10.0),
+        beta: 100.0,
+        eta: 1.0,
+        nominal: plant.with_mass_scale(0.8),
+        torque_limit: 1e3,
+    };
+    let reference = JointSinusoid::paper();
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for k in 0..1000 {
+        let t = k as f64 * 1e-3;
+        let q = Joints2::new(t.cos() + 0.01, t.sin() - 0.01);
+        let out = arm_smc::step(&gains, &q, &Joints2::zeros(), &reference.at(t), Some(&mut cnn), 1e-3).unwrap();
+        std::hint::black_box(out);
+    }
+    assert_eq!(
+        ALLOCATIONS.load(Ordering::Relaxed) - before,
+        0,
+        "allocations in 1000 ticks"
+    );
+}
+
+fn platform_tick() {
+    use ferroclimb_control::{AdaptiveLaw, NewReachingLaw, PlatformGains, ReachingLaw, platform_smc};
+    use ferroclimb_model::{ConstantTwistPath, Pose, ReferenceTrajectory, Twist, platform::kinematics_rk4_step};
+    let gains = PlatformGains {
+        law_v: ReachingLaw::New(NewReachingLaw::new(1.0, 0.89, 1.5, 1.7, 0.5, 0.5)),
+        law_omega: ReachingLaw::New(NewReachingLaw::new(1.1, 0.89, 0.9, 1.6, 0.5, 0.5)),
+        gamma: 0.1,
+        adaptive: AdaptiveLaw::Derived,
+        min_denominator: 1e-3,
+    };
+    let r = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
+        Pose::new(1.0, 0.0, 0.0),
+        Twist::new(1.5, 1.0),
+        0.025,
+    ));
+    let (mut pose, mut d_hat) = (Pose::new(1.0, 1.0, 1.0), 0.06);
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for k in 0..1000 {
+        let out = platform_smc::step(&gains, &pose, &r.at(k as f64 * 1e-3), d_hat, 1e-3).unwrap();
+        d_hat = out.d_hat;
+        pose = kinematics_rk4_step(&pose, out.twist, 0.025, 1e-3);
+    }
+    assert_eq!(
+        ALLOCATIONS.load(Ordering::Relaxed) - before,
+        0,
+        "allocations in 1000 ticks"
+    );
+}
