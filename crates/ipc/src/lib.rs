@@ -1,0 +1,19 @@
+//! iceoryx2 messages and topics of ferroclimb, defined once for every process.
+//!
+//! Owns the `#[repr(C)]` message types (SI units, a sequence number and a time stamp each,
+//! named with `#[type_name("ferroclimb::…")]` so every process agrees on them), each topic's
+//! service name and QoS, and node creation with dead-node clean-up.
+//!
+//! Architecture invariant: no other crate names an iceoryx2 service or builds a QoS; they use
+//! [`topics`]. iceoryx2 is pinned to one exact version in the workspace.
+//!
+//! Status: the types, topics and nodes are here and tested; the bridge plugins, the launcher
+//! and the logger process are not built yet.
+
+pub mod messages;
+pub mod node;
+pub mod topics;
+
+pub use messages::{ActuatorCommand, Heartbeat, RobotState, Status, Text};
+pub use node::{IpcError, open_node};
+pub use topics::{Topic, TopicSet};

@@ -1,0 +1,160 @@
+//! Message types: fixed-size, `#[repr(C)]`, SI units, sequence number and time stamp.
+//!
+//! Per-wheel arrays are ordered Front-Left, Front-Right, Middle-Left, Middle-Right, Rear-Left,
+//! Rear-Right; per-leg arrays Front, Middle, Rear; per-joint arrays joints 1 to 5.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// A short UTF-8 text in a fixed buffer (a fault cause, a process name).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("ferroclimb::Text")]
+pub struct Text {
+    len: u32,
+    bytes: [u8; 124],
+}
+
+impl Text {
+    /// The empty text.
+    pub const EMPTY: Text = Text {
+        len: 0,
+        bytes: [0; 124],
+    };
+
+    /// `s`, cut at a character boundary to fit 124 bytes.
+    pub fn new(s: &str) -> Self {
+        let mut end = s.len().min(124);
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        let mut bytes = [0; 124];
+        bytes[..end].copy_from_slice(&s.as_bytes()[..end]);
+        Self { len: end as u32, bytes }
+    }
+
+    /// The text (empty if the bytes were corrupted in transit).
+    pub fn as_str(&self) -> &str {
+        let len = (self.len as usize).min(self.bytes.len());
+        std::str::from_utf8(&self.bytes[..len]).unwrap_or("")
+    }
+}
+
+/// Everything the robot measured at tick k: published by the simulator or hardware adapter.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::RobotState")]
+pub struct RobotState {
+    /// k, the tick this state belongs to.
+    pub seq: u64,
+    /// Time stamp, ns: sim time k·dt, or the monotonic clock on hardware.
+    pub stamp_ns: u64,
+    /// Pose measurement (x, y, θ), m and rad.
+    pub pose: [f64; 3],
+    /// Measured wheel speeds, rad/s.
+    pub wheel_speed: [f64; 6],
+    /// Measured lift-leg extensions, m.
+    pub lift_leg_extension: [f64; 3],
+    /// Measured magnet air gaps, m.
+    pub magnet_gap: [f64; 6],
+    /// Joint positions q, rad.
+    pub joint_q: [f64; 5],
+    /// Joint velocities q̇, rad/s.
+    pub joint_dq: [f64; 5],
+    /// IMU: angular rate (rad/s) then linear acceleration (m/s²), body frame.
+    pub imu: [f64; 6],
+    /// 1 if `imu` holds a measurement, 0 if this backend has no IMU.
+    pub imu_valid: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+}
+
+/// Actuator set-points for tick k: published by the controller.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::ActuatorCommand")]
+pub struct ActuatorCommand {
+    /// k, the state tick these commands answer.
+    pub seq: u64,
+    /// Time stamp, ns.
+    pub stamp_ns: u64,
+    /// Wheel speed set-points, rad/s (0 for passive casters).
+    pub wheel_speed: [f64; 6],
+    /// Lift-leg extension targets, m.
+    pub lift_leg_target: [f64; 3],
+    /// Joint torques, N·m (used where the hold bit is clear).
+    pub joint_torque: [f64; 5],
+    /// Joint hold positions, rad (used where the hold bit is set).
+    pub joint_hold_q: [f64; 5],
+    /// Bit i set: joint i + 1 holds `joint_hold_q[i]`.
+    pub joint_hold_mask: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+}
+
+/// Mode of a process.
+pub mod mode {
+    /// Running normally.
+    pub const RUNNING: u32 = 0;
+    /// A fault is latched; the robot is in its safe state.
+    pub const SAFE_HOLD: u32 = 1;
+}
+
+/// A process's mode and latched fault.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::Status")]
+pub struct Status {
+    /// Sequence number.
+    pub seq: u64,
+    /// Time stamp, ns.
+    pub stamp_ns: u64,
+    /// [`mode::RUNNING`] or [`mode::SAFE_HOLD`].
+    pub mode: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Tick at which the fault latched (0 without a fault).
+    pub fault_tick: u64,
+    /// The fault's cause, empty without a fault.
+    pub fault: Text,
+}
+
+/// Liveness of a process.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::Heartbeat")]
+pub struct Heartbeat {
+    /// Sequence number.
+    pub seq: u64,
+    /// Time stamp, ns (monotonic).
+    pub stamp_ns: u64,
+    /// The process's name in the deployment.
+    pub process: Text,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn text_is_cut_at_a_character_boundary() {
+        let long = "é".repeat(100); // 200 bytes
+        let t = Text::new(&long);
+        assert_eq!(t.as_str().len(), 124);
+        assert!(t.as_str().chars().all(|c| c == 'é'));
+        assert_eq!(Text::new("pose x reading is NaN").as_str(), "pose x reading is NaN");
+        assert_eq!(Text::EMPTY.as_str(), "");
+    }
+
+    #[test]
+    fn messages_have_no_hidden_padding() {
+        // Fixed sizes: every field is counted, so two processes agree byte for byte.
+        assert_eq!(std::mem::size_of::<Text>(), 128);
+        assert_eq!(
+            std::mem::size_of::<RobotState>(),
+            8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6) + 8
+        );
+        assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8);
+        assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128);
+        assert_eq!(std::mem::size_of::<Heartbeat>(), 8 + 8 + 128);
+    }
+}

@@ -1,0 +1,178 @@
+//! Nodes and ports: one place that opens services with the topics' QoS.
+
+use std::fmt::Debug;
+
+use iceoryx2::{
+    port::{publisher::Publisher, subscriber::Subscriber},
+    prelude::*,
+};
+
+use crate::topics::{Topic, TopicSet};
+
+/// An iceoryx2 operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// The node could not be created (no /dev/shm, wrong permissions, …).
+    #[error("cannot create iceoryx2 node `{name}`: {message}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// iceoryx2's error.
+        message: String,
+    },
+    /// A service or port could not be opened.
+    #[error("cannot open `{service}`: {message}")]
+    Service {
+        /// Service name.
+        service: String,
+        /// iceoryx2's error.
+        message: String,
+    },
+}
+
+/// A node for process `name`, after cleaning up the resources of dead nodes (a process killed
+/// with SIGKILL leaves them behind). iceoryx2's own signal handling is off: the launcher and
+/// the processes handle SIGINT and SIGTERM themselves.
+pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let err = |e: &dyn Debug| IpcError::Node {
+        name: name.to_string(),
+        message: format!("{e:?}"),
+    };
+    let node_name = NodeName::new(name).map_err(|e| err(&e))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| err(&e))?;
+    let cleaned = node.try_cleanup_dead_nodes();
+    if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
+        tracing::info!(
+            cleanups = cleaned.cleanups,
+            failed = cleaned.failed_cleanups,
+            "cleaned up dead iceoryx2 nodes"
+        );
+    }
+    Ok(node)
+}
+
+fn service<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    topics: &TopicSet,
+    topic: &Topic,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+    let name = topics.service_name(topic);
+    let err = |e: &dyn Debug| IpcError::Service {
+        service: name.clone(),
+        message: format!("{e:?}"),
+    };
+    let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .max_publishers(topic.max_publishers)
+        .max_subscribers(topic.max_subscribers)
+        .history_size(topic.history)
+        .subscriber_max_buffer_size(topic.buffer)
+        .open_or_create()
+        .map_err(|e| err(&e))
+}
+
+/// A publisher of `T` on `topic`.
+pub fn publisher<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    topics: &TopicSet,
+    topic: &Topic,
+) -> Result<Publisher<ipc::Service, T, ()>, IpcError> {
+    let factory = service::<T>(node, topics, topic)?;
+    factory.publisher_builder().create().map_err(|e| IpcError::Service {
+        service: topics.service_name(topic),
+        message: format!("{e:?}"),
+    })
+}
+
+/// A subscriber of `T` on `topic`, buffering as many samples as the topic allows.
+pub fn subscriber<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    topics: &TopicSet,
+    topic: &Topic,
+) -> Result<Subscriber<ipc::Service, T, ()>, IpcError> {
+    let factory = service::<T>(node, topics, topic)?;
+    factory
+        .subscriber_builder()
+        .buffer_size(topic.buffer)
+        .create()
+        .map_err(|e| IpcError::Service {
+            service: topics.service_name(topic),
+            message: format!("{e:?}"),
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{
+        messages::{RobotState, Status, Text, mode},
+        topics::{STATE, STATUS},
+    };
+
+    fn state(seq: u64) -> RobotState {
+        RobotState {
+            seq,
+            stamp_ns: seq * 1_000_000,
+            pose: [1.0, 2.0, 0.5],
+            wheel_speed: [seq as f64; 6],
+            lift_leg_extension: [0.0; 3],
+            magnet_gap: [0.003; 6],
+            joint_q: [0.1; 5],
+            joint_dq: [0.0; 5],
+            imu: [0.0; 6],
+            imu_valid: 0,
+            reserved: 0,
+        }
+    }
+
+    #[test]
+    fn state_goes_from_a_publisher_to_a_subscriber_in_order() {
+        let topics = TopicSet::unique("round-trip");
+        let node = open_node("ferroclimb-test").unwrap();
+        let subscriber = subscriber::<RobotState>(&node, &topics, &STATE).unwrap();
+        let publisher = publisher::<RobotState>(&node, &topics, &STATE).unwrap();
+        for k in 0..10 {
+            publisher.send_copy(state(k)).unwrap();
+        }
+        let mut got = Vec::new();
+        while let Some(sample) = subscriber.receive().unwrap() {
+            got.push(*sample);
+        }
+        assert_eq!(got, (0..10).map(state).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn prefixes_keep_deployments_apart() {
+        let (a, b) = (TopicSet::unique("apart"), TopicSet::unique("apart"));
+        let node = open_node("ferroclimb-test").unwrap();
+        let sub_b = subscriber::<Status>(&node, &b, &STATUS).unwrap();
+        let pub_a = publisher::<Status>(&node, &a, &STATUS).unwrap();
+        let status = Status {
+            seq: 1,
+            stamp_ns: 0,
+            mode: mode::SAFE_HOLD,
+            reserved: 0,
+            fault_tick: 7,
+            fault: Text::new("x"),
+        };
+        pub_a.send_copy(status).unwrap();
+        assert!(sub_b.receive().unwrap().is_none());
+    }
+
+    #[test]
+    fn a_second_publisher_on_a_single_publisher_topic_is_refused() {
+        let topics = TopicSet::unique("one-publisher");
+        let node = open_node("ferroclimb-test").unwrap();
+        let _first = publisher::<RobotState>(&node, &topics, &STATE).unwrap();
+        let err = publisher::<RobotState>(&node, &topics, &STATE).unwrap_err().to_string();
+        assert!(
+            err.starts_with(&format!("cannot open `{}`", topics.service_name(&STATE))),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,96 @@
+//! Every topic's service name and QoS, defined once.
+
+/// A topic: its name under the deployment's prefix and its QoS.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Topic {
+    /// Name below the prefix, e.g. `state`.
+    pub name: &'static str,
+    /// Most publishers (the first creator's QoS wins, so every process uses these).
+    pub max_publishers: usize,
+    /// Most subscribers: controller, logger, console and tools.
+    pub max_subscribers: usize,
+    /// Samples a late subscriber gets on connecting.
+    pub history: usize,
+    /// Samples a subscriber buffers; the logger must survive 100 ms stalls at 1 kHz.
+    pub buffer: usize,
+}
+
+/// Robot state, sim or hardware → controller, logger.
+pub const STATE: Topic = Topic {
+    name: "state",
+    max_publishers: 1,
+    max_subscribers: 8,
+    history: 1,
+    buffer: 256,
+};
+/// Actuator commands, controller → sim or hardware, logger.
+pub const COMMAND: Topic = Topic {
+    name: "command",
+    max_publishers: 1,
+    max_subscribers: 8,
+    history: 1,
+    buffer: 256,
+};
+/// Mode and latched fault of each process.
+pub const STATUS: Topic = Topic {
+    name: "status",
+    max_publishers: 4,
+    max_subscribers: 8,
+    history: 1,
+    buffer: 64,
+};
+/// Heartbeats of each process.
+pub const HEARTBEAT: Topic = Topic {
+    name: "heartbeat",
+    max_publishers: 4,
+    max_subscribers: 8,
+    history: 0,
+    buffer: 64,
+};
+
+/// All topics, for the logger and introspection.
+pub const ALL: [Topic; 4] = [STATE, COMMAND, STATUS, HEARTBEAT];
+
+/// The service names of one deployment: `ferroclimb/<prefix>/<topic>`. Tests use a unique
+/// prefix so parallel runs never see each other's samples.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TopicSet {
+    prefix: String,
+}
+
+impl TopicSet {
+    /// The topics under `prefix` (e.g. the scene name).
+    pub fn new(prefix: impl Into<String>) -> Self {
+        Self { prefix: prefix.into() }
+    }
+
+    /// A prefix no other test or process uses: the process id, a label and a counter.
+    pub fn unique(label: &str) -> Self {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        Self::new(format!(
+            "test/{}/{label}/{}",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed)
+        ))
+    }
+
+    /// The full service name of `topic`.
+    pub fn service_name(&self, topic: &Topic) -> String {
+        format!("ferroclimb/{}/{}", self.prefix, topic.name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_prefixed_and_unique_sets_differ() {
+        let t = TopicSet::new("paper_platform");
+        assert_eq!(t.service_name(&STATE), "ferroclimb/paper_platform/state");
+        let (a, b) = (TopicSet::unique("x"), TopicSet::unique("x"));
+        assert_ne!(a.service_name(&STATE), b.service_name(&STATE));
+        assert!(ALL.iter().all(|t| t.max_publishers >= 1 && t.max_subscribers >= 2));
+    }
+}
