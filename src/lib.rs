@@ -10,13 +10,15 @@
 
 pub mod bare;
 pub mod sim;
+pub mod trace_file;
 
 pub use ferroclimb_control as control;
 pub use ferroclimb_core as core;
+pub use ferroclimb_ipc as ipc;
 pub use ferroclimb_model as model;
 pub use ferroclimb_report as report;
 pub use ferroclimb_scene as scene;
-pub use sim::{ControllerRun, RunError, RunKind, RunPlan, Simulation, plan, run_scene};
+pub use sim::{ControllerRun, Role, RunError, RunKind, RunPlan, Simulation, plan, run_scene};
 
 /// What plugin authors and tests usually need.
 pub mod prelude {

@@ -1,11 +1,15 @@
 //! A run of one controller of a scene, through the ECS.
 
 use bevy_app::App;
+use std::time::Duration;
+
+use ferroclimb_bridge::{CtrlBridgePlugin, LinkError, LinkSettings, SimBridgePlugin};
 use ferroclimb_control::cnn::{CnnShape, CnnWeights};
 use ferroclimb_core::{
     ArmSample, ArmTrace, Fault, PlatformSample, PlatformTrace, Safety, SafetyPlugin, TickPlugin, TickRunner,
     arm::ArmCompensator,
 };
+use ferroclimb_ipc::TopicSet;
 use ferroclimb_model::arm::Joints2;
 use ferroclimb_plugin_control::{ArmControlPlugin, PlatformControlPlugin};
 use ferroclimb_record::TracePlugin;
@@ -25,6 +29,30 @@ pub enum RunError {
     /// A controller could not be built from its scene entry.
     #[error(transparent)]
     Scene(#[from] ferroclimb_scene::SceneError),
+    /// The link to the other processes could not be opened.
+    #[error("{0}")]
+    Link(String),
+}
+
+/// Which part of a run a process plays.
+#[derive(Clone, Debug)]
+pub enum Role {
+    /// Backend, controller and recorder in one process.
+    Single,
+    /// The simulator: backend and the state-publishing end of the link.
+    Sim {
+        /// The deployment's topics.
+        topics: TopicSet,
+        /// Longest wait for a command.
+        timeout: Duration,
+    },
+    /// The controller: controller, recorder and the command-publishing end of the link.
+    Ctrl {
+        /// The deployment's topics.
+        topics: TopicSet,
+        /// Longest wait for a state.
+        timeout: Duration,
+    },
 }
 
 /// One run of a scene: a controller, its name, and for arm controllers the nominal-mass scale.
@@ -120,21 +148,48 @@ impl Simulation {
     /// Builds the app for one planned run: tick schedule, safety, recording, the scene's
     /// backend and the controller's plugin, then spawns the robot.
     pub fn planned(scene: &Scene, plan: &RunPlan) -> Result<Self, RunError> {
+        Self::with_role(scene, plan, &Role::Single)
+    }
+
+    /// Builds the part of a planned run that `role` plays: everything in one process, or the
+    /// simulator or the controller side of a multi-process deployment.
+    pub fn with_role(scene: &Scene, plan: &RunPlan, role: &Role) -> Result<Self, RunError> {
         let controller = &plan.controller;
         let dt = scene.run.dt.get();
         let ticks = ticks(scene);
         let mut app = App::empty();
         let arm = matches!(controller, Controller::Arm(_));
+        let (backend, control) = match role {
+            Role::Single => (true, true),
+            Role::Sim { topics, timeout } => {
+                app.add_plugins(SimBridgePlugin {
+                    topics: topics.clone(),
+                    settings: LinkSettings { timeout: *timeout },
+                });
+                (true, false)
+            }
+            Role::Ctrl { topics, timeout } => {
+                app.add_plugins(CtrlBridgePlugin {
+                    topics: topics.clone(),
+                    settings: LinkSettings { timeout: *timeout },
+                });
+                (false, true)
+            }
+        };
+        if let Some(e) = app.world().get_resource::<LinkError>() {
+            return Err(RunError::Link(e.0.clone()));
+        }
         app.add_plugins((
             TickPlugin { dt },
             SafetyPlugin,
             TracePlugin {
                 ticks: ticks as usize,
-                platform: !arm,
-                arm,
+                platform: control && !arm,
+                arm: control && arm,
             },
         ));
         match &scene.backend {
+            _ if !backend => {}
             Backend::Model {
                 inject,
                 arm_disturbance,
@@ -161,10 +216,11 @@ impl Simulation {
                     inject,
                     arm_disturbance,
                     simulate_arm: arm,
-                })
+                });
             }
-        };
+        }
         match controller {
+            _ if !control => {}
             Controller::Platform(spec) => {
                 app.add_plugins(PlatformControlPlugin {
                     position_limit: spec.position_limit.get(),

@@ -30,6 +30,14 @@ pub enum FaultCause {
     Controller(PlatformFault),
     /// The arm controller refused to compute a torque.
     Arm(ArmFault),
+    /// Input from another process did not arrive in time.
+    StaleInput {
+        topic: &'static str,
+        tick: u64,
+        waited_ms: u64,
+    },
+    /// The link to another process failed.
+    Link { message: String },
 }
 
 impl fmt::Display for FaultCause {
@@ -41,6 +49,10 @@ impl fmt::Display for FaultCause {
             }
             Self::Controller(e) => write!(f, "platform controller: {e}"),
             Self::Arm(e) => write!(f, "arm controller: {e}"),
+            Self::StaleInput { topic, tick, waited_ms } => {
+                write!(f, "no `{topic}` message for tick {tick} within {waited_ms} ms")
+            }
+            Self::Link { message } => write!(f, "link: {message}"),
         }
     }
 }

@@ -66,27 +66,29 @@ pub struct TickPlugin {
 
 impl Plugin for TickPlugin {
     fn build(&self, app: &mut App) {
-        let mut schedule = Schedule::new(Tick);
-        schedule
-            .set_executor(SingleThreadedExecutor::new())
-            .set_build_settings(ScheduleBuildSettings {
-                ambiguity_detection: LogLevel::Error,
-                hierarchy_detection: LogLevel::Error,
-                ..Default::default()
-            })
-            .configure_sets(
-                (
-                    TickSet::Sense,
-                    TickSet::Estimate,
-                    TickSet::Control,
-                    TickSet::Actuate,
-                    SafeStateGuard,
-                    TickSet::World,
-                    TickSet::Record,
-                )
-                    .chain(),
-            );
-        app.add_schedule(schedule).insert_resource(ControlClock::new(self.dt));
+        // Edit rather than replace: systems a plugin added to `Tick` before this one stay.
+        app.init_schedule(Tick).edit_schedule(Tick, |schedule| {
+            schedule
+                .set_executor(SingleThreadedExecutor::new())
+                .set_build_settings(ScheduleBuildSettings {
+                    ambiguity_detection: LogLevel::Error,
+                    hierarchy_detection: LogLevel::Error,
+                    ..Default::default()
+                })
+                .configure_sets(
+                    (
+                        TickSet::Sense,
+                        TickSet::Estimate,
+                        TickSet::Control,
+                        TickSet::Actuate,
+                        SafeStateGuard,
+                        TickSet::World,
+                        TickSet::Record,
+                    )
+                        .chain(),
+                );
+        });
+        app.insert_resource(ControlClock::new(self.dt));
     }
 }
 
@@ -144,6 +146,17 @@ mod tests {
 
     fn also_bump(mut c: ResMut<Counter>) {
         c.0 += 10;
+    }
+
+    #[test]
+    fn systems_added_before_the_plugin_are_kept() {
+        let mut app = App::empty();
+        app.init_resource::<Counter>()
+            .add_systems(Tick, bump.in_set(TickSet::Control));
+        app.add_plugins(TickPlugin { dt: 1e-3 });
+        let mut runner = TickRunner::new(&mut app).unwrap();
+        runner.step(app.world_mut());
+        assert_eq!(app.world().resource::<Counter>().0, 1);
     }
 
     #[test]

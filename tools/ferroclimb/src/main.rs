@@ -7,10 +7,13 @@ mod bench;
 use std::{path::PathBuf, process::ExitCode};
 
 use clap::{Parser, Subcommand};
+mod launch;
+
 use ferroclimb::{
     RunKind,
     report::{self, ControllerMetrics, RunRecord, TraceRef},
     scene::{self, LoadedScene},
+    trace_file::RunTrace,
 };
 
 #[derive(Parser)]
@@ -29,6 +32,38 @@ enum Command {
         /// Output folder (default: the scene's run.output, else out/<scene name>).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Run the scene as separate processes (simulator and controller per run) joined by
+    /// iceoryx2 in lockstep, and write the same outputs as `run`.
+    Launch {
+        /// The scene file.
+        scene: PathBuf,
+        /// Output folder (default as for `run`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Longest wait for a peer's message of one tick, ms.
+        #[arg(long, default_value_t = 5000)]
+        timeout_ms: u64,
+    },
+    /// One process of a launched deployment (started by `launch`).
+    #[command(hide = true)]
+    Process {
+        /// `sim` or `ctrl`.
+        role: String,
+        /// The scene file.
+        scene: PathBuf,
+        /// The planned run this process plays a part of.
+        #[arg(long)]
+        run: String,
+        /// The deployment's topic prefix.
+        #[arg(long)]
+        prefix: String,
+        /// Where the controller writes its trace and weights.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Longest wait for a peer's message of one tick, ms.
+        #[arg(long, default_value_t = 5000)]
+        timeout_ms: u64,
     },
     /// Check a scene: parse, resolve includes, validate.
     Check {
@@ -72,6 +107,17 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run { scene, out } => run(&scene, out),
         Command::Check { scene } => check(&scene),
+        Command::Launch { scene, out, timeout_ms } => launch::launch(&scene, out, timeout_ms),
+        Command::Process {
+            role,
+            scene,
+            run,
+            prefix,
+            out,
+            timeout_ms,
+        } => {
+            return launch::process(&role, &scene, &run, &prefix, out, timeout_ms);
+        }
         Command::Scene {
             command: SceneCommand::Expand { scene },
         } => scene::load(&scene)
@@ -103,7 +149,7 @@ fn check(path: &std::path::Path) -> Result<(), String> {
 }
 
 /// The output folder: `--out`, else the scene's `run.output`, else `out/<scene name>`.
-fn output_dir(loaded: &LoadedScene, out: Option<PathBuf>) -> PathBuf {
+pub(crate) fn output_dir(loaded: &LoadedScene, out: Option<PathBuf>) -> PathBuf {
     out.unwrap_or_else(|| {
         let configured = &loaded.scene.run.output;
         if configured.is_empty() {
@@ -117,27 +163,58 @@ fn output_dir(loaded: &LoadedScene, out: Option<PathBuf>) -> PathBuf {
 /// A finished `ferroclimb run`: the scene, each controller's run and the files written.
 pub(crate) struct Executed {
     loaded: LoadedScene,
-    runs: Vec<ferroclimb::ControllerRun>,
+    runs: Vec<RunTrace>,
     outputs: report::Outputs,
     dir: PathBuf,
 }
 
-/// Loads the scene, runs every controller and writes the outputs.
+/// Loads the scene, runs every controller in this process and writes the outputs.
 pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Executed, String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
-    let s = &loaded.scene;
     let dir = output_dir(&loaded, out);
-    tracing::info!(scene = %s.name, out = %dir.display(), "running");
-    let runs = ferroclimb::run_scene(s).map_err(|e| e.to_string())?;
+    tracing::info!(scene = %loaded.scene.name, out = %dir.display(), "running");
+    let runs = ferroclimb::run_scene(&loaded.scene).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    for r in &runs {
+        save_weights(&dir, r)?;
+    }
+    let traces = runs.into_iter().map(trace_of).collect();
+    write(loaded, dir, traces)
+}
+
+/// A finished run as a trace (the fault as its text).
+fn trace_of(r: ferroclimb::ControllerRun) -> RunTrace {
+    RunTrace {
+        name: r.name,
+        kind: r.kind,
+        platform: r.samples,
+        arm: r.arm,
+        fault: r.fault.map(|f| f.to_string()),
+    }
+}
+
+/// Learned CNN weights, so a later scene can start from them (`init: File(...)`).
+fn save_weights(dir: &std::path::Path, r: &ferroclimb::ControllerRun) -> Result<(), String> {
+    if let Some((shape, weights)) = &r.learned {
+        let path = dir.join(format!("{}_weights.ron", r.name));
+        report::csv::write_atomic(&path, scene::weights::weights_text(weights, shape).as_bytes())
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Writes the CSVs, metrics.json, plots and the expanded scene for finished runs.
+fn write(loaded: LoadedScene, dir: PathBuf, runs: Vec<RunTrace>) -> Result<Executed, String> {
+    let s = &loaded.scene;
     let records: Vec<RunRecord<'_>> = runs
         .iter()
         .map(|r| RunRecord {
             name: &r.name,
             trace: match r.kind {
-                RunKind::Platform => TraceRef::Platform(&r.samples),
+                RunKind::Platform => TraceRef::Platform(&r.platform),
                 RunKind::Arm => TraceRef::Arm(&r.arm),
             },
-            fault: r.fault.as_ref().map(|f| f.to_string()),
+            fault: r.fault.clone(),
         })
         .collect();
     let outputs = report::write_outputs(
@@ -149,14 +226,6 @@ pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Ex
         &scene::expand(s),
     )
     .map_err(|e| e.to_string())?;
-    // Learned CNN weights, so a later scene can start from them (`init: File(...)`).
-    for r in &runs {
-        if let Some((shape, weights)) = &r.learned {
-            let path = dir.join(format!("{}_weights.ron", r.name));
-            report::csv::write_atomic(&path, scene::weights::weights_text(weights, shape).as_bytes())
-                .map_err(|e| e.to_string())?;
-        }
-    }
     Ok(Executed {
         loaded,
         runs,
@@ -166,12 +235,17 @@ pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Ex
 }
 
 fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
+    print_summary(execute(path, out)?)
+}
+
+/// What `run` and `launch` print: a line per run, the claims, and the faults as the error.
+fn print_summary(executed: Executed) -> Result<(), String> {
     let Executed {
         loaded,
         runs,
         outputs,
         dir,
-    } = execute(path, out)?;
+    } = executed;
     let s = &loaded.scene;
     println!("scene `{}`: {} run(s), output in {}", s.name, runs.len(), dir.display());
     let show = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.3} s"));

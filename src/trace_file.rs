@@ -1,0 +1,232 @@
+//! A run's trace as a file, so a controller process can hand it to the launcher, which writes
+//! the same outputs as a single-process run. Little-endian f64s: exact, and read back bit for
+//! bit.
+
+use std::path::Path;
+
+use ferroclimb_core::{ArmSample, PlatformSample};
+
+use crate::sim::RunKind;
+
+const MAGIC: &[u8; 8] = b"FCTRACE1";
+
+/// A run as the launcher needs it: name, kind, samples and the fault text.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunTrace {
+    /// Run name.
+    pub name: String,
+    /// Platform or arm.
+    pub kind: RunKind,
+    /// Platform samples.
+    pub platform: Vec<PlatformSample>,
+    /// Arm samples.
+    pub arm: Vec<ArmSample>,
+    /// The latched fault, as text.
+    pub fault: Option<String>,
+}
+
+fn platform_values(s: &PlatformSample) -> [f64; 18] {
+    let mut v = [0.0; 18];
+    v[0] = s.t;
+    v[1..4].copy_from_slice(&s.pose);
+    v[4..7].copy_from_slice(&s.pose_d);
+    v[7..10].copy_from_slice(&s.error);
+    v[10..12].copy_from_slice(&s.s);
+    v[12..14].copy_from_slice(&s.twist);
+    v[14..16].copy_from_slice(&s.twist_d);
+    v[16] = s.d_hat;
+    v
+}
+
+fn platform_sample(v: &[f64]) -> PlatformSample {
+    let a2 = |i: usize| [v[i], v[i + 1]];
+    let a3 = |i: usize| [v[i], v[i + 1], v[i + 2]];
+    PlatformSample {
+        t: v[0],
+        pose: a3(1),
+        pose_d: a3(4),
+        error: a3(7),
+        s: a2(10),
+        twist: a2(12),
+        twist_d: a2(14),
+        d_hat: v[16],
+    }
+}
+
+fn arm_values(s: &ArmSample) -> [f64; 18] {
+    let mut v = [0.0; 18];
+    v[0] = s.t;
+    for (i, pair) in [s.q, s.q_d, s.dq, s.e, s.de, s.s, s.v_d, s.tau].iter().enumerate() {
+        v[1 + 2 * i..3 + 2 * i].copy_from_slice(pair);
+    }
+    v
+}
+
+fn arm_sample(v: &[f64]) -> ArmSample {
+    let a2 = |i: usize| [v[1 + 2 * i], v[2 + 2 * i]];
+    ArmSample {
+        t: v[0],
+        q: a2(0),
+        q_d: a2(1),
+        dq: a2(2),
+        e: a2(3),
+        de: a2(4),
+        s: a2(5),
+        v_d: a2(6),
+        tau: a2(7),
+    }
+}
+
+/// Writes `trace` to `path` (through a temporary file and a rename).
+pub fn write(path: &Path, trace: &RunTrace) -> std::io::Result<()> {
+    let mut out = Vec::with_capacity(64 + 144 * (trace.platform.len() + trace.arm.len()));
+    out.extend_from_slice(MAGIC);
+    let text = |out: &mut Vec<u8>, s: &str| {
+        out.extend_from_slice(&(s.len() as u32).to_le_bytes());
+        out.extend_from_slice(s.as_bytes());
+    };
+    text(&mut out, &trace.name);
+    out.push(match trace.kind {
+        RunKind::Platform => 0,
+        RunKind::Arm => 1,
+    });
+    out.push(u8::from(trace.fault.is_some()));
+    text(&mut out, trace.fault.as_deref().unwrap_or(""));
+    let rows: Vec<[f64; 18]> = match trace.kind {
+        RunKind::Platform => trace.platform.iter().map(platform_values).collect(),
+        RunKind::Arm => trace.arm.iter().map(arm_values).collect(),
+    };
+    out.extend_from_slice(&(rows.len() as u64).to_le_bytes());
+    for row in rows {
+        for v in row {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, out)?;
+    std::fs::rename(tmp, path)
+}
+
+/// Reads bytes in order; `None` past the end.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let s = self.bytes.get(self.at..self.at + n)?;
+        self.at += n;
+        Some(s)
+    }
+
+    fn u32(&mut self) -> Option<u32> {
+        Some(u32::from_le_bytes(self.take(4)?.try_into().ok()?))
+    }
+
+    fn u64(&mut self) -> Option<u64> {
+        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
+    }
+
+    fn text(&mut self) -> Option<String> {
+        let n = self.u32()? as usize;
+        String::from_utf8(self.take(n)?.to_vec()).ok()
+    }
+
+    fn row(&mut self) -> Option<Vec<f64>> {
+        self.take(18 * 8)?
+            .chunks_exact(8)
+            .map(|c| Some(f64::from_le_bytes(c.try_into().ok()?)))
+            .collect()
+    }
+}
+
+/// Reads a trace written by [`write`].
+pub fn read(path: &Path) -> Result<RunTrace, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read trace {}: {e}", path.display()))?;
+    parse(&bytes).ok_or_else(|| format!("{} is not a complete ferroclimb trace", path.display()))
+}
+
+fn parse(bytes: &[u8]) -> Option<RunTrace> {
+    let mut r = Reader { bytes, at: 0 };
+    if r.take(8)? != MAGIC {
+        return None;
+    }
+    let name = r.text()?;
+    let kind = match r.take(1)?[0] {
+        0 => RunKind::Platform,
+        1 => RunKind::Arm,
+        _ => return None,
+    };
+    let has_fault = r.take(1)?[0] == 1;
+    let fault = r.text()?;
+    let n = r.u64()? as usize;
+    let rows: Vec<Vec<f64>> = (0..n).map(|_| r.row()).collect::<Option<_>>()?;
+    let (platform, arm) = match kind {
+        RunKind::Platform => (rows.iter().map(|v| platform_sample(v)).collect(), Vec::new()),
+        RunKind::Arm => (Vec::new(), rows.iter().map(|v| arm_sample(v)).collect()),
+    };
+    Some(RunTrace {
+        name,
+        kind,
+        platform,
+        arm,
+        fault: has_fault.then_some(fault),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn traces_round_trip_bit_for_bit() {
+        let p = PlatformSample {
+            t: 0.1,
+            pose: [1.0 / 3.0, 2.0, -0.0],
+            pose_d: [4.0, 5.0, 6.0],
+            error: [1e-300, 8.0, 9.0],
+            s: [10.0, 11.0],
+            twist: [12.0, 13.0],
+            twist_d: [14.0, 15.0],
+            d_hat: 16.0,
+        };
+        let dir = std::env::temp_dir().join(format!("ferroclimb-trace-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let trace = RunTrace {
+            name: "new".into(),
+            kind: RunKind::Platform,
+            platform: vec![p; 3],
+            arm: vec![],
+            fault: Some("x".into()),
+        };
+        write(&dir.join("a.trace"), &trace).unwrap();
+        assert_eq!(read(&dir.join("a.trace")).unwrap(), trace);
+        let a = ArmSample {
+            t: 1.0,
+            q: [1.0, 2.0],
+            q_d: [3.0, 4.0],
+            dq: [5.0, 6.0],
+            e: [7.0, 8.0],
+            de: [9.0, 10.0],
+            s: [11.0, 12.0],
+            v_d: [13.0, 14.0],
+            tau: [15.0, 16.0],
+        };
+        let trace = RunTrace {
+            name: "cnn".into(),
+            kind: RunKind::Arm,
+            platform: vec![],
+            arm: vec![a; 2],
+            fault: None,
+        };
+        write(&dir.join("b.trace"), &trace).unwrap();
+        assert_eq!(read(&dir.join("b.trace")).unwrap(), trace);
+        std::fs::write(dir.join("c.trace"), b"FCTRACE1\x03").unwrap();
+        assert!(
+            read(&dir.join("c.trace"))
+                .unwrap_err()
+                .ends_with("is not a complete ferroclimb trace")
+        );
+    }
+}

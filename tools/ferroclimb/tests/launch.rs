@@ -1,0 +1,154 @@
+//! `ferroclimb launch`: a simulator and a controller process per run, joined by iceoryx2 in
+//! lockstep, give the same bytes as the single-process `ferroclimb run`.
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Output},
+};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn ferroclimb(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run ferroclimb")
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ferroclimb-launch-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn same_outputs(scene: &str) {
+    let (single, multi) = (temp(&format!("{scene}-run")), temp(&format!("{scene}-launch")));
+    let r = ferroclimb(&["run", &format!("scenes/{scene}.ron"), "--out", single.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let l = ferroclimb(&[
+        "launch",
+        &format!("scenes/{scene}.ron"),
+        "--out",
+        multi.to_str().unwrap(),
+    ]);
+    assert!(l.status.success(), "{}", String::from_utf8_lossy(&l.stderr));
+    let (rs, ls) = (String::from_utf8_lossy(&r.stdout), String::from_utf8_lossy(&l.stdout));
+    let same_dir = ls.replace(multi.to_str().unwrap(), single.to_str().unwrap());
+    assert!(rs == same_dir, "the printed summary differs:\n{rs}\n---\n{ls}");
+    let mut files: Vec<_> = std::fs::read_dir(&single)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    files.sort();
+    assert!(files.len() >= 5);
+    for f in &files {
+        let (a, b) = (
+            std::fs::read(single.join(f)).unwrap(),
+            std::fs::read(multi.join(f)).unwrap(),
+        );
+        assert!(
+            a == b,
+            "{scene}: {} differs between run and launch",
+            f.to_string_lossy()
+        );
+    }
+    assert!(
+        !multi.join(".runs").exists(),
+        "the launcher cleans its hand-over folder"
+    );
+}
+
+#[test]
+fn paper_platform_as_processes_gives_the_same_bytes() {
+    same_outputs("paper_platform");
+}
+
+#[test]
+fn paper_arm_as_processes_gives_the_same_bytes() {
+    same_outputs("paper_arm");
+}
+
+#[test]
+fn a_simulator_without_a_controller_enters_its_safe_state_and_says_why() {
+    let prefix = format!("test/{}/lonely-sim", std::process::id());
+    let o = ferroclimb(&[
+        "process",
+        "sim",
+        "scenes/paper_platform.ron",
+        "--run",
+        "new",
+        "--prefix",
+        &prefix,
+        "--timeout-ms",
+        "300",
+    ]);
+    assert_eq!(o.status.code(), Some(3), "exit code of a faulted run");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains(
+            "sim process of run `new`: fault at t = 0.000 s (tick 0): no `command` message for tick 0 within 300 ms"
+        ),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_controller_without_a_simulator_faults_on_stale_state() {
+    let (prefix, out) = (format!("test/{}/lonely-ctrl", std::process::id()), temp("lonely-ctrl"));
+    let o = ferroclimb(&[
+        "process",
+        "ctrl",
+        "scenes/paper_platform.ron",
+        "--run",
+        "new",
+        "--prefix",
+        &prefix,
+        "--timeout-ms",
+        "300",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(3));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("no `state` message for tick 0 within 300 ms"),
+        "{stderr}"
+    );
+    assert!(out.join(".runs/new.trace").exists(), "the trace is still written");
+}
+
+#[test]
+fn a_controller_fault_stops_the_deployment_and_is_reported() {
+    let dir = temp("fault");
+    std::fs::create_dir_all(&dir).unwrap();
+    let copy = |from: &Path, to: &Path| {
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    };
+    copy(&root().join("scenes/parts"), &dir.join("parts"));
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform.ron")).unwrap();
+    let scene = dir.join("fault.ron");
+    std::fs::write(
+        &scene,
+        text.replace("backend: Model()", "backend: Model(inject: [NonFinitePose(at: 0.2)])"),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = ferroclimb(&["launch", scene.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("error: controller `new`: fault at t = 0.200 s (tick 200): pose x reading is NaN"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("new.csv")).unwrap().lines().count(),
+        1 + 200
+    );
+}
