@@ -11,7 +11,8 @@ pub struct Topic {
     pub max_subscribers: usize,
     /// Samples a late subscriber gets on connecting.
     pub history: usize,
-    /// Samples a subscriber buffers; the logger must survive 100 ms stalls at 1 kHz.
+    /// Samples a subscriber buffers: the logger must survive a stall of a few ms while a
+    /// lockstep run goes at tens of kHz, so state and command keep 4096.
     pub buffer: usize,
 }
 

@@ -1,9 +1,9 @@
 //! `ferroclimb launch`: each planned run as a simulator process and a controller process,
 //! joined by iceoryx2 in lockstep, supervised and stopped together.
 //!
-//! Status: the scene's deployment section, the logger process (MCAP), Ctrl-C/SIGTERM handling,
-//! heartbeats and the watchdog's reset are not built yet; a scene always launches as the
-//! simulator + controller pair.
+//! A scene launches as three processes per run: logger (started first, so it misses nothing),
+//! controller and simulator. Status: the scene's deployment section, Ctrl-C/SIGTERM handling,
+//! heartbeats and the watchdog's reset are not built yet.
 
 use std::{
     path::{Path, PathBuf},
@@ -44,10 +44,27 @@ fn play(
         .find(|p| p.name == run)
         .ok_or_else(|| format!("the scene has no run `{run}`"))?;
     let (topics, timeout) = (TopicSet::new(prefix), Duration::from_millis(timeout_ms));
+    if role == "log" {
+        let dir = out.ok_or("the logger needs --out")?;
+        let stop = ferroclimb_logger::StopRule {
+            last_tick: ferroclimb::sim::ticks(s).saturating_sub(1),
+            idle: timeout,
+        };
+        let path = dir.join(format!("{run}.mcap"));
+        ferroclimb_logger::record(&topics, &path, stop, || {
+            use std::io::Write;
+            // The launcher starts the other processes once the logger has subscribed.
+            let mut out = std::io::stdout();
+            let _ = writeln!(out, "ready");
+            let _ = out.flush();
+        })
+        .map_err(|e| e.to_string())?;
+        return Ok(false);
+    }
     let role = match role {
         "sim" => Role::Sim { topics, timeout },
         "ctrl" => Role::Ctrl { topics, timeout },
-        other => return Err(format!("unknown role `{other}`; expected sim or ctrl")),
+        other => return Err(format!("unknown role `{other}`; expected sim, ctrl or log")),
     };
     let is_ctrl = matches!(role, Role::Ctrl { .. });
     let result = Simulation::with_role(s, &plan, &role).map_err(|e| e.to_string())?.run();
@@ -75,7 +92,8 @@ fn trace_path(out: &Path, run: &str) -> PathBuf {
     runs_dir(out).join(format!("{run}.trace"))
 }
 
-/// Starts the pair for every planned run, one run after another, then writes the outputs.
+/// Starts logger, controller and simulator for every planned run, one run after another, then
+/// writes the outputs (and leaves each run's `<run>.mcap`).
 pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
     let dir = crate::output_dir(&loaded, out);
@@ -90,21 +108,41 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), 
                 .arg(path)
                 .args(["--run", &p.name, "--prefix", &prefix]);
             c.args(["--timeout-ms", &timeout_ms.to_string()]);
-            if role == "ctrl" {
+            if role == "ctrl" || role == "log" {
                 c.arg("--out").arg(&dir);
+            }
+            if role == "log" {
+                c.stdout(std::process::Stdio::piped());
             }
             c.spawn()
                 .map_err(|e| format!("cannot start the {role} process of run `{}`: {e}", p.name))
         };
-        let mut ctrl = spawn("ctrl")?;
+        let mut log = spawn("log")?;
+        wait_ready(&mut log).map_err(|e| format!("run `{}`: the log process {e}", p.name))?;
+        let mut ctrl = match spawn("ctrl") {
+            Ok(ctrl) => ctrl,
+            Err(e) => {
+                let _ = log.kill();
+                return Err(e);
+            }
+        };
         let mut sim = match spawn("sim") {
             Ok(sim) => sim,
             Err(e) => {
                 let _ = ctrl.kill();
+                let _ = log.kill();
                 return Err(e);
             }
         };
         let (ctrl_status, sim_status) = supervise(&mut ctrl, &mut sim, Duration::from_millis(timeout_ms));
+        let log_status = finish_log(&mut log, Duration::from_millis(timeout_ms) * 2);
+        if !log_status.is_some_and(|s| s.success()) {
+            return Err(format!(
+                "run `{}`: the log process failed ({})",
+                p.name,
+                describe(log_status)
+            ));
+        }
         let ok = |s: &Option<ExitStatus>| s.is_some_and(|s| s.success() || s.code() == Some(i32::from(FAULTED)));
         if !ok(&ctrl_status) {
             return Err(format!(
@@ -126,6 +164,36 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), 
     }
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
     crate::print_summary(crate::write(loaded, dir, traces)?)
+}
+
+/// Waits for the logger's `ready` line.
+fn wait_ready(log: &mut Child) -> Result<(), String> {
+    use std::io::BufRead;
+    let Some(out) = log.stdout.take() else {
+        return Err("has no stdout".into());
+    };
+    let mut line = String::new();
+    let read = std::io::BufReader::new(out).read_line(&mut line);
+    match read {
+        Ok(n) if n > 0 && line.trim() == "ready" => Ok(()),
+        _ => {
+            let _ = log.kill();
+            Err(format!("did not become ready ({})", describe(log.wait().ok())))
+        }
+    }
+}
+
+/// Gives the logger `grace` to record the last messages and finish its file, then stops it.
+fn finish_log(log: &mut Child, grace: Duration) -> Option<ExitStatus> {
+    let start = Instant::now();
+    while start.elapsed() < grace {
+        if let Ok(Some(status)) = log.try_wait() {
+            return Some(status);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = log.kill();
+    log.wait().ok()
 }
 
 /// Waits for the controller; once it has exited, gives the simulator `grace` to finish, then

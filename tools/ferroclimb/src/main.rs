@@ -75,6 +75,11 @@ enum Command {
         #[command(subcommand)]
         command: SceneCommand,
     },
+    /// Read MCAP logs written by `launch`.
+    Log {
+        #[command(subcommand)]
+        command: LogCommand,
+    },
     /// Benchmark the control tick and a whole run (build with --release).
     Bench {
         /// The scene whose first controller is benchmarked.
@@ -83,6 +88,22 @@ enum Command {
         /// Repetitions of the whole-run benchmarks.
         #[arg(long, default_value_t = 30)]
         runs: usize,
+    },
+}
+
+#[derive(Subcommand)]
+enum LogCommand {
+    /// Topics, message counts, rates and duration of a log.
+    Info {
+        /// The MCAP file.
+        file: PathBuf,
+    },
+    /// One topic of a log as CSV.
+    Csv {
+        /// The MCAP file.
+        file: PathBuf,
+        /// The topic (state, command, status, heartbeat).
+        topic: String,
     },
 }
 
@@ -121,9 +142,17 @@ fn main() -> ExitCode {
         Command::Scene {
             command: SceneCommand::Expand { scene },
         } => scene::load(&scene)
-            .map(|s| print!("{}", scene::expand(&s.scene)))
-            .map_err(|e| e.to_string()),
+            .map_err(|e| e.to_string())
+            .and_then(|s| print_out(&scene::expand(&s.scene))),
         Command::Bench { scene, runs } => bench::run(&scene, runs),
+        Command::Log {
+            command: LogCommand::Info { file },
+        } => log_info(&file),
+        Command::Log {
+            command: LogCommand::Csv { file, topic },
+        } => ferroclimb_logger::csv(&file, &topic)
+            .map_err(|e| e.to_string())
+            .and_then(|t| print_out(&t)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -132,6 +161,44 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Writes `text` to stdout; a closed pipe (`… | head`) is not an error.
+fn print_out(text: &str) -> Result<(), String> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(format!("cannot write to stdout: {e}")),
+        _ => Ok(()),
+    }
+}
+
+fn log_info(path: &std::path::Path) -> Result<(), String> {
+    let info = ferroclimb_logger::info(path).map_err(|e| e.to_string())?;
+    println!(
+        "{}{}",
+        path.display(),
+        if info.truncated {
+            " (cut short: read up to its last complete chunk)"
+        } else {
+            ""
+        }
+    );
+    let (mut first, mut last) = (u64::MAX, 0u64);
+    for (topic, t) in &info.topics {
+        let span = (t.span_ns.1 - t.span_ns.0) as f64 * 1e-9;
+        let rate = if span > 0.0 {
+            (t.count.saturating_sub(1)) as f64 / span
+        } else {
+            0.0
+        };
+        println!("  {topic:<10} {:>8} messages  {rate:>10.1} Hz", t.count);
+        first = first.min(t.span_ns.0);
+        last = last.max(t.span_ns.1);
+    }
+    if first <= last {
+        println!("  duration {:.3} s", (last - first) as f64 * 1e-9);
+    }
+    Ok(())
 }
 
 fn check(path: &std::path::Path) -> Result<(), String> {

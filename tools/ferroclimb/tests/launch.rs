@@ -152,3 +152,54 @@ fn a_controller_fault_stops_the_deployment_and_is_reported() {
         1 + 200
     );
 }
+
+#[test]
+fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
+    use std::io::BufRead;
+    let (prefix, out) = (format!("test/{}/kill-log", std::process::id()), temp("kill-log"));
+    std::fs::create_dir_all(&out).unwrap();
+    let spawn = |role: &str, piped: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"));
+        c.current_dir(root()).args([
+            "process",
+            role,
+            "scenes/paper_platform.ron",
+            "--run",
+            "new",
+            "--prefix",
+            &prefix,
+        ]);
+        c.args(["--out", out.to_str().unwrap()]);
+        if piped {
+            c.stdout(std::process::Stdio::piped());
+        }
+        c.spawn().unwrap()
+    };
+    let mut log = spawn("log", true);
+    let mut line = String::new();
+    std::io::BufReader::new(log.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "ready");
+    let (mut ctrl, mut sim) = (spawn("ctrl", false), spawn("sim", false));
+    // Kill it once a few chunks are on disk (a full log is about 6 MB), well before the end.
+    let start = std::time::Instant::now();
+    while std::fs::metadata(out.join("new.mcap")).map_or(0, |m| m.len()) < 256 * 1024 {
+        assert!(start.elapsed().as_secs() < 30, "the logger wrote nothing");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    log.kill().unwrap(); // SIGKILL
+    log.wait().unwrap();
+    assert!(
+        ctrl.wait().unwrap().success(),
+        "the controller finishes without the logger"
+    );
+    assert!(
+        sim.wait().unwrap().success(),
+        "the simulator finishes without the logger"
+    );
+    let info = ferroclimb(&["log", "info", out.join("new.mcap").to_str().unwrap()]);
+    assert!(info.status.success(), "{}", String::from_utf8_lossy(&info.stderr));
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(text.contains("cut short") && text.contains("state"), "{text}");
+}

@@ -1,0 +1,391 @@
+//! The logger: records every ferroclimb topic to an MCAP file (JSON messages with JSON
+//! schemas, so Foxglove and the standard MCAP tools read it), and reads such files back.
+//!
+//! Owns the MCAP layout (one channel per topic, named like the topic) and the JSON form of
+//! each message. Chunks are small, so a logger killed with SIGKILL leaves a file that reads up
+//! to its last complete chunk.
+
+use std::{
+    collections::BTreeMap,
+    fs::File,
+    io::BufWriter,
+    path::Path,
+    time::{Duration, Instant},
+};
+
+use ferroclimb_ipc::{
+    ActuatorCommand, Heartbeat, IpcError, RobotState, Status, TopicSet,
+    node::{open_node, subscriber},
+    topics::{COMMAND, HEARTBEAT, STATE, STATUS},
+};
+use serde_json::{Value, json};
+
+/// A log could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// iceoryx2 failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// The MCAP file failed.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+fn file_err(path: &Path, e: impl std::fmt::Display) -> LogError {
+    LogError::File {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// When the logger stops.
+#[derive(Clone, Copy, Debug)]
+pub struct StopRule {
+    /// It stops after the command of this tick (the run's last).
+    pub last_tick: u64,
+    /// Or when nothing arrived for this long after the first message.
+    pub idle: Duration,
+}
+
+/// Messages recorded per topic.
+pub type Counts = BTreeMap<String, u64>;
+
+fn state_json(s: &RobotState) -> Value {
+    json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "pose": s.pose, "wheel_speed": s.wheel_speed,
+           "lift_leg_extension": s.lift_leg_extension, "magnet_gap": s.magnet_gap, "joint_q": s.joint_q,
+           "joint_dq": s.joint_dq, "imu": s.imu, "imu_valid": s.imu_valid})
+}
+
+fn command_json(c: &ActuatorCommand) -> Value {
+    json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "wheel_speed": c.wheel_speed, "lift_leg_target": c.lift_leg_target,
+           "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_mask": c.joint_hold_mask})
+}
+
+fn status_json(s: &Status) -> Value {
+    json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "mode": s.mode, "fault_tick": s.fault_tick, "fault": s.fault.as_str()})
+}
+
+fn heartbeat_json(h: &Heartbeat) -> Value {
+    json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "process": h.process.as_str()})
+}
+
+/// A JSON schema with these numeric-array and scalar fields.
+fn schema(title: &str, arrays: &[&str], numbers: &[&str], strings: &[&str]) -> Vec<u8> {
+    let mut props = serde_json::Map::new();
+    for a in arrays {
+        props.insert((*a).into(), json!({"type": "array", "items": {"type": "number"}}));
+    }
+    for n in numbers {
+        props.insert((*n).into(), json!({"type": "number"}));
+    }
+    for s in strings {
+        props.insert((*s).into(), json!({"type": "string"}));
+    }
+    json!({"title": title, "type": "object", "properties": props})
+        .to_string()
+        .into_bytes()
+}
+
+struct Channels {
+    state: u16,
+    command: u16,
+    status: u16,
+    heartbeat: u16,
+}
+
+fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Channels, LogError> {
+    let mut channel = |name: &str, topic: &str, schema_data: Vec<u8>| -> Result<u16, LogError> {
+        let id = w
+            .add_schema(name, "jsonschema", &schema_data)
+            .map_err(|e| file_err(path, e))?;
+        w.add_channel(id, topic, "json", &BTreeMap::new())
+            .map_err(|e| file_err(path, e))
+    };
+    Ok(Channels {
+        state: channel(
+            "ferroclimb::RobotState",
+            STATE.name,
+            schema(
+                "RobotState",
+                &[
+                    "pose",
+                    "wheel_speed",
+                    "lift_leg_extension",
+                    "magnet_gap",
+                    "joint_q",
+                    "joint_dq",
+                    "imu",
+                ],
+                &["seq", "stamp_ns", "imu_valid"],
+                &[],
+            ),
+        )?,
+        command: channel(
+            "ferroclimb::ActuatorCommand",
+            COMMAND.name,
+            schema(
+                "ActuatorCommand",
+                &["wheel_speed", "lift_leg_target", "joint_torque", "joint_hold_q"],
+                &["seq", "stamp_ns", "joint_hold_mask"],
+                &[],
+            ),
+        )?,
+        status: channel(
+            "ferroclimb::Status",
+            STATUS.name,
+            schema("Status", &[], &["seq", "stamp_ns", "mode", "fault_tick"], &["fault"]),
+        )?,
+        heartbeat: channel(
+            "ferroclimb::Heartbeat",
+            HEARTBEAT.name,
+            schema("Heartbeat", &[], &["seq", "stamp_ns"], &["process"]),
+        )?,
+    })
+}
+
+/// Subscribes to every topic of `topics`, calls `ready`, and records to `path` until `stop`.
+pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce()) -> Result<Counts, LogError> {
+    let node = open_node("ferroclimb-log")?;
+    let state = subscriber::<RobotState>(&node, topics, &STATE)?;
+    let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
+    let status = subscriber::<Status>(&node, topics, &STATUS)?;
+    let heartbeat = subscriber::<Heartbeat>(&node, topics, &HEARTBEAT)?;
+    let file = File::create(path).map_err(|e| file_err(path, e))?;
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(64 * 1024))
+        .create(BufWriter::new(file))
+        .map_err(|e| file_err(path, e))?;
+    let ch = add_channels(&mut w, path)?;
+    ready();
+    let mut counts: BTreeMap<u16, u32> = BTreeMap::new();
+    let mut put = |w: &mut mcap::Writer<BufWriter<File>>, channel: u16, stamp: u64, v: Value| -> Result<(), LogError> {
+        let n = counts.entry(channel).or_insert(0);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: *n,
+            log_time: stamp,
+            publish_time: stamp,
+        };
+        *n += 1;
+        w.write_to_known_channel(&header, v.to_string().as_bytes())
+            .map_err(|e| file_err(path, e))
+    };
+    let (mut last_message, mut seen_any, mut done) = (Instant::now(), false, false);
+    while !done {
+        let mut got = false;
+        let recv = |e: &dyn std::fmt::Debug| file_err(path, format!("receive: {e:?}"));
+        while let Some(s) = state.receive().map_err(|e| recv(&e))? {
+            put(&mut w, ch.state, s.stamp_ns, state_json(&s))?;
+            got = true;
+        }
+        while let Some(c) = command.receive().map_err(|e| recv(&e))? {
+            put(&mut w, ch.command, c.stamp_ns, command_json(&c))?;
+            done |= c.seq >= stop.last_tick;
+            got = true;
+        }
+        while let Some(s) = status.receive().map_err(|e| recv(&e))? {
+            put(&mut w, ch.status, s.stamp_ns, status_json(&s))?;
+            got = true;
+        }
+        while let Some(h) = heartbeat.receive().map_err(|e| recv(&e))? {
+            put(&mut w, ch.heartbeat, h.stamp_ns, heartbeat_json(&h))?;
+            got = true;
+        }
+        if got {
+            last_message = Instant::now();
+            seen_any = true;
+        } else if seen_any && last_message.elapsed() > stop.idle {
+            break;
+        } else {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    w.finish().map_err(|e| file_err(path, e))?;
+    let names = [
+        (ch.state, STATE.name),
+        (ch.command, COMMAND.name),
+        (ch.status, STATUS.name),
+        (ch.heartbeat, HEARTBEAT.name),
+    ];
+    Ok(names
+        .iter()
+        .map(|(id, name)| (name.to_string(), u64::from(counts.get(id).copied().unwrap_or(0))))
+        .collect())
+}
+
+/// What `ferroclimb log info` reports for one topic.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TopicInfo {
+    /// Messages.
+    pub count: u64,
+    /// First and last log time, ns.
+    pub span_ns: (u64, u64),
+}
+
+/// The topics of a log, and whether it ended early (a killed logger).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogInfo {
+    /// Per topic.
+    pub topics: BTreeMap<String, TopicInfo>,
+    /// True if the file ends before its summary (the logger did not finish it).
+    pub truncated: bool,
+}
+
+/// Reads every message that can be read; a file cut short reads up to its last complete chunk.
+fn messages(path: &Path, mut each: impl FnMut(&mcap::Message<'_>)) -> Result<bool, LogError> {
+    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
+    let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
+    let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| file_err(path, e))?;
+    for m in stream {
+        match m {
+            Ok(m) => each(&m),
+            Err(_) => return Ok(true),
+        }
+    }
+    Ok(!bytes.ends_with(mcap::MAGIC))
+}
+
+/// Topics, counts and time spans of an MCAP log.
+pub fn info(path: &Path) -> Result<LogInfo, LogError> {
+    let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
+    let truncated = messages(path, |m| {
+        let t = topics.entry(m.channel.topic.clone()).or_insert(TopicInfo {
+            count: 0,
+            span_ns: (m.log_time, m.log_time),
+        });
+        t.count += 1;
+        t.span_ns = (t.span_ns.0.min(m.log_time), t.span_ns.1.max(m.log_time));
+    })?;
+    Ok(LogInfo { topics, truncated })
+}
+
+/// One topic of a log as CSV: a header of the message's fields (arrays flattened as
+/// `name[i]`) and a row per message.
+pub fn csv(path: &Path, topic: &str) -> Result<String, LogError> {
+    let mut rows: Vec<Value> = Vec::new();
+    let mut parse_error = None;
+    messages(path, |m| {
+        if m.channel.topic == topic {
+            match serde_json::from_slice::<Value>(&m.data) {
+                Ok(v) => rows.push(v),
+                Err(e) => parse_error = Some(e.to_string()),
+            }
+        }
+    })?;
+    if let Some(e) = parse_error {
+        return Err(file_err(path, format!("a `{topic}` message is not JSON: {e}")));
+    }
+    let Some(Value::Object(first)) = rows.first() else {
+        return Err(file_err(path, format!("no messages on topic `{topic}`")));
+    };
+    let mut header = Vec::new();
+    for (k, v) in first {
+        match v {
+            Value::Array(a) => header.extend((0..a.len()).map(|i| format!("{k}[{i}]"))),
+            _ => header.push(k.clone()),
+        }
+    }
+    let mut out = header.join(",") + "\n";
+    for row in &rows {
+        let Value::Object(o) = row else { continue };
+        let mut cells = Vec::new();
+        for v in o.values() {
+            match v {
+                Value::Array(a) => cells.extend(a.iter().map(|x| x.to_string())),
+                Value::String(s) => cells.push(format!("\"{}\"", s.replace('"', "\"\""))),
+                other => cells.push(other.to_string()),
+            }
+        }
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferroclimb_ipc::node::publisher;
+
+    fn state(seq: u64) -> RobotState {
+        RobotState {
+            seq,
+            stamp_ns: seq * 1_000_000,
+            pose: [1.0, 2.0, 0.5],
+            wheel_speed: [0.25; 6],
+            lift_leg_extension: [0.0; 3],
+            magnet_gap: [0.003; 6],
+            joint_q: [0.1; 5],
+            joint_dq: [0.0; 5],
+            imu: [0.0; 6],
+            imu_valid: 0,
+            reserved: 0,
+        }
+    }
+
+    fn command(seq: u64) -> ActuatorCommand {
+        ActuatorCommand {
+            seq,
+            stamp_ns: seq * 1_000_000,
+            wheel_speed: [1.5; 6],
+            lift_leg_target: [0.0; 3],
+            joint_torque: [0.0; 5],
+            joint_hold_q: [0.0; 5],
+            joint_hold_mask: 0b11111,
+            reserved: 0,
+        }
+    }
+
+    #[test]
+    fn messages_logged_equal_messages_published() {
+        let topics = TopicSet::unique("logger");
+        let path = std::env::temp_dir().join(format!("ferroclimb-log-{}.mcap", std::process::id()));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let t = topics.clone();
+        let p = path.clone();
+        let logger = std::thread::spawn(move || {
+            record(
+                &t,
+                &p,
+                StopRule {
+                    last_tick: 99,
+                    idle: Duration::from_secs(5),
+                },
+                || tx.send(()).unwrap(),
+            )
+        });
+        rx.recv().unwrap();
+        let node = open_node("ferroclimb-test").unwrap();
+        let (sp, cp) = (
+            publisher::<RobotState>(&node, &topics, &STATE).unwrap(),
+            publisher::<ActuatorCommand>(&node, &topics, &COMMAND).unwrap(),
+        );
+        for k in 0..100 {
+            sp.send_copy(state(k)).unwrap();
+            cp.send_copy(command(k)).unwrap();
+        }
+        let counts = logger.join().unwrap().unwrap();
+        assert_eq!(counts["state"], 100);
+        assert_eq!(counts["command"], 100);
+        let summary = info(&path).unwrap();
+        assert!(!summary.truncated);
+        assert_eq!(summary.topics["state"].count, 100);
+        assert_eq!(summary.topics["command"].span_ns, (0, 99_000_000));
+        let table = csv(&path, "command").unwrap();
+        assert!(table.starts_with("joint_hold_mask,joint_hold_q[0]"), "{}", &table[..80]);
+        assert_eq!(table.lines().count(), 101);
+        // A file cut mid-way still reads up to its last complete chunk.
+        let bytes = std::fs::read(&path).unwrap();
+        let cut = path.with_extension("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        let partial = info(&cut).unwrap();
+        assert!(partial.truncated);
+        assert!(partial.topics.values().map(|t| t.count).sum::<u64>() < 200);
+    }
+}
