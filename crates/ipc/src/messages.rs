@@ -116,6 +116,8 @@ pub struct Status {
     pub fault_tick: u64,
     /// The fault's cause, empty without a fault.
     pub fault: Text,
+    /// The process that reports it.
+    pub process: Text,
 }
 
 /// Liveness of a process.
@@ -154,7 +156,7 @@ mod tests {
             8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6) + 8
         );
         assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8);
-        assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128);
+        assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);
         assert_eq!(std::mem::size_of::<Heartbeat>(), 8 + 8 + 128);
     }
 }

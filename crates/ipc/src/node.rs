@@ -159,6 +159,7 @@ mod tests {
             reserved: 0,
             fault_tick: 7,
             fault: Text::new("x"),
+            process: Text::new("ctrl"),
         };
         pub_a.send_copy(status).unwrap();
         assert!(sub_b.receive().unwrap().is_none());

@@ -23,9 +23,10 @@ use ferroclimb_core::{
     },
 };
 use ferroclimb_ipc::{
-    ActuatorCommand, IpcError, RobotState, TopicSet,
+    ActuatorCommand, IpcError, RobotState, Status, Text, TopicSet,
+    messages::mode,
     node::{open_node, publisher, subscriber},
-    topics::{COMMAND, STATE},
+    topics::{COMMAND, STATE, STATUS},
 };
 use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
@@ -91,6 +92,7 @@ fn await_seq<T: Copy + std::fmt::Debug + ZeroCopySend>(
 struct SimLink {
     state: Publisher<ipc::Service, RobotState, ()>,
     command: Subscriber<ipc::Service, ActuatorCommand, ()>,
+    status: StatusPort,
     timeout: Duration,
     // Kept last so the ports drop first.
     _node: Node<ipc::Service>,
@@ -100,6 +102,7 @@ struct SimLink {
 struct CtrlLink {
     state: Subscriber<ipc::Service, RobotState, ()>,
     command: Publisher<ipc::Service, ActuatorCommand, ()>,
+    status: StatusPort,
     timeout: Duration,
     _node: Node<ipc::Service>,
 }
@@ -125,9 +128,11 @@ fn sim_link(topics: &TopicSet, timeout: Duration) -> Result<SimLink, IpcError> {
     let node = open_node("ferroclimb-sim")?;
     let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
     let state = publisher::<RobotState>(&node, topics, &STATE)?;
+    let status = StatusPort::open(&node, topics, "sim")?;
     Ok(SimLink {
         state,
         command,
+        status,
         timeout,
         _node: node,
     })
@@ -137,12 +142,65 @@ fn ctrl_link(topics: &TopicSet, timeout: Duration) -> Result<CtrlLink, IpcError>
     let node = open_node("ferroclimb-ctrl")?;
     let state = subscriber::<RobotState>(&node, topics, &STATE)?;
     let command = publisher::<ActuatorCommand>(&node, topics, &COMMAND)?;
+    let status = StatusPort::open(&node, topics, "ctrl")?;
     Ok(CtrlLink {
         state,
         command,
+        status,
         timeout,
         _node: node,
     })
+}
+
+/// Publishes the process's mode and latched fault: at the first tick and whenever it changes.
+struct StatusPort {
+    publisher: Publisher<ipc::Service, Status, ()>,
+    process: &'static str,
+    sent: Option<bool>,
+    seq: u64,
+}
+
+impl StatusPort {
+    fn open(node: &Node<ipc::Service>, topics: &TopicSet, process: &'static str) -> Result<Self, IpcError> {
+        Ok(Self {
+            publisher: publisher::<Status>(node, topics, &STATUS)?,
+            process,
+            sent: None,
+            seq: 0,
+        })
+    }
+
+    fn update(&mut self, safety: &Safety, clock: &ControlClock) {
+        let faulted = safety.fault().is_some();
+        if self.sent == Some(faulted) {
+            return;
+        }
+        let (fault_tick, text) = safety
+            .fault()
+            .map_or((0, String::new()), |f| (f.tick, f.cause.to_string()));
+        let status = Status {
+            seq: self.seq,
+            stamp_ns: stamp_ns(clock),
+            mode: if faulted { mode::SAFE_HOLD } else { mode::RUNNING },
+            reserved: 0,
+            fault_tick,
+            fault: Text::new(&text),
+            process: Text::new(self.process),
+        };
+        self.seq += 1;
+        // Losing a status is not a fault: the next change is published again.
+        if self.publisher.send_copy(status).is_ok() {
+            self.sent = Some(faulted);
+        }
+    }
+}
+
+fn sim_status(mut link: NonSendMut<SimLink>, safety: Res<Safety>, clock: Res<ControlClock>) {
+    link.status.update(&safety, &clock);
+}
+
+fn ctrl_status(mut link: NonSendMut<CtrlLink>, safety: Res<Safety>, clock: Res<ControlClock>) {
+    link.status.update(&safety, &clock);
 }
 
 /// The link could not be opened.
@@ -159,6 +217,7 @@ impl Plugin for SimBridgePlugin {
                     (
                         publish_state.in_set(TickSet::Estimate),
                         apply_command.in_set(TickSet::Actuate),
+                        sim_status.in_set(TickSet::Record),
                     ),
                 );
             }
@@ -179,6 +238,7 @@ impl Plugin for CtrlBridgePlugin {
                     (
                         apply_state.in_set(TickSet::Sense),
                         publish_command.in_set(TickSet::World),
+                        ctrl_status.in_set(TickSet::Record),
                     ),
                 );
             }

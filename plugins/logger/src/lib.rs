@@ -67,7 +67,8 @@ fn command_json(c: &ActuatorCommand) -> Value {
 }
 
 fn status_json(s: &Status) -> Value {
-    json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "mode": s.mode, "fault_tick": s.fault_tick, "fault": s.fault.as_str()})
+    json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "mode": s.mode, "fault_tick": s.fault_tick, "fault": s.fault.as_str(),
+           "process": s.process.as_str()})
 }
 
 fn heartbeat_json(h: &Heartbeat) -> Value {
@@ -138,7 +139,12 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
         status: channel(
             "ferroclimb::Status",
             STATUS.name,
-            schema("Status", &[], &["seq", "stamp_ns", "mode", "fault_tick"], &["fault"]),
+            schema(
+                "Status",
+                &[],
+                &["seq", "stamp_ns", "mode", "fault_tick"],
+                &["fault", "process"],
+            ),
         )?,
         heartbeat: channel(
             "ferroclimb::Heartbeat",
