@@ -45,6 +45,8 @@ pub enum Role {
         topics: TopicSet,
         /// Longest wait for a command.
         timeout: Duration,
+        /// Where to write each tick's round trip, ns (for benchmarks).
+        round_trips: Option<std::path::PathBuf>,
     },
     /// The controller: controller, recorder and the command-publishing end of the link.
     Ctrl {
@@ -161,17 +163,29 @@ impl Simulation {
         let arm = matches!(controller, Controller::Arm(_));
         let (backend, control) = match role {
             Role::Single => (true, true),
-            Role::Sim { topics, timeout } => {
+            Role::Sim {
+                topics,
+                timeout,
+                round_trips,
+            } => {
+                let settings = LinkSettings {
+                    timeout: *timeout,
+                    round_trips: round_trips.clone(),
+                };
                 app.add_plugins(SimBridgePlugin {
                     topics: topics.clone(),
-                    settings: LinkSettings { timeout: *timeout },
+                    settings,
                 });
                 (true, false)
             }
             Role::Ctrl { topics, timeout } => {
+                let settings = LinkSettings {
+                    timeout: *timeout,
+                    round_trips: None,
+                };
                 app.add_plugins(CtrlBridgePlugin {
                     topics: topics.clone(),
-                    settings: LinkSettings { timeout: *timeout },
+                    settings,
                 });
                 (false, true)
             }

@@ -48,15 +48,18 @@ fn leg_index(pair: WheelPair) -> usize {
 }
 
 /// How long a lockstep wait may last before the input counts as stale.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct LinkSettings {
     /// The longest wait for the peer's message of a tick.
     pub timeout: Duration,
+    /// Simulator only: write each tick's round trip (state sent → command received, ns) to
+    /// this file at the end, for `ferroclimb bench-ipc`.
+    pub round_trips: Option<std::path::PathBuf>,
 }
 
 /// Waits for the message with sequence number `k`, dropping older ones; bounded by `timeout`.
 /// Between polls it calls `also` (the caller's publisher delivers history to late joiners).
-fn await_seq<T: Copy + std::fmt::Debug + ZeroCopySend>(
+pub fn await_seq<T: Copy + std::fmt::Debug + ZeroCopySend>(
     sub: &Subscriber<ipc::Service, T, ()>,
     seq: impl Fn(&T) -> u64,
     k: u64,
@@ -94,6 +97,7 @@ struct SimLink {
     command: Subscriber<ipc::Service, ActuatorCommand, ()>,
     status: StatusPort,
     timeout: Duration,
+    round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
     // Kept last so the ports drop first.
     _node: Node<ipc::Service>,
 }
@@ -124,7 +128,12 @@ pub struct CtrlBridgePlugin {
 }
 
 /// Opens the simulator's ports (subscriber first, so no command can be missed).
-fn sim_link(topics: &TopicSet, timeout: Duration) -> Result<SimLink, IpcError> {
+fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<SimLink, IpcError> {
+    let timeout = settings.timeout;
+    let round_trips = settings
+        .round_trips
+        .clone()
+        .map(|p| (p, Vec::with_capacity(1 << 16), Instant::now()));
     let node = open_node("ferroclimb-sim")?;
     let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
     let state = publisher::<RobotState>(&node, topics, &STATE)?;
@@ -134,8 +143,20 @@ fn sim_link(topics: &TopicSet, timeout: Duration) -> Result<SimLink, IpcError> {
         command,
         status,
         timeout,
+        round_trips,
         _node: node,
     })
+}
+
+impl Drop for SimLink {
+    fn drop(&mut self) {
+        if let Some((path, times, _)) = &self.round_trips {
+            let text: String = times.iter().map(|t| format!("{t}\n")).collect();
+            if let Err(e) = std::fs::write(path, text) {
+                tracing::error!(path = %path.display(), error = %e, "cannot write the round trips");
+            }
+        }
+    }
 }
 
 fn ctrl_link(topics: &TopicSet, timeout: Duration) -> Result<CtrlLink, IpcError> {
@@ -209,7 +230,7 @@ pub struct LinkError(pub String);
 
 impl Plugin for SimBridgePlugin {
     fn build(&self, app: &mut App) {
-        match sim_link(&self.topics, self.settings.timeout) {
+        match sim_link(&self.topics, &self.settings) {
             Ok(link) => {
                 app.insert_non_send(link);
                 app.add_systems(
@@ -263,7 +284,7 @@ fn stamp_ns(clock: &ControlClock) -> u64 {
 
 /// Estimate (simulator): the measurements of tick k as `RobotState` k.
 fn publish_state(
-    link: NonSend<SimLink>,
+    mut link: NonSendMut<SimLink>,
     (poses, wheels, legs, magnets, joints): StateQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
@@ -299,6 +320,9 @@ fn publish_state(
             s.joint_dq[i] = state.dq;
         }
     }
+    if let Some((_, _, sent)) = &mut link.round_trips {
+        *sent = Instant::now();
+    }
     if let Err(e) = link.state.send_copy(s) {
         safety.report(
             FaultCause::Link {
@@ -311,7 +335,7 @@ fn publish_state(
 
 /// Actuate (simulator): waits for command k and applies it; without one, a stale-input fault.
 fn apply_command(
-    link: NonSend<SimLink>,
+    mut link: NonSendMut<SimLink>,
     mut wheels: Query<(&Wheel, &mut WheelSpeedCommand)>,
     mut legs: Query<(&LiftLeg, &mut LiftLegTarget)>,
     mut joints: Query<(&ArmJoint, &mut ArmJointCommand)>,
@@ -333,7 +357,12 @@ fn apply_command(
         },
     );
     let c = match got {
-        Ok(Some(c)) => c,
+        Ok(Some(c)) => {
+            if let Some((_, times, sent)) = &mut link.round_trips {
+                times.push(sent.elapsed().as_nanos() as u64);
+            }
+            c
+        }
         Ok(None) => {
             let waited_ms = link.timeout.as_millis() as u64;
             safety.report(

@@ -62,7 +62,11 @@ fn play(
         return Ok(false);
     }
     let role = match role {
-        "sim" => Role::Sim { topics, timeout },
+        "sim" => Role::Sim {
+            topics,
+            timeout,
+            round_trips: std::env::var_os("FERROCLIMB_ROUND_TRIPS").map(PathBuf::from),
+        },
         "ctrl" => Role::Ctrl { topics, timeout },
         other => return Err(format!("unknown role `{other}`; expected sim, ctrl or log")),
     };

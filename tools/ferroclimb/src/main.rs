@@ -3,6 +3,7 @@
 //! The CLI prints results on stdout; events go through `tracing` on stderr (`RUST_LOG`).
 
 mod bench;
+mod bench_ipc;
 
 use std::{path::PathBuf, process::ExitCode};
 
@@ -75,6 +76,31 @@ enum Command {
         #[command(subcommand)]
         command: SceneCommand,
     },
+    /// Benchmark the link: the framework's closed-loop tick between processes, a raw iceoryx2
+    /// ping-pong and a Unix-socket ping-pong (build with --release).
+    BenchIpc {
+        /// The scene whose first run is launched for the framework's tick.
+        #[arg(default_value = "scenes/paper_platform.ron")]
+        scene: PathBuf,
+        /// Round trips of each ping-pong.
+        #[arg(long, default_value_t = 20_000)]
+        rounds: u64,
+    },
+    /// The far end of a `bench-ipc` ping-pong (started by it).
+    #[command(hide = true)]
+    Echo {
+        /// `iox` or `uds`.
+        kind: String,
+        /// Topic prefix (iox).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Socket path (uds).
+        #[arg(long)]
+        path: Option<PathBuf>,
+        /// Round trips.
+        #[arg(long)]
+        rounds: u64,
+    },
     /// Read MCAP logs written by `launch`.
     Log {
         #[command(subcommand)]
@@ -145,6 +171,17 @@ fn main() -> ExitCode {
             .map_err(|e| e.to_string())
             .and_then(|s| print_out(&scene::expand(&s.scene))),
         Command::Bench { scene, runs } => bench::run(&scene, runs),
+        Command::BenchIpc { scene, rounds } => bench_ipc::run(&scene, rounds),
+        Command::Echo {
+            kind,
+            prefix,
+            path,
+            rounds,
+        } => match kind.as_str() {
+            "iox" => bench_ipc::echo_iox(&prefix.unwrap_or_default(), rounds),
+            "uds" => bench_ipc::echo_uds(&path.unwrap_or_default(), rounds),
+            other => Err(format!("unknown echo `{other}`; expected iox or uds")),
+        },
         Command::Log {
             command: LogCommand::Info { file },
         } => log_info(&file),

@@ -1,0 +1,219 @@
+//! `ferroclimb bench-ipc`: the closed-loop tick between a simulator and a controller process
+//! through the framework, against a raw iceoryx2 ping-pong with the same payloads and a Unix
+//! socket ping-pong, all measured in one run. Round trips in µs: median, p99, p99.9, max.
+
+use std::{
+    io::{Read, Write},
+    os::unix::net::{UnixListener, UnixStream},
+    path::Path,
+    process::{Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use ferroclimb::ipc::{
+    ActuatorCommand, RobotState, TopicSet,
+    node::{open_node, publisher, subscriber},
+    topics::{COMMAND, STATE},
+};
+
+const STATE_BYTES: usize = std::mem::size_of::<RobotState>();
+const COMMAND_BYTES: usize = std::mem::size_of::<ActuatorCommand>();
+
+fn zero_state(seq: u64) -> RobotState {
+    RobotState {
+        seq,
+        stamp_ns: 0,
+        pose: [0.0; 3],
+        wheel_speed: [0.0; 6],
+        lift_leg_extension: [0.0; 3],
+        magnet_gap: [0.0; 6],
+        joint_q: [0.0; 5],
+        joint_dq: [0.0; 5],
+        imu: [0.0; 6],
+        imu_valid: 0,
+        reserved: 0,
+    }
+}
+
+fn zero_command(seq: u64) -> ActuatorCommand {
+    ActuatorCommand {
+        seq,
+        stamp_ns: 0,
+        wheel_speed: [0.0; 6],
+        lift_leg_target: [0.0; 3],
+        joint_torque: [0.0; 5],
+        joint_hold_q: [0.0; 5],
+        joint_hold_mask: 0,
+        reserved: 0,
+    }
+}
+
+/// The echo side of the raw iceoryx2 ping-pong: answers state k with command k.
+pub fn echo_iox(prefix: &str, rounds: u64) -> Result<(), String> {
+    let topics = TopicSet::new(prefix);
+    let node = open_node("ferroclimb-echo").map_err(|e| e.to_string())?;
+    let state = subscriber::<RobotState>(&node, &topics, &STATE).map_err(|e| e.to_string())?;
+    let command = publisher::<ActuatorCommand>(&node, &topics, &COMMAND).map_err(|e| e.to_string())?;
+    println!("ready");
+    for k in 0..rounds {
+        let got = ferroclimb_bridge::await_seq(&state, |s: &RobotState| s.seq, k, Duration::from_secs(10), || {})?;
+        if got.is_none() {
+            return Err(format!("no state {k} within 10 s"));
+        }
+        command.send_copy(zero_command(k)).map_err(|e| format!("{e:?}"))?;
+    }
+    Ok(())
+}
+
+/// The echo side of the Unix-socket ping-pong.
+pub fn echo_uds(path: &Path, rounds: u64) -> Result<(), String> {
+    let mut s = UnixStream::connect(path).map_err(|e| e.to_string())?;
+    let (mut buf, reply) = ([0u8; STATE_BYTES], [0u8; COMMAND_BYTES]);
+    for _ in 0..rounds {
+        s.read_exact(&mut buf).map_err(|e| e.to_string())?;
+        s.write_all(&reply).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn stats(mut ns: Vec<u64>) -> String {
+    ns.sort_unstable();
+    let q = |p: f64| ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
+    format!(
+        "median {:>7.2} µs  p99 {:>8.2}  p99.9 {:>8.2}  max {:>9.2}  ({} round trips)",
+        q(0.5),
+        q(0.99),
+        q(0.999),
+        q(1.0),
+        ns.len()
+    )
+}
+
+fn spawn(args: &[&str]) -> Result<std::process::Child, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    Command::new(exe)
+        .args(args)
+        .stdout(Stdio::piped())
+        .spawn()
+        .map_err(|e| e.to_string())
+}
+
+fn wait_line(child: &mut std::process::Child) -> Result<(), String> {
+    use std::io::BufRead;
+    let out = child.stdout.take().ok_or("no stdout")?;
+    let mut line = String::new();
+    std::io::BufReader::new(out)
+        .read_line(&mut line)
+        .map_err(|e| e.to_string())?;
+    if line.trim() == "ready" {
+        Ok(())
+    } else {
+        Err(format!("echo process said `{}`", line.trim()))
+    }
+}
+
+pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
+    if cfg!(debug_assertions) {
+        println!("warning: debug build; build with --release for meaningful numbers");
+    }
+    println!("{rounds} round trips each; state {STATE_BYTES} B, command {COMMAND_BYTES} B\n");
+
+    // Raw iceoryx2: the same payloads and the same bounded polling wait as the framework.
+    let topics = TopicSet::unique("bench-iox");
+    let prefix = topics.service_name(&STATE);
+    let prefix = prefix
+        .trim_start_matches("ferroclimb/")
+        .trim_end_matches("/state")
+        .to_string();
+    let node = open_node("ferroclimb-bench").map_err(|e| e.to_string())?;
+    let command = subscriber::<ActuatorCommand>(&node, &topics, &COMMAND).map_err(|e| e.to_string())?;
+    let state = publisher::<RobotState>(&node, &topics, &STATE).map_err(|e| e.to_string())?;
+    let mut echo = spawn(&["echo", "iox", "--prefix", &prefix, "--rounds", &rounds.to_string()])?;
+    wait_line(&mut echo)?;
+    let mut iox = Vec::with_capacity(rounds as usize);
+    for k in 0..rounds {
+        let t0 = Instant::now();
+        state.send_copy(zero_state(k)).map_err(|e| format!("{e:?}"))?;
+        let update = || {
+            use iceoryx2::port::update_connections::UpdateConnections;
+            let _ = state.update_connections();
+        };
+        let got = ferroclimb_bridge::await_seq(
+            &command,
+            |c: &ActuatorCommand| c.seq,
+            k,
+            Duration::from_secs(10),
+            update,
+        )?;
+        if got.is_none() {
+            return Err(format!("no echo of round {k}"));
+        }
+        iox.push(t0.elapsed().as_nanos() as u64);
+    }
+    let _ = echo.wait();
+    println!("raw iceoryx2 ping-pong, polling:   {}", stats(iox));
+
+    // Unix socket, blocking reads.
+    let path = std::env::temp_dir().join(format!("ferroclimb-bench-{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).map_err(|e| e.to_string())?;
+    let mut echo = spawn(&[
+        "echo",
+        "uds",
+        "--path",
+        path.to_str().unwrap_or_default(),
+        "--rounds",
+        &rounds.to_string(),
+    ])?;
+    let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
+    let (msg, mut reply) = ([0u8; STATE_BYTES], [0u8; COMMAND_BYTES]);
+    let mut uds = Vec::with_capacity(rounds as usize);
+    for _ in 0..rounds {
+        let t0 = Instant::now();
+        s.write_all(&msg).map_err(|e| e.to_string())?;
+        s.read_exact(&mut reply).map_err(|e| e.to_string())?;
+        uds.push(t0.elapsed().as_nanos() as u64);
+    }
+    let _ = echo.wait();
+    let _ = std::fs::remove_file(&path);
+    println!("Unix socket ping-pong, blocking:   {}", stats(uds));
+
+    // The framework: the simulator process of the scene's first run, in lockstep with its
+    // controller process; each tick's round trip from state sent to command received.
+    let loaded = ferroclimb::scene::load(scene).map_err(|e| e.to_string())?;
+    let plan = ferroclimb::plan(&loaded.scene)
+        .into_iter()
+        .next()
+        .ok_or("the scene has no run")?;
+    let dir = std::env::temp_dir().join(format!("ferroclimb-bench-ipc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let times = dir.join("round_trips.txt");
+    let prefix = format!("bench/{}/{}", plan.name, std::process::id());
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let base = |role: &str| {
+        let mut c = Command::new(&exe);
+        c.args(["process", role])
+            .arg(scene)
+            .args(["--run", &plan.name, "--prefix", &prefix]);
+        c.arg("--out").arg(&dir);
+        c
+    };
+    let mut ctrl = base("ctrl").stderr(Stdio::null()).spawn().map_err(|e| e.to_string())?;
+    let mut sim = base("sim")
+        .env("FERROCLIMB_ROUND_TRIPS", &times)
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    let (c, s) = (
+        ctrl.wait().map_err(|e| e.to_string())?,
+        sim.wait().map_err(|e| e.to_string())?,
+    );
+    if !(c.success() && s.success()) {
+        return Err(format!("the framework run failed (ctrl {c}, sim {s})"));
+    }
+    let text = std::fs::read_to_string(&times).map_err(|e| e.to_string())?;
+    let framework: Vec<u64> = text.lines().filter_map(|l| l.parse().ok()).collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    println!("framework tick sim ↔ ctrl (`{}`): {}", plan.name, stats(framework));
+    println!("\n(the framework's round trip includes the controller's whole ECS tick; raw iceoryx2 does none)");
+    Ok(())
+}
