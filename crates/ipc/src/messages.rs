@@ -68,6 +68,25 @@ pub struct RobotState {
     pub reserved: u32,
 }
 
+impl RobotState {
+    /// State k with every reading zero, to be filled in.
+    pub fn zeroed(seq: u64, stamp_ns: u64) -> Self {
+        Self {
+            seq,
+            stamp_ns,
+            pose: [0.0; 3],
+            wheel_speed: [0.0; 6],
+            lift_leg_extension: [0.0; 3],
+            magnet_gap: [0.0; 6],
+            joint_q: [0.0; 5],
+            joint_dq: [0.0; 5],
+            imu: [0.0; 6],
+            imu_valid: 0,
+            reserved: 0,
+        }
+    }
+}
+
 /// Actuator set-points for tick k: published by the controller.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -89,6 +108,22 @@ pub struct ActuatorCommand {
     pub joint_hold_mask: u32,
     /// Padding, always 0.
     pub reserved: u32,
+}
+
+impl ActuatorCommand {
+    /// Command k with every set-point zero and no joint held, to be filled in.
+    pub fn zeroed(seq: u64, stamp_ns: u64) -> Self {
+        Self {
+            seq,
+            stamp_ns,
+            wheel_speed: [0.0; 6],
+            lift_leg_target: [0.0; 3],
+            joint_torque: [0.0; 5],
+            joint_hold_q: [0.0; 5],
+            joint_hold_mask: 0,
+            reserved: 0,
+        }
+    }
 }
 
 /// Mode of a process.

@@ -116,17 +116,9 @@ mod tests {
 
     fn state(seq: u64) -> RobotState {
         RobotState {
-            seq,
-            stamp_ns: seq * 1_000_000,
             pose: [1.0, 2.0, 0.5],
             wheel_speed: [seq as f64; 6],
-            lift_leg_extension: [0.0; 3],
-            magnet_gap: [0.003; 6],
-            joint_q: [0.1; 5],
-            joint_dq: [0.0; 5],
-            imu: [0.0; 6],
-            imu_valid: 0,
-            reserved: 0,
+            ..RobotState::zeroed(seq, seq * 1_000_000)
         }
     }
 

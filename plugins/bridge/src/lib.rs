@@ -289,19 +289,7 @@ fn publish_state(
     clock: Res<ControlClock>,
     safety: Res<Safety>,
 ) {
-    let mut s = RobotState {
-        seq: clock.tick,
-        stamp_ns: stamp_ns(&clock),
-        pose: [0.0; 3],
-        wheel_speed: [0.0; 6],
-        lift_leg_extension: [0.0; 3],
-        magnet_gap: [0.0; 6],
-        joint_q: [0.0; 5],
-        joint_dq: [0.0; 5],
-        imu: [0.0; 6],
-        imu_valid: 0,
-        reserved: 0,
-    };
+    let mut s = RobotState::zeroed(clock.tick, stamp_ns(&clock));
     if let Ok(p) = poses.single() {
         s.pose = p.0.into();
     }
@@ -463,16 +451,7 @@ fn publish_command(
     clock: Res<ControlClock>,
     safety: Res<Safety>,
 ) {
-    let mut c = ActuatorCommand {
-        seq: clock.tick,
-        stamp_ns: stamp_ns(&clock),
-        wheel_speed: [0.0; 6],
-        lift_leg_target: [0.0; 3],
-        joint_torque: [0.0; 5],
-        joint_hold_q: [0.0; 5],
-        joint_hold_mask: 0,
-        reserved: 0,
-    };
+    let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(&clock));
     for (w, cmd) in &wheels {
         c.wheel_speed[wheel_index(w.pair, w.side)] = cmd.0;
     }

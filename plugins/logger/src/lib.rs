@@ -321,30 +321,17 @@ mod tests {
 
     fn state(seq: u64) -> RobotState {
         RobotState {
-            seq,
-            stamp_ns: seq * 1_000_000,
-            pose: [1.0, 2.0, 0.5],
             wheel_speed: [0.25; 6],
-            lift_leg_extension: [0.0; 3],
             magnet_gap: [0.003; 6],
-            joint_q: [0.1; 5],
-            joint_dq: [0.0; 5],
-            imu: [0.0; 6],
-            imu_valid: 0,
-            reserved: 0,
+            ..RobotState::zeroed(seq, seq * 1_000_000)
         }
     }
 
     fn command(seq: u64) -> ActuatorCommand {
         ActuatorCommand {
-            seq,
-            stamp_ns: seq * 1_000_000,
             wheel_speed: [1.5; 6],
-            lift_leg_target: [0.0; 3],
-            joint_torque: [0.0; 5],
-            joint_hold_q: [0.0; 5],
             joint_hold_mask: 0b11111,
-            reserved: 0,
+            ..ActuatorCommand::zeroed(seq, seq * 1_000_000)
         }
     }
 

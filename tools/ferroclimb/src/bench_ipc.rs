@@ -19,35 +19,6 @@ use ferroclimb::ipc::{
 const STATE_BYTES: usize = std::mem::size_of::<RobotState>();
 const COMMAND_BYTES: usize = std::mem::size_of::<ActuatorCommand>();
 
-fn zero_state(seq: u64) -> RobotState {
-    RobotState {
-        seq,
-        stamp_ns: 0,
-        pose: [0.0; 3],
-        wheel_speed: [0.0; 6],
-        lift_leg_extension: [0.0; 3],
-        magnet_gap: [0.0; 6],
-        joint_q: [0.0; 5],
-        joint_dq: [0.0; 5],
-        imu: [0.0; 6],
-        imu_valid: 0,
-        reserved: 0,
-    }
-}
-
-fn zero_command(seq: u64) -> ActuatorCommand {
-    ActuatorCommand {
-        seq,
-        stamp_ns: 0,
-        wheel_speed: [0.0; 6],
-        lift_leg_target: [0.0; 3],
-        joint_torque: [0.0; 5],
-        joint_hold_q: [0.0; 5],
-        joint_hold_mask: 0,
-        reserved: 0,
-    }
-}
-
 /// The echo side of the raw iceoryx2 ping-pong: answers state k with command k.
 pub fn echo_iox(prefix: &str, rounds: u64) -> Result<(), String> {
     let topics = TopicSet::new(prefix);
@@ -60,7 +31,9 @@ pub fn echo_iox(prefix: &str, rounds: u64) -> Result<(), String> {
         if got.is_none() {
             return Err(format!("no state {k} within 10 s"));
         }
-        command.send_copy(zero_command(k)).map_err(|e| format!("{e:?}"))?;
+        command
+            .send_copy(ActuatorCommand::zeroed(k, 0))
+            .map_err(|e| format!("{e:?}"))?;
     }
     Ok(())
 }
@@ -133,7 +106,9 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
     let mut iox = Vec::with_capacity(rounds as usize);
     for k in 0..rounds {
         let t0 = Instant::now();
-        state.send_copy(zero_state(k)).map_err(|e| format!("{e:?}"))?;
+        state
+            .send_copy(RobotState::zeroed(k, 0))
+            .map_err(|e| format!("{e:?}"))?;
         let update = || {
             use iceoryx2::port::update_connections::UpdateConnections;
             let _ = state.update_connections();
