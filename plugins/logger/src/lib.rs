@@ -154,6 +154,56 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
     })
 }
 
+/// Prints every message on `topic` of `topics` as a JSON line until `count` messages or `idle`
+/// without one (`ferroclimb topic echo`).
+pub fn echo(
+    topics: &TopicSet,
+    topic: &str,
+    count: Option<u64>,
+    idle: Duration,
+    mut out: impl FnMut(&str),
+) -> Result<u64, LogError> {
+    let node = open_node("ferroclimb-echo")?;
+    let recv = |e: &dyn std::fmt::Debug| LogError::File {
+        path: topic.to_string(),
+        message: format!("receive: {e:?}"),
+    };
+    let (mut n, mut last) = (0u64, Instant::now());
+    macro_rules! pump {
+        ($ty:ty, $spec:expr, $json:expr) => {{
+            let sub = subscriber::<$ty>(&node, topics, &$spec)?;
+            loop {
+                let mut got = false;
+                while let Some(m) = sub.receive().map_err(|e| recv(&e))? {
+                    out(&$json(&*m).to_string());
+                    n += 1;
+                    got = true;
+                    if count.is_some_and(|c| n >= c) {
+                        return Ok(n);
+                    }
+                }
+                if got {
+                    last = Instant::now();
+                } else if last.elapsed() > idle {
+                    return Ok(n);
+                } else {
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+            }
+        }};
+    }
+    match topic {
+        "state" => pump!(RobotState, STATE, state_json),
+        "command" => pump!(ActuatorCommand, COMMAND, command_json),
+        "status" => pump!(Status, STATUS, status_json),
+        "heartbeat" => pump!(Heartbeat, HEARTBEAT, heartbeat_json),
+        other => Err(LogError::File {
+            path: other.to_string(),
+            message: "no such topic; expected state, command, status or heartbeat".into(),
+        }),
+    }
+}
+
 /// Subscribes to every topic of `topics`, calls `ready`, and records to `path` until `stop`.
 pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce()) -> Result<Counts, LogError> {
     let node = open_node("ferroclimb-log")?;

@@ -106,6 +106,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), 
     let mut traces = Vec::new();
     for p in plan(&loaded.scene) {
         let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
+        tracing::info!(run = %p.name, %prefix, "launching");
         let spawn = |role: &str| -> Result<Child, String> {
             let mut c = Command::new(&exe);
             c.args(["process", role])

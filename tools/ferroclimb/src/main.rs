@@ -101,6 +101,11 @@ enum Command {
         #[arg(long)]
         rounds: u64,
     },
+    /// Live topics of a running deployment.
+    Topic {
+        #[command(subcommand)]
+        command: TopicCommand,
+    },
     /// Read MCAP logs written by `launch`.
     Log {
         #[command(subcommand)]
@@ -114,6 +119,24 @@ enum Command {
         /// Repetitions of the whole-run benchmarks.
         #[arg(long, default_value_t = 30)]
         runs: usize,
+    },
+}
+
+#[derive(Subcommand)]
+enum TopicCommand {
+    /// Print a topic's messages as JSON lines.
+    Echo {
+        /// state, command, status or heartbeat.
+        topic: String,
+        /// The deployment's prefix (`<scene>/<run>/<launcher pid>` for `launch`).
+        #[arg(long)]
+        prefix: String,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+        /// Stop after this long without a message, ms.
+        #[arg(long, default_value_t = 2000)]
+        idle_ms: u64,
     },
 }
 
@@ -185,6 +208,21 @@ fn main() -> ExitCode {
         Command::Log {
             command: LogCommand::Info { file },
         } => log_info(&file),
+        Command::Topic {
+            command:
+                TopicCommand::Echo {
+                    topic,
+                    prefix,
+                    count,
+                    idle_ms,
+                },
+        } => {
+            let topics = ferroclimb::ipc::TopicSet::new(prefix);
+            let idle = std::time::Duration::from_millis(idle_ms);
+            ferroclimb_logger::echo(&topics, &topic, count, idle, |line| println!("{line}"))
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        }
         Command::Log {
             command: LogCommand::Csv { file, topic },
         } => ferroclimb_logger::csv(&file, &topic)

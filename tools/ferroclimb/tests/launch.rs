@@ -203,3 +203,48 @@ fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
     let text = String::from_utf8_lossy(&info.stdout);
     assert!(text.contains("cut short") && text.contains("state"), "{text}");
 }
+
+#[test]
+fn topic_echo_prints_a_live_topic() {
+    let prefix = format!("test/{}/echo", std::process::id());
+    let mut sim = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .args([
+            "process",
+            "sim",
+            "scenes/paper_platform.ron",
+            "--run",
+            "new",
+            "--prefix",
+            &prefix,
+            "--timeout-ms",
+            "3000",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // The simulator published state 0 and waits for its command: echo sees it.
+    let o = ferroclimb(&[
+        "topic",
+        "echo",
+        "state",
+        "--prefix",
+        &prefix,
+        "--count",
+        "1",
+        "--idle-ms",
+        "5000",
+    ]);
+    let _ = sim.kill();
+    let _ = sim.wait();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        text.contains("\"seq\":0") && text.contains("\"pose\":[1.0,1.0,1.0471975511965976]"),
+        "{text}"
+    );
+    let bad = ferroclimb(&["topic", "echo", "odometry", "--prefix", &prefix, "--idle-ms", "10"]);
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("no such topic; expected state, command, status or heartbeat")
+    );
+}
