@@ -2,8 +2,9 @@
 //! joined by iceoryx2 in lockstep, supervised and stopped together.
 //!
 //! A scene launches as three processes per run: logger (started first, so it misses nothing),
-//! controller and simulator. Status: the scene's deployment section, Ctrl-C/SIGTERM handling,
-//! heartbeats and the watchdog's reset are not built yet.
+//! controller and simulator. Ctrl-C or SIGTERM to the launcher stops all of them and exits with
+//! 130. Status: the scene's deployment section, heartbeats and the watchdog's reset are not
+//! built yet.
 
 use std::{
     path::{Path, PathBuf},
@@ -11,7 +12,15 @@ use std::{
     time::{Duration, Instant},
 };
 
+use std::sync::{
+    Arc,
+    atomic::{AtomicBool, Ordering},
+};
+
 use ferroclimb::{Role, Simulation, ipc::TopicSet, plan, scene, trace_file};
+
+/// Exit code after Ctrl-C or SIGTERM (128 + SIGINT, as shells report it).
+const INTERRUPTED: i32 = 130;
 
 /// Exit code of a process whose run ended on a latched fault (its trace is still written).
 const FAULTED: u8 = 3;
@@ -103,6 +112,10 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), 
     let dir = crate::output_dir(&loaded, out);
     std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the ferroclimb executable: {e}"))?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .map_err(|e| format!("cannot handle Ctrl-C and SIGTERM: {e}"))?;
     let mut traces = Vec::new();
     for p in plan(&loaded.scene) {
         let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
@@ -139,7 +152,16 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), 
                 return Err(e);
             }
         };
-        let (ctrl_status, sim_status) = supervise(&mut ctrl, &mut sim, Duration::from_millis(timeout_ms));
+        let (ctrl_status, sim_status) = supervise(&mut ctrl, &mut sim, Duration::from_millis(timeout_ms), &stop);
+        if stop.load(Ordering::SeqCst) {
+            let _ = log.kill();
+            let _ = log.wait();
+            eprintln!(
+                "error: interrupted: stopped the log, ctrl and sim processes of run `{}`",
+                p.name
+            );
+            std::process::exit(INTERRUPTED);
+        }
         let log_status = finish_log(&mut log, Duration::from_millis(timeout_ms) * 2);
         if !log_status.is_some_and(|s| s.success()) {
             return Err(format!(
@@ -203,10 +225,19 @@ fn finish_log(log: &mut Child, grace: Duration) -> Option<ExitStatus> {
 
 /// Waits for the controller; once it has exited, gives the simulator `grace` to finish, then
 /// stops it. If the simulator dies first, stops the controller.
-fn supervise(ctrl: &mut Child, sim: &mut Child, grace: Duration) -> (Option<ExitStatus>, Option<ExitStatus>) {
+fn supervise(
+    ctrl: &mut Child,
+    sim: &mut Child,
+    grace: Duration,
+    stop: &AtomicBool,
+) -> (Option<ExitStatus>, Option<ExitStatus>) {
     let (mut c, mut s) = (None, None);
     let mut ctrl_done_at = None;
     loop {
+        if stop.load(Ordering::SeqCst) {
+            let _ = (ctrl.kill(), sim.kill());
+            return (ctrl.wait().ok(), sim.wait().ok());
+        }
         if c.is_none() {
             c = ctrl.try_wait().ok().flatten();
             if c.is_some() {

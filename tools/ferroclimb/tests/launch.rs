@@ -248,3 +248,40 @@ fn topic_echo_prints_a_live_topic() {
         String::from_utf8_lossy(&bad.stderr).contains("no such topic; expected state, command, status or heartbeat")
     );
 }
+
+#[test]
+fn sigterm_stops_the_launcher_and_all_its_processes() {
+    let out = temp("sigterm");
+    let mut launcher = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .args(["launch", "scenes/paper_arm.ron", "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the first run is under way (its log grows), then ask the launcher to stop.
+    let start = std::time::Instant::now();
+    while std::fs::metadata(out.join("cnn.mcap")).map_or(0, |m| m.len()) < 64 * 1024 {
+        assert!(start.elapsed().as_secs() < 30, "the first run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let pid = launcher.id().to_string();
+    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    let o = launcher.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("error: interrupted: stopped the log, ctrl and sim processes of run `cnn`"),
+        "{stderr}"
+    );
+    // No process of that deployment is left (their command lines carry the launcher's pid).
+    let left = Command::new("pgrep")
+        .args(["-f", &format!("paper_arm/cnn/{pid}")])
+        .output()
+        .unwrap();
+    assert!(
+        left.stdout.is_empty(),
+        "left over: {}",
+        String::from_utf8_lossy(&left.stdout)
+    );
+}
