@@ -23,10 +23,10 @@ use ferroclimb_core::{
     },
 };
 use ferroclimb_ipc::{
-    ActuatorCommand, IpcError, RobotState, Status, Text, TopicSet,
+    ActuatorCommand, Heartbeat, IpcError, RobotState, Status, Text, TopicSet,
     messages::mode,
     node::{open_node, publisher, subscriber},
-    topics::{COMMAND, STATE, STATUS},
+    topics::{COMMAND, HEARTBEAT, STATE, STATUS},
 };
 use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
@@ -173,25 +173,42 @@ fn ctrl_link(topics: &TopicSet, timeout: Duration) -> Result<CtrlLink, IpcError>
     })
 }
 
-/// Publishes the process's mode and latched fault: at the first tick and whenever it changes.
+/// Publishes the process's mode and latched fault (at the first tick and whenever it changes)
+/// and a heartbeat every 100 ticks.
 struct StatusPort {
     publisher: Publisher<ipc::Service, Status, ()>,
+    heartbeat: Publisher<ipc::Service, Heartbeat, ()>,
     process: &'static str,
     sent: Option<bool>,
     seq: u64,
+    started: Instant,
 }
+
+/// Ticks between heartbeats.
+const HEARTBEAT_TICKS: u64 = 100;
 
 impl StatusPort {
     fn open(node: &Node<ipc::Service>, topics: &TopicSet, process: &'static str) -> Result<Self, IpcError> {
         Ok(Self {
             publisher: publisher::<Status>(node, topics, &STATUS)?,
+            heartbeat: publisher::<Heartbeat>(node, topics, &HEARTBEAT)?,
             process,
             sent: None,
             seq: 0,
+            started: Instant::now(),
         })
     }
 
     fn update(&mut self, safety: &Safety, clock: &ControlClock) {
+        if clock.tick.is_multiple_of(HEARTBEAT_TICKS) {
+            // Liveness on the wall clock (monotonic since the process started).
+            let beat = Heartbeat {
+                seq: clock.tick / HEARTBEAT_TICKS,
+                stamp_ns: self.started.elapsed().as_nanos() as u64,
+                process: Text::new(self.process),
+            };
+            let _ = self.heartbeat.send_copy(beat);
+        }
         let faulted = safety.fault().is_some();
         if self.sent == Some(faulted) {
             return;
