@@ -7,8 +7,9 @@
 //! Architecture invariant: no other crate names an iceoryx2 service or builds a QoS; they use
 //! [`topics`]. iceoryx2 is pinned to one exact version in the workspace.
 //!
-//! Status: the types, topics and nodes are here and tested; the bridge plugins, the launcher
-//! and the logger process are not built yet.
+//! The ECS bridges that use these live in `plugins/bridge` (they need the ECS vocabulary of
+//! `ferroclimb-core`, which this crate must not depend on, so that tools such as the logger stay
+//! free of the ECS).
 
 pub mod messages;
 pub mod node;
