@@ -1,6 +1,6 @@
 //! Outputs of arm runs: CSV, metrics (EQUATIONS.md §3) and the §4.3 claims.
 
-use std::{collections::BTreeMap, fmt::Write as _};
+use std::collections::BTreeMap;
 
 use ferroclimb_control::metrics as m;
 use ferroclimb_core::ArmSample;
@@ -16,23 +16,15 @@ pub const ARM_HEADER: &str = "t,q2,q3,q2_d,q3_d,dq2,dq3,e2,e3,s2,s3,vd2,vd3,tau2
 
 /// The arm trace as CSV text, every number at full precision.
 pub fn arm_csv(samples: &[ArmSample]) -> String {
-    let mut out = String::with_capacity(64 + samples.len() * 220);
-    out.push_str(ARM_HEADER);
-    out.push('\n');
-    for s in samples {
-        let values = [
-            s.t, s.q[0], s.q[1], s.q_d[0], s.q_d[1], s.dq[0], s.dq[1], s.e[0], s.e[1], s.s[0], s.s[1], s.v_d[0],
-            s.v_d[1], s.tau[0], s.tau[1],
-        ];
-        for (i, v) in values.iter().enumerate() {
-            if i > 0 {
-                out.push(',');
-            }
-            let _ = write!(out, "{v}");
-        }
-        out.push('\n');
-    }
-    out
+    crate::csv::table(
+        ARM_HEADER,
+        samples.iter().map(|s| {
+            [
+                s.t, s.q[0], s.q[1], s.q_d[0], s.q_d[1], s.dq[0], s.dq[1], s.e[0], s.e[1], s.s[0], s.s[1], s.v_d[0],
+                s.v_d[1], s.tau[0], s.tau[1],
+            ]
+        }),
+    )
 }
 
 /// The metrics of one arm run.

@@ -9,30 +9,13 @@ use crate::ReportError;
 /// The header of a platform trace.
 pub const PLATFORM_HEADER: &str = "t,x,y,theta,x_d,y_d,theta_d,x_e,y_e,theta_e,s1,s2,v,omega,d_hat";
 
-/// The trace as CSV text. `f64`'s `Display` is the shortest text that reads back to the
-/// same bits, so nothing is lost.
-pub fn platform_csv(samples: &[PlatformSample]) -> String {
-    let mut out = String::with_capacity(64 + samples.len() * 200);
-    out.push_str(PLATFORM_HEADER);
+/// A header line and one line per row. `f64`'s `Display` is the shortest text that reads back
+/// to the same bits, so nothing is lost.
+pub fn table<const N: usize>(header: &str, rows: impl ExactSizeIterator<Item = [f64; N]>) -> String {
+    let mut out = String::with_capacity(64 + rows.len() * N * 14);
+    out.push_str(header);
     out.push('\n');
-    for s in samples {
-        let values = [
-            s.t,
-            s.pose[0],
-            s.pose[1],
-            s.pose[2],
-            s.pose_d[0],
-            s.pose_d[1],
-            s.pose_d[2],
-            s.error[0],
-            s.error[1],
-            s.error[2],
-            s.s[0],
-            s.s[1],
-            s.twist[0],
-            s.twist[1],
-            s.d_hat,
-        ];
+    for values in rows {
         for (i, v) in values.iter().enumerate() {
             if i > 0 {
                 out.push(',');
@@ -42,6 +25,32 @@ pub fn platform_csv(samples: &[PlatformSample]) -> String {
         out.push('\n');
     }
     out
+}
+
+/// The platform trace as CSV text.
+pub fn platform_csv(samples: &[PlatformSample]) -> String {
+    table(
+        PLATFORM_HEADER,
+        samples.iter().map(|s| {
+            [
+                s.t,
+                s.pose[0],
+                s.pose[1],
+                s.pose[2],
+                s.pose_d[0],
+                s.pose_d[1],
+                s.pose_d[2],
+                s.error[0],
+                s.error[1],
+                s.error[2],
+                s.s[0],
+                s.s[1],
+                s.twist[0],
+                s.twist[1],
+                s.d_hat,
+            ]
+        }),
+    )
 }
 
 /// Writes `text` to `path` through a temporary file and a rename, so a crash never leaves a

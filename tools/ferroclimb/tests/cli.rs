@@ -1,27 +1,8 @@
 //! The `ferroclimb` binary as a user runs it: outputs, exit codes and error messages.
 
-use std::{
-    path::{Path, PathBuf},
-    process::{Command, Output},
-};
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn ferroclimb(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run ferroclimb")
-}
-
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ferroclimb-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
+use common::{ferroclimb, root, temp};
 
 #[test]
 fn run_writes_csvs_metrics_plots_and_prints_the_claims() {

@@ -1,28 +1,11 @@
 //! `ferroclimb launch`: a simulator and a controller process per run, joined by iceoryx2 in
 //! lockstep, give the same bytes as the single-process `ferroclimb run`.
 
-use std::{
-    path::{Path, PathBuf},
-    process::{Command, Output},
-};
+use std::{path::Path, process::Command};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
 
-fn ferroclimb(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run ferroclimb")
-}
-
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ferroclimb-launch-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
+use common::{ferroclimb, root, temp};
 
 fn same_outputs(scene: &str) {
     let (single, multi) = (temp(&format!("{scene}-run")), temp(&format!("{scene}-launch")));
@@ -252,7 +235,7 @@ fn topic_echo_prints_a_live_topic() {
 #[test]
 fn sigterm_stops_the_launcher_and_all_its_processes() {
     let out = temp("sigterm");
-    let mut launcher = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+    let launcher = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
         .current_dir(root())
         .args(["launch", "scenes/paper_arm.ron", "--out", out.to_str().unwrap()])
         .stdout(std::process::Stdio::null())
