@@ -13,7 +13,7 @@
 
 use std::time::{Duration, Instant};
 
-use bevy_ecs::prelude::*;
+use bevy_ecs::{prelude::*, schedule::IntoScheduleConfigs, system::ScheduleSystem};
 use ferroclimb_core::{
     ControlClock, FaultCause, Safety, Tick, TickSet,
     ecs::{App, Plugin},
@@ -245,45 +245,43 @@ fn ctrl_status(mut link: NonSendMut<CtrlLink>, safety: Res<Safety>, clock: Res<C
 #[derive(Resource, Debug)]
 pub struct LinkError(pub String);
 
+/// Installs an opened link and its systems, or records why it could not be opened (the
+/// facade turns that into an error before the first tick).
+fn install<L: 'static, M>(
+    app: &mut App,
+    link: Result<L, IpcError>,
+    systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
+) {
+    match link {
+        Ok(link) => {
+            app.insert_non_send(link);
+            app.add_systems(Tick, systems);
+        }
+        Err(e) => {
+            app.insert_resource(LinkError(e.to_string()));
+        }
+    }
+}
+
 impl Plugin for SimBridgePlugin {
     fn build(&self, app: &mut App) {
-        match sim_link(&self.topics, &self.settings) {
-            Ok(link) => {
-                app.insert_non_send(link);
-                app.add_systems(
-                    Tick,
-                    (
-                        publish_state.in_set(TickSet::Estimate),
-                        apply_command.in_set(TickSet::Actuate),
-                        sim_status.in_set(TickSet::Record),
-                    ),
-                );
-            }
-            Err(e) => {
-                app.insert_resource(LinkError(e.to_string()));
-            }
-        }
+        let systems = (
+            publish_state.in_set(TickSet::Estimate),
+            apply_command.in_set(TickSet::Actuate),
+            sim_status.in_set(TickSet::Record),
+        );
+        install(app, sim_link(&self.topics, &self.settings), systems);
     }
 }
 
 impl Plugin for CtrlBridgePlugin {
     fn build(&self, app: &mut App) {
-        match ctrl_link(&self.topics, self.settings.timeout) {
-            Ok(link) => {
-                app.insert_non_send(link);
-                app.add_systems(
-                    Tick,
-                    (
-                        apply_state.in_set(TickSet::Sense),
-                        publish_command.in_set(TickSet::World),
-                        ctrl_status.in_set(TickSet::Record),
-                    ),
-                );
-            }
-            Err(e) => {
-                app.insert_resource(LinkError(e.to_string()));
-            }
-        }
+        let systems = (
+            apply_state.in_set(TickSet::Sense),
+            publish_command.in_set(TickSet::World),
+            ctrl_status.in_set(TickSet::Record),
+        );
+        install(app, ctrl_link(&self.topics, self.settings.timeout), systems);
     }
 }
 

@@ -296,6 +296,13 @@ pub struct LogInfo {
 /// Reads every message that can be read; a file cut short reads up to its last complete chunk.
 fn messages(path: &Path, mut each: impl FnMut(&mcap::Message<'_>)) -> Result<bool, LogError> {
     let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
+    // A cut file still starts with the magic; anything else is not a log at all.
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(file_err(
+            path,
+            "not an MCAP file (it does not start with the MCAP magic)",
+        ));
+    }
     let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
     let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| file_err(path, e))?;
     for m in stream {

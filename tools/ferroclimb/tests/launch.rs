@@ -7,6 +7,22 @@ mod common;
 
 use common::{ferroclimb, root, temp};
 
+/// `process ROLE` of run `new` of the paper platform scene under `prefix`.
+fn process_args<'a>(role: &'a str, prefix: &'a str, timeout_ms: &'a str) -> Vec<&'a str> {
+    let scene = "scenes/paper_platform.ron";
+    vec![
+        "process",
+        role,
+        scene,
+        "--run",
+        "new",
+        "--prefix",
+        prefix,
+        "--timeout-ms",
+        timeout_ms,
+    ]
+}
+
 fn same_outputs(scene: &str) {
     let (single, multi) = (temp(&format!("{scene}-run")), temp(&format!("{scene}-launch")));
     let r = ferroclimb(&["run", &format!("scenes/{scene}.ron"), "--out", single.to_str().unwrap()]);
@@ -57,17 +73,7 @@ fn paper_arm_as_processes_gives_the_same_bytes() {
 #[test]
 fn a_simulator_without_a_controller_enters_its_safe_state_and_says_why() {
     let prefix = format!("test/{}/lonely-sim", std::process::id());
-    let o = ferroclimb(&[
-        "process",
-        "sim",
-        "scenes/paper_platform.ron",
-        "--run",
-        "new",
-        "--prefix",
-        &prefix,
-        "--timeout-ms",
-        "300",
-    ]);
+    let o = ferroclimb(&process_args("sim", &prefix, "300"));
     assert_eq!(o.status.code(), Some(3), "exit code of a faulted run");
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -81,19 +87,9 @@ fn a_simulator_without_a_controller_enters_its_safe_state_and_says_why() {
 #[test]
 fn a_controller_without_a_simulator_faults_on_stale_state() {
     let (prefix, out) = (format!("test/{}/lonely-ctrl", std::process::id()), temp("lonely-ctrl"));
-    let o = ferroclimb(&[
-        "process",
-        "ctrl",
-        "scenes/paper_platform.ron",
-        "--run",
-        "new",
-        "--prefix",
-        &prefix,
-        "--timeout-ms",
-        "300",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let mut args = process_args("ctrl", &prefix, "300");
+    args.extend(["--out", out.to_str().unwrap()]);
+    let o = ferroclimb(&args);
     assert_eq!(o.status.code(), Some(3));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -143,15 +139,7 @@ fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
     std::fs::create_dir_all(&out).unwrap();
     let spawn = |role: &str, piped: bool| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"));
-        c.current_dir(root()).args([
-            "process",
-            role,
-            "scenes/paper_platform.ron",
-            "--run",
-            "new",
-            "--prefix",
-            &prefix,
-        ]);
+        c.current_dir(root()).args(process_args(role, &prefix, "5000"));
         c.args(["--out", out.to_str().unwrap()]);
         if piped {
             c.stdout(std::process::Stdio::piped());
@@ -192,17 +180,7 @@ fn topic_echo_prints_a_live_topic() {
     let prefix = format!("test/{}/echo", std::process::id());
     let mut sim = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
         .current_dir(root())
-        .args([
-            "process",
-            "sim",
-            "scenes/paper_platform.ron",
-            "--run",
-            "new",
-            "--prefix",
-            &prefix,
-            "--timeout-ms",
-            "3000",
-        ])
+        .args(process_args("sim", &prefix, "3000"))
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
@@ -267,4 +245,36 @@ fn sigterm_stops_the_launcher_and_all_its_processes() {
         "left over: {}",
         String::from_utf8_lossy(&left.stdout)
     );
+}
+
+#[test]
+fn log_tools_say_what_is_wrong_with_their_input() {
+    let dir = temp("bad-log");
+    std::fs::create_dir_all(&dir).unwrap();
+    let not_mcap = dir.join("notes.mcap");
+    std::fs::write(&not_mcap, "not an mcap file").unwrap();
+    let o = ferroclimb(&["log", "info", not_mcap.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.starts_with(&format!("error: {}: ", not_mcap.display())),
+        "{stderr}"
+    );
+    let o = ferroclimb(&["log", "csv", "no/such.mcap", "state"]);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).starts_with("error: no/such.mcap: "),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = ferroclimb(&[
+        "process",
+        "pilot",
+        "scenes/paper_platform.ron",
+        "--run",
+        "new",
+        "--prefix",
+        "x",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown role `pilot`; expected sim, ctrl or log"));
 }
