@@ -12,6 +12,7 @@ pub mod bare;
 pub mod sim;
 pub mod trace_file;
 
+pub use ferroclimb_bridge as bridge;
 pub use ferroclimb_control as control;
 pub use ferroclimb_core as core;
 pub use ferroclimb_ipc as ipc;

@@ -1,13 +1,12 @@
 //! A run of one controller of a scene, through the ECS.
 
 use bevy_app::App;
-use std::time::Duration;
 
-use ferroclimb_bridge::{CtrlBridgePlugin, LinkError, LinkSettings, SimBridgePlugin};
+use ferroclimb_bridge::{CtrlBridgePlugin, LinkClock, LinkError, LinkSettings, SimBridgePlugin};
 use ferroclimb_control::cnn::{CnnShape, CnnWeights};
 use ferroclimb_core::{
-    ArmSample, ArmTrace, Fault, PlatformSample, PlatformTrace, Safety, SafetyPlugin, TickPlugin, TickRunner,
-    arm::ArmCompensator,
+    ArmSample, ArmTrace, ControlClock, Fault, FaultCause, PlatformSample, PlatformTrace, Safety, SafetyPlugin,
+    TickPlugin, TickRunner, arm::ArmCompensator,
 };
 use ferroclimb_ipc::TopicSet;
 use ferroclimb_model::arm::Joints2;
@@ -43,18 +42,28 @@ pub enum Role {
     Sim {
         /// The deployment's topics.
         topics: TopicSet,
-        /// Longest wait for a command.
-        timeout: Duration,
-        /// Where to write each tick's round trip, ns (for benchmarks).
-        round_trips: Option<std::path::PathBuf>,
+        /// Timeout, clock and name on the link.
+        link: LinkSettings,
     },
     /// The controller: controller, recorder and the command-publishing end of the link.
     Ctrl {
         /// The deployment's topics.
         topics: TopicSet,
-        /// Longest wait for a state.
-        timeout: Duration,
+        /// Timeout, clock and name on the link.
+        link: LinkSettings,
     },
+}
+
+/// When a run stops on a latched fault.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum FaultStop {
+    /// At the fault (one process, lockstep): the run is over.
+    Always,
+    /// Never: a wall-clock backend holds the robot safe until the end or a reset.
+    Never,
+    /// When the link is lost (a wall-clock controller has nothing to control then); other
+    /// faults hold until a reset.
+    LinkLost,
 }
 
 /// One run of a scene: a controller, its name, and for arm controllers the nominal-mass scale.
@@ -126,6 +135,7 @@ pub struct Simulation {
     app: App,
     runner: TickRunner,
     ticks: u64,
+    stop: FaultStop,
     name: String,
     kind: RunKind,
 }
@@ -161,33 +171,23 @@ impl Simulation {
         let ticks = ticks(scene);
         let mut app = App::empty();
         let arm = matches!(controller, Controller::Arm(_));
-        let (backend, control) = match role {
-            Role::Single => (true, true),
-            Role::Sim {
-                topics,
-                timeout,
-                round_trips,
-            } => {
-                let settings = LinkSettings {
-                    timeout: *timeout,
-                    round_trips: round_trips.clone(),
-                };
+        let wall = |link: &LinkSettings| matches!(link.clock, LinkClock::WallClock { .. });
+        let (backend, control, stop) = match role {
+            Role::Single => (true, true, FaultStop::Always),
+            Role::Sim { topics, link } => {
                 app.add_plugins(SimBridgePlugin {
                     topics: topics.clone(),
-                    settings,
+                    settings: link.clone(),
                 });
-                (true, false)
+                (true, false, if wall(link) { FaultStop::Never } else { FaultStop::Always })
             }
-            Role::Ctrl { topics, timeout } => {
-                let settings = LinkSettings {
-                    timeout: *timeout,
-                    round_trips: None,
-                };
+            Role::Ctrl { topics, link } => {
                 app.add_plugins(CtrlBridgePlugin {
                     topics: topics.clone(),
-                    settings,
+                    settings: link.clone(),
                 });
-                (false, true)
+                let stop = if wall(link) { FaultStop::LinkLost } else { FaultStop::Always };
+                (false, true, stop)
             }
         };
         if let Some(e) = app.world().get_resource::<LinkError>() {
@@ -252,6 +252,7 @@ impl Simulation {
             app,
             runner,
             ticks,
+            stop,
             name: plan.name.clone(),
             kind: match controller {
                 Controller::Platform(_) => RunKind::Platform,
@@ -275,11 +276,24 @@ impl Simulation {
         self.app.world_mut()
     }
 
-    /// Runs to the end of the scene's duration, or until a fault latches.
+    /// Runs to the end of the scene's duration (a wall-clock controller's clock may jump ahead
+    /// to the backend's), or until a fault stops it: any fault in one process or in lockstep;
+    /// on the wall clock, a lost link stops the controller and nothing stops the backend.
     pub fn run(mut self) -> ControllerRun {
-        for _ in 0..self.ticks {
+        loop {
+            let world = self.app.world();
+            if world.resource::<ControlClock>().tick >= self.ticks {
+                break;
+            }
             self.step();
-            if self.app.world().resource::<Safety>().is_faulted() {
+            let stops = match (self.stop, self.app.world().resource::<Safety>().fault()) {
+                (FaultStop::Always, Some(_)) => true,
+                (FaultStop::LinkLost, Some(f)) => {
+                    matches!(f.cause, FaultCause::StaleInput { .. } | FaultCause::Link { .. })
+                }
+                _ => false,
+            };
+            if stops {
                 break;
             }
         }

@@ -38,6 +38,13 @@ pub enum FaultCause {
     },
     /// The link to another process failed.
     Link { message: String },
+    /// On the wall clock, no fresh command arrived for `ticks` ticks in a row.
+    Watchdog {
+        /// Ticks without a fresh command.
+        ticks: u32,
+        /// The tick the last applied command answered, if one was applied.
+        last_command: Option<u64>,
+    },
 }
 
 impl fmt::Display for FaultCause {
@@ -53,6 +60,13 @@ impl fmt::Display for FaultCause {
                 write!(f, "no `{topic}` message for tick {tick} within {waited_ms} ms")
             }
             Self::Link { message } => write!(f, "link: {message}"),
+            Self::Watchdog { ticks, last_command } => {
+                write!(f, "watchdog: no fresh command for {ticks} ticks")?;
+                match last_command {
+                    Some(k) => write!(f, " (last applied: the command of tick {k})"),
+                    None => write!(f, " (none applied yet)"),
+                }
+            }
         }
     }
 }
@@ -85,6 +99,7 @@ pub struct Safety {
     latched: Option<Fault>,
     reports: Mutex<Vec<Fault>>,
     pending: AtomicBool,
+    reset: AtomicBool,
 }
 
 impl Safety {
@@ -104,8 +119,23 @@ impl Safety {
         self.pending.store(true, Ordering::Release);
     }
 
-    /// Latches the first of this tick's reports, ordered by their text.
+    /// Asks to leave the safe state: at this tick's guard the latched fault is cleared (and
+    /// this tick's reports dropped). Leaving it for good is the caller's business: the backend
+    /// applies only commands produced after the reset.
+    pub fn request_reset(&self) {
+        self.reset.store(true, Ordering::Release);
+    }
+
+    /// Clears a requested reset, then latches the first of this tick's reports, ordered by
+    /// their text.
     fn settle(&mut self) {
+        if self.reset.swap(false, Ordering::AcqRel) {
+            if let Some(f) = self.latched.take() {
+                tracing::warn!(fault = %f, "fault reset by request");
+            }
+            self.reports.get_mut().unwrap_or_else(|e| e.into_inner()).clear();
+            self.pending.store(false, Ordering::Release);
+        }
         if !self.pending.swap(false, Ordering::AcqRel) {
             return;
         }
@@ -238,6 +268,27 @@ mod tests {
         a.settle();
         b.settle();
         assert_eq!(a.fault(), b.fault());
+    }
+
+    #[test]
+    fn a_reset_clears_the_latch_at_the_guard_and_a_new_fault_latches_again() {
+        let clock = ControlClock::new(1e-3);
+        let mut s = Safety::default();
+        let cause = FaultCause::Watchdog {
+            ticks: 3,
+            last_command: Some(7),
+        };
+        s.latch(cause.clone(), &clock);
+        s.request_reset();
+        assert!(s.is_faulted(), "the reset takes effect at the guard");
+        s.settle();
+        assert!(!s.is_faulted() && s.fault().is_none());
+        s.report(cause, &clock);
+        s.settle();
+        assert_eq!(
+            s.fault().unwrap().cause.to_string(),
+            "watchdog: no fresh command for 3 ticks (last applied: the command of tick 7)"
+        );
     }
 
     #[test]

@@ -15,6 +15,6 @@ pub mod messages;
 pub mod node;
 pub mod topics;
 
-pub use messages::{ActuatorCommand, Heartbeat, RobotState, Status, Text};
+pub use messages::{ActuatorCommand, Heartbeat, Reset, RobotState, Status, Text};
 pub use node::{IpcError, open_node};
 pub use topics::{Topic, TopicSet};

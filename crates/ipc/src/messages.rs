@@ -155,6 +155,20 @@ pub struct Status {
     pub process: Text,
 }
 
+/// An operator's request to leave the safe state (`ferroclimb reset`). The backend then
+/// applies only commands that answer a state published after the reset.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::Reset")]
+pub struct Reset {
+    /// Sequence number.
+    pub seq: u64,
+    /// Time stamp, ns (the sender's wall clock, since the Unix epoch).
+    pub stamp_ns: u64,
+    /// Who asked, for the log.
+    pub by: Text,
+}
+
 /// Liveness of a process.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -193,5 +207,6 @@ mod tests {
         assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8);
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);
         assert_eq!(std::mem::size_of::<Heartbeat>(), 8 + 8 + 128);
+        assert_eq!(std::mem::size_of::<Reset>(), 8 + 8 + 128);
     }
 }

@@ -49,8 +49,18 @@ pub const HEARTBEAT: Topic = Topic {
     buffer: 64,
 };
 
+/// Fault resets, operator → every process. No history: a process started later must never
+/// act on a reset that was meant for the fault before it.
+pub const RESET: Topic = Topic {
+    name: "reset",
+    max_publishers: 4,
+    max_subscribers: 8,
+    history: 0,
+    buffer: 16,
+};
+
 /// All topics, for the logger and introspection.
-pub const ALL: [Topic; 4] = [STATE, COMMAND, STATUS, HEARTBEAT];
+pub const ALL: [Topic; 5] = [STATE, COMMAND, STATUS, HEARTBEAT, RESET];
 
 /// The service names of one deployment: `ferroclimb/<prefix>/<topic>`. Tests use a unique
 /// prefix so parallel runs never see each other's samples.

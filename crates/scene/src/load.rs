@@ -84,6 +84,7 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
         backend: file.backend,
         controllers: file.controllers,
         run: file.run,
+        deployment: file.deployment,
     };
     let robot_at = robot_site.as_ref().map(|r| (r.path.as_path(), &r.locator));
     validate::scene(&scene, (path, &parent.locator), robot_at)?;

@@ -5,7 +5,9 @@ use std::{collections::BTreeSet, path::Path};
 use crate::{
     error::SceneError,
     locate::Locator,
-    schema::{Compensator, Controller, JointKindName, Part, PullSpec, Scene, SensorSpec, Surface},
+    schema::{
+        Compensator, Controller, Deployment, JointKindName, Part, PluginName, PullSpec, Scene, SensorSpec, Surface,
+    },
 };
 
 /// The most ticks one run may have (the trace is kept in memory).
@@ -203,6 +205,77 @@ pub fn scene(
             &["run", "nominal_mass_sweep"],
             "run.nominal_mass_sweep is set but the scene has no arm controller to sweep".into(),
         ));
+    }
+    deployment(&scene.deployment).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))
+}
+
+/// A deployment names each process once, runs the backend and the controller once each in
+/// different processes (one process with both is `ferroclimb run`), and the logger alone.
+fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
+    let at = |key: &'static str| vec!["deployment", key];
+    if d.watchdog_ticks == 0 {
+        return Err((at("watchdog_ticks"), "watchdog_ticks is 0; expected 1 or more ticks".into()));
+    }
+    if d.link_timeout_ms == 0 {
+        return Err((at("link_timeout_ms"), "link_timeout_ms is 0; expected 1 ms or more".into()));
+    }
+    let mut names = BTreeSet::new();
+    for p in &d.processes {
+        let safe = !p.name.is_empty()
+            && p
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
+        if !safe {
+            return Err((
+                at("processes"),
+                format!("processes: name `{}`; expected letters, digits, `_` or `-`", p.name),
+            ));
+        }
+        if !names.insert(p.name.as_str()) {
+            return Err((
+                at("processes"),
+                format!("processes: `{}` is named twice; expected unique names", p.name),
+            ));
+        }
+        if p.plugins.is_empty() {
+            return Err((
+                at("processes"),
+                format!("processes: `{}` runs no plugin; expected Backend, Controller or Logger", p.name),
+            ));
+        }
+        if p.plugins.contains(&PluginName::Logger) && p.plugins.len() > 1 {
+            return Err((
+                at("processes"),
+                format!(
+                    "processes: `{}` runs the Logger with {:?}; expected the Logger alone in its process",
+                    p.name, p.plugins
+                ),
+            ));
+        }
+        if p.plugins.contains(&PluginName::Backend) && p.plugins.contains(&PluginName::Controller) {
+            return Err((
+                at("processes"),
+                format!(
+                    "processes: `{}` runs Backend and Controller together; expected them in different processes (`ferroclimb run` runs both in one)",
+                    p.name
+                ),
+            ));
+        }
+    }
+    for (plugin, most) in [
+        (PluginName::Backend, 1),
+        (PluginName::Controller, 1),
+        (PluginName::Logger, 1),
+    ] {
+        let n = d.processes.iter().flat_map(|p| &p.plugins).filter(|q| **q == plugin).count();
+        let least = usize::from(plugin != PluginName::Logger);
+        if n < least || n > most {
+            return Err((
+                at("processes"),
+                format!("processes run {plugin:?} {n} times; expected {}", if least == 1 { "once" } else { "at most once" }),
+            ));
+        }
     }
     Ok(())
 }

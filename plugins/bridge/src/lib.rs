@@ -1,5 +1,5 @@
 //! ECS systems that join a simulator (or hardware adapter) process and a controller process
-//! over iceoryx2, in lockstep.
+//! over iceoryx2, in lockstep or on the wall clock.
 //!
 //! The simulator side publishes state k in Estimate (after its backend measured in Sense) and
 //! waits for command k in Actuate; the controller side waits for state k in Sense and
@@ -7,6 +7,13 @@
 //! re-checks the subscriber after every pause (iceoryx2 0.10 notifications can be lost, so none
 //! are relied on); a wait that runs out latches a `StaleInput` fault, which puts the robot in
 //! its safe state.
+//!
+//! On the wall clock ([`LinkClock::WallClock`]) the backend publishes state k at t₀ + k·dt and
+//! waits for a command only until the next tick is due; `watchdog_ticks` ticks in a row without
+//! a fresh command latch a `Watchdog` fault. The controller follows the backend's ticks (its
+//! clock jumps to the newest state's). A `Reset` message clears the latch in every process; the
+//! backend then applies only commands that answer a state published after the reset, so a
+//! command produced while the fault stood is never resumed.
 //!
 //! Owns only the conversion between components and `ferroclimb_ipc` messages; every service
 //! name and QoS comes from `ferroclimb_ipc::topics`.
@@ -23,10 +30,10 @@ use ferroclimb_core::{
     },
 };
 use ferroclimb_ipc::{
-    ActuatorCommand, Heartbeat, IpcError, RobotState, Status, Text, TopicSet,
+    ActuatorCommand, Heartbeat, IpcError, Reset, RobotState, Status, Text, TopicSet,
     messages::mode,
     node::{open_node, publisher, subscriber},
-    topics::{COMMAND, HEARTBEAT, STATE, STATUS},
+    topics::{COMMAND, HEARTBEAT, RESET, STATE, STATUS},
 };
 use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
@@ -47,14 +54,74 @@ fn leg_index(pair: WheelPair) -> usize {
     wheel_index(pair, Side::Left) / 2
 }
 
-/// How long a lockstep wait may last before the input counts as stale.
+/// How the two ends of a link keep time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkClock {
+    /// State k, then command k, then the simulator steps: reproducible.
+    Lockstep,
+    /// The backend ticks every dt on the wall clock and applies the newest fresh command.
+    WallClock {
+        /// Ticks in a row without a fresh command before the backend's safe state.
+        watchdog_ticks: u32,
+    },
+}
+
+/// How a process joins its link.
 #[derive(Clone, Debug)]
 pub struct LinkSettings {
-    /// The longest wait for the peer's message of a tick.
+    /// The longest wait for the peer's message of a tick (lockstep), or for the first message
+    /// and for state (wall clock).
     pub timeout: Duration,
+    /// Lockstep or wall clock.
+    pub clock: LinkClock,
+    /// The process's name in its status and heartbeats.
+    pub process: String,
     /// Simulator only: write each tick's round trip (state sent → command received, ns) to
     /// this file at the end, for `ferroclimb bench-ipc`.
     pub round_trips: Option<std::path::PathBuf>,
+}
+
+/// Waits until `deadline` for samples with sequence number ≥ `min` and returns the newest of
+/// them, early once one ≥ `want` is in. Older samples are dropped. Between polls it calls
+/// `also`.
+pub fn await_newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
+    sub: &Subscriber<ipc::Service, T, ()>,
+    seq: impl Fn(&T) -> u64,
+    (min, want): (u64, u64),
+    deadline: Instant,
+    also: impl Fn(),
+) -> Result<Option<T>, String> {
+    let mut newest: Option<T> = None;
+    let mut polls = 0u32;
+    loop {
+        while let Some(sample) = sub.receive().map_err(|e| format!("{e:?}"))? {
+            let value = *sample;
+            if seq(&value) >= min && newest.is_none_or(|n| seq(&value) > seq(&n)) {
+                newest = Some(value);
+            }
+        }
+        let now = Instant::now();
+        if newest.is_some_and(|n| seq(&n) >= want) || now >= deadline {
+            return Ok(newest);
+        }
+        polls += 1;
+        if polls < 200 {
+            std::thread::yield_now();
+        } else {
+            also();
+            std::thread::sleep((deadline - now).min(Duration::from_micros(50)));
+        }
+    }
+}
+
+/// True if an operator asked for a reset since the last call.
+fn reset_requested(sub: &Subscriber<ipc::Service, Reset, ()>) -> bool {
+    let mut any = false;
+    while let Ok(Some(r)) = sub.receive() {
+        tracing::warn!(by = r.by.as_str(), "reset requested");
+        any = true;
+    }
+    any
 }
 
 /// Waits for the message with sequence number `k`, dropping older ones; bounded by `timeout`.
@@ -95,8 +162,18 @@ pub fn await_seq<T: Copy + std::fmt::Debug + ZeroCopySend>(
 struct SimLink {
     state: Publisher<ipc::Service, RobotState, ()>,
     command: Subscriber<ipc::Service, ActuatorCommand, ()>,
+    reset: Subscriber<ipc::Service, Reset, ()>,
     status: StatusPort,
     timeout: Duration,
+    clock: LinkClock,
+    /// Wall clock: when tick 0 was due (set when the first command arrives).
+    t0: Option<Instant>,
+    /// The tick whose command was applied last.
+    last_applied: Option<u64>,
+    /// The tick of the last reset: only commands answering later states are fresh.
+    reset_at: Option<u64>,
+    /// Ticks in a row without a fresh command (wall clock).
+    missed: u32,
     round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
     // Kept last so the ports drop first.
     _node: Node<ipc::Service>,
@@ -106,8 +183,10 @@ struct SimLink {
 struct CtrlLink {
     state: Subscriber<ipc::Service, RobotState, ()>,
     command: Publisher<ipc::Service, ActuatorCommand, ()>,
+    reset: Subscriber<ipc::Service, Reset, ()>,
     status: StatusPort,
     timeout: Duration,
+    clock: LinkClock,
     _node: Node<ipc::Service>,
 }
 
@@ -134,15 +213,22 @@ fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<SimLink, IpcEr
         .round_trips
         .clone()
         .map(|p| (p, Vec::with_capacity(1 << 16), Instant::now()));
-    let node = open_node("ferroclimb-sim")?;
+    let node = open_node(&format!("ferroclimb-{}", settings.process))?;
     let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
+    let reset = subscriber::<Reset>(&node, topics, &RESET)?;
     let state = publisher::<RobotState>(&node, topics, &STATE)?;
-    let status = StatusPort::open(&node, topics, "sim")?;
+    let status = StatusPort::open(&node, topics, &settings.process)?;
     Ok(SimLink {
         state,
         command,
+        reset,
         status,
         timeout,
+        clock: settings.clock,
+        t0: None,
+        last_applied: None,
+        reset_at: None,
+        missed: 0,
         round_trips,
         _node: node,
     })
@@ -159,16 +245,19 @@ impl Drop for SimLink {
     }
 }
 
-fn ctrl_link(topics: &TopicSet, timeout: Duration) -> Result<CtrlLink, IpcError> {
-    let node = open_node("ferroclimb-ctrl")?;
+fn ctrl_link(topics: &TopicSet, settings: &LinkSettings) -> Result<CtrlLink, IpcError> {
+    let node = open_node(&format!("ferroclimb-{}", settings.process))?;
     let state = subscriber::<RobotState>(&node, topics, &STATE)?;
+    let reset = subscriber::<Reset>(&node, topics, &RESET)?;
     let command = publisher::<ActuatorCommand>(&node, topics, &COMMAND)?;
-    let status = StatusPort::open(&node, topics, "ctrl")?;
+    let status = StatusPort::open(&node, topics, &settings.process)?;
     Ok(CtrlLink {
         state,
         command,
+        reset,
         status,
-        timeout,
+        timeout: settings.timeout,
+        clock: settings.clock,
         _node: node,
     })
 }
@@ -178,7 +267,7 @@ fn ctrl_link(topics: &TopicSet, timeout: Duration) -> Result<CtrlLink, IpcError>
 struct StatusPort {
     publisher: Publisher<ipc::Service, Status, ()>,
     heartbeat: Publisher<ipc::Service, Heartbeat, ()>,
-    process: &'static str,
+    process: String,
     sent: Option<bool>,
     seq: u64,
     started: Instant,
@@ -188,11 +277,11 @@ struct StatusPort {
 const HEARTBEAT_TICKS: u64 = 100;
 
 impl StatusPort {
-    fn open(node: &Node<ipc::Service>, topics: &TopicSet, process: &'static str) -> Result<Self, IpcError> {
+    fn open(node: &Node<ipc::Service>, topics: &TopicSet, process: &str) -> Result<Self, IpcError> {
         Ok(Self {
             publisher: publisher::<Status>(node, topics, &STATUS)?,
             heartbeat: publisher::<Heartbeat>(node, topics, &HEARTBEAT)?,
-            process,
+            process: process.to_string(),
             sent: None,
             seq: 0,
             started: Instant::now(),
@@ -205,7 +294,7 @@ impl StatusPort {
             let beat = Heartbeat {
                 seq: clock.tick / HEARTBEAT_TICKS,
                 stamp_ns: self.started.elapsed().as_nanos() as u64,
-                process: Text::new(self.process),
+                process: Text::new(&self.process),
             };
             let _ = self.heartbeat.send_copy(beat);
         }
@@ -223,7 +312,7 @@ impl StatusPort {
             reserved: 0,
             fault_tick,
             fault: Text::new(&text),
-            process: Text::new(self.process),
+            process: Text::new(&self.process),
         };
         self.seq += 1;
         // Losing a status is not a fault: the next change is published again.
@@ -281,7 +370,7 @@ impl Plugin for CtrlBridgePlugin {
             publish_command.in_set(TickSet::World),
             ctrl_status.in_set(TickSet::Record),
         );
-        install(app, ctrl_link(&self.topics, self.settings.timeout), systems);
+        install(app, ctrl_link(&self.topics, &self.settings), systems);
     }
 }
 
@@ -323,6 +412,9 @@ fn publish_state(
             s.joint_dq[i] = state.dq;
         }
     }
+    if let (LinkClock::WallClock { .. }, Some(t0)) = (link.clock, link.t0) {
+        sleep_until(t0 + Duration::from_secs_f64(clock.tick as f64 * clock.dt));
+    }
     if let Some((_, _, sent)) = &mut link.round_trips {
         *sent = Instant::now();
     }
@@ -336,7 +428,26 @@ fn publish_state(
     }
 }
 
-/// Actuate (simulator): waits for command k and applies it; without one, a stale-input fault.
+/// Sleeps until `at`: the scheduler's sleep for most of it, then yields (sleep overshoots by
+/// tens of µs).
+fn sleep_until(at: Instant) {
+    loop {
+        let now = Instant::now();
+        if now >= at {
+            return;
+        }
+        let left = at - now;
+        if left > Duration::from_micros(200) {
+            std::thread::sleep(left - Duration::from_micros(150));
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+/// Actuate (simulator): takes a reset, then waits for command k and applies it. In lockstep a
+/// missing command is a stale-input fault; on the wall clock the wait ends when the next tick
+/// is due, and `watchdog_ticks` such ticks in a row are a watchdog fault.
 fn apply_command(
     mut link: NonSendMut<SimLink>,
     mut wheels: Query<(&Wheel, &mut WheelSpeedCommand)>,
@@ -345,44 +456,100 @@ fn apply_command(
     clock: Res<ControlClock>,
     safety: Res<Safety>,
 ) {
-    if safety.is_faulted() {
-        return;
-    }
     let k = clock.tick;
+    if reset_requested(&link.reset) {
+        // The latch clears at this tick's guard; command k may have been produced before the
+        // controller saw the reset, so only commands of later ticks are fresh.
+        safety.request_reset();
+        link.reset_at = Some(k);
+        link.missed = 0;
+    }
+    let link = &mut *link;
     let publisher = &link.state;
-    let got = await_seq(
-        &link.command,
-        |c: &ActuatorCommand| c.seq,
-        k,
-        link.timeout,
-        || {
-            let _ = publisher.update_connections();
-        },
-    );
-    let c = match got {
-        Ok(Some(c)) => {
-            if let Some((_, times, sent)) = &mut link.round_trips {
-                times.push(sent.elapsed().as_nanos() as u64);
+    let also = || {
+        let _ = publisher.update_connections();
+    };
+    let c = match link.clock {
+        LinkClock::Lockstep => {
+            if safety.is_faulted() {
+                return;
             }
-            c
+            match await_seq(&link.command, |c: &ActuatorCommand| c.seq, k, link.timeout, also) {
+                Ok(Some(c)) => c,
+                Ok(None) => {
+                    let waited_ms = link.timeout.as_millis() as u64;
+                    safety.report(
+                        FaultCause::StaleInput {
+                            topic: COMMAND.name,
+                            tick: k,
+                            waited_ms,
+                        },
+                        &clock,
+                    );
+                    return;
+                }
+                Err(message) => {
+                    safety.report(FaultCause::Link { message }, &clock);
+                    return;
+                }
+            }
         }
-        Ok(None) => {
-            let waited_ms = link.timeout.as_millis() as u64;
-            safety.report(
-                FaultCause::StaleInput {
-                    topic: COMMAND.name,
-                    tick: k,
-                    waited_ms,
-                },
-                &clock,
-            );
-            return;
-        }
-        Err(message) => {
-            safety.report(FaultCause::Link { message }, &clock);
-            return;
+        LinkClock::WallClock { watchdog_ticks } => {
+            let due = link.t0.map_or(Instant::now() + link.timeout, |t0| {
+                t0 + Duration::from_secs_f64((k + 1) as f64 * clock.dt)
+            });
+            let min = [link.last_applied, link.reset_at]
+                .into_iter()
+                .flatten()
+                .max()
+                .map_or(0, |s| s + 1);
+            let got = await_newest(&link.command, |c: &ActuatorCommand| c.seq, (min, k), due, also);
+            if link.t0.is_none() {
+                // The clock starts with the first command (or when the controller is late).
+                link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));
+            }
+            match got {
+                Ok(Some(c)) => {
+                    link.missed = 0;
+                    link.last_applied = Some(c.seq);
+                    if safety.is_faulted() {
+                        return;
+                    }
+                    c
+                }
+                Ok(None) => {
+                    link.missed += 1;
+                    if link.last_applied.is_none() && link.reset_at.is_none() {
+                        let waited_ms = link.timeout.as_millis() as u64;
+                        safety.report(
+                            FaultCause::StaleInput {
+                                topic: COMMAND.name,
+                                tick: k,
+                                waited_ms,
+                            },
+                            &clock,
+                        );
+                    } else if link.missed >= watchdog_ticks {
+                        safety.report(
+                            FaultCause::Watchdog {
+                                ticks: link.missed,
+                                last_command: link.last_applied,
+                            },
+                            &clock,
+                        );
+                    }
+                    return;
+                }
+                Err(message) => {
+                    safety.report(FaultCause::Link { message }, &clock);
+                    return;
+                }
+            }
         }
     };
+    if let Some((_, times, sent)) = &mut link.round_trips {
+        times.push(sent.elapsed().as_nanos() as u64);
+    }
     for (w, mut cmd) in &mut wheels {
         cmd.0 = c.wheel_speed[wheel_index(w.pair, w.side)];
     }
@@ -408,15 +575,30 @@ type MeasuredQueries<'w, 's> = (
     Query<'w, 's, (&'static ArmJoint, &'static mut JointState)>,
 );
 
-/// Sense (controller): waits for state k and writes it into the measurement components.
+/// Sense (controller): takes a reset, then waits for state k and writes it into the
+/// measurement components. On the wall clock it takes the newest state and its clock jumps to
+/// that state's tick.
 fn apply_state(
     link: NonSend<CtrlLink>,
     (mut poses, mut wheels, mut legs, mut magnets, mut joints): MeasuredQueries,
-    clock: Res<ControlClock>,
+    mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
 ) {
+    if reset_requested(&link.reset) {
+        safety.request_reset();
+    }
     let k = clock.tick;
-    let s = match await_seq(&link.state, |s: &RobotState| s.seq, k, link.timeout, || {}) {
+    let got = match link.clock {
+        LinkClock::Lockstep => await_seq(&link.state, |s: &RobotState| s.seq, k, link.timeout, || {}),
+        LinkClock::WallClock { .. } => await_newest(
+            &link.state,
+            |s: &RobotState| s.seq,
+            (k, k),
+            Instant::now() + link.timeout,
+            || {},
+        ),
+    };
+    let s = match got {
         Ok(Some(s)) => s,
         Ok(None) => {
             let waited_ms = link.timeout.as_millis() as u64;
@@ -435,6 +617,7 @@ fn apply_state(
             return;
         }
     };
+    clock.tick = s.seq;
     for mut p in &mut poses {
         p.0 = s.pose.into();
     }

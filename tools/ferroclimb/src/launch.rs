@@ -1,10 +1,10 @@
-//! `ferroclimb launch`: each planned run as a simulator process and a controller process,
-//! joined by iceoryx2 in lockstep, supervised and stopped together.
+//! `ferroclimb launch`: each planned run as the processes of the scene's deployment section
+//! (default: logger, controller and simulator), joined by iceoryx2, supervised and stopped
+//! together.
 //!
-//! A scene launches as three processes per run: logger (started first, so it misses nothing),
-//! controller and simulator. Ctrl-C or SIGTERM to the launcher stops all of them and exits with
-//! 130. Status: the scene's deployment section, heartbeats and the watchdog's reset are not
-//! built yet.
+//! The logger starts first (so it misses nothing), then the controller, then the backend.
+//! Ctrl-C or SIGTERM to the launcher stops all of them and exits with 130; a process that fails
+//! is named, with its exit status, and the launch fails.
 
 use std::{
     path::{Path, PathBuf},
@@ -17,7 +17,17 @@ use std::sync::{
     atomic::{AtomicBool, Ordering},
 };
 
-use ferroclimb::{Role, Simulation, ipc::TopicSet, plan, scene, trace_file};
+use ferroclimb::{
+    Role, Simulation,
+    bridge::{LinkClock, LinkSettings},
+    ipc::TopicSet,
+    plan,
+    scene::{
+        self,
+        schema::{ClockName, Deployment, PluginName},
+    },
+    trace_file,
+};
 
 /// Exit code after Ctrl-C or SIGTERM (128 + SIGINT, as shells report it).
 const INTERRUPTED: i32 = 130;
@@ -25,9 +35,37 @@ const INTERRUPTED: i32 = 130;
 /// Exit code of a process whose run ended on a latched fault (its trace is still written).
 const FAULTED: u8 = 3;
 
-/// One process of a deployment: `sim` or `ctrl` of run `run`.
-pub fn process(role: &str, path: &Path, run: &str, prefix: &str, out: Option<PathBuf>, timeout_ms: u64) -> ExitCode {
-    match play(role, path, run, prefix, out, timeout_ms) {
+/// The hidden `process` role that runs `plugin`.
+fn role_of(plugin: PluginName) -> &'static str {
+    match plugin {
+        PluginName::Backend => "sim",
+        PluginName::Controller => "ctrl",
+        PluginName::Logger => "log",
+    }
+}
+
+/// How one process of a deployment joins it.
+pub struct ProcessArgs<'a> {
+    /// `sim`, `ctrl` or `log`.
+    pub role: &'a str,
+    /// The scene file.
+    pub path: &'a Path,
+    /// The planned run.
+    pub run: &'a str,
+    /// The deployment's topic prefix.
+    pub prefix: &'a str,
+    /// The process's name (default: the role).
+    pub name: Option<String>,
+    /// Where the controller and logger write.
+    pub out: Option<PathBuf>,
+    /// Overrides the deployment's link timeout, ms.
+    pub timeout_ms: Option<u64>,
+}
+
+/// One process of a deployment: `sim`, `ctrl` or `log` of one run.
+pub fn process(args: ProcessArgs<'_>) -> ExitCode {
+    let (role, run) = (args.role.to_string(), args.run.to_string());
+    match play(args) {
         Ok(false) => ExitCode::SUCCESS,
         Ok(true) => ExitCode::from(FAULTED),
         Err(message) => {
@@ -37,27 +75,38 @@ pub fn process(role: &str, path: &Path, run: &str, prefix: &str, out: Option<Pat
     }
 }
 
+/// The link settings of a deployment's process.
+fn link(d: &Deployment, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
+    LinkSettings {
+        timeout: Duration::from_millis(timeout_ms.unwrap_or(d.link_timeout_ms)),
+        clock: match d.clock {
+            ClockName::Lockstep => LinkClock::Lockstep,
+            ClockName::WallClock => LinkClock::WallClock {
+                watchdog_ticks: d.watchdog_ticks,
+            },
+        },
+        process: name.to_string(),
+        round_trips: None,
+    }
+}
+
 /// Plays one role; returns whether the run ended on a fault.
-fn play(
-    role: &str,
-    path: &Path,
-    run: &str,
-    prefix: &str,
-    out: Option<PathBuf>,
-    timeout_ms: u64,
-) -> Result<bool, String> {
-    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
+    let loaded = scene::load(args.path).map_err(|e| e.to_string())?;
     let s = &loaded.scene;
+    let run = args.run;
     let plan = plan(s)
         .into_iter()
         .find(|p| p.name == run)
         .ok_or_else(|| format!("the scene has no run `{run}`"))?;
-    let (topics, timeout) = (TopicSet::new(prefix), Duration::from_millis(timeout_ms));
-    if role == "log" {
-        let dir = out.ok_or("the logger needs --out")?;
+    let topics = TopicSet::new(args.prefix);
+    let name = args.name.unwrap_or_else(|| args.role.to_string());
+    let mut link = link(&s.deployment, &name, args.timeout_ms);
+    if args.role == "log" {
+        let dir = args.out.ok_or("the logger needs --out")?;
         let stop = ferroclimb_logger::StopRule {
             last_tick: ferroclimb::sim::ticks(s).saturating_sub(1),
-            idle: timeout,
+            idle: link.timeout,
         };
         let path = dir.join(format!("{run}.mcap"));
         ferroclimb_logger::record(&topics, &path, stop, || {
@@ -70,26 +119,22 @@ fn play(
         .map_err(|e| e.to_string())?;
         return Ok(false);
     }
-    let role = match role {
-        "sim" => Role::Sim {
-            topics,
-            timeout,
-            round_trips: std::env::var_os("FERROCLIMB_ROUND_TRIPS").map(PathBuf::from),
-        },
-        "ctrl" => Role::Ctrl { topics, timeout },
+    let role = match args.role {
+        "sim" => {
+            link.round_trips = std::env::var_os("FERROCLIMB_ROUND_TRIPS").map(PathBuf::from);
+            Role::Sim { topics, link }
+        }
+        "ctrl" => Role::Ctrl { topics, link },
         other => return Err(format!("unknown role `{other}`; expected sim, ctrl or log")),
     };
     let is_ctrl = matches!(role, Role::Ctrl { .. });
     let result = Simulation::with_role(s, &plan, &role).map_err(|e| e.to_string())?.run();
     if let Some(fault) = &result.fault {
-        eprintln!(
-            "{} process of run `{run}`: {fault}",
-            if is_ctrl { "ctrl" } else { "sim" }
-        );
+        eprintln!("{name} process of run `{run}`: {fault}");
     }
     let faulted = result.fault.is_some();
     if is_ctrl {
-        let dir = out.ok_or("the controller process needs --out")?;
+        let dir = args.out.ok_or("the controller process needs --out")?;
         std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| e.to_string())?;
         crate::save_weights(&dir, &result)?;
         trace_file::write(&trace_path(&dir, run), &crate::trace_of(result)).map_err(|e| e.to_string())?;
@@ -105,9 +150,23 @@ fn trace_path(out: &Path, run: &str) -> PathBuf {
     runs_dir(out).join(format!("{run}.trace"))
 }
 
-/// Starts logger, controller and simulator for every planned run, one run after another, then
-/// writes the outputs (and leaves each run's `<run>.mcap`).
-pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), String> {
+/// One started process of a deployment.
+struct Member {
+    name: String,
+    plugin: PluginName,
+    child: Child,
+    status: Option<ExitStatus>,
+}
+
+impl Member {
+    fn describe(&self) -> String {
+        format!("process `{}` ({:?})", self.name, self.plugin)
+    }
+}
+
+/// Starts the deployment's processes for every planned run, one run after another, then
+/// writes the outputs (and leaves each run's `<run>.mcap` when the deployment logs).
+pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Result<(), String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
     let dir = crate::output_dir(&loaded, out);
     std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
@@ -116,76 +175,96 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: u64) -> Result<(), 
     let flag = Arc::clone(&stop);
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
         .map_err(|e| format!("cannot handle Ctrl-C and SIGTERM: {e}"))?;
+    let deployment = &loaded.scene.deployment;
+    let timeout = Duration::from_millis(timeout_ms.unwrap_or(deployment.link_timeout_ms));
+    // Logger first, so it misses nothing; the backend last, so its first state finds a
+    // controller waiting.
+    let mut order: Vec<_> = deployment.processes.iter().collect();
+    order.sort_by_key(|p| {
+        [PluginName::Logger, PluginName::Controller, PluginName::Backend]
+            .iter()
+            .position(|q| p.plugins.contains(q))
+    });
     let mut traces = Vec::new();
     for p in plan(&loaded.scene) {
         let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
         tracing::info!(run = %p.name, %prefix, "launching");
-        let spawn = |role: &str| -> Result<Child, String> {
+        let mut members: Vec<Member> = Vec::new();
+        let kill_all = |members: &mut Vec<Member>| {
+            for m in members.iter_mut() {
+                let _ = m.child.kill();
+                let _ = m.child.wait();
+            }
+        };
+        for spec in &order {
+            let plugin = spec.plugins[0];
+            let role = role_of(plugin);
             let mut c = Command::new(&exe);
             c.args(["process", role])
                 .arg(path)
-                .args(["--run", &p.name, "--prefix", &prefix]);
-            c.args(["--timeout-ms", &timeout_ms.to_string()]);
-            if role == "ctrl" || role == "log" {
+                .args(["--run", &p.name, "--prefix", &prefix, "--name", &spec.name]);
+            if let Some(ms) = timeout_ms {
+                c.args(["--timeout-ms", &ms.to_string()]);
+            }
+            if plugin != PluginName::Backend {
                 c.arg("--out").arg(&dir);
             }
-            if role == "log" {
+            if plugin == PluginName::Logger {
                 c.stdout(std::process::Stdio::piped());
             }
-            c.spawn()
-                .map_err(|e| format!("cannot start the {role} process of run `{}`: {e}", p.name))
-        };
-        let mut log = spawn("log")?;
-        wait_ready(&mut log).map_err(|e| format!("run `{}`: the log process {e}", p.name))?;
-        let mut ctrl = match spawn("ctrl") {
-            Ok(ctrl) => ctrl,
-            Err(e) => {
-                let _ = log.kill();
-                return Err(e);
+            c.envs(&spec.env);
+            let child = match c.spawn() {
+                Ok(child) => child,
+                Err(e) => {
+                    kill_all(&mut members);
+                    return Err(format!("run `{}`: cannot start process `{}`: {e}", p.name, spec.name));
+                }
+            };
+            let mut m = Member {
+                name: spec.name.clone(),
+                plugin,
+                child,
+                status: None,
+            };
+            if plugin == PluginName::Logger
+                && let Err(e) = wait_ready(&mut m.child)
+            {
+                kill_all(&mut members);
+                return Err(format!("run `{}`: {} {e}", p.name, m.describe()));
             }
-        };
-        let mut sim = match spawn("sim") {
-            Ok(sim) => sim,
-            Err(e) => {
-                let _ = ctrl.kill();
-                let _ = log.kill();
-                return Err(e);
-            }
-        };
-        let (ctrl_status, sim_status) = supervise(&mut ctrl, &mut sim, Duration::from_millis(timeout_ms), &stop);
+            members.push(m);
+        }
+        supervise(&mut members, deployment.clock, timeout, &stop);
         if stop.load(Ordering::SeqCst) {
-            let _ = log.kill();
-            let _ = log.wait();
+            kill_all(&mut members);
+            let names: Vec<_> = members.iter().map(|m| format!("`{}`", m.name)).collect();
             eprintln!(
-                "error: interrupted: stopped the log, ctrl and sim processes of run `{}`",
+                "error: interrupted: stopped processes {} of run `{}`",
+                names.join(", "),
                 p.name
             );
             std::process::exit(INTERRUPTED);
         }
-        let log_status = finish_log(&mut log, Duration::from_millis(timeout_ms) * 2);
-        if !log_status.is_some_and(|s| s.success()) {
-            return Err(format!(
-                "run `{}`: the log process failed ({})",
-                p.name,
-                describe(log_status)
-            ));
-        }
         let ok = |s: &Option<ExitStatus>| s.is_some_and(|s| s.success() || s.code() == Some(i32::from(FAULTED)));
-        if !ok(&ctrl_status) {
-            return Err(format!(
-                "run `{}`: the ctrl process failed ({})",
-                p.name,
-                describe(ctrl_status)
-            ));
-        }
-        let ctrl_faulted = ctrl_status.and_then(|s| s.code()) == Some(i32::from(FAULTED));
-        // After a controller fault the simulator is stopped by the launcher, not by its own end.
-        if !ctrl_faulted && !ok(&sim_status) {
-            return Err(format!(
-                "run `{}`: the sim process failed ({})",
-                p.name,
-                describe(sim_status)
-            ));
+        let ctrl_faulted = members
+            .iter()
+            .any(|m| m.plugin == PluginName::Controller && m.status.and_then(|s| s.code()) == Some(i32::from(FAULTED)));
+        for m in &members {
+            let failed = match m.plugin {
+                PluginName::Logger => !m.status.is_some_and(|s| s.success()),
+                PluginName::Controller => !ok(&m.status),
+                // In lockstep a controller fault stops the deployment, so the launcher stops the
+                // backend rather than its own end.
+                PluginName::Backend => !(ok(&m.status) || ctrl_faulted && deployment.clock == ClockName::Lockstep),
+            };
+            if failed {
+                return Err(format!(
+                    "run `{}`: {} failed ({})",
+                    p.name,
+                    m.describe(),
+                    describe(m.status)
+                ));
+            }
         }
         traces.push(trace_file::read(&trace_path(&dir, &p.name))?);
     }
@@ -210,56 +289,56 @@ fn wait_ready(log: &mut Child) -> Result<(), String> {
     }
 }
 
-/// Gives the logger `grace` to record the last messages and finish its file, then stops it.
-fn finish_log(log: &mut Child, grace: Duration) -> Option<ExitStatus> {
-    let start = Instant::now();
-    while start.elapsed() < grace {
-        if let Ok(Some(status)) = log.try_wait() {
-            return Some(status);
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let _ = log.kill();
-    log.wait().ok()
-}
-
-/// Waits for the controller; once it has exited, gives the simulator `grace` to finish, then
-/// stops it. If the simulator dies first, stops the controller.
-fn supervise(
-    ctrl: &mut Child,
-    sim: &mut Child,
-    grace: Duration,
-    stop: &AtomicBool,
-) -> (Option<ExitStatus>, Option<ExitStatus>) {
-    let (mut c, mut s) = (None, None);
-    let mut ctrl_done_at = None;
+/// Waits for the controller and the backend, then gives the logger `2 × grace` to record the
+/// last messages. In lockstep: once the controller has exited the backend gets `grace`, at
+/// once if the controller faulted; a failed backend stops the controller. On the wall clock the
+/// backend runs to its end whatever the controller does; once it has exited the controller gets
+/// `grace`. Returns early on Ctrl-C or SIGTERM.
+fn supervise(members: &mut [Member], clock: ClockName, grace: Duration, stop: &AtomicBool) {
+    let find = |members: &[Member], plugin| members.iter().position(|m| m.plugin == plugin);
+    let (Some(c), Some(b)) = (
+        find(members, PluginName::Controller),
+        find(members, PluginName::Backend),
+    ) else {
+        return;
+    };
+    let mut done_at: [Option<Instant>; 2] = [None, None];
     loop {
         if stop.load(Ordering::SeqCst) {
-            let _ = (ctrl.kill(), sim.kill());
-            return (ctrl.wait().ok(), sim.wait().ok());
+            return;
         }
-        if c.is_none() {
-            c = ctrl.try_wait().ok().flatten();
-            if c.is_some() {
-                ctrl_done_at = Some(Instant::now());
+        for (slot, i) in [c, b].into_iter().enumerate() {
+            if members[i].status.is_none() {
+                members[i].status = members[i].child.try_wait().ok().flatten();
+                if members[i].status.is_some() {
+                    done_at[slot] = Some(Instant::now());
+                }
             }
         }
-        if s.is_none() {
-            s = sim.try_wait().ok().flatten();
-        }
-        match (c, s) {
-            (Some(_), Some(_)) => return (c, s),
-            (Some(st), None)
-                if st.code() == Some(i32::from(FAULTED)) || ctrl_done_at.is_some_and(|t| t.elapsed() > grace) =>
-            {
-                let _ = sim.kill();
-                return (c, sim.wait().ok());
-            }
-            (None, Some(st)) if !st.success() => {
-                let _ = ctrl.kill();
-                return (ctrl.wait().ok(), s);
-            }
+        let (cs, bs) = (members[c].status, members[b].status);
+        let overdue = |slot: usize| done_at[slot].is_some_and(|t: Instant| t.elapsed() > grace);
+        let kill = |members: &mut [Member], i: usize| {
+            let _ = members[i].child.kill();
+            members[i].status = members[i].child.wait().ok();
+        };
+        match (clock, cs, bs) {
+            (_, Some(_), Some(_)) => break,
+            (ClockName::Lockstep, Some(st), None) if st.code() == Some(i32::from(FAULTED)) || overdue(0) => kill(members, b),
+            (ClockName::Lockstep, None, Some(st)) if !st.success() => kill(members, c),
+            (ClockName::WallClock, None, Some(_)) if overdue(1) => kill(members, c),
             _ => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+    if let Some(l) = find(members, PluginName::Logger) {
+        let log = &mut members[l];
+        let start = Instant::now();
+        while start.elapsed() < grace * 2 && log.status.is_none() {
+            log.status = log.child.try_wait().ok().flatten();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if log.status.is_none() {
+            let _ = log.child.kill();
+            log.status = log.child.wait().ok();
         }
     }
 }

@@ -34,22 +34,22 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Run the scene as separate processes (simulator and controller per run) joined by
-    /// iceoryx2 in lockstep, and write the same outputs as `run`.
+    /// Run the scene as the processes of its deployment section (default: logger, controller
+    /// and simulator per run) joined by iceoryx2, and write the same outputs as `run`.
     Launch {
         /// The scene file.
         scene: PathBuf,
         /// Output folder (default as for `run`).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Longest wait for a peer's message of one tick, ms.
-        #[arg(long, default_value_t = 5000)]
-        timeout_ms: u64,
+        /// Longest wait for a peer's message, ms (default: the deployment's link_timeout_ms).
+        #[arg(long)]
+        timeout_ms: Option<u64>,
     },
-    /// One process of a launched deployment (started by `launch`).
+    /// One process of a launched deployment (started by `launch`, or by hand to restart one).
     #[command(hide = true)]
     Process {
-        /// `sim` or `ctrl`.
+        /// `sim`, `ctrl` or `log`.
         role: String,
         /// The scene file.
         scene: PathBuf,
@@ -59,12 +59,22 @@ enum Command {
         /// The deployment's topic prefix.
         #[arg(long)]
         prefix: String,
+        /// The process's name in status and heartbeats (default: the role).
+        #[arg(long)]
+        name: Option<String>,
         /// Where the controller writes its trace and weights.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Longest wait for a peer's message of one tick, ms.
-        #[arg(long, default_value_t = 5000)]
-        timeout_ms: u64,
+        /// Longest wait for a peer's message, ms (default: the deployment's link_timeout_ms).
+        #[arg(long)]
+        timeout_ms: Option<u64>,
+    },
+    /// Ask every process of a running deployment to leave its safe state. The backend then
+    /// waits for a command produced after the reset before it moves again.
+    Reset {
+        /// The deployment's prefix (`<scene>/<run>/<launcher pid>` for `launch`).
+        #[arg(long)]
+        prefix: String,
     },
     /// Check a scene: parse, resolve includes, validate.
     Check {
@@ -165,6 +175,34 @@ enum SceneCommand {
     },
 }
 
+/// Publishes one `Reset` on the deployment's reset topic.
+fn reset(prefix: &str) -> Result<(), String> {
+    use ferroclimb::ipc::{Reset, Text, TopicSet, node, topics::RESET};
+    let topics = TopicSet::new(prefix);
+    let n = node::open_node("ferroclimb-reset").map_err(|e| e.to_string())?;
+    let publisher = node::publisher::<Reset>(&n, &topics, &RESET).map_err(|e| e.to_string())?;
+    let stamp_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let by = format!("ferroclimb reset (pid {})", std::process::id());
+    let message = Reset {
+        seq: 0,
+        stamp_ns,
+        by: Text::new(&by),
+    };
+    // The topic keeps no history (a process started later must not act on it), so the reset
+    // reaches the processes running now, or nobody.
+    let delivered = publisher.send_copy(message).map_err(|e| format!("{e:?}"))?;
+    if delivered == 0 {
+        return Err(format!(
+            "no process listens on {}; is the deployment running?",
+            topics.service_name(&RESET)
+        ));
+    }
+    println!("reset sent to {delivered} subscriber(s) of {}", topics.service_name(&RESET));
+    Ok(())
+}
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -183,11 +221,21 @@ fn main() -> ExitCode {
             scene,
             run,
             prefix,
+            name,
             out,
             timeout_ms,
         } => {
-            return launch::process(&role, &scene, &run, &prefix, out, timeout_ms);
+            return launch::process(launch::ProcessArgs {
+                role: &role,
+                path: &scene,
+                run: &run,
+                prefix: &prefix,
+                name,
+                out,
+                timeout_ms,
+            });
         }
+        Command::Reset { prefix } => reset(&prefix),
         Command::Scene {
             command: SceneCommand::Expand { scene },
         } => scene::load(&scene)

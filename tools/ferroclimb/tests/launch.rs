@@ -232,7 +232,7 @@ fn sigterm_stops_the_launcher_and_all_its_processes() {
     assert_eq!(o.status.code(), Some(130));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
-        stderr.contains("error: interrupted: stopped the log, ctrl and sim processes of run `cnn`"),
+        stderr.contains("error: interrupted: stopped processes `log`, `ctrl`, `sim` of run `cnn`"),
         "{stderr}"
     );
     // No process of that deployment is left (their command lines carry the launcher's pid).
