@@ -179,14 +179,26 @@ impl Simulation {
                     topics: topics.clone(),
                     settings: link.clone(),
                 });
-                (true, false, if wall(link) { FaultStop::Never } else { FaultStop::Always })
+                (
+                    true,
+                    false,
+                    if wall(link) {
+                        FaultStop::Never
+                    } else {
+                        FaultStop::Always
+                    },
+                )
             }
             Role::Ctrl { topics, link } => {
                 app.add_plugins(CtrlBridgePlugin {
                     topics: topics.clone(),
                     settings: link.clone(),
                 });
-                let stop = if wall(link) { FaultStop::LinkLost } else { FaultStop::Always };
+                let stop = if wall(link) {
+                    FaultStop::LinkLost
+                } else {
+                    FaultStop::Always
+                };
                 (false, true, stop)
             }
         };

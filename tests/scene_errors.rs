@@ -202,3 +202,62 @@ fn expanded_scene_reads_back_to_the_same_scene() {
     let again = scene::load_str(std::path::Path::new("expanded.ron"), &text).unwrap();
     assert_eq!(again.scene, loaded.scene);
 }
+
+/// The paper scene with a deployment section appended after its run.
+fn deployment_error_of(test: &str, deployment: &str) -> (String, String) {
+    error_of(
+        test,
+        "output: \"out/paper_platform\"),",
+        &format!("output: \"out/paper_platform\"),\n    deployment: {deployment},"),
+    )
+}
+
+#[test]
+fn a_deployment_without_a_controller_is_refused_at_its_processes() {
+    let (err, text) = deployment_error_of(
+        "no-controller",
+        "Deployment(processes: [Process(name: \"sim\", plugins: [Backend]), Process(name: \"log\", plugins: [Logger])])",
+    );
+    let (l, c) = position_of(&text, "processes");
+    assert_eq!(
+        err,
+        format!("scene.ron:{l}:{c}: deployment.processes run Controller 0 times; expected once")
+    );
+}
+
+#[test]
+fn a_deployment_with_backend_and_controller_in_one_process_is_refused() {
+    let (err, _) = deployment_error_of(
+        "one-process",
+        "Deployment(processes: [Process(name: \"all\", plugins: [Backend, Controller])])",
+    );
+    assert!(
+        err.ends_with(
+            "deployment.processes: `all` runs Backend and Controller together; expected them in different processes \
+             (`ferroclimb run` runs both in one)"
+        ),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_deployment_names_each_process_once_and_its_watchdog_waits_a_tick_or_more() {
+    let (err, _) = deployment_error_of(
+        "twice",
+        "Deployment(processes: [Process(name: \"a\", plugins: [Backend]), Process(name: \"a\", plugins: [Controller])])",
+    );
+    assert!(
+        err.ends_with("deployment.processes: `a` is named twice; expected unique names"),
+        "{err}"
+    );
+    let (err, text) = deployment_error_of("watchdog", "Deployment(clock: WallClock, watchdog_ticks: 0)");
+    let (l, c) = position_of(&text, "watchdog_ticks");
+    assert_eq!(
+        err,
+        format!("scene.ron:{l}:{c}: deployment.watchdog_ticks is 0; expected 1 or more ticks")
+    );
+    let (err, text) = deployment_error_of("clock", "Deployment(clock: Realtime)");
+    let (l, c) = position_of(&text, "Realtime");
+    assert!(err.starts_with(&format!("scene.ron:{l}:{c}: ")), "{err}");
+    assert!(err.contains("`Lockstep`") && err.contains("`WallClock`"), "{err}");
+}

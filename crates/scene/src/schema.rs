@@ -660,7 +660,7 @@ impl Default for Deployment {
 
 /// One process of a deployment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, rename = "Process")]
 pub struct ProcessSpec {
     /// Its name, in the launcher's messages and the processes' status (letters, digits, `_`, `-`).
     pub name: String,
@@ -673,6 +673,7 @@ pub struct ProcessSpec {
 
 /// What a deployment's process can run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename = "Plugin")]
 pub enum PluginName {
     /// The scene's backend (simulator or hardware adapter) and the state-publishing link.
     Backend,
@@ -684,6 +685,7 @@ pub enum PluginName {
 
 /// How the backend keeps time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename = "Clock")]
 pub enum ClockName {
     /// The simulator publishes state k and steps only when command k arrives: reproducible,
     /// as fast as the processes go. A missing command is a stale-input fault after the link

@@ -214,16 +214,21 @@ pub fn scene(
 fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
     let at = |key: &'static str| vec!["deployment", key];
     if d.watchdog_ticks == 0 {
-        return Err((at("watchdog_ticks"), "watchdog_ticks is 0; expected 1 or more ticks".into()));
+        return Err((
+            at("watchdog_ticks"),
+            "watchdog_ticks is 0; expected 1 or more ticks".into(),
+        ));
     }
     if d.link_timeout_ms == 0 {
-        return Err((at("link_timeout_ms"), "link_timeout_ms is 0; expected 1 ms or more".into()));
+        return Err((
+            at("link_timeout_ms"),
+            "link_timeout_ms is 0; expected 1 ms or more".into(),
+        ));
     }
     let mut names = BTreeSet::new();
     for p in &d.processes {
         let safe = !p.name.is_empty()
-            && p
-                .name
+            && p.name
                 .chars()
                 .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
         if !safe {
@@ -241,7 +246,10 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
         if p.plugins.is_empty() {
             return Err((
                 at("processes"),
-                format!("processes: `{}` runs no plugin; expected Backend, Controller or Logger", p.name),
+                format!(
+                    "processes: `{}` runs no plugin; expected Backend, Controller or Logger",
+                    p.name
+                ),
             ));
         }
         if p.plugins.contains(&PluginName::Logger) && p.plugins.len() > 1 {
@@ -268,12 +276,20 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
         (PluginName::Controller, 1),
         (PluginName::Logger, 1),
     ] {
-        let n = d.processes.iter().flat_map(|p| &p.plugins).filter(|q| **q == plugin).count();
+        let n = d
+            .processes
+            .iter()
+            .flat_map(|p| &p.plugins)
+            .filter(|q| **q == plugin)
+            .count();
         let least = usize::from(plugin != PluginName::Logger);
         if n < least || n > most {
             return Err((
                 at("processes"),
-                format!("processes run {plugin:?} {n} times; expected {}", if least == 1 { "once" } else { "at most once" }),
+                format!(
+                    "processes run {plugin:?} {n} times; expected {}",
+                    if least == 1 { "once" } else { "at most once" }
+                ),
             ));
         }
     }

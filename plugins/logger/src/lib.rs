@@ -14,9 +14,9 @@ use std::{
 };
 
 use ferroclimb_ipc::{
-    ActuatorCommand, Heartbeat, IpcError, RobotState, Status, TopicSet,
+    ActuatorCommand, Heartbeat, IpcError, Reset, RobotState, Status, TopicSet,
     node::{open_node, subscriber},
-    topics::{COMMAND, HEARTBEAT, STATE, STATUS},
+    topics::{COMMAND, HEARTBEAT, RESET, STATE, STATUS},
 };
 use serde_json::{Value, json};
 
@@ -75,6 +75,10 @@ fn heartbeat_json(h: &Heartbeat) -> Value {
     json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "process": h.process.as_str()})
 }
 
+fn reset_json(r: &Reset) -> Value {
+    json!({"seq": r.seq, "stamp_ns": r.stamp_ns, "by": r.by.as_str()})
+}
+
 /// A JSON schema with these numeric-array and scalar fields.
 fn schema(title: &str, arrays: &[&str], numbers: &[&str], strings: &[&str]) -> Vec<u8> {
     let mut props = serde_json::Map::new();
@@ -97,6 +101,7 @@ struct Channels {
     command: u16,
     status: u16,
     heartbeat: u16,
+    reset: u16,
 }
 
 fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Channels, LogError> {
@@ -151,6 +156,11 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
             HEARTBEAT.name,
             schema("Heartbeat", &[], &["seq", "stamp_ns"], &["process"]),
         )?,
+        reset: channel(
+            "ferroclimb::Reset",
+            RESET.name,
+            schema("Reset", &[], &["seq", "stamp_ns"], &["by"]),
+        )?,
     })
 }
 
@@ -197,9 +207,10 @@ pub fn echo(
         "command" => pump!(ActuatorCommand, COMMAND, command_json),
         "status" => pump!(Status, STATUS, status_json),
         "heartbeat" => pump!(Heartbeat, HEARTBEAT, heartbeat_json),
+        "reset" => pump!(Reset, RESET, reset_json),
         other => Err(LogError::File {
             path: other.to_string(),
-            message: "no such topic; expected state, command, status or heartbeat".into(),
+            message: "no such topic; expected state, command, status, heartbeat or reset".into(),
         }),
     }
 }
@@ -211,6 +222,7 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
     let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
     let status = subscriber::<Status>(&node, topics, &STATUS)?;
     let heartbeat = subscriber::<Heartbeat>(&node, topics, &HEARTBEAT)?;
+    let reset = subscriber::<Reset>(&node, topics, &RESET)?;
     let file = File::create(path).map_err(|e| file_err(path, e))?;
     let mut w = mcap::WriteOptions::new()
         .compression(None)
@@ -233,10 +245,12 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
             .map_err(|e| file_err(path, e))
     };
     let (mut last_message, mut seen_any, mut done) = (Instant::now(), false, false);
+    let mut last_stamp = 0u64;
     while !done {
         let mut got = false;
         let recv = |e: &dyn std::fmt::Debug| file_err(path, format!("receive: {e:?}"));
         while let Some(s) = state.receive().map_err(|e| recv(&e))? {
+            last_stamp = s.stamp_ns;
             put(&mut w, ch.state, s.stamp_ns, state_json(&s))?;
             got = true;
         }
@@ -251,6 +265,11 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         }
         while let Some(h) = heartbeat.receive().map_err(|e| recv(&e))? {
             put(&mut w, ch.heartbeat, h.stamp_ns, heartbeat_json(&h))?;
+            got = true;
+        }
+        while let Some(r) = reset.receive().map_err(|e| recv(&e))? {
+            // Its stamp is the operator's wall clock; log it at the tick it arrived in.
+            put(&mut w, ch.reset, last_stamp, reset_json(&r))?;
             got = true;
         }
         if got {
@@ -268,6 +287,7 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         (ch.command, COMMAND.name),
         (ch.status, STATUS.name),
         (ch.heartbeat, HEARTBEAT.name),
+        (ch.reset, RESET.name),
     ];
     Ok(names
         .iter()

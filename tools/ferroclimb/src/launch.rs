@@ -102,6 +102,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
     let topics = TopicSet::new(args.prefix);
     let name = args.name.unwrap_or_else(|| args.role.to_string());
     let mut link = link(&s.deployment, &name, args.timeout_ms);
+    tracing::info!(process = %name, role = args.role, run, prefix = args.prefix, "started");
     if args.role == "log" {
         let dir = args.out.ok_or("the logger needs --out")?;
         let stop = ferroclimb_logger::StopRule {
@@ -323,7 +324,9 @@ fn supervise(members: &mut [Member], clock: ClockName, grace: Duration, stop: &A
         };
         match (clock, cs, bs) {
             (_, Some(_), Some(_)) => break,
-            (ClockName::Lockstep, Some(st), None) if st.code() == Some(i32::from(FAULTED)) || overdue(0) => kill(members, b),
+            (ClockName::Lockstep, Some(st), None) if st.code() == Some(i32::from(FAULTED)) || overdue(0) => {
+                kill(members, b)
+            }
             (ClockName::Lockstep, None, Some(st)) if !st.success() => kill(members, c),
             (ClockName::WallClock, None, Some(_)) if overdue(1) => kill(members, c),
             _ => std::thread::sleep(Duration::from_millis(5)),

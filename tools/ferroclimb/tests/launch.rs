@@ -206,7 +206,8 @@ fn topic_echo_prints_a_live_topic() {
     );
     let bad = ferroclimb(&["topic", "echo", "odometry", "--prefix", &prefix, "--idle-ms", "10"]);
     assert!(
-        String::from_utf8_lossy(&bad.stderr).contains("no such topic; expected state, command, status or heartbeat")
+        String::from_utf8_lossy(&bad.stderr)
+            .contains("no such topic; expected state, command, status, heartbeat or reset")
     );
 }
 
@@ -277,4 +278,201 @@ fn log_tools_say_what_is_wrong_with_their_input() {
     ]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown role `pilot`; expected sim, ctrl or log"));
+}
+
+/// A process of `scene`'s run `new` under `prefix`, with its name; the logger's stdout piped.
+fn start(scene: &str, role: &str, name: &str, prefix: &str, out: &Path) -> std::process::Child {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"));
+    c.current_dir(root())
+        .args([
+            "process", role, scene, "--run", "new", "--prefix", prefix, "--name", name,
+        ])
+        .args(["--out", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped());
+    if role == "log" {
+        c.stdout(std::process::Stdio::piped());
+    }
+    c.spawn().unwrap()
+}
+
+fn wait_ready(log: &mut std::process::Child) {
+    use std::io::BufRead;
+    let mut line = String::new();
+    std::io::BufReader::new(log.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "ready");
+}
+
+/// The rows of one topic of a log, as maps from column to value.
+fn rows(log: &Path, topic: &str) -> Vec<std::collections::BTreeMap<String, String>> {
+    let o = ferroclimb(&["log", "csv", log.to_str().unwrap(), topic]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(|v| v.trim_matches('"').to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn wheels_turn(row: &std::collections::BTreeMap<String, String>) -> bool {
+    (0..6).any(|i| row[&format!("wheel_speed[{i}]")].parse::<f64>().unwrap() != 0.0)
+}
+
+#[test]
+fn a_killed_controller_trips_the_watchdog_and_a_restarted_one_drives_only_after_a_reset() {
+    let scene = "scenes/paper_platform_wallclock.ron";
+    let (prefix, out) = (format!("test/{}/kill-ctrl", std::process::id()), temp("kill-ctrl"));
+    std::fs::create_dir_all(&out).unwrap();
+    let mut log = start(scene, "log", "log", &prefix, &out);
+    wait_ready(&mut log);
+    let mut ctrl = start(scene, "ctrl", "ctrl", &prefix, &out);
+    let sim = start(scene, "sim", "sim", &prefix, &out);
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    ctrl.kill().unwrap(); // SIGKILL: no goodbye, its ports stay registered
+    ctrl.wait().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    // A new controller takes the dead one's single-publisher command topic.
+    let again = start(scene, "ctrl", "ctrl2", &prefix, &out);
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    let r = ferroclimb(&["reset", "--prefix", &prefix]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let said = String::from_utf8_lossy(&r.stdout);
+    assert!(said.contains("  sim          running"), "{said}");
+    let sim_out = sim.wait_with_output().unwrap();
+    assert!(
+        sim_out.status.success(),
+        "the backend ends out of its safe state: {}",
+        String::from_utf8_lossy(&sim_out.stderr)
+    );
+    let again_out = again.wait_with_output().unwrap();
+    assert!(
+        again_out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again_out.stderr)
+    );
+    assert!(log.wait().unwrap().success());
+
+    let mcap = out.join("new.mcap");
+    let sim_status: Vec<_> = rows(&mcap, "status")
+        .into_iter()
+        .filter(|r| r["process"] == "sim")
+        .collect();
+    let modes: Vec<&str> = sim_status.iter().map(|r| r["mode"].as_str()).collect();
+    assert_eq!(
+        modes,
+        ["0", "1", "0"],
+        "running, safe hold, running again: {sim_status:?}"
+    );
+    assert!(
+        sim_status[1]["fault"]
+            .starts_with("watchdog: no fresh command for 50 ticks (last applied: the command of tick "),
+        "{sim_status:?}"
+    );
+    let fault_tick: u64 = sim_status[1]["fault_tick"].parse().unwrap();
+    let reset_tick = sim_status[2]["stamp_ns"].parse::<u64>().unwrap() / 1_000_000;
+    assert!(
+        fault_tick > 500 && reset_tick > fault_tick + 300,
+        "{fault_tick} {reset_tick}"
+    );
+    assert!(
+        ferroclimb(&["log", "csv", mcap.to_str().unwrap(), "reset"])
+            .stdout
+            .len()
+            > 10,
+        "the reset is logged"
+    );
+    // While the fault stood and until a command of a later tick came, the wheels stood still
+    // (the restarted controller was commanding them all along).
+    let state = rows(&mcap, "state");
+    let seq = |r: &std::collections::BTreeMap<String, String>| r["seq"].parse::<u64>().unwrap();
+    let held: Vec<_> = state
+        .iter()
+        .filter(|r| seq(r) > fault_tick + 1 && seq(r) <= reset_tick + 1)
+        .collect();
+    assert!(held.len() > 300 && held.iter().all(|r| !wheels_turn(r)));
+    assert!(state.iter().filter(|r| seq(r) > reset_tick + 1).any(wheels_turn));
+    let commands = rows(&mcap, "command");
+    assert!(
+        commands
+            .iter()
+            .filter(|c| seq(c) > fault_tick && seq(c) <= reset_tick)
+            .any(wheels_turn),
+        "the restarted controller did command the wheels while the fault stood"
+    );
+}
+
+#[test]
+fn a_killed_simulator_stops_the_controller_and_a_restarted_pair_runs_on_its_topics() {
+    let (prefix, out) = (format!("test/{}/kill-sim", std::process::id()), temp("kill-sim"));
+    std::fs::create_dir_all(&out).unwrap();
+    let args = |role: &'static str| {
+        let mut a: Vec<String> = process_args(role, &prefix, "1000")
+            .into_iter()
+            .map(String::from)
+            .collect();
+        a.extend(["--out".into(), out.to_str().unwrap().into()]);
+        a
+    };
+    let spawn = |role: &'static str| {
+        Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+            .current_dir(root())
+            .args(args(role))
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let ctrl = spawn("ctrl");
+    let mut sim = spawn("sim");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    sim.kill().unwrap();
+    sim.wait().unwrap();
+    let o = ctrl.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(3), "the controller faults");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("no `state` message for tick ") && stderr.contains(" within 1000 ms"),
+        "{stderr}"
+    );
+    // Both single-publisher topics are still registered to the dead processes; new processes
+    // clean them up and run the whole scene on the same names.
+    let (ctrl, sim) = (spawn("ctrl"), spawn("sim"));
+    let (c, s) = (ctrl.wait_with_output().unwrap(), sim.wait_with_output().unwrap());
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+}
+
+#[test]
+fn a_deployment_section_names_the_processes_and_may_leave_out_the_logger() {
+    let dir = temp("deployment");
+    std::fs::create_dir_all(dir.join("parts")).unwrap();
+    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), dir.join("parts").join(e.file_name())).unwrap();
+    }
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform.ron")).unwrap();
+    let deployment = "deployment: Deployment(processes: [Process(name: \"plant\", plugins: [Backend]), \
+                      Process(name: \"brain\", plugins: [Controller], env: {\"RUST_LOG\": \"info\"})]),";
+    let edited = text.replace(
+        "output: \"out/paper_platform\"),",
+        &format!("output: \"out/paper_platform\"),\n    {deployment}"),
+    );
+    let scene = dir.join("named.ron");
+    std::fs::write(&scene, edited).unwrap();
+    let out = dir.join("out");
+    let o = ferroclimb(&["launch", scene.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    // The controller process ran with its own RUST_LOG and its name; the others log nothing.
+    assert!(stderr.contains("started process=brain role=\"ctrl\""), "{stderr}");
+    assert!(!stderr.contains("process=plant"), "{stderr}");
+    assert!(out.join("new.csv").exists() && out.join("traditional.csv").exists());
+    assert!(!out.join("new.mcap").exists(), "no logger, no log");
 }
