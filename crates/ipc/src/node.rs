@@ -55,6 +55,26 @@ pub fn open_node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
     Ok(node)
 }
 
+/// The prefixes of every deployment with a status topic in shared memory (running, or left
+/// behind by processes that were killed and not yet cleaned up), sorted.
+pub fn deployments() -> Result<Vec<String>, IpcError> {
+    let mut found = Vec::new();
+    ipc::Service::list(Config::global_config(), |details| {
+        let name = details.static_details.name().as_str();
+        if let Some(prefix) = crate::topics::prefix_of(name, &crate::topics::STATUS) {
+            found.push(prefix.to_string());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::Service {
+        service: "ferroclimb/*".into(),
+        message: format!("cannot list services: {e:?}"),
+    })?;
+    found.sort();
+    found.dedup();
+    Ok(found)
+}
+
 fn service<T: Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     topics: &TopicSet,
@@ -155,6 +175,16 @@ mod tests {
         };
         pub_a.send_copy(status).unwrap();
         assert!(sub_b.receive().unwrap().is_none());
+    }
+
+    #[test]
+    fn a_deployment_is_listed_by_its_prefix() {
+        let topics = TopicSet::unique("listed");
+        let node = open_node("ferroclimb-test").unwrap();
+        let _status = publisher::<Status>(&node, &topics, &STATUS).unwrap();
+        let name = topics.service_name(&STATUS);
+        let prefix = name.trim_start_matches("ferroclimb/").trim_end_matches("/status");
+        assert!(deployments().unwrap().iter().any(|p| p == prefix));
     }
 
     #[test]

@@ -90,6 +90,20 @@ impl TopicSet {
     pub fn service_name(&self, topic: &Topic) -> String {
         format!("ferroclimb/{}/{}", self.prefix, topic.name)
     }
+
+    /// The prefix.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+}
+
+/// The deployment prefix of `service` if it is `topic` of a ferroclimb deployment.
+pub fn prefix_of<'a>(service: &'a str, topic: &Topic) -> Option<&'a str> {
+    service
+        .strip_prefix("ferroclimb/")?
+        .strip_suffix(topic.name)?
+        .strip_suffix('/')
+        .filter(|p| !p.is_empty())
 }
 
 #[cfg(test)]
@@ -103,5 +117,8 @@ mod tests {
         let (a, b) = (TopicSet::unique("x"), TopicSet::unique("x"));
         assert_ne!(a.service_name(&STATE), b.service_name(&STATE));
         assert!(ALL.iter().all(|t| t.max_publishers >= 1 && t.max_subscribers >= 2));
+        assert_eq!(prefix_of(&t.service_name(&STATUS), &STATUS), Some("paper_platform"));
+        assert_eq!(prefix_of(&t.service_name(&STATE), &STATUS), None);
+        assert_eq!(prefix_of("ferroclimb/status", &STATUS), None);
     }
 }

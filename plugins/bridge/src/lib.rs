@@ -297,6 +297,9 @@ impl StatusPort {
                 process: Text::new(&self.process),
             };
             let _ = self.heartbeat.send_copy(beat);
+            // Status is sent on change only; this hands its last sample (the history) to
+            // subscribers that joined since (`ferroclimb top`, `ferroclimb reset`).
+            let _ = self.publisher.update_connections();
         }
         let faulted = safety.fault().is_some();
         if self.sent == Some(faulted) {

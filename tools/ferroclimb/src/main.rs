@@ -4,6 +4,7 @@
 
 mod bench;
 mod bench_ipc;
+mod top;
 
 use std::{path::PathBuf, process::ExitCode};
 
@@ -110,6 +111,18 @@ enum Command {
         /// Round trips.
         #[arg(long)]
         rounds: u64,
+    },
+    /// Processes (mode, heartbeat, fault) and topic rates of running deployments.
+    Top {
+        /// One deployment's prefix (default: every deployment in shared memory).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Sampling window, ms.
+        #[arg(long, default_value_t = 1000)]
+        window_ms: u64,
+        /// Repeat until interrupted.
+        #[arg(long)]
+        watch: bool,
     },
     /// Live topics of a running deployment.
     Topic {
@@ -281,6 +294,11 @@ fn main() -> ExitCode {
             });
         }
         Command::Reset { prefix } => reset(&prefix),
+        Command::Top {
+            prefix,
+            window_ms,
+            watch,
+        } => top::run(prefix, std::time::Duration::from_millis(window_ms), watch),
         Command::Scene {
             command: SceneCommand::Expand { scene },
         } => scene::load(&scene)

@@ -476,3 +476,44 @@ fn a_deployment_section_names_the_processes_and_may_leave_out_the_logger() {
     assert!(out.join("new.csv").exists() && out.join("traditional.csv").exists());
     assert!(!out.join("new.mcap").exists(), "no logger, no log");
 }
+
+#[test]
+fn top_shows_processes_rates_and_the_fault_of_a_deployment() {
+    let scene = "scenes/paper_platform_wallclock.ron";
+    let (prefix, out) = (format!("test/{}/top", std::process::id()), temp("top"));
+    std::fs::create_dir_all(&out).unwrap();
+    let mut ctrl = start(scene, "ctrl", "ctrl", &prefix, &out);
+    let mut sim = start(scene, "sim", "sim", &prefix, &out);
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let top = |window: &str| {
+        let o = ferroclimb(&["top", "--prefix", &prefix, "--window-ms", window]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let text = top("600");
+    let line = |name: &str| {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(name))
+            .unwrap_or_else(|| panic!("no `{name}` in\n{text}"))
+            .to_string()
+    };
+    assert!(text.starts_with(&format!("deployment {prefix} (sampled 0.6")), "{text}");
+    assert!(
+        line("sim ").contains("running") && line("ctrl ").contains("running"),
+        "{text}"
+    );
+    // The backend ticks at 1 kHz on the wall clock.
+    let rate: f64 = line("state ").split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!((500.0..1500.0).contains(&rate), "{text}");
+    ctrl.kill().unwrap();
+    ctrl.wait().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let text = top("300");
+    let sim_line = text.lines().find(|l| l.trim_start().starts_with("sim ")).unwrap();
+    assert!(
+        sim_line.contains("safe hold") && sim_line.contains("watchdog: no fresh command for 50 ticks"),
+        "{text}"
+    );
+    sim.kill().unwrap();
+    sim.wait().unwrap();
+}
