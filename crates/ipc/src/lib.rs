@@ -11,6 +11,7 @@
 //! `ferroclimb-core`, which this crate must not depend on, so that tools such as the logger stay
 //! free of the ECS).
 
+pub mod camera;
 pub mod messages;
 pub mod node;
 pub mod topics;

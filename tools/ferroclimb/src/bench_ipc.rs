@@ -11,7 +11,7 @@ use std::{
 };
 
 use ferroclimb::ipc::{
-    ActuatorCommand, RobotState, TopicSet,
+    ActuatorCommand, RobotState, TopicSet, camera,
     node::{open_node, publisher, subscriber},
     topics::{COMMAND, STATE},
 };
@@ -38,15 +38,86 @@ pub fn echo_iox(prefix: &str, rounds: u64) -> Result<(), String> {
     Ok(())
 }
 
-/// The echo side of the Unix-socket ping-pong.
-pub fn echo_uds(path: &Path, rounds: u64) -> Result<(), String> {
+/// The echo side of the camera ping-pong: answers frame k (after reading its header and a
+/// pixel) with command k.
+pub fn echo_camera(prefix: &str, rounds: u64) -> Result<(), String> {
+    let topics = TopicSet::new(prefix);
+    let node = open_node("ferroclimb-echo").map_err(|e| e.to_string())?;
+    let frames = camera::subscriber(&node, &topics).map_err(|e| e.to_string())?;
+    let command = publisher::<ActuatorCommand>(&node, &topics, &COMMAND).map_err(|e| e.to_string())?;
+    println!("ready");
+    let start = Instant::now();
+    let mut k = 0;
+    while k < rounds {
+        match frames.receive().map_err(|e| format!("{e:?}"))? {
+            Some(frame) => {
+                let seq = frame.user_header().seq;
+                let last = frame.payload()[camera::FRAME_BYTES - 1];
+                let mut reply = ActuatorCommand::zeroed(seq, 0);
+                reply.reserved = u32::from(last);
+                command.send_copy(reply).map_err(|e| format!("{e:?}"))?;
+                k = seq + 1;
+            }
+            None if start.elapsed() > Duration::from_secs(60) => return Err("no frame within 60 s".into()),
+            None => std::thread::yield_now(),
+        }
+    }
+    Ok(())
+}
+
+/// The echo side of the Unix-socket ping-pong: reads `bytes`, answers with a command's bytes.
+pub fn echo_uds(path: &Path, rounds: u64, bytes: usize) -> Result<(), String> {
     let mut s = UnixStream::connect(path).map_err(|e| e.to_string())?;
-    let (mut buf, reply) = ([0u8; STATE_BYTES], [0u8; COMMAND_BYTES]);
+    let (mut buf, reply) = (vec![0u8; bytes], [0u8; COMMAND_BYTES]);
     for _ in 0..rounds {
         s.read_exact(&mut buf).map_err(|e| e.to_string())?;
         s.write_all(&reply).map_err(|e| e.to_string())?;
     }
     Ok(())
+}
+
+/// Median of round trips, ns.
+fn median(ns: &[u64]) -> f64 {
+    let mut v = ns.to_vec();
+    v.sort_unstable();
+    v[v.len() / 2] as f64
+}
+
+/// A Unix-socket ping-pong: `bytes` out, a command back, `rounds` times; `fill` writes the
+/// message before each send.
+fn uds_ping_pong(rounds: u64, bytes: usize, mut fill: impl FnMut(u64, &mut [u8])) -> Result<Vec<u64>, String> {
+    let path = std::env::temp_dir().join(format!("ferroclimb-bench-{}-{bytes}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).map_err(|e| e.to_string())?;
+    let mut echo = spawn(&[
+        "echo",
+        "uds",
+        "--path",
+        path.to_str().unwrap_or_default(),
+        "--rounds",
+        &rounds.to_string(),
+        "--bytes",
+        &bytes.to_string(),
+    ])?;
+    let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
+    let (mut msg, mut reply) = (vec![0u8; bytes], [0u8; COMMAND_BYTES]);
+    let mut times = Vec::with_capacity(rounds as usize);
+    for k in 0..rounds {
+        let t0 = Instant::now();
+        fill(k, &mut msg);
+        s.write_all(&msg).map_err(|e| e.to_string())?;
+        s.read_exact(&mut reply).map_err(|e| e.to_string())?;
+        times.push(t0.elapsed().as_nanos() as u64);
+    }
+    let _ = echo.wait();
+    let _ = std::fs::remove_file(&path);
+    Ok(times)
+}
+
+/// Pixel i of frame k: every pixel of a frame alike (the fill is a memset, as the iceoryx2
+/// note measured), every frame different so the echo proves it read the new one.
+fn pixel(k: u64, _i: usize) -> u8 {
+    k as u8
 }
 
 fn stats(mut ns: Vec<u64>) -> String {
@@ -126,32 +197,11 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
         iox.push(t0.elapsed().as_nanos() as u64);
     }
     let _ = echo.wait();
-    println!("raw iceoryx2 ping-pong, polling:   {}", stats(iox));
+    println!("raw iceoryx2 ping-pong, polling:   {}", stats(iox.clone()));
 
     // Unix socket, blocking reads.
-    let path = std::env::temp_dir().join(format!("ferroclimb-bench-{}.sock", std::process::id()));
-    let _ = std::fs::remove_file(&path);
-    let listener = UnixListener::bind(&path).map_err(|e| e.to_string())?;
-    let mut echo = spawn(&[
-        "echo",
-        "uds",
-        "--path",
-        path.to_str().unwrap_or_default(),
-        "--rounds",
-        &rounds.to_string(),
-    ])?;
-    let (mut s, _) = listener.accept().map_err(|e| e.to_string())?;
-    let (msg, mut reply) = ([0u8; STATE_BYTES], [0u8; COMMAND_BYTES]);
-    let mut uds = Vec::with_capacity(rounds as usize);
-    for _ in 0..rounds {
-        let t0 = Instant::now();
-        s.write_all(&msg).map_err(|e| e.to_string())?;
-        s.read_exact(&mut reply).map_err(|e| e.to_string())?;
-        uds.push(t0.elapsed().as_nanos() as u64);
-    }
-    let _ = echo.wait();
-    let _ = std::fs::remove_file(&path);
-    println!("Unix socket ping-pong, blocking:   {}", stats(uds));
+    let uds = uds_ping_pong(rounds, STATE_BYTES, |_, _| {})?;
+    println!("Unix socket ping-pong, blocking:   {}", stats(uds.clone()));
 
     // The framework: the simulator process of the scene's first run, in lockstep with its
     // controller process; each tick's round trip from state sent to command received.
@@ -188,7 +238,59 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
     let text = std::fs::read_to_string(&times).map_err(|e| e.to_string())?;
     let framework: Vec<u64> = text.lines().filter_map(|l| l.parse().ok()).collect();
     let _ = std::fs::remove_dir_all(&dir);
-    println!("framework tick sim ↔ ctrl (`{}`): {}", plan.name, stats(framework));
-    println!("\n(the framework's round trip includes the controller's whole ECS tick; raw iceoryx2 does none)");
+    println!(
+        "framework tick sim ↔ ctrl (`{}`): {}",
+        plan.name,
+        stats(framework.clone())
+    );
+    println!(
+        "  ratio of medians: framework / raw iceoryx2 = {:.2}×, Unix socket / raw iceoryx2 = {:.2}×",
+        median(&framework) / median(&iox),
+        median(&uds) / median(&iox)
+    );
+    println!("  (the framework's round trip includes the controller's whole ECS tick; raw iceoryx2 does none)");
+
+    // A 1 MiB camera frame each way, the producer writing every pixel: zero-copy iceoryx2
+    // (written in place in shared memory) against the same bytes through a Unix socket.
+    let frames = (rounds / 10).max(100);
+    println!(
+        "\ncamera frame {} B, producer writes every pixel, {frames} round trips each",
+        camera::FRAME_BYTES
+    );
+    let topics = TopicSet::unique("bench-camera");
+    let prefix = topics.prefix().to_string();
+    let command = subscriber::<ActuatorCommand>(&node, &topics, &COMMAND).map_err(|e| e.to_string())?;
+    let publisher = camera::publisher(&node, &topics).map_err(|e| e.to_string())?;
+    let mut echo = spawn(&["echo", "camera", "--prefix", &prefix, "--rounds", &frames.to_string()])?;
+    wait_line(&mut echo)?;
+    let mut cam = Vec::with_capacity(frames as usize);
+    for k in 0..frames {
+        let t0 = Instant::now();
+        let header = camera::CameraHeader {
+            seq: k,
+            stamp_ns: 0,
+            width: 1024,
+            height: 1024,
+            stride: 1024,
+            encoding: camera::MONO8,
+        };
+        camera::send_frame(&publisher, header, |i| pixel(k, i))?;
+        let got =
+            ferroclimb_bridge::await_seq(&command, |c: &ActuatorCommand| c.seq, k, Duration::from_secs(10), || {})?;
+        match got {
+            Some(c) if c.reserved == u32::from(pixel(k, camera::FRAME_BYTES - 1)) => {}
+            Some(_) => return Err(format!("frame {k} arrived with the wrong pixels")),
+            None => return Err(format!("no answer to frame {k}")),
+        }
+        cam.push(t0.elapsed().as_nanos() as u64);
+    }
+    let _ = echo.wait();
+    println!("iceoryx2 zero-copy, polling:       {}", stats(cam.clone()));
+    let uds_cam = uds_ping_pong(frames, camera::FRAME_BYTES, |k, buf| buf.fill(pixel(k, 0)))?;
+    println!("Unix socket, blocking:             {}", stats(uds_cam.clone()));
+    println!(
+        "  ratio of medians: Unix socket / iceoryx2 = {:.1}×",
+        median(&uds_cam) / median(&cam)
+    );
     Ok(())
 }

@@ -100,9 +100,9 @@ enum Command {
     /// The far end of a `bench-ipc` ping-pong (started by it).
     #[command(hide = true)]
     Echo {
-        /// `iox` or `uds`.
+        /// `iox`, `camera` or `uds`.
         kind: String,
-        /// Topic prefix (iox).
+        /// Topic prefix (iox, camera).
         #[arg(long)]
         prefix: Option<String>,
         /// Socket path (uds).
@@ -111,6 +111,9 @@ enum Command {
         /// Round trips.
         #[arg(long)]
         rounds: u64,
+        /// Bytes of each message (uds).
+        #[arg(long, default_value_t = 0)]
+        bytes: usize,
     },
     /// Processes (mode, heartbeat, fault) and topic rates of running deployments.
     Top {
@@ -311,10 +314,12 @@ fn main() -> ExitCode {
             prefix,
             path,
             rounds,
+            bytes,
         } => match kind.as_str() {
             "iox" => bench_ipc::echo_iox(&prefix.unwrap_or_default(), rounds),
-            "uds" => bench_ipc::echo_uds(&path.unwrap_or_default(), rounds),
-            other => Err(format!("unknown echo `{other}`; expected iox or uds")),
+            "camera" => bench_ipc::echo_camera(&prefix.unwrap_or_default(), rounds),
+            "uds" => bench_ipc::echo_uds(&path.unwrap_or_default(), rounds, bytes),
+            other => Err(format!("unknown echo `{other}`; expected iox, camera or uds")),
         },
         Command::Log {
             command: LogCommand::Info { file },
