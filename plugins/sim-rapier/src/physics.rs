@@ -1,0 +1,640 @@
+//! The robot on a steel surface in rapier3d, without the ECS: build it, step it, read it.
+//!
+//! Frame: the *surface frame*. The steel plane is z = 0 with its outward normal +z; x and y
+//! are the surface axes the pose (x, y, θ) is measured in (`ferroclimb_model::adhesion::
+//! surface_axes`); gravity is expressed in this frame, so a vertical wall, a floor and an
+//! overhead surface differ only in the gravity vector.
+//!
+//! Joints as the rapier note found them to work for this machine: the lift legs are multibody
+//! prismatic joints (exact, stiff position motors), the wheel axles impulse revolute joints
+//! (multibody wheels block skid-steer turning). A magnet's pull depends on its air gap, which a
+//! ray cast from its face measures against the environment (so a lifted magnet over a weld seam
+//! sees the seam).
+
+use ferroclimb_model::{Pose, magnet::PullCurve};
+use rapier3d::prelude::*;
+
+/// One wheel pair with its lift leg and magnets.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairSpec {
+    /// Axle position along the body's forward axis, m.
+    pub axle_x: f64,
+    /// Distance between the two wheels, m.
+    pub track: f64,
+    /// Wheel radius, m.
+    pub radius: f64,
+    /// Wheels with a servo drive (else they roll freely).
+    pub driven: bool,
+    /// Magnet pull against air gap.
+    pub pull: PullCurve,
+    /// Air gap with the leg down, m.
+    pub rest_gap: f64,
+    /// The magnets switch off while the leg is commanded up (electro-permanent magnets). With
+    /// permanent magnets the leg must out-pull its own magnets (2 × 781 N at the rest gap here)
+    /// and the reaction pitches the chassis onto the other pairs.
+    pub switchable: bool,
+    /// Leg stroke, m.
+    pub stroke: f64,
+    /// Leg speed, m/s.
+    pub leg_speed: f64,
+}
+
+/// The robot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotSpec {
+    /// Chassis mass (with everything on it), kg.
+    pub mass: f64,
+    /// Payload, N (carried as mass at the centroid).
+    pub payload: f64,
+    /// Chassis box: length, width, height, m.
+    pub size: [f64; 3],
+    /// Centroid ahead of the geometric centre, m.
+    pub centroid_offset: f64,
+    /// Clearance under the chassis with the legs down, m.
+    pub belly: f64,
+    /// Front, middle, rear.
+    pub pairs: [PairSpec; 3],
+    /// Initial pose of the geometric centre on the surface.
+    pub initial: Pose,
+    /// Lidar height above the surface, m (it looks forward from the chassis front).
+    pub lidar_height: f64,
+}
+
+/// A bar on the surface (a weld seam, a stiffener), axis-aligned in the surface frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bar {
+    /// Centre on the surface, m.
+    pub centre: [f64; 2],
+    /// Extent along x and y, m.
+    pub size: [f64; 2],
+    /// Height above the surface, m.
+    pub height: f64,
+}
+
+/// The world.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorldSpec {
+    /// Gravity in the surface frame, m/s².
+    pub gravity: [f64; 3],
+    /// Wheel–surface friction coefficient.
+    pub friction: f64,
+    /// Obstacles.
+    pub bars: Vec<Bar>,
+}
+
+/// Solver and actuator settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhysicsSettings {
+    /// Physics steps per control tick.
+    pub substeps: u32,
+    /// Solver iterations.
+    pub solver_iterations: usize,
+    /// Wheel velocity-motor gain, N·m·s/rad (a velocity motor is a damper: creep = load / gain).
+    pub wheel_gain: f64,
+    /// Wheel torque limit, N·m.
+    pub wheel_torque: f64,
+    /// Leg position motor stiffness N/m, damping N·s/m, force limit N.
+    pub leg_motor: [f64; 3],
+}
+
+impl Default for PhysicsSettings {
+    fn default() -> Self {
+        Self {
+            substeps: 1,
+            solver_iterations: 4,
+            wheel_gain: 1.0e5,
+            wheel_torque: 40.0,
+            leg_motor: [1.0e6, 2.0e4, 1.0e4],
+        }
+    }
+}
+
+const LEG_MASS: f32 = 1.0;
+const WHEEL_MASS: f32 = 0.5;
+const WHEEL_HALF_WIDTH: f32 = 0.02;
+/// Rays from magnets and the lidar see only the environment.
+const ROBOT: Group = Group::GROUP_1;
+const ENVIRONMENT: Group = Group::GROUP_2;
+
+/// One wheel pair in the world.
+struct PairBodies {
+    leg: RigidBodyHandle,
+    lift: MultibodyJointHandle,
+    wheels: [RigidBodyHandle; 2],
+    axles: [ImpulseJointHandle; 2],
+    /// Magnet faces in the leg's frame.
+    magnets: [Vector; 2],
+    /// The leg's position in the chassis frame with the leg down.
+    rest: Vector,
+    /// The commanded extension after the leg's rate limit, m.
+    target: f64,
+}
+
+/// What the physics measured at the end of the last step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Readings {
+    /// Magnet air gaps (front-left, front-right, middle-left, …), m.
+    pub gaps: [f64; 6],
+    /// Magnet pulls, N.
+    pub pulls: [f64; 6],
+}
+
+/// The robot on its surface.
+pub struct Physics {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    islands: IslandManager,
+    broad_phase: BroadPhaseBvh,
+    narrow_phase: NarrowPhase,
+    soft_bodies: SoftBodySet,
+    ccd: CCDSolver,
+    pipeline: PhysicsPipeline,
+    params: IntegrationParameters,
+    gravity: Vector,
+    settings: PhysicsSettings,
+    chassis: RigidBodyHandle,
+    pairs: Vec<PairBodies>,
+    pulls: Vec<PullCurve>,
+    rest_gaps: [f64; 6],
+    switchable: [bool; 3],
+    leg_speed: [f64; 3],
+    stroke: [f64; 3],
+    lidar: Vector,
+    readings: Readings,
+}
+
+fn v(x: f64, y: f64, z: f64) -> Vector {
+    Vector::new(x as f32, y as f32, z as f32)
+}
+
+impl Physics {
+    /// Builds the world with the robot at rest on the surface, legs down, at `dt` per tick.
+    pub fn new(world: &WorldSpec, robot: &RobotSpec, settings: PhysicsSettings, dt: f64) -> Self {
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
+        let mut impulse_joints = ImpulseJointSet::new();
+        let env = InteractionGroups::new(ENVIRONMENT, ROBOT, InteractionTestMode::And);
+        let own = InteractionGroups::new(ROBOT, ENVIRONMENT, InteractionTestMode::And);
+        let mu = world.friction as f32;
+
+        // The steel: a thick fixed slab whose top face is z = 0.
+        let ground = bodies.insert(RigidBodyBuilder::fixed());
+        colliders.insert_with_parent(
+            ColliderBuilder::cuboid(100.0, 100.0, 0.5)
+                .translation(Vector::new(0.0, 0.0, -0.5))
+                .friction(mu)
+                .collision_groups(env),
+            ground,
+            &mut bodies,
+        );
+        for b in &world.bars {
+            colliders.insert_with_parent(
+                ColliderBuilder::cuboid(
+                    (b.size[0] / 2.0) as f32,
+                    (b.size[1] / 2.0) as f32,
+                    (b.height / 2.0) as f32,
+                )
+                .translation(v(b.centre[0], b.centre[1], b.height / 2.0))
+                .friction(mu)
+                .collision_groups(env),
+                ground,
+                &mut bodies,
+            );
+        }
+
+        // Chassis: its origin is the geometric centre; the centroid sits d ahead.
+        let [l, w, h] = robot.size;
+        let centre_z = robot.belly + h / 2.0;
+        let mass =
+            robot.mass + robot.payload / world_g(world) - 3.0 * f64::from(LEG_MASS) - 6.0 * f64::from(WHEEL_MASS);
+        let mass = mass.max(1.0);
+        let inertia = v(
+            mass / 12.0 * (w * w + h * h),
+            mass / 12.0 * (l * l + h * h),
+            mass / 12.0 * (l * l + w * w),
+        );
+        let p = robot.initial;
+        let chassis = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(Pose3::from_parts(
+                    v(p.x, p.y, centre_z),
+                    Rotation::from_rotation_z(p.z as f32),
+                ))
+                .additional_mass_properties(MassProperties::new(
+                    v(robot.centroid_offset, 0.0, 0.0),
+                    mass as f32,
+                    inertia,
+                ))
+                .can_sleep(false),
+        );
+        colliders.insert_with_parent(
+            ColliderBuilder::cuboid((l / 2.0) as f32, (w / 2.0) as f32, (h / 2.0) as f32)
+                .density(0.0)
+                .collision_groups(own),
+            chassis,
+            &mut bodies,
+        );
+
+        let [k, c, fmax] = settings.leg_motor;
+        let chassis_pose = *bodies[chassis].position();
+        let mut pairs = Vec::new();
+        let (mut pulls, mut rest_gaps) = (Vec::new(), [0.0; 6]);
+        for (i, spec) in robot.pairs.iter().enumerate() {
+            let r = spec.radius;
+            // The leg carries the axle; with the leg down the wheels touch the surface.
+            let rest = v(spec.axle_x, 0.0, r - centre_z);
+            let leg = bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(chassis_pose * Pose3::from_translation(rest))
+                    .additional_mass_properties(MassProperties::new(Vector::ZERO, LEG_MASS, Vector::splat(0.02)))
+                    .can_sleep(false),
+            );
+            let lift = PrismaticJointBuilder::new(Vector::Z)
+                .local_anchor1(rest)
+                .local_anchor2(Vector::ZERO)
+                .limits([-0.02, spec.stroke as f32 + 0.01])
+                .motor_model(MotorModel::ForceBased)
+                .motor_position(0.0, k as f32, c as f32)
+                .motor_max_force(fmax as f32)
+                .contacts_enabled(false);
+            let lift = multibody_joints
+                .insert(chassis, leg, lift, true)
+                .expect("a leg on the chassis closes no loop");
+            let mut wheels = [chassis; 2];
+            let mut axles = Vec::new();
+            let mut magnets = [Vector::ZERO; 2];
+            for (s, sign) in [1.0, -1.0].into_iter().enumerate() {
+                let y = sign * spec.track / 2.0;
+                let wheel = bodies.insert(
+                    RigidBodyBuilder::dynamic()
+                        .pose(chassis_pose * Pose3::from_translation(rest + v(0.0, y, 0.0)))
+                        .can_sleep(false),
+                );
+                colliders.insert_with_parent(
+                    ColliderBuilder::cylinder(WHEEL_HALF_WIDTH, r as f32)
+                        .mass(WHEEL_MASS)
+                        .friction(mu)
+                        .collision_groups(own),
+                    wheel,
+                    &mut bodies,
+                );
+                let mut axle = RevoluteJointBuilder::new(Vector::Y)
+                    .local_anchor1(v(0.0, y, 0.0))
+                    .local_anchor2(Vector::ZERO)
+                    .contacts_enabled(false);
+                if spec.driven {
+                    axle = axle
+                        .motor_model(MotorModel::ForceBased)
+                        .motor_velocity(0.0, settings.wheel_gain as f32)
+                        .motor_max_force(settings.wheel_torque as f32);
+                }
+                axles.push(impulse_joints.insert(leg, wheel, axle, true));
+                wheels[s] = wheel;
+                // The magnet under the wheel's motor, its face `rest_gap` above the surface.
+                magnets[s] = v(0.0, y, spec.rest_gap - r);
+                pulls.push(spec.pull.clone());
+                rest_gaps[2 * i + s] = spec.rest_gap;
+            }
+            pairs.push(PairBodies {
+                leg,
+                lift,
+                wheels,
+                axles: [axles[0], axles[1]],
+                magnets,
+                rest,
+                target: 0.0,
+            });
+        }
+        let params = IntegrationParameters {
+            dt: (dt / f64::from(settings.substeps.max(1))) as f32,
+            num_solver_iterations: settings.solver_iterations,
+            friction_model: FrictionModel::Coulomb,
+            ..IntegrationParameters::default()
+        };
+        let mut physics = Self {
+            bodies,
+            colliders,
+            impulse_joints,
+            multibody_joints,
+            islands: IslandManager::new(),
+            broad_phase: BroadPhaseBvh::new(),
+            narrow_phase: NarrowPhase::new(),
+            soft_bodies: SoftBodySet::new(),
+            ccd: CCDSolver::new(),
+            pipeline: PhysicsPipeline::new(),
+            params,
+            gravity: v(world.gravity[0], world.gravity[1], world.gravity[2]),
+            settings,
+            chassis,
+            pairs,
+            pulls,
+            rest_gaps,
+            switchable: robot.pairs.each_ref().map(|p| p.switchable),
+            leg_speed: robot.pairs.each_ref().map(|p| p.leg_speed),
+            stroke: robot.pairs.each_ref().map(|p| p.stroke),
+            lidar: v(l / 2.0, 0.0, robot.lidar_height - centre_z),
+            readings: Readings::default(),
+        };
+        physics.settle_queries();
+        physics.measure_gaps();
+        physics
+    }
+
+    /// A step of zero length: builds the broad phase, so scene queries see the world before
+    /// the first real step.
+    fn settle_queries(&mut self) {
+        let dt = self.params.dt;
+        self.params.dt = 0.0;
+        self.pipeline.step(
+            self.gravity,
+            &self.params,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+        self.params.dt = dt;
+    }
+
+    /// One control tick: wheel speed targets (rad/s; `None` for passive wheels), leg
+    /// extension targets (m, rate-limited by the leg speed), then `substeps` physics steps with
+    /// the magnets' pull applied at their faces.
+    pub fn step(&mut self, wheel_speed: [Option<f64>; 6], leg_target: [f64; 3], dt: f64) {
+        let [k, c, _] = self.settings.leg_motor;
+        for (i, pair) in self.pairs.iter_mut().enumerate() {
+            let goal = leg_target[i].clamp(0.0, self.stroke[i]);
+            let max = self.leg_speed[i] * dt;
+            pair.target += (goal - pair.target).clamp(-max, max);
+            if let Some((mb, link)) = self.multibody_joints.get_mut(pair.lift)
+                && let Some(link) = mb.link_mut(link)
+            {
+                link.joint
+                    .data
+                    .set_motor_position(JointAxis::LinX, pair.target as f32, k as f32, c as f32);
+            }
+            for (s, axle) in pair.axles.iter().enumerate() {
+                if let (Some(speed), Some(joint)) = (wheel_speed[2 * i + s], self.impulse_joints.get_mut(*axle, true)) {
+                    joint
+                        .data
+                        .set_motor_velocity(JointAxis::AngX, speed as f32, self.settings.wheel_gain as f32);
+                }
+            }
+        }
+        for _ in 0..self.settings.substeps.max(1) {
+            self.apply_magnets();
+            self.pipeline.step(
+                self.gravity,
+                &self.params,
+                &mut self.islands,
+                &mut self.broad_phase,
+                &mut self.narrow_phase,
+                &mut self.bodies,
+                &mut self.colliders,
+                &mut self.impulse_joints,
+                &mut self.multibody_joints,
+                &mut self.soft_bodies,
+                &mut self.ccd,
+                &(),
+                &(),
+            );
+            self.measure_gaps();
+        }
+    }
+
+    /// Ray casts from every magnet face along the leg's −z: the air gap, clamped at the rest
+    /// gap (the wheel rim holds the magnet off; contact penetration must not feed back).
+    fn measure_gaps(&mut self) {
+        let filter = QueryFilter::default().groups(InteractionGroups::new(
+            Group::ALL,
+            ENVIRONMENT,
+            InteractionTestMode::And,
+        ));
+        let query = self.broad_phase.as_query_pipeline(
+            self.narrow_phase.query_dispatcher(),
+            &self.bodies,
+            &self.colliders,
+            filter,
+        );
+        for (i, pair) in self.pairs.iter().enumerate() {
+            let leg = self.bodies[pair.leg].position();
+            for (s, face) in pair.magnets.iter().enumerate() {
+                let n = 2 * i + s;
+                let origin = leg.transform_point(*face);
+                let down = leg.rotation * Vector::NEG_Z;
+                let gap = query
+                    .cast_ray(&Ray::new(origin, down), 1.0, true)
+                    .map_or(f64::INFINITY, |(_, toi)| f64::from(toi))
+                    .max(self.rest_gaps[n]);
+                self.readings.gaps[n] = gap;
+                let off = self.switchable[i] && pair.target > 0.0;
+                self.readings.pulls[n] = if gap.is_finite() && !off {
+                    self.pulls[n].force(gap)
+                } else {
+                    0.0
+                };
+            }
+        }
+    }
+
+    /// The pulls of the last gap measurement, on the legs at the magnet faces (forces persist
+    /// in rapier, so they are reset first).
+    fn apply_magnets(&mut self) {
+        for (i, pair) in self.pairs.iter().enumerate() {
+            let body = &mut self.bodies[pair.leg];
+            body.reset_forces(false);
+            let pose = *body.position();
+            for (s, face) in pair.magnets.iter().enumerate() {
+                let f = self.readings.pulls[2 * i + s] as f32;
+                let point = pose.transform_point(*face);
+                body.add_force_at_point(pose.rotation * Vector::NEG_Z * f, point, true);
+            }
+        }
+    }
+
+    /// The geometric centre's pose on the surface: (x, y, heading of the body's forward axis).
+    pub fn pose(&self) -> Pose {
+        let b = &self.bodies[self.chassis];
+        let t = b.translation();
+        let fwd = b.rotation() * Vector::X;
+        Pose::new(f64::from(t.x), f64::from(t.y), f64::from(fwd.y).atan2(f64::from(fwd.x)))
+    }
+
+    /// Height of the chassis centre above the surface, m.
+    pub fn chassis_height(&self) -> f64 {
+        f64::from(self.bodies[self.chassis].translation().z)
+    }
+
+    /// Wheel speeds relative to their legs, rad/s.
+    pub fn wheel_speeds(&self) -> [f64; 6] {
+        let mut out = [0.0; 6];
+        for (i, pair) in self.pairs.iter().enumerate() {
+            let leg = &self.bodies[pair.leg];
+            let axis = leg.rotation() * Vector::Y;
+            for (s, wheel) in pair.wheels.iter().enumerate() {
+                let rel = self.bodies[*wheel].angvel() - leg.angvel();
+                out[2 * i + s] = f64::from(rel.dot(axis));
+            }
+        }
+        out
+    }
+
+    /// Leg extensions: each leg's height over its rest position in the chassis frame, m.
+    pub fn leg_extensions(&self) -> [f64; 3] {
+        let chassis = self.bodies[self.chassis].position();
+        let mut out = [0.0; 3];
+        for (i, pair) in self.pairs.iter().enumerate() {
+            let local = chassis.inverse_transform_point(self.bodies[pair.leg].translation());
+            out[i] = f64::from(local.z - pair.rest.z);
+        }
+        out
+    }
+
+    /// Gaps and pulls of the magnets.
+    pub fn readings(&self) -> Readings {
+        self.readings
+    }
+
+    /// Range from the lidar, looking along the body's forward axis, to the first obstacle
+    /// within `range`, m.
+    pub fn lidar_range(&self, range: f64) -> Option<f64> {
+        let filter = QueryFilter::default().groups(InteractionGroups::new(
+            Group::ALL,
+            ENVIRONMENT,
+            InteractionTestMode::And,
+        ));
+        let query = self.broad_phase.as_query_pipeline(
+            self.narrow_phase.query_dispatcher(),
+            &self.bodies,
+            &self.colliders,
+            filter,
+        );
+        let chassis = self.bodies[self.chassis].position();
+        let ray = Ray::new(chassis.transform_point(self.lidar), chassis.rotation * Vector::X);
+        query.cast_ray(&ray, range as f32, true).map(|(_, toi)| f64::from(toi))
+    }
+}
+
+fn world_g(world: &WorldSpec) -> f64 {
+    let [x, y, z] = world.gravity;
+    (x * x + y * y + z * z).sqrt().max(1e-9)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_robot(driven: bool) -> RobotSpec {
+        let pair = |axle_x: f64| PairSpec {
+            axle_x,
+            track: 0.40,
+            radius: 0.05,
+            driven,
+            pull: PullCurve::InverseSquare { f0: 2000.0, g0: 0.005 },
+            rest_gap: 0.003,
+            switchable: true,
+            stroke: 0.10,
+            leg_speed: 0.02,
+        };
+        RobotSpec {
+            mass: 80.0,
+            payload: 200.0,
+            size: [0.78, 0.45, 0.30],
+            centroid_offset: 0.025,
+            belly: 0.11,
+            pairs: [pair(0.30), pair(0.0), pair(-0.30)],
+            // Heading up the wall (+y is up: gravity along −y).
+            initial: Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            lidar_height: 0.045,
+        }
+    }
+
+    fn wall(bars: Vec<Bar>) -> WorldSpec {
+        WorldSpec {
+            gravity: [0.0, -9.81, 0.0],
+            friction: 0.6,
+            bars,
+        }
+    }
+
+    fn run(p: &mut Physics, seconds: f64, wheel: f64, legs: [f64; 3]) {
+        for _ in 0..(seconds / 1e-3).round() as usize {
+            p.step([Some(wheel); 6], legs, 1e-3);
+        }
+    }
+
+    #[test]
+    fn holds_on_a_vertical_wall_with_the_wheels_braked() {
+        let mut p = Physics::new(&wall(vec![]), &paper_robot(true), PhysicsSettings::default(), 1e-3);
+        run(&mut p, 0.5, 0.0, [0.0; 3]);
+        let settled = p.pose();
+        run(&mut p, 2.0, 0.0, [0.0; 3]);
+        let slip = (p.pose().y - settled.y).abs();
+        assert!(slip < 1e-3, "slipped {slip} m");
+        let r = p.readings();
+        assert!(r.gaps.iter().all(|g| (g - 0.003).abs() < 1e-3), "{r:?}");
+    }
+
+    #[test]
+    fn climbs_at_the_commanded_speed() {
+        let mut p = Physics::new(&wall(vec![]), &paper_robot(true), PhysicsSettings::default(), 1e-3);
+        run(&mut p, 0.5, 0.0, [0.0; 3]);
+        let start = p.pose();
+        run(&mut p, 3.0, 0.03 / 0.05, [0.0; 3]);
+        let climbed = p.pose().y - start.y;
+        assert!((climbed - 0.09).abs() < 0.01, "climbed {climbed} m in 3 s at 0.03 m/s");
+        // The encoders, averaged over 0.2 s (contacts make them ripple from tick to tick).
+        let mut mean = [0.0; 6];
+        for _ in 0..200 {
+            p.step([Some(0.6); 6], [0.0; 3], 1e-3);
+            for (m, w) in mean.iter_mut().zip(p.wheel_speeds()) {
+                *m += w / 200.0;
+            }
+        }
+        assert!(mean.iter().all(|w| (w - 0.6).abs() < 0.06), "{mean:?}");
+    }
+
+    #[test]
+    fn a_lifted_pair_leaves_the_wall_and_its_magnets_weaken() {
+        let mut p = Physics::new(&wall(vec![]), &paper_robot(true), PhysicsSettings::default(), 1e-3);
+        run(&mut p, 0.5, 0.0, [0.0; 3]);
+        let before = p.pose();
+        run(&mut p, 6.0, 0.0, [0.095, 0.0, 0.0]);
+        let ext = p.leg_extensions();
+        assert!((ext[0] - 0.095).abs() < 3e-3 && ext[1].abs() < 3e-3, "{ext:?}");
+        let r = p.readings();
+        assert!(r.gaps[0] > 0.09 && r.gaps[2] < 0.005, "{r:?}");
+        assert_eq!(r.pulls[0], 0.0, "switched off while lifted");
+        assert!(
+            (p.pose().y - before.y).abs() < 0.005,
+            "the robot stays where it was: {:?}",
+            p.pose()
+        );
+        // Lowered again, the pair reattaches.
+        run(&mut p, 6.0, 0.0, [0.0; 3]);
+        let r = p.readings();
+        assert!((r.gaps[0] - 0.003).abs() < 1e-3 && r.pulls[0] > 700.0, "{r:?}");
+    }
+
+    #[test]
+    fn the_lidar_sees_a_bar_ahead() {
+        let bar = Bar {
+            centre: [0.0, 1.0],
+            size: [1.0, 0.09],
+            height: 0.09,
+        };
+        let p = Physics::new(&wall(vec![bar]), &paper_robot(true), PhysicsSettings::default(), 1e-3);
+        // The near face is at y = 0.955; the chassis front at 0.39.
+        let range = p.lidar_range(2.0).expect("the bar is in range");
+        assert!((range - (0.955 - 0.39)).abs() < 1e-3, "{range}");
+    }
+}
