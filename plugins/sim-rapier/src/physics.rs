@@ -109,8 +109,11 @@ impl Default for PhysicsSettings {
     }
 }
 
-const LEG_MASS: f32 = 1.0;
-const WHEEL_MASS: f32 = 0.5;
+/// A lift leg with its servo and magnets, and a wheel, kg (part of the robot's mass). Lighter
+/// parts (1 kg and 0.5 kg were tried) make rapier's solver diverge when a pair lands and its
+/// magnets pull 800 N each: the mass-ratio problem of the rapier note.
+const LEG_MASS: f32 = 5.0;
+const WHEEL_MASS: f32 = 1.5;
 const WHEEL_HALF_WIDTH: f32 = 0.02;
 /// Rays from magnets and the lidar see only the environment.
 const ROBOT: Group = Group::GROUP_1;
@@ -249,7 +252,7 @@ impl Physics {
             let leg = bodies.insert(
                 RigidBodyBuilder::dynamic()
                     .pose(chassis_pose * Pose3::from_translation(rest))
-                    .additional_mass_properties(MassProperties::new(Vector::ZERO, LEG_MASS, Vector::splat(0.02)))
+                    .additional_mass_properties(MassProperties::new(Vector::ZERO, LEG_MASS, Vector::splat(0.05)))
                     .can_sleep(false),
             );
             let lift = PrismaticJointBuilder::new(Vector::Z)
@@ -550,7 +553,7 @@ mod tests {
             payload: 200.0,
             size: [0.78, 0.45, 0.30],
             centroid_offset: 0.025,
-            belly: 0.11,
+            belly: 0.13,
             pairs: [pair(0.30), pair(0.0), pair(-0.30)],
             // Heading up the wall (+y is up: gravity along −y).
             initial: Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
