@@ -57,10 +57,17 @@ impl BarePlatform {
 /// A bare run of the scene's `index`-th controller (a platform controller), with the scene's
 /// model backend; `None` if that controller is not a platform controller.
 pub fn from_scene(scene: &ferroclimb_scene::Scene, index: usize) -> Option<BarePlatform> {
-    use ferroclimb_scene::{schema::Controller, spawn};
+    use ferroclimb_scene::{
+        schema::{Backend, Controller},
+        spawn,
+    };
     let Controller::Platform(spec) = scene.controllers.get(index)? else {
         return None;
     };
+    // The bare loop is the kinematic model; a physics backend has no bare twin.
+    if !matches!(scene.backend, Backend::Model { .. }) {
+        return None;
+    }
     let driven = scene.robot.wheel_pairs.iter().find_map(|p| match p {
         ferroclimb_scene::schema::Part::Inline(w) if w.driven => Some(w),
         _ => None,
@@ -133,7 +140,10 @@ pub fn arm_from_scene(scene: &ferroclimb_scene::Scene, plan: &crate::RunPlan) ->
     };
     let joints = &scene.robot.arm.joints;
     let (q2, q3) = (joints.get(1)?.initial.get(), joints.get(2)?.initial.get());
-    let Backend::Model { arm_disturbance, .. } = &scene.backend;
+    // The bare arm is the model backend's plant; another backend has no bare twin.
+    let Backend::Model { arm_disturbance, .. } = &scene.backend else {
+        return None;
+    };
     let disturbance = match arm_disturbance {
         Disturbance::None => (ferroclimb_model::arm::Joints2::zeros(), 0.0),
         Disturbance::Sine { amplitude, omega } => (

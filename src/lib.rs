@@ -9,6 +9,7 @@
 //! `ferroclimb-report`).
 
 pub mod bare;
+pub mod physics_scene;
 pub mod sim;
 pub mod trace_file;
 

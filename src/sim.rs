@@ -216,6 +216,11 @@ impl Simulation {
         ));
         match &scene.backend {
             _ if !backend => {}
+            Backend::Rapier { .. } => {
+                if let Some(plugin) = crate::physics_scene::rapier_plugin(scene) {
+                    app.add_plugins(plugin);
+                }
+            }
             Backend::Model {
                 inject,
                 arm_disturbance,

@@ -95,7 +95,7 @@ fn warm_start_from_saved_weights_shrinks_the_first_half_second() {
     .unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     // Start on the reference, q(0) = q_d(0) = (1, 0).
-    let on_reference = text.replacen("{\"q2\": 1.0, \"q3\": 1.0}", "{\"q2\": 1.0, \"q3\": 0.0}", 1);
+    let on_reference = text.replacen("{\"q2\": 1.0, \"q3\": 1.0,", "{\"q2\": 1.0, \"q3\": 0.0,", 1);
     assert_ne!(on_reference, text);
     std::fs::write(&path, &on_reference).unwrap();
     let warm = scene::load(&path).unwrap();

@@ -49,7 +49,8 @@ fn unknown_key() {
         err,
         format!(
             "scene.ron:{l}:{c}: Unexpected field named `dhat_typo` in `Platform`, expected one of `name`, `reference`, \
-             `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, or `position_limit` instead"
+             `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, `position_limit`, or `crossing` \
+             instead"
         )
     );
 }

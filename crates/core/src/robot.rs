@@ -201,3 +201,15 @@ impl Default for PoseMeasurement {
         Self(Pose::zeros())
     }
 }
+
+/// The forward lidar's latest range to an obstacle, m (`None`: nothing within range).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct LidarRange(pub Option<f64>);
+
+/// The forward lidar's maximum range, m.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct LidarMaxRange(pub f64);
+
+/// A magnet's pull at its measured gap, N (physics backends; 0 while switched off).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct MagnetPull(pub f64);

@@ -112,6 +112,10 @@ pub struct Body {
     /// Payload, N.
     #[serde(default = "zero")]
     pub payload: NonNegative,
+    /// Clearance under the chassis with the legs down, m (physics backends; obstacles taller
+    /// than it must be crossed by lifting).
+    #[serde(default = "default_belly")]
+    pub belly: Positive,
 }
 
 /// A planar pose.
@@ -167,6 +171,10 @@ pub struct MagnetSpec {
     pub pull: PullSpec,
     /// Air gap with the leg retracted, m.
     pub rest_gap: NonNegative,
+    /// Switched off while its pair is commanded up (an electro-permanent magnet). A permanent
+    /// magnet must be out-pulled by its leg, whose reaction pitches the chassis.
+    #[serde(default)]
+    pub switchable: bool,
 }
 
 /// Pull force of a magnet against its air gap.
@@ -283,6 +291,12 @@ pub struct World {
     /// The steel surface the robot is on.
     #[serde(default = "default_surface")]
     pub surface: Surface,
+    /// Wheel–surface friction coefficient (physics backends).
+    #[serde(default = "default_friction")]
+    pub friction: Positive,
+    /// Obstacles on the surface (physics backends).
+    #[serde(default)]
+    pub obstacles: Vec<Obstacle>,
 }
 
 impl Default for World {
@@ -290,8 +304,25 @@ impl Default for World {
         Self {
             gravity: default_gravity(),
             surface: default_surface(),
+            friction: default_friction(),
+            obstacles: Vec::new(),
         }
     }
+}
+
+/// An obstacle on the surface, in the surface frame the pose is measured in.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Obstacle {
+    /// A box standing on the surface: a weld seam, a stiffener.
+    Bar {
+        /// Centre on the surface (x, y), m.
+        centre: (Real, Real),
+        /// Extent along x and y, m.
+        size: (Positive, Positive),
+        /// Height above the surface, m.
+        height: Positive,
+    },
 }
 
 /// The steel surface.
@@ -322,6 +353,28 @@ pub enum Backend {
         /// Disturbance torque on arm joints 2 and 3.
         #[serde(default)]
         arm_disturbance: Disturbance,
+    },
+    /// rapier3d rigid-body physics on the world's surface: magnets, lift legs, wheel contact
+    /// and slip, obstacles, lidar ray casts.
+    Rapier {
+        /// Physics steps per control tick.
+        #[serde(default = "default_substeps")]
+        substeps: u32,
+        /// Solver iterations per step.
+        #[serde(default = "default_solver_iterations")]
+        solver_iterations: u32,
+        /// Wheel velocity-motor gain, N·m·s/rad.
+        #[serde(default = "default_wheel_gain")]
+        wheel_gain: Positive,
+        /// Wheel torque limit, N·m.
+        #[serde(default = "default_wheel_torque")]
+        wheel_torque: Positive,
+        /// Lift-leg position motor: stiffness N/m, damping N·s/m, force limit N.
+        #[serde(default = "default_leg_motor")]
+        leg_motor: (Positive, Positive, Positive),
+        /// Height of the forward lidar above the surface, m.
+        #[serde(default = "default_lidar_height")]
+        lidar_height: Positive,
     },
 }
 
@@ -548,6 +601,9 @@ pub struct PlatformController {
     /// Largest |x|, |y| a pose measurement may report before it is treated as broken, m.
     #[serde(default = "default_position_limit")]
     pub position_limit: Positive,
+    /// The obstacle-crossing sequence of Fig. 2 (needs a Lidar sensor and the Rapier backend).
+    #[serde(default)]
+    pub crossing: Option<CrossingSpec>,
 }
 
 /// Reference trajectories.
@@ -719,6 +775,43 @@ fn default_link_timeout_ms() -> u64 {
     5000
 }
 
+/// Thresholds and geometry of the obstacle crossing (Fig. 2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Crossing")]
+pub struct CrossingSpec {
+    /// A lidar range at or below this is an obstacle, m.
+    #[serde(default = "default_trigger_range")]
+    pub trigger_range: Positive,
+    /// Depth of an obstacle along the travel (the lidar sees its near face only), m.
+    #[serde(default = "default_obstacle_depth")]
+    pub obstacle_depth: Positive,
+    /// Distance kept between a wheel and the obstacle, m.
+    #[serde(default = "default_clearance")]
+    pub clearance: Positive,
+    /// Leg extension that clears the obstacle, m (at most the stroke).
+    #[serde(default = "default_lift_height")]
+    pub lift_height: Positive,
+    /// An extension within this of its target has arrived, m.
+    #[serde(default = "default_extension_tolerance")]
+    pub extension_tolerance: Positive,
+    /// A magnet within this of its rest gap is attached, m.
+    #[serde(default = "default_gap_tolerance")]
+    pub gap_tolerance: Positive,
+    /// Time with a lowered pair's magnets at rest gap that confirms adhesion, s.
+    #[serde(default = "default_confirm_time")]
+    pub confirm_time: Positive,
+    /// Longest wait for that confirmation before holding, s.
+    #[serde(default = "default_confirm_timeout")]
+    pub confirm_timeout: Positive,
+    /// The least adhesion margin of the pairs left on the wall that allows a lift.
+    #[serde(default = "default_min_margin")]
+    pub min_margin: Positive,
+    /// Forward speed while crossing, m/s.
+    #[serde(default = "default_creep_speed")]
+    pub creep_speed: Positive,
+}
+
 /// Run settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -800,4 +893,77 @@ fn default_rate() -> Positive {
 
 fn default_output_limit() -> Positive {
     Positive::new(1e4).expect("positive")
+}
+
+fn default_belly() -> Positive {
+    Positive::new(0.13).expect("positive")
+}
+
+fn default_friction() -> Positive {
+    Positive::new(0.6).expect("positive")
+}
+
+fn default_substeps() -> u32 {
+    1
+}
+
+fn default_solver_iterations() -> u32 {
+    4
+}
+
+fn default_wheel_gain() -> Positive {
+    Positive::new(1.0e5).expect("positive")
+}
+
+fn default_wheel_torque() -> Positive {
+    Positive::new(40.0).expect("positive")
+}
+
+fn default_leg_motor() -> (Positive, Positive, Positive) {
+    let p = |v| Positive::new(v).expect("positive");
+    (p(1.0e6), p(2.0e4), p(1.0e4))
+}
+
+fn default_lidar_height() -> Positive {
+    Positive::new(0.045).expect("positive")
+}
+
+fn default_trigger_range() -> Positive {
+    Positive::new(0.30).expect("positive")
+}
+
+fn default_obstacle_depth() -> Positive {
+    Positive::new(0.09).expect("positive")
+}
+
+fn default_clearance() -> Positive {
+    Positive::new(0.03).expect("positive")
+}
+
+fn default_lift_height() -> Positive {
+    Positive::new(0.095).expect("positive")
+}
+
+fn default_extension_tolerance() -> Positive {
+    Positive::new(0.004).expect("positive")
+}
+
+fn default_gap_tolerance() -> Positive {
+    Positive::new(0.0015).expect("positive")
+}
+
+fn default_confirm_time() -> Positive {
+    Positive::new(0.05).expect("positive")
+}
+
+fn default_confirm_timeout() -> Positive {
+    Positive::new(5.0).expect("positive")
+}
+
+fn default_min_margin() -> Positive {
+    Positive::new(1.5).expect("positive")
+}
+
+fn default_creep_speed() -> Positive {
+    Positive::new(0.03).expect("positive")
 }

@@ -5,9 +5,9 @@ use ferroclimb_control::{AdaptiveLaw, NewReachingLaw, PlatformGains, ReachingLaw
 use ferroclimb_core::{
     platform::{CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry},
     robot::{
-        ArmJoint, ArmJointCommand, Body, DriveGeometry, InitialPose, JointKind, JointState, LiftLeg, LiftLegExtension,
-        LiftLegTarget, Magnet, MagnetGap, PoseMeasurement, Robot, Sensor, SensorKind, Side, Wheel, WheelPair,
-        WheelSpeed, WheelSpeedCommand,
+        ArmJoint, ArmJointCommand, Body, DriveGeometry, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
+        LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Robot, Sensor,
+        SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{ConstantTwistPath, DiffDrive, Pose, ReferenceTrajectory, Twist, magnet::PullCurve};
@@ -89,7 +89,8 @@ pub fn reference(spec: &Reference) -> ReferenceTrajectory {
     }
 }
 
-fn pull_curve(spec: &PullSpec) -> PullCurve {
+/// The pull curve of a magnet spec.
+pub fn pull_curve(spec: &PullSpec) -> PullCurve {
     match spec {
         PullSpec::InverseSquare { f0, g0 } => PullCurve::InverseSquare {
             f0: f0.get(),
@@ -158,6 +159,7 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
                     rest_gap: w.magnet.rest_gap.get(),
                 },
                 MagnetGap(w.magnet.rest_gap.get()),
+                MagnetPull(0.0),
             ));
         }
     }
@@ -207,6 +209,9 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
         let mut e = world.spawn(sensor);
         if kind == SensorKind::Pose {
             e.insert(PoseMeasurement(pose(&r.initial_pose)));
+        }
+        if let SensorSpec::Lidar { range, .. } = s {
+            e.insert((LidarRange(None), LidarMaxRange(range.get())));
         }
     }
     root

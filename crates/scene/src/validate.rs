@@ -130,6 +130,22 @@ pub fn scene(
         ));
     }
 
+    // Physics backends: a plane surface; obstacles need one.
+    let physics = matches!(scene.backend, crate::schema::Backend::Rapier { .. });
+    if physics && matches!(scene.world.surface, Surface::Cylinder { .. }) {
+        return Err(err(
+            &["world", "surface"],
+            "world.surface is a Cylinder; the Rapier backend supports Plane surfaces only (hulls are not built yet)"
+                .into(),
+        ));
+    }
+    if !physics && !scene.world.obstacles.is_empty() {
+        return Err(err(
+            &["world", "obstacles"],
+            "world.obstacles are set but the Model backend has no geometry; expected backend: Rapier(...)".into(),
+        ));
+    }
+
     // Controllers: at least one, unique file-safe names, a pose sensor to feed them.
     if scene.controllers.is_empty() {
         return Err(err(
@@ -157,7 +173,38 @@ pub fn scene(
             ));
         }
         match c {
-            Controller::Platform(_) => {
+            Controller::Platform(p) => {
+                if let Some(c) = &p.crossing {
+                    if !physics {
+                        return Err(err(
+                            &["controllers", "crossing"],
+                            format!(
+                                "controller `{name}` crosses obstacles; expected backend: Rapier(...) (the Model backend has no obstacles)"
+                            ),
+                        ));
+                    }
+                    if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Lidar { .. })) {
+                        return Err(err(
+                            &["controllers", "crossing"],
+                            format!("controller `{name}` crosses obstacles; expected a Lidar sensor in robot.sensors"),
+                        ));
+                    }
+                    let stroke = robot
+                        .lift_legs
+                        .iter()
+                        .filter_map(inline)
+                        .map(|l| l.stroke.get())
+                        .fold(f64::INFINITY, f64::min);
+                    if c.lift_height.get() > stroke {
+                        return Err(err(
+                            &["controllers", "lift_height"],
+                            format!(
+                                "controller `{name}`: crossing lift_height {} m is more than the legs' stroke {stroke} m",
+                                c.lift_height.get()
+                            ),
+                        ));
+                    }
+                }
                 if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
                     return Err(err(
                         &["robot", "sensors"],

@@ -1,8 +1,157 @@
 //! The rapier3d backend: the robot as rigid bodies on a steel surface.
 //!
 //! Owns the physics world (private: controllers only see measurements). Reads wheel speed and
-//! lift-leg commands; writes pose (with the sensor's seeded noise), encoders, leg extensions,
-//! magnet gaps and the lidar range — the same components as the model backend, so a scene
-//! swaps one for the other in its `backend` line.
+//! lift-leg commands; writes pose (with the sensor's seeded noise, at its rate), encoders, leg
+//! extensions, magnet gaps and pulls, and the lidar range — the same components as the model
+//! backend, so a scene swaps one for the other in its `backend` line. Must not touch commands or
+//! controller state.
 
 pub mod physics;
+
+use ferroclimb_core::{
+    ControlClock, Tick, TickSet,
+    ecs::*,
+    robot::{
+        LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, MagnetPull,
+        PoseMeasurement, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+    },
+};
+use ferroclimb_model::{Pose, noise::NoiseSource};
+use physics::{Physics, PhysicsSettings, RobotSpec, WorldSpec};
+
+/// Simulates the robot with rapier3d.
+#[derive(Clone, Debug)]
+pub struct RapierBackendPlugin {
+    /// The surface, gravity in its frame, friction and obstacles.
+    pub world: WorldSpec,
+    /// The robot as rigid bodies.
+    pub robot: RobotSpec,
+    /// Solver and actuators.
+    pub settings: PhysicsSettings,
+    /// Seed of the measurement noise.
+    pub seed: u64,
+    /// Control period, s.
+    pub dt: f64,
+}
+
+/// The physics world and the pose sensor's noise.
+#[derive(Resource)]
+struct RapierWorld {
+    physics: Physics,
+    noise: NoiseSource,
+    pose_noise_std: f64,
+    pose_divider: u64,
+    /// The lidar's sample divider and noise.
+    lidar: Option<(u64, f64)>,
+}
+
+#[derive(Resource, Clone)]
+struct Setup(RapierBackendPlugin);
+
+impl Plugin for RapierBackendPlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(Setup(self.clone()))
+            .add_systems(bevy_app::Startup, init_world)
+            .add_systems(
+                Tick,
+                (measure.in_set(TickSet::Sense), step_world.in_set(TickSet::World)),
+            );
+    }
+}
+
+fn init_world(mut commands: Commands, setup: Res<Setup>, sensors: Query<&Sensor>) {
+    let s = &setup.0;
+    let pose = sensors.iter().find(|x| x.kind == SensorKind::Pose);
+    let lidar = sensors
+        .iter()
+        .find(|x| x.kind == SensorKind::Lidar)
+        .map(|l| (u64::from(l.divider.max(1)), l.noise_std));
+    commands.insert_resource(RapierWorld {
+        physics: Physics::new(&s.world, &s.robot, s.settings, s.dt),
+        noise: NoiseSource::new(s.seed, 1),
+        pose_noise_std: pose.map_or(0.0, |p| p.noise_std),
+        pose_divider: pose.map_or(1, |p| u64::from(p.divider.max(1))),
+        lidar,
+    });
+}
+
+/// Index of a wheel or magnet in the physics' per-wheel arrays.
+fn wheel_index(pair: WheelPair, side: Side) -> usize {
+    let p = match pair {
+        WheelPair::Front => 0,
+        WheelPair::Middle => 1,
+        WheelPair::Rear => 2,
+    };
+    2 * p + usize::from(side == Side::Right)
+}
+
+type Measured<'w, 's> = (
+    Query<'w, 's, &'static mut PoseMeasurement>,
+    Query<'w, 's, (&'static Wheel, &'static mut WheelSpeed)>,
+    Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
+    Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
+    Query<'w, 's, (&'static mut LidarRange, Option<&'static LidarMaxRange>)>,
+);
+
+/// Sense: what the physics shows at the start of tick k.
+fn measure(
+    world: Option<ResMut<RapierWorld>>,
+    clock: Res<ControlClock>,
+    (mut poses, mut wheels, mut legs, mut magnets, mut lidars): Measured,
+) {
+    let Some(mut world) = world else { return };
+    let w = &mut *world;
+    if clock.tick.is_multiple_of(w.pose_divider) {
+        let truth = w.physics.pose();
+        let std = w.pose_noise_std;
+        let noise = Pose::new(w.noise.gaussian(std), w.noise.gaussian(std), w.noise.gaussian(std));
+        for mut p in &mut poses {
+            p.0 = truth + noise;
+        }
+    }
+    let speeds = w.physics.wheel_speeds();
+    for (wheel, mut speed) in &mut wheels {
+        speed.0 = speeds[wheel_index(wheel.pair, wheel.side)];
+    }
+    let ext = w.physics.leg_extensions();
+    for (leg, mut e) in &mut legs {
+        e.0 = ext[wheel_index(leg.pair, Side::Left) / 2];
+    }
+    let r = w.physics.readings();
+    for (magnet, mut gap, pull) in &mut magnets {
+        let i = wheel_index(magnet.pair, magnet.side);
+        gap.0 = r.gaps[i];
+        if let Some(mut pull) = pull {
+            pull.0 = r.pulls[i];
+        }
+    }
+    if let Some((divider, std)) = w.lidar
+        && clock.tick.is_multiple_of(divider)
+    {
+        for (mut range, max) in &mut lidars {
+            let reading = w.physics.lidar_range(max.map_or(2.0, |m| m.0));
+            range.0 = reading.map(|d| (d + w.noise.gaussian(std)).max(0.0));
+        }
+    }
+}
+
+/// World: wheel and leg commands, then one control period of physics.
+fn step_world(
+    world: Option<ResMut<RapierWorld>>,
+    wheels: Query<(&Wheel, Option<&WheelSpeedCommand>)>,
+    legs: Query<(&LiftLeg, &LiftLegTarget)>,
+    clock: Res<ControlClock>,
+) {
+    let Some(mut world) = world else { return };
+    let mut speed = [None; 6];
+    for (wheel, cmd) in &wheels {
+        if wheel.driven {
+            speed[wheel_index(wheel.pair, wheel.side)] = Some(cmd.map_or(0.0, |c| c.0));
+        }
+    }
+    let mut target = [0.0; 3];
+    for (leg, t) in &legs {
+        target[wheel_index(leg.pair, Side::Left) / 2] = t.0;
+    }
+    world.physics.step(speed, target, clock.dt());
+}
