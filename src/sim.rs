@@ -10,7 +10,7 @@ use ferroclimb_core::{
 };
 use ferroclimb_ipc::TopicSet;
 use ferroclimb_model::arm::Joints2;
-use ferroclimb_plugin_control::{ArmControlPlugin, PlatformControlPlugin};
+use ferroclimb_plugin_control::{ArmControlPlugin, CrossingPlugin, CrossingSettings, PlatformControlPlugin};
 use ferroclimb_record::TracePlugin;
 use ferroclimb_scene::{
     Scene,
@@ -256,6 +256,26 @@ impl Simulation {
                 app.add_plugins(PlatformControlPlugin {
                     position_limit: spec.position_limit.get(),
                 });
+                if let Some(c) = &spec.crossing {
+                    let ticks = |s: f64| (s / dt).round().max(1.0) as u32;
+                    let g = crate::physics_scene::surface_gravity(scene);
+                    app.add_plugins(CrossingPlugin {
+                        settings: CrossingSettings {
+                            trigger_range: c.trigger_range.get(),
+                            obstacle_depth: c.obstacle_depth.get(),
+                            clearance: c.clearance.get(),
+                            lift_height: c.lift_height.get(),
+                            extension_tolerance: c.extension_tolerance.get(),
+                            gap_tolerance: c.gap_tolerance.get(),
+                            confirm_ticks: ticks(c.confirm_time.get()),
+                            confirm_timeout: ticks(c.confirm_timeout.get()),
+                            min_margin: c.min_margin.get(),
+                            creep_speed: c.creep_speed.get(),
+                        },
+                        gravity: [g.x, g.y, g.z],
+                        friction: scene.world.friction.get(),
+                    });
+                }
                 spawn::spawn_platform_controller(app.world_mut(), spec);
             }
             Controller::Arm(spec) => {

@@ -40,3 +40,23 @@ pub struct TelemetrySample {
     /// The reference at this step.
     pub reference: ferroclimb_model::ReferenceSample,
 }
+
+/// Time along the platform's reference, in ticks. The path waits while `running` is false
+/// (the crossing sequence stops the robot); without this resource the reference follows the
+/// control clock.
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ReferenceClock {
+    /// Ticks the reference has advanced.
+    pub ticks: u64,
+    /// Whether it advances this tick.
+    pub running: bool,
+}
+
+impl Default for ReferenceClock {
+    fn default() -> Self {
+        Self {
+            ticks: 0,
+            running: true,
+        }
+    }
+}

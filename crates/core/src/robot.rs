@@ -47,6 +47,8 @@ pub struct Body {
     pub centroid_offset: f64,
     /// Payload carried, N.
     pub payload: f64,
+    /// Clearance under the chassis with the legs down, m.
+    pub belly: f64,
 }
 
 /// The differential-drive geometry the wheels give the platform (r and b).

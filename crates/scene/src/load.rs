@@ -77,9 +77,13 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
     for part in &mut robot.lift_legs {
         site.resolve(part, seen_parts).map_err(robot_note)?;
     }
+    if let Some(start) = file.start {
+        robot.initial_pose = start;
+    }
     let mut scene = Scene {
         name: file.name,
         robot,
+        start: None,
         world: file.world,
         backend: file.backend,
         controllers: file.controllers,

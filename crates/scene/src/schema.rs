@@ -17,6 +17,9 @@ pub struct Scene<R = Robot> {
     /// The robot: written in place as `Inline(Robot(...))`, or `Include(file: ..., params: ...)`
     /// to share one robot between scenes. After loading it is always the resolved `Robot`.
     pub robot: R,
+    /// Where the robot starts, if not where its robot file puts it.
+    #[serde(default)]
+    pub start: Option<PoseSpec>,
     /// The surface and gravity.
     #[serde(default)]
     pub world: World,
@@ -41,6 +44,7 @@ impl Scene {
         Scene {
             name: self.name.clone(),
             robot: Part::Inline(self.robot.clone()),
+            start: None,
             world: self.world.clone(),
             backend: self.backend.clone(),
             controllers: self.controllers.clone(),

@@ -127,6 +127,7 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
                 size: [b.size.0.get(), b.size.1.get(), b.size.2.get()],
                 centroid_offset: b.centroid_offset.get(),
                 payload: b.payload.get(),
+                belly: b.belly.get(),
             },
             DriveGeometry(drive),
             InitialPose(pose(&r.initial_pose)),

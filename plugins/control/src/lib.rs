@@ -1,12 +1,15 @@
-//! ECS systems around `ferroclimb-control`: the platform's adaptive sliding-mode controller
-//! and the arm's sliding-mode controller with its online-learning CNN.
+//! ECS systems around `ferroclimb-control`: the platform's adaptive sliding-mode controller,
+//! the obstacle-crossing sequence, and the arm's sliding-mode controller with its
+//! online-learning CNN.
 //!
 //! Owns the systems that check measurements (Estimate), run the controllers (Control) and
 //! turn their outputs into actuator set-points (Actuate). They read only measurements and
 //! write only commands; they never touch a backend's state.
 
 mod arm;
+pub mod crossing;
 mod platform;
 
 pub use arm::ArmControlPlugin;
-pub use platform::PlatformControlPlugin;
+pub use crossing::{Crossing, CrossingPlugin, CrossingSettings};
+pub use platform::{PlatformControlPlugin, WheelCommands};

@@ -5,7 +5,8 @@ use ferroclimb_core::{
     ControlClock, FaultCause, Safety, Tick, TickSet,
     ecs::*,
     platform::{
-        CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry, TelemetrySample,
+        CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry, ReferenceClock,
+        TelemetrySample,
     },
     robot::{DriveGeometry, PoseMeasurement, Side, Wheel, WheelSpeedCommand},
 };
@@ -23,6 +24,11 @@ impl Default for PlatformControlPlugin {
     }
 }
 
+/// The system that turns (v, ω) into wheel speeds; set-point overrides (the crossing) run
+/// after it.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct WheelCommands;
+
 /// The pose-measurement limit the plugin was built with.
 #[derive(Resource, Clone, Copy, Debug)]
 struct PoseLimit(f64);
@@ -34,7 +40,7 @@ impl Plugin for PlatformControlPlugin {
             (
                 check_pose.in_set(TickSet::Estimate),
                 track_reference.in_set(TickSet::Control),
-                command_wheels.in_set(TickSet::Actuate),
+                command_wheels.in_set(TickSet::Actuate).in_set(WheelCommands),
             ),
         );
     }
@@ -73,16 +79,24 @@ fn track_reference(
     mut controllers: Query<ControllerQuery>,
     poses: Query<&PoseMeasurement>,
     clock: Res<ControlClock>,
+    mut path: Option<ResMut<ReferenceClock>>,
     safety: Res<Safety>,
 ) {
     let Ok(pose) = poses.single() else { return };
+    // Reference time: the control clock, or the path clock when a crossing can pause it.
+    let t = path.as_ref().map_or(clock.now(), |p| p.ticks as f64 * clock.dt());
+    if let Some(p) = path.as_mut()
+        && p.running
+    {
+        p.ticks += 1;
+    }
     for (ctrl, reference, mut d_hat, mut cmd, mut telemetry) in &mut controllers {
         if safety.is_faulted() {
             cmd.0 = Default::default();
             telemetry.0 = None;
             continue;
         }
-        let r = reference.0.at(clock.now());
+        let r = reference.0.at(t);
         match platform_smc::step(&ctrl.gains, &pose.0, &r, d_hat.0, clock.dt()) {
             Ok(out) => {
                 telemetry.0 = Some(TelemetrySample {

@@ -298,6 +298,7 @@ mod tests {
                 size: [0.78, 0.3, 0.45],
                 centroid_offset: 0.0,
                 payload: 0.0,
+                belly: 0.13,
             },
             DriveGeometry(DiffDrive {
                 wheel_radius: 0.05,

@@ -115,6 +115,8 @@ impl Default for PhysicsSettings {
 const LEG_MASS: f32 = 5.0;
 const WHEEL_MASS: f32 = 1.5;
 const WHEEL_HALF_WIDTH: f32 = 0.02;
+/// Seconds over which the magnets come on at the start.
+const MAGNET_RAMP: f64 = 0.05;
 /// Rays from magnets and the lidar see only the environment.
 const ROBOT: Group = Group::GROUP_1;
 const ENVIRONMENT: Group = Group::GROUP_2;
@@ -166,6 +168,8 @@ pub struct Physics {
     stroke: [f64; 3],
     lidar: Vector,
     readings: Readings,
+    /// Physics steps taken.
+    steps: u64,
 }
 
 fn v(x: f64, y: f64, z: f64) -> Vector {
@@ -340,6 +344,7 @@ impl Physics {
             stroke: robot.pairs.each_ref().map(|p| p.stroke),
             lidar: v(l / 2.0, 0.0, robot.lidar_height - centre_z),
             readings: Readings::default(),
+            steps: 0,
         };
         physics.settle_queries();
         physics.measure_gaps();
@@ -395,6 +400,7 @@ impl Physics {
         }
         for _ in 0..self.settings.substeps.max(1) {
             self.apply_magnets();
+            self.steps += 1;
             self.pipeline.step(
                 self.gravity,
                 &self.params,
@@ -452,12 +458,17 @@ impl Physics {
     /// The pulls of the last gap measurement, on the legs at the magnet faces (forces persist
     /// in rapier, so they are reset first).
     fn apply_magnets(&mut self) {
+        // The robot is set on the wall: its magnets come on over the first MAGNET_RAMP s, so the
+        // contacts settle without the shock of 4.7 kN at once (which can bounce a wheel off
+        // the wall, where the pull falls steeply with the gap).
+        let t = self.steps as f64 * f64::from(self.params.dt);
+        let ramp = (t / MAGNET_RAMP).min(1.0) as f32;
         for (i, pair) in self.pairs.iter().enumerate() {
             let body = &mut self.bodies[pair.leg];
             body.reset_forces(false);
             let pose = *body.position();
             for (s, face) in pair.magnets.iter().enumerate() {
-                let f = self.readings.pulls[2 * i + s] as f32;
+                let f = self.readings.pulls[2 * i + s] as f32 * ramp;
                 let point = pose.transform_point(*face);
                 body.add_force_at_point(pose.rotation * Vector::NEG_Z * f, point, true);
             }
@@ -585,6 +596,28 @@ mod tests {
         assert!(slip < 1e-3, "slipped {slip} m");
         let r = p.readings();
         assert!(r.gaps.iter().all(|g| (g - 0.003).abs() < 1e-3), "{r:?}");
+    }
+
+    #[test]
+    fn holds_wherever_it_is_set_on_the_wall() {
+        // Starting positions once made the difference between holding and peeling (a wheel
+        // bounced off under the magnets' first shock); the magnets now come on over 50 ms.
+        for (x, y, theta) in [
+            (0.0, 1.0, 1.4),
+            (1.0, 1.0, 1.7),
+            (3.0, -2.0, 0.0),
+            (-1.0, 2.0, 1.0),
+        ] {
+            let mut robot = paper_robot(true);
+            robot.initial = Pose::new(x, y, theta);
+            let mut p = Physics::new(&wall(vec![]), &robot, PhysicsSettings::default(), 1e-3);
+            run(&mut p, 0.2, 0.0, [0.0; 3]);
+            let settled = p.pose();
+            run(&mut p, 2.0, 0.0, [0.0; 3]);
+            let moved = ((p.pose().x - settled.x).powi(2) + (p.pose().y - settled.y).powi(2)).sqrt();
+            assert!(moved < 1e-3, "from ({x}, {y}, {theta}) it moved {moved} m");
+            assert!(p.readings().gaps.iter().all(|g| *g < 0.004), "{:?}", p.readings());
+        }
     }
 
     #[test]

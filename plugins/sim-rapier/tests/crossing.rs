@@ -92,6 +92,10 @@ fn climb_over_a_seam(f0: f64, seconds: f64) -> Outcome {
         creep_speed: 0.03,
     };
     let mut m = CrossingMachine::new(config);
+    // Set on the wall: the magnets come on, the contacts settle.
+    for _ in 0..200 {
+        p.step([Some(0.0); 6], [0.0; 3], dt);
+    }
     let start = p.pose();
     let (mut progress, mut lowest, mut max_h, mut min_h) = (0.0f64, 0.0f64, 0.0f64, f64::INFINITY);
     let margins = lift_margins(&spec, start.z);

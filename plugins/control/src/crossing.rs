@@ -1,0 +1,282 @@
+//! The obstacle-crossing sequence of Fig. 2 as ECS systems: the pure machine of
+//! `ferroclimb_control::crossing`, fed with the lidar, odometry, leg extensions, magnet gaps and
+//! the adhesion margin of `ferroclimb_model::adhesion`; it commands the legs and, while it
+//! crosses, overrides the path controller's wheel speeds (and pauses its reference while the
+//! robot stands).
+
+use ferroclimb_control::crossing::{CrossingConfig, CrossingInput, CrossingMachine, Drive, Phase};
+use ferroclimb_core::{
+    Safety, Tick, TickSet,
+    ecs::*,
+    platform::ReferenceClock,
+    robot::{
+        Body, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, PoseMeasurement, Wheel,
+        WheelPair, WheelSpeedCommand,
+    },
+};
+use ferroclimb_model::adhesion::{AdhesionLoad, SupportPoint, margin, weight_in_body};
+use nalgebra::{Vector2, Vector3};
+
+use crate::platform::WheelCommands;
+
+/// Crossing settings from the scene, in ticks and metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CrossingSettings {
+    /// A lidar range at or below this is an obstacle, m.
+    pub trigger_range: f64,
+    /// Obstacle depth along the travel, m.
+    pub obstacle_depth: f64,
+    /// Wheel–obstacle clearance, m.
+    pub clearance: f64,
+    /// Leg extension that clears the obstacle, m.
+    pub lift_height: f64,
+    /// Extension tolerance, m.
+    pub extension_tolerance: f64,
+    /// A magnet within this of its rest gap is attached, m.
+    pub gap_tolerance: f64,
+    /// Ticks at rest gap that confirm adhesion.
+    pub confirm_ticks: u32,
+    /// Ticks a lowered pair may take to confirm.
+    pub confirm_timeout: u32,
+    /// Least adhesion margin that allows a lift.
+    pub min_margin: f64,
+    /// Forward speed while crossing, m/s.
+    pub creep_speed: f64,
+}
+
+/// Runs the crossing sequence for the robot of the scene.
+#[derive(Clone, Copy, Debug)]
+pub struct CrossingPlugin {
+    /// Thresholds and geometry.
+    pub settings: CrossingSettings,
+    /// Gravity in the surface frame, m/s².
+    pub gravity: [f64; 3],
+    /// Wheel–surface friction.
+    pub friction: f64,
+}
+
+/// The machine and what the record needs of it.
+#[derive(Resource, Clone, Debug)]
+pub struct Crossing {
+    machine: CrossingMachine,
+    load: AdhesionModel,
+    /// Odometry along the heading, m.
+    pub travelled: f64,
+    last: Option<PoseMeasurementValue>,
+    /// Adhesion margin of the other pairs if each pair were lifted, this tick.
+    pub lift_margin: [f64; 3],
+    /// The margin of the pairs on the wall now (all three when none is lifted).
+    pub margin_now: f64,
+}
+
+type PoseMeasurementValue = ferroclimb_model::Pose;
+
+impl Crossing {
+    /// Where the sequence is.
+    pub fn phase(&self) -> Phase {
+        self.machine.phase()
+    }
+
+    /// Obstacles crossed so far.
+    pub fn crossings(&self) -> u32 {
+        self.machine.crossings()
+    }
+}
+
+/// What the adhesion margin needs: the weight, its centroid, friction and each pair's magnets
+/// at their rest gap.
+#[derive(Clone, Debug)]
+struct AdhesionModel {
+    gravity: Vector3<f64>,
+    weight: f64,
+    centroid: Vector3<f64>,
+    friction: f64,
+    /// Per pair, its two support points.
+    pairs: [[SupportPoint; 2]; 3],
+}
+
+impl AdhesionModel {
+    fn margins(&self, theta: f64) -> ([f64; 3], f64) {
+        let load = AdhesionLoad {
+            weight: weight_in_body(self.gravity, Vector3::z(), theta, self.weight),
+            centroid: self.centroid,
+        };
+        let of = |skip: Option<usize>| {
+            let points: Vec<SupportPoint> = (0..3)
+                .filter(|i| Some(*i) != skip)
+                .flat_map(|i| self.pairs[i])
+                .collect();
+            margin(&points, &load, self.friction).min()
+        };
+        ([of(Some(0)), of(Some(1)), of(Some(2))], of(None))
+    }
+}
+
+/// The pair a phase is about, if any.
+fn phase_pair(p: Phase) -> Option<ferroclimb_control::crossing::Pair> {
+    match p {
+        Phase::Approach(p) | Phase::Lift(p) | Phase::Advance(p) | Phase::Lower(p) => Some(p),
+        Phase::Confirm { pair, .. } => Some(pair),
+        Phase::Driving | Phase::Hold { .. } => None,
+    }
+}
+
+fn pair_index(p: WheelPair) -> usize {
+    match p {
+        WheelPair::Front => 0,
+        WheelPair::Middle => 1,
+        WheelPair::Rear => 2,
+    }
+}
+
+#[derive(Resource, Clone, Copy)]
+struct Setup(CrossingPlugin);
+
+impl Plugin for CrossingPlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(Setup(*self))
+            .init_resource::<ReferenceClock>()
+            .add_systems(bevy_app::Startup, init_crossing)
+            .add_systems(Tick, cross_obstacles.in_set(TickSet::Actuate).after(WheelCommands));
+    }
+}
+
+fn init_crossing(
+    mut commands: Commands,
+    setup: Res<Setup>,
+    bodies: Query<&Body>,
+    wheels: Query<&Wheel>,
+    magnets: Query<&Magnet>,
+) {
+    let s = setup.0;
+    let Ok(body) = bodies.single() else {
+        tracing::error!("crossing: the scene has no single robot body");
+        return;
+    };
+    let axle = |p: WheelPair| wheels.iter().find(|w| w.pair == p);
+    let (Some(front), Some(middle), Some(rear)) =
+        (axle(WheelPair::Front), axle(WheelPair::Middle), axle(WheelPair::Rear))
+    else {
+        tracing::error!("crossing: the robot needs front, middle and rear wheels");
+        return;
+    };
+    let mut pairs = [[SupportPoint {
+        at: Vector2::zeros(),
+        pull: 0.0,
+    }; 2]; 3];
+    for m in &magnets {
+        let Some(w) = wheels.iter().find(|w| w.pair == m.pair && w.side == m.side) else {
+            continue;
+        };
+        pairs[pair_index(m.pair)][usize::from(m.side == ferroclimb_core::robot::Side::Right)] = SupportPoint {
+            at: Vector2::new(w.axle_x, w.lateral_y),
+            pull: m.pull.force(m.rest_gap),
+        };
+    }
+    let g = Vector3::from(s.gravity);
+    let config = CrossingConfig {
+        axle_x: [front.axle_x, middle.axle_x, rear.axle_x],
+        wheel_radius: front.radius,
+        lidar_x: body.size[0] / 2.0,
+        trigger_range: s.settings.trigger_range,
+        obstacle_depth: s.settings.obstacle_depth,
+        clearance: s.settings.clearance,
+        lift_height: s.settings.lift_height,
+        extension_tolerance: s.settings.extension_tolerance,
+        confirm_ticks: s.settings.confirm_ticks,
+        confirm_timeout: s.settings.confirm_timeout,
+        min_margin: s.settings.min_margin,
+        creep_speed: s.settings.creep_speed,
+    };
+    commands.insert_resource(Crossing {
+        machine: CrossingMachine::new(config),
+        load: AdhesionModel {
+            gravity: g,
+            weight: body.mass * g.norm() + body.payload,
+            centroid: Vector3::new(body.centroid_offset, 0.0, body.belly + body.size[2] / 2.0),
+            friction: s.friction,
+            pairs,
+        },
+        travelled: 0.0,
+        last: None,
+        lift_margin: [f64::INFINITY; 3],
+        margin_now: f64::INFINITY,
+    });
+}
+
+type Inputs<'w, 's> = (
+    Query<'w, 's, &'static PoseMeasurement>,
+    Query<'w, 's, &'static LidarRange>,
+    Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension, &'static mut LiftLegTarget)>,
+    Query<'w, 's, (&'static Magnet, &'static MagnetGap)>,
+    Query<'w, 's, (&'static Wheel, &'static mut WheelSpeedCommand)>,
+);
+
+/// Actuate, after the path controller's wheel speeds: one step of the machine.
+fn cross_obstacles(
+    crossing: Option<ResMut<Crossing>>,
+    setup: Res<Setup>,
+    mut path: ResMut<ReferenceClock>,
+    safety: Res<Safety>,
+    clock: Res<ferroclimb_core::ControlClock>,
+    (poses, lidars, mut legs, magnets, mut wheels): Inputs,
+) {
+    let Some(mut c) = crossing else { return };
+    let Ok(pose) = poses.single() else { return };
+    let pose = pose.0;
+    if let Some(last) = c.last {
+        let (s, co) = pose.z.sin_cos();
+        c.travelled += (pose.x - last.x) * co + (pose.y - last.y) * s;
+    }
+    c.last = Some(pose);
+    let mut extension = [0.0; 3];
+    for (leg, ext, _) in &legs {
+        extension[pair_index(leg.pair)] = ext.0;
+    }
+    let mut attached = [true; 3];
+    for (m, gap) in &magnets {
+        attached[pair_index(m.pair)] &= gap.0 <= m.rest_gap + setup.0.settings.gap_tolerance;
+    }
+    let (lift_margin, now) = c.load.margins(pose.z);
+    c.lift_margin = lift_margin;
+    c.margin_now = match c.machine.lifted() {
+        Some(p) => lift_margin[p.index()],
+        None => now,
+    };
+    let input = CrossingInput {
+        lidar: lidars.iter().find_map(|l| l.0),
+        travelled: c.travelled,
+        extension,
+        attached,
+        lift_margin,
+        fault: safety.is_faulted(),
+        reset: false,
+    };
+    let before = c.machine.phase();
+    let out = c.machine.step(&input);
+    let after = c.machine.phase();
+    if std::mem::discriminant(&before) != std::mem::discriminant(&after) || phase_pair(before) != phase_pair(after) {
+        match after {
+            Phase::Hold { reason, .. } => tracing::warn!(t = clock.now(), %reason, "crossing holds"),
+            _ => tracing::info!(t = clock.now(), phase = ?after, travelled = c.travelled, "crossing"),
+        }
+    }
+    for (leg, _, mut target) in &mut legs {
+        target.0 = out.leg_target[pair_index(leg.pair)];
+    }
+    match out.drive {
+        Drive::Path => {}
+        Drive::Creep(v) => {
+            for (w, mut cmd) in &mut wheels {
+                cmd.0 = v / w.radius;
+            }
+        }
+        Drive::Stop => {
+            for (_, mut cmd) in &mut wheels {
+                cmd.0 = 0.0;
+            }
+        }
+    }
+    // The path waits while the robot stands; creeping moves along it at the path's speed.
+    path.running = !matches!(out.drive, Drive::Stop);
+}
