@@ -602,12 +602,7 @@ mod tests {
     fn holds_wherever_it_is_set_on_the_wall() {
         // Starting positions once made the difference between holding and peeling (a wheel
         // bounced off under the magnets' first shock); the magnets now come on over 50 ms.
-        for (x, y, theta) in [
-            (0.0, 1.0, 1.4),
-            (1.0, 1.0, 1.7),
-            (3.0, -2.0, 0.0),
-            (-1.0, 2.0, 1.0),
-        ] {
+        for (x, y, theta) in [(0.0, 1.0, 1.4), (1.0, 1.0, 1.7), (3.0, -2.0, 0.0), (-1.0, 2.0, 1.0)] {
             let mut robot = paper_robot(true);
             robot.initial = Pose::new(x, y, theta);
             let mut p = Physics::new(&wall(vec![]), &robot, PhysicsSettings::default(), 1e-3);
