@@ -62,10 +62,14 @@ pub struct RobotState {
     pub joint_dq: [f64; 5],
     /// IMU: angular rate (rad/s) then linear acceleration (m/s²), body frame.
     pub imu: [f64; 6],
+    /// Magnet pulls at their gaps, N (0 from a backend that does not model forces).
+    pub magnet_pull: [f64; 6],
+    /// Forward lidar range to an obstacle, m (valid when `lidar_valid` is 1).
+    pub lidar_range: f64,
     /// 1 if `imu` holds a measurement, 0 if this backend has no IMU.
     pub imu_valid: u32,
-    /// Padding, always 0.
-    pub reserved: u32,
+    /// 1 if the lidar sees an obstacle within its range.
+    pub lidar_valid: u32,
 }
 
 impl RobotState {
@@ -81,8 +85,10 @@ impl RobotState {
             joint_q: [0.0; 5],
             joint_dq: [0.0; 5],
             imu: [0.0; 6],
+            magnet_pull: [0.0; 6],
+            lidar_range: 0.0,
             imu_valid: 0,
-            reserved: 0,
+            lidar_valid: 0,
         }
     }
 }
@@ -202,7 +208,7 @@ mod tests {
         assert_eq!(std::mem::size_of::<Text>(), 128);
         assert_eq!(
             std::mem::size_of::<RobotState>(),
-            8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6) + 8
+            8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6 + 6 + 1) + 8
         );
         assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8);
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);

@@ -25,8 +25,8 @@ use ferroclimb_core::{
     ControlClock, FaultCause, Safety, Tick, TickSet,
     ecs::{App, Plugin},
     robot::{
-        ArmJoint, ArmJointCommand, JointState, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap,
-        PoseMeasurement, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        ArmJoint, ArmJointCommand, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap,
+        MagnetPull, PoseMeasurement, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_ipc::{
@@ -381,8 +381,9 @@ type StateQueries<'w, 's> = (
     Query<'w, 's, &'static PoseMeasurement>,
     Query<'w, 's, (&'static Wheel, &'static WheelSpeed)>,
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension)>,
-    Query<'w, 's, (&'static Magnet, &'static MagnetGap)>,
+    Query<'w, 's, (&'static Magnet, &'static MagnetGap, Option<&'static MagnetPull>)>,
     Query<'w, 's, (&'static ArmJoint, &'static JointState)>,
+    Query<'w, 's, &'static LidarRange>,
 );
 
 fn stamp_ns(clock: &ControlClock) -> u64 {
@@ -392,7 +393,7 @@ fn stamp_ns(clock: &ControlClock) -> u64 {
 /// Estimate (simulator): the measurements of tick k as `RobotState` k.
 fn publish_state(
     mut link: NonSendMut<SimLink>,
-    (poses, wheels, legs, magnets, joints): StateQueries,
+    (poses, wheels, legs, magnets, joints, lidars): StateQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
 ) {
@@ -406,8 +407,13 @@ fn publish_state(
     for (l, ext) in &legs {
         s.lift_leg_extension[leg_index(l.pair)] = ext.0;
     }
-    for (m, gap) in &magnets {
+    for (m, gap, pull) in &magnets {
         s.magnet_gap[wheel_index(m.pair, m.side)] = gap.0;
+        s.magnet_pull[wheel_index(m.pair, m.side)] = pull.map_or(0.0, |p| p.0);
+    }
+    if let Some(range) = lidars.iter().find_map(|l| l.0) {
+        s.lidar_range = range;
+        s.lidar_valid = 1;
     }
     for (j, state) in &joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
@@ -574,8 +580,9 @@ type MeasuredQueries<'w, 's> = (
     Query<'w, 's, &'static mut PoseMeasurement>,
     Query<'w, 's, (&'static Wheel, &'static mut WheelSpeed)>,
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
-    Query<'w, 's, (&'static Magnet, &'static mut MagnetGap)>,
+    Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
     Query<'w, 's, (&'static ArmJoint, &'static mut JointState)>,
+    Query<'w, 's, &'static mut LidarRange>,
 );
 
 /// Sense (controller): takes a reset, then waits for state k and writes it into the
@@ -583,7 +590,7 @@ type MeasuredQueries<'w, 's> = (
 /// that state's tick.
 fn apply_state(
     link: NonSend<CtrlLink>,
-    (mut poses, mut wheels, mut legs, mut magnets, mut joints): MeasuredQueries,
+    (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars): MeasuredQueries,
     mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
 ) {
@@ -630,8 +637,14 @@ fn apply_state(
     for (l, mut ext) in &mut legs {
         ext.0 = s.lift_leg_extension[leg_index(l.pair)];
     }
-    for (m, mut gap) in &mut magnets {
+    for (m, mut gap, pull) in &mut magnets {
         gap.0 = s.magnet_gap[wheel_index(m.pair, m.side)];
+        if let Some(mut pull) = pull {
+            pull.0 = s.magnet_pull[wheel_index(m.pair, m.side)];
+        }
+    }
+    for mut range in &mut lidars {
+        range.0 = (s.lidar_valid == 1).then_some(s.lidar_range);
     }
     for (j, mut state) in &mut joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {

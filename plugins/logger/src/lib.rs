@@ -58,7 +58,8 @@ pub type Counts = BTreeMap<String, u64>;
 fn state_json(s: &RobotState) -> Value {
     json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "pose": s.pose, "wheel_speed": s.wheel_speed,
            "lift_leg_extension": s.lift_leg_extension, "magnet_gap": s.magnet_gap, "joint_q": s.joint_q,
-           "joint_dq": s.joint_dq, "imu": s.imu, "imu_valid": s.imu_valid})
+           "joint_dq": s.joint_dq, "imu": s.imu, "imu_valid": s.imu_valid, "magnet_pull": s.magnet_pull,
+           "lidar_range": s.lidar_range, "lidar_valid": s.lidar_valid})
 }
 
 fn command_json(c: &ActuatorCommand) -> Value {
@@ -126,8 +127,9 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
                     "joint_q",
                     "joint_dq",
                     "imu",
+                    "magnet_pull",
                 ],
-                &["seq", "stamp_ns", "imu_valid"],
+                &["seq", "stamp_ns", "imu_valid", "lidar_range", "lidar_valid"],
                 &[],
             ),
         )?,
