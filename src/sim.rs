@@ -5,8 +5,8 @@ use bevy_app::App;
 use ferroclimb_bridge::{CtrlBridgePlugin, LinkClock, LinkError, LinkSettings, SimBridgePlugin};
 use ferroclimb_control::cnn::{CnnShape, CnnWeights};
 use ferroclimb_core::{
-    ArmSample, ArmTrace, ControlClock, Fault, FaultCause, PlatformSample, PlatformTrace, Safety, SafetyPlugin,
-    TickPlugin, TickRunner, arm::ArmCompensator,
+    ArmSample, ArmTrace, ControlClock, CrossingSample, CrossingTrace, Fault, FaultCause, PlatformSample, PlatformTrace,
+    Safety, SafetyPlugin, TickPlugin, TickRunner, arm::ArmCompensator,
 };
 use ferroclimb_ipc::TopicSet;
 use ferroclimb_model::arm::Joints2;
@@ -124,6 +124,8 @@ pub struct ControllerRun {
     pub samples: Vec<PlatformSample>,
     /// Arm samples, one per control tick until the end or the fault (arm controllers).
     pub arm: Vec<ArmSample>,
+    /// Crossing samples, one per control tick (platform controllers with a crossing).
+    pub crossing: Vec<CrossingSample>,
     /// The fault that stopped the run early, if any.
     pub fault: Option<Fault>,
     /// The CNN's shape and weights at the end of the run, if the controller learns.
@@ -212,6 +214,7 @@ impl Simulation {
                 ticks: ticks as usize,
                 platform: control && !arm,
                 arm: control && arm,
+                crossing: control && matches!(controller, Controller::Platform(p) if p.crossing.is_some()),
             },
         ));
         match &scene.backend {
@@ -342,6 +345,7 @@ impl Simulation {
         let world = self.app.world_mut();
         let samples = std::mem::take(&mut world.resource_mut::<PlatformTrace>().samples);
         let arm = std::mem::take(&mut world.resource_mut::<ArmTrace>().samples);
+        let crossing = std::mem::take(&mut world.resource_mut::<CrossingTrace>().samples);
         let fault = world.resource::<Safety>().fault().cloned();
         let learned = world
             .query::<&ArmCompensator>()
@@ -352,6 +356,7 @@ impl Simulation {
             kind: self.kind,
             samples,
             arm,
+            crossing,
             fault,
             learned,
         }

@@ -4,11 +4,11 @@
 
 use std::path::Path;
 
-use ferroclimb_core::{ArmSample, PlatformSample};
+use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample};
 
 use crate::sim::RunKind;
 
-const MAGIC: &[u8; 8] = b"FCTRACE1";
+const MAGIC: &[u8; 8] = b"FCTRACE2";
 
 /// A run as the launcher needs it: name, kind, samples and the fault text.
 #[derive(Clone, Debug, PartialEq)]
@@ -21,6 +21,8 @@ pub struct RunTrace {
     pub platform: Vec<PlatformSample>,
     /// Arm samples.
     pub arm: Vec<ArmSample>,
+    /// Crossing samples.
+    pub crossing: Vec<CrossingSample>,
     /// The latched fault, as text.
     pub fault: Option<String>,
 }
@@ -77,6 +79,42 @@ fn arm_sample(v: &[f64]) -> ArmSample {
     }
 }
 
+const CROSSING_VALUES: usize = 30;
+
+fn crossing_values(s: &CrossingSample) -> [f64; CROSSING_VALUES] {
+    let mut v = [0.0; CROSSING_VALUES];
+    v[0] = s.t;
+    v[1..4].copy_from_slice(&s.pose);
+    v[4..10].copy_from_slice(&s.wheel_speed);
+    v[10..13].copy_from_slice(&s.leg_extension);
+    v[13..19].copy_from_slice(&s.magnet_gap);
+    v[19..25].copy_from_slice(&s.magnet_pull);
+    v[25] = f64::from(s.phase.0);
+    v[26] = f64::from(s.phase.1);
+    v[27] = s.margin;
+    v[28] = s.lidar;
+    v
+}
+
+fn crossing_sample(v: &[f64]) -> CrossingSample {
+    let take = |a: usize, b: usize| v[a..b].to_vec();
+    let mut s = CrossingSample {
+        t: v[0],
+        pose: [v[1], v[2], v[3]],
+        wheel_speed: [0.0; 6],
+        leg_extension: [v[10], v[11], v[12]],
+        magnet_gap: [0.0; 6],
+        magnet_pull: [0.0; 6],
+        phase: (v[25] as u8, v[26] as u8),
+        margin: v[27],
+        lidar: v[28],
+    };
+    s.wheel_speed.copy_from_slice(&take(4, 10));
+    s.magnet_gap.copy_from_slice(&take(13, 19));
+    s.magnet_pull.copy_from_slice(&take(19, 25));
+    s
+}
+
 /// Writes `trace` to `path` (through a temporary file and a rename).
 pub fn write(path: &Path, trace: &RunTrace) -> std::io::Result<()> {
     let mut out = Vec::with_capacity(64 + 144 * (trace.platform.len() + trace.arm.len()));
@@ -99,6 +137,12 @@ pub fn write(path: &Path, trace: &RunTrace) -> std::io::Result<()> {
     out.extend_from_slice(&(rows.len() as u64).to_le_bytes());
     for row in rows {
         for v in row {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out.extend_from_slice(&(trace.crossing.len() as u64).to_le_bytes());
+    for s in &trace.crossing {
+        for v in crossing_values(s) {
             out.extend_from_slice(&v.to_le_bytes());
         }
     }
@@ -133,8 +177,8 @@ impl<'a> Reader<'a> {
         String::from_utf8(self.take(n)?.to_vec()).ok()
     }
 
-    fn row(&mut self) -> Option<Vec<f64>> {
-        self.take(18 * 8)?
+    fn row(&mut self, n: usize) -> Option<Vec<f64>> {
+        self.take(n * 8)?
             .chunks_exact(8)
             .map(|c| Some(f64::from_le_bytes(c.try_into().ok()?)))
             .collect()
@@ -161,7 +205,11 @@ fn parse(bytes: &[u8]) -> Option<RunTrace> {
     let has_fault = r.take(1)?[0] == 1;
     let fault = r.text()?;
     let n = r.u64()? as usize;
-    let rows: Vec<Vec<f64>> = (0..n).map(|_| r.row()).collect::<Option<_>>()?;
+    let rows: Vec<Vec<f64>> = (0..n).map(|_| r.row(18)).collect::<Option<_>>()?;
+    let m = r.u64()? as usize;
+    let crossing = (0..m)
+        .map(|_| r.row(CROSSING_VALUES).map(|v| crossing_sample(&v)))
+        .collect::<Option<_>>()?;
     let (platform, arm) = match kind {
         RunKind::Platform => (rows.iter().map(|v| platform_sample(v)).collect(), Vec::new()),
         RunKind::Arm => (Vec::new(), rows.iter().map(|v| arm_sample(v)).collect()),
@@ -171,6 +219,7 @@ fn parse(bytes: &[u8]) -> Option<RunTrace> {
         kind,
         platform,
         arm,
+        crossing,
         fault: has_fault.then_some(fault),
     })
 }
@@ -198,6 +247,17 @@ mod tests {
             kind: RunKind::Platform,
             platform: vec![p; 3],
             arm: vec![],
+            crossing: vec![CrossingSample {
+                t: 0.5,
+                pose: [1.0, 2.0, 3.0],
+                wheel_speed: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+                leg_extension: [0.095, 0.0, -1e-9],
+                magnet_gap: [0.1, 0.003, 0.003, 0.003, 0.003, 0.003],
+                magnet_pull: [0.0, 781.25, 1.0, 2.0, 3.0, 4.0],
+                phase: (3, 0),
+                margin: 1.83,
+                lidar: 0.7,
+            }],
             fault: Some("x".into()),
         };
         write(&dir.join("a.trace"), &trace).unwrap();
@@ -218,6 +278,7 @@ mod tests {
             kind: RunKind::Arm,
             platform: vec![],
             arm: vec![a; 2],
+            crossing: vec![],
             fault: None,
         };
         write(&dir.join("b.trace"), &trace).unwrap();

@@ -60,3 +60,12 @@ impl Default for ReferenceClock {
         }
     }
 }
+
+/// What the crossing sequence did this tick, for the record.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct CrossingTelemetry {
+    /// The phase after this tick's step.
+    pub phase: ferroclimb_control::crossing::Phase,
+    /// Adhesion margin of the pairs on the wall (of the others while one is lifted).
+    pub margin: f64,
+}

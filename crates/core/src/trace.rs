@@ -117,3 +117,71 @@ impl ArmTrace {
         }
     }
 }
+
+/// One control tick of a physics run with the crossing sequence, as written to
+/// `<controller>_crossing.csv`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CrossingSample {
+    /// t_k, s.
+    pub t: f64,
+    /// Measured pose (x, y, θ).
+    pub pose: [f64; 3],
+    /// Measured wheel speeds, rad/s (FL, FR, ML, MR, RL, RR).
+    pub wheel_speed: [f64; 6],
+    /// Leg extensions, m (front, middle, rear).
+    pub leg_extension: [f64; 3],
+    /// Magnet gaps, m.
+    pub magnet_gap: [f64; 6],
+    /// Magnet pulls, N.
+    pub magnet_pull: [f64; 6],
+    /// The crossing phase as (kind, pair): see [`phase_code`].
+    pub phase: (u8, u8),
+    /// Adhesion margin of the pairs on the wall.
+    pub margin: f64,
+    /// Lidar range, m (NaN: nothing in range).
+    pub lidar: f64,
+}
+
+/// All crossing samples of a run.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct CrossingTrace {
+    /// The samples in tick order.
+    pub samples: Vec<CrossingSample>,
+}
+
+impl CrossingTrace {
+    /// An empty trace with room for `ticks` samples.
+    pub fn with_capacity(ticks: usize) -> Self {
+        Self {
+            samples: Vec::with_capacity(ticks),
+        }
+    }
+}
+
+/// A crossing phase as numbers for the record: kind 0 Driving, 1 Approach, 2 Lift, 3 Advance,
+/// 4 Lower, 5 Confirm, 6 Hold; pair 0 front, 1 middle, 2 rear, 255 none.
+pub fn phase_code(p: ferroclimb_control::crossing::Phase) -> (u8, u8) {
+    use ferroclimb_control::crossing::Phase;
+    let pair = |p: ferroclimb_control::crossing::Pair| p.index() as u8;
+    match p {
+        Phase::Driving => (0, 255),
+        Phase::Approach(p) => (1, pair(p)),
+        Phase::Lift(p) => (2, pair(p)),
+        Phase::Advance(p) => (3, pair(p)),
+        Phase::Lower(p) => (4, pair(p)),
+        Phase::Confirm { pair: p, .. } => (5, pair(p)),
+        Phase::Hold { .. } => (6, 255),
+    }
+}
+
+/// The name of a phase code, e.g. `lift front`.
+pub fn phase_name((kind, pair): (u8, u8)) -> String {
+    let kind = ["driving", "approach", "lift", "advance", "lower", "confirm", "hold"]
+        .get(usize::from(kind))
+        .copied()
+        .unwrap_or("unknown");
+    match ["front", "middle", "rear"].get(usize::from(pair)) {
+        Some(p) => format!("{kind} {p}"),
+        None => kind.to_string(),
+    }
+}

@@ -8,6 +8,7 @@
 
 pub mod arm;
 pub mod claims;
+pub mod crossing;
 pub mod csv;
 pub mod metrics;
 pub mod plot;
@@ -61,6 +62,8 @@ pub struct RunRecord<'a> {
     pub trace: TraceRef<'a>,
     /// The fault that ended it early, if any.
     pub fault: Option<String>,
+    /// Crossing samples (physics runs with the crossing sequence), else empty.
+    pub crossing: &'a [ferroclimb_core::CrossingSample],
 }
 
 /// The metrics of one run.
@@ -85,6 +88,9 @@ pub struct Outputs {
     /// The paper's claims: §4.1 when the scene has `new` and `traditional`, §4.3 when it has
     /// `cnn` and `smc`.
     pub claims: Vec<Claim>,
+    /// Obstacle-crossing metrics per run that crossed (physics scenes).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub crossing: BTreeMap<String, crossing::CrossingMetrics>,
     /// Files written.
     #[serde(skip)]
     pub files: Vec<PathBuf>,
@@ -99,6 +105,7 @@ pub fn write_outputs(
     d_true: f64,
     runs: &[RunRecord<'_>],
     expanded_scene: &str,
+    gravity: [f64; 3],
 ) -> Result<Outputs, ReportError> {
     std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
         path: dir.display().to_string(),
@@ -111,6 +118,7 @@ pub fn write_outputs(
     };
     put("scene.ron", expanded_scene.as_bytes(), &mut files)?;
     let mut controllers = BTreeMap::new();
+    let mut crossing_metrics = BTreeMap::new();
     let (mut platform, mut arms) = (Vec::new(), Vec::new());
     for r in runs {
         let (text, metrics) = match r.trace {
@@ -137,6 +145,26 @@ pub fn write_outputs(
         };
         put(&format!("{}.csv", r.name), text.as_bytes(), &mut files)?;
         controllers.insert(r.name.to_string(), metrics);
+        if !r.crossing.is_empty() {
+            put(
+                &format!("{}_crossing.csv", r.name),
+                crossing::crossing_csv(r.crossing).as_bytes(),
+                &mut files,
+            )?;
+            crossing_metrics.insert(
+                r.name.to_string(),
+                crossing::CrossingMetrics::compute(r.crossing, gravity),
+            );
+            let png = dir.join(format!("{}_legs.png", r.name));
+            crossing::leg_timeline(
+                &png,
+                &[plot::Series {
+                    name: r.name,
+                    samples: r.crossing,
+                }],
+            )?;
+            files.push(png);
+        }
     }
     let mut claims = Vec::new();
     if let (Some(ControllerMetrics::Platform(n)), Some(ControllerMetrics::Platform(t))) =
@@ -162,6 +190,7 @@ pub fn write_outputs(
         dt,
         controllers,
         claims,
+        crossing: crossing_metrics,
         files: Vec::new(),
     };
     let json = serde_json::to_string_pretty(&outputs).map_err(|e| ReportError::Plot {

@@ -37,6 +37,12 @@ impl Timed for PlatformSample {
     }
 }
 
+impl Timed for ferroclimb_core::CrossingSample {
+    fn t(&self) -> f64 {
+        self.t
+    }
+}
+
 impl Timed for ArmSample {
     fn t(&self) -> f64 {
         self.t
@@ -60,10 +66,10 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
 
 /// One panel of a time plot: its title, the signal it shows and, optionally, a reference
 /// drawn in black from the first run.
-type Panel<'a, T> = (&'a str, &'a dyn Fn(&T) -> f64, Option<&'a dyn Fn(&T) -> f64>);
+pub type Panel<'a, T> = (&'a str, &'a dyn Fn(&T) -> f64, Option<&'a dyn Fn(&T) -> f64>);
 
 /// A grid of time plots: one panel per (title, signal), every controller in each panel.
-fn time_panels<T: Timed>(
+pub fn time_panels<T: Timed>(
     path: &Path,
     caption: &str,
     panels: &[Panel<'_, T>],

@@ -8,7 +8,7 @@ use ferroclimb_control::crossing::{CrossingConfig, CrossingInput, CrossingMachin
 use ferroclimb_core::{
     Safety, Tick, TickSet,
     ecs::*,
-    platform::ReferenceClock,
+    platform::{CrossingTelemetry, ReferenceClock},
     robot::{
         Body, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, PoseMeasurement, Wheel,
         WheelPair, WheelSpeedCommand,
@@ -136,6 +136,10 @@ impl Plugin for CrossingPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(Setup(*self))
             .init_resource::<ReferenceClock>()
+            .insert_resource(CrossingTelemetry {
+                phase: Phase::Driving,
+                margin: f64::INFINITY,
+            })
             .add_systems(bevy_app::Startup, init_crossing)
             .add_systems(Tick, cross_obstacles.in_set(TickSet::Actuate).after(WheelCommands));
     }
@@ -217,6 +221,7 @@ fn cross_obstacles(
     crossing: Option<ResMut<Crossing>>,
     setup: Res<Setup>,
     mut path: ResMut<ReferenceClock>,
+    mut telemetry: ResMut<CrossingTelemetry>,
     safety: Res<Safety>,
     clock: Res<ferroclimb_core::ControlClock>,
     (poses, lidars, mut legs, magnets, mut wheels): Inputs,
@@ -279,4 +284,8 @@ fn cross_obstacles(
     }
     // The path waits while the robot stands; creeping moves along it at the path's speed.
     path.running = !matches!(out.drive, Drive::Stop);
+    *telemetry = CrossingTelemetry {
+        phase: after,
+        margin: c.margin_now,
+    };
 }

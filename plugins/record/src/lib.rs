@@ -5,8 +5,14 @@
 //! never does I/O. The trace is preallocated for the run, so recording does not allocate.
 
 use ferroclimb_core::{
-    ArmSample, ArmTrace, ControlClock, PlatformSample, PlatformTrace, Tick, TickSet, arm::ArmTelemetry, ecs::*,
-    platform::PlatformTelemetry, robot::PoseMeasurement,
+    ArmSample, ArmTrace, ControlClock, CrossingSample, CrossingTrace, PlatformSample, PlatformTrace, Tick, TickSet,
+    arm::ArmTelemetry,
+    ecs::*,
+    platform::{CrossingTelemetry, PlatformTelemetry},
+    robot::{
+        LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Side, Wheel, WheelPair,
+        WheelSpeed,
+    },
 };
 
 /// Records one sample per tick in which a controller produced a step.
@@ -18,6 +24,8 @@ pub struct TracePlugin {
     pub platform: bool,
     /// Record the arm controller.
     pub arm: bool,
+    /// Record the crossing sequence and the physics readings.
+    pub crossing: bool,
 }
 
 impl Plugin for TracePlugin {
@@ -30,6 +38,10 @@ impl Plugin for TracePlugin {
         }
         if self.arm {
             app.add_systems(Tick, record_arm.in_set(TickSet::Record));
+        }
+        app.insert_resource(CrossingTrace::with_capacity(room(self.crossing)));
+        if self.crossing {
+            app.add_systems(Tick, record_crossing.in_set(TickSet::Record));
         }
     }
 }
@@ -57,4 +69,56 @@ fn record_arm(telemetry: Query<&ArmTelemetry>, clock: Res<ControlClock>, mut tra
         &sample.reference,
         &sample.step,
     ));
+}
+
+/// Index of a wheel or magnet in the per-wheel arrays (FL, FR, ML, MR, RL, RR).
+fn wheel_index(pair: WheelPair, side: Side) -> usize {
+    let p = match pair {
+        WheelPair::Front => 0,
+        WheelPair::Middle => 1,
+        WheelPair::Rear => 2,
+    };
+    2 * p + usize::from(side == Side::Right)
+}
+
+type CrossingQueries<'w, 's> = (
+    Query<'w, 's, &'static PoseMeasurement>,
+    Query<'w, 's, (&'static Wheel, &'static WheelSpeed)>,
+    Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension)>,
+    Query<'w, 's, (&'static Magnet, &'static MagnetGap, Option<&'static MagnetPull>)>,
+    Query<'w, 's, &'static LidarRange>,
+);
+
+fn record_crossing(
+    telemetry: Option<Res<CrossingTelemetry>>,
+    (poses, wheels, legs, magnets, lidars): CrossingQueries,
+    clock: Res<ControlClock>,
+    mut trace: ResMut<CrossingTrace>,
+) {
+    let (Some(telemetry), Ok(pose)) = (telemetry, poses.single()) else {
+        return;
+    };
+    let mut s = CrossingSample {
+        t: clock.now(),
+        pose: pose.0.into(),
+        wheel_speed: [0.0; 6],
+        leg_extension: [0.0; 3],
+        magnet_gap: [0.0; 6],
+        magnet_pull: [0.0; 6],
+        phase: ferroclimb_core::trace::phase_code(telemetry.phase),
+        margin: telemetry.margin,
+        lidar: lidars.iter().find_map(|l| l.0).unwrap_or(f64::NAN),
+    };
+    for (w, speed) in &wheels {
+        s.wheel_speed[wheel_index(w.pair, w.side)] = speed.0;
+    }
+    for (l, e) in &legs {
+        s.leg_extension[wheel_index(l.pair, Side::Left) / 2] = e.0;
+    }
+    for (m, gap, pull) in &magnets {
+        let i = wheel_index(m.pair, m.side);
+        s.magnet_gap[i] = gap.0;
+        s.magnet_pull[i] = pull.map_or(0.0, |p| p.0);
+    }
+    trace.samples.push(s);
 }

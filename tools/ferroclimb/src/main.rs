@@ -447,6 +447,7 @@ fn trace_of(r: ferroclimb::ControllerRun) -> RunTrace {
         kind: r.kind,
         platform: r.samples,
         arm: r.arm,
+        crossing: r.crossing,
         fault: r.fault.map(|f| f.to_string()),
     }
 }
@@ -473,8 +474,10 @@ fn write(loaded: LoadedScene, dir: PathBuf, runs: Vec<RunTrace>) -> Result<Execu
                 RunKind::Arm => TraceRef::Arm(&r.arm),
             },
             fault: r.fault.clone(),
+            crossing: &r.crossing,
         })
         .collect();
+    let g = ferroclimb::physics_scene::surface_gravity(s);
     let outputs = report::write_outputs(
         &dir,
         &s.name,
@@ -482,6 +485,7 @@ fn write(loaded: LoadedScene, dir: PathBuf, runs: Vec<RunTrace>) -> Result<Execu
         s.robot.body.centroid_offset.get(),
         &records,
         &scene::expand(s),
+        [g.x, g.y, g.z],
     )
     .map_err(|e| e.to_string())?;
     Ok(Executed {
@@ -539,6 +543,20 @@ fn print_summary(executed: Executed) -> Result<(), String> {
                 num(m.total_variation_tau_1_10s["tau2"]),
                 num(m.total_variation_tau_1_10s["tau3"]),
             ),
+        }
+        if let Some(c) = outputs.crossing.get(&r.name) {
+            println!(
+                "  {:<24} crossing: {} obstacle(s) crossed in {}; min adhesion margin {:.2}; max slip down {:.1} mm; \
+                 max gap on the wall {:.1} mm; max lift {:.1} mm; ends {}",
+                "",
+                c.crossings,
+                show(c.crossing_time_s),
+                c.min_adhesion_margin,
+                c.max_slip_down_m * 1e3,
+                c.max_gap_on_wall_m * 1e3,
+                c.max_lift_m * 1e3,
+                c.final_phase
+            );
         }
     }
     if !outputs.claims.is_empty() {
