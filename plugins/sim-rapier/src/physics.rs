@@ -420,6 +420,12 @@ impl Physics {
         }
     }
 
+    /// The scene queries a step ends with (six magnet gaps), alone: for benchmarks that split
+    /// a step into solver and queries.
+    pub fn measure_only(&mut self) {
+        self.measure_gaps();
+    }
+
     /// Ray casts from every magnet face along the leg's −z: the air gap, clamped at the rest
     /// gap (the wheel rim holds the magnet off; contact penetration must not feed back).
     fn measure_gaps(&mut self) {

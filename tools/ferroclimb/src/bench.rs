@@ -58,6 +58,9 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         "scene `{}`, run `{}`, {ticks} ticks per run, {runs} runs\n",
         s.name, plan.name
     );
+    if let Some(plugin) = ferroclimb::physics_scene::rapier_plugin(s) {
+        return physics(s, &plan, plugin, ticks.min(20_000), runs);
+    }
     match &plan.controller {
         Controller::Platform(_) => {
             let bare = || bare::from_scene(s, 0).ok_or("the first controller is not a platform controller");
@@ -181,5 +184,53 @@ fn compare<B>(
     show("  bare functions", "ms", 1e6, &br);
     show("  ECS (build app + run + trace)", "ms", 1e6, &er);
     println!("  ECS / bare = {:.2}x\n", er.median / br.median);
+    Ok(())
+}
+
+/// A physics scene: the rapier step alone (and its ray casts), against the whole ECS tick of
+/// the scene's first run; the real-time factor is dt over the median tick.
+fn physics(
+    s: &ferroclimb::scene::Scene,
+    plan: &ferroclimb::RunPlan,
+    plugin: ferroclimb_sim_rapier::RapierBackendPlugin,
+    ticks: usize,
+    runs: usize,
+) -> Result<(), String> {
+    use ferroclimb_sim_rapier::physics::Physics;
+    let dt = s.run.dt.get();
+    let runs = runs.clamp(1, 5);
+    let (mut step, mut rays, mut tick) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..runs {
+        let mut p = Physics::new(&plugin.world, &plugin.robot, plugin.settings, dt);
+        // Climb straight at 0.03 m/s, as the scene's path does before its obstacle.
+        let w = 0.03 / plugin.robot.pairs[1].radius;
+        for _ in 0..ticks {
+            let t0 = Instant::now();
+            p.step([Some(w); 6], [0.0; 3], dt);
+            step.push(t0.elapsed().as_nanos() as f64);
+            let t0 = Instant::now();
+            p.measure_only();
+            black_box(p.lidar_range(2.0));
+            rays.push(t0.elapsed().as_nanos() as f64);
+        }
+        let mut sim = Simulation::planned(s, plan).map_err(|e| e.to_string())?;
+        for _ in 0..ticks {
+            let t0 = Instant::now();
+            sim.step();
+            tick.push(t0.elapsed().as_nanos() as f64);
+        }
+    }
+    let (step, rays, tick) = (stats(step), stats(rays), stats(tick));
+    println!("{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick)\n", plugin.settings.substeps);
+    show("rapier step (solver + 6 magnet ray casts)", "µs", 1e3, &step);
+    show("  of it: 6 magnet rays + the lidar ray", "µs", 1e3, &rays);
+    show("whole ECS tick (sense, SMC, crossing, physics, record)", "µs", 1e3, &tick);
+    println!(
+        "\nreal-time factor (dt / median tick): {:.1}× (physics alone {:.1}×); ECS / physics = {:.2}×; rays {:.0} % of a step",
+        dt * 1e9 / tick.median,
+        dt * 1e9 / step.median,
+        tick.median / step.median,
+        100.0 * rays.median / step.median
+    );
     Ok(())
 }
