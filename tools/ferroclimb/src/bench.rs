@@ -221,10 +221,18 @@ fn physics(
         }
     }
     let (step, rays, tick) = (stats(step), stats(rays), stats(tick));
-    println!("{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick)\n", plugin.settings.substeps);
+    println!(
+        "{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick)\n",
+        plugin.settings.substeps
+    );
     show("rapier step (solver + 6 magnet ray casts)", "µs", 1e3, &step);
     show("  of it: 6 magnet rays + the lidar ray", "µs", 1e3, &rays);
-    show("whole ECS tick (sense, SMC, crossing, physics, record)", "µs", 1e3, &tick);
+    show(
+        "whole ECS tick (sense, SMC, crossing, physics, record)",
+        "µs",
+        1e3,
+        &tick,
+    );
     println!(
         "\nreal-time factor (dt / median tick): {:.1}× (physics alone {:.1}×); ECS / physics = {:.2}×; rays {:.0} % of a step",
         dt * 1e9 / tick.median,

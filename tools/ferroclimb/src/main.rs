@@ -545,12 +545,14 @@ fn print_summary(executed: Executed) -> Result<(), String> {
             ),
         }
         if let Some(c) = outputs.crossing.get(&r.name) {
+            let crossed = match c.crossing_time_s {
+                Some(t) if c.crossings > 0 => format!("{} obstacle(s) crossed, the first in {t:.3} s", c.crossings),
+                _ => "no obstacle crossed".to_string(),
+            };
             println!(
-                "  {:<24} crossing: {} obstacle(s) crossed in {}; min adhesion margin {:.2}; max slip down {:.1} mm; \
+                "  {:<24} crossing: {crossed}; min adhesion margin {:.2}; max slip down {:.1} mm; \
                  max gap on the wall {:.1} mm; max lift {:.1} mm; ends {}",
                 "",
-                c.crossings,
-                show(c.crossing_time_s),
                 c.min_adhesion_margin,
                 c.max_slip_down_m * 1e3,
                 c.max_gap_on_wall_m * 1e3,
