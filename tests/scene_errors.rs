@@ -262,3 +262,16 @@ fn a_deployment_names_each_process_once_and_its_watchdog_waits_a_tick_or_more() 
     assert!(err.starts_with(&format!("scene.ron:{l}:{c}: ")), "{err}");
     assert!(err.contains("`Lockstep`") && err.contains("`WallClock`"), "{err}");
 }
+
+#[test]
+fn every_scene_in_the_repository_checks() {
+    let mut checked = 0;
+    for entry in std::fs::read_dir(common::root().join("scenes")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "ron") {
+            scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 7, "{checked} scenes");
+}

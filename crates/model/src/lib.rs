@@ -19,4 +19,4 @@ pub mod reference;
 
 pub use integrate::rk4_step;
 pub use platform::{DiffDrive, Pose, TrackingError, Twist};
-pub use reference::{ConstantTwistPath, ReferenceSample, ReferenceTrajectory};
+pub use reference::{ConstantTwistPath, PathPiece, PresetPath, ReferenceSample, ReferenceTrajectory};

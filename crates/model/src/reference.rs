@@ -57,7 +57,116 @@ impl ConstantTwistPath {
     }
 }
 
+/// The most segments a preset path may have.
+pub const MAX_SEGMENTS: usize = 8;
+
+/// One piece of a preset path: the platform model under a constant twist for a while.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathSegment {
+    /// The piece, from its start pose.
+    pub path: ConstantTwistPath,
+    /// When it starts, s.
+    pub t0: f64,
+    /// How long it lasts, s.
+    pub duration: f64,
+}
+
+/// A preset path (§4.2): lines and arcs one after another at one speed, as the operator sets
+/// them on the upper computer; after its end the reference stands at the end pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PresetPath {
+    segments: [PathSegment; MAX_SEGMENTS],
+    len: usize,
+}
+
+/// A piece of a preset path as the operator writes it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PathPiece {
+    /// Straight ahead for this length, m.
+    Line(f64),
+    /// An arc of this radius (m) through this angle (rad, positive to the left).
+    Arc(f64, f64),
+}
+
+impl PresetPath {
+    /// The path from `start` through `pieces` at `speed` (m/s), with the reference model's
+    /// offset `d`; `None` with no piece, more than [`MAX_SEGMENTS`], or a speed, length or
+    /// radius that is not positive.
+    pub fn new(start: Pose, pieces: &[PathPiece], speed: f64, d: f64) -> Option<Self> {
+        if pieces.is_empty() || pieces.len() > MAX_SEGMENTS || speed.is_nan() || speed <= 0.0 {
+            return None;
+        }
+        let first = ConstantTwistPath::new(start, Twist::new(0.0, 0.0), d);
+        let mut segments = [PathSegment {
+            path: first,
+            t0: 0.0,
+            duration: 0.0,
+        }; MAX_SEGMENTS];
+        let (mut at, mut t0) = (start, 0.0);
+        for (i, piece) in pieces.iter().enumerate() {
+            let (twist, duration) = match *piece {
+                PathPiece::Line(l) if l > 0.0 => (Twist::new(speed, 0.0), l / speed),
+                PathPiece::Arc(r, a) if r > 0.0 && a != 0.0 => {
+                    (Twist::new(speed, speed / r * a.signum()), a.abs() * r / speed)
+                }
+                _ => return None,
+            };
+            let path = ConstantTwistPath::new(at, twist, d);
+            segments[i] = PathSegment { path, t0, duration };
+            at = path.pose(duration);
+            t0 += duration;
+        }
+        Some(Self {
+            segments,
+            len: pieces.len(),
+        })
+    }
+
+    /// The segments in order.
+    pub fn segments(&self) -> &[PathSegment] {
+        &self.segments[..self.len]
+    }
+
+    /// How long the path takes, s.
+    pub fn duration(&self) -> f64 {
+        self.segments().last().map_or(0.0, |s| s.t0 + s.duration)
+    }
+
+    /// The pose at the end of the path.
+    pub fn end(&self) -> Pose {
+        self.segments()
+            .last()
+            .map_or(Pose::zeros(), |s| s.path.pose(s.duration))
+    }
+
+    /// The reference at time t: the segment's pose and twist; standing at the end after it.
+    pub fn at(&self, t: f64) -> ReferenceSample {
+        let segs = self.segments();
+        match segs.iter().rev().find(|s| t >= s.t0) {
+            Some(s) if t < s.t0 + s.duration => ReferenceSample {
+                pose: s.path.pose(t - s.t0),
+                twist: s.path.twist,
+                dv_d: 0.0,
+            },
+            Some(_) if t >= self.duration() => ReferenceSample {
+                pose: self.end(),
+                twist: Twist::new(0.0, 0.0),
+                dv_d: 0.0,
+            },
+            // Between pieces only by rounding: the next piece's start.
+            _ => ReferenceSample {
+                pose: segs[0].path.pose(0.0),
+                twist: segs[0].path.twist,
+                dv_d: 0.0,
+            },
+        }
+    }
+}
+
 /// A reference trajectory, evaluated in closed form.
+// A preset path is stored inline (about 0.7 KiB) so the reference stays `Copy` and a tick never
+// allocates; there is one per controller.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ReferenceTrajectory {
     /// The platform model under constant (v_d, ω_d): the reference the controller can
@@ -66,6 +175,8 @@ pub enum ReferenceTrajectory {
     /// The paper's printed reference x_d = cos t, y_d = sin t, θ_d = t with the given
     /// (v_d, ω_d); kept for comparison, it is inconsistent with v_d = 1.5, ω_d = 1.
     Literal { twist: Twist },
+    /// A preset path of lines and arcs at one speed (§4.2).
+    Preset(PresetPath),
 }
 
 impl ReferenceTrajectory {
@@ -82,6 +193,7 @@ impl ReferenceTrajectory {
                 twist,
                 dv_d: 0.0,
             },
+            Self::Preset(path) => path.at(t),
         }
     }
 }
@@ -106,6 +218,38 @@ mod tests {
             let y = 1.5 * (1.0 - t.cos()) + d * t.sin();
             assert!((p.x - x).abs() < 1e-12 && (p.y - y).abs() < 1e-12 && (p.z - t).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn a_preset_path_is_continuous_follows_its_pieces_and_stops_at_its_end() {
+        use std::f64::consts::FRAC_PI_2;
+        let start = Pose::new(1.0, 1.0, FRAC_PI_2);
+        let pieces = [
+            PathPiece::Line(0.3),
+            PathPiece::Arc(0.4, -FRAC_PI_2),
+            PathPiece::Line(0.2),
+        ];
+        let v = 0.7 / 60.0;
+        let p = PresetPath::new(start, &pieces, v, 0.0).unwrap();
+        let length = 0.3 + 0.4 * FRAC_PI_2 + 0.2;
+        assert!((p.duration() - length / v).abs() < 1e-9);
+        // Up 0.3, a right quarter turn of radius 0.4, then 0.2 to the right.
+        let end = p.end();
+        assert!(
+            (end.x - 1.6).abs() < 1e-12 && (end.y - 1.7).abs() < 1e-12 && end.z.abs() < 1e-12,
+            "{end:?}"
+        );
+        let mut last = p.at(0.0).pose;
+        for k in 1..=2000 {
+            let q = p.at(k as f64 * p.duration() / 2000.0).pose;
+            assert!(((q.x - last.x).powi(2) + (q.y - last.y).powi(2)).sqrt() <= 1.01 * length / 2000.0);
+            last = q;
+        }
+        let after = p.at(p.duration() + 5.0);
+        assert_eq!(after.pose, end);
+        assert_eq!(after.twist, Twist::new(0.0, 0.0));
+        assert!(PresetPath::new(start, &[], v, 0.0).is_none());
+        assert!(PresetPath::new(start, &[PathPiece::Arc(0.0, 1.0)], v, 0.0).is_none());
     }
 
     #[test]

@@ -63,8 +63,28 @@ pub struct PlatformMetrics {
     pub max_error_after_2s: BySignal<Option<f64>>,
     /// RMS of x_e, y_e, θ_e after 2 s (`null` if the run ended before).
     pub rms_error_after_2s: BySignal<Option<f64>>,
+    /// For a reference that ends and stands (a preset path, §4.2): the first time the
+    /// measured position is within 10 mm of the path's end, s (`null` if never). Absent for
+    /// references that never stop.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path_end_reached_s: Option<Option<f64>>,
+    /// For such a reference: the distance from the path's end at the last tick, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path_end_error_m: Option<f64>,
     /// The latched fault that ended the run early, if any.
     pub fault: Option<String>,
+}
+
+/// When the reference stands still at the end of the run: the first time the position is
+/// within `tol` m of its end (if ever), and the distance from it at the last tick.
+fn path_end(samples: &[PlatformSample], tol: f64) -> Option<(Option<f64>, f64)> {
+    let last = samples.last()?;
+    if last.twist_d != [0.0, 0.0] {
+        return None;
+    }
+    let end = last.pose_d;
+    let dist = |s: &PlatformSample| (s.pose[0] - end[0]).hypot(s.pose[1] - end[1]);
+    Some((samples.iter().find(|s| dist(s) < tol).map(|s| s.t), dist(last)))
 }
 
 /// Column views of a trace.
@@ -124,6 +144,8 @@ impl PlatformMetrics {
             rms_error_after_2s: ["x_e", "y_e", "theta_e"]
                 .map(|n| (n, m::rms_between(&c.t, sig(n), 2.0, end)))
                 .into(),
+            path_end_reached_s: path_end(samples, 0.010).map(|p| p.0),
+            path_end_error_m: path_end(samples, 0.010).map(|p| p.1),
             fault,
         }
     }

@@ -632,6 +632,38 @@ pub enum Reference {
         /// ω_d, rad/s.
         omega_d: Real,
     },
+    /// A preset path as the operator sets it (§4.2): lines and arcs in mm at a speed in
+    /// mm/min, from `start`; the reference stands at the end afterwards.
+    Preset {
+        /// Start pose.
+        start: PoseSpec,
+        /// Speed along the path, mm/min (the robot's limit is 1800).
+        speed_mm_min: Positive,
+        /// The pieces, at most 8.
+        pieces: Vec<PieceSpec>,
+        /// d of the reference model, m.
+        #[serde(default = "zero_real")]
+        d: Real,
+    },
+}
+
+/// A piece of a preset path.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Piece")]
+pub enum PieceSpec {
+    /// Straight ahead.
+    Line {
+        /// Length, mm.
+        mm: Positive,
+    },
+    /// An arc.
+    Arc {
+        /// Radius, mm.
+        radius_mm: Positive,
+        /// Angle, degrees, positive to the left.
+        degrees: Real,
+    },
 }
 
 /// Reaching laws.

@@ -10,7 +10,9 @@ use ferroclimb_core::{
         SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
     },
 };
-use ferroclimb_model::{ConstantTwistPath, DiffDrive, Pose, ReferenceTrajectory, Twist, magnet::PullCurve};
+use ferroclimb_model::{
+    ConstantTwistPath, DiffDrive, PathPiece, Pose, PresetPath, ReferenceTrajectory, Twist, magnet::PullCurve,
+};
 
 use crate::{
     schema::{self, AdaptiveLawName, JointKindName, PairName, Part, PullSpec, ReachingLawSpec, Reference, SensorSpec},
@@ -86,6 +88,31 @@ pub fn reference(spec: &Reference) -> ReferenceTrajectory {
         Reference::Literal { v_d, omega_d } => ReferenceTrajectory::Literal {
             twist: Twist::new(v_d.get(), omega_d.get()),
         },
+        Reference::Preset {
+            start,
+            speed_mm_min,
+            pieces,
+            d,
+        } => {
+            let pieces: Vec<PathPiece> = pieces.iter().map(path_piece).collect();
+            // Validation checks what `PresetPath::new` refuses; the fallback only keeps this total.
+            match PresetPath::new(pose(start), &pieces, speed_mm_min.get() / 60_000.0, d.get()) {
+                Some(path) => ReferenceTrajectory::Preset(path),
+                None => {
+                    ReferenceTrajectory::Consistent(ConstantTwistPath::new(pose(start), Twist::new(0.0, 0.0), d.get()))
+                }
+            }
+        }
+    }
+}
+
+/// A preset path's piece in SI units.
+pub fn path_piece(p: &schema::PieceSpec) -> PathPiece {
+    match *p {
+        schema::PieceSpec::Line { mm } => PathPiece::Line(mm.get() / 1000.0),
+        schema::PieceSpec::Arc { radius_mm, degrees } => {
+            PathPiece::Arc(radius_mm.get() / 1000.0, degrees.get().to_radians())
+        }
     }
 }
 

@@ -174,6 +174,33 @@ pub fn scene(
         }
         match c {
             Controller::Platform(p) => {
+                if let crate::schema::Reference::Preset {
+                    pieces, speed_mm_min, ..
+                } = &p.reference
+                {
+                    let zero_arc = pieces
+                        .iter()
+                        .any(|x| matches!(x, crate::schema::PieceSpec::Arc { degrees, .. } if degrees.get() == 0.0));
+                    if pieces.is_empty() || pieces.len() > ferroclimb_model::reference::MAX_SEGMENTS || zero_arc {
+                        return Err(err(
+                            &["controllers", "pieces"],
+                            format!(
+                                "controller `{name}`: a preset path of {} piece(s); expected 1 to {} lines and arcs with a non-zero angle",
+                                pieces.len(),
+                                ferroclimb_model::reference::MAX_SEGMENTS
+                            ),
+                        ));
+                    }
+                    if speed_mm_min.get() > 1800.0 {
+                        return Err(err(
+                            &["controllers", "speed_mm_min"],
+                            format!(
+                                "controller `{name}`: speed {} mm/min; expected at most the robot's 1800 mm/min",
+                                speed_mm_min.get()
+                            ),
+                        ));
+                    }
+                }
                 if let Some(c) = &p.crossing {
                     if !physics {
                         return Err(err(
