@@ -147,3 +147,26 @@ fn the_same_scene_twice_gives_the_same_numbers() {
     assert_eq!(a.samples.len(), 25_000);
     assert!(a.samples == b.samples, "two runs of one scene differ");
 }
+
+#[test]
+fn the_imu_feels_gravity_along_the_wall_and_no_rotation_while_it_climbs_steadily() {
+    let scene = wall_seam("wall-seam-imu", None, Some(1.0));
+    let mut sim = simulation(&scene);
+    // The mean over the last 0.5 s: contacts make single samples ripple.
+    let mut imu = ferroclimb::core::robot::ImuMeasurement::default();
+    for k in 0..1000 {
+        sim.step();
+        if k >= 500 {
+            let w = sim.world_mut();
+            let now = *w.query::<&ferroclimb::core::robot::ImuMeasurement>().single(w).unwrap();
+            for i in 0..3 {
+                imu.gyro[i] += now.gyro[i] / 500.0;
+                imu.accel[i] += now.accel[i] / 500.0;
+            }
+        }
+    }
+    // Facing up a vertical wall: gravity is along −x of the body, so the specific force is +g.
+    assert!((imu.accel[0] - 9.81).abs() < 0.3, "{imu:?}");
+    assert!(imu.accel[1].abs() < 0.3 && imu.accel[2].abs() < 0.3, "{imu:?}");
+    assert!(imu.gyro.iter().all(|g| g.abs() < 0.05), "{imu:?}");
+}

@@ -215,3 +215,13 @@ pub struct LidarMaxRange(pub f64);
 /// A magnet's pull at its measured gap, N (physics backends; 0 while switched off).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
 pub struct MagnetPull(pub f64);
+
+/// The IMU's latest reading in the body frame: angular rate (rad/s) and specific force (m/s²;
+/// at rest it is −g).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct ImuMeasurement {
+    /// Angular rate about x, y, z.
+    pub gyro: [f64; 3],
+    /// Specific force along x, y, z.
+    pub accel: [f64; 3],
+}

@@ -5,9 +5,9 @@ use ferroclimb_control::{AdaptiveLaw, NewReachingLaw, PlatformGains, ReachingLaw
 use ferroclimb_core::{
     platform::{CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry},
     robot::{
-        ArmJoint, ArmJointCommand, Body, DriveGeometry, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
-        LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Robot, Sensor,
-        SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        ArmJoint, ArmJointCommand, Body, DriveGeometry, ImuMeasurement, InitialPose, JointKind, JointState,
+        LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, MagnetPull,
+        PoseMeasurement, Robot, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{
@@ -240,6 +240,9 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
         }
         if let SensorSpec::Lidar { range, .. } = s {
             e.insert((LidarRange(None), LidarMaxRange(range.get())));
+        }
+        if kind == SensorKind::Imu {
+            e.insert(ImuMeasurement::default());
         }
     }
     root

@@ -25,8 +25,8 @@ use ferroclimb_core::{
     ControlClock, FaultCause, Safety, Tick, TickSet,
     ecs::{App, Plugin},
     robot::{
-        ArmJoint, ArmJointCommand, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap,
-        MagnetPull, PoseMeasurement, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
+        Magnet, MagnetGap, MagnetPull, PoseMeasurement, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_ipc::{
@@ -384,6 +384,7 @@ type StateQueries<'w, 's> = (
     Query<'w, 's, (&'static Magnet, &'static MagnetGap, Option<&'static MagnetPull>)>,
     Query<'w, 's, (&'static ArmJoint, &'static JointState)>,
     Query<'w, 's, &'static LidarRange>,
+    Query<'w, 's, &'static ImuMeasurement>,
 );
 
 fn stamp_ns(clock: &ControlClock) -> u64 {
@@ -393,7 +394,7 @@ fn stamp_ns(clock: &ControlClock) -> u64 {
 /// Estimate (simulator): the measurements of tick k as `RobotState` k.
 fn publish_state(
     mut link: NonSendMut<SimLink>,
-    (poses, wheels, legs, magnets, joints, lidars): StateQueries,
+    (poses, wheels, legs, magnets, joints, lidars, imus): StateQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
 ) {
@@ -414,6 +415,11 @@ fn publish_state(
     if let Some(range) = lidars.iter().find_map(|l| l.0) {
         s.lidar_range = range;
         s.lidar_valid = 1;
+    }
+    if let Some(imu) = imus.iter().next() {
+        s.imu[..3].copy_from_slice(&imu.gyro);
+        s.imu[3..].copy_from_slice(&imu.accel);
+        s.imu_valid = 1;
     }
     for (j, state) in &joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
@@ -583,6 +589,7 @@ type MeasuredQueries<'w, 's> = (
     Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
     Query<'w, 's, (&'static ArmJoint, &'static mut JointState)>,
     Query<'w, 's, &'static mut LidarRange>,
+    Query<'w, 's, &'static mut ImuMeasurement>,
 );
 
 /// Sense (controller): takes a reset, then waits for state k and writes it into the
@@ -590,7 +597,7 @@ type MeasuredQueries<'w, 's> = (
 /// that state's tick.
 fn apply_state(
     link: NonSend<CtrlLink>,
-    (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars): MeasuredQueries,
+    (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
     mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
 ) {
@@ -645,6 +652,12 @@ fn apply_state(
     }
     for mut range in &mut lidars {
         range.0 = (s.lidar_valid == 1).then_some(s.lidar_range);
+    }
+    if s.imu_valid == 1 {
+        for mut imu in &mut imus {
+            imu.gyro.copy_from_slice(&s.imu[..3]);
+            imu.accel.copy_from_slice(&s.imu[3..]);
+        }
     }
     for (j, mut state) in &mut joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {

@@ -12,8 +12,8 @@ use ferroclimb_core::{
     ControlClock, Tick, TickSet,
     ecs::*,
     robot::{
-        LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, MagnetPull,
-        PoseMeasurement, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        ImuMeasurement, LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap,
+        MagnetPull, PoseMeasurement, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{Pose, noise::NoiseSource};
@@ -43,6 +43,8 @@ struct RapierWorld {
     pose_divider: u64,
     /// The lidar's sample divider and noise.
     lidar: Option<(u64, f64)>,
+    /// The IMU's sample divider and noise, and the body velocity at the last sample.
+    imu: Option<(u64, f64, Option<[f64; 3]>)>,
 }
 
 #[derive(Resource, Clone)]
@@ -66,12 +68,17 @@ fn init_world(mut commands: Commands, setup: Res<Setup>, sensors: Query<&Sensor>
         .iter()
         .find(|x| x.kind == SensorKind::Lidar)
         .map(|l| (u64::from(l.divider.max(1)), l.noise_std));
+    let imu = sensors
+        .iter()
+        .find(|x| x.kind == SensorKind::Imu)
+        .map(|i| (u64::from(i.divider.max(1)), i.noise_std, None));
     commands.insert_resource(RapierWorld {
         physics: Physics::new(&s.world, &s.robot, s.settings, s.dt),
         noise: NoiseSource::new(s.seed, 1),
         pose_noise_std: pose.map_or(0.0, |p| p.noise_std),
         pose_divider: pose.map_or(1, |p| u64::from(p.divider.max(1))),
         lidar,
+        imu,
     });
 }
 
@@ -86,6 +93,7 @@ fn wheel_index(pair: WheelPair, side: Side) -> usize {
 }
 
 type Measured<'w, 's> = (
+    Query<'w, 's, &'static mut ImuMeasurement>,
     Query<'w, 's, &'static mut PoseMeasurement>,
     Query<'w, 's, (&'static Wheel, &'static mut WheelSpeed)>,
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
@@ -97,7 +105,7 @@ type Measured<'w, 's> = (
 fn measure(
     world: Option<ResMut<RapierWorld>>,
     clock: Res<ControlClock>,
-    (mut poses, mut wheels, mut legs, mut magnets, mut lidars): Measured,
+    (mut imus, mut poses, mut wheels, mut legs, mut magnets, mut lidars): Measured,
 ) {
     let Some(mut world) = world else { return };
     let w = &mut *world;
@@ -124,6 +132,24 @@ fn measure(
         if let Some(mut pull) = pull {
             pull.0 = r.pulls[i];
         }
+    }
+    if let Some((divider, std, last)) = w.imu
+        && clock.tick.is_multiple_of(divider)
+    {
+        // Specific force: the body's acceleration (from its velocity one sample ago, in the
+        // body frame, which turns slowly enough here) minus gravity.
+        let (gyro, v) = w.physics.body_rates();
+        let g = w.physics.gravity_in_body();
+        let period = divider as f64 * clock.dt();
+        let a = last.map_or([0.0; 3], |p| [0, 1, 2].map(|i| (v[i] - p[i]) / period));
+        let reading = ImuMeasurement {
+            gyro: gyro.map(|x| x + w.noise.gaussian(std)),
+            accel: [0, 1, 2].map(|i| a[i] - g[i] + w.noise.gaussian(std)),
+        };
+        for mut imu in &mut imus {
+            *imu = reading;
+        }
+        w.imu = Some((divider, std, Some(v)));
     }
     if let Some((divider, std)) = w.lidar
         && clock.tick.is_multiple_of(divider)

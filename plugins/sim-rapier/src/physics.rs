@@ -489,6 +489,23 @@ impl Physics {
         Pose::new(f64::from(t.x), f64::from(t.y), f64::from(fwd.y).atan2(f64::from(fwd.x)))
     }
 
+    /// The chassis's angular velocity and linear velocity (of its origin) in its own frame,
+    /// rad/s and m/s.
+    pub fn body_rates(&self) -> ([f64; 3], [f64; 3]) {
+        let b = &self.bodies[self.chassis];
+        let inv = b.rotation().inverse();
+        let w = inv * b.angvel();
+        let v = inv * b.velocity_at_point(b.translation());
+        let f = |x: Vector| [f64::from(x.x), f64::from(x.y), f64::from(x.z)];
+        (f(w), f(v))
+    }
+
+    /// Gravity in the chassis frame, m/s².
+    pub fn gravity_in_body(&self) -> [f64; 3] {
+        let g = self.bodies[self.chassis].rotation().inverse() * self.gravity;
+        [f64::from(g.x), f64::from(g.y), f64::from(g.z)]
+    }
+
     /// Height of the chassis centre above the surface, m.
     pub fn chassis_height(&self) -> f64 {
         f64::from(self.bodies[self.chassis].translation().z)
