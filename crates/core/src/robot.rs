@@ -20,6 +20,21 @@ pub enum WheelPair {
 impl WheelPair {
     /// All pairs, front to rear: the crossing order of Fig. 2.
     pub const ALL: [WheelPair; 3] = [WheelPair::Front, WheelPair::Middle, WheelPair::Rear];
+
+    /// Its index in per-pair arrays: front 0, middle 1, rear 2.
+    pub fn slot(self) -> usize {
+        match self {
+            WheelPair::Front => 0,
+            WheelPair::Middle => 1,
+            WheelPair::Rear => 2,
+        }
+    }
+
+    /// The index of its wheel (or magnet) on `side` in per-wheel arrays: front-left,
+    /// front-right, middle-left, middle-right, rear-left, rear-right.
+    pub fn wheel_slot(self, side: Side) -> usize {
+        2 * self.slot() + usize::from(side == Side::Right)
+    }
 }
 
 /// Left or right, looking along the platform's forward axis.
@@ -224,4 +239,21 @@ pub struct ImuMeasurement {
     pub gyro: [f64; 3],
     /// Specific force along x, y, z.
     pub accel: [f64; 3],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_wheel_and_pair_has_its_own_slot() {
+        let mut seen = [false; 6];
+        for pair in WheelPair::ALL {
+            for side in [Side::Left, Side::Right] {
+                seen[pair.wheel_slot(side)] = true;
+            }
+        }
+        assert!(seen.iter().all(|s| *s));
+        assert_eq!(WheelPair::ALL.map(WheelPair::slot), [0, 1, 2]);
+    }
 }

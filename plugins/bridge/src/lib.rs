@@ -26,7 +26,7 @@ use ferroclimb_core::{
     ecs::{App, Plugin},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
-        Magnet, MagnetGap, MagnetPull, PoseMeasurement, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_ipc::{
@@ -39,20 +39,6 @@ use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
     prelude::*,
 };
-
-/// Index of a wheel or magnet in the messages' per-wheel arrays.
-fn wheel_index(pair: WheelPair, side: Side) -> usize {
-    let p = match pair {
-        WheelPair::Front => 0,
-        WheelPair::Middle => 1,
-        WheelPair::Rear => 2,
-    };
-    2 * p + usize::from(side == Side::Right)
-}
-
-fn leg_index(pair: WheelPair) -> usize {
-    wheel_index(pair, Side::Left) / 2
-}
 
 /// How the two ends of a link keep time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -110,6 +96,34 @@ pub fn await_newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
         } else {
             also();
             std::thread::sleep((deadline - now).min(Duration::from_micros(50)));
+        }
+    }
+}
+
+/// The message a wait returned; without one, reports why (nothing within `timeout`: stale
+/// input on `topic`; a broken link) and returns `None`.
+fn received<T>(
+    got: Result<Option<T>, String>,
+    topic: &'static str,
+    timeout: Duration,
+    safety: &Safety,
+    clock: &ControlClock,
+) -> Option<T> {
+    match got {
+        Ok(Some(m)) => Some(m),
+        Ok(None) => {
+            let waited_ms = timeout.as_millis() as u64;
+            let cause = FaultCause::StaleInput {
+                topic,
+                tick: clock.tick,
+                waited_ms,
+            };
+            safety.report(cause, clock);
+            None
+        }
+        Err(message) => {
+            safety.report(FaultCause::Link { message }, clock);
+            None
         }
     }
 }
@@ -403,14 +417,14 @@ fn publish_state(
         s.pose = p.0.into();
     }
     for (w, speed) in &wheels {
-        s.wheel_speed[wheel_index(w.pair, w.side)] = speed.0;
+        s.wheel_speed[w.pair.wheel_slot(w.side)] = speed.0;
     }
     for (l, ext) in &legs {
-        s.lift_leg_extension[leg_index(l.pair)] = ext.0;
+        s.lift_leg_extension[l.pair.slot()] = ext.0;
     }
     for (m, gap, pull) in &magnets {
-        s.magnet_gap[wheel_index(m.pair, m.side)] = gap.0;
-        s.magnet_pull[wheel_index(m.pair, m.side)] = pull.map_or(0.0, |p| p.0);
+        s.magnet_gap[m.pair.wheel_slot(m.side)] = gap.0;
+        s.magnet_pull[m.pair.wheel_slot(m.side)] = pull.map_or(0.0, |p| p.0);
     }
     if let Some(range) = lidars.iter().find_map(|l| l.0) {
         s.lidar_range = range;
@@ -489,25 +503,11 @@ fn apply_command(
             if safety.is_faulted() {
                 return;
             }
-            match await_seq(&link.command, |c: &ActuatorCommand| c.seq, k, link.timeout, also) {
-                Ok(Some(c)) => c,
-                Ok(None) => {
-                    let waited_ms = link.timeout.as_millis() as u64;
-                    safety.report(
-                        FaultCause::StaleInput {
-                            topic: COMMAND.name,
-                            tick: k,
-                            waited_ms,
-                        },
-                        &clock,
-                    );
-                    return;
-                }
-                Err(message) => {
-                    safety.report(FaultCause::Link { message }, &clock);
-                    return;
-                }
-            }
+            let got = await_seq(&link.command, |c: &ActuatorCommand| c.seq, k, link.timeout, also);
+            let Some(c) = received(got, COMMAND.name, link.timeout, &safety, &clock) else {
+                return;
+            };
+            c
         }
         LinkClock::WallClock { watchdog_ticks } => {
             let due = link.t0.map_or(Instant::now() + link.timeout, |t0| {
@@ -566,10 +566,10 @@ fn apply_command(
         times.push(sent.elapsed().as_nanos() as u64);
     }
     for (w, mut cmd) in &mut wheels {
-        cmd.0 = c.wheel_speed[wheel_index(w.pair, w.side)];
+        cmd.0 = c.wheel_speed[w.pair.wheel_slot(w.side)];
     }
     for (l, mut target) in &mut legs {
-        target.0 = c.lift_leg_target[leg_index(l.pair)];
+        target.0 = c.lift_leg_target[l.pair.slot()];
     }
     for (j, mut cmd) in &mut joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
@@ -615,39 +615,23 @@ fn apply_state(
             || {},
         ),
     };
-    let s = match got {
-        Ok(Some(s)) => s,
-        Ok(None) => {
-            let waited_ms = link.timeout.as_millis() as u64;
-            safety.report(
-                FaultCause::StaleInput {
-                    topic: STATE.name,
-                    tick: k,
-                    waited_ms,
-                },
-                &clock,
-            );
-            return;
-        }
-        Err(message) => {
-            safety.report(FaultCause::Link { message }, &clock);
-            return;
-        }
+    let Some(s) = received(got, STATE.name, link.timeout, &safety, &clock) else {
+        return;
     };
     clock.tick = s.seq;
     for mut p in &mut poses {
         p.0 = s.pose.into();
     }
     for (w, mut speed) in &mut wheels {
-        speed.0 = s.wheel_speed[wheel_index(w.pair, w.side)];
+        speed.0 = s.wheel_speed[w.pair.wheel_slot(w.side)];
     }
     for (l, mut ext) in &mut legs {
-        ext.0 = s.lift_leg_extension[leg_index(l.pair)];
+        ext.0 = s.lift_leg_extension[l.pair.slot()];
     }
     for (m, mut gap, pull) in &mut magnets {
-        gap.0 = s.magnet_gap[wheel_index(m.pair, m.side)];
+        gap.0 = s.magnet_gap[m.pair.wheel_slot(m.side)];
         if let Some(mut pull) = pull {
-            pull.0 = s.magnet_pull[wheel_index(m.pair, m.side)];
+            pull.0 = s.magnet_pull[m.pair.wheel_slot(m.side)];
         }
     }
     for mut range in &mut lidars {
@@ -680,10 +664,10 @@ fn publish_command(
 ) {
     let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(&clock));
     for (w, cmd) in &wheels {
-        c.wheel_speed[wheel_index(w.pair, w.side)] = cmd.0;
+        c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;
     }
     for (l, target) in &legs {
-        c.lift_leg_target[leg_index(l.pair)] = target.0;
+        c.lift_leg_target[l.pair.slot()] = target.0;
     }
     for (j, cmd) in &joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
@@ -703,22 +687,5 @@ fn publish_command(
             },
             &clock,
         );
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn every_wheel_and_leg_has_its_own_slot() {
-        let mut seen = [false; 6];
-        for pair in WheelPair::ALL {
-            for side in [Side::Left, Side::Right] {
-                seen[wheel_index(pair, side)] = true;
-            }
-        }
-        assert!(seen.iter().all(|s| *s));
-        assert_eq!(WheelPair::ALL.map(leg_index), [0, 1, 2]);
     }
 }

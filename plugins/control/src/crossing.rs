@@ -121,14 +121,6 @@ fn phase_pair(p: Phase) -> Option<ferroclimb_control::crossing::Pair> {
     }
 }
 
-fn pair_index(p: WheelPair) -> usize {
-    match p {
-        WheelPair::Front => 0,
-        WheelPair::Middle => 1,
-        WheelPair::Rear => 2,
-    }
-}
-
 #[derive(Resource, Clone, Copy)]
 struct Setup(CrossingPlugin);
 
@@ -172,7 +164,7 @@ fn init_crossing(
         let Some(w) = wheels.iter().find(|w| w.pair == m.pair && w.side == m.side) else {
             continue;
         };
-        pairs[pair_index(m.pair)][usize::from(m.side == ferroclimb_core::robot::Side::Right)] = SupportPoint {
+        pairs[m.pair.slot()][usize::from(m.side == ferroclimb_core::robot::Side::Right)] = SupportPoint {
             at: Vector2::new(w.axle_x, w.lateral_y),
             pull: m.pull.force(m.rest_gap),
         };
@@ -236,11 +228,11 @@ fn cross_obstacles(
     c.last = Some(pose);
     let mut extension = [0.0; 3];
     for (leg, ext, _) in &legs {
-        extension[pair_index(leg.pair)] = ext.0;
+        extension[leg.pair.slot()] = ext.0;
     }
     let mut attached = [true; 3];
     for (m, gap) in &magnets {
-        attached[pair_index(m.pair)] &= gap.0 <= m.rest_gap + setup.0.settings.gap_tolerance;
+        attached[m.pair.slot()] &= gap.0 <= m.rest_gap + setup.0.settings.gap_tolerance;
     }
     let (lift_margin, now) = c.load.margins(pose.z);
     c.lift_margin = lift_margin;
@@ -267,7 +259,7 @@ fn cross_obstacles(
         }
     }
     for (leg, _, mut target) in &mut legs {
-        target.0 = out.leg_target[pair_index(leg.pair)];
+        target.0 = out.leg_target[leg.pair.slot()];
     }
     match out.drive {
         Drive::Path => {}

@@ -248,7 +248,10 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
     };
     let (mut last_message, mut seen_any, mut done) = (Instant::now(), false, false);
     let mut last_stamp = 0u64;
-    while !done {
+    // After the last command, one more pass over every topic: a state published just before
+    // it may have arrived after this pass read the state topic.
+    let mut last_pass = false;
+    loop {
         let mut got = false;
         let recv = |e: &dyn std::fmt::Debug| file_err(path, format!("receive: {e:?}"));
         while let Some(s) = state.receive().map_err(|e| recv(&e))? {
@@ -273,6 +276,13 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
             // Its stamp is the operator's wall clock; log it at the tick it arrived in.
             put(&mut w, ch.reset, last_stamp, reset_json(&r))?;
             got = true;
+        }
+        if last_pass {
+            break;
+        }
+        if done {
+            last_pass = true;
+            continue;
         }
         if got {
             last_message = Instant::now();

@@ -9,10 +9,7 @@ use ferroclimb_core::{
     arm::ArmTelemetry,
     ecs::*,
     platform::{CrossingTelemetry, PlatformTelemetry},
-    robot::{
-        LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Side, Wheel, WheelPair,
-        WheelSpeed,
-    },
+    robot::{LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed},
 };
 
 /// Records one sample per tick in which a controller produced a step.
@@ -71,16 +68,6 @@ fn record_arm(telemetry: Query<&ArmTelemetry>, clock: Res<ControlClock>, mut tra
     ));
 }
 
-/// Index of a wheel or magnet in the per-wheel arrays (FL, FR, ML, MR, RL, RR).
-fn wheel_index(pair: WheelPair, side: Side) -> usize {
-    let p = match pair {
-        WheelPair::Front => 0,
-        WheelPair::Middle => 1,
-        WheelPair::Rear => 2,
-    };
-    2 * p + usize::from(side == Side::Right)
-}
-
 type CrossingQueries<'w, 's> = (
     Query<'w, 's, &'static PoseMeasurement>,
     Query<'w, 's, (&'static Wheel, &'static WheelSpeed)>,
@@ -110,13 +97,13 @@ fn record_crossing(
         lidar: lidars.iter().find_map(|l| l.0).unwrap_or(f64::NAN),
     };
     for (w, speed) in &wheels {
-        s.wheel_speed[wheel_index(w.pair, w.side)] = speed.0;
+        s.wheel_speed[w.pair.wheel_slot(w.side)] = speed.0;
     }
     for (l, e) in &legs {
-        s.leg_extension[wheel_index(l.pair, Side::Left) / 2] = e.0;
+        s.leg_extension[l.pair.slot()] = e.0;
     }
     for (m, gap, pull) in &magnets {
-        let i = wheel_index(m.pair, m.side);
+        let i = m.pair.wheel_slot(m.side);
         s.magnet_gap[i] = gap.0;
         s.magnet_pull[i] = pull.map_or(0.0, |p| p.0);
     }

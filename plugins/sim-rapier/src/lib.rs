@@ -13,7 +13,7 @@ use ferroclimb_core::{
     ecs::*,
     robot::{
         ImuMeasurement, LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap,
-        MagnetPull, PoseMeasurement, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        MagnetPull, PoseMeasurement, Sensor, SensorKind, Wheel, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{Pose, noise::NoiseSource};
@@ -82,16 +82,6 @@ fn init_world(mut commands: Commands, setup: Res<Setup>, sensors: Query<&Sensor>
     });
 }
 
-/// Index of a wheel or magnet in the physics' per-wheel arrays.
-fn wheel_index(pair: WheelPair, side: Side) -> usize {
-    let p = match pair {
-        WheelPair::Front => 0,
-        WheelPair::Middle => 1,
-        WheelPair::Rear => 2,
-    };
-    2 * p + usize::from(side == Side::Right)
-}
-
 type Measured<'w, 's> = (
     Query<'w, 's, &'static mut ImuMeasurement>,
     Query<'w, 's, &'static mut PoseMeasurement>,
@@ -119,15 +109,15 @@ fn measure(
     }
     let speeds = w.physics.wheel_speeds();
     for (wheel, mut speed) in &mut wheels {
-        speed.0 = speeds[wheel_index(wheel.pair, wheel.side)];
+        speed.0 = speeds[wheel.pair.wheel_slot(wheel.side)];
     }
     let ext = w.physics.leg_extensions();
     for (leg, mut e) in &mut legs {
-        e.0 = ext[wheel_index(leg.pair, Side::Left) / 2];
+        e.0 = ext[leg.pair.slot()];
     }
     let r = w.physics.readings();
     for (magnet, mut gap, pull) in &mut magnets {
-        let i = wheel_index(magnet.pair, magnet.side);
+        let i = magnet.pair.wheel_slot(magnet.side);
         gap.0 = r.gaps[i];
         if let Some(mut pull) = pull {
             pull.0 = r.pulls[i];
@@ -172,12 +162,12 @@ fn step_world(
     let mut speed = [None; 6];
     for (wheel, cmd) in &wheels {
         if wheel.driven {
-            speed[wheel_index(wheel.pair, wheel.side)] = Some(cmd.map_or(0.0, |c| c.0));
+            speed[wheel.pair.wheel_slot(wheel.side)] = Some(cmd.map_or(0.0, |c| c.0));
         }
     }
     let mut target = [0.0; 3];
     for (leg, t) in &legs {
-        target[wheel_index(leg.pair, Side::Left) / 2] = t.0;
+        target[leg.pair.slot()] = t.0;
     }
     world.physics.step(speed, target, clock.dt());
 }

@@ -356,6 +356,11 @@ impl Physics {
     fn settle_queries(&mut self) {
         let dt = self.params.dt;
         self.params.dt = 0.0;
+        self.pipeline_step();
+        self.params.dt = dt;
+    }
+
+    fn pipeline_step(&mut self) {
         self.pipeline.step(
             self.gravity,
             &self.params,
@@ -371,7 +376,6 @@ impl Physics {
             &(),
             &(),
         );
-        self.params.dt = dt;
     }
 
     /// One control tick: wheel speed targets (rad/s; `None` for passive wheels), leg
@@ -401,21 +405,7 @@ impl Physics {
         for _ in 0..self.settings.substeps.max(1) {
             self.apply_magnets();
             self.steps += 1;
-            self.pipeline.step(
-                self.gravity,
-                &self.params,
-                &mut self.islands,
-                &mut self.broad_phase,
-                &mut self.narrow_phase,
-                &mut self.bodies,
-                &mut self.colliders,
-                &mut self.impulse_joints,
-                &mut self.multibody_joints,
-                &mut self.soft_bodies,
-                &mut self.ccd,
-                &(),
-                &(),
-            );
+            self.pipeline_step();
             self.measure_gaps();
         }
     }
@@ -429,17 +419,7 @@ impl Physics {
     /// Ray casts from every magnet face along the leg's −z: the air gap, clamped at the rest
     /// gap (the wheel rim holds the magnet off; contact penetration must not feed back).
     fn measure_gaps(&mut self) {
-        let filter = QueryFilter::default().groups(InteractionGroups::new(
-            Group::ALL,
-            ENVIRONMENT,
-            InteractionTestMode::And,
-        ));
-        let query = self.broad_phase.as_query_pipeline(
-            self.narrow_phase.query_dispatcher(),
-            &self.bodies,
-            &self.colliders,
-            filter,
-        );
+        let query = environment(&self.broad_phase, &self.narrow_phase, &self.bodies, &self.colliders);
         for (i, pair) in self.pairs.iter().enumerate() {
             let leg = self.bodies[pair.leg].position();
             for (s, face) in pair.magnets.iter().enumerate() {
@@ -544,21 +524,26 @@ impl Physics {
     /// Range from the lidar, looking along the body's forward axis, to the first obstacle
     /// within `range`, m.
     pub fn lidar_range(&self, range: f64) -> Option<f64> {
-        let filter = QueryFilter::default().groups(InteractionGroups::new(
-            Group::ALL,
-            ENVIRONMENT,
-            InteractionTestMode::And,
-        ));
-        let query = self.broad_phase.as_query_pipeline(
-            self.narrow_phase.query_dispatcher(),
-            &self.bodies,
-            &self.colliders,
-            filter,
-        );
+        let query = environment(&self.broad_phase, &self.narrow_phase, &self.bodies, &self.colliders);
         let chassis = self.bodies[self.chassis].position();
         let ray = Ray::new(chassis.transform_point(self.lidar), chassis.rotation * Vector::X);
         query.cast_ray(&ray, range as f32, true).map(|(_, toi)| f64::from(toi))
     }
+}
+
+/// Scene queries that see only the environment (the steel and the obstacles), never the robot.
+fn environment<'a>(
+    broad_phase: &'a BroadPhaseBvh,
+    narrow_phase: &'a NarrowPhase,
+    bodies: &'a RigidBodySet,
+    colliders: &'a ColliderSet,
+) -> QueryPipeline<'a> {
+    let filter = QueryFilter::default().groups(InteractionGroups::new(
+        Group::ALL,
+        ENVIRONMENT,
+        InteractionTestMode::And,
+    ));
+    broad_phase.as_query_pipeline(narrow_phase.query_dispatcher(), bodies, colliders, filter)
 }
 
 fn world_g(world: &WorldSpec) -> f64 {
