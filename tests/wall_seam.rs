@@ -133,6 +133,24 @@ fn with_weakened_magnets_it_refuses_to_lift_and_holds() {
                 (y - y_at_hold).abs() < 0.003,
                 "stands still while it holds: {y} vs {y_at_hold}"
             );
+            // An operator's reset re-checks the lift: the margin is still too low, so it holds
+            // again, and no leg ever went up.
+            w.resource_mut::<ferroclimb::core::platform::OperatorReset>().pending = true;
+            sim.step();
+            let phase = sim.world().resource::<Crossing>().phase();
+            assert_eq!(phase, Phase::Approach(ferroclimb_control::crossing::Pair::Front));
+            sim.step();
+            let phase = sim.world().resource::<Crossing>().phase();
+            assert!(
+                matches!(
+                    phase,
+                    Phase::Hold {
+                        reason: HoldReason::LowMargin { .. },
+                        ..
+                    }
+                ),
+                "{phase:?}"
+            );
             return;
         }
     }

@@ -69,3 +69,11 @@ pub struct CrossingTelemetry {
     /// Adhesion margin of the pairs on the wall (of the others while one is lifted).
     pub margin: f64,
 }
+
+/// An operator asked to leave the safe state and any hold this tick (`ferroclimb reset`);
+/// whoever acts on it clears it.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OperatorReset {
+    /// A reset is waiting to be acted on.
+    pub pending: bool,
+}

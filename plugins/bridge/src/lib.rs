@@ -24,6 +24,7 @@ use bevy_ecs::{prelude::*, schedule::IntoScheduleConfigs, system::ScheduleSystem
 use ferroclimb_core::{
     ControlClock, FaultCause, Safety, Tick, TickSet,
     ecs::{App, Plugin},
+    platform::OperatorReset,
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
         Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
@@ -600,9 +601,13 @@ fn apply_state(
     (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
     mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
+    operator: Option<ResMut<OperatorReset>>,
 ) {
     if reset_requested(&link.reset) {
         safety.request_reset();
+        if let Some(mut operator) = operator {
+            operator.pending = true;
+        }
     }
     let k = clock.tick;
     let got = match link.clock {

@@ -8,7 +8,7 @@ use ferroclimb_control::crossing::{CrossingConfig, CrossingInput, CrossingMachin
 use ferroclimb_core::{
     Safety, Tick, TickSet,
     ecs::*,
-    platform::{CrossingTelemetry, ReferenceClock},
+    platform::{CrossingTelemetry, OperatorReset, ReferenceClock},
     robot::{
         Body, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, PoseMeasurement, Wheel,
         WheelPair, WheelSpeedCommand,
@@ -128,6 +128,7 @@ impl Plugin for CrossingPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(Setup(*self))
             .init_resource::<ReferenceClock>()
+            .init_resource::<OperatorReset>()
             .insert_resource(CrossingTelemetry {
                 phase: Phase::Driving,
                 margin: f64::INFINITY,
@@ -214,6 +215,7 @@ fn cross_obstacles(
     setup: Res<Setup>,
     mut path: ResMut<ReferenceClock>,
     mut telemetry: ResMut<CrossingTelemetry>,
+    mut operator: ResMut<OperatorReset>,
     safety: Res<Safety>,
     clock: Res<ferroclimb_core::ControlClock>,
     (poses, lidars, mut legs, magnets, mut wheels): Inputs,
@@ -247,7 +249,8 @@ fn cross_obstacles(
         attached,
         lift_margin,
         fault: safety.is_faulted(),
-        reset: false,
+        // A hold is left only on an operator's reset, which re-checks a lift's margin.
+        reset: std::mem::take(&mut operator.pending),
     };
     let before = c.machine.phase();
     let out = c.machine.step(&input);
