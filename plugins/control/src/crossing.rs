@@ -209,13 +209,18 @@ type Inputs<'w, 's> = (
     Query<'w, 's, (&'static Wheel, &'static mut WheelSpeedCommand)>,
 );
 
+/// What the step writes besides set-points: the path clock, the record, the consumed reset.
+type Outputs<'w> = (
+    ResMut<'w, ReferenceClock>,
+    ResMut<'w, CrossingTelemetry>,
+    ResMut<'w, OperatorReset>,
+);
+
 /// Actuate, after the path controller's wheel speeds: one step of the machine.
 fn cross_obstacles(
     crossing: Option<ResMut<Crossing>>,
     setup: Res<Setup>,
-    mut path: ResMut<ReferenceClock>,
-    mut telemetry: ResMut<CrossingTelemetry>,
-    mut operator: ResMut<OperatorReset>,
+    (mut path, mut telemetry, mut operator): Outputs,
     safety: Res<Safety>,
     clock: Res<ferroclimb_core::ControlClock>,
     (poses, lidars, mut legs, magnets, mut wheels): Inputs,
