@@ -275,3 +275,64 @@ fn every_scene_in_the_repository_checks() {
     }
     assert!(checked >= 7, "{checked} scenes");
 }
+
+/// The wall-seam scene with `from` replaced by `to`; the error text, temp folder stripped.
+fn wall_seam_error_of(test: &str, from: &str, to: &str) -> (String, String) {
+    let dir = scene_dir(test);
+    let text = std::fs::read_to_string(common::root().join("scenes/wall_seam.ron")).unwrap();
+    assert!(text.contains(from), "wall_seam.ron has no `{from}`");
+    let edited = text.replacen(from, to, 1);
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, &edited).unwrap();
+    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    (err.replace(&format!("{}/", dir.display()), ""), edited)
+}
+
+#[test]
+fn physics_settings_are_checked_against_the_backend_and_the_robot() {
+    let (err, text) = wall_seam_error_of("obstacles-model", "backend: Rapier(),", "backend: Model(),");
+    let (l, c) = position_of(&text, "obstacles");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: world.obstacles are set but the Model backend has no geometry; expected backend: Rapier(...)"
+        )
+    );
+    let (err, _) = wall_seam_error_of(
+        "cylinder",
+        "surface: Plane(normal: (0.0, 0.0, 1.0)),",
+        "surface: Cylinder(radius: 3.0),",
+    );
+    assert!(
+        err.ends_with(
+            "world.surface is a Cylinder; the Rapier backend supports Plane surfaces only (hulls are not built yet)"
+        ),
+        "{err}"
+    );
+    let (err, _) = wall_seam_error_of(
+        "lift-height",
+        "crossing: Crossing(creep_speed: 0.03),",
+        "crossing: Crossing(creep_speed: 0.03, lift_height: 0.2),",
+    );
+    assert!(
+        err.ends_with("controller `new`: crossing lift_height 0.2 m is more than the legs' stroke 0.1 m"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_preset_path_faster_than_the_robot_is_refused() {
+    let dir = scene_dir("preset-speed");
+    let text = std::fs::read_to_string(common::root().join("scenes/paper_paths.ron")).unwrap();
+    let edited = text.replacen("speed_mm_min: 700.0", "speed_mm_min: 2400.0", 1);
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, &edited).unwrap();
+    let err = scene::load(&path).expect_err("refused").to_string();
+    let (l, c) = position_of(&edited, "speed_mm_min");
+    assert_eq!(
+        err.replace(&format!("{}/", dir.display()), ""),
+        format!(
+            "scene.ron:{l}:{c}: controller `new_path1`: speed 2400 mm/min; expected at most the robot's 1800 mm/min"
+        )
+    );
+}

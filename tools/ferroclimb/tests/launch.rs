@@ -517,3 +517,17 @@ fn top_shows_processes_rates_and_the_fault_of_a_deployment() {
     sim.kill().unwrap();
     sim.wait().unwrap();
 }
+
+#[test]
+fn a_reset_with_no_deployment_listening_says_so() {
+    let prefix = format!("test/{}/nobody", std::process::id());
+    let o = ferroclimb(&["reset", "--prefix", &prefix]);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "error: no process listens on ferroclimb/{prefix}/reset; is the deployment running?"
+        )),
+        "{stderr}"
+    );
+}
