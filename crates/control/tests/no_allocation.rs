@@ -1,4 +1,5 @@
-//! The control tick allocates nothing: a counting allocator around the CNN and arm SMC tick.
+//! The control tick allocates nothing: a counting allocator around the CNN and arm SMC tick,
+//! the platform tick, and the crossing machine with its adhesion margins.
 
 use std::{
     alloc::{GlobalAlloc, Layout, System},
@@ -36,6 +37,63 @@ static GLOBAL: Counting = Counting;
 fn control_ticks_do_not_allocate() {
     arm_tick_with_its_cnn();
     platform_tick();
+    crossing_tick_with_its_adhesion_margin();
+}
+
+fn crossing_tick_with_its_adhesion_margin() {
+    use ferroclimb_control::crossing::{CrossingConfig, CrossingInput, CrossingMachine};
+    use ferroclimb_model::adhesion::{AdhesionLoad, SupportPoint, margin, weight_in_body};
+    use nalgebra::{Vector2, Vector3};
+    let mut m = CrossingMachine::new(CrossingConfig {
+        axle_x: [0.3, 0.0, -0.3],
+        wheel_radius: 0.05,
+        lidar_x: 0.39,
+        trigger_range: 0.3,
+        obstacle_depth: 0.09,
+        clearance: 0.03,
+        lift_height: 0.095,
+        extension_tolerance: 0.004,
+        confirm_ticks: 5,
+        confirm_timeout: 100,
+        min_margin: 1.5,
+        creep_speed: 0.03,
+    });
+    let points: Vec<SupportPoint> = [0.3, 0.0, -0.3]
+        .iter()
+        .flat_map(|&x| {
+            [0.2, -0.2].map(|y| SupportPoint {
+                at: Vector2::new(x, y),
+                pull: 781.25,
+            })
+        })
+        .collect();
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for k in 0..1000 {
+        let load = AdhesionLoad {
+            weight: weight_in_body(Vector3::new(0.0, -1.0, 0.0), Vector3::z(), 1.57, 984.8),
+            centroid: Vector3::new(0.025, 0.0, 0.28),
+        };
+        let lift = [
+            margin(&points[2..], &load, 0.6).min(),
+            margin(&points[..4], &load, 0.6).min(),
+            margin(&points[..4], &load, 0.6).min(),
+        ];
+        let out = m.step(&CrossingInput {
+            lidar: Some(2.0 - k as f64 * 1e-3),
+            travelled: k as f64 * 3e-5,
+            extension: [0.0; 3],
+            attached: [true; 3],
+            lift_margin: lift,
+            fault: false,
+            reset: false,
+        });
+        std::hint::black_box(out);
+    }
+    assert_eq!(
+        ALLOCATIONS.load(Ordering::Relaxed),
+        before,
+        "the crossing tick allocated"
+    );
 }
 
 fn arm_tick_with_its_cnn() {

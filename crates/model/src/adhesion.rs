@@ -89,83 +89,104 @@ pub fn margin(points: &[SupportPoint], load: &AdhesionLoad, mu: f64) -> Adhesion
     }
 }
 
-/// Resisting over overturning moment, smallest over the edges of the support polygon.
+/// The most support points a margin considers (the robot has six magnets); more are an error
+/// of the caller and count as no support.
+pub const MAX_SUPPORT: usize = 16;
+
+/// Resisting over overturning moment, smallest over the edges of the support polygon. Works
+/// on the stack: it runs every control tick.
 fn tip_margin(points: &[SupportPoint], load: &AdhesionLoad) -> f64 {
-    let hull = convex_hull(points.iter().map(|p| p.at).collect());
-    // Each edge as (a point on it, its outward normal in the plane).
-    let edges: Vec<(Vector2<f64>, Vector2<f64>)> = match hull.len() {
+    let mut buf = [Vector2::zeros(); MAX_SUPPORT];
+    let n = points.len().min(MAX_SUPPORT);
+    for (b, p) in buf.iter_mut().zip(points) {
+        *b = p.at;
+    }
+    let mut hull = [Vector2::zeros(); 2 * MAX_SUPPORT];
+    let h = if points.len() > MAX_SUPPORT {
+        0
+    } else {
+        convex_hull(&mut buf[..n], &mut hull)
+    };
+    let c = load.centroid;
+    // Moments about the edge through `q` with outward normal `n`.
+    let about = |q: Vector2<f64>, n: Vector2<f64>| {
+        // Distance inside the edge (>= 0 for points of the polygon).
+        let inside = |p: Vector2<f64>| -(p - q).dot(&n);
+        let resisting: f64 = points.iter().map(|p| p.pull.max(0.0) * inside(p.at).max(0.0)).sum();
+        let overturning = load.weight.xy().dot(&n) * c.z + load.weight.z * inside(c.xy());
+        if overturning <= 1e-12 {
+            f64::INFINITY
+        } else {
+            resisting / overturning
+        }
+    };
+    match h {
         0 => {
-            return if load.weight.xy().norm() > 0.0 || load.weight.z > 0.0 {
+            if load.weight.xy().norm() > 0.0 || load.weight.z > 0.0 {
                 0.0
             } else {
                 f64::INFINITY
-            };
+            }
         }
-        1 => {
-            // A single point: it tips about itself in the direction of the load.
-            let dir = load.weight.xy().try_normalize(1e-12).unwrap_or_else(Vector2::x);
-            vec![(hull[0], dir)]
-        }
+        // A single point tips about itself in the direction of the load.
+        1 => about(
+            hull[0],
+            load.weight.xy().try_normalize(1e-12).unwrap_or_else(Vector2::x),
+        ),
+        // A line tips to either side.
         2 => {
             let d = (hull[1] - hull[0]).normalize();
             let n = Vector2::new(d.y, -d.x);
-            vec![(hull[0], n), (hull[0], -n)]
+            about(hull[0], n).min(about(hull[0], -n))
         }
-        _ => (0..hull.len())
+        // Counter-clockwise hull: the outward normal is the edge direction turned right.
+        _ => (0..h)
             .map(|i| {
-                let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+                let (a, b) = (hull[i], hull[(i + 1) % h]);
                 let d = (b - a).normalize();
-                // Counter-clockwise hull: the outward normal is the edge direction turned right.
-                (a, Vector2::new(d.y, -d.x))
+                about(a, Vector2::new(d.y, -d.x))
             })
-            .collect(),
-    };
-    let c = load.centroid;
-    edges
-        .iter()
-        .map(|(q, n)| {
-            // Distance inside the edge (≥ 0 for points of the polygon).
-            let inside = |p: Vector2<f64>| -(p - q).dot(n);
-            let resisting: f64 = points.iter().map(|p| p.pull.max(0.0) * inside(p.at).max(0.0)).sum();
-            let overturning = load.weight.xy().dot(n) * c.z + load.weight.z * inside(c.xy());
-            if overturning <= 1e-12 {
-                f64::INFINITY
-            } else {
-                resisting / overturning
-            }
-        })
-        .fold(f64::INFINITY, f64::min)
+            .fold(f64::INFINITY, f64::min),
+    }
 }
 
-/// Convex hull, counter-clockwise, without collinear points (Andrew's monotone chain).
-fn convex_hull(mut p: Vec<Vector2<f64>>) -> Vec<Vector2<f64>> {
-    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-    p.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
-    if p.len() < 3 {
-        return p;
+/// Convex hull of `p` into `out`, counter-clockwise, without collinear points (Andrew's
+/// monotone chain); returns how many points it has (the two ends when all are on a line).
+fn convex_hull(p: &mut [Vector2<f64>], out: &mut [Vector2<f64>; 2 * MAX_SUPPORT]) -> usize {
+    p.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    // Drop repeated points in place.
+    let mut n = 0;
+    for i in 0..p.len() {
+        if n == 0 || (p[i] - p[n - 1]).norm() >= 1e-12 {
+            p[n] = p[i];
+            n += 1;
+        }
+    }
+    let p = &p[..n];
+    if n < 3 {
+        out[..n].copy_from_slice(p);
+        return n;
     }
     let cross = |o: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>| (a - o).perp(&(b - o));
-    let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(2 * p.len());
+    let mut len = 0;
     for pass in 0..2 {
-        let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
-            Box::new(p.iter())
-        } else {
-            Box::new(p.iter().rev())
-        };
-        for &q in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 1e-12 {
-                hull.pop();
+        let start = len;
+        for k in 0..n {
+            let q = if pass == 0 { p[k] } else { p[n - 1 - k] };
+            while len >= start + 2 && cross(out[len - 2], out[len - 1], q) <= 1e-12 {
+                len -= 1;
             }
-            hull.push(q);
+            out[len] = q;
+            len += 1;
         }
-        hull.pop();
+        len -= 1;
     }
-    if hull.len() < 3 {
-        // All points on a line: its two ends.
-        return vec![p[0], p[p.len() - 1]];
+    if len < 3 {
+        out[0] = p[0];
+        out[1] = p[n - 1];
+        return 2;
     }
-    hull
+    len
 }
 
 #[cfg(test)]

@@ -153,7 +153,7 @@ impl PresetPath {
                 twist: Twist::new(0.0, 0.0),
                 dv_d: 0.0,
             },
-            // Between pieces only by rounding: the next piece's start.
+            // Before the start (t < 0): the start.
             _ => ReferenceSample {
                 pose: segs[0].path.pose(0.0),
                 twist: segs[0].path.twist,

@@ -62,14 +62,12 @@ pub struct Crossing {
     load: AdhesionModel,
     /// Odometry along the heading, m.
     pub travelled: f64,
-    last: Option<PoseMeasurementValue>,
+    last: Option<ferroclimb_model::Pose>,
     /// Adhesion margin of the other pairs if each pair were lifted, this tick.
     pub lift_margin: [f64; 3],
     /// The margin of the pairs on the wall now (all three when none is lifted).
     pub margin_now: f64,
 }
-
-type PoseMeasurementValue = ferroclimb_model::Pose;
 
 impl Crossing {
     /// Where the sequence is.
@@ -101,12 +99,17 @@ impl AdhesionModel {
             weight: weight_in_body(self.gravity, Vector3::z(), theta, self.weight),
             centroid: self.centroid,
         };
+        // On the stack: this runs every tick.
         let of = |skip: Option<usize>| {
-            let points: Vec<SupportPoint> = (0..3)
-                .filter(|i| Some(*i) != skip)
-                .flat_map(|i| self.pairs[i])
-                .collect();
-            margin(&points, &load, self.friction).min()
+            let mut points = [self.pairs[0][0]; 6];
+            let mut n = 0;
+            for pair in (0..3).filter(|i| Some(*i) != skip) {
+                for p in self.pairs[pair] {
+                    points[n] = p;
+                    n += 1;
+                }
+            }
+            margin(&points[..n], &load, self.friction).min()
         };
         ([of(Some(0)), of(Some(1)), of(Some(2))], of(None))
     }
