@@ -328,9 +328,20 @@ fn wheels_turn(row: &std::collections::BTreeMap<String, String>) -> bool {
 
 #[test]
 fn a_killed_controller_trips_the_watchdog_and_a_restarted_one_drives_only_after_a_reset() {
-    let scene = "scenes/paper_platform_wallclock.ron";
     let (prefix, out) = (format!("test/{}/kill-ctrl", std::process::id()), temp("kill-ctrl"));
-    std::fs::create_dir_all(&out).unwrap();
+    std::fs::create_dir_all(out.join("parts")).unwrap();
+    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), out.join("parts").join(e.file_name())).unwrap();
+    }
+    // A slow path: while the robot holds, the reference runs on, and after the paper's 1.5 m/s
+    // the restarted controller can meet eq. 7's singularity; this test is about the link.
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform_wallclock.ron")).unwrap();
+    let slow = text.replace("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05");
+    assert_ne!(slow, text);
+    let scene_path = out.join("slow.ron");
+    std::fs::write(&scene_path, slow).unwrap();
+    let scene = scene_path.to_str().unwrap();
     let mut log = start(scene, "log", "log", &prefix, &out);
     wait_ready(&mut log);
     let mut ctrl = start(scene, "ctrl", "ctrl", &prefix, &out);
