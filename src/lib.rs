@@ -9,6 +9,7 @@
 //! `ferroclimb-report`).
 
 pub mod bare;
+pub mod hardware_scene;
 pub mod physics_scene;
 pub mod sim;
 pub mod trace_file;
@@ -16,6 +17,7 @@ pub mod trace_file;
 pub use ferroclimb_bridge as bridge;
 pub use ferroclimb_control as control;
 pub use ferroclimb_core as core;
+pub use ferroclimb_hardware as hardware;
 pub use ferroclimb_ipc as ipc;
 pub use ferroclimb_model as model;
 pub use ferroclimb_report as report;

@@ -31,6 +31,9 @@ pub enum RunError {
     /// The link to the other processes could not be opened.
     #[error("{0}")]
     Link(String),
+    /// The hardware backend could not reach its drives.
+    #[error("hardware: {0}")]
+    Hardware(String),
 }
 
 /// Which part of a run a process plays.
@@ -219,6 +222,18 @@ impl Simulation {
         ));
         match &scene.backend {
             _ if !backend => {}
+            Backend::Hardware(hardware) => {
+                // Alone, the adapter keeps the tick on the wall clock; in a deployment on the
+                // wall clock the link does.
+                let pace = !matches!(role, Role::Sim { link, .. } if wall(link));
+                app.add_plugins(ferroclimb_hardware::HardwareBackendPlugin {
+                    hardware: (**hardware).clone(),
+                    pace,
+                });
+                if let Some(e) = app.world().get_resource::<ferroclimb_hardware::HardwareError>() {
+                    return Err(RunError::Hardware(e.0.clone()));
+                }
+            }
             Backend::Rapier { .. } => {
                 if let Some(plugin) = crate::physics_scene::rapier_plugin(scene) {
                     app.add_plugins(plugin);

@@ -45,6 +45,15 @@ pub enum FaultCause {
         /// The tick the last applied command answered, if one was applied.
         last_command: Option<u64>,
     },
+    /// A drive of the hardware backend failed: no answer, a bad answer, or its own fault.
+    Drive {
+        /// Its Modbus unit id.
+        unit: u8,
+        /// What it drives, e.g. `Front Left wheel`.
+        device: String,
+        /// What went wrong.
+        problem: String,
+    },
 }
 
 impl fmt::Display for FaultCause {
@@ -60,6 +69,7 @@ impl fmt::Display for FaultCause {
                 write!(f, "no `{topic}` message for tick {tick} within {waited_ms} ms")
             }
             Self::Link { message } => write!(f, "link: {message}"),
+            Self::Drive { unit, device, problem } => write!(f, "drive unit {unit} ({device}): {problem}"),
             Self::Watchdog { ticks, last_command } => {
                 write!(f, "watchdog: no fresh command for {ticks} ticks")?;
                 match last_command {

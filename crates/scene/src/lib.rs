@@ -7,6 +7,7 @@
 //! Architecture invariant: no plugin code here. Which plugins a scene selects is decided by
 //! the facade from `Scene::backend` and `Scene::controllers`.
 
+pub mod drives;
 pub mod error;
 pub mod load;
 pub mod locate;

@@ -80,12 +80,16 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
     if let Some(start) = file.start {
         robot.initial_pose = start;
     }
+    let mut backend = file.backend;
+    if let crate::schema::Backend::Hardware(hw) = &mut backend {
+        parent.resolve(&mut hw.drives, &mut seen)?;
+    }
     let mut scene = Scene {
         name: file.name,
         robot,
         start: None,
         world: file.world,
-        backend: file.backend,
+        backend,
         controllers: file.controllers,
         run: file.run,
         deployment: file.deployment,

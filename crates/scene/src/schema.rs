@@ -35,6 +35,18 @@ pub struct Scene<R = Robot> {
     pub deployment: Deployment,
 }
 
+impl<R> Scene<R> {
+    /// How the backend keeps time: the deployment's clock, else the wall clock for hardware
+    /// (drives do not wait) and lockstep for a simulator.
+    pub fn clock(&self) -> ClockName {
+        match (self.deployment.clock, &self.backend) {
+            (Some(c), _) => c,
+            (None, Backend::Hardware(_)) => ClockName::WallClock,
+            (None, _) => ClockName::Lockstep,
+        }
+    }
+}
+
 /// A scene as written in its file, before its robot include is resolved.
 pub type SceneFile = Scene<Part<Robot>>;
 
@@ -380,6 +392,9 @@ pub enum Backend {
         #[serde(default = "default_lidar_height")]
         lidar_height: Positive,
     },
+    /// The robot's drives over Modbus (or `ferroclimb emulate drives` standing in for them),
+    /// on the wall clock.
+    Hardware(Box<crate::drives::Hardware>),
 }
 
 /// A disturbance torque d(t) on arm joints 2 and 3.
@@ -727,9 +742,10 @@ pub struct Deployment {
     /// different processes; `Logger` at most once, alone in its process.
     #[serde(default = "default_processes")]
     pub processes: Vec<ProcessSpec>,
-    /// How the backend keeps time.
+    /// How the backend keeps time; unset, lockstep for simulators and the wall clock for
+    /// hardware (see [`Scene::clock`]).
     #[serde(default)]
-    pub clock: ClockName,
+    pub clock: Option<ClockName>,
     /// Wall clock: ticks without a fresh command after which the backend enters the safe state.
     #[serde(default = "default_watchdog_ticks")]
     pub watchdog_ticks: u32,
@@ -743,7 +759,7 @@ impl Default for Deployment {
     fn default() -> Self {
         Self {
             processes: default_processes(),
-            clock: ClockName::default(),
+            clock: None,
             watchdog_ticks: default_watchdog_ticks(),
             link_timeout_ms: default_link_timeout_ms(),
         }

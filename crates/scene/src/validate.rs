@@ -280,7 +280,24 @@ pub fn scene(
             "run.nominal_mass_sweep is set but the scene has no arm controller to sweep".into(),
         ));
     }
-    deployment(&scene.deployment).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))
+    deployment(&scene.deployment).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
+    if let crate::schema::Backend::Hardware(hw) = &scene.backend {
+        if scene.deployment.clock == Some(crate::schema::ClockName::Lockstep) {
+            return Err(err(
+                &["deployment", "clock"],
+                "deployment.clock is Lockstep but the backend is Hardware; drives do not wait for a controller, expected WallClock (or no clock)".into(),
+            ));
+        }
+        if arms {
+            return Err(err(
+                &["controllers"],
+                "the Hardware backend drives the wheels and lift legs; an arm controller needs a simulator backend"
+                    .into(),
+            ));
+        }
+        crate::drives::validate(hw, robot).map_err(|(keys, m)| err(&keys, format!("backend.{m}")))?;
+    }
+    Ok(())
 }
 
 /// A deployment names each process once, runs the backend and the controller once each in

@@ -24,7 +24,7 @@ use ferroclimb::{
     plan,
     scene::{
         self,
-        schema::{ClockName, Deployment, PluginName},
+        schema::{ClockName, PluginName, Scene},
     },
     trace_file,
 };
@@ -76,10 +76,11 @@ pub fn process(args: ProcessArgs<'_>) -> ExitCode {
 }
 
 /// The link settings of a deployment's process.
-fn link(d: &Deployment, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
+fn link(s: &Scene, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
+    let d = &s.deployment;
     LinkSettings {
         timeout: Duration::from_millis(timeout_ms.unwrap_or(d.link_timeout_ms)),
-        clock: match d.clock {
+        clock: match s.clock() {
             ClockName::Lockstep => LinkClock::Lockstep,
             ClockName::WallClock => LinkClock::WallClock {
                 watchdog_ticks: d.watchdog_ticks,
@@ -101,7 +102,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         .ok_or_else(|| format!("the scene has no run `{run}`"))?;
     let topics = TopicSet::new(args.prefix);
     let name = args.name.unwrap_or_else(|| args.role.to_string());
-    let mut link = link(&s.deployment, &name, args.timeout_ms);
+    let mut link = link(s, &name, args.timeout_ms);
     tracing::info!(process = %name, role = args.role, run, prefix = args.prefix, "started");
     if args.role == "log" {
         let dir = args.out.ok_or("the logger needs --out")?;
@@ -235,7 +236,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
             }
             members.push(m);
         }
-        supervise(&mut members, deployment.clock, timeout, &stop);
+        supervise(&mut members, loaded.scene.clock(), timeout, &stop);
         if stop.load(Ordering::SeqCst) {
             kill_all(&mut members);
             let names: Vec<_> = members.iter().map(|m| format!("`{}`", m.name)).collect();
@@ -256,7 +257,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
                 PluginName::Controller => !ok(&m.status),
                 // In lockstep a controller fault stops the deployment, so the launcher stops the
                 // backend rather than its own end.
-                PluginName::Backend => !(ok(&m.status) || ctrl_faulted && deployment.clock == ClockName::Lockstep),
+                PluginName::Backend => !(ok(&m.status) || ctrl_faulted && loaded.scene.clock() == ClockName::Lockstep),
             };
             if failed {
                 return Err(format!(

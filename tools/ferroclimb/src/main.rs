@@ -87,6 +87,11 @@ enum Command {
         #[command(subcommand)]
         command: SceneCommand,
     },
+    /// Stand in for hardware on this machine.
+    Emulate {
+        #[command(subcommand)]
+        command: EmulateCommand,
+    },
     /// Benchmark the link: the framework's closed-loop tick between processes, a raw iceoryx2
     /// ping-pong and a Unix-socket ping-pong (build with --release).
     BenchIpc {
@@ -183,12 +188,52 @@ enum LogCommand {
 }
 
 #[derive(Subcommand)]
+enum EmulateCommand {
+    /// Serve the scene's drive register map over Modbus with emulated motors and platform
+    /// kinematics, until Ctrl-C.
+    Drives {
+        /// A scene with a Hardware(...) backend.
+        scene: PathBuf,
+        /// Address to serve on (default: the scene's link address; port 0 picks a free one).
+        #[arg(long)]
+        bind: Option<std::net::SocketAddr>,
+    },
+}
+
+#[derive(Subcommand)]
 enum SceneCommand {
     /// Print the scene with includes inlined and every default written out.
     Expand {
         /// The scene file.
         scene: PathBuf,
     },
+}
+
+/// Serves the scene's drives until Ctrl-C or SIGTERM.
+fn emulate_drives(path: &std::path::Path, bind: Option<std::net::SocketAddr>) -> Result<(), String> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let (drives, robot, address, framing) = ferroclimb::hardware_scene::emulation(&loaded.scene)?;
+    let bind = bind.unwrap_or(address);
+    let emulator = ferroclimb::hardware::emulator::Emulator::start(&drives, robot, bind, framing)
+        .map_err(|e| format!("cannot serve on {bind}: {e}"))?;
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| e.to_string())?;
+    println!(
+        "emulating {} wheel drives, {} lift-leg actuators and a localiser (unit {}) on {} ({framing:?}); Ctrl-C stops",
+        drives.wheels.len(),
+        drives.legs.len(),
+        drives.localiser.unit,
+        emulator.addr()
+    );
+    use std::io::Write as _;
+    let _ = std::io::stdout().flush();
+    while !stop.load(Ordering::SeqCst) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    drop(emulator);
+    Ok(())
 }
 
 /// Publishes one `Reset` on the deployment's reset topic, then waits up to 2 s for the
@@ -307,6 +352,9 @@ fn main() -> ExitCode {
         } => scene::load(&scene)
             .map_err(|e| e.to_string())
             .and_then(|s| print_out(&scene::expand(&s.scene))),
+        Command::Emulate {
+            command: EmulateCommand::Drives { scene, bind },
+        } => emulate_drives(&scene, bind),
         Command::Bench { scene, runs } => bench::run(&scene, runs),
         Command::BenchIpc { scene, rounds } => bench_ipc::run(&scene, rounds),
         Command::Echo {

@@ -1,0 +1,533 @@
+//! The hardware backend's part of a scene: the Modbus link and the drives' register map.
+//!
+//! The register map is data so a user maps their own drives without writing code: which unit
+//! drives which wheel or leg, where its target, actual value, control word, status word and
+//! fault code live, in which format and at which scale.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    schema::{PairName, Part},
+    values::Positive,
+};
+
+/// `backend: Hardware(link: ..., drives: ...)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Hardware {
+    /// How the adapter reaches the drives.
+    pub link: ModbusLink,
+    /// The drives and their register map, usually `Include(file: "parts/....ron")`. Always
+    /// `Inline` after loading.
+    pub drives: Part<DriveSet>,
+}
+
+impl Hardware {
+    /// The drive set (resolved by `load`).
+    pub fn drives(&self) -> Option<&DriveSet> {
+        match &self.drives {
+            Part::Inline(d) => Some(d),
+            Part::Include { .. } => None,
+        }
+    }
+}
+
+/// The bus.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum ModbusLink {
+    /// Modbus TCP to a gateway or to drives at `address` (`host:port`).
+    Tcp {
+        /// `host:port`.
+        address: String,
+        /// One connection for all units (transactions in turn), or one per unit (in parallel).
+        #[serde(default)]
+        connections: Connections,
+    },
+    /// Modbus RTU frames (with their CRC) over a TCP stream, as serial-to-Ethernet gateways in
+    /// transparent mode carry them.
+    RtuOverTcp {
+        /// `host:port`.
+        address: String,
+    },
+    /// Modbus RTU over a serial port (RS-485), 8 data bits.
+    Rtu {
+        /// The serial device, e.g. `/dev/ttyUSB0`.
+        device: String,
+        /// Baud rate.
+        baud: u32,
+        /// Parity.
+        #[serde(default)]
+        parity: Parity,
+        /// Stop bits: 1 or 2.
+        #[serde(default = "default_stop_bits")]
+        stop_bits: u8,
+    },
+}
+
+fn default_stop_bits() -> u8 {
+    1
+}
+
+/// How Modbus TCP units share connections.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Connections {
+    /// One connection; the units' transactions go one after another.
+    #[default]
+    Shared,
+    /// One connection per unit; every unit's transaction of a tick is in flight at once.
+    PerUnit,
+}
+
+/// Serial parity.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Parity {
+    /// None.
+    #[default]
+    None,
+    /// Even.
+    Even,
+    /// Odd.
+    Odd,
+}
+
+/// The drives of the robot.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSet {
+    /// The longest wait for one answer, ms.
+    #[serde(default = "default_timeout_ms")]
+    pub timeout_ms: u32,
+    /// Ticks in a row a unit may fail (no answer, exception, malformed answer) before the
+    /// adapter latches a fault naming it.
+    #[serde(default = "default_max_missed")]
+    pub max_missed: u32,
+    /// The shortest time between attempts to reconnect a lost connection, ms.
+    #[serde(default = "default_reconnect_ms")]
+    pub reconnect_ms: u32,
+    /// The register map of a wheel drive (target and actual in rad/s of the wheel).
+    pub wheel_drive: DriveMap,
+    /// The register map of a lift-leg actuator (target and actual in m of extension).
+    pub leg_drive: DriveMap,
+    /// Which unit drives which wheel. A wheel the robot file does not drive follows the mean
+    /// command of the driven wheels on its side (skid steering turns a side as one).
+    pub wheels: Vec<WheelDrive>,
+    /// Which unit moves which lift leg.
+    pub legs: Vec<LegDrive>,
+    /// The localisation unit that reports the platform's pose.
+    pub localiser: Localiser,
+    /// How `ferroclimb emulate drives` behaves.
+    #[serde(default)]
+    pub emulation: Emulation,
+}
+
+fn default_timeout_ms() -> u32 {
+    20
+}
+fn default_max_missed() -> u32 {
+    3
+}
+fn default_reconnect_ms() -> u32 {
+    200
+}
+
+/// One register map, shared by the drives of one kind.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveMap {
+    /// The set-point the adapter writes every tick (a holding register).
+    pub target: Field,
+    /// The measured value it reads every tick.
+    pub actual: Field,
+    /// The largest |value| in SI units the drive takes or reports; a larger reading is a fault.
+    pub limit: Positive,
+    /// Written once to enable the drive and once to disable it at the end of a run.
+    #[serde(default)]
+    pub control: Option<ControlWord>,
+    /// Read every tick: a set fault bit is a fault; a clear enabled bit for `max_missed` ticks
+    /// after enabling is one too.
+    #[serde(default)]
+    pub status: Option<StatusWord>,
+    /// Read every tick and reported with a drive fault.
+    #[serde(default)]
+    pub fault_code: Option<Field>,
+}
+
+/// A value in one or two registers: SI value = raw count × `scale`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Field {
+    /// Register address (0-based, as on the wire).
+    pub address: u16,
+    /// The register table.
+    #[serde(default)]
+    pub table: Table,
+    /// How the count is stored.
+    #[serde(default)]
+    pub format: Format,
+    /// SI units per count.
+    #[serde(default = "default_scale")]
+    pub scale: Positive,
+}
+
+fn default_scale() -> Positive {
+    Positive::new(1.0).expect("positive")
+}
+
+/// Modbus register tables.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Table {
+    /// Holding registers (read with function 3, written with 16).
+    #[default]
+    Holding,
+    /// Input registers (read-only, function 4).
+    Input,
+}
+
+/// How a count is stored.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Format {
+    /// Unsigned 16 bit.
+    U16,
+    /// Signed 16 bit (two's complement).
+    #[default]
+    I16,
+    /// Unsigned 32 bit in two registers, high word first.
+    U32,
+    /// Signed 32 bit in two registers, high word first.
+    I32,
+}
+
+impl Format {
+    /// Registers it takes.
+    pub fn registers(self) -> u16 {
+        match self {
+            Self::U16 | Self::I16 => 1,
+            Self::U32 | Self::I32 => 2,
+        }
+    }
+}
+
+/// The control word: a holding register.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlWord {
+    /// Register address.
+    pub address: u16,
+    /// Value that enables the drive.
+    pub enable: u16,
+    /// Value that disables it.
+    pub disable: u16,
+}
+
+/// The status word.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StatusWord {
+    /// Register address.
+    pub address: u16,
+    /// The register table.
+    #[serde(default)]
+    pub table: Table,
+    /// Bit that reads 1 while the drive is enabled.
+    #[serde(default)]
+    pub enabled_bit: Option<u8>,
+    /// Bit that reads 1 while the drive is faulted.
+    pub fault_bit: u8,
+}
+
+/// A wheel's drive.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename = "Wheel")]
+pub struct WheelDrive {
+    /// Wheel pair.
+    pub pair: PairName,
+    /// Side.
+    pub side: SideName,
+    /// Modbus unit (slave) id, 1 to 247.
+    pub unit: u8,
+    /// The motor is mounted mirrored: counts are negated both ways.
+    #[serde(default)]
+    pub invert: bool,
+}
+
+/// A side of the robot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename = "Side")]
+pub enum SideName {
+    /// Left, looking forward.
+    Left,
+    /// Right.
+    Right,
+}
+
+/// A lift leg's actuator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename = "Leg")]
+pub struct LegDrive {
+    /// Wheel pair it lifts.
+    pub pair: PairName,
+    /// Modbus unit id, 1 to 247.
+    pub unit: u8,
+}
+
+/// The localisation unit: the platform's pose in the surface frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Localiser {
+    /// Modbus unit id, 1 to 247.
+    pub unit: u8,
+    /// x, m.
+    pub x: Field,
+    /// y, m.
+    pub y: Field,
+    /// θ, rad.
+    pub theta: Field,
+    /// The largest |x|, |y| it reports, m; a larger reading is a fault.
+    pub limit: Positive,
+}
+
+/// The emulated drive set of `ferroclimb emulate drives`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Emulation {
+    /// First-order time constant of a wheel motor's speed, s.
+    #[serde(default = "default_wheel_time_constant")]
+    pub wheel_time_constant: Positive,
+    /// A drive that receives no write for this long stops its motor (wheels to 0, legs hold),
+    /// as drives do when their bus goes quiet, ms.
+    #[serde(default = "default_comm_timeout_ms")]
+    pub comm_timeout_ms: u32,
+}
+
+impl Default for Emulation {
+    fn default() -> Self {
+        Self {
+            wheel_time_constant: default_wheel_time_constant(),
+            comm_timeout_ms: default_comm_timeout_ms(),
+        }
+    }
+}
+
+fn default_wheel_time_constant() -> Positive {
+    Positive::new(0.005).expect("positive")
+}
+fn default_comm_timeout_ms() -> u32 {
+    100
+}
+
+/// The most registers one Modbus read returns.
+pub const MAX_READ: u16 = 125;
+
+/// Checks a drive set against the robot: every wheel and leg mapped once to its own unit,
+/// formats that fit, reads that fit one request. Errors are (keys, message) for the locator.
+pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<(), (Vec<&'static str>, String)> {
+    use std::collections::BTreeSet;
+    let at = |key: &'static str| vec!["backend", key];
+    match &hw.link {
+        ModbusLink::Tcp { address, .. } | ModbusLink::RtuOverTcp { address } => {
+            if address.parse::<std::net::SocketAddr>().is_err() {
+                return Err((
+                    at("address"),
+                    format!("link address `{address}`; expected an IP address and port, e.g. `127.0.0.1:5502`"),
+                ));
+            }
+        }
+        ModbusLink::Rtu {
+            device,
+            baud,
+            stop_bits,
+            ..
+        } => {
+            if device.trim().is_empty() || *baud == 0 || !matches!(stop_bits, 1 | 2) {
+                return Err((
+                    at("link"),
+                    format!(
+                        "link Rtu(device: `{device}`, baud: {baud}, stop_bits: {stop_bits}); expected a device path, a baud rate above 0 and 1 or 2 stop bits"
+                    ),
+                ));
+            }
+        }
+    }
+    let Some(d) = hw.drives() else {
+        return Err((at("drives"), "drives were not resolved".into()));
+    };
+    if d.timeout_ms == 0 || d.max_missed == 0 {
+        return Err((
+            at("drives"),
+            format!(
+                "drives: timeout_ms {} and max_missed {}; expected both at least 1",
+                d.timeout_ms, d.max_missed
+            ),
+        ));
+    }
+    map("wheel_drive", &d.wheel_drive)?;
+    map("leg_drive", &d.leg_drive)?;
+    let pose = [&d.localiser.x, &d.localiser.y, &d.localiser.theta];
+    reads("localiser", &pose).map_err(|m| (at("localiser"), m))?;
+
+    let mut units = BTreeSet::new();
+    let mut unit = |u: u8, what: String| {
+        if !(1..=247).contains(&u) {
+            return Err((at("drives"), format!("drives: {what} has unit {u}; expected 1 to 247")));
+        }
+        if !units.insert(u) {
+            return Err((
+                at("drives"),
+                format!("drives: unit {u} is used twice ({what}); expected one unit per device"),
+            ));
+        }
+        Ok(())
+    };
+    let side = |s: SideName| match s {
+        SideName::Left => "Left",
+        SideName::Right => "Right",
+    };
+    let mut wheels = BTreeSet::new();
+    for w in &d.wheels {
+        unit(w.unit, format!("the {:?} {} wheel", w.pair, side(w.side)))?;
+        if !wheels.insert((w.pair, w.side)) {
+            return Err((
+                at("wheels"),
+                format!("drives: the {:?} {} wheel is mapped twice", w.pair, side(w.side)),
+            ));
+        }
+    }
+    let pairs: Vec<PairName> = robot
+        .wheel_pairs
+        .iter()
+        .filter_map(|p| match p {
+            Part::Inline(w) => Some(w.pair),
+            Part::Include { .. } => None,
+        })
+        .collect();
+    for pair in &pairs {
+        for s in [SideName::Left, SideName::Right] {
+            if !wheels.contains(&(*pair, s)) {
+                return Err((
+                    at("wheels"),
+                    format!(
+                        "drives: the {pair:?} {} wheel has no drive; expected one unit per wheel",
+                        side(s)
+                    ),
+                ));
+            }
+        }
+    }
+    if let Some(w) = d.wheels.iter().find(|w| !pairs.contains(&w.pair)) {
+        return Err((
+            at("wheels"),
+            format!(
+                "drives: unit {} drives a {:?} wheel, which the robot does not have",
+                w.unit, w.pair
+            ),
+        ));
+    }
+    let mut legs = BTreeSet::new();
+    for l in &d.legs {
+        unit(l.unit, format!("the {:?} lift leg", l.pair))?;
+        if !legs.insert(l.pair) {
+            return Err((at("legs"), format!("drives: the {:?} lift leg is mapped twice", l.pair)));
+        }
+    }
+    let robot_legs: Vec<PairName> = robot
+        .lift_legs
+        .iter()
+        .filter_map(|p| match p {
+            Part::Inline(l) => Some(l.pair),
+            Part::Include { .. } => None,
+        })
+        .collect();
+    for pair in &robot_legs {
+        if !legs.contains(pair) {
+            return Err((
+                at("legs"),
+                format!("drives: the {pair:?} lift leg has no actuator; expected one unit per leg"),
+            ));
+        }
+    }
+    if let Some(l) = d.legs.iter().find(|l| !robot_legs.contains(&l.pair)) {
+        return Err((
+            at("legs"),
+            format!(
+                "drives: unit {} moves a {:?} lift leg, which the robot does not have",
+                l.unit, l.pair
+            ),
+        ));
+    }
+    unit(d.localiser.unit, "the localiser".into())?;
+    Ok(())
+}
+
+/// A drive map: a writable target, status bits within the word, no write over a read.
+fn map(name: &'static str, m: &DriveMap) -> Result<(), (Vec<&'static str>, String)> {
+    let at = || vec!["backend", name];
+    if m.target.table == Table::Input {
+        return Err((
+            at(),
+            format!("{name}.target is an Input register; expected a Holding register (it is written)"),
+        ));
+    }
+    if let Some(s) = &m.status {
+        let bits = [Some(s.fault_bit), s.enabled_bit];
+        if bits.iter().flatten().any(|b| *b > 15) {
+            return Err((at(), format!("{name}.status bits {bits:?}; expected bits 0 to 15")));
+        }
+    }
+    if let Some(c) = &m.control {
+        let t = &m.target;
+        if (t.address..t.address + t.format.registers()).contains(&c.address) {
+            return Err((
+                at(),
+                format!(
+                    "{name}.control at {} overlaps the target; expected separate registers",
+                    c.address
+                ),
+            ));
+        }
+    }
+    let status = m.status.as_ref().map(|s| Field {
+        address: s.address,
+        table: s.table,
+        format: Format::U16,
+        scale: default_scale(),
+    });
+    let fields: Vec<&Field> = [Some(&m.actual), status.as_ref(), m.fault_code.as_ref()]
+        .into_iter()
+        .flatten()
+        .collect();
+    reads(name, &fields).map_err(|msg| (at(), msg))
+}
+
+/// The fields read every tick: within the 16-bit address space, each table in one request.
+fn reads(name: &str, fields: &[&Field]) -> Result<(), String> {
+    for f in fields {
+        if u32::from(f.address) + u32::from(f.format.registers()) > 0x1_0000 {
+            return Err(format!("{name}: register {} {:?} runs past 65535", f.address, f.format));
+        }
+    }
+    for table in [Table::Holding, Table::Input] {
+        if let Some((lo, hi)) = span(fields.iter().copied(), table)
+            && hi - lo > u32::from(MAX_READ)
+        {
+            return Err(format!(
+                "{name}: the {table:?} registers it reads span {lo}..{hi} ({} registers); expected at most {MAX_READ}, one read",
+                hi - lo
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The registers `fields` occupy in `table`: [first, end).
+pub fn span<'a>(fields: impl Iterator<Item = &'a Field>, table: Table) -> Option<(u32, u32)> {
+    fields
+        .filter(|f| f.table == table)
+        .map(|f| {
+            (
+                u32::from(f.address),
+                u32::from(f.address) + u32::from(f.format.registers()),
+            )
+        })
+        .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+}

@@ -1,0 +1,270 @@
+//! The Modbus bus: connections, transactions with deadlines, reconnection. Blocking calls
+//! over a private current-thread tokio runtime, so the ECS systems stay synchronous.
+
+use std::{
+    net::SocketAddr,
+    time::{Duration, Instant},
+};
+
+use ferroclimb_scene::drives::{Connections, ModbusLink, Parity, Table};
+use futures_util::future::join_all;
+use tokio_modbus::{
+    ExceptionCode, Slave,
+    client::{Context, Reader, Writer},
+    prelude::SlaveContext,
+};
+
+use crate::map::{Read, ReadBack, Words};
+
+pub use tokio_modbus::ExceptionCode as ModbusException;
+
+/// Why one unit's exchange failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum UnitError {
+    /// Its connection is down (and reconnecting is not due or failed).
+    #[error("not connected: {0}")]
+    Disconnected(String),
+    /// No answer within the deadline.
+    #[error("no answer within {} ms", .0.as_millis())]
+    Timeout(Duration),
+    /// The connection failed.
+    #[error("connection failed: {0}")]
+    Transport(String),
+    /// The answer did not match the request (wrong header, function, length or CRC).
+    #[error("malformed answer: {0}")]
+    Malformed(String),
+    /// The unit answered with a Modbus exception.
+    #[error("exception {0:?} ({code:#04x})", code = u8::from(*.0))]
+    Exception(ExceptionCode),
+}
+
+/// What one unit does in one exchange: writes (address, words), then reads.
+#[derive(Clone, Debug, Default)]
+pub struct Exchange {
+    /// Modbus unit id.
+    pub unit: u8,
+    /// Holding registers to write, in order.
+    pub writes: Vec<(u16, Words)>,
+    /// Reads, in order.
+    pub reads: Vec<Read>,
+}
+
+struct Conn {
+    ctx: Option<Context>,
+    /// Counts (re)connections, so a caller knows when to enable its drives again.
+    generation: u64,
+    last_attempt: Option<Instant>,
+    last_error: String,
+}
+
+/// The bus to the drives.
+pub struct Bus {
+    rt: tokio::runtime::Runtime,
+    link: ModbusLink,
+    conns: Vec<Conn>,
+    parallel: bool,
+    timeout: Duration,
+    reconnect: Duration,
+}
+
+impl Bus {
+    /// Opens the link for `units` devices: one connection, or one per device with
+    /// `Connections::PerUnit`. Fails if the first connection cannot be made.
+    pub fn open(link: &ModbusLink, units: usize, timeout: Duration, reconnect: Duration) -> Result<Self, String> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_io()
+            .enable_time()
+            .build()
+            .map_err(|e| format!("cannot start the I/O runtime: {e}"))?;
+        let parallel = matches!(
+            link,
+            ModbusLink::Tcp {
+                connections: Connections::PerUnit,
+                ..
+            }
+        );
+        let n = if parallel { units } else { 1 };
+        let mut bus = Self {
+            rt,
+            link: link.clone(),
+            conns: (0..n)
+                .map(|_| Conn {
+                    ctx: None,
+                    generation: 0,
+                    last_attempt: None,
+                    last_error: String::new(),
+                })
+                .collect(),
+            parallel,
+            timeout,
+            reconnect,
+        };
+        // The first connection is given a longer deadline: a drive set may take a moment.
+        let first = timeout.max(Duration::from_secs(1));
+        for i in 0..n {
+            let ctx = bus
+                .rt
+                .block_on(connect(&bus.link, first))
+                .map_err(|e| format!("cannot reach the drives at {}: {e}", describe(&bus.link)))?;
+            let c = &mut bus.conns[i];
+            c.ctx = Some(ctx);
+            c.generation = 1;
+        }
+        Ok(bus)
+    }
+
+    /// The connection generation serving device `i` (changes at every reconnection).
+    pub fn generation(&self, i: usize) -> u64 {
+        self.conns[self.conn_of(i)].generation
+    }
+
+    fn conn_of(&self, i: usize) -> usize {
+        if self.parallel { i } else { 0 }
+    }
+
+    /// Runs one exchange per device (`exchanges[i]` for device `i`): in parallel over
+    /// per-unit connections, else one after another. Lost connections are reopened first
+    /// when due.
+    pub fn exchange(&mut self, exchanges: &[Exchange]) -> Vec<Result<ReadBack, UnitError>> {
+        let (timeout, reconnect) = (self.timeout, self.reconnect);
+        let link = self.link.clone();
+        let rt = &self.rt;
+        for c in &mut self.conns {
+            if c.ctx.is_none() && c.last_attempt.is_none_or(|t| t.elapsed() >= reconnect) {
+                c.last_attempt = Some(Instant::now());
+                match rt.block_on(connect(&link, timeout)) {
+                    Ok(ctx) => {
+                        tracing::info!(link = %describe(&link), "reconnected to the drives");
+                        c.ctx = Some(ctx);
+                        c.generation += 1;
+                    }
+                    Err(e) => c.last_error = e,
+                }
+            }
+        }
+        if self.parallel {
+            let conns = &mut self.conns;
+            rt.block_on(join_all(
+                conns.iter_mut().zip(exchanges).map(|(c, ex)| run_on(c, ex, timeout)),
+            ))
+        } else {
+            let c = &mut self.conns[0];
+            // RTU and a shared TCP connection: one transaction at a time on the wire.
+            rt.block_on(async {
+                let mut out = Vec::with_capacity(exchanges.len());
+                for ex in exchanges {
+                    out.push(run_on(c, ex, timeout).await);
+                }
+                out
+            })
+        }
+    }
+}
+
+/// One device's exchange on its connection. A malformed answer or a broken connection drops
+/// the connection, so nothing left in it is taken for a later answer. A timeout keeps it: a
+/// silent unit on a shared bus must not cut off the others, and an answer that comes late
+/// carries the wrong transaction id (TCP) or unit and function (RTU), so it is refused as
+/// malformed, which then drops the connection.
+async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
+    let Some(ctx) = c.ctx.as_mut() else {
+        return Err(UnitError::Disconnected(c.last_error.clone()));
+    };
+    let result = transact(ctx, ex, timeout).await;
+    let drop_conn = matches!(&result, Err(UnitError::Malformed(_) | UnitError::Transport(_)));
+    if drop_conn {
+        c.last_error = result.as_ref().err().map(ToString::to_string).unwrap_or_default();
+        c.ctx = None;
+    }
+    result
+}
+
+async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
+    ctx.set_slave(Slave(ex.unit));
+    for (address, words) in &ex.writes {
+        call(timeout, ctx.write_multiple_registers(*address, words.as_slice())).await?;
+    }
+    let mut back = ReadBack::default();
+    for r in &ex.reads {
+        let words = match r.table {
+            Table::Holding => call(timeout, ctx.read_holding_registers(r.start, r.count)).await?,
+            Table::Input => call(timeout, ctx.read_input_registers(r.start, r.count)).await?,
+        };
+        if words.len() != usize::from(r.count) {
+            return Err(UnitError::Malformed(format!(
+                "{} registers asked at {}, {} returned",
+                r.count,
+                r.start,
+                words.len()
+            )));
+        }
+        back.blocks.push((*r, words));
+    }
+    Ok(back)
+}
+
+async fn call<T>(timeout: Duration, fut: impl Future<Output = tokio_modbus::Result<T>>) -> Result<T, UnitError> {
+    match tokio::time::timeout(timeout, fut).await {
+        Err(_) => Err(UnitError::Timeout(timeout)),
+        Ok(Err(tokio_modbus::Error::Protocol(e))) => Err(UnitError::Malformed(e.to_string())),
+        // The codecs report undecodable frames (bad length, function or CRC) as InvalidData.
+        Ok(Err(tokio_modbus::Error::Transport(e))) if e.kind() == std::io::ErrorKind::InvalidData => {
+            Err(UnitError::Malformed(e.to_string()))
+        }
+        Ok(Err(tokio_modbus::Error::Transport(e))) => Err(UnitError::Transport(e.to_string())),
+        Ok(Ok(Err(code))) => Err(UnitError::Exception(code)),
+        Ok(Ok(Ok(v))) => Ok(v),
+    }
+}
+
+async fn connect(link: &ModbusLink, timeout: Duration) -> Result<Context, String> {
+    let tcp = |address: &str| {
+        let address: Result<SocketAddr, _> = address.parse();
+        async move {
+            let address = address.map_err(|e| e.to_string())?;
+            let stream = tokio::time::timeout(timeout, tokio::net::TcpStream::connect(address))
+                .await
+                .map_err(|_| format!("no connection within {} ms", timeout.as_millis()))?
+                .map_err(|e| e.to_string())?;
+            // Small frames: send each at once.
+            stream.set_nodelay(true).map_err(|e| e.to_string())?;
+            Ok::<_, String>(stream)
+        }
+    };
+    match link {
+        ModbusLink::Tcp { address, .. } => Ok(tokio_modbus::client::tcp::attach(tcp(address).await?)),
+        ModbusLink::RtuOverTcp { address } => Ok(tokio_modbus::client::rtu::attach(tcp(address).await?)),
+        ModbusLink::Rtu {
+            device,
+            baud,
+            parity,
+            stop_bits,
+        } => {
+            use tokio_serial::SerialPortBuilderExt;
+            let port = tokio_serial::new(device, *baud)
+                .data_bits(tokio_serial::DataBits::Eight)
+                .parity(match parity {
+                    Parity::None => tokio_serial::Parity::None,
+                    Parity::Even => tokio_serial::Parity::Even,
+                    Parity::Odd => tokio_serial::Parity::Odd,
+                })
+                .stop_bits(if *stop_bits == 2 {
+                    tokio_serial::StopBits::Two
+                } else {
+                    tokio_serial::StopBits::One
+                })
+                .open_native_async()
+                .map_err(|e| format!("cannot open {device}: {e}"))?;
+            Ok(tokio_modbus::client::rtu::attach(port))
+        }
+    }
+}
+
+/// The link in words, for messages.
+pub fn describe(link: &ModbusLink) -> String {
+    match link {
+        ModbusLink::Tcp { address, .. } => format!("{address} (Modbus TCP)"),
+        ModbusLink::RtuOverTcp { address } => format!("{address} (Modbus RTU over TCP)"),
+        ModbusLink::Rtu { device, baud, .. } => format!("{device} at {baud} Bd (Modbus RTU)"),
+    }
+}

@@ -1,0 +1,501 @@
+//! The hardware backend: the robot's six wheel drives, three lift-leg actuators and its
+//! localiser over Modbus TCP or RTU, and `emulator`, a drive set that serves the same
+//! register map for tests and for running the whole stack on one machine.
+//!
+//! Owns the bus and the drives' state (missed answers, enable, fault bits). It reads wheel
+//! speed and lift-leg set-points after the safe-state guard and writes encoders, leg
+//! extensions and the pose, like every backend; it does not touch controllers. A drive that
+//! stops answering, answers wrongly or reports a fault latches `FaultCause::Drive` naming its
+//! unit; the guard then commands the safe state, which this backend writes to every drive
+//! that still answers (wheels 0, legs hold). The register map is the scene's
+//! (`ferroclimb_scene::drives`): a user maps their own drives in data.
+
+pub mod bus;
+pub mod emulator;
+pub mod map;
+
+use std::time::{Duration, Instant};
+
+use ferroclimb_core::{
+    ControlClock, Tick, TickSet, WheelPair,
+    ecs::*,
+    robot::{LiftLeg, LiftLegExtension, LiftLegTarget, PoseMeasurement, Side, Wheel, WheelSpeed, WheelSpeedCommand},
+    safety::{FaultCause, Safety},
+};
+use ferroclimb_scene::drives::{DriveMap, DriveSet, Hardware, SideName};
+
+use crate::{
+    bus::{Bus, Exchange, UnitError},
+    map::{Read, ReadBack, decode, encode},
+};
+
+/// Drives the robot's hardware over Modbus. The scene's `Hardware` backend entry.
+#[derive(Clone, Debug)]
+pub struct HardwareBackendPlugin {
+    /// Link and drive set (with `drives` resolved).
+    pub hardware: Hardware,
+    /// Keep the tick on the wall clock here (alone in a process); off when the link to the
+    /// controller paces the ticks.
+    pub pace: bool,
+}
+
+/// The backend could not start: the message says why.
+#[derive(Resource, Clone, Debug)]
+pub struct HardwareError(pub String);
+
+impl Plugin for HardwareBackendPlugin {
+    fn build(&self, app: &mut App) {
+        match Adapter::open(&self.hardware, self.pace) {
+            Ok(adapter) => {
+                app.insert_non_send(adapter).add_systems(
+                    Tick,
+                    (read_drives.in_set(TickSet::Sense), write_drives.in_set(TickSet::World)),
+                );
+            }
+            Err(e) => {
+                app.insert_resource(HardwareError(e));
+            }
+        }
+    }
+}
+
+/// What a device moves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Role {
+    Wheel { pair: WheelPair, side: Side, invert: bool },
+    Leg { pair: WheelPair },
+    Localiser,
+}
+
+struct Device {
+    unit: u8,
+    role: Role,
+    name: String,
+    reads: Vec<Read>,
+    /// Ticks in a row that failed; the error of the last one.
+    missed: u32,
+    error: Option<UnitError>,
+    /// The connection generation the drive was last enabled on.
+    enabled_on: u64,
+    /// Ticks in a row its status said "not enabled" after enabling.
+    not_enabled: u32,
+    /// Last good reading, held while an answer is missing.
+    value: [f64; 3],
+}
+
+/// The adapter: bus, devices, pacing.
+pub struct Adapter {
+    bus: Bus,
+    set: DriveSet,
+    devices: Vec<Device>,
+    pace: bool,
+    t0: Option<Instant>,
+    /// Ticks that began later than one dt after they were due.
+    pub overruns: u64,
+    exchanges: Vec<Exchange>,
+}
+
+impl Adapter {
+    /// Connects to the drives of `hw` (failing with the reason if the bus cannot be reached).
+    pub fn open(hw: &Hardware, pace: bool) -> Result<Self, String> {
+        let set = hw.drives().ok_or("the drive set was not resolved")?.clone();
+        let pair = ferroclimb_scene::spawn::wheel_pair;
+        let mut devices = Vec::new();
+        let mut device = |unit, role, name: String, reads| {
+            devices.push(Device {
+                unit,
+                role,
+                name,
+                reads,
+                missed: 0,
+                error: None,
+                enabled_on: 0,
+                not_enabled: 0,
+                value: [0.0; 3],
+            })
+        };
+        for w in &set.wheels {
+            let (side, s) = match w.side {
+                SideName::Left => (Side::Left, "Left"),
+                SideName::Right => (Side::Right, "Right"),
+            };
+            device(
+                w.unit,
+                Role::Wheel {
+                    pair: pair(w.pair),
+                    side,
+                    invert: w.invert,
+                },
+                format!("{:?} {s} wheel", w.pair),
+                map::drive_reads(&set.wheel_drive),
+            );
+        }
+        for l in &set.legs {
+            device(
+                l.unit,
+                Role::Leg { pair: pair(l.pair) },
+                format!("{:?} lift leg", l.pair),
+                map::drive_reads(&set.leg_drive),
+            );
+        }
+        device(
+            set.localiser.unit,
+            Role::Localiser,
+            "localiser".into(),
+            map::localiser_reads(&set.localiser),
+        );
+        let bus = Bus::open(
+            &hw.link,
+            devices.len(),
+            Duration::from_millis(u64::from(set.timeout_ms)),
+            Duration::from_millis(u64::from(set.reconnect_ms)),
+        )?;
+        let exchanges = devices
+            .iter()
+            .map(|d| Exchange {
+                unit: d.unit,
+                ..Default::default()
+            })
+            .collect();
+        Ok(Self {
+            bus,
+            set,
+            devices,
+            pace,
+            t0: None,
+            overruns: 0,
+            exchanges,
+        })
+    }
+
+    fn map_of(&self, role: Role) -> Option<&DriveMap> {
+        match role {
+            Role::Wheel { .. } => Some(&self.set.wheel_drive),
+            Role::Leg { .. } => Some(&self.set.leg_drive),
+            Role::Localiser => None,
+        }
+    }
+
+    /// Sleeps until tick `k` is due (t0 + k·dt).
+    fn pace(&mut self, clock: &ControlClock) {
+        let t0 = *self.t0.get_or_insert_with(Instant::now);
+        let due = t0 + Duration::from_secs_f64(clock.tick as f64 * clock.dt());
+        let now = Instant::now();
+        if now < due {
+            std::thread::sleep(due - now);
+        } else if now - due > Duration::from_secs_f64(clock.dt()) {
+            self.overruns += 1;
+        }
+    }
+
+    /// Reads every device; returns the faults found.
+    fn read(&mut self, clock: &ControlClock) -> Vec<FaultCause> {
+        if self.pace {
+            self.pace(clock);
+        }
+        for (ex, d) in self.exchanges.iter_mut().zip(&self.devices) {
+            ex.writes.clear();
+            ex.reads.clone_from(&d.reads);
+        }
+        let results = self.bus.exchange(&self.exchanges);
+        let mut faults = Vec::new();
+        for (i, result) in results.into_iter().enumerate() {
+            let role = self.devices[i].role;
+            let map = self.map_of(role).cloned();
+            let d = &mut self.devices[i];
+            match result
+                .map_err(|e| e.to_string())
+                .and_then(|back| reading(role, map.as_ref(), &self.set, &back))
+            {
+                Ok(Reading { value, status }) => {
+                    d.value = value;
+                    d.missed = 0;
+                    d.error = None;
+                    if let Some((faulted, enabled, code)) = status {
+                        if faulted {
+                            faults.push(drive_fault(d, format!("reports a fault (code {code:#06x})")));
+                        }
+                        d.not_enabled = if enabled { 0 } else { d.not_enabled + 1 };
+                        if d.not_enabled >= self.set.max_missed {
+                            faults.push(drive_fault(d, format!("is not enabled for {} ticks", d.not_enabled)));
+                        }
+                    }
+                }
+                Err(problem) => {
+                    d.missed += 1;
+                    d.error = Some(UnitError::Malformed(problem.clone()));
+                    if d.missed >= self.set.max_missed {
+                        faults.push(drive_fault(d, format!("{problem} ({} ticks in a row)", d.missed)));
+                    }
+                }
+            }
+        }
+        let _ = clock;
+        faults
+    }
+
+    /// Writes every drive's target (and its enable word after a (re)connection); returns the
+    /// faults found.
+    fn write(&mut self, wheels: &[(WheelPair, Side, Option<f64>)], legs: &[(WheelPair, f64, f64)]) -> Vec<FaultCause> {
+        let mut faults = Vec::new();
+        let side_mean = |side: Side| {
+            let v: Vec<f64> = wheels.iter().filter(|w| w.1 == side).filter_map(|w| w.2).collect();
+            if v.is_empty() {
+                0.0
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        for i in 0..self.devices.len() {
+            let role = self.devices[i].role;
+            let generation = self.bus.generation(i);
+            let ex = &mut self.exchanges[i];
+            ex.reads.clear();
+            ex.writes.clear();
+            let (map, value, safe, invert) = match role {
+                Role::Wheel { pair, side, invert } => {
+                    // A wheel the controller does not command turns with its side.
+                    let cmd = wheels
+                        .iter()
+                        .find(|w| w.0 == pair && w.1 == side)
+                        .and_then(|w| w.2)
+                        .unwrap_or_else(|| side_mean(side));
+                    (&self.set.wheel_drive, cmd, 0.0, invert)
+                }
+                Role::Leg { pair } => {
+                    let (target, measured) = legs.iter().find(|l| l.0 == pair).map_or((0.0, 0.0), |l| (l.1, l.2));
+                    (&self.set.leg_drive, target, measured, false)
+                }
+                Role::Localiser => continue,
+            };
+            let d = &mut self.devices[i];
+            if let Some(c) = &map.control
+                && d.enabled_on != generation
+            {
+                let word = ferroclimb_scene::values::Positive::new(1.0).expect("positive");
+                let field = ferroclimb_scene::drives::Field {
+                    address: c.address,
+                    table: ferroclimb_scene::drives::Table::Holding,
+                    format: ferroclimb_scene::drives::Format::U16,
+                    scale: word,
+                };
+                if let Ok(w) = encode(&field, f64::from(c.enable), false) {
+                    ex.writes.push((c.address, w));
+                }
+                d.enabled_on = generation;
+                d.not_enabled = 0;
+            }
+            // A set-point beyond the drive's limit or its register is never sent, not even
+            // clamped: the safe value goes instead and the fault says why.
+            let limit = map.limit.get();
+            let words = if value.abs() > limit {
+                faults.push(drive_fault(
+                    d,
+                    format!("set-point {value} is beyond the drive's limit ±{limit}"),
+                ));
+                encode(&map.target, safe, invert)
+            } else {
+                encode(&map.target, value, invert).or_else(|e| {
+                    faults.push(drive_fault(d, format!("set-point {e}")));
+                    encode(&map.target, safe, invert)
+                })
+            };
+            if let Ok(w) = words {
+                ex.writes.push((map.target.address, w));
+            }
+        }
+        let results = self.bus.exchange(&self.exchanges);
+        for (d, r) in self.devices.iter_mut().zip(results) {
+            if d.role == Role::Localiser {
+                continue;
+            }
+            if let Err(e) = r {
+                d.missed += 1;
+                if d.missed >= self.set.max_missed {
+                    faults.push(drive_fault(d, format!("{e} ({} ticks in a row)", d.missed)));
+                }
+                d.error = Some(e);
+            }
+        }
+        faults
+    }
+
+    /// Runs one read exchange of every device, untimed and without pacing: for benchmarks.
+    pub fn exchange_once(&mut self) -> usize {
+        let clock = ControlClock::new(1.0);
+        let pace = std::mem::replace(&mut self.pace, false);
+        let faults = self.read(&clock);
+        self.pace = pace;
+        faults.len()
+    }
+
+    /// Writes one set of zero set-points to every device: for benchmarks.
+    pub fn write_zero(&mut self) -> usize {
+        let wheels: Vec<_> = self
+            .devices
+            .iter()
+            .filter_map(|d| match d.role {
+                Role::Wheel { pair, side, .. } => Some((pair, side, Some(0.0))),
+                _ => None,
+            })
+            .collect();
+        let legs: Vec<_> = self
+            .devices
+            .iter()
+            .filter_map(|d| match d.role {
+                Role::Leg { pair } => Some((pair, d.value[0], d.value[0])),
+                _ => None,
+            })
+            .collect();
+        self.write(&wheels, &legs).len()
+    }
+
+    /// The number of devices (drives and the localiser).
+    pub fn devices(&self) -> usize {
+        self.devices.len()
+    }
+}
+
+impl Drop for Adapter {
+    /// At the end of a run: wheels to 0, legs hold, then every drive disabled.
+    fn drop(&mut self) {
+        let _ = self.write_zero();
+        for (i, d) in self.devices.iter().enumerate() {
+            let ex = &mut self.exchanges[i];
+            ex.reads.clear();
+            ex.writes.clear();
+            let map = match d.role {
+                Role::Wheel { .. } => &self.set.wheel_drive,
+                Role::Leg { .. } => &self.set.leg_drive,
+                Role::Localiser => continue,
+            };
+            if let Some(c) = &map.control {
+                let field = ferroclimb_scene::drives::Field {
+                    address: c.address,
+                    table: ferroclimb_scene::drives::Table::Holding,
+                    format: ferroclimb_scene::drives::Format::U16,
+                    scale: ferroclimb_scene::values::Positive::new(1.0).expect("positive"),
+                };
+                if let Ok(w) = encode(&field, f64::from(c.disable), false) {
+                    ex.writes.push((c.address, w));
+                }
+            }
+        }
+        let _ = self.bus.exchange(&self.exchanges);
+        if self.overruns > 0 {
+            tracing::warn!(overruns = self.overruns, "hardware ticks started more than one dt late");
+        }
+    }
+}
+
+fn drive_fault(d: &Device, problem: String) -> FaultCause {
+    FaultCause::Drive {
+        unit: d.unit,
+        device: d.name.clone(),
+        problem,
+    }
+}
+
+struct Reading {
+    value: [f64; 3],
+    /// (faulted, enabled, fault code) when the map has a status word.
+    status: Option<(bool, bool, u16)>,
+}
+
+/// Decodes one device's answer and checks it against its limits.
+fn reading(role: Role, map: Option<&DriveMap>, set: &DriveSet, back: &ReadBack) -> Result<Reading, String> {
+    let missing = |what: &str| format!("the answer lacks the {what} registers");
+    match (role, map) {
+        (Role::Localiser, _) => {
+            let l = &set.localiser;
+            let mut value = [0.0; 3];
+            for (v, (f, name)) in value.iter_mut().zip([(&l.x, "x"), (&l.y, "y"), (&l.theta, "theta")]) {
+                *v = decode(f, back.field(f).ok_or_else(|| missing(name))?, false);
+            }
+            let limit = l.limit.get();
+            if value[0].abs() > limit || value[1].abs() > limit {
+                return Err(format!("reports a pose ({}, {}) beyond ±{limit} m", value[0], value[1]));
+            }
+            Ok(Reading { value, status: None })
+        }
+        (Role::Wheel { .. } | Role::Leg { .. }, Some(map)) => {
+            let invert = matches!(role, Role::Wheel { invert: true, .. });
+            let v = decode(
+                &map.actual,
+                back.field(&map.actual).ok_or_else(|| missing("actual"))?,
+                invert,
+            );
+            let limit = map.limit.get();
+            if v.abs() > limit {
+                return Err(format!("reports {v}, beyond the drive's limit ±{limit}"));
+            }
+            let status = match map::drive_status(map, back) {
+                Some(s) => {
+                    let code = map
+                        .fault_code
+                        .as_ref()
+                        .and_then(|f| back.field(f).map(|w| decode(f, w, false) as u16))
+                        .unwrap_or(0);
+                    Some((s.faulted, s.enabled, code))
+                }
+                None => None,
+            };
+            Ok(Reading {
+                value: [v, 0.0, 0.0],
+                status,
+            })
+        }
+        (_, None) => Err("no register map".into()),
+    }
+}
+
+/// Sense: pace the tick, read every device, publish encoders, leg extensions and the pose.
+fn read_drives(
+    mut adapter: NonSendMut<Adapter>,
+    clock: Res<ControlClock>,
+    safety: Res<Safety>,
+    mut wheels: Query<(&Wheel, &mut WheelSpeed)>,
+    mut legs: Query<(&LiftLeg, &mut LiftLegExtension)>,
+    mut poses: Query<&mut PoseMeasurement>,
+) {
+    for f in adapter.read(&clock) {
+        safety.report(f, &clock);
+    }
+    for d in &adapter.devices {
+        match d.role {
+            Role::Wheel { pair, side, .. } => {
+                for (_, mut s) in wheels.iter_mut().filter(|(w, _)| w.pair == pair && w.side == side) {
+                    s.0 = d.value[0];
+                }
+            }
+            Role::Leg { pair } => {
+                for (_, mut e) in legs.iter_mut().filter(|(l, _)| l.pair == pair) {
+                    e.0 = d.value[0];
+                }
+            }
+            Role::Localiser => {
+                for mut p in &mut poses {
+                    p.0 = ferroclimb_model::Pose::new(d.value[0], d.value[1], d.value[2]);
+                }
+            }
+        }
+    }
+}
+
+/// World (after the guard): write every drive's set-point.
+fn write_drives(
+    mut adapter: NonSendMut<Adapter>,
+    clock: Res<ControlClock>,
+    safety: Res<Safety>,
+    wheels: Query<(&Wheel, Option<&WheelSpeedCommand>)>,
+    legs: Query<(&LiftLeg, &LiftLegTarget, &LiftLegExtension)>,
+) {
+    let wheels: Vec<_> = wheels
+        .iter()
+        .map(|(w, c)| (w.pair, w.side, c.filter(|_| w.driven).map(|c| c.0)))
+        .collect();
+    let legs: Vec<_> = legs.iter().map(|(l, t, e)| (l.pair, t.0, e.0)).collect();
+    for f in adapter.write(&wheels, &legs) {
+        safety.report(f, &clock);
+    }
+}

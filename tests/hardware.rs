@@ -1,0 +1,202 @@
+//! The hardware backend against the emulated drive set over loopback Modbus TCP: a whole run,
+//! a drive that stops answering, exception answers, a drive's own fault, reconnection. The
+//! runs are on the wall clock, so they take the time they simulate.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{root, scene_dir};
+use ferroclimb::{
+    hardware::emulator::{Emulator, EmulatorFaults},
+    hardware_scene,
+    prelude::*,
+    scene::{self, LoadedScene},
+};
+
+/// The hardware scene with one controller, `duration` s, served by a fresh emulator on a
+/// free port (`connections` is `Shared` or `PerUnit`).
+fn hardware_scene(test: &str, duration: f64, connections: &str) -> (LoadedScene, Emulator) {
+    let dir = scene_dir(test);
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron")).unwrap();
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, &text).unwrap();
+    let loaded = scene::load(&path).unwrap();
+    let (drives, robot, _, framing) = hardware_scene::emulation(&loaded.scene).unwrap();
+    let emulator = Emulator::start(&drives, robot, "127.0.0.1:0".parse().unwrap(), framing).unwrap();
+    let text = text
+        .replace("127.0.0.1:5502", &emulator.addr().to_string())
+        .replace("connections: PerUnit", &format!("connections: {connections}"))
+        .replace("duration: 10.0", &format!("duration: {duration}"));
+    std::fs::write(&path, text).unwrap();
+    let mut loaded = scene::load(&path).unwrap();
+    loaded.scene.controllers.truncate(1);
+    (loaded, emulator)
+}
+
+fn simulation(loaded: &LoadedScene) -> Simulation {
+    Simulation::new(&loaded.scene, &loaded.scene.controllers[0]).unwrap()
+}
+
+fn fault_text(sim: &Simulation) -> Option<String> {
+    sim.world().resource::<Safety>().fault().map(|f| f.cause.to_string())
+}
+
+#[test]
+fn a_run_against_the_emulated_drives_tracks_the_reference() {
+    let (loaded, emulator) = hardware_scene("hw-run", 4.0, "PerUnit");
+    let run = simulation(&loaded).run();
+    assert!(run.fault.is_none(), "no fault: {:?}", run.fault);
+    assert_eq!(run.samples.len(), 4000);
+    let last = run.samples.last().unwrap();
+    for (i, e) in last.error.iter().enumerate() {
+        assert!(e.abs() < 0.02, "error {i} at the end {e}");
+    }
+    // The pose the controller saw is the emulator's (no noise in the scene), to the
+    // localiser's µm resolution and one tick of motion (≤ 1.5 mm at 1.5 m/s).
+    let truth = emulator.truth();
+    let seen = last.pose;
+    assert!((truth.pose.x - seen[0]).abs() < 3e-3 && (truth.pose.y - seen[1]).abs() < 3e-3);
+    // The run's end left the drives disabled and still.
+    std::thread::sleep(Duration::from_millis(100));
+    let speeds = emulator.truth().wheel_speeds;
+    assert!(speeds.iter().all(|w| w.abs() < 1e-3), "{speeds:?}");
+}
+
+#[test]
+fn a_shared_connection_runs_too() {
+    let (loaded, _emulator) = hardware_scene("hw-shared", 1.0, "Shared");
+    let run = simulation(&loaded).run();
+    assert!(run.fault.is_none(), "no fault: {:?}", run.fault);
+    assert_eq!(run.samples.len(), 1000);
+}
+
+/// Steps `n` ticks.
+fn steps(sim: &mut Simulation, n: usize) {
+    for _ in 0..n {
+        sim.step();
+    }
+}
+
+#[test]
+fn a_drive_that_stops_answering_latches_a_fault_naming_it_and_the_rest_hold_safe() {
+    let (loaded, emulator) = hardware_scene("hw-silent", 3.0, "PerUnit");
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 500);
+    assert_eq!(fault_text(&sim), None);
+    assert!(
+        emulator.truth().wheel_speeds.iter().any(|w| w.abs() > 1.0),
+        "the wheels turn"
+    );
+    emulator.set_faults(EmulatorFaults {
+        silent: [3].into(),
+        ..Default::default()
+    });
+    emulator.record_writes();
+    steps(&mut sim, 10);
+    assert_eq!(
+        fault_text(&sim).as_deref(),
+        Some("drive unit 3 (Middle Left wheel): no answer within 20 ms (3 ticks in a row)")
+    );
+    steps(&mut sim, 300);
+    // Every drive still answering was told to stop (wheels) or hold (legs), and nothing else
+    // was written after the fault: the safe state, not a replay.
+    let writes = emulator.writes();
+    let after: Vec<_> = writes.iter().skip_while(|w| w.2 != [0]).collect();
+    assert!(!after.is_empty());
+    for (unit, address, words) in after {
+        match (unit, address) {
+            (1..=6, 1) => assert_eq!(words, &[0], "unit {unit} speed"),
+            (7..=9, 1) => assert_eq!(words, &[0, 0], "unit {unit} leg target"),
+            _ => panic!("unexpected write {unit} {address} {words:?}"),
+        }
+    }
+    let truth = emulator.truth();
+    // The silent drive stopped on its own bus timeout, the others on command.
+    assert!(
+        truth.wheel_speeds.iter().all(|w| w.abs() < 1e-3),
+        "{:?}",
+        truth.wheel_speeds
+    );
+    let world = sim.world_mut();
+    assert!(world.query::<&WheelSpeedCommand>().iter(world).all(|c| c.0 == 0.0));
+}
+
+#[test]
+fn an_exception_answer_is_a_clear_fault() {
+    let (loaded, emulator) = hardware_scene("hw-exception", 2.0, "PerUnit");
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 100);
+    emulator.set_faults(EmulatorFaults {
+        exception: [(8, ferroclimb::hardware::bus::ModbusException::IllegalDataAddress)].into(),
+        ..Default::default()
+    });
+    steps(&mut sim, 5);
+    assert_eq!(
+        fault_text(&sim).as_deref(),
+        Some("drive unit 8 (Middle lift leg): exception IllegalDataAddress (0x02) (3 ticks in a row)")
+    );
+}
+
+#[test]
+fn a_drive_reporting_its_own_fault_stops_the_robot() {
+    let (loaded, emulator) = hardware_scene("hw-drive-fault", 2.0, "PerUnit");
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 100);
+    emulator.set_faults(EmulatorFaults {
+        drive_fault: [(5, 0x2310)].into(),
+        ..Default::default()
+    });
+    steps(&mut sim, 5);
+    assert_eq!(
+        fault_text(&sim).as_deref(),
+        Some("drive unit 5 (Rear Left wheel): reports a fault (code 0x2310)")
+    );
+}
+
+#[test]
+fn the_adapter_reconnects_and_a_reset_resumes() {
+    let (loaded, emulator) = hardware_scene("hw-reconnect", 3.0, "Shared");
+    let addr = emulator.addr();
+    let (drives, robot, _, framing) = hardware_scene::emulation(&loaded.scene).unwrap();
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 100);
+    drop(emulator);
+    steps(&mut sim, 10);
+    let fault = fault_text(&sim).expect("fault after the drives went away");
+    assert!(fault.starts_with("drive unit "), "{fault}");
+    // The drive set comes back on the same address; the adapter reconnects within its
+    // reconnect interval (200 ms) and the fault stays latched until a reset.
+    let emulator = Emulator::start(&drives, robot, addr, framing).unwrap();
+    steps(&mut sim, 400);
+    assert!(fault_text(&sim).is_some(), "latched until reset");
+    sim.world().resource::<Safety>().request_reset();
+    steps(&mut sim, 200);
+    assert_eq!(fault_text(&sim), None);
+    assert!(
+        emulator.truth().wheel_speeds.iter().any(|w| w.abs() > 0.1),
+        "the re-enabled drives turn: {:?}",
+        emulator.truth().wheel_speeds
+    );
+}
+
+#[test]
+fn no_drives_at_the_address_is_a_clear_error() {
+    let (mut loaded, emulator) = hardware_scene("hw-nobody", 1.0, "Shared");
+    let addr = emulator.addr();
+    drop(emulator);
+    if let ferroclimb::scene::schema::Backend::Hardware(hw) = &mut loaded.scene.backend {
+        hw.link = ferroclimb::scene::drives::ModbusLink::Tcp {
+            address: addr.to_string(),
+            connections: Default::default(),
+        };
+    }
+    let err = Simulation::new(&loaded.scene, &loaded.scene.controllers[0])
+        .err()
+        .expect("no drives");
+    assert!(
+        err.to_string()
+            .starts_with(&format!("hardware: cannot reach the drives at {addr} (Modbus TCP): ")),
+        "{err}"
+    );
+}
