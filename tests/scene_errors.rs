@@ -336,3 +336,81 @@ fn a_preset_path_faster_than_the_robot_is_refused() {
         )
     );
 }
+
+/// The hardware scene with `from` replaced by `to` in its drive set (`parts/paper_drives.ron`)
+/// or, with `in_scene`, in the scene; the error text with the temp folder stripped.
+fn hardware_error_of(test: &str, in_scene: bool, from: &str, to: &str) -> String {
+    let dir = scene_dir(test);
+    let mut text = std::fs::read_to_string(common::root().join("scenes/paper_platform_hw.ron")).unwrap();
+    if in_scene {
+        assert!(text.contains(from), "the hardware scene has no `{from}`");
+        text = text.replacen(from, to, 1);
+    } else {
+        common::edit_part(&dir, "paper_drives.ron", from, to);
+    }
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, text).unwrap();
+    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    err.replace(&format!("{}/", dir.display()), "")
+}
+
+#[test]
+fn a_drive_unit_used_twice_points_into_the_drive_file() {
+    let err = hardware_error_of(
+        "hw-unit-twice",
+        false,
+        "Wheel(pair: Middle, side: Left, unit: 3)",
+        "Wheel(pair: Middle, side: Left, unit: 2)",
+    );
+    let text = std::fs::read_to_string(common::root().join("scenes/parts/paper_drives.ron")).unwrap();
+    let (l, c) = position_of(&text, "wheels:");
+    assert_eq!(
+        err,
+        format!(
+            "parts/paper_drives.ron:{l}:{c}: drives: unit 2 is used twice (the Middle Left wheel); expected one unit per device"
+        )
+    );
+}
+
+#[test]
+fn a_wheel_without_a_drive_is_refused() {
+    let err = hardware_error_of(
+        "hw-no-drive",
+        false,
+        "        Wheel(pair: Rear, side: Right, unit: 6, invert: true),\n",
+        "",
+    );
+    assert!(
+        err.ends_with("drives: the Rear Right wheel has no drive; expected one unit per wheel"),
+        "{err}"
+    );
+}
+
+#[test]
+fn hardware_in_lockstep_is_refused() {
+    let err = hardware_error_of(
+        "hw-lockstep",
+        true,
+        "run: Run(",
+        "deployment: Deployment(clock: Lockstep),\n    run: Run(",
+    );
+    assert!(
+        err.ends_with(
+            "deployment.clock is Lockstep but the backend is Hardware; drives do not wait for a controller, expected WallClock (or no clock)"
+        ),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_link_address_that_is_not_ip_and_port_is_refused() {
+    let err = hardware_error_of("hw-address", true, "127.0.0.1:5502", "drives.local");
+    let text = std::fs::read_to_string(common::root().join("scenes/paper_platform_hw.ron")).unwrap();
+    let (l, c) = position_of(&text, "address:");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: backend: link address `drives.local`; expected an IP address and port, e.g. `127.0.0.1:5502`"
+        )
+    );
+}

@@ -323,12 +323,14 @@ pub const MAX_READ: u16 = 125;
 /// formats that fit, reads that fit one request. Errors are (keys, message) for the locator.
 pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<(), (Vec<&'static str>, String)> {
     use std::collections::BTreeSet;
-    let at = |key: &'static str| vec!["backend", key];
+    // Keys from the backend entry: `link` and `drives`, then keys inside the drive set.
+    let at = |key: &'static str| vec!["drives", key];
+    let link = |key: &'static str| vec!["link", key];
     match &hw.link {
         ModbusLink::Tcp { address, .. } | ModbusLink::RtuOverTcp { address } => {
             if address.parse::<std::net::SocketAddr>().is_err() {
                 return Err((
-                    at("address"),
+                    link("address"),
                     format!("link address `{address}`; expected an IP address and port, e.g. `127.0.0.1:5502`"),
                 ));
             }
@@ -341,7 +343,7 @@ pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<()
         } => {
             if device.trim().is_empty() || *baud == 0 || !matches!(stop_bits, 1 | 2) {
                 return Err((
-                    at("link"),
+                    link("device"),
                     format!(
                         "link Rtu(device: `{device}`, baud: {baud}, stop_bits: {stop_bits}); expected a device path, a baud rate above 0 and 1 or 2 stop bits"
                     ),
@@ -350,11 +352,11 @@ pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<()
         }
     }
     let Some(d) = hw.drives() else {
-        return Err((at("drives"), "drives were not resolved".into()));
+        return Err((vec!["drives"], "drives were not resolved".into()));
     };
     if d.timeout_ms == 0 || d.max_missed == 0 {
         return Err((
-            at("drives"),
+            at("timeout_ms"),
             format!(
                 "drives: timeout_ms {} and max_missed {}; expected both at least 1",
                 d.timeout_ms, d.max_missed
@@ -367,13 +369,13 @@ pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<()
     reads("localiser", &pose).map_err(|m| (at("localiser"), m))?;
 
     let mut units = BTreeSet::new();
-    let mut unit = |u: u8, what: String| {
+    let mut unit = |u: u8, what: String, keys: Vec<&'static str>| {
         if !(1..=247).contains(&u) {
-            return Err((at("drives"), format!("drives: {what} has unit {u}; expected 1 to 247")));
+            return Err((keys, format!("drives: {what} has unit {u}; expected 1 to 247")));
         }
         if !units.insert(u) {
             return Err((
-                at("drives"),
+                keys,
                 format!("drives: unit {u} is used twice ({what}); expected one unit per device"),
             ));
         }
@@ -385,7 +387,7 @@ pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<()
     };
     let mut wheels = BTreeSet::new();
     for w in &d.wheels {
-        unit(w.unit, format!("the {:?} {} wheel", w.pair, side(w.side)))?;
+        unit(w.unit, format!("the {:?} {} wheel", w.pair, side(w.side)), at("wheels"))?;
         if !wheels.insert((w.pair, w.side)) {
             return Err((
                 at("wheels"),
@@ -425,7 +427,7 @@ pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<()
     }
     let mut legs = BTreeSet::new();
     for l in &d.legs {
-        unit(l.unit, format!("the {:?} lift leg", l.pair))?;
+        unit(l.unit, format!("the {:?} lift leg", l.pair), at("legs"))?;
         if !legs.insert(l.pair) {
             return Err((at("legs"), format!("drives: the {:?} lift leg is mapped twice", l.pair)));
         }
@@ -455,13 +457,17 @@ pub(crate) fn validate(hw: &Hardware, robot: &crate::schema::Robot) -> Result<()
             ),
         ));
     }
-    unit(d.localiser.unit, "the localiser".into())?;
+    unit(
+        d.localiser.unit,
+        "the localiser".into(),
+        vec!["drives", "localiser", "unit"],
+    )?;
     Ok(())
 }
 
 /// A drive map: a writable target, status bits within the word, no write over a read.
 fn map(name: &'static str, m: &DriveMap) -> Result<(), (Vec<&'static str>, String)> {
-    let at = || vec!["backend", name];
+    let at = || vec!["drives", name];
     if m.target.table == Table::Input {
         return Err((
             at(),

@@ -81,8 +81,14 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
         robot.initial_pose = start;
     }
     let mut backend = file.backend;
-    if let crate::schema::Backend::Hardware(hw) = &mut backend {
-        parent.resolve(&mut hw.drives, &mut seen)?;
+    // An included drive set keeps its file, so its errors point into it.
+    let mut drives_site = None;
+    if let crate::schema::Backend::Hardware(hw) = &mut backend
+        && let Part::Include { file, params } = &hw.drives
+    {
+        let (drives, site) = parent.include(file, params, &mut seen)?;
+        hw.drives = Part::Inline(drives);
+        drives_site = Some(site);
     }
     let mut scene = Scene {
         name: file.name,
@@ -95,7 +101,8 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
         deployment: file.deployment,
     };
     let robot_at = robot_site.as_ref().map(|r| (r.path.as_path(), &r.locator));
-    validate::scene(&scene, (path, &parent.locator), robot_at)?;
+    let drives_at = drives_site.as_ref().map(|d| (d.path.as_path(), &d.locator));
+    validate::scene(&scene, (path, &parent.locator), robot_at, drives_at)?;
     resolve_weights(&mut scene, path, &parent.locator)?;
     Ok(LoadedScene {
         path: path.to_path_buf(),

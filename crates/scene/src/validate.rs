@@ -19,6 +19,7 @@ pub fn scene(
     scene: &Scene,
     (path, at): (&Path, &Locator),
     robot_file: Option<(&Path, &Locator)>,
+    drives_file: Option<(&Path, &Locator)>,
 ) -> Result<(), SceneError> {
     let err = |keys: &[&str], msg: String| match (keys.first(), robot_file) {
         (Some(&"robot"), Some((file, robot_at))) => SceneError::at(file, robot_at.key(&keys[1..]), msg),
@@ -295,7 +296,13 @@ pub fn scene(
                     .into(),
             ));
         }
-        crate::drives::validate(hw, robot).map_err(|(keys, m)| err(&keys, format!("backend.{m}")))?;
+        crate::drives::validate(hw, robot).map_err(|(keys, m)| match (keys.first(), drives_file) {
+            (Some(&"drives"), Some((file, at))) => SceneError::at(file, at.key(&keys[1..]), m),
+            _ => {
+                let keys: Vec<&str> = std::iter::once("backend").chain(keys).collect();
+                err(&keys, format!("backend: {m}"))
+            }
+        })?;
     }
     Ok(())
 }

@@ -9,8 +9,8 @@ use std::{
 use ferroclimb_scene::drives::{Connections, ModbusLink, Parity, Table};
 use futures_util::future::join_all;
 use tokio_modbus::{
-    ExceptionCode, Slave,
-    client::{Context, Reader, Writer},
+    ExceptionCode, Request, Response, Slave,
+    client::{Client, Context},
     prelude::SlaveContext,
 };
 
@@ -182,13 +182,29 @@ async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration) -> Result<ReadBa
 async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
     ctx.set_slave(Slave(ex.unit));
     for (address, words) in &ex.writes {
-        call(timeout, ctx.write_multiple_registers(*address, words.as_slice())).await?;
+        let (a, n) = (*address, words.as_slice().len() as u16);
+        // `call` for the same reason as the reads: the echo is checked here, without asserts.
+        let request = Request::WriteMultipleRegisters(a, std::borrow::Cow::Borrowed(words.as_slice()));
+        match call(timeout, ctx.call(request)).await? {
+            Response::WriteMultipleRegisters(ra, rn) if (ra, rn) == (a, n) => {}
+            other => {
+                return Err(UnitError::Malformed(format!(
+                    "answer {other:?} to a write of {n} registers at {a}"
+                )));
+            }
+        }
     }
     let mut back = ReadBack::default();
     for r in &ex.reads {
-        let words = match r.table {
-            Table::Holding => call(timeout, ctx.read_holding_registers(r.start, r.count)).await?,
-            Table::Input => call(timeout, ctx.read_input_registers(r.start, r.count)).await?,
+        // `call` rather than `read_*_registers`: those assert (debug) on a short answer; a
+        // drive's answer must never panic the adapter.
+        let request = match r.table {
+            Table::Holding => Request::ReadHoldingRegisters(r.start, r.count),
+            Table::Input => Request::ReadInputRegisters(r.start, r.count),
+        };
+        let words = match call(timeout, ctx.call(request)).await? {
+            Response::ReadHoldingRegisters(w) | Response::ReadInputRegisters(w) => w,
+            other => return Err(UnitError::Malformed(format!("answer {other:?} to a register read"))),
         };
         if words.len() != usize::from(r.count) {
             return Err(UnitError::Malformed(format!(
@@ -207,8 +223,14 @@ async fn call<T>(timeout: Duration, fut: impl Future<Output = tokio_modbus::Resu
     match tokio::time::timeout(timeout, fut).await {
         Err(_) => Err(UnitError::Timeout(timeout)),
         Ok(Err(tokio_modbus::Error::Protocol(e))) => Err(UnitError::Malformed(e.to_string())),
-        // The codecs report undecodable frames (bad length, function or CRC) as InvalidData.
-        Ok(Err(tokio_modbus::Error::Transport(e))) if e.kind() == std::io::ErrorKind::InvalidData => {
+        // The codecs report undecodable frames as InvalidData (bad length or function) or
+        // UnexpectedEof (a field cut short); a lost connection is BrokenPipe or NotConnected.
+        Ok(Err(tokio_modbus::Error::Transport(e)))
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::InvalidData | std::io::ErrorKind::UnexpectedEof
+            ) =>
+        {
             Err(UnitError::Malformed(e.to_string()))
         }
         Ok(Err(tokio_modbus::Error::Transport(e))) => Err(UnitError::Transport(e.to_string())),
