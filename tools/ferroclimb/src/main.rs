@@ -4,6 +4,7 @@
 
 mod bench;
 mod bench_ipc;
+mod bench_modbus;
 mod top;
 
 use std::{path::PathBuf, process::ExitCode};
@@ -100,6 +101,17 @@ enum Command {
         scene: PathBuf,
         /// Round trips of each ping-pong.
         #[arg(long, default_value_t = 20_000)]
+        rounds: u64,
+    },
+    /// Benchmark the hardware adapter's Modbus TCP over loopback against the emulated drives:
+    /// a raw tokio-modbus round trip, one tick's I/O for every unit (shared connection and
+    /// one per unit), and the highest control rate held (build with --release).
+    BenchModbus {
+        /// A scene with a Hardware(...) backend.
+        #[arg(default_value = "scenes/paper_platform_hw.ron")]
+        scene: PathBuf,
+        /// Ticks of each timing.
+        #[arg(long, default_value_t = 5_000)]
         rounds: u64,
     },
     /// The far end of a `bench-ipc` ping-pong (started by it).
@@ -357,6 +369,7 @@ fn main() -> ExitCode {
         } => emulate_drives(&scene, bind),
         Command::Bench { scene, runs } => bench::run(&scene, runs),
         Command::BenchIpc { scene, rounds } => bench_ipc::run(&scene, rounds),
+        Command::BenchModbus { scene, rounds } => bench_modbus::run(&scene, rounds),
         Command::Echo {
             kind,
             prefix,
