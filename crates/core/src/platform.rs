@@ -42,14 +42,16 @@ pub struct TelemetrySample {
 }
 
 /// Time along the platform's reference, in ticks. The path waits while `running` is false
-/// (the crossing sequence stops the robot); without this resource the reference follows the
-/// control clock.
+/// (the crossing sequence stops the robot) or `held` (the operator paused it); without this
+/// resource the reference follows the control clock.
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ReferenceClock {
     /// Ticks the reference has advanced.
     pub ticks: u64,
-    /// Whether it advances this tick.
+    /// Whether the crossing lets it advance this tick.
     pub running: bool,
+    /// The operator paused the path.
+    pub held: bool,
 }
 
 impl Default for ReferenceClock {
@@ -57,6 +59,7 @@ impl Default for ReferenceClock {
         Self {
             ticks: 0,
             running: true,
+            held: false,
         }
     }
 }

@@ -45,6 +45,11 @@ pub enum FaultCause {
         /// The tick the last applied command answered, if one was applied.
         last_command: Option<u64>,
     },
+    /// The operator stopped the robot (the console's Stop).
+    OperatorStop {
+        /// Who asked.
+        by: String,
+    },
     /// A drive of the hardware backend failed: no answer, a bad answer, or its own fault.
     Drive {
         /// Its Modbus unit id.
@@ -69,6 +74,7 @@ impl fmt::Display for FaultCause {
                 write!(f, "no `{topic}` message for tick {tick} within {waited_ms} ms")
             }
             Self::Link { message } => write!(f, "link: {message}"),
+            Self::OperatorStop { by } => write!(f, "stopped by the operator ({by})"),
             Self::Drive { unit, device, problem } => write!(f, "drive unit {unit} ({device}): {problem}"),
             Self::Watchdog { ticks, last_command } => {
                 write!(f, "watchdog: no fresh command for {ticks} ticks")?;

@@ -16,6 +16,6 @@ pub mod messages;
 pub mod node;
 pub mod topics;
 
-pub use messages::{ActuatorCommand, Heartbeat, Reset, RobotState, Status, Text};
+pub use messages::{ActuatorCommand, Heartbeat, OperatorCommand, Reset, RobotState, Status, Telemetry, Text};
 pub use node::{IpcError, open_node};
 pub use topics::{Topic, TopicSet};

@@ -175,6 +175,68 @@ pub struct Reset {
     pub by: Text,
 }
 
+/// What the platform controller is doing this tick, controller → console, logger.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::Telemetry")]
+pub struct Telemetry {
+    /// Sequence number: the tick.
+    pub seq: u64,
+    /// Time stamp, ns (simulated or hardware time, as the state's).
+    pub stamp_ns: u64,
+    /// Reference pose (x_d, y_d, θ_d), m and rad.
+    pub pose_d: [f64; 3],
+    /// Tracking error (x_e, y_e, θ_e), eq. (3).
+    pub error: [f64; 3],
+    /// Commanded (v, ω).
+    pub twist: [f64; 2],
+    /// d̂, m.
+    pub d_hat: f64,
+    /// Time along the path, s (stands still while paused or crossing).
+    pub path_time: f64,
+    /// Adhesion margin of the crossing (0 without a crossing).
+    pub margin: f64,
+    /// Crossing phase (`ferroclimb_core::trace::phase_code`; 0 without a crossing).
+    pub crossing_phase: u32,
+    /// Bit 0: the controller computed a step this tick; bit 1: the operator paused the path.
+    pub flags: u32,
+}
+
+/// Flags of [`Telemetry::flags`].
+pub mod telemetry {
+    /// The controller computed a step this tick (not faulted).
+    pub const STEPPED: u32 = 1;
+    /// The operator paused the path.
+    pub const PAUSED: u32 = 2;
+}
+
+/// An operator's command to the controller: pause or resume the path, or stop the robot.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::OperatorCommand")]
+pub struct OperatorCommand {
+    /// Sequence number.
+    pub seq: u64,
+    /// Time stamp, ns (the sender's wall clock, since the Unix epoch).
+    pub stamp_ns: u64,
+    /// One of [`operator`]'s actions.
+    pub action: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Who asked, for the log.
+    pub by: Text,
+}
+
+/// Actions of [`OperatorCommand::action`].
+pub mod operator {
+    /// Stop advancing along the path: the robot stops where the reference stands.
+    pub const PAUSE: u32 = 1;
+    /// Advance along the path again.
+    pub const RESUME: u32 = 2;
+    /// Stop the robot: the safe state, latched as a fault, until a reset.
+    pub const STOP: u32 = 3;
+}
+
 /// Liveness of a process.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]

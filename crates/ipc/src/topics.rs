@@ -59,8 +59,26 @@ pub const RESET: Topic = Topic {
     buffer: 16,
 };
 
+/// The platform controller's telemetry (reference, errors), controller → console, logger.
+pub const TELEMETRY: Topic = Topic {
+    name: "telemetry",
+    max_publishers: 1,
+    max_subscribers: 8,
+    history: 1,
+    buffer: 256,
+};
+
+/// Operator commands (pause, resume, stop), console → controller. No history, as `RESET`.
+pub const OPERATOR: Topic = Topic {
+    name: "operator",
+    max_publishers: 4,
+    max_subscribers: 8,
+    history: 0,
+    buffer: 16,
+};
+
 /// All topics, for the logger and introspection.
-pub const ALL: [Topic; 5] = [STATE, COMMAND, STATUS, HEARTBEAT, RESET];
+pub const ALL: [Topic; 7] = [STATE, COMMAND, STATUS, HEARTBEAT, RESET, TELEMETRY, OPERATOR];
 
 /// The service names of one deployment: `ferroclimb/<prefix>/<topic>`. Tests use a unique
 /// prefix so parallel runs never see each other's samples.

@@ -24,17 +24,17 @@ use bevy_ecs::{prelude::*, schedule::IntoScheduleConfigs, system::ScheduleSystem
 use ferroclimb_core::{
     ControlClock, FaultCause, Safety, Tick, TickSet,
     ecs::{App, Plugin},
-    platform::OperatorReset,
+    platform::{CrossingTelemetry, OperatorReset, PlatformTelemetry, ReferenceClock},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
         Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_ipc::{
-    ActuatorCommand, Heartbeat, IpcError, Reset, RobotState, Status, Text, TopicSet,
-    messages::mode,
+    ActuatorCommand, Heartbeat, IpcError, OperatorCommand, Reset, RobotState, Status, Telemetry, Text, TopicSet,
+    messages::{mode, operator, telemetry},
     node::{open_node, publisher, subscriber},
-    topics::{COMMAND, HEARTBEAT, RESET, STATE, STATUS},
+    topics::{COMMAND, HEARTBEAT, OPERATOR, RESET, STATE, STATUS, TELEMETRY},
 };
 use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
@@ -199,6 +199,8 @@ struct CtrlLink {
     state: Subscriber<ipc::Service, RobotState, ()>,
     command: Publisher<ipc::Service, ActuatorCommand, ()>,
     reset: Subscriber<ipc::Service, Reset, ()>,
+    operator: Subscriber<ipc::Service, OperatorCommand, ()>,
+    telemetry: Publisher<ipc::Service, Telemetry, ()>,
     status: StatusPort,
     timeout: Duration,
     clock: LinkClock,
@@ -264,12 +266,16 @@ fn ctrl_link(topics: &TopicSet, settings: &LinkSettings) -> Result<CtrlLink, Ipc
     let node = open_node(&format!("ferroclimb-{}", settings.process))?;
     let state = subscriber::<RobotState>(&node, topics, &STATE)?;
     let reset = subscriber::<Reset>(&node, topics, &RESET)?;
+    let operator = subscriber::<OperatorCommand>(&node, topics, &OPERATOR)?;
     let command = publisher::<ActuatorCommand>(&node, topics, &COMMAND)?;
+    let telemetry = publisher::<Telemetry>(&node, topics, &TELEMETRY)?;
     let status = StatusPort::open(&node, topics, &settings.process)?;
     Ok(CtrlLink {
         state,
         command,
         reset,
+        operator,
+        telemetry,
         status,
         timeout: settings.timeout,
         clock: settings.clock,
@@ -601,12 +607,32 @@ fn apply_state(
     (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
     mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
-    operator: Option<ResMut<OperatorReset>>,
+    (operator, mut path, mut commands): (Option<ResMut<OperatorReset>>, Option<ResMut<ReferenceClock>>, Commands),
 ) {
     if reset_requested(&link.reset) {
         safety.request_reset();
         if let Some(mut operator) = operator {
             operator.pending = true;
+        }
+    }
+    while let Ok(Some(c)) = link.operator.receive() {
+        let by = c.by.as_str().to_string();
+        tracing::warn!(action = c.action, by = %by, "operator command");
+        match c.action {
+            operator::PAUSE | operator::RESUME => {
+                let held = c.action == operator::PAUSE;
+                match path.as_mut() {
+                    Some(p) => p.held = held,
+                    // The path followed the control clock until now; from here it has its own.
+                    None => commands.insert_resource(ReferenceClock {
+                        ticks: clock.tick,
+                        running: true,
+                        held,
+                    }),
+                }
+            }
+            operator::STOP => safety.report(FaultCause::OperatorStop { by }, &clock),
+            other => tracing::error!(action = other, "unknown operator command ignored"),
         }
     }
     let k = clock.tick;
@@ -658,15 +684,58 @@ fn apply_state(
     }
 }
 
-/// World (controller): this tick's set-points, after the safe-state guard, as command k.
+type SetPointQueries<'w, 's> = (
+    Query<'w, 's, (&'static Wheel, &'static WheelSpeedCommand)>,
+    Query<'w, 's, (&'static LiftLeg, &'static LiftLegTarget)>,
+    Query<'w, 's, (&'static ArmJoint, &'static ArmJointCommand)>,
+);
+
+type TelemetryInputs<'w, 's> = (
+    Query<'w, 's, &'static PlatformTelemetry>,
+    Option<Res<'w, CrossingTelemetry>>,
+    Option<Res<'w, ReferenceClock>>,
+);
+
+/// World (controller): this tick's set-points, after the safe-state guard, as command k, and
+/// the platform controller's telemetry.
 fn publish_command(
     link: NonSend<CtrlLink>,
-    wheels: Query<(&Wheel, &WheelSpeedCommand)>,
-    legs: Query<(&LiftLeg, &LiftLegTarget)>,
-    joints: Query<(&ArmJoint, &ArmJointCommand)>,
+    (wheels, legs, joints): SetPointQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
+    (platform, crossing, path): TelemetryInputs,
 ) {
+    if let Ok(p) = platform.single() {
+        let mut t = Telemetry {
+            seq: clock.tick,
+            stamp_ns: stamp_ns(&clock),
+            pose_d: [0.0; 3],
+            error: [0.0; 3],
+            twist: [0.0; 2],
+            d_hat: 0.0,
+            path_time: path.as_ref().map_or(clock.now(), |p| p.ticks as f64 * clock.dt()),
+            margin: crossing.as_ref().map_or(0.0, |c| c.margin),
+            crossing_phase: crossing.as_ref().map_or(0, |c| {
+                let (kind, pair) = ferroclimb_core::trace::phase_code(c.phase);
+                u32::from(kind) | u32::from(pair) << 8
+            }),
+            flags: if path.as_ref().is_some_and(|p| p.held) {
+                telemetry::PAUSED
+            } else {
+                0
+            },
+        };
+        if let Some(s) = &p.0 {
+            t.pose_d = s.reference.pose.into();
+            t.error = s.step.error.into();
+            t.twist = [s.step.twist.v, s.step.twist.omega];
+            t.d_hat = s.d_hat_used;
+            t.flags |= telemetry::STEPPED;
+        }
+        if let Err(e) = link.telemetry.send_copy(t) {
+            tracing::debug!("telemetry not published: {e:?}");
+        }
+    }
     let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(&clock));
     for (w, cmd) in &wheels {
         c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;

@@ -87,6 +87,7 @@ fn track_reference(
     let t = path.as_ref().map_or(clock.now(), |p| p.ticks as f64 * clock.dt());
     if let Some(p) = path.as_mut()
         && p.running
+        && !p.held
     {
         p.ticks += 1;
     }

@@ -55,33 +55,45 @@ pub struct StopRule {
 /// Messages recorded per topic.
 pub type Counts = BTreeMap<String, u64>;
 
-fn state_json(s: &RobotState) -> Value {
+/// The message as JSON, as the log writes it.
+pub fn state_json(s: &RobotState) -> Value {
     json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "pose": s.pose, "wheel_speed": s.wheel_speed,
            "lift_leg_extension": s.lift_leg_extension, "magnet_gap": s.magnet_gap, "joint_q": s.joint_q,
            "joint_dq": s.joint_dq, "imu": s.imu, "imu_valid": s.imu_valid, "magnet_pull": s.magnet_pull,
            "lidar_range": s.lidar_range, "lidar_valid": s.lidar_valid})
 }
 
-fn command_json(c: &ActuatorCommand) -> Value {
+/// The message as JSON, as the log writes it.
+pub fn command_json(c: &ActuatorCommand) -> Value {
     json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "wheel_speed": c.wheel_speed, "lift_leg_target": c.lift_leg_target,
            "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_mask": c.joint_hold_mask})
 }
 
-fn status_json(s: &Status) -> Value {
+/// The message as JSON, as the log writes it.
+pub fn status_json(s: &Status) -> Value {
     json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "mode": s.mode, "fault_tick": s.fault_tick, "fault": s.fault.as_str(),
            "process": s.process.as_str()})
 }
 
-fn heartbeat_json(h: &Heartbeat) -> Value {
+/// The message as JSON, as the log writes it.
+pub fn heartbeat_json(h: &Heartbeat) -> Value {
     json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "process": h.process.as_str()})
 }
 
-fn reset_json(r: &Reset) -> Value {
+/// The message as JSON, as the log writes it.
+pub fn reset_json(r: &Reset) -> Value {
     json!({"seq": r.seq, "stamp_ns": r.stamp_ns, "by": r.by.as_str()})
 }
 
+/// The message as JSON, as the log writes it.
+pub fn telemetry_json(t: &ferroclimb_ipc::Telemetry) -> Value {
+    json!({"seq": t.seq, "stamp_ns": t.stamp_ns, "pose_d": t.pose_d, "error": t.error, "twist": t.twist,
+           "d_hat": t.d_hat, "path_time": t.path_time, "margin": t.margin, "crossing_phase": t.crossing_phase,
+           "flags": t.flags})
+}
+
 /// A JSON schema with these numeric-array and scalar fields.
-fn schema(title: &str, arrays: &[&str], numbers: &[&str], strings: &[&str]) -> Vec<u8> {
+pub fn schema(title: &str, arrays: &[&str], numbers: &[&str], strings: &[&str]) -> Vec<u8> {
     let mut props = serde_json::Map::new();
     for a in arrays {
         props.insert((*a).into(), json!({"type": "array", "items": {"type": "number"}}));
@@ -105,16 +117,10 @@ struct Channels {
     reset: u16,
 }
 
-fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Channels, LogError> {
-    let mut channel = |name: &str, topic: &str, schema_data: Vec<u8>| -> Result<u16, LogError> {
-        let id = w
-            .add_schema(name, "jsonschema", &schema_data)
-            .map_err(|e| file_err(path, e))?;
-        w.add_channel(id, topic, "json", &BTreeMap::new())
-            .map_err(|e| file_err(path, e))
-    };
-    Ok(Channels {
-        state: channel(
+/// Each topic's message type, topic name and JSON schema, as the log and Foxglove see them.
+pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 6] {
+    [
+        (
             "ferroclimb::RobotState",
             STATE.name,
             schema(
@@ -132,8 +138,8 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
                 &["seq", "stamp_ns", "imu_valid", "lidar_range", "lidar_valid"],
                 &[],
             ),
-        )?,
-        command: channel(
+        ),
+        (
             "ferroclimb::ActuatorCommand",
             COMMAND.name,
             schema(
@@ -142,8 +148,8 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
                 &["seq", "stamp_ns", "joint_hold_mask"],
                 &[],
             ),
-        )?,
-        status: channel(
+        ),
+        (
             "ferroclimb::Status",
             STATUS.name,
             schema(
@@ -152,17 +158,55 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
                 &["seq", "stamp_ns", "mode", "fault_tick"],
                 &["fault", "process"],
             ),
-        )?,
-        heartbeat: channel(
+        ),
+        (
             "ferroclimb::Heartbeat",
             HEARTBEAT.name,
             schema("Heartbeat", &[], &["seq", "stamp_ns"], &["process"]),
-        )?,
-        reset: channel(
+        ),
+        (
             "ferroclimb::Reset",
             RESET.name,
             schema("Reset", &[], &["seq", "stamp_ns"], &["by"]),
-        )?,
+        ),
+        (
+            "ferroclimb::Telemetry",
+            ferroclimb_ipc::topics::TELEMETRY.name,
+            schema(
+                "Telemetry",
+                &["pose_d", "error", "twist"],
+                &[
+                    "seq",
+                    "stamp_ns",
+                    "d_hat",
+                    "path_time",
+                    "margin",
+                    "crossing_phase",
+                    "flags",
+                ],
+                &[],
+            ),
+        ),
+    ]
+}
+
+fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Channels, LogError> {
+    let mut ids = Vec::new();
+    for (name, topic, schema_data) in schemas().into_iter().take(5) {
+        let id = w
+            .add_schema(name, "jsonschema", &schema_data)
+            .map_err(|e| file_err(path, e))?;
+        ids.push(
+            w.add_channel(id, topic, "json", &BTreeMap::new())
+                .map_err(|e| file_err(path, e))?,
+        );
+    }
+    Ok(Channels {
+        state: ids[0],
+        command: ids[1],
+        status: ids[2],
+        heartbeat: ids[3],
+        reset: ids[4],
     })
 }
 

@@ -88,6 +88,29 @@ enum Command {
         #[command(subcommand)]
         command: SceneCommand,
     },
+    /// Serve the operator console: a web page to set the preset path and speed, start, pause,
+    /// stop and reset runs and watch the robot live; Foxglove's WebSocket protocol beside it.
+    Console {
+        /// The scene whose robot and controller the runs use.
+        #[arg(default_value = "scenes/console.ron")]
+        scene: PathBuf,
+        /// Port on 127.0.0.1 (0 picks a free one).
+        #[arg(long, default_value_t = 8080)]
+        port: u16,
+        /// Serve on this address instead of loopback (e.g. 0.0.0.0:8080): the page can start
+        /// and stop the robot, so only on a network you trust.
+        #[arg(long)]
+        bind: Option<std::net::SocketAddr>,
+        /// Port on 127.0.0.1 for Foxglove's WebSocket protocol (0 picks a free one).
+        #[arg(long, default_value_t = 8765)]
+        foxglove_port: u16,
+        /// Do not serve Foxglove.
+        #[arg(long)]
+        no_foxglove: bool,
+        /// Where runs write their outputs.
+        #[arg(long, default_value = "out/console")]
+        out: PathBuf,
+    },
     /// Stand in for hardware on this machine.
     Emulate {
         #[command(subcommand)]
@@ -219,6 +242,35 @@ enum SceneCommand {
         /// The scene file.
         scene: PathBuf,
     },
+}
+
+/// Serves the console until Ctrl-C or SIGTERM.
+fn console(
+    scene: PathBuf,
+    bind: std::net::SocketAddr,
+    foxglove: Option<std::net::SocketAddr>,
+    out: PathBuf,
+) -> Result<(), String> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let options = ferroclimb_console::ConsoleOptions {
+        scene,
+        bind,
+        foxglove,
+        exe,
+        work_dir: out,
+    };
+    ferroclimb_console::serve(options, stop, |page, fox| {
+        println!("console on http://{page}/");
+        if let Some(f) = fox {
+            println!("foxglove on ws://{f}/");
+        }
+        use std::io::Write as _;
+        let _ = std::io::stdout().flush();
+    })
 }
 
 /// Serves the scene's drives until Ctrl-C or SIGTERM.
@@ -367,6 +419,19 @@ fn main() -> ExitCode {
         Command::Emulate {
             command: EmulateCommand::Drives { scene, bind },
         } => emulate_drives(&scene, bind),
+        Command::Console {
+            scene,
+            port,
+            bind,
+            foxglove_port,
+            no_foxglove,
+            out,
+        } => console(
+            scene,
+            bind.unwrap_or(([127, 0, 0, 1], port).into()),
+            (!no_foxglove).then(|| ([127, 0, 0, 1], foxglove_port).into()),
+            out,
+        ),
         Command::Bench { scene, runs } => bench::run(&scene, runs),
         Command::BenchIpc { scene, rounds } => bench_ipc::run(&scene, rounds),
         Command::BenchModbus { scene, rounds } => bench_modbus::run(&scene, rounds),

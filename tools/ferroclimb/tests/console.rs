@@ -1,0 +1,267 @@
+//! `ferroclimb console`: the server's API (every command checked before anything reaches a
+//! run), a run started, paused, stopped, reset and finished through it, and Foxglove's
+//! WebSocket protocol beside it.
+
+mod common;
+
+use std::{
+    io::{BufRead, BufReader, Read, Write},
+    net::TcpStream,
+    process::{Child, Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use common::{root, temp};
+use serde_json::{Value, json};
+
+/// A console on free ports; its page and Foxglove addresses. Killed on drop.
+struct Console {
+    child: Child,
+    page: String,
+    foxglove: String,
+}
+
+impl Drop for Console {
+    fn drop(&mut self) {
+        // SIGTERM (via kill), so it stops its run's launcher too.
+        let _ = Command::new("kill").arg(self.child.id().to_string()).status();
+        let _ = self.child.wait();
+    }
+}
+
+fn console(name: &str) -> Console {
+    let out = temp(name);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .args([
+            "console",
+            "scenes/console.ron",
+            "--port",
+            "0",
+            "--foxglove-port",
+            "0",
+            "--out",
+        ])
+        .arg(&out)
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start the console");
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut addr = |prefix: &str| {
+        let line = lines.next().unwrap().unwrap();
+        line.strip_prefix(prefix)
+            .unwrap_or_else(|| panic!("{line:?}"))
+            .trim_end_matches('/')
+            .to_string()
+    };
+    let page = addr("console on http://");
+    let foxglove = addr("foxglove on ws://");
+    Console { child, page, foxglove }
+}
+
+/// One HTTP/1.1 request; (status, JSON body).
+fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
+    let mut s = TcpStream::connect(addr).unwrap();
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).unwrap();
+    let status = text[9..12].parse().unwrap();
+    let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    (status, serde_json::from_str(body).unwrap_or(Value::String(body.into())))
+}
+
+fn live(c: &Console) -> Value {
+    http(&c.page, "GET", "/api/live", "").1
+}
+
+/// Polls the live view until `done` holds (or panics after `secs`).
+fn wait_for(c: &Console, secs: u64, what: &str, done: impl Fn(&Value) -> bool) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let v = live(c);
+        if done(&v) {
+            return v;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(secs), "{what}: {v:#}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn bad_commands_are_refused_with_a_message_and_nothing_starts() {
+    let c = console("console-refuse");
+    let refused = |path: &str, body: &str| {
+        let (status, v) = http(&c.page, "POST", path, body);
+        (status, v["error"].as_str().unwrap_or_default().to_string())
+    };
+    let cases = [
+        (
+            r#"{"path": "L 700", "speed_mm_min": 2500}"#,
+            "speed 2500 mm/min: expected more than 0 and at most the robot's 1800 mm/min",
+        ),
+        (
+            r#"{"path": "L 700", "speed_mm_min": -1}"#,
+            "speed -1 mm/min: expected more than 0 and at most the robot's 1800 mm/min",
+        ),
+        (
+            r#"{"path": "L 700, B 3", "speed_mm_min": 700}"#,
+            "piece 2 `B 3`: expected `L <length mm>` or `A <radius mm> <degrees>`",
+        ),
+        (
+            r#"{"path": "A 200 400", "speed_mm_min": 700}"#,
+            "piece 1 `A 200 400`: angle 400°; expected a non-zero angle within ±360°",
+        ),
+        (
+            r#"{"speed_mm_min": 700}"#,
+            "the request has no `path` text (e.g. \"L 700\")",
+        ),
+    ];
+    for (body, message) in cases {
+        for endpoint in ["/api/path", "/api/start"] {
+            assert_eq!(refused(endpoint, body), (422, message.to_string()), "{endpoint} {body}");
+        }
+    }
+    let (status, message) = refused("/api/start", "{not json");
+    assert_eq!(status, 422);
+    assert!(message.starts_with("the request is not JSON: "), "{message}");
+    for endpoint in ["/api/pause", "/api/resume", "/api/stop"] {
+        assert_eq!(
+            refused(endpoint, ""),
+            (409, "no run is going; start one first".to_string())
+        );
+    }
+    assert_eq!(
+        refused("/api/reset", ""),
+        (409, "no run is going; nothing to reset".to_string())
+    );
+    assert_eq!(live(&c)["run"]["state"], "idle", "nothing was launched");
+    let (status, preview) = http(
+        &c.page,
+        "POST",
+        "/api/path",
+        r#"{"path": "L 400, A 200 -90, L 485.84", "speed_mm_min": "700"}"#,
+    );
+    assert_eq!(status, 200);
+    assert!(
+        (preview["length_mm"].as_f64().unwrap() - 1200.0).abs() < 0.01,
+        "{preview}"
+    );
+    let length = preview["length_mm"].as_f64().unwrap();
+    assert!((preview["duration_s"].as_f64().unwrap() - length / 700.0 * 60.0).abs() < 1e-6);
+    let page = http(&c.page, "GET", "/", "").1;
+    assert!(page.as_str().unwrap().contains("ferroclimb console"));
+}
+
+#[test]
+fn a_run_is_started_paused_stopped_reset_and_finishes() {
+    let c = console("console-run");
+    let (status, started) = http(
+        &c.page,
+        "POST",
+        "/api/start",
+        r#"{"path": "L 120", "speed_mm_min": 1800}"#,
+    );
+    assert_eq!(status, 200, "{started}");
+    // 120 mm at 30 mm/s: 4 s, plus 2 s to settle.
+    assert_eq!(started["duration_s"], json!(6.0));
+    let v = wait_for(&c, 20, "the robot moves", |v| {
+        v["live"]["pose"][1].as_f64().unwrap_or(0.0) > 1.02
+    });
+    assert_eq!(v["run"]["state"], "running");
+    assert_eq!(http(&c.page, "POST", "/api/pause", "").0, 200);
+    let paused = wait_for(&c, 5, "paused", |v| v["live"]["paused"] == json!(true));
+    let at = paused["live"]["path_time"].as_f64().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(
+        live(&c)["live"]["path_time"].as_f64().unwrap(),
+        at,
+        "the path stands still"
+    );
+    assert_eq!(http(&c.page, "POST", "/api/resume", "").0, 200);
+    wait_for(&c, 5, "resumed", |v| v["live"]["path_time"].as_f64().unwrap() > at);
+    assert_eq!(http(&c.page, "POST", "/api/stop", "").0, 200);
+    let held = wait_for(&c, 5, "stopped", |v| {
+        v["live"]["processes"]["ctrl"]["mode"] == "safe hold"
+    });
+    assert_eq!(
+        held["live"]["processes"]["ctrl"]["fault"],
+        "stopped by the operator (console)"
+    );
+    assert_eq!(http(&c.page, "POST", "/api/reset", "").0, 200);
+    wait_for(&c, 5, "reset", |v| v["live"]["processes"]["ctrl"]["mode"] == "running");
+    let end = wait_for(&c, 30, "finished", |v| v["run"]["state"] != "running");
+    assert_eq!(end["run"]["state"], "finished", "{end:#}");
+    let y = end["live"]["pose"][1].as_f64().unwrap();
+    assert!(y > 1.05, "the robot went along the path: y = {y}");
+    assert!(end["run"]["metrics"]["controllers"]["operator"].is_object(), "{end:#}");
+}
+
+#[test]
+fn foxglove_clients_get_the_channels_and_the_live_state() {
+    use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest, http::HeaderValue};
+    let c = console("console-foxglove");
+    let (status, _) = http(
+        &c.page,
+        "POST",
+        "/api/start",
+        r#"{"path": "L 60", "speed_mm_min": 1800}"#,
+    );
+    assert_eq!(status, 200);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        use futures_util::{SinkExt, StreamExt};
+        let mut request = format!("ws://{}/", c.foxglove).into_client_request().unwrap();
+        request.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            HeaderValue::from_static("foxglove.websocket.v1"),
+        );
+        let (mut ws, response) = tokio_tungstenite::connect_async(request).await.unwrap();
+        assert_eq!(
+            response.headers().get("sec-websocket-protocol").unwrap(),
+            "foxglove.websocket.v1"
+        );
+        let text = |m: Message| serde_json::from_str::<Value>(m.to_text().unwrap()).unwrap();
+        let info = text(ws.next().await.unwrap().unwrap());
+        assert_eq!(info["op"], "serverInfo");
+        let advertise = text(ws.next().await.unwrap().unwrap());
+        assert_eq!(advertise["op"], "advertise");
+        let state = advertise["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|ch| ch["topic"] == "/state")
+            .expect("a /state channel")
+            .clone();
+        assert_eq!(state["encoding"], "json");
+        assert_eq!(state["schemaEncoding"], "jsonschema");
+        let sub = json!({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": state["id"]}]});
+        ws.send(Message::Text(sub.to_string().into())).await.unwrap();
+        let frame = tokio::time::timeout(Duration::from_secs(20), async {
+            loop {
+                if let Some(Ok(Message::Binary(b))) = ws.next().await {
+                    return b;
+                }
+            }
+        })
+        .await
+        .expect("a message within 20 s");
+        assert_eq!(frame[0], 1, "opcode messageData");
+        assert_eq!(
+            u32::from_le_bytes(frame[1..5].try_into().unwrap()),
+            7,
+            "subscription id"
+        );
+        let payload: Value = serde_json::from_slice(&frame[13..]).unwrap();
+        assert!(payload["pose"].is_array(), "{payload}");
+        let stamp = u64::from_le_bytes(frame[5..13].try_into().unwrap());
+        assert_eq!(json!(stamp), payload["stamp_ns"]);
+    });
+}
