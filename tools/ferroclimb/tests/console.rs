@@ -4,76 +4,10 @@
 
 mod common;
 
-use std::{
-    io::{BufRead, BufReader, Read, Write},
-    net::TcpStream,
-    process::{Child, Command, Stdio},
-    time::{Duration, Instant},
-};
+use std::time::{Duration, Instant};
 
-use common::{root, temp};
+use common::{Console, console, http};
 use serde_json::{Value, json};
-
-/// A console on free ports; its page and Foxglove addresses. Killed on drop.
-struct Console {
-    child: Child,
-    page: String,
-    foxglove: String,
-}
-
-impl Drop for Console {
-    fn drop(&mut self) {
-        // SIGTERM (via kill), so it stops its run's launcher too.
-        let _ = Command::new("kill").arg(self.child.id().to_string()).status();
-        let _ = self.child.wait();
-    }
-}
-
-fn console(name: &str) -> Console {
-    let out = temp(name);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-        .args([
-            "console",
-            "scenes/console.ron",
-            "--port",
-            "0",
-            "--foxglove-port",
-            "0",
-            "--out",
-        ])
-        .arg(&out)
-        .current_dir(root())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("start the console");
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let mut addr = |prefix: &str| {
-        let line = lines.next().unwrap().unwrap();
-        line.strip_prefix(prefix)
-            .unwrap_or_else(|| panic!("{line:?}"))
-            .trim_end_matches('/')
-            .to_string()
-    };
-    let page = addr("console on http://");
-    let foxglove = addr("foxglove on ws://");
-    Console { child, page, foxglove }
-}
-
-/// One HTTP/1.1 request; (status, JSON body).
-fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
-    let mut s = TcpStream::connect(addr).unwrap();
-    write!(
-        s,
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    )
-    .unwrap();
-    let mut text = String::new();
-    s.read_to_string(&mut text).unwrap();
-    let status = text[9..12].parse().unwrap();
-    let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b);
-    (status, serde_json::from_str(body).unwrap_or(Value::String(body.into())))
-}
 
 fn live(c: &Console) -> Value {
     http(&c.page, "GET", "/api/live", "").1

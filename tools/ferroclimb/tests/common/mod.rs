@@ -3,9 +3,13 @@
 #![allow(dead_code)]
 
 use std::{
+    io::{BufRead, BufReader, Read, Write},
+    net::TcpStream,
     path::{Path, PathBuf},
-    process::{Command, Output},
+    process::{Child, Command, Output, Stdio},
 };
+
+use serde_json::Value;
 
 /// The repository root.
 pub fn root() -> PathBuf {
@@ -26,4 +30,93 @@ pub fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ferroclimb-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
+}
+
+/// A console on free ports; its page and Foxglove addresses. Killed on drop.
+pub struct Console {
+    pub child: Child,
+    pub page: String,
+    pub foxglove: String,
+}
+
+impl Drop for Console {
+    fn drop(&mut self) {
+        // SIGTERM (via kill), so it stops its run's launcher too.
+        let _ = Command::new("kill").arg(self.child.id().to_string()).status();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn console(name: &str) -> Console {
+    let out = temp(name);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .args([
+            "console",
+            "scenes/console.ron",
+            "--port",
+            "0",
+            "--foxglove-port",
+            "0",
+            "--out",
+        ])
+        .arg(&out)
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start the console");
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut addr = |prefix: &str| {
+        let line = lines.next().unwrap().unwrap();
+        line.strip_prefix(prefix)
+            .unwrap_or_else(|| panic!("{line:?}"))
+            .trim_end_matches('/')
+            .to_string()
+    };
+    let page = addr("console on http://");
+    let foxglove = addr("foxglove on ws://");
+    Console { child, page, foxglove }
+}
+
+/// One HTTP/1.1 request; (status, JSON body, or the body as a JSON string if it is not
+/// JSON). Reads the body by its Content-Length: some servers keep the connection open.
+pub fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
+    let s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(std::time::Duration::from_secs(60))).unwrap();
+    let mut w = s.try_clone().unwrap();
+    write!(
+        w,
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut r = BufReader::new(s);
+    let mut line = String::new();
+    r.read_line(&mut line).unwrap();
+    let status = line.get(9..12).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let mut length = None;
+    loop {
+        line.clear();
+        r.read_line(&mut line).unwrap();
+        let l = line.trim_end();
+        if l.is_empty() {
+            break;
+        }
+        if let Some((k, v)) = l.split_once(':')
+            && k.eq_ignore_ascii_case("content-length")
+        {
+            length = v.trim().parse::<usize>().ok();
+        }
+    }
+    let mut bytes = Vec::new();
+    match length {
+        Some(n) => {
+            bytes.resize(n, 0);
+            r.read_exact(&mut bytes).unwrap();
+        }
+        None => {
+            r.read_to_end(&mut bytes).unwrap();
+        }
+    }
+    let text = String::from_utf8_lossy(&bytes).into_owned();
+    (status, serde_json::from_str(&text).unwrap_or(Value::String(text)))
 }

@@ -1,0 +1,202 @@
+//! End to end in headless Chromium (Debian's chromium and chromium-driver, driven over
+//! WebDriver): the page refuses a speed above the robot's limit, then sets a 700 mm path at
+//! 700 mm/min, starts a simulated run, sees the robot move and finish. With
+//! `FERROCLIMB_SCREENSHOT=<file.png>` it saves a screenshot of the page mid-run.
+
+mod common;
+
+use std::{
+    process::{Child, Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use common::{console, http};
+use serde_json::{Value, json};
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+
+struct Driver {
+    child: Child,
+    addr: String,
+    session: String,
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = http(&self.addr, "DELETE", &format!("/session/{}", self.session), "");
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Driver {
+    fn start(profile: &std::path::Path) -> Self {
+        assert!(
+            std::path::Path::new(CHROMIUM).exists() && std::path::Path::new(CHROMEDRIVER).exists(),
+            "this test needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver; .ci/run does)"
+        );
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let child = Command::new(CHROMEDRIVER)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start chromedriver");
+        let addr = format!("127.0.0.1:{port}");
+        let t0 = Instant::now();
+        while std::net::TcpStream::connect(&addr).is_err() {
+            assert!(t0.elapsed() < Duration::from_secs(10), "chromedriver did not start");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let args = [
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--window-size=1560,1000",
+        ]
+        .map(String::from)
+        .into_iter()
+        .chain([format!("--user-data-dir={}", profile.display())])
+        .collect::<Vec<_>>();
+        let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome",
+            "goog:chromeOptions": {"binary": CHROMIUM, "args": args}}}});
+        let (status, v) = http(&addr, "POST", "/session", &caps.to_string());
+        assert_eq!(status, 200, "{v}");
+        let session = v["value"]["sessionId"].as_str().unwrap().to_string();
+        Self { child, addr, session }
+    }
+
+    fn call(&self, method: &str, path: &str, body: Value) -> Value {
+        let (status, v) = http(
+            &self.addr,
+            method,
+            &format!("/session/{}{path}", self.session),
+            &if body.is_null() {
+                String::new()
+            } else {
+                body.to_string()
+            },
+        );
+        assert_eq!(status, 200, "{method} {path}: {v}");
+        v["value"].clone()
+    }
+
+    fn element(&self, css: &str) -> String {
+        let v = self.call("POST", "/element", json!({"using": "css selector", "value": css}));
+        v.as_object()
+            .and_then(|o| o.values().next())
+            .and_then(Value::as_str)
+            .unwrap()
+            .to_string()
+    }
+
+    fn type_into(&self, css: &str, text: &str) {
+        let e = self.element(css);
+        self.call("POST", &format!("/element/{e}/clear"), json!({}));
+        self.call("POST", &format!("/element/{e}/value"), json!({"text": text}));
+    }
+
+    fn click(&self, css: &str) {
+        let e = self.element(css);
+        self.call("POST", &format!("/element/{e}/click"), json!({}));
+    }
+
+    fn script(&self, js: &str) -> Value {
+        self.call("POST", "/execute/sync", json!({"script": js, "args": []}))
+    }
+
+    fn text(&self, css: &str) -> String {
+        let e = self.element(css);
+        self.call("GET", &format!("/element/{e}/text"), Value::Null)
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
+    }
+}
+
+fn wait(what: &str, secs: u64, mut done: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !done() {
+        assert!(t0.elapsed() < Duration::from_secs(secs), "{what} within {secs} s");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+#[ignore = "needs Debian's chromium and chromium-driver; .ci/run installs them and runs it"]
+fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish() {
+    let c = console("console-browser");
+    let profile = common::temp("chromium-profile");
+    let d = Driver::start(&profile);
+    d.call("POST", "/url", json!({"url": format!("http://{}/", c.page)}));
+    wait("the page loads the scene", 10, || d.text("#scene") == "scene console");
+
+    // Refused on the server, said on the page, nothing started.
+    d.type_into("#path", "L 700");
+    d.type_into("#speed", "2500");
+    d.click("#start");
+    wait("the refusal", 5, || {
+        d.text("#message").contains("at most the robot's 1800 mm/min")
+    });
+    assert_eq!(d.text("#run-state"), "idle");
+
+    d.type_into("#speed", "700");
+    d.click("#start");
+    wait("the run starts", 10, || d.text("#run-state") == "running");
+    let y = || {
+        d.script("return window.ferroclimb.live.pose[1]")
+            .as_f64()
+            .unwrap_or(0.0)
+    };
+    let y0 = y();
+    wait("the robot moves", 20, || y() > y0 + 0.05);
+    if let Ok(path) = std::env::var("FERROCLIMB_SCREENSHOT") {
+        wait("half the path", 60, || y() > y0 + 0.3);
+        let png = d.call("GET", "/screenshot", Value::Null);
+        std::fs::write(&path, decode_base64(png.as_str().unwrap())).unwrap();
+    }
+    wait("the run finishes", 120, || d.text("#run-state") == "finished");
+    let end = y();
+    assert!(
+        (end - (y0 + 0.7)).abs() < 0.02,
+        "the robot ends 700 mm up the wall: {y0} → {end}"
+    );
+    assert!(d.text("#clock").contains("the run finished"));
+}
+
+/// Standard base64 (the screenshot), without a dependency.
+fn decode_base64(s: &str) -> Vec<u8> {
+    let value = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        _ => 63,
+    };
+    let bytes: Vec<u8> = s
+        .bytes()
+        .filter(|c| *c != b'=' && !c.is_ascii_whitespace())
+        .map(value)
+        .collect();
+    bytes
+        .chunks(4)
+        .flat_map(|q| {
+            let n = q
+                .iter()
+                .enumerate()
+                .fold(0u32, |n, (i, v)| n | u32::from(*v) << (18 - 6 * i));
+            let out = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
+            out.into_iter().take(q.len().saturating_sub(1))
+        })
+        .collect()
+}
