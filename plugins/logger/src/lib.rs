@@ -115,10 +115,12 @@ struct Channels {
     status: u16,
     heartbeat: u16,
     reset: u16,
+    telemetry: u16,
+    operator: u16,
 }
 
 /// Each topic's message type, topic name and JSON schema, as the log and Foxglove see them.
-pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 6] {
+pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
     [
         (
             "ferroclimb::RobotState",
@@ -187,12 +189,22 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 6] {
                 &[],
             ),
         ),
+        (
+            "ferroclimb::OperatorCommand",
+            ferroclimb_ipc::topics::OPERATOR.name,
+            schema("OperatorCommand", &[], &["seq", "stamp_ns", "action"], &["by"]),
+        ),
     ]
+}
+
+/// The message as JSON, as the log writes it.
+pub fn operator_json(c: &ferroclimb_ipc::OperatorCommand) -> Value {
+    json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "action": c.action, "by": c.by.as_str()})
 }
 
 fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Channels, LogError> {
     let mut ids = Vec::new();
-    for (name, topic, schema_data) in schemas().into_iter().take(5) {
+    for (name, topic, schema_data) in schemas() {
         let id = w
             .add_schema(name, "jsonschema", &schema_data)
             .map_err(|e| file_err(path, e))?;
@@ -207,6 +219,8 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
         status: ids[2],
         heartbeat: ids[3],
         reset: ids[4],
+        telemetry: ids[5],
+        operator: ids[6],
     })
 }
 
@@ -254,9 +268,19 @@ pub fn echo(
         "status" => pump!(Status, STATUS, status_json),
         "heartbeat" => pump!(Heartbeat, HEARTBEAT, heartbeat_json),
         "reset" => pump!(Reset, RESET, reset_json),
+        "telemetry" => pump!(
+            ferroclimb_ipc::Telemetry,
+            ferroclimb_ipc::topics::TELEMETRY,
+            telemetry_json
+        ),
+        "operator" => pump!(
+            ferroclimb_ipc::OperatorCommand,
+            ferroclimb_ipc::topics::OPERATOR,
+            operator_json
+        ),
         other => Err(LogError::File {
             path: other.to_string(),
-            message: "no such topic; expected state, command, status, heartbeat or reset".into(),
+            message: "no such topic; expected state, command, status, heartbeat, reset, telemetry or operator".into(),
         }),
     }
 }
@@ -269,6 +293,8 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
     let status = subscriber::<Status>(&node, topics, &STATUS)?;
     let heartbeat = subscriber::<Heartbeat>(&node, topics, &HEARTBEAT)?;
     let reset = subscriber::<Reset>(&node, topics, &RESET)?;
+    let telemetry = subscriber::<ferroclimb_ipc::Telemetry>(&node, topics, &ferroclimb_ipc::topics::TELEMETRY)?;
+    let operator = subscriber::<ferroclimb_ipc::OperatorCommand>(&node, topics, &ferroclimb_ipc::topics::OPERATOR)?;
     let file = File::create(path).map_err(|e| file_err(path, e))?;
     let mut w = mcap::WriteOptions::new()
         .compression(None)
@@ -321,6 +347,15 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
             put(&mut w, ch.reset, last_stamp, reset_json(&r))?;
             got = true;
         }
+        while let Some(t) = telemetry.receive().map_err(|e| recv(&e))? {
+            put(&mut w, ch.telemetry, t.stamp_ns, telemetry_json(&t))?;
+            got = true;
+        }
+        while let Some(c) = operator.receive().map_err(|e| recv(&e))? {
+            // As a reset: the operator's wall clock, logged at the tick it arrived in.
+            put(&mut w, ch.operator, last_stamp, operator_json(&c))?;
+            got = true;
+        }
         if last_pass {
             break;
         }
@@ -344,6 +379,8 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         (ch.status, STATUS.name),
         (ch.heartbeat, HEARTBEAT.name),
         (ch.reset, RESET.name),
+        (ch.telemetry, ferroclimb_ipc::topics::TELEMETRY.name),
+        (ch.operator, ferroclimb_ipc::topics::OPERATOR.name),
     ];
     Ok(names
         .iter()

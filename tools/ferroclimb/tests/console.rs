@@ -133,6 +133,18 @@ fn a_run_is_started_paused_stopped_reset_and_finishes() {
     let y = end["live"]["pose"][1].as_f64().unwrap();
     assert!(y > 1.05, "the robot went along the path: y = {y}");
     assert!(end["run"]["metrics"]["controllers"]["operator"].is_object(), "{end:#}");
+    // The run's log has the telemetry and the operator's commands too.
+    let mcap = c.out.join("run1/out/operator.mcap");
+    let info = common::ferroclimb(&["log", "info", mcap.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(info.status.success(), "{text}");
+    for topic in ["telemetry", "operator"] {
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with(topic))
+            .unwrap_or_else(|| panic!("{text}"));
+        assert!(!line.contains(" 0 messages"), "{line}");
+    }
 }
 
 #[test]

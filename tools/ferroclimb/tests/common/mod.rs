@@ -37,6 +37,7 @@ pub struct Console {
     pub child: Child,
     pub page: String,
     pub foxglove: String,
+    pub out: PathBuf,
 }
 
 impl Drop for Console {
@@ -74,7 +75,12 @@ pub fn console(name: &str) -> Console {
     };
     let page = addr("console on http://");
     let foxglove = addr("foxglove on ws://");
-    Console { child, page, foxglove }
+    Console {
+        child,
+        page,
+        foxglove,
+        out,
+    }
 }
 
 /// One HTTP/1.1 request; (status, JSON body, or the body as a JSON string if it is not
