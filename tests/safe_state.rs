@@ -93,3 +93,37 @@ fn controller_singularity_is_a_fault_not_a_nan() {
     assert!(text.contains("is too close to zero (d̂ = -0.1756)"), "{text}");
     assert!(run.samples.is_empty());
 }
+
+#[test]
+fn after_a_reset_the_path_goes_on_from_where_the_robot_stood() {
+    let dir = scene_dir("reset-path");
+    let loaded = scene::load(edited_scene(&dir, "scene.ron", "", "")).unwrap();
+    let controller = loaded.scene.controllers[0].clone();
+    let mut sim = Simulation::new(&loaded.scene, &controller).unwrap();
+    let reference = |sim: &mut Simulation| {
+        let world = sim.world_mut();
+        let t = world.query::<&PlatformTelemetry>().single(world).unwrap().0.unwrap();
+        t.reference.pose
+    };
+    for _ in 0..500 {
+        sim.step();
+    }
+    let before = reference(&mut sim);
+    let clock = *sim.world().resource::<ControlClock>();
+    sim.world()
+        .resource::<Safety>()
+        .report(FaultCause::OperatorStop { by: "test".into() }, &clock);
+    for _ in 0..300 {
+        sim.step();
+    }
+    assert!(sim.world().resource::<Safety>().is_faulted());
+    sim.world().resource::<Safety>().request_reset();
+    // The reset clears at this tick's guard; the controller steps again on the next.
+    sim.step();
+    sim.step();
+    assert!(!sim.world().resource::<Safety>().is_faulted());
+    // The reference resumes a tick or two after where it stopped, not 300 ticks on (0.45 m).
+    let after = reference(&mut sim);
+    let ahead = ((after.x - before.x).powi(2) + (after.y - before.y).powi(2)).sqrt();
+    assert!(ahead < 0.01, "the reference moved {ahead} m during the hold");
+}

@@ -42,8 +42,9 @@ pub struct TelemetrySample {
 }
 
 /// Time along the platform's reference, in ticks. The path waits while `running` is false
-/// (the crossing sequence stops the robot) or `held` (the operator paused it); without this
-/// resource the reference follows the control clock.
+/// (the crossing sequence stops the robot), while `held` (the operator paused it) and while a
+/// fault holds the robot, so after a reset the robot goes on from where it stood rather than
+/// chasing a reference that ran away. Ticks a wall-clock controller skipped count as run.
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ReferenceClock {
     /// Ticks the reference has advanced.
@@ -52,6 +53,8 @@ pub struct ReferenceClock {
     pub running: bool,
     /// The operator paused the path.
     pub held: bool,
+    /// The control tick it last advanced at.
+    pub seen: u64,
 }
 
 impl Default for ReferenceClock {
@@ -60,7 +63,27 @@ impl Default for ReferenceClock {
             ticks: 0,
             running: true,
             held: false,
+            seen: 0,
         }
+    }
+}
+
+impl ReferenceClock {
+    /// The reference's time at control tick `tick` (of `dt`), then one more tick along the path
+    /// unless it waits (`faulted` or not running or held). Ticks between the last call and
+    /// `tick` (a wall-clock controller follows the newest state) count as run when the path
+    /// was moving.
+    pub fn advance(&mut self, tick: u64, dt: f64, faulted: bool) -> f64 {
+        let moving = self.running && !self.held && !faulted;
+        if moving && tick > self.seen + 1 {
+            self.ticks += tick - self.seen - 1;
+        }
+        self.seen = tick;
+        let t = self.ticks as f64 * dt;
+        if moving {
+            self.ticks += 1;
+        }
+        t
     }
 }
 
@@ -79,4 +102,32 @@ pub struct CrossingTelemetry {
 pub struct OperatorReset {
     /// A reset is waiting to be acted on.
     pub pending: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ReferenceClock;
+
+    #[test]
+    fn the_path_follows_the_control_clock_until_it_waits() {
+        let mut c = ReferenceClock::default();
+        let dt = 0.001;
+        // Tick by tick it is the control clock, bit for bit.
+        for k in 0..100u64 {
+            assert_eq!(c.advance(k, dt, false), k as f64 * dt);
+        }
+        // Held by a fault for 50 ticks: it stands still, and goes on from there after.
+        for k in 100..150 {
+            assert_eq!(c.advance(k, dt, true), 100.0 * dt);
+        }
+        assert_eq!(c.advance(150, dt, false), 100.0 * dt);
+        assert_eq!(c.advance(151, dt, false), 101.0 * dt);
+        // Paused by the operator, then a wall-clock skip of 4 ticks while moving.
+        c.held = true;
+        assert_eq!(c.advance(152, dt, false), 102.0 * dt);
+        assert_eq!(c.advance(153, dt, false), 102.0 * dt);
+        c.held = false;
+        assert_eq!(c.advance(154, dt, false), 102.0 * dt);
+        assert_eq!(c.advance(158, dt, false), 106.0 * dt);
+    }
 }

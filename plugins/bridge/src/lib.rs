@@ -607,7 +607,7 @@ fn apply_state(
     (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
     mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
-    (operator, mut path, mut commands): (Option<ResMut<OperatorReset>>, Option<ResMut<ReferenceClock>>, Commands),
+    (operator, mut path): (Option<ResMut<OperatorReset>>, Option<ResMut<ReferenceClock>>),
 ) {
     if reset_requested(&link.reset) {
         safety.request_reset();
@@ -619,18 +619,10 @@ fn apply_state(
         let by = c.by.as_str().to_string();
         tracing::warn!(action = c.action, by = %by, "operator command");
         match c.action {
-            operator::PAUSE | operator::RESUME => {
-                let held = c.action == operator::PAUSE;
-                match path.as_mut() {
-                    Some(p) => p.held = held,
-                    // The path followed the control clock until now; from here it has its own.
-                    None => commands.insert_resource(ReferenceClock {
-                        ticks: clock.tick,
-                        running: true,
-                        held,
-                    }),
-                }
-            }
+            operator::PAUSE | operator::RESUME => match path.as_mut() {
+                Some(p) => p.held = c.action == operator::PAUSE,
+                None => tracing::error!("no platform path to pause or resume; ignored"),
+            },
             operator::STOP => safety.report(FaultCause::OperatorStop { by }, &clock),
             other => tracing::error!(action = other, "unknown operator command ignored"),
         }

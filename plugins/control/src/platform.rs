@@ -35,14 +35,16 @@ struct PoseLimit(f64);
 
 impl Plugin for PlatformControlPlugin {
     fn build(&self, app: &mut App) {
-        app.insert_resource(PoseLimit(self.position_limit)).add_systems(
-            Tick,
-            (
-                check_pose.in_set(TickSet::Estimate),
-                track_reference.in_set(TickSet::Control),
-                command_wheels.in_set(TickSet::Actuate).in_set(WheelCommands),
-            ),
-        );
+        app.insert_resource(PoseLimit(self.position_limit))
+            .init_resource::<ReferenceClock>()
+            .add_systems(
+                Tick,
+                (
+                    check_pose.in_set(TickSet::Estimate),
+                    track_reference.in_set(TickSet::Control),
+                    command_wheels.in_set(TickSet::Actuate).in_set(WheelCommands),
+                ),
+            );
     }
 }
 
@@ -83,14 +85,10 @@ fn track_reference(
     safety: Res<Safety>,
 ) {
     let Ok(pose) = poses.single() else { return };
-    // Reference time: the control clock, or the path clock when a crossing can pause it.
-    let t = path.as_ref().map_or(clock.now(), |p| p.ticks as f64 * clock.dt());
-    if let Some(p) = path.as_mut()
-        && p.running
-        && !p.held
-    {
-        p.ticks += 1;
-    }
+    // Reference time: the path's clock, which waits while the robot is held or paused.
+    let t = path
+        .as_mut()
+        .map_or(clock.now(), |p| p.advance(clock.tick, clock.dt(), safety.is_faulted()));
     for (ctrl, reference, mut d_hat, mut cmd, mut telemetry) in &mut controllers {
         if safety.is_faulted() {
             cmd.0 = Default::default();
