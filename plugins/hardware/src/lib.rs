@@ -272,16 +272,7 @@ impl Adapter {
             if let Some(c) = &map.control
                 && d.enabled_on != generation
             {
-                let word = ferroclimb_scene::values::Positive::new(1.0).expect("positive");
-                let field = ferroclimb_scene::drives::Field {
-                    address: c.address,
-                    table: ferroclimb_scene::drives::Table::Holding,
-                    format: ferroclimb_scene::drives::Format::U16,
-                    scale: word,
-                };
-                if let Ok(w) = encode(&field, f64::from(c.enable), false) {
-                    ex.writes.push((c.address, w));
-                }
+                ex.writes.push((c.address, map::Words::raw(c.enable)));
                 d.enabled_on = generation;
                 d.not_enabled = 0;
             }
@@ -370,15 +361,7 @@ impl Drop for Adapter {
                 Role::Localiser => continue,
             };
             if let Some(c) = &map.control {
-                let field = ferroclimb_scene::drives::Field {
-                    address: c.address,
-                    table: ferroclimb_scene::drives::Table::Holding,
-                    format: ferroclimb_scene::drives::Format::U16,
-                    scale: ferroclimb_scene::values::Positive::new(1.0).expect("positive"),
-                };
-                if let Ok(w) = encode(&field, f64::from(c.disable), false) {
-                    ex.writes.push((c.address, w));
-                }
+                ex.writes.push((c.address, map::Words::raw(c.disable)));
             }
         }
         let _ = self.bus.exchange(&self.exchanges);

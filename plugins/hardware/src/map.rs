@@ -23,6 +23,14 @@ pub struct Words {
 }
 
 impl Words {
+    /// One raw register word, e.g. a control word's value.
+    pub fn raw(word: u16) -> Self {
+        Self {
+            words: [word, 0],
+            len: 1,
+        }
+    }
+
     /// The words, high first.
     pub fn as_slice(&self) -> &[u16] {
         &self.words[..self.len]

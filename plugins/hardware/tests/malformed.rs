@@ -53,13 +53,18 @@ fn reply(request: &[u8], tid_shift: u16, pdu: &[u8]) -> Vec<u8> {
     out
 }
 
-fn read_three(addr: SocketAddr) -> Result<Vec<u16>, UnitError> {
+/// A bus of one unit over one Modbus TCP connection to `addr`.
+fn bus(addr: SocketAddr, timeout_ms: u64, reconnect: Duration) -> Bus {
     let link = ModbusLink::Tcp {
         address: addr.to_string(),
         connections: Connections::Shared,
     };
-    let mut bus = Bus::open(&link, 1, Duration::from_millis(100), Duration::ZERO).unwrap();
-    let ex = Exchange {
+    Bus::open(&link, 1, Duration::from_millis(timeout_ms), reconnect).unwrap()
+}
+
+/// Unit 1: read input registers 0..3.
+fn read_three_registers() -> Exchange {
+    Exchange {
         unit: 1,
         writes: vec![],
         reads: vec![Read {
@@ -67,8 +72,12 @@ fn read_three(addr: SocketAddr) -> Result<Vec<u16>, UnitError> {
             start: 0,
             count: 3,
         }],
-    };
-    let mut r = bus.exchange(&[ex]);
+    }
+}
+
+fn read_three(addr: SocketAddr) -> Result<Vec<u16>, UnitError> {
+    let mut bus = bus(addr, 100, Duration::ZERO);
+    let mut r = bus.exchange(&[read_three_registers()]);
     r.remove(0).map(|back| back.blocks[0].1.clone())
 }
 
@@ -128,11 +137,7 @@ fn an_exception_is_reported_with_its_code() {
 fn a_write_echo_for_other_registers_is_malformed() {
     // Function 16 echoes (address, count); this one echoes another address.
     let addr = drive(|req| reply(req, 0, &[16, 0, 9, 0, 1]));
-    let link = ModbusLink::Tcp {
-        address: addr.to_string(),
-        connections: Connections::Shared,
-    };
-    let mut bus = Bus::open(&link, 1, Duration::from_millis(100), Duration::ZERO).unwrap();
+    let mut bus = bus(addr, 100, Duration::ZERO);
     let field = ferroclimb_scene::drives::Field {
         address: 1,
         table: Table::Holding,
@@ -162,20 +167,8 @@ fn silence_is_a_timeout_and_the_connection_stays_for_the_next_answer() {
             reply(req, 0, &[4, 6, 0, 1, 0, 2, 0, 3])
         }
     });
-    let link = ModbusLink::Tcp {
-        address: addr.to_string(),
-        connections: Connections::Shared,
-    };
-    let mut bus = Bus::open(&link, 1, Duration::from_millis(50), Duration::from_secs(60)).unwrap();
-    let ex = Exchange {
-        unit: 1,
-        writes: vec![],
-        reads: vec![Read {
-            table: Table::Input,
-            start: 0,
-            count: 3,
-        }],
-    };
+    let mut bus = bus(addr, 50, Duration::from_secs(60));
+    let ex = read_three_registers();
     let first = bus.exchange(std::slice::from_ref(&ex)).remove(0);
     assert_eq!(first.unwrap_err(), UnitError::Timeout(Duration::from_millis(50)));
     let second = bus.exchange(&[ex]).remove(0).unwrap();
@@ -198,15 +191,6 @@ fn rtu_frames_with_a_bad_crc_are_discarded_as_no_answer() {
         address: addr.to_string(),
     };
     let mut bus = Bus::open(&link, 1, Duration::from_millis(50), Duration::ZERO).unwrap();
-    let ex = Exchange {
-        unit: 1,
-        writes: vec![],
-        reads: vec![Read {
-            table: Table::Input,
-            start: 0,
-            count: 3,
-        }],
-    };
-    let e = bus.exchange(&[ex]).remove(0).unwrap_err();
+    let e = bus.exchange(&[read_three_registers()]).remove(0).unwrap_err();
     assert_eq!(e, UnitError::Timeout(Duration::from_millis(50)));
 }

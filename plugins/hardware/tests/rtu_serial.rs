@@ -112,16 +112,10 @@ fn rtu_on_a_serial_port_reads_a_drive() {
     let unit = set.wheels[0].unit;
     let control = wheel.control.as_ref().unwrap();
     let word = |v: f64, f: &ferroclimb_scene::drives::Field| map::encode(f, v, false).unwrap();
-    let control_field = ferroclimb_scene::drives::Field {
-        address: control.address,
-        table: ferroclimb_scene::drives::Table::Holding,
-        format: ferroclimb_scene::drives::Format::U16,
-        scale: ferroclimb_scene::values::Positive::new(1.0).unwrap(),
-    };
     let ex = Exchange {
         unit,
         writes: vec![
-            (control.address, word(f64::from(control.enable), &control_field)),
+            (control.address, map::Words::raw(control.enable)),
             (wheel.target.address, word(10.0, &wheel.target)),
         ],
         reads: map::drive_reads(wheel),

@@ -38,24 +38,31 @@ fn emulator() -> (std::process::Child, String) {
     (child, addr)
 }
 
-#[test]
-fn launch_runs_the_controller_against_the_emulated_drives() {
-    let (mut emu, addr) = emulator();
-    let dir = temp("hw-launch");
+/// The hardware scene in a temp folder `name`, served at `addr`, `duration` s, with a
+/// `watchdog` of that many ticks (a debug build on two cores beside other tests needs room).
+fn scene_file(name: &str, addr: &str, duration: f64, watchdog: u32) -> std::path::PathBuf {
+    let dir = temp(name);
     std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron")).unwrap();
     let parts = root().join("scenes/parts");
-    // A debug build on two cores beside other tests: allow 200 ms without a command.
-    let text = text
-        .replace("127.0.0.1:5502", &addr)
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron"))
+        .unwrap()
+        .replace("127.0.0.1:5502", addr)
         .replace("\"parts/", &format!("\"{}/", parts.display()))
-        .replace("duration: 10.0", "duration: 1.5")
+        .replace("duration: 10.0", &format!("duration: {duration:?}"))
         .replace(
             "run: Run(",
-            "deployment: Deployment(watchdog_ticks: 200),\n    run: Run(",
+            &format!("deployment: Deployment(watchdog_ticks: {watchdog}),\n    run: Run("),
         );
     let scene = dir.join("hw.ron");
     std::fs::write(&scene, text).unwrap();
+    scene
+}
+
+#[test]
+fn launch_runs_the_controller_against_the_emulated_drives() {
+    let (mut emu, addr) = emulator();
+    let scene = scene_file("hw-launch", &addr, 1.5, 200);
+    let dir = scene.parent().unwrap().to_path_buf();
     let out = dir.join("out");
     let o = ferroclimb(&["launch", scene.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let _ = emu.kill();
@@ -128,20 +135,8 @@ fn wheel_speed(addr: &str) -> f64 {
 #[test]
 fn a_killed_controller_trips_the_adapters_watchdog_and_the_wheels_stop() {
     let (mut emu, addr) = emulator();
-    let dir = temp("hw-watchdog");
-    std::fs::create_dir_all(&dir).unwrap();
-    let parts = root().join("scenes/parts");
-    let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron"))
-        .unwrap()
-        .replace("127.0.0.1:5502", &addr)
-        .replace("\"parts/", &format!("\"{}/", parts.display()))
-        .replace("duration: 10.0", "duration: 4.0")
-        .replace(
-            "run: Run(",
-            "deployment: Deployment(watchdog_ticks: 50),\n    run: Run(",
-        );
-    let scene = dir.join("hw.ron");
-    std::fs::write(&scene, text).unwrap();
+    let scene = scene_file("hw-watchdog", &addr, 4.0, 50);
+    let dir = scene.parent().unwrap().to_path_buf();
     let prefix = format!("test/{}/hw-watchdog", std::process::id());
     let start = |role: &str| {
         Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
