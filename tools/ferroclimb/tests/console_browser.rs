@@ -158,7 +158,15 @@ fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish()
             .as_f64()
             .unwrap_or(0.0)
     };
+    // The first state of the run, then where the robot starts.
+    wait("the first state", 20, || {
+        d.script("return window.ferroclimb.live.states").as_u64().unwrap_or(0) > 0
+    });
     let y0 = y();
+    assert!(
+        (y0 - 1.0).abs() < 0.01,
+        "the robot starts at the console scene's start: {y0}"
+    );
     wait("the robot moves", 20, || y() > y0 + 0.05);
     if let Ok(path) = std::env::var("FERROCLIMB_SCREENSHOT") {
         wait("half the path", 60, || y() > y0 + 0.3);
