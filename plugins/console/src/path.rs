@@ -130,6 +130,8 @@ pub struct PathPreview {
     pub duration_s: f64,
     /// Length, mm.
     pub length_mm: f64,
+    /// Where the path ends: (x, y, θ), m and rad (drawing goes on from here).
+    pub end: [f64; 3],
 }
 
 /// Samples the path from the robot's start.
@@ -146,10 +148,12 @@ pub fn preview(scene: &Scene, plan: &PathPlan) -> Result<PathPreview, String> {
             [r.pose.x, r.pose.y]
         })
         .collect();
+    let end = path.end();
     Ok(PathPreview {
         points,
         duration_s: duration,
         length_mm: length * 1000.0,
+        end: [end.x, end.y, end.z],
     })
 }
 

@@ -111,6 +111,15 @@ impl Driver {
         self.call("POST", &format!("/element/{e}/click"), json!({}));
     }
 
+    /// A click `(dx, dy)` CSS pixels from the element's centre, as a mouse event on it.
+    fn click_at(&self, id: &str, dx: i64, dy: i64) {
+        self.script(&format!(
+            "const e = document.getElementById('{id}'), r = e.getBoundingClientRect();
+             e.dispatchEvent(new MouseEvent('click', {{bubbles: true,
+                 clientX: r.left + r.width / 2 + {dx}, clientY: r.top + r.height / 2 + {dy}}}));"
+        ));
+    }
+
     fn script(&self, js: &str) -> Value {
         self.call("POST", "/execute/sync", json!({"script": js, "args": []}))
     }
@@ -140,6 +149,27 @@ fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish()
     let d = Driver::start(&profile);
     d.call("POST", "/url", json!({"url": format!("http://{}/", c.page)}));
     wait("the page loads the scene", 10, || d.text("#scene") == "scene console");
+
+    // Drawing: a click ahead and to the right of a 100 mm line's end adds a right turn to it.
+    d.type_into("#path", "L 100");
+    d.click("#check");
+    wait("the preview", 5, || d.text("#message").starts_with("path of 100 mm"));
+    d.click("#draw");
+    d.click_at("wall", 100, -150);
+    let value = || {
+        d.script("return document.getElementById('path').value")
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
+    };
+    wait("a drawn piece", 5, || value().starts_with("L 100, A "));
+    let drawn = value();
+    let degrees: f64 = drawn.rsplit(' ').next().unwrap().parse().unwrap();
+    assert!(degrees < 0.0 && degrees > -180.0, "a right turn: {drawn}");
+    wait("the drawn path checked", 5, || {
+        d.text("#message").starts_with("path of ")
+    });
+    d.click("#draw");
 
     // Refused on the server, said on the page, nothing started.
     d.type_into("#path", "L 700");
