@@ -139,6 +139,22 @@ fn an_exception_answer_is_a_clear_fault() {
 }
 
 #[test]
+fn a_drive_that_answers_reads_but_refuses_writes_is_a_fault_too() {
+    let (loaded, emulator) = hardware_scene("hw-refuse-writes", 2.0, "PerUnit");
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 100);
+    emulator.set_faults(EmulatorFaults {
+        refuse_writes: [4].into(),
+        ..Default::default()
+    });
+    steps(&mut sim, 5);
+    assert_eq!(
+        fault_text(&sim).as_deref(),
+        Some("drive unit 4 (Middle Right wheel): exception ServerDeviceFailure (0x04) (3 ticks in a row)")
+    );
+}
+
+#[test]
 fn a_drive_reporting_its_own_fault_stops_the_robot() {
     let (loaded, emulator) = hardware_scene("hw-drive-fault", 2.0, "PerUnit");
     let mut sim = simulation(&loaded);

@@ -54,6 +54,8 @@ pub struct EmulatorFaults {
     pub exception: BTreeMap<u8, ExceptionCode>,
     /// Units whose status word shows a fault, with this fault code.
     pub drive_fault: BTreeMap<u8, u16>,
+    /// Units that answer reads but refuse every write (ServerDeviceFailure).
+    pub refuse_writes: BTreeSet<u8>,
 }
 
 /// How the emulator frames Modbus.
@@ -483,7 +485,11 @@ impl State {
                 .map(|x| t.get(&x).copied().ok_or(ExceptionCode::IllegalDataAddress))
                 .collect()
         };
+        let refuse = self.faults.refuse_writes.contains(&unit);
         let mut write = |r: &mut Regs, a: u16, words: &[u16]| -> Result<(), ExceptionCode> {
+            if refuse {
+                return Err(ExceptionCode::ServerDeviceFailure);
+            }
             let end = a
                 .checked_add(words.len() as u16)
                 .ok_or(ExceptionCode::IllegalDataAddress)?;

@@ -25,7 +25,7 @@ use ferroclimb_core::{
 use ferroclimb_scene::drives::{DriveMap, DriveSet, Hardware, SideName};
 
 use crate::{
-    bus::{Bus, Exchange, UnitError},
+    bus::{Bus, Exchange},
     map::{Read, ReadBack, decode, encode},
 };
 
@@ -72,9 +72,10 @@ struct Device {
     role: Role,
     name: String,
     reads: Vec<Read>,
-    /// Ticks in a row that failed; the error of the last one.
+    /// Ticks in a row that failed (a failed read or write makes the tick fail).
     missed: u32,
-    error: Option<UnitError>,
+    /// What went wrong in this tick's read, counted with the write at the end of the tick.
+    read_error: Option<String>,
     /// The connection generation the drive was last enabled on.
     enabled_on: u64,
     /// Ticks in a row its status said "not enabled" after enabling.
@@ -108,7 +109,7 @@ impl Adapter {
                 name,
                 reads,
                 missed: 0,
-                error: None,
+                read_error: None,
                 enabled_on: 0,
                 not_enabled: 0,
                 value: [0.0; 3],
@@ -209,8 +210,7 @@ impl Adapter {
             {
                 Ok(Reading { value, status }) => {
                     d.value = value;
-                    d.missed = 0;
-                    d.error = None;
+                    d.read_error = None;
                     if let Some((faulted, enabled, code)) = status {
                         if faulted {
                             faults.push(drive_fault(d, format!("reports a fault (code {code:#06x})")));
@@ -221,16 +221,10 @@ impl Adapter {
                         }
                     }
                 }
-                Err(problem) => {
-                    d.missed += 1;
-                    d.error = Some(UnitError::Malformed(problem.clone()));
-                    if d.missed >= self.set.max_missed {
-                        faults.push(drive_fault(d, format!("{problem} ({} ticks in a row)", d.missed)));
-                    }
-                }
+                // Counted once per tick, in `write`.
+                Err(problem) => d.read_error = Some(problem),
             }
         }
-        let _ = clock;
         faults
     }
 
@@ -296,16 +290,16 @@ impl Adapter {
             }
         }
         let results = self.bus.exchange(&self.exchanges);
+        // The end of the tick: it failed for a device if its read or its write did.
         for (d, r) in self.devices.iter_mut().zip(results) {
-            if d.role == Role::Localiser {
-                continue;
-            }
-            if let Err(e) = r {
-                d.missed += 1;
-                if d.missed >= self.set.max_missed {
-                    faults.push(drive_fault(d, format!("{e} ({} ticks in a row)", d.missed)));
+            match r.err().map(|e| e.to_string()).or(d.read_error.take()) {
+                Some(problem) => {
+                    d.missed += 1;
+                    if d.missed >= self.set.max_missed {
+                        faults.push(drive_fault(d, format!("{problem} ({} ticks in a row)", d.missed)));
+                    }
                 }
-                d.error = Some(e);
+                None => d.missed = 0,
             }
         }
         faults
