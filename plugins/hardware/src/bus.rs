@@ -55,6 +55,28 @@ struct Conn {
     generation: u64,
     last_attempt: Option<Instant>,
     last_error: String,
+    /// Dropped on purpose after a malformed answer (a late one, say): reopen at once rather
+    /// than after the reconnect interval, which is for connections that failed.
+    resync: bool,
+}
+
+/// Reopens a lost connection: at once after a resynchronising drop, else at most every
+/// `reconnect`.
+async fn ensure(c: &mut Conn, link: &ModbusLink, timeout: Duration, reconnect: Duration) {
+    let due = c.resync || c.last_attempt.is_none_or(|t| t.elapsed() >= reconnect);
+    if c.ctx.is_some() || !due {
+        return;
+    }
+    c.resync = false;
+    c.last_attempt = Some(Instant::now());
+    match connect(link, timeout).await {
+        Ok(ctx) => {
+            tracing::info!(link = %describe(link), "reconnected to the drives");
+            c.ctx = Some(ctx);
+            c.generation += 1;
+        }
+        Err(e) => c.last_error = e,
+    }
 }
 
 /// The bus to the drives.
@@ -93,6 +115,7 @@ impl Bus {
                     generation: 0,
                     last_attempt: None,
                     last_error: String::new(),
+                    resync: false,
                 })
                 .collect(),
             parallel,
@@ -127,32 +150,23 @@ impl Bus {
     /// when due.
     pub fn exchange(&mut self, exchanges: &[Exchange]) -> Vec<Result<ReadBack, UnitError>> {
         let (timeout, reconnect) = (self.timeout, self.reconnect);
-        let link = self.link.clone();
-        let rt = &self.rt;
-        for c in &mut self.conns {
-            if c.ctx.is_none() && c.last_attempt.is_none_or(|t| t.elapsed() >= reconnect) {
-                c.last_attempt = Some(Instant::now());
-                match rt.block_on(connect(&link, timeout)) {
-                    Ok(ctx) => {
-                        tracing::info!(link = %describe(&link), "reconnected to the drives");
-                        c.ctx = Some(ctx);
-                        c.generation += 1;
-                    }
-                    Err(e) => c.last_error = e,
-                }
-            }
-        }
+        let link = &self.link;
+        let conns = &mut self.conns;
         if self.parallel {
-            let conns = &mut self.conns;
-            rt.block_on(join_all(
-                conns.iter_mut().zip(exchanges).map(|(c, ex)| run_on(c, ex, timeout)),
-            ))
+            self.rt.block_on(async {
+                for c in conns.iter_mut() {
+                    ensure(c, link, timeout, reconnect).await;
+                }
+                join_all(conns.iter_mut().zip(exchanges).map(|(c, ex)| run_on(c, ex, timeout))).await
+            })
         } else {
-            let c = &mut self.conns[0];
-            // RTU and a shared TCP connection: one transaction at a time on the wire.
-            rt.block_on(async {
+            let c = &mut conns[0];
+            // RTU and a shared TCP connection: one transaction at a time on the wire; a
+            // connection dropped to resynchronise is reopened before the next unit's turn.
+            self.rt.block_on(async {
                 let mut out = Vec::with_capacity(exchanges.len());
                 for ex in exchanges {
+                    ensure(c, link, timeout, reconnect).await;
                     out.push(run_on(c, ex, timeout).await);
                 }
                 out
@@ -165,7 +179,7 @@ impl Bus {
 /// the connection, so nothing left in it is taken for a later answer. A timeout keeps it: a
 /// silent unit on a shared bus must not cut off the others, and an answer that comes late
 /// carries the wrong transaction id (TCP) or unit and function (RTU), so it is refused as
-/// malformed, which then drops the connection.
+/// malformed, which drops the connection and reopens it before the next transaction.
 async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
     let Some(ctx) = c.ctx.as_mut() else {
         return Err(UnitError::Disconnected(c.last_error.clone()));
@@ -175,6 +189,7 @@ async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration) -> Result<ReadBa
     if drop_conn {
         c.last_error = result.as_ref().err().map(ToString::to_string).unwrap_or_default();
         c.ctx = None;
+        c.resync = matches!(&result, Err(UnitError::Malformed(_)));
     }
     result
 }

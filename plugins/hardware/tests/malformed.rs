@@ -176,6 +176,30 @@ fn silence_is_a_timeout_and_the_connection_stays_for_the_next_answer() {
 }
 
 #[test]
+fn a_late_answer_is_refused_and_the_connection_reopened_at_once() {
+    let n = std::sync::atomic::AtomicUsize::new(0);
+    let addr = drive(move |req| {
+        // The first answer comes after the deadline; it then arrives during the next request.
+        if n.fetch_add(1, std::sync::atomic::Ordering::SeqCst) == 0 {
+            std::thread::sleep(Duration::from_millis(150));
+        }
+        reply(req, 0, &[4, 6, 0, 1, 0, 2, 0, 3])
+    });
+    // A reconnect interval of a minute: only the resynchronising reopen can be this quick.
+    let mut bus = bus(addr, 100, Duration::from_secs(60));
+    let ex = read_three_registers();
+    let timed_out = bus.exchange(std::slice::from_ref(&ex)).remove(0);
+    assert_eq!(timed_out.unwrap_err(), UnitError::Timeout(Duration::from_millis(100)));
+    let late = bus.exchange(std::slice::from_ref(&ex)).remove(0).unwrap_err();
+    assert!(
+        matches!(&late, UnitError::Malformed(m) if m.contains("mismatching headers")),
+        "{late}"
+    );
+    let good = bus.exchange(&[ex]).remove(0).unwrap();
+    assert_eq!(good.blocks[0].1, vec![1, 2, 3]);
+}
+
+#[test]
 fn rtu_frames_with_a_bad_crc_are_discarded_as_no_answer() {
     // RTU over TCP: unit, function, byte count, data, CRC (little-endian). The CRC is wrong.
     let listener = TcpListener::bind("127.0.0.1:0").unwrap();
