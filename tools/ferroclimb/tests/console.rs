@@ -211,3 +211,13 @@ fn foxglove_clients_get_the_channels_and_the_live_state() {
         assert_eq!(json!(stamp), payload["stamp_ns"]);
     });
 }
+
+#[test]
+fn a_scene_without_a_platform_controller_is_refused() {
+    let o = common::ferroclimb(&["console", "scenes/paper_arm.ron", "--port", "0", "--no-foxglove"]);
+    assert!(!o.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim(),
+        "error: scenes/paper_arm.ron: the console needs a scene with a platform controller"
+    );
+}

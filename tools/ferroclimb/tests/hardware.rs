@@ -178,3 +178,25 @@ fn a_killed_controller_trips_the_adapters_watchdog_and_the_wheels_stop() {
     assert!(turning.abs() > 1.0, "the wheels turned: {turning}");
     assert!(stopped.abs() < 1e-3, "the wheels stopped: {stopped}");
 }
+
+#[test]
+fn emulate_refuses_a_serial_link_and_says_what_it_serves() {
+    let dir = temp("hw-serial");
+    std::fs::create_dir_all(&dir).unwrap();
+    let parts = root().join("scenes/parts");
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron"))
+        .unwrap()
+        .replace(
+            "Tcp(address: \"127.0.0.1:5502\", connections: PerUnit)",
+            "Rtu(device: \"/dev/ttyUSB0\", baud: 115200)",
+        )
+        .replace("\"parts/", &format!("\"{}/", parts.display()));
+    let scene = dir.join("serial.ron");
+    std::fs::write(&scene, text).unwrap();
+    let o = ferroclimb(&["emulate", "drives", scene.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim(),
+        "error: the scene's link is the serial port /dev/ttyUSB0; the emulator serves Modbus TCP and RTU over TCP (use link: RtuOverTcp(...) to emulate RTU framing)"
+    );
+}
