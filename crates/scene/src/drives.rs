@@ -208,6 +208,20 @@ impl Format {
     }
 }
 
+impl DriveMap {
+    /// The fields read every tick: actual value, status word, fault code.
+    pub fn read_fields(&self) -> Vec<Field> {
+        [
+            Some(self.actual.clone()),
+            self.status.as_ref().map(StatusWord::field),
+            self.fault_code.clone(),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
+    }
+}
+
 /// The control word: a holding register.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -234,6 +248,18 @@ pub struct StatusWord {
     pub enabled_bit: Option<u8>,
     /// Bit that reads 1 while the drive is faulted.
     pub fault_bit: u8,
+}
+
+impl StatusWord {
+    /// The status word as a one-register field, read with the others.
+    pub fn field(&self) -> Field {
+        Field {
+            address: self.address,
+            table: self.table,
+            format: Format::U16,
+            scale: default_scale(),
+        }
+    }
 }
 
 /// A wheel's drive.
@@ -492,17 +518,8 @@ fn map(name: &'static str, m: &DriveMap) -> Result<(), (Vec<&'static str>, Strin
             ));
         }
     }
-    let status = m.status.as_ref().map(|s| Field {
-        address: s.address,
-        table: s.table,
-        format: Format::U16,
-        scale: default_scale(),
-    });
-    let fields: Vec<&Field> = [Some(&m.actual), status.as_ref(), m.fault_code.as_ref()]
-        .into_iter()
-        .flatten()
-        .collect();
-    reads(name, &fields).map_err(|msg| (at(), msg))
+    let fields = m.read_fields();
+    reads(name, &fields.iter().collect::<Vec<_>>()).map_err(|msg| (at(), msg))
 }
 
 /// The fields read every tick: within the 16-bit address space, each table in one request.

@@ -232,13 +232,14 @@ impl Adapter {
     /// faults found.
     fn write(&mut self, wheels: &[(WheelPair, Side, Option<f64>)], legs: &[(WheelPair, f64, f64)]) -> Vec<FaultCause> {
         let mut faults = Vec::new();
+        // The mean command of each side's commanded wheels, without allocating.
         let side_mean = |side: Side| {
-            let v: Vec<f64> = wheels.iter().filter(|w| w.1 == side).filter_map(|w| w.2).collect();
-            if v.is_empty() {
-                0.0
-            } else {
-                v.iter().sum::<f64>() / v.len() as f64
-            }
+            let (sum, n) = wheels
+                .iter()
+                .filter(|w| w.1 == side)
+                .filter_map(|w| w.2)
+                .fold((0.0, 0u32), |(s, n), v| (s + v, n + 1));
+            if n == 0 { 0.0 } else { sum / f64::from(n) }
         };
         for i in 0..self.devices.len() {
             let role = self.devices[i].role;

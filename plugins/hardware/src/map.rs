@@ -141,24 +141,9 @@ pub fn reads<'a>(fields: impl Iterator<Item = &'a Field> + Clone) -> Vec<Read> {
         .collect()
 }
 
-/// The status word as a field, so it is read with the others.
-pub fn status_field(map: &DriveMap) -> Option<Field> {
-    map.status.as_ref().map(|s| Field {
-        address: s.address,
-        table: s.table,
-        format: Format::U16,
-        scale: ferroclimb_scene::values::Positive::new(1.0).expect("positive"),
-    })
-}
-
 /// The reads a drive needs each tick: actual value, status word, fault code.
 pub fn drive_reads(map: &DriveMap) -> Vec<Read> {
-    let status = status_field(map);
-    let fields: Vec<&Field> = [Some(&map.actual), status.as_ref(), map.fault_code.as_ref()]
-        .into_iter()
-        .flatten()
-        .collect();
-    reads(fields.into_iter())
+    reads(map.read_fields().iter())
 }
 
 /// The reads the localiser needs each tick.
