@@ -3,12 +3,12 @@
 use ferroclimb_model::adhesion::surface_axes;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, Obstacle, Part, Surface},
+    schema::{Backend, LegModel, Obstacle, Part, Surface},
     spawn,
 };
 use ferroclimb_sim_rapier::{
     RapierBackendPlugin,
-    physics::{Bar, PairSpec, PhysicsSettings, RobotSpec, WorldSpec},
+    physics::{Bar, LegJoints, PairSpec, PhysicsSettings, RobotSpec, WorldSpec},
 };
 use nalgebra::Vector3;
 
@@ -37,6 +37,7 @@ pub fn rapier_plugin(scene: &Scene) -> Option<RapierBackendPlugin> {
         solver_iterations,
         wheel_gain,
         wheel_torque,
+        legs,
         leg_motor,
         lidar_height,
     } = &scene.backend
@@ -108,6 +109,10 @@ pub fn rapier_plugin(scene: &Scene) -> Option<RapierBackendPlugin> {
         wheel_gain: wheel_gain.get(),
         wheel_torque: wheel_torque.get(),
         leg_motor: [leg_motor.0.get(), leg_motor.1.get(), leg_motor.2.get()],
+        legs: match legs {
+            LegModel::Anchored => LegJoints::Anchored,
+            LegModel::Multibody => LegJoints::Multibody,
+        },
     };
     Some(RapierBackendPlugin {
         world,

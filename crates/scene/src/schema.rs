@@ -385,7 +385,11 @@ pub enum Backend {
         /// Wheel torque limit, N·m.
         #[serde(default = "default_wheel_torque")]
         wheel_torque: Positive,
-        /// Lift-leg position motor: stiffness N/m, damping N·s/m, force limit N.
+        /// How the lift legs are modelled.
+        #[serde(default)]
+        legs: LegModel,
+        /// Lift-leg position motor of `Multibody` legs: stiffness N/m, damping N·s/m, force
+        /// limit N.
         #[serde(default = "default_leg_motor")]
         leg_motor: (Positive, Positive, Positive),
         /// Height of the forward lidar above the surface, m.
@@ -395,6 +399,18 @@ pub enum Backend {
     /// The robot's drives over Modbus (or `ferroclimb emulate drives` standing in for them),
     /// on the wall clock.
     Hardware(Box<crate::drives::Hardware>),
+}
+
+/// The rapier backend's lift legs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LegModel {
+    /// Ideal position servos: each leg moves its wheels' axle anchors on the chassis at the
+    /// leg's speed (the fast model; `leg_motor` does not apply).
+    #[default]
+    Anchored,
+    /// Leg bodies on multibody prismatic joints with the `leg_motor` position servo (about
+    /// three times the step time).
+    Multibody,
 }
 
 /// A disturbance torque d(t) on arm joints 2 and 3.

@@ -5,11 +5,13 @@
 //! surface_axes`); gravity is expressed in this frame, so a vertical wall, a floor and an
 //! overhead surface differ only in the gravity vector.
 //!
-//! Joints as the rapier note found them to work for this machine: the lift legs are multibody
-//! prismatic joints (exact, stiff position motors), the wheel axles impulse revolute joints
-//! (multibody wheels block skid-steer turning). A magnet's pull depends on its air gap, which a
-//! ray cast from its face measures against the environment (so a lifted magnet over a weld seam
-//! sees the seam).
+//! Joints as the rapier note found them to work for this machine: the wheel axles are impulse
+//! revolute joints with velocity motors (multibody wheels block skid-steer turning). The lift
+//! legs are either ideal position servos that move the axles' anchors on the chassis
+//! ([`LegJoints::Anchored`], the default) or leg bodies on multibody prismatic joints with
+//! position motors ([`LegJoints::Multibody`], three times the step time). A magnet's pull
+//! depends on its air gap, which a ray cast from its face measures against the environment (so
+//! a lifted magnet over a weld seam sees the seam).
 
 use ferroclimb_model::{Pose, magnet::PullCurve};
 use rapier3d::prelude::*;
@@ -95,6 +97,23 @@ pub struct PhysicsSettings {
     pub wheel_torque: f64,
     /// Leg position motor stiffness N/m, damping N·s/m, force limit N.
     pub leg_motor: [f64; 3],
+    /// How the lift legs are joined to the chassis.
+    pub legs: LegJoints,
+}
+
+/// How the lift legs are modelled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LegJoints {
+    /// No leg bodies: each wheel's axle joint hangs on the chassis at its leg's position, which
+    /// moves at the leg's speed toward its target, the wheels with it (an ideal position servo:
+    /// the leg motor's gains and force limit do not apply). Each magnet pulls on its wheel's
+    /// axle, on the same line of action as at its face. A third of the multibody's step time.
+    #[default]
+    Anchored,
+    /// Leg bodies on reduced-coordinate prismatic joints with position motors, one multibody
+    /// with the chassis: the leg's servo stiffness and force limit act, and its mass matrix
+    /// is factorised every step (two thirds of a step).
+    Multibody,
 }
 
 impl Default for PhysicsSettings {
@@ -105,6 +124,7 @@ impl Default for PhysicsSettings {
             wheel_gain: 1.0e5,
             wheel_torque: 40.0,
             leg_motor: [1.0e6, 2.0e4, 1.0e4],
+            legs: LegJoints::default(),
         }
     }
 }
@@ -124,7 +144,7 @@ const ENVIRONMENT: Group = Group::GROUP_2;
 /// One wheel pair in the world.
 struct PairBodies {
     leg: RigidBodyHandle,
-    lift: MultibodyJointHandle,
+    lift: Lift,
     wheels: [RigidBodyHandle; 2],
     axles: [ImpulseJointHandle; 2],
     /// Magnet faces in the leg's frame.
@@ -133,6 +153,25 @@ struct PairBodies {
     rest: Vector,
     /// The commanded extension after the leg's rate limit, m.
     target: f64,
+}
+
+impl PairBodies {
+    /// Where the leg's servo has moved points fixed on an anchored leg, in the chassis frame
+    /// (zero for a leg body, which carries its points itself).
+    fn servo_offset(&self) -> Vector {
+        match self.lift {
+            Lift::Anchored => Vector::new(0.0, 0.0, self.target as f32),
+            _ => Vector::ZERO,
+        }
+    }
+}
+
+/// A lift leg's joint.
+#[derive(Clone, Copy)]
+enum Lift {
+    Multibody(MultibodyJointHandle),
+    /// The leg is the axles' anchor on the chassis.
+    Anchored,
 }
 
 /// What the physics measured at the end of the last step.
@@ -215,8 +254,10 @@ impl Physics {
         // Chassis: its origin is the geometric centre; the centroid sits d ahead.
         let [l, w, h] = robot.size;
         let centre_z = robot.belly + h / 2.0;
+        // Anchored legs are part of the chassis body.
+        let legs = if settings.legs == LegJoints::Anchored { 0.0 } else { 3.0 };
         let mass =
-            robot.mass + robot.payload / world_g(world) - 3.0 * f64::from(LEG_MASS) - 6.0 * f64::from(WHEEL_MASS);
+            robot.mass + robot.payload / world_g(world) - legs * f64::from(LEG_MASS) - 6.0 * f64::from(WHEEL_MASS);
         let mass = mass.max(1.0);
         let inertia = v(
             mass / 12.0 * (w * w + h * h),
@@ -253,23 +294,30 @@ impl Physics {
             let r = spec.radius;
             // The leg carries the axle; with the leg down the wheels touch the surface.
             let rest = v(spec.axle_x, 0.0, r - centre_z);
-            let leg = bodies.insert(
-                RigidBodyBuilder::dynamic()
-                    .pose(chassis_pose * Pose3::from_translation(rest))
-                    .additional_mass_properties(MassProperties::new(Vector::ZERO, LEG_MASS, Vector::splat(0.05)))
-                    .can_sleep(false),
-            );
-            let lift = PrismaticJointBuilder::new(Vector::Z)
-                .local_anchor1(rest)
-                .local_anchor2(Vector::ZERO)
-                .limits([-0.02, spec.stroke as f32 + 0.01])
-                .motor_model(MotorModel::ForceBased)
-                .motor_position(0.0, k as f32, c as f32)
-                .motor_max_force(fmax as f32)
-                .contacts_enabled(false);
-            let lift = multibody_joints
-                .insert(chassis, leg, lift, true)
-                .expect("a leg on the chassis closes no loop");
+            let (leg, lift) = if settings.legs == LegJoints::Anchored {
+                (chassis, Lift::Anchored)
+            } else {
+                let leg = bodies.insert(
+                    RigidBodyBuilder::dynamic()
+                        .pose(chassis_pose * Pose3::from_translation(rest))
+                        .additional_mass_properties(MassProperties::new(Vector::ZERO, LEG_MASS, Vector::splat(0.05)))
+                        .can_sleep(false),
+                );
+                let lift = PrismaticJointBuilder::new(Vector::Z)
+                    .local_anchor1(rest)
+                    .local_anchor2(Vector::ZERO)
+                    .limits([-0.02, spec.stroke as f32 + 0.01])
+                    .motor_model(MotorModel::ForceBased)
+                    .motor_position(0.0, k as f32, c as f32)
+                    .motor_max_force(fmax as f32)
+                    .contacts_enabled(false);
+                let lift = multibody_joints
+                    .insert(chassis, leg, lift, true)
+                    .expect("a leg on the chassis closes no loop");
+                (leg, Lift::Multibody(lift))
+            };
+            // Points on the leg in the leg body's frame (the chassis's for anchored legs).
+            let on_leg = if leg == chassis { rest } else { Vector::ZERO };
             let mut wheels = [chassis; 2];
             let mut axles = Vec::new();
             let mut magnets = [Vector::ZERO; 2];
@@ -289,7 +337,7 @@ impl Physics {
                     &mut bodies,
                 );
                 let mut axle = RevoluteJointBuilder::new(Vector::Y)
-                    .local_anchor1(v(0.0, y, 0.0))
+                    .local_anchor1(on_leg + v(0.0, y, 0.0))
                     .local_anchor2(Vector::ZERO)
                     .contacts_enabled(false);
                 if spec.driven {
@@ -301,7 +349,7 @@ impl Physics {
                 axles.push(impulse_joints.insert(leg, wheel, axle, true));
                 wheels[s] = wheel;
                 // The magnet under the wheel's motor, its face `rest_gap` above the surface.
-                magnets[s] = v(0.0, y, spec.rest_gap - r);
+                magnets[s] = on_leg + v(0.0, y, spec.rest_gap - r);
                 pulls.push(spec.pull.clone());
                 rest_gaps[2 * i + s] = spec.rest_gap;
             }
@@ -386,13 +434,39 @@ impl Physics {
         for (i, pair) in self.pairs.iter_mut().enumerate() {
             let goal = leg_target[i].clamp(0.0, self.stroke[i]);
             let max = self.leg_speed[i] * dt;
-            pair.target += (goal - pair.target).clamp(-max, max);
-            if let Some((mb, link)) = self.multibody_joints.get_mut(pair.lift)
-                && let Some(link) = mb.link_mut(link)
-            {
-                link.joint
-                    .data
-                    .set_motor_position(JointAxis::LinX, pair.target as f32, k as f32, c as f32);
+            let moved = (goal - pair.target).clamp(-max, max);
+            pair.target += moved;
+            match pair.lift {
+                Lift::Multibody(h) => {
+                    if let Some(link) = self
+                        .multibody_joints
+                        .get_mut(h)
+                        .and_then(|(mb, link)| mb.link_mut(link))
+                    {
+                        link.joint
+                            .data
+                            .set_motor_position(JointAxis::LinX, pair.target as f32, k as f32, c as f32);
+                    }
+                }
+                Lift::Anchored => {
+                    // The wheels go with their anchor: moving the anchor alone leaves a joint
+                    // error for the solver's position pass to correct every step, and those
+                    // impulses pump the other wheels' contacts until they slip (4.5 mm down
+                    // the wall per 95 mm lift, measured; 0.5 mm with the wheels moved too).
+                    let up = self.bodies[self.chassis].rotation() * Vector::Z * moved as f32;
+                    for wheel in &pair.wheels {
+                        let body = &mut self.bodies[*wheel];
+                        let t = body.translation();
+                        body.set_translation(t + up, true);
+                    }
+                    let z = pair.rest.z + pair.target as f32;
+                    for axle in &pair.axles {
+                        if let Some(joint) = self.impulse_joints.get_mut(*axle, true) {
+                            let at = joint.data.local_anchor1();
+                            joint.data.set_local_anchor1(Vector::new(at.x, at.y, z));
+                        }
+                    }
+                }
             }
             for (s, axle) in pair.axles.iter().enumerate() {
                 if let (Some(speed), Some(joint)) = (wheel_speed[2 * i + s], self.impulse_joints.get_mut(*axle, true)) {
@@ -424,7 +498,7 @@ impl Physics {
             let leg = self.bodies[pair.leg].position();
             for (s, face) in pair.magnets.iter().enumerate() {
                 let n = 2 * i + s;
-                let origin = leg.transform_point(*face);
+                let origin = leg.transform_point(*face + pair.servo_offset());
                 let down = leg.rotation * Vector::NEG_Z;
                 let gap = query
                     .cast_ray(&Ray::new(origin, down), 1.0, true)
@@ -450,13 +524,24 @@ impl Physics {
         let t = self.steps as f64 * f64::from(self.params.dt);
         let ramp = (t / MAGNET_RAMP).min(1.0) as f32;
         for (i, pair) in self.pairs.iter().enumerate() {
-            let body = &mut self.bodies[pair.leg];
-            body.reset_forces(false);
-            let pose = *body.position();
+            let leg = *self.bodies[pair.leg].position();
+            let down = leg.rotation * Vector::NEG_Z;
             for (s, face) in pair.magnets.iter().enumerate() {
-                let f = self.readings.pulls[2 * i + s] as f32 * ramp;
-                let point = pose.transform_point(*face);
-                body.add_force_at_point(pose.rotation * Vector::NEG_Z * f, point, true);
+                let f = down * (self.readings.pulls[2 * i + s] as f32 * ramp);
+                if let Lift::Anchored = pair.lift {
+                    // On the wheel's axle: the same line of action as at the magnet's face on
+                    // the (rigid) leg, and the pull reaches the contact without passing
+                    // through a joint whose ends differ 40:1 in mass.
+                    let wheel = &mut self.bodies[pair.wheels[s]];
+                    wheel.reset_forces(false);
+                    wheel.add_force(f, true);
+                } else {
+                    let body = &mut self.bodies[pair.leg];
+                    if s == 0 {
+                        body.reset_forces(false);
+                    }
+                    body.add_force_at_point(f, leg.transform_point(*face), true);
+                }
             }
         }
     }
@@ -510,8 +595,10 @@ impl Physics {
         let chassis = self.bodies[self.chassis].position();
         let mut out = [0.0; 3];
         for (i, pair) in self.pairs.iter().enumerate() {
-            let local = chassis.inverse_transform_point(self.bodies[pair.leg].translation());
-            out[i] = f64::from(local.z - pair.rest.z);
+            // The axle's height: the leg's, wherever the leg is a body of its own or not.
+            let axle = |w: &RigidBodyHandle| chassis.inverse_transform_point(self.bodies[*w].translation()).z;
+            let z = (axle(&pair.wheels[0]) + axle(&pair.wheels[1])) / 2.0;
+            out[i] = f64::from(z - pair.rest.z);
         }
         out
     }
@@ -555,7 +642,7 @@ fn world_g(world: &WorldSpec) -> f64 {
 mod tests {
     use super::*;
 
-    fn paper_robot(driven: bool) -> RobotSpec {
+    pub(super) fn paper_robot(driven: bool) -> RobotSpec {
         let pair = |axle_x: f64| PairSpec {
             axle_x,
             track: 0.40,
@@ -594,16 +681,68 @@ mod tests {
         }
     }
 
+    const BOTH: [LegJoints; 2] = [LegJoints::Anchored, LegJoints::Multibody];
+
+    fn with(legs: LegJoints) -> PhysicsSettings {
+        PhysicsSettings {
+            legs,
+            ..PhysicsSettings::default()
+        }
+    }
+
     #[test]
     fn holds_on_a_vertical_wall_with_the_wheels_braked() {
-        let mut p = Physics::new(&wall(vec![]), &paper_robot(true), PhysicsSettings::default(), 1e-3);
-        run(&mut p, 0.5, 0.0, [0.0; 3]);
-        let settled = p.pose();
-        run(&mut p, 2.0, 0.0, [0.0; 3]);
-        let slip = (p.pose().y - settled.y).abs();
-        assert!(slip < 1e-3, "slipped {slip} m");
-        let r = p.readings();
-        assert!(r.gaps.iter().all(|g| (g - 0.003).abs() < 1e-3), "{r:?}");
+        for legs in BOTH {
+            let mut p = Physics::new(&wall(vec![]), &paper_robot(true), with(legs), 1e-3);
+            run(&mut p, 0.5, 0.0, [0.0; 3]);
+            let settled = p.pose();
+            run(&mut p, 2.0, 0.0, [0.0; 3]);
+            let slip = (p.pose().y - settled.y).abs();
+            assert!(slip < 1e-3, "{legs:?}: slipped {slip} m");
+            let r = p.readings();
+            assert!(r.gaps.iter().all(|g| (g - 0.003).abs() < 1e-3), "{legs:?}: {r:?}");
+        }
+    }
+
+    /// Where each wheel touches the wall (its centre on the surface), m.
+    fn wheel_contacts(p: &Physics) -> Vec<[f32; 2]> {
+        let wheels = p.pairs.iter().flat_map(|q| q.wheels);
+        wheels
+            .map(|w| [p.bodies[w].translation().x, p.bodies[w].translation().y])
+            .collect()
+    }
+
+    #[test]
+    fn lifting_and_lowering_a_pair_leaves_the_wheels_on_the_wall_where_they_stood() {
+        // Anchored legs once let the other wheels slip 4.5 mm down the wall per lift (the
+        // moving anchor's position corrections); the multibody legs did not.
+        for legs in BOTH {
+            for pair in [0, 2] {
+                let mut p = Physics::new(&wall(vec![]), &paper_robot(true), with(legs), 1e-3);
+                run(&mut p, 1.0, 0.0, [0.0; 3]);
+                let before = wheel_contacts(&p);
+                let mut up = [0.0; 3];
+                up[pair] = 0.095;
+                run(&mut p, 5.5, 0.0, up);
+                assert!(
+                    (p.leg_extensions()[pair] - 0.095).abs() < 2e-3,
+                    "{legs:?}: {:?}",
+                    p.leg_extensions()
+                );
+                let lifted = wheel_contacts(&p);
+                run(&mut p, 6.0, 0.0, [0.0; 3]);
+                let after = wheel_contacts(&p);
+                for w in 0..6 {
+                    let moved = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+                    if w / 2 != pair {
+                        let m = moved(before[w], lifted[w]);
+                        assert!(m < 1e-3, "{legs:?}, pair {pair} up: wheel {w} moved {m} m");
+                    }
+                    let m = moved(before[w], after[w]);
+                    assert!(m < 1e-3, "{legs:?}, pair {pair} up and down: wheel {w} moved {m} m");
+                }
+            }
+        }
     }
 
     #[test]

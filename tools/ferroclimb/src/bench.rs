@@ -196,14 +196,29 @@ fn physics(
     ticks: usize,
     runs: usize,
 ) -> Result<(), String> {
-    use ferroclimb_sim_rapier::physics::Physics;
+    use ferroclimb_sim_rapier::physics::{LegJoints, Physics, PhysicsSettings};
     let dt = s.run.dt.get();
     let runs = runs.clamp(1, 5);
-    let (mut step, mut rays, mut tick) = (Vec::new(), Vec::new(), Vec::new());
+    // The baseline: the same robot with the other leg model.
+    let other = match plugin.settings.legs {
+        LegJoints::Anchored => LegJoints::Multibody,
+        LegJoints::Multibody => LegJoints::Anchored,
+    };
+    let baseline_settings = PhysicsSettings {
+        legs: other,
+        ..plugin.settings
+    };
+    let (mut step, mut baseline, mut rays, mut tick) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..runs {
-        let mut p = Physics::new(&plugin.world, &plugin.robot, plugin.settings, dt);
         // Climb straight at 0.03 m/s, as the scene's path does before its obstacle.
         let w = 0.03 / plugin.robot.pairs[1].radius;
+        let mut b = Physics::new(&plugin.world, &plugin.robot, baseline_settings, dt);
+        for _ in 0..ticks {
+            let t0 = Instant::now();
+            b.step([Some(w); 6], [0.0; 3], dt);
+            baseline.push(t0.elapsed().as_nanos() as f64);
+        }
+        let mut p = Physics::new(&plugin.world, &plugin.robot, plugin.settings, dt);
         for _ in 0..ticks {
             let t0 = Instant::now();
             p.step([Some(w); 6], [0.0; 3], dt);
@@ -220,11 +235,12 @@ fn physics(
             tick.push(t0.elapsed().as_nanos() as f64);
         }
     }
-    let (step, rays, tick) = (stats(step), stats(rays), stats(tick));
+    let (step, baseline, rays, tick) = (stats(step), stats(baseline), stats(rays), stats(tick));
     println!(
-        "{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick)\n",
-        plugin.settings.substeps
+        "{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick), {:?} legs\n",
+        plugin.settings.substeps, plugin.settings.legs
     );
+    show(&format!("rapier step, {other:?} legs (baseline)"), "µs", 1e3, &baseline);
     show("rapier step (solver + 6 magnet ray casts)", "µs", 1e3, &step);
     show("  of it: 6 magnet rays + the lidar ray", "µs", 1e3, &rays);
     show(
@@ -239,6 +255,11 @@ fn physics(
         dt * 1e9 / step.median,
         tick.median / step.median,
         100.0 * rays.median / step.median
+    );
+    println!(
+        "step with {:?} legs / with {other:?} legs (medians): {:.2}×",
+        plugin.settings.legs,
+        step.median / baseline.median
     );
     Ok(())
 }
