@@ -8,7 +8,7 @@ use ferroclimb_scene::{
 };
 use ferroclimb_sim_rapier::{
     RapierBackendPlugin,
-    physics::{Bar, LegJoints, PairSpec, PhysicsSettings, RobotSpec, WorldSpec},
+    physics::{Bar, LegJoints, PairSpec, PhysicsSettings, RobotSpec, Steel, WorldSpec},
 };
 use nalgebra::Vector3;
 
@@ -21,12 +21,13 @@ pub fn surface_gravity(scene: &Scene) -> Vector3<f64> {
     Vector3::new(g.dot(&e1), g.dot(&e2), g.dot(&n))
 }
 
-/// The surface's outward unit normal (validated non-zero; a cylinder is not a plane and is
-/// refused for physics at check time).
+/// The surface's outward unit normal (validated non-zero). A cylinder's (axis along world z)
+/// at the origin of its unrolled coordinates: world x, so the unrolled x runs around the hull
+/// along world y there and the unrolled y up its axis (`surface_axes(x)` = (y, z)).
 pub fn surface_normal(scene: &Scene) -> Vector3<f64> {
     match &scene.world.surface {
         Surface::Plane { normal } => Vector3::new(normal.0.get(), normal.1.get(), normal.2.get()).normalize(),
-        Surface::Cylinder { .. } => Vector3::z(),
+        Surface::Cylinder { .. } => Vector3::x(),
     }
 }
 
@@ -78,6 +79,10 @@ pub fn rapier_plugin(scene: &Scene) -> Option<RapierBackendPlugin> {
     let g = surface_gravity(scene);
     let b = &r.body;
     let world = WorldSpec {
+        steel: match &scene.world.surface {
+            Surface::Plane { .. } => Steel::Plane,
+            Surface::Cylinder { radius } => Steel::Cylinder { radius: radius.get() },
+        },
         gravity: [g.x, g.y, g.z],
         friction: scene.world.friction.get(),
         bars: scene

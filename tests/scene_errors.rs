@@ -278,9 +278,14 @@ fn every_scene_in_the_repository_checks() {
 
 /// The wall-seam scene with `from` replaced by `to`; the error text, temp folder stripped.
 fn wall_seam_error_of(test: &str, from: &str, to: &str) -> (String, String) {
+    scene_error_of("wall_seam.ron", test, from, to)
+}
+
+/// The error of `scenes/<file>` with `from` replaced by `to`, and the edited text.
+fn scene_error_of(file: &str, test: &str, from: &str, to: &str) -> (String, String) {
     let dir = scene_dir(test);
-    let text = std::fs::read_to_string(common::root().join("scenes/wall_seam.ron")).unwrap();
-    assert!(text.contains(from), "wall_seam.ron has no `{from}`");
+    let text = std::fs::read_to_string(common::root().join("scenes").join(file)).unwrap();
+    assert!(text.contains(from), "{file} has no `{from}`");
     let edited = text.replacen(from, to, 1);
     let path = dir.join("scene.ron");
     std::fs::write(&path, &edited).unwrap();
@@ -298,16 +303,30 @@ fn physics_settings_are_checked_against_the_backend_and_the_robot() {
             "scene.ron:{l}:{c}: world.obstacles are set but the Model backend has no geometry; expected backend: Rapier(...)"
         )
     );
-    let (err, _) = wall_seam_error_of(
+    let (err, text) = wall_seam_error_of(
         "cylinder",
         "surface: Plane(normal: (0.0, 0.0, 1.0)),",
         "surface: Cylinder(radius: 3.0),",
     );
-    assert!(
-        err.ends_with(
-            "world.surface is a Cylinder; the Rapier backend supports Plane surfaces only (hulls are not built yet)"
-        ),
-        "{err}"
+    let (l, c) = position_of(&text, "obstacles");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: world.obstacles are set on a Cylinder hull; obstacles stand on Plane surfaces only (curved seams are not built)"
+        )
+    );
+    let (err, text) = scene_error_of(
+        "tank_hull.ron",
+        "cylinder-gravity",
+        "gravity: (0.0, 0.0, -9.81),",
+        "gravity: (0.0, -9.81, 0.0),",
+    );
+    let (l, c) = position_of(&text, "gravity: (");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: world.gravity (0, -9.81, 0) is not along the Cylinder hull's axis (world z); expected (0.0, 0.0, g): a vertical tank"
+        )
     );
     let (err, _) = wall_seam_error_of(
         "lift-height",

@@ -133,12 +133,28 @@ pub fn scene(
 
     // Physics backends: a plane surface; obstacles need one.
     let physics = matches!(scene.backend, crate::schema::Backend::Rapier { .. });
-    if physics && matches!(scene.world.surface, Surface::Cylinder { .. }) {
-        return Err(err(
-            &["world", "surface"],
-            "world.surface is a Cylinder; the Rapier backend supports Plane surfaces only (hulls are not built yet)"
-                .into(),
-        ));
+    if physics && let Surface::Cylinder { .. } = scene.world.surface {
+        if !scene.world.obstacles.is_empty() {
+            return Err(err(
+                &["world", "obstacles"],
+                "world.obstacles are set on a Cylinder hull; obstacles stand on Plane surfaces only (curved seams are not built)"
+                    .into(),
+            ));
+        }
+        // The controllers' adhesion margins and the slip metric take gravity as constant in the
+        // surface frame, which on a hull holds only for gravity along its axis.
+        let (gx, gy, gz) = &scene.world.gravity;
+        if gx.get().hypot(gy.get()) > 1e-6 * gz.get().abs().max(1e-9) {
+            return Err(err(
+                &["world", "gravity"],
+                format!(
+                    "world.gravity ({}, {}, {}) is not along the Cylinder hull's axis (world z); expected (0.0, 0.0, g): a vertical tank",
+                    gx.get(),
+                    gy.get(),
+                    gz.get()
+                ),
+            ));
+        }
     }
     if !physics && !scene.world.obstacles.is_empty() {
         return Err(err(

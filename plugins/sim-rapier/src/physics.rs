@@ -73,10 +73,28 @@ pub struct Bar {
     pub height: f64,
 }
 
+/// The steel's shape.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Steel {
+    /// The plane z = 0.
+    #[default]
+    Plane,
+    /// The outside of a cylindrical hull whose surface passes through the origin with its
+    /// outward normal +z there, axis along y (through (0, ·, −radius)). The pose is in the
+    /// hull's unrolled coordinates: x is the arc length around it from the origin, y the
+    /// distance along its axis, θ the heading from the circumferential direction.
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+    },
+}
+
 /// The world.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WorldSpec {
-    /// Gravity in the surface frame, m/s².
+    /// The steel surface.
+    pub steel: Steel,
+    /// Gravity in the surface frame (at the origin, for a hull), m/s².
     pub gravity: [f64; 3],
     /// Wheel–surface friction coefficient.
     pub friction: f64,
@@ -197,6 +215,7 @@ pub struct Physics {
     pipeline: PhysicsPipeline,
     params: IntegrationParameters,
     gravity: Vector,
+    steel: Steel,
     settings: PhysicsSettings,
     chassis: RigidBodyHandle,
     pairs: Vec<PairBodies>,
@@ -226,16 +245,13 @@ impl Physics {
         let own = InteractionGroups::new(ROBOT, ENVIRONMENT, InteractionTestMode::And);
         let mu = world.friction as f32;
 
-        // The steel: a thick fixed slab whose top face is z = 0.
+        // The steel: a thick fixed slab whose top face is z = 0, or the hull.
         let ground = bodies.insert(RigidBodyBuilder::fixed());
-        colliders.insert_with_parent(
-            ColliderBuilder::cuboid(100.0, 100.0, 0.5)
-                .translation(Vector::new(0.0, 0.0, -0.5))
-                .friction(mu)
-                .collision_groups(env),
-            ground,
-            &mut bodies,
-        );
+        let steel = match world.steel {
+            Steel::Plane => ColliderBuilder::cuboid(100.0, 100.0, 0.5).translation(Vector::new(0.0, 0.0, -0.5)),
+            Steel::Cylinder { radius } => hull(radius),
+        };
+        colliders.insert_with_parent(steel.friction(mu).collision_groups(env), ground, &mut bodies);
         for b in &world.bars {
             colliders.insert_with_parent(
                 ColliderBuilder::cuboid(
@@ -264,13 +280,9 @@ impl Physics {
             mass / 12.0 * (l * l + h * h),
             mass / 12.0 * (l * l + w * w),
         );
-        let p = robot.initial;
         let chassis = bodies.insert(
             RigidBodyBuilder::dynamic()
-                .pose(Pose3::from_parts(
-                    v(p.x, p.y, centre_z),
-                    Rotation::from_rotation_z(p.z as f32),
-                ))
+                .pose(world.steel.place(robot.initial, centre_z - world.steel.sag(robot)))
                 .additional_mass_properties(MassProperties::new(
                     v(robot.centroid_offset, 0.0, 0.0),
                     mass as f32,
@@ -382,6 +394,7 @@ impl Physics {
             pipeline: PhysicsPipeline::new(),
             params,
             gravity: v(world.gravity[0], world.gravity[1], world.gravity[2]),
+            steel: world.steel,
             settings,
             chassis,
             pairs,
@@ -500,10 +513,15 @@ impl Physics {
                 let n = 2 * i + s;
                 let origin = leg.transform_point(*face + pair.servo_offset());
                 let down = leg.rotation * Vector::NEG_Z;
-                let gap = query
-                    .cast_ray(&Ray::new(origin, down), 1.0, true)
-                    .map_or(f64::INFINITY, |(_, toi)| f64::from(toi))
-                    .max(self.rest_gaps[n]);
+                let gap = match self.steel {
+                    Steel::Plane => query
+                        .cast_ray(&Ray::new(origin, down), 1.0, true)
+                        .map_or(f64::INFINITY, |(_, toi)| f64::from(toi)),
+                    // The true hull, not its mesh (a ray through a shared edge can miss both
+                    // facets); a hull carries no obstacles.
+                    Steel::Cylinder { radius } => hull_distance(radius, origin, down).unwrap_or(f64::INFINITY),
+                }
+                .max(self.rest_gaps[n]);
                 self.readings.gaps[n] = gap;
                 let off = self.switchable[i] && pair.target > 0.0;
                 self.readings.pulls[n] = if gap.is_finite() && !off {
@@ -546,12 +564,11 @@ impl Physics {
         }
     }
 
-    /// The geometric centre's pose on the surface: (x, y, heading of the body's forward axis).
+    /// The geometric centre's pose on the surface: (x, y, heading of the body's forward axis),
+    /// unrolled on a hull.
     pub fn pose(&self) -> Pose {
         let b = &self.bodies[self.chassis];
-        let t = b.translation();
-        let fwd = b.rotation() * Vector::X;
-        Pose::new(f64::from(t.x), f64::from(t.y), f64::from(fwd.y).atan2(f64::from(fwd.x)))
+        self.steel.pose(b.translation(), b.rotation() * Vector::X)
     }
 
     /// The chassis's angular velocity and linear velocity (of its origin) in its own frame,
@@ -573,7 +590,11 @@ impl Physics {
 
     /// Height of the chassis centre above the surface, m.
     pub fn chassis_height(&self) -> f64 {
-        f64::from(self.bodies[self.chassis].translation().z)
+        let t = self.bodies[self.chassis].translation();
+        match self.steel {
+            Steel::Plane => f64::from(t.z),
+            Steel::Cylinder { radius } => f64::from(t.x).hypot(f64::from(t.z) + radius) - radius,
+        }
     }
 
     /// Wheel speeds relative to their legs, rad/s.
@@ -633,6 +654,111 @@ fn environment<'a>(
     broad_phase.as_query_pipeline(narrow_phase.query_dispatcher(), bodies, colliders, filter)
 }
 
+/// Facet width of a hull's mesh, m. A wheel on a rapier cylinder touches at one rim and
+/// chatters (measured: gaps jumping 3–14 mm from tick to tick, 7 mm slip in 2 s); on a facet
+/// it stands as on a plane. 0.1 m facets lie within 0.5 mm of a 3 m hull.
+const FACET: f64 = 0.1;
+/// Half the length of a hull's mesh along its axis, and its rows, m.
+const HULL_HALF_LENGTH: f64 = 20.0;
+const HULL_ROW: f64 = 1.0;
+
+/// The outside of a hull of `radius` (axis along y through (0, ·, −radius)) as a mesh whose
+/// facets touch the cylinder along their centre lines, one centred on the origin.
+fn hull(radius: f64) -> ColliderBuilder {
+    let n = ((std::f64::consts::TAU * radius / FACET).ceil() as u32).max(64);
+    let rows = (2.0 * HULL_HALF_LENGTH / HULL_ROW).round() as u32;
+    let corner = radius / (std::f64::consts::PI / f64::from(n)).cos();
+    let mut vertices = Vec::new();
+    for j in 0..=rows {
+        let y = -HULL_HALF_LENGTH + f64::from(j) * HULL_ROW;
+        for i in 0..n {
+            let a = (f64::from(i) + 0.5) * std::f64::consts::TAU / f64::from(n);
+            vertices.push(v(corner * a.sin(), y, corner * a.cos() - radius));
+        }
+    }
+    let mut indices = Vec::new();
+    for j in 0..rows {
+        for i in 0..n {
+            let (a, b) = (j * n + i, j * n + (i + 1) % n);
+            let (c, d) = (a + n, b + n);
+            // Wound so the normals point out of the hull.
+            indices.push([a, c, b]);
+            indices.push([b, c, d]);
+        }
+    }
+    ColliderBuilder::trimesh(vertices, indices).expect("a hull mesh has no degenerate facet")
+}
+
+/// Distance along the unit direction `dir` from `origin` to the hull of `radius` (axis along y
+/// through (0, ·, −radius)), if the ray meets it; zero from inside.
+fn hull_distance(radius: f64, origin: Vector, dir: Vector) -> Option<f64> {
+    let (px, pz) = (f64::from(origin.x), f64::from(origin.z) + radius);
+    let (qx, qz) = (f64::from(dir.x), f64::from(dir.z));
+    let c = px * px + pz * pz - radius * radius;
+    if c <= 0.0 {
+        return Some(0.0);
+    }
+    let (a, b) = (qx * qx + qz * qz, px * qx + pz * qz);
+    let disc = b * b - a * c;
+    if a < 1e-12 || disc < 0.0 || b >= 0.0 {
+        return None;
+    }
+    Some((-b - disc.sqrt()) / a)
+}
+
+impl Steel {
+    /// The body pose of a chassis whose centre stands `height` above the surface at `pose`.
+    fn place(self, pose: Pose, height: f64) -> Pose3 {
+        let heading = Rotation::from_rotation_z(pose.z as f32);
+        match self {
+            Steel::Plane => Pose3::from_parts(v(pose.x, pose.y, height), heading),
+            Steel::Cylinder { radius } => {
+                // Set down at the origin's line, then turned about the axis by the arc angle.
+                let at_origin = Pose3::from_parts(v(0.0, pose.y, height), heading);
+                let axis = Pose3::from_translation(v(0.0, 0.0, -radius));
+                let turn = Pose3::from_parts(Vector::ZERO, Rotation::from_rotation_y((pose.x / radius) as f32));
+                axis * turn * axis.inverse() * at_origin
+            }
+        }
+    }
+
+    /// How far the chassis sinks toward a hull from its height on a plane until its first
+    /// wheel rim touches, m (a rigid chassis on a convex hull stands on the rims nearest it).
+    fn sag(self, robot: &RobotSpec) -> f64 {
+        let Steel::Cylinder { radius } = self else {
+            return 0.0;
+        };
+        let (s, c) = robot.initial.z.sin_cos();
+        let mut sag = f64::INFINITY;
+        for pair in &robot.pairs {
+            for side in [1.0, -1.0] {
+                for rim in [1.0, -1.0] {
+                    let lateral = side * pair.track / 2.0 + rim * f64::from(WHEEL_HALF_WIDTH);
+                    // The rim point's offset around the hull from the chassis centre.
+                    let around = pair.axle_x * c - lateral * s;
+                    sag = sag.min(radius - (radius * radius - around * around).max(0.0).sqrt());
+                }
+            }
+        }
+        sag
+    }
+
+    /// The pose on the (unrolled) surface of a body at `at` heading along `forward`.
+    fn pose(self, at: Vector, forward: Vector) -> Pose {
+        let (x, y, z) = (f64::from(at.x), f64::from(at.y), f64::from(at.z));
+        let (fx, fy, fz) = (f64::from(forward.x), f64::from(forward.y), f64::from(forward.z));
+        match self {
+            Steel::Plane => Pose::new(x, y, fy.atan2(fx)),
+            Steel::Cylinder { radius } => {
+                let angle = x.atan2(z + radius);
+                // The circumferential direction there: the x axis turned by the arc angle.
+                let (s, c) = angle.sin_cos();
+                Pose::new(radius * angle, y, fy.atan2(fx * c - fz * s))
+            }
+        }
+    }
+}
+
 fn world_g(world: &WorldSpec) -> f64 {
     let [x, y, z] = world.gravity;
     (x * x + y * y + z * z).sqrt().max(1e-9)
@@ -669,6 +795,7 @@ mod tests {
 
     fn wall(bars: Vec<Bar>) -> WorldSpec {
         WorldSpec {
+            steel: Steel::Plane,
             gravity: [0.0, -9.81, 0.0],
             friction: 0.6,
             bars,
@@ -801,6 +928,104 @@ mod tests {
         run(&mut p, 6.0, 0.0, [0.0; 3]);
         let r = p.readings();
         assert!((r.gaps[0] - 0.003).abs() < 1e-3 && r.pulls[0] > 700.0, "{r:?}");
+    }
+
+    fn tank(radius: f64) -> WorldSpec {
+        WorldSpec {
+            steel: Steel::Cylinder { radius },
+            ..wall(vec![])
+        }
+    }
+
+    #[test]
+    fn the_distance_to_a_hull_along_a_ray() {
+        // Straight down at the origin's line, and 0.2 m around: the hull falls away by
+        // R − √(R² − 0.2²).
+        let d = hull_distance(3.0, Vector::new(0.0, 5.0, 0.01), Vector::NEG_Z).unwrap();
+        assert!((d - 0.01).abs() < 1e-6, "{d}");
+        let d = hull_distance(3.0, Vector::new(0.2, 0.0, 0.0), Vector::NEG_Z).unwrap();
+        assert!((d - (3.0 - (9.0f64 - 0.04).sqrt())).abs() < 1e-6, "{d}");
+        assert_eq!(
+            hull_distance(3.0, Vector::new(0.0, 0.0, 0.01), Vector::Z),
+            None,
+            "away from it"
+        );
+        assert_eq!(
+            hull_distance(3.0, Vector::new(4.0, 0.0, 0.0), Vector::NEG_Z),
+            None,
+            "beside it"
+        );
+        assert_eq!(
+            hull_distance(3.0, Vector::new(0.0, 0.0, -0.1), Vector::Z),
+            Some(0.0),
+            "inside"
+        );
+    }
+
+    #[test]
+    fn a_pose_on_a_hull_is_placed_and_read_back_in_unrolled_coordinates() {
+        let steel = Steel::Cylinder { radius: 3.0 };
+        for (x, y, theta) in [(0.0, 0.0, 0.0), (1.0, 2.0, 0.7), (-4.0, -1.0, -2.5), (9.0, 0.5, 3.0)] {
+            let placed = steel.place(Pose::new(x, y, theta), 0.28);
+            let back = steel.pose(placed.translation, placed.rotation * Vector::X);
+            let e = (back - Pose::new(x, y, theta)).abs();
+            assert!(
+                e.x < 1e-5 && e.y < 1e-5 && e.z < 1e-5,
+                "({x}, {y}, {theta}) read back as {back:?}"
+            );
+            // The chassis stands on the hull: its centre 0.28 m out, its floor tangent there.
+            let t = placed.translation;
+            let out = f64::from(t.x).hypot(f64::from(t.z) + 3.0) - 3.0;
+            assert!((out - 0.28).abs() < 1e-5, "{out}");
+            let up = placed.rotation * Vector::Z;
+            let normal = Vector::new(t.x, 0.0, t.z + 3.0).normalize();
+            assert!(up.dot(normal) > 1.0 - 1e-5, "{up:?} vs {normal:?}");
+        }
+    }
+
+    #[test]
+    fn on_a_tank_hull_it_holds_and_climbs_up_the_axis() {
+        let mut p = Physics::new(&tank(3.0), &paper_robot(true), PhysicsSettings::default(), 1e-3);
+        run(&mut p, 0.5, 0.0, [0.0; 3]);
+        let settled = p.pose();
+        run(&mut p, 2.0, 0.0, [0.0; 3]);
+        let slip = (p.pose().y - settled.y).abs();
+        assert!(slip < 1e-3, "slipped {slip} m");
+        // The wheels touch at their inner rims, 1.3 mm above the magnets' line on a 3 m hull.
+        assert!(p.readings().gaps.iter().all(|g| *g < 0.006), "{:?}", p.readings());
+        run(&mut p, 3.0, 0.03 / 0.05, [0.0; 3]);
+        let (moved, now) = (p.pose() - settled, p.pose());
+        assert!((moved.y - 0.09).abs() < 0.01 && moved.x.abs() < 0.005, "{moved:?}");
+        assert!((now.z - std::f64::consts::FRAC_PI_2).abs() < 0.02, "{now:?}");
+    }
+
+    #[test]
+    fn around_a_large_hull_its_x_is_the_arc_length_and_its_heading_stays() {
+        // Heading around a hull the end axles (±0.30 m) stand R − √(R² − 0.3²) below the middle
+        // one's tangent plane: 4.5 mm on a 10 m hull, where the end magnets still hold; 15 mm on
+        // a 3 m hull, where the rigid chassis rocks on the middle pair and one end and slides
+        // (0.48 m in 10 s, measured).
+        let r = 10.0;
+        let mut robot = paper_robot(true);
+        robot.initial = Pose::new(0.0, 0.0, 0.0);
+        let mut p = Physics::new(&tank(r), &robot, PhysicsSettings::default(), 1e-3);
+        run(&mut p, 1.0, 0.0, [0.0; 3]);
+        let settled = p.pose();
+        run(&mut p, 10.0, 0.03 / 0.05, [0.0; 3]);
+        let moved = p.pose() - settled;
+        // 0.3 m around: the chassis has turned 0.03 rad about the hull's axis. Gravity pulls
+        // sideways on the robot; it slides 12.5 mm down in the 10 s (measured; < 5 mm on a
+        // plane wall): the end wheels carry less pull.
+        assert!((moved.x - 0.3).abs() < 0.02 && moved.y.abs() < 0.02, "{moved:?}");
+        assert!(moved.z.abs() < 0.02, "{moved:?}");
+        let b = &p.bodies[p.chassis];
+        let turned = f64::from((b.rotation() * Vector::X).z).asin();
+        let expected = -p.pose().x / r;
+        assert!(
+            (turned - expected).abs() < 0.005,
+            "turned {turned} rad about the axis, expected {expected}"
+        );
+        assert!(p.readings().gaps.iter().all(|g| *g < 0.009), "{:?}", p.readings());
     }
 
     #[test]

@@ -7,7 +7,7 @@ use ferroclimb_model::{
     adhesion::{AdhesionLoad, SupportPoint, margin},
     magnet::PullCurve,
 };
-use ferroclimb_sim_rapier::physics::{Bar, PairSpec, Physics, PhysicsSettings, RobotSpec, WorldSpec};
+use ferroclimb_sim_rapier::physics::{Bar, PairSpec, Physics, PhysicsSettings, RobotSpec, Steel, WorldSpec};
 use nalgebra::{Vector2, Vector3};
 
 fn robot(f0: f64) -> RobotSpec {
@@ -67,6 +67,7 @@ struct Outcome {
 fn climb_over_a_seam(f0: f64, seconds: f64) -> Outcome {
     let spec = robot(f0);
     let world = WorldSpec {
+        steel: Steel::Plane,
         gravity: [0.0, -9.81, 0.0],
         friction: 0.6,
         bars: vec![Bar {
