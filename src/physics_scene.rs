@@ -3,11 +3,12 @@
 use ferroclimb_model::adhesion::surface_axes;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, LegModel, Obstacle, Part, Surface},
+    schema::{Backend, JointKindName, LegModel, Obstacle, Part, Surface},
     spawn,
 };
 use ferroclimb_sim_rapier::{
     RapierBackendPlugin,
+    arm::{ArmLink, ArmSpec},
     physics::{Bar, LegJoints, PairSpec, PhysicsSettings, RobotSpec, Steel, WorldSpec},
 };
 use nalgebra::Vector3;
@@ -31,8 +32,10 @@ pub fn surface_normal(scene: &Scene) -> Vector3<f64> {
     }
 }
 
-/// The rapier backend for `scene`, or `None` if its backend is not `Rapier`.
-pub fn rapier_plugin(scene: &Scene) -> Option<RapierBackendPlugin> {
+/// The rapier backend for `scene`, or `None` if its backend is not `Rapier`; with `arm`, the
+/// arm is simulated as multibody links (for an arm controller's run), else it stays rigid on
+/// the chassis as its held joints keep it.
+pub fn rapier_plugin(scene: &Scene, arm: bool) -> Option<RapierBackendPlugin> {
     let Backend::Rapier {
         substeps,
         solver_iterations,
@@ -107,6 +110,7 @@ pub fn rapier_plugin(scene: &Scene) -> Option<RapierBackendPlugin> {
         pairs,
         initial: spawn::pose(&r.initial_pose),
         lidar_height: lidar_height.get(),
+        arm: if arm { arm_spec(scene) } else { None },
     };
     let settings = PhysicsSettings {
         substeps: *substeps,
@@ -125,5 +129,27 @@ pub fn rapier_plugin(scene: &Scene) -> Option<RapierBackendPlugin> {
         settings,
         seed: scene.run.seed,
         dt: scene.run.dt.get(),
+    })
+}
+
+/// The scene's arm on the chassis's top face, at its centre (validation guarantees five joints:
+/// rotary, pitch, pitch, pitch, rotary).
+fn arm_spec(scene: &Scene) -> Option<ArmSpec> {
+    let joints = &scene.robot.arm.joints;
+    let links: [ArmLink; 5] = joints
+        .iter()
+        .map(|j| ArmLink {
+            pitch: j.kind == JointKindName::Pitch,
+            limits: [j.limits.0.get(), j.limits.1.get()],
+            initial: j.initial.get(),
+            length: j.link_length.get(),
+            mass: j.link_mass.get(),
+        })
+        .collect::<Vec<_>>()
+        .try_into()
+        .ok()?;
+    Some(ArmSpec {
+        base: [0.0, 0.0, scene.robot.body.size.2.get() / 2.0],
+        links,
     })
 }

@@ -235,7 +235,7 @@ impl Simulation {
                 }
             }
             Backend::Rapier { .. } => {
-                if let Some(plugin) = crate::physics_scene::rapier_plugin(scene) {
+                if let Some(plugin) = crate::physics_scene::rapier_plugin(scene, arm) {
                     app.add_plugins(plugin);
                 }
             }

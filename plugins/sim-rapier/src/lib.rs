@@ -6,14 +6,17 @@
 //! backend, so a scene swaps one for the other in its `backend` line. Must not touch commands or
 //! controller state.
 
+pub mod arm;
 pub mod physics;
 
+use arm::JointDrive;
 use ferroclimb_core::{
     ControlClock, Tick, TickSet,
     ecs::*,
     robot::{
-        ImuMeasurement, LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap,
-        MagnetPull, PoseMeasurement, Sensor, SensorKind, Wheel, WheelSpeed, WheelSpeedCommand,
+        ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension,
+        LiftLegTarget, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Sensor, SensorKind, Wheel, WheelSpeed,
+        WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{Pose, noise::NoiseSource};
@@ -56,7 +59,10 @@ impl Plugin for RapierBackendPlugin {
             .add_systems(bevy_app::Startup, init_world)
             .add_systems(
                 Tick,
-                (measure.in_set(TickSet::Sense), step_world.in_set(TickSet::World)),
+                (
+                    (measure, measure_arm).chain().in_set(TickSet::Sense),
+                    step_world.in_set(TickSet::World),
+                ),
             );
     }
 }
@@ -151,14 +157,40 @@ fn measure(
     }
 }
 
-/// World: wheel and leg commands, then one control period of physics.
+/// Sense: the arm's joints, where the arm is simulated (else they keep what the scene set).
+fn measure_arm(world: Option<Res<RapierWorld>>, mut joints: Query<(&ArmJoint, &mut JointState)>) {
+    let Some(measured) = world.and_then(|w| w.physics.arm_joints()) else {
+        return;
+    };
+    for (joint, mut state) in &mut joints {
+        if let Some((q, dq)) = measured.get(usize::from(joint.index).wrapping_sub(1)) {
+            *state = JointState { q: *q, dq: *dq };
+        }
+    }
+}
+
+/// World: wheel, leg and arm commands, then one control period of physics.
 fn step_world(
     world: Option<ResMut<RapierWorld>>,
     wheels: Query<(&Wheel, Option<&WheelSpeedCommand>)>,
     legs: Query<(&LiftLeg, &LiftLegTarget)>,
+    arm: Query<(&ArmJoint, &ArmJointCommand)>,
     clock: Res<ControlClock>,
 ) {
     let Some(mut world) = world else { return };
+    if let Some(now) = world.physics.arm_joints() {
+        // A joint without a command holds where it is.
+        let mut drives = now.map(|(q, _)| JointDrive::Hold(q));
+        for (joint, cmd) in &arm {
+            if let Some(drive) = drives.get_mut(usize::from(joint.index).wrapping_sub(1)) {
+                *drive = match *cmd {
+                    ArmJointCommand::Torque(t) => JointDrive::Torque(t),
+                    ArmJointCommand::Hold(q) => JointDrive::Hold(q),
+                };
+            }
+        }
+        world.physics.drive_arm(drives);
+    }
     let mut speed = [None; 6];
     for (wheel, cmd) in &wheels {
         if wheel.driven {

@@ -16,6 +16,8 @@
 use ferroclimb_model::{Pose, magnet::PullCurve};
 use rapier3d::prelude::*;
 
+use crate::arm::{ArmBodies, ArmSpec, JointDrive};
+
 /// One wheel pair with its lift leg and magnets.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PairSpec {
@@ -60,6 +62,9 @@ pub struct RobotSpec {
     pub initial: Pose,
     /// Lidar height above the surface, m (it looks forward from the chassis front).
     pub lidar_height: f64,
+    /// The arm as multibody links (its mass leaves the chassis); `None` keeps it rigid on the
+    /// chassis, as its held joints do.
+    pub arm: Option<ArmSpec>,
 }
 
 /// A bar on the surface (a weld seam, a stiffener), axis-aligned in the surface frame.
@@ -226,6 +231,7 @@ pub struct Physics {
     stroke: [f64; 3],
     lidar: Vector,
     readings: Readings,
+    arm: Option<ArmBodies>,
     /// Physics steps taken.
     steps: u64,
 }
@@ -272,8 +278,10 @@ impl Physics {
         let centre_z = robot.belly + h / 2.0;
         // Anchored legs are part of the chassis body.
         let legs = if settings.legs == LegJoints::Anchored { 0.0 } else { 3.0 };
-        let mass =
-            robot.mass + robot.payload / world_g(world) - legs * f64::from(LEG_MASS) - 6.0 * f64::from(WHEEL_MASS);
+        let mass = robot.mass + robot.payload / world_g(world)
+            - legs * f64::from(LEG_MASS)
+            - 6.0 * f64::from(WHEEL_MASS)
+            - robot.arm.map_or(0.0, |a| a.mass());
         let mass = mass.max(1.0);
         let inertia = v(
             mass / 12.0 * (w * w + h * h),
@@ -375,6 +383,9 @@ impl Physics {
                 target: 0.0,
             });
         }
+        let arm = robot
+            .arm
+            .map(|spec| ArmBodies::new(&spec, chassis, &mut bodies, &mut multibody_joints));
         let params = IntegrationParameters {
             dt: (dt / f64::from(settings.substeps.max(1))) as f32,
             num_solver_iterations: settings.solver_iterations,
@@ -405,6 +416,7 @@ impl Physics {
             stroke: robot.pairs.each_ref().map(|p| p.stroke),
             lidar: v(l / 2.0, 0.0, robot.lidar_height - centre_z),
             readings: Readings::default(),
+            arm,
             steps: 0,
         };
         physics.settle_queries();
@@ -495,6 +507,18 @@ impl Physics {
             self.pipeline_step();
             self.measure_gaps();
         }
+    }
+
+    /// What drives the arm's joints from the next step on (nothing without a simulated arm).
+    pub fn drive_arm(&mut self, drives: [JointDrive; 5]) {
+        if let Some(arm) = &mut self.arm {
+            arm.drive(drives, &mut self.multibody_joints);
+        }
+    }
+
+    /// The arm's joints (q, q̇), rad and rad/s, if it is simulated.
+    pub fn arm_joints(&self) -> Option<[(f64, f64); 5]> {
+        self.arm.as_ref().map(|a| a.joints(&self.multibody_joints))
     }
 
     /// The scene queries a step ends with (six magnet gaps), alone: for benchmarks that split
@@ -790,6 +814,7 @@ mod tests {
             // Heading up the wall (+y is up: gravity along −y).
             initial: Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
             lidar_height: 0.045,
+            arm: None,
         }
     }
 
@@ -1026,6 +1051,93 @@ mod tests {
             "turned {turned} rad about the axis, expected {expected}"
         );
         assert!(p.readings().gaps.iter().all(|g| *g < 0.009), "{:?}", p.readings());
+    }
+
+    /// The paper's arm (§4.3 links 2 and 3) on the robot heading up the wall; links 1, 4 and 5
+    /// as light as rapier takes them, or as the shared robot has them.
+    fn arm_on_the_wall(light: bool, q0: [f64; 2]) -> Physics {
+        use crate::arm::{ArmLink, ArmSpec};
+        let link = |pitch, length, mass, initial| ArmLink {
+            pitch,
+            limits: [-3.0, 3.0],
+            initial,
+            length,
+            mass,
+        };
+        let (l1, l4, l5) = if light {
+            ((0.10, 0.0), (0.0, 0.0), (0.0, 0.0))
+        } else {
+            ((0.10, 3.0), (0.10, 1.0), (0.05, 0.5))
+        };
+        let mut robot = paper_robot(true);
+        robot.initial = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        robot.arm = Some(ArmSpec {
+            base: [0.0, 0.0, 0.15],
+            links: [
+                link(false, l1.0, l1.1, 0.0),
+                link(true, 0.23, 2.5, q0[0]),
+                link(true, 0.27, 4.0, q0[1]),
+                link(true, l4.0, l4.1, 0.0),
+                link(false, l5.0, l5.1, 0.0),
+            ],
+        });
+        Physics::new(&wall(vec![]), &robot, PhysicsSettings::default(), 1e-3)
+    }
+
+    #[test]
+    fn the_arm_starts_where_the_scene_puts_it_and_holds_there() {
+        let mut p = arm_on_the_wall(false, [1.0, 1.0]);
+        let q = p.arm_joints().unwrap();
+        assert!((q[1].0 - 1.0).abs() < 1e-6 && (q[2].0 - 1.0).abs() < 1e-6, "{q:?}");
+        run(&mut p, 1.0, 0.0, [0.0; 3]);
+        let q = p.arm_joints().unwrap();
+        // Held by the drives' position loops against gravity (2e4 N·m/rad).
+        assert!(
+            q.iter()
+                .zip([0.0, 1.0, 1.0, 0.0, 0.0])
+                .all(|((q, _), h)| (q - h).abs() < 2e-3),
+            "{q:?}"
+        );
+        assert!(p.readings().gaps.iter().all(|g| *g < 0.004), "{:?}", p.readings());
+    }
+
+    #[test]
+    fn with_light_outer_links_the_rapier_arm_swings_as_eq_10_says() {
+        use ferroclimb_model::arm::{self as model, Joints2, TwoLinkArm};
+        let mut p = arm_on_the_wall(true, [0.5, 0.3]);
+        // Set on the wall (the magnets ramp in) with the arm held, then let go.
+        run(&mut p, 0.3, 0.0, [0.0; 3]);
+        let j = p.arm_joints().unwrap();
+        let mut x = nalgebra::Vector4::new(j[1].0, j[2].0, j[1].1, j[2].1);
+        // The model with the two light links' 0.1 kg at the end of link 3.
+        let plant = TwoLinkArm {
+            m2: 2.5,
+            m3: 4.0 + 2.0 * crate::arm::MIN_LINK_MASS,
+            a2: 0.23,
+            a3: 0.27,
+            g: 9.81,
+        };
+        let hold = plant.gravity(&Joints2::new(x[0], x[1]));
+        let mut worst = 0.0f64;
+        for k in 0..400 {
+            // The same torques to both, open loop: 95 % of the start's gravity and a sway.
+            let t = k as f64 * 1e-3;
+            let tau = hold * 0.95 + Joints2::new(1.0 * (6.0 * t).sin(), 0.0);
+            p.drive_arm([
+                JointDrive::Hold(0.0),
+                JointDrive::Torque(tau.x),
+                JointDrive::Torque(tau.y),
+                JointDrive::Hold(0.0),
+                JointDrive::Hold(0.0),
+            ]);
+            p.step([Some(0.0); 6], [0.0; 3], 1e-3);
+            x = model::integrate(&plant, &x, &tau, (Joints2::zeros(), 0.0), t, 1e-3).unwrap();
+            let j = p.arm_joints().unwrap();
+            worst = worst.max((j[1].0 - x[0]).abs()).max((j[2].0 - x[1]).abs());
+        }
+        // It has moved: the comparison is not of two arms standing still.
+        assert!((x[0] - 0.5).abs() > 0.1 || (x[1] - 0.3).abs() > 0.1, "{x:?}");
+        assert!(worst < 0.005, "the rapier arm left eq. (10)'s by {worst} rad");
     }
 
     #[test]

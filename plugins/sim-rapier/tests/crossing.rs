@@ -31,6 +31,7 @@ fn robot(f0: f64) -> RobotSpec {
         pairs: [pair(0.30), pair(0.0), pair(-0.30)],
         initial: Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
         lidar_height: 0.045,
+        arm: None,
     }
 }
 
