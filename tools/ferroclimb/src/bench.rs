@@ -58,7 +58,7 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         "scene `{}`, run `{}`, {ticks} ticks per run, {runs} runs\n",
         s.name, plan.name
     );
-    if let Some(plugin) = ferroclimb::physics_scene::rapier_plugin(s, false) {
+    if let Some(plugin) = ferroclimb::physics_scene::rapier_plugin(s, matches!(plan.controller, Controller::Arm(_))) {
         return physics(s, &plan, plugin, ticks.min(20_000), runs);
     }
     match &plan.controller {
