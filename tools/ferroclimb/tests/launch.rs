@@ -71,6 +71,12 @@ fn paper_arm_as_processes_gives_the_same_bytes() {
 }
 
 #[test]
+fn the_rapier_arm_on_the_wall_as_processes_gives_the_same_bytes() {
+    // The simulator process builds the arm as multibody links for an arm run, as `run` does.
+    same_outputs("wall_arm");
+}
+
+#[test]
 fn a_simulator_without_a_controller_enters_its_safe_state_and_says_why() {
     let prefix = format!("test/{}/lonely-sim", std::process::id());
     let o = ferroclimb(&process_args("sim", &prefix, "300"));
