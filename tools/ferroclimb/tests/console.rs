@@ -221,3 +221,16 @@ fn a_scene_without_a_platform_controller_is_refused() {
         "error: scenes/paper_arm.ron: the console needs a scene with a platform controller"
     );
 }
+
+#[test]
+fn a_console_on_a_port_in_use_says_which_and_why() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let o = common::ferroclimb(&["console", "--port", &port, "--no-foxglove"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!("error: cannot serve the console on 127.0.0.1:{port}: ")) && err.contains("in use"),
+        "{err}"
+    );
+}

@@ -200,3 +200,16 @@ fn emulate_refuses_a_serial_link_and_says_what_it_serves() {
         "error: the scene's link is the serial port /dev/ttyUSB0; the emulator serves Modbus TCP and RTU over TCP (use link: RtuOverTcp(...) to emulate RTU framing)"
     );
 }
+
+#[test]
+fn emulate_on_a_port_in_use_says_which_and_why() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let o = ferroclimb(&["emulate", "drives", "scenes/paper_platform_hw.ron", "--bind", &addr]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.trim().starts_with(&format!("error: cannot serve on {addr}: ")) && err.contains("in use"),
+        "{err}"
+    );
+}

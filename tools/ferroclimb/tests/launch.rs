@@ -71,6 +71,11 @@ fn paper_arm_as_processes_gives_the_same_bytes() {
 }
 
 #[test]
+fn the_tank_hull_as_processes_gives_the_same_bytes() {
+    same_outputs("tank_hull");
+}
+
+#[test]
 fn the_rapier_arm_on_the_wall_as_processes_gives_the_same_bytes() {
     // The simulator process builds the arm as multibody links for an arm run, as `run` does.
     same_outputs("wall_arm");
