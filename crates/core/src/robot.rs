@@ -135,6 +135,20 @@ pub struct Magnet {
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
 pub struct MagnetGap(pub f64);
 
+/// Command to a switchable (electro-permanent) magnet: engaged, or released so its pair can
+/// lift off the steel. A permanent magnet ignores it. Engaged unless a controller releases it.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MagnetCommand {
+    /// Pulling.
+    pub engaged: bool,
+}
+
+impl Default for MagnetCommand {
+    fn default() -> Self {
+        Self { engaged: true }
+    }
+}
+
 /// Kind of an arm joint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum JointKind {

@@ -11,7 +11,7 @@ use bevy_ecs::prelude::*;
 use ferroclimb_control::{PlatformFault, arm_smc::ArmFault};
 
 use crate::{
-    robot::{ArmJointCommand, JointState, LiftLegExtension, LiftLegTarget, WheelSpeedCommand},
+    robot::{ArmJointCommand, JointState, LiftLegExtension, LiftLegTarget, MagnetCommand, WheelSpeedCommand},
     tick::{ControlClock, SafeStateGuard, Tick},
 };
 
@@ -200,11 +200,12 @@ impl Plugin for SafetyPlugin {
 }
 
 /// While a fault is latched: wheels stop, legs hold their measured extension (so magnets stay
-/// where they are), arm joints hold their measured position.
+/// where they are), every magnet is engaged, arm joints hold their measured position.
 fn enforce_safe_state(
     mut safety: ResMut<Safety>,
     mut wheels: Query<&mut WheelSpeedCommand>,
     mut legs: Query<(&LiftLegExtension, &mut LiftLegTarget)>,
+    mut magnets: Query<&mut MagnetCommand>,
     mut joints: Query<(&JointState, &mut ArmJointCommand)>,
 ) {
     safety.settle();
@@ -216,6 +217,9 @@ fn enforce_safe_state(
     }
     for (ext, mut target) in &mut legs {
         target.0 = ext.0;
+    }
+    for mut m in &mut magnets {
+        m.engaged = true;
     }
     for (state, mut cmd) in &mut joints {
         if !matches!(*cmd, ArmJointCommand::Hold(_)) {
@@ -242,6 +246,7 @@ mod tests {
             .world_mut()
             .spawn((JointState { q: 0.7, dq: 0.1 }, ArmJointCommand::Torque(5.0)))
             .id();
+        let m = app.world_mut().spawn(MagnetCommand { engaged: false }).id();
         let mut runner = TickRunner::new(&mut app).unwrap();
         runner.step(app.world_mut());
         assert_eq!(app.world().get::<WheelSpeedCommand>(w), Some(&WheelSpeedCommand(3.0)));
@@ -259,6 +264,7 @@ mod tests {
         assert_eq!(world.get::<WheelSpeedCommand>(w), Some(&WheelSpeedCommand(0.0)));
         assert_eq!(world.get::<LiftLegTarget>(l), Some(&LiftLegTarget(0.04)));
         assert_eq!(world.get::<ArmJointCommand>(j), Some(&ArmJointCommand::Hold(0.7)));
+        assert_eq!(world.get::<MagnetCommand>(m), Some(&MagnetCommand { engaged: true }));
         let fault = world.resource::<Safety>().fault().unwrap();
         assert_eq!(fault.to_string(), "fault at t = 0.001 s (tick 1): pose reading is NaN");
     }

@@ -112,8 +112,9 @@ pub struct ActuatorCommand {
     pub joint_hold_q: [f64; 5],
     /// Bit i set: joint i + 1 holds `joint_hold_q[i]`.
     pub joint_hold_mask: u32,
-    /// Padding, always 0.
-    pub reserved: u32,
+    /// Bit i set: magnet i (FL, FR, ML, MR, RL, RR) is released; clear: engaged (the zero
+    /// command engages every magnet).
+    pub magnets_released: u32,
 }
 
 impl ActuatorCommand {
@@ -127,7 +128,7 @@ impl ActuatorCommand {
             joint_torque: [0.0; 5],
             joint_hold_q: [0.0; 5],
             joint_hold_mask: 0,
-            reserved: 0,
+            magnets_released: 0,
         }
     }
 }

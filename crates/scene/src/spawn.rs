@@ -6,8 +6,8 @@ use ferroclimb_core::{
     platform::{CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry},
     robot::{
         ArmJoint, ArmJointCommand, Body, DriveGeometry, ImuMeasurement, InitialPose, JointKind, JointState,
-        LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, MagnetPull,
-        PoseMeasurement, Robot, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap,
+        MagnetPull, PoseMeasurement, Robot, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{
@@ -188,6 +188,7 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
                 },
                 MagnetGap(w.magnet.rest_gap.get()),
                 MagnetPull(0.0),
+                MagnetCommand::default(),
             ));
         }
     }

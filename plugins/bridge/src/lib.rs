@@ -27,7 +27,7 @@ use ferroclimb_core::{
     platform::{CrossingTelemetry, OperatorReset, PlatformTelemetry, ReferenceClock},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
-        Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
+        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_ipc::{
@@ -488,7 +488,7 @@ fn apply_command(
     mut link: NonSendMut<SimLink>,
     mut wheels: Query<(&Wheel, &mut WheelSpeedCommand)>,
     mut legs: Query<(&LiftLeg, &mut LiftLegTarget)>,
-    mut joints: Query<(&ArmJoint, &mut ArmJointCommand)>,
+    (mut joints, mut magnets): JointAndMagnetCommands,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
 ) {
@@ -577,6 +577,9 @@ fn apply_command(
     }
     for (l, mut target) in &mut legs {
         target.0 = c.lift_leg_target[l.pair.slot()];
+    }
+    for (m, mut cmd) in &mut magnets {
+        cmd.engaged = c.magnets_released & (1 << m.pair.wheel_slot(m.side)) == 0;
     }
     for (j, mut cmd) in &mut joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
@@ -676,10 +679,16 @@ fn apply_state(
     }
 }
 
+type JointAndMagnetCommands<'w, 's> = (
+    Query<'w, 's, (&'static ArmJoint, &'static mut ArmJointCommand)>,
+    Query<'w, 's, (&'static Magnet, &'static mut MagnetCommand)>,
+);
+
 type SetPointQueries<'w, 's> = (
     Query<'w, 's, (&'static Wheel, &'static WheelSpeedCommand)>,
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegTarget)>,
     Query<'w, 's, (&'static ArmJoint, &'static ArmJointCommand)>,
+    Query<'w, 's, (&'static Magnet, &'static MagnetCommand)>,
 );
 
 type TelemetryInputs<'w, 's> = (
@@ -692,7 +701,7 @@ type TelemetryInputs<'w, 's> = (
 /// the platform controller's telemetry.
 fn publish_command(
     link: NonSend<CtrlLink>,
-    (wheels, legs, joints): SetPointQueries,
+    (wheels, legs, joints, magnets): SetPointQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     (platform, crossing, path): TelemetryInputs,
@@ -734,6 +743,11 @@ fn publish_command(
     }
     for (l, target) in &legs {
         c.lift_leg_target[l.pair.slot()] = target.0;
+    }
+    for (m, cmd) in &magnets {
+        if !cmd.engaged {
+            c.magnets_released |= 1 << m.pair.wheel_slot(m.side);
+        }
     }
     for (j, cmd) in &joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {

@@ -10,8 +10,8 @@ use ferroclimb_core::{
     ecs::*,
     platform::{CrossingTelemetry, OperatorReset, ReferenceClock},
     robot::{
-        Body, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, PoseMeasurement, Wheel,
-        WheelPair, WheelSpeedCommand,
+        Body, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, PoseMeasurement,
+        Wheel, WheelPair, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::adhesion::{AdhesionLoad, SupportPoint, margin, weight_in_body};
@@ -204,11 +204,15 @@ fn init_crossing(
     });
 }
 
+/// A released pair's magnets engage again when its leg is within this of down, m (the
+/// measured extension of a pair on the steel is a few µm).
+const ENGAGE_BELOW: f64 = 0.0002;
+
 type Inputs<'w, 's> = (
     Query<'w, 's, &'static PoseMeasurement>,
     Query<'w, 's, &'static LidarRange>,
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension, &'static mut LiftLegTarget)>,
-    Query<'w, 's, (&'static Magnet, &'static MagnetGap)>,
+    Query<'w, 's, (&'static Magnet, &'static MagnetGap, &'static mut MagnetCommand)>,
     Query<'w, 's, (&'static Wheel, &'static mut WheelSpeedCommand)>,
 );
 
@@ -226,7 +230,7 @@ fn cross_obstacles(
     (mut path, mut telemetry, mut operator): Outputs,
     safety: Res<Safety>,
     clock: Res<ferroclimb_core::ControlClock>,
-    (poses, lidars, mut legs, magnets, mut wheels): Inputs,
+    (poses, lidars, mut legs, mut magnets, mut wheels): Inputs,
 ) {
     let Some(mut c) = crossing else { return };
     let Ok(pose) = poses.single() else { return };
@@ -241,7 +245,7 @@ fn cross_obstacles(
         extension[leg.pair.slot()] = ext.0;
     }
     let mut attached = [true; 3];
-    for (m, gap) in &magnets {
+    for (m, gap, _) in &magnets {
         attached[m.pair.slot()] &= gap.0 <= m.rest_gap + setup.0.settings.gap_tolerance;
     }
     let (lift_margin, now) = c.load.margins(pose.z);
@@ -271,6 +275,18 @@ fn cross_obstacles(
     }
     for (leg, _, mut target) in &mut legs {
         target.0 = out.leg_target[leg.pair.slot()];
+    }
+    // The pair being lifted releases its (switchable) magnets, so the leg need not out-pull
+    // them; they engage again once the leg is down, not on the way (engaged 3 mm above the
+    // steel they snatch the wheels and the robot slips 5 mm, measured), and in any other phase.
+    let crossing_pair = match after {
+        Phase::Lift(p) | Phase::Advance(p) | Phase::Lower(p) | Phase::Confirm { pair: p, .. } => Some(p.index()),
+        _ => None,
+    };
+    for (m, _, mut cmd) in &mut magnets {
+        let i = m.pair.slot();
+        let down = out.leg_target[i] == 0.0 && extension[i] <= ENGAGE_BELOW;
+        cmd.engaged = crossing_pair != Some(i) || down;
     }
     match out.drive {
         Drive::Path => {}

@@ -66,7 +66,8 @@ pub fn state_json(s: &RobotState) -> Value {
 /// The message as JSON, as the log writes it.
 pub fn command_json(c: &ActuatorCommand) -> Value {
     json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "wheel_speed": c.wheel_speed, "lift_leg_target": c.lift_leg_target,
-           "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_mask": c.joint_hold_mask})
+           "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_mask": c.joint_hold_mask,
+           "magnets_released": c.magnets_released})
 }
 
 /// The message as JSON, as the log writes it.
@@ -147,7 +148,7 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
             schema(
                 "ActuatorCommand",
                 &["wheel_speed", "lift_leg_target", "joint_torque", "joint_hold_q"],
-                &["seq", "stamp_ns", "joint_hold_mask"],
+                &["seq", "stamp_ns", "joint_hold_mask", "magnets_released"],
                 &[],
             ),
         ),

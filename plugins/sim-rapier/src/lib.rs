@@ -15,8 +15,8 @@ use ferroclimb_core::{
     ecs::*,
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension,
-        LiftLegTarget, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Sensor, SensorKind, Wheel, WheelSpeed,
-        WheelSpeedCommand,
+        LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Sensor, SensorKind, Wheel,
+        WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{Pose, noise::NoiseSource};
@@ -174,10 +174,16 @@ fn step_world(
     world: Option<ResMut<RapierWorld>>,
     wheels: Query<(&Wheel, Option<&WheelSpeedCommand>)>,
     legs: Query<(&LiftLeg, &LiftLegTarget)>,
+    magnets: Query<(&Magnet, &MagnetCommand)>,
     arm: Query<(&ArmJoint, &ArmJointCommand)>,
     clock: Res<ControlClock>,
 ) {
     let Some(mut world) = world else { return };
+    let mut engaged = [true; 6];
+    for (m, cmd) in &magnets {
+        engaged[m.pair.wheel_slot(m.side)] = cmd.engaged;
+    }
+    world.physics.set_magnets(engaged);
     if let Some(now) = world.physics.arm_joints() {
         // A joint without a command holds where it is.
         let mut drives = now.map(|(q, _)| JointDrive::Hold(q));

@@ -33,9 +33,9 @@ pub struct PairSpec {
     pub pull: PullCurve,
     /// Air gap with the leg down, m.
     pub rest_gap: f64,
-    /// The magnets switch off while the leg is commanded up (electro-permanent magnets). With
-    /// permanent magnets the leg must out-pull its own magnets (2 × 781 N at the rest gap here)
-    /// and the reaction pitches the chassis onto the other pairs.
+    /// The magnets are electro-permanent: they pull only while engaged ([`Physics::set_magnets`]).
+    /// Permanent magnets always pull: to lift, the leg must out-pull them (2 × 781 N at the
+    /// rest gap here) and the reaction pitches the chassis onto the other pairs.
     pub switchable: bool,
     /// Leg stroke, m.
     pub stroke: f64,
@@ -227,6 +227,8 @@ pub struct Physics {
     pulls: Vec<PullCurve>,
     rest_gaps: [f64; 6],
     switchable: [bool; 3],
+    /// The magnets' switch commands (FL, FR, ML, …).
+    engaged: [bool; 6],
     leg_speed: [f64; 3],
     stroke: [f64; 3],
     lidar: Vector,
@@ -412,6 +414,7 @@ impl Physics {
             pulls,
             rest_gaps,
             switchable: robot.pairs.each_ref().map(|p| p.switchable),
+            engaged: [true; 6],
             leg_speed: robot.pairs.each_ref().map(|p| p.leg_speed),
             stroke: robot.pairs.each_ref().map(|p| p.stroke),
             lidar: v(l / 2.0, 0.0, robot.lidar_height - centre_z),
@@ -509,6 +512,12 @@ impl Physics {
         }
     }
 
+    /// Engages or releases the magnets (FL, FR, ML, MR, RL, RR) from the next step on; permanent
+    /// ones pull regardless.
+    pub fn set_magnets(&mut self, engaged: [bool; 6]) {
+        self.engaged = engaged;
+    }
+
     /// What drives the arm's joints from the next step on (nothing without a simulated arm).
     pub fn drive_arm(&mut self, drives: [JointDrive; 5]) {
         if let Some(arm) = &mut self.arm {
@@ -547,7 +556,7 @@ impl Physics {
                 }
                 .max(self.rest_gaps[n]);
                 self.readings.gaps[n] = gap;
-                let off = self.switchable[i] && pair.target > 0.0;
+                let off = self.switchable[i] && !self.engaged[n];
                 self.readings.pulls[n] = if gap.is_finite() && !off {
                     self.pulls[n].force(gap)
                 } else {
@@ -827,8 +836,12 @@ mod tests {
         }
     }
 
+    /// `seconds` of physics, the magnets of a pair released while it is commanded up or not yet
+    /// down (as the crossing does).
     fn run(p: &mut Physics, seconds: f64, wheel: f64, legs: [f64; 3]) {
         for _ in 0..(seconds / 1e-3).round() as usize {
+            let ext = p.leg_extensions();
+            p.set_magnets(std::array::from_fn(|n| legs[n / 2] == 0.0 && ext[n / 2] <= 0.001));
             p.step([Some(wheel); 6], legs, 1e-3);
         }
     }
@@ -943,7 +956,7 @@ mod tests {
         assert!((ext[0] - 0.095).abs() < 3e-3 && ext[1].abs() < 3e-3, "{ext:?}");
         let r = p.readings();
         assert!(r.gaps[0] > 0.09 && r.gaps[2] < 0.005, "{r:?}");
-        assert_eq!(r.pulls[0], 0.0, "switched off while lifted");
+        assert_eq!(r.pulls[0], 0.0, "released while lifted");
         assert!(
             (p.pose().y - before.y).abs() < 0.005,
             "the robot stays where it was: {:?}",

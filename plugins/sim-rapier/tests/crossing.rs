@@ -121,6 +121,12 @@ fn climb_over_a_seam(f0: f64, seconds: f64) -> Outcome {
             Drive::Path | Drive::Creep(_) => 0.03 / 0.05,
             Drive::Stop => 0.0,
         };
+        // A pair commanded up or not yet down has its magnets released, as the crossing plugin
+        // does.
+        let ext = p.leg_extensions();
+        p.set_magnets(std::array::from_fn(|n| {
+            out.leg_target[n / 2] == 0.0 && ext[n / 2] <= 0.001
+        }));
         p.step([Some(wheel); 6], out.leg_target, dt);
         let h = p.chassis_height();
         max_h = max_h.max(h);

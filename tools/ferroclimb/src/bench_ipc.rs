@@ -54,7 +54,8 @@ pub fn echo_camera(prefix: &str, rounds: u64) -> Result<(), String> {
                 let seq = frame.user_header().seq;
                 let last = frame.payload()[camera::FRAME_BYTES - 1];
                 let mut reply = ActuatorCommand::zeroed(seq, 0);
-                reply.reserved = u32::from(last);
+                // The echo rides in a field the benchmark's far end has no other use for.
+                reply.joint_hold_mask = u32::from(last);
                 command.send_copy(reply).map_err(|e| format!("{e:?}"))?;
                 k = seq + 1;
             }
@@ -278,7 +279,7 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
         let got =
             ferroclimb_bridge::await_seq(&command, |c: &ActuatorCommand| c.seq, k, Duration::from_secs(10), || {})?;
         match got {
-            Some(c) if c.reserved == u32::from(pixel(k, camera::FRAME_BYTES - 1)) => {}
+            Some(c) if c.joint_hold_mask == u32::from(pixel(k, camera::FRAME_BYTES - 1)) => {}
             Some(_) => return Err(format!("frame {k} arrived with the wrong pixels")),
             None => return Err(format!("no answer to frame {k}")),
         }
