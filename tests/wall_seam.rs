@@ -188,3 +188,30 @@ fn the_imu_feels_gravity_along_the_wall_and_no_rotation_while_it_climbs_steadily
     assert!(imu.accel[1].abs() < 0.3 && imu.accel[2].abs() < 0.3, "{imu:?}");
     assert!(imu.gyro.iter().all(|g| g.abs() < 0.05), "{imu:?}");
 }
+
+#[test]
+fn in_the_safe_state_on_the_wall_every_magnet_pulls_and_the_robot_stays() {
+    use ferroclimb::core::{
+        ControlClock, FaultCause, Safety,
+        robot::{MagnetCommand, MagnetPull},
+    };
+    let scene = wall_seam("safe-hold", None, Some(6.0));
+    let mut sim = simulation(&scene);
+    for _ in 0..2000 {
+        sim.step();
+    }
+    let w = sim.world_mut();
+    let clock = *w.resource::<ControlClock>();
+    w.resource_mut::<Safety>()
+        .latch(FaultCause::OperatorStop { by: "test".into() }, &clock);
+    let before = w.query::<&PoseMeasurement>().single(w).unwrap().0;
+    for _ in 0..3000 {
+        sim.step();
+    }
+    let w = sim.world_mut();
+    let after = w.query::<&PoseMeasurement>().single(w).unwrap().0;
+    assert!((after.y - before.y).abs() < 1e-3, "moved from {before:?} to {after:?}");
+    for (cmd, pull) in w.query::<(&MagnetCommand, &MagnetPull)>().iter(w) {
+        assert!(cmd.engaged && pull.0 > 700.0, "{cmd:?} {pull:?}");
+    }
+}
