@@ -10,11 +10,13 @@ use ferroclimb_core::{
 };
 use ferroclimb_ipc::TopicSet;
 use ferroclimb_model::arm::Joints2;
-use ferroclimb_plugin_control::{ArmControlPlugin, CrossingPlugin, CrossingSettings, PlatformControlPlugin};
+use ferroclimb_plugin_control::{
+    ArmControlPlugin, CrossingPlugin, CrossingSettings, HullLegsPlugin, PlatformControlPlugin,
+};
 use ferroclimb_record::TracePlugin;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, Controller, Disturbance, InjectedFault},
+    schema::{Backend, Controller, Disturbance, InjectedFault, Surface},
     spawn,
 };
 use ferroclimb_sim_model::{ModelBackendPlugin, PoseFault};
@@ -274,6 +276,9 @@ impl Simulation {
                 app.add_plugins(PlatformControlPlugin {
                     position_limit: spec.position_limit.get(),
                 });
+                if let Surface::Cylinder { radius } = &scene.world.surface {
+                    app.add_plugins(HullLegsPlugin { radius: radius.get() });
+                }
                 if let Some(c) = &spec.crossing {
                     let ticks = |s: f64| (s / dt).round().max(1.0) as u32;
                     let g = crate::physics_scene::surface_gravity(scene);

@@ -328,6 +328,19 @@ fn physics_settings_are_checked_against_the_backend_and_the_robot() {
             "scene.ron:{l}:{c}: world.gravity (0, -9.81, 0) is not along the Cylinder hull's axis (world z); expected (0.0, 0.0, g): a vertical tank"
         )
     );
+    let (err, text) = scene_error_of(
+        "tank_hull.ron",
+        "cylinder-crossing",
+        "adaptive_law: Derived,",
+        "adaptive_law: Derived, crossing: Crossing(creep_speed: 0.03),",
+    );
+    let (l, c) = position_of(&text, "crossing: Crossing");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: controller `new` has a crossing on a Cylinder hull, where its legs follow the hull's curvature; obstacles stand on Plane surfaces only"
+        )
+    );
     let (err, _) = wall_seam_error_of(
         "lift-height",
         "crossing: Crossing(creep_speed: 0.03),",

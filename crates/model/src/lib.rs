@@ -3,7 +3,8 @@
 //! Owns the platform kinematics and error dynamics (eq. 1–4), the reference trajectories of
 //! §4.1, the wheel/unicycle conversion, the arm's joint-2/3 dynamics M, C, G (eq. 10), the
 //! 5-DOF arm's forward and inverse kinematics, magnet pull curves, the adhesion margin of the
-//! pairs on the wall (slide, pull-off, tip), seeded noise and a fixed-step RK4 integrator.
+//! pairs on the wall (slide, pull-off, tip), the legs that keep a chassis on a hull, seeded
+//! noise and a fixed-step RK4 integrator.
 //!
 //! Architecture invariant: plain functions over nalgebra types. Nothing here knows about the
 //! ECS, processes, files or scenes; everything is testable and benchmarkable alone.
@@ -11,6 +12,7 @@
 pub mod adhesion;
 pub mod arm;
 pub mod arm5;
+pub mod hull;
 pub mod integrate;
 pub mod magnet;
 pub mod noise;

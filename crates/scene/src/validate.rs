@@ -156,6 +156,19 @@ pub fn scene(
             ));
         }
     }
+    if let Surface::Cylinder { .. } = scene.world.surface
+        && let Some(name) = scene.controllers.iter().find_map(|c| match c {
+            Controller::Platform(p) if p.crossing.is_some() => Some(&p.name),
+            _ => None,
+        })
+    {
+        return Err(err(
+            &["controllers", "crossing"],
+            format!(
+                "controller `{name}` has a crossing on a Cylinder hull, where its legs follow the hull's curvature; obstacles stand on Plane surfaces only"
+            ),
+        ));
+    }
     if !physics && !scene.world.obstacles.is_empty() {
         return Err(err(
             &["world", "obstacles"],

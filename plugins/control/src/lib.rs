@@ -1,5 +1,5 @@
 //! ECS systems around `ferroclimb-control`: the platform's adaptive sliding-mode controller,
-//! the obstacle-crossing sequence, and the arm's sliding-mode controller with its
+//! the obstacle-crossing sequence, the legs that follow a hull, and the arm's sliding-mode controller with its
 //! online-learning CNN.
 //!
 //! Owns the systems that check measurements (Estimate), run the controllers (Control) and
@@ -8,8 +8,10 @@
 
 mod arm;
 pub mod crossing;
+mod hull;
 mod platform;
 
 pub use arm::ArmControlPlugin;
 pub use crossing::{Crossing, CrossingPlugin, CrossingSettings};
+pub use hull::HullLegsPlugin;
 pub use platform::{PlatformControlPlugin, WheelCommands};

@@ -13,7 +13,7 @@
 //! depends on its air gap, which a ray cast from its face measures against the environment (so
 //! a lifted magnet over a weld seam sees the seam).
 
-use ferroclimb_model::{Pose, magnet::PullCurve};
+use ferroclimb_model::{Pose, hull, magnet::PullCurve};
 use rapier3d::prelude::*;
 
 use crate::arm::{ArmBodies, ArmSpec, JointDrive};
@@ -290,9 +290,11 @@ impl Physics {
             mass / 12.0 * (l * l + h * h),
             mass / 12.0 * (l * l + w * w),
         );
+        // On a hull the legs start where they put every pair on the steel.
+        let set = world.steel.initial_legs(robot);
         let chassis = bodies.insert(
             RigidBodyBuilder::dynamic()
-                .pose(world.steel.place(robot.initial, centre_z - world.steel.sag(robot)))
+                .pose(world.steel.place(robot.initial, centre_z - world.steel.sag(robot, set)))
                 .additional_mass_properties(MassProperties::new(
                     v(robot.centroid_offset, 0.0, 0.0),
                     mass as f32,
@@ -316,12 +318,13 @@ impl Physics {
             let r = spec.radius;
             // The leg carries the axle; with the leg down the wheels touch the surface.
             let rest = v(spec.axle_x, 0.0, r - centre_z);
+            let up = v(0.0, 0.0, set[i]);
             let (leg, lift) = if settings.legs == LegJoints::Anchored {
                 (chassis, Lift::Anchored)
             } else {
                 let leg = bodies.insert(
                     RigidBodyBuilder::dynamic()
-                        .pose(chassis_pose * Pose3::from_translation(rest))
+                        .pose(chassis_pose * Pose3::from_translation(rest + up))
                         .additional_mass_properties(MassProperties::new(Vector::ZERO, LEG_MASS, Vector::splat(0.05)))
                         .can_sleep(false),
                 );
@@ -330,16 +333,28 @@ impl Physics {
                     .local_anchor2(Vector::ZERO)
                     .limits([-0.02, spec.stroke as f32 + 0.01])
                     .motor_model(MotorModel::ForceBased)
-                    .motor_position(0.0, k as f32, c as f32)
+                    .motor_position(set[i] as f32, k as f32, c as f32)
                     .motor_max_force(fmax as f32)
                     .contacts_enabled(false);
                 let lift = multibody_joints
                     .insert(chassis, leg, lift, true)
                     .expect("a leg on the chassis closes no loop");
+                // Its coordinate starts at zero; move it to where the leg was set.
+                if let Some((mb, id)) = multibody_joints.get_mut(lift)
+                    && let Some(at) = mb.link(id).map(|l| l.assembly_id())
+                {
+                    let mut disp = vec![0.0; mb.ndofs()];
+                    disp[at] = set[i] as f32;
+                    mb.apply_displacements(&disp);
+                    mb.forward_kinematics(&bodies, true);
+                    mb.update_rigid_bodies(&mut bodies, false);
+                }
                 (leg, Lift::Multibody(lift))
             };
-            // Points on the leg in the leg body's frame (the chassis's for anchored legs).
+            // Points on the leg in the leg body's frame (the chassis's for anchored legs, whose
+            // servo offset moves them).
             let on_leg = if leg == chassis { rest } else { Vector::ZERO };
+            let anchor_up = if leg == chassis { up } else { Vector::ZERO };
             let mut wheels = [chassis; 2];
             let mut axles = Vec::new();
             let mut magnets = [Vector::ZERO; 2];
@@ -347,7 +362,7 @@ impl Physics {
                 let y = sign * spec.track / 2.0;
                 let wheel = bodies.insert(
                     RigidBodyBuilder::dynamic()
-                        .pose(chassis_pose * Pose3::from_translation(rest + v(0.0, y, 0.0)))
+                        .pose(chassis_pose * Pose3::from_translation(rest + up + v(0.0, y, 0.0)))
                         .can_sleep(false),
                 );
                 colliders.insert_with_parent(
@@ -359,7 +374,7 @@ impl Physics {
                     &mut bodies,
                 );
                 let mut axle = RevoluteJointBuilder::new(Vector::Y)
-                    .local_anchor1(on_leg + v(0.0, y, 0.0))
+                    .local_anchor1(on_leg + anchor_up + v(0.0, y, 0.0))
                     .local_anchor2(Vector::ZERO)
                     .contacts_enabled(false);
                 if spec.driven {
@@ -382,7 +397,7 @@ impl Physics {
                 axles: [axles[0], axles[1]],
                 magnets,
                 rest,
-                target: 0.0,
+                target: set[i],
             });
         }
         let arm = robot
@@ -714,9 +729,9 @@ fn hull(radius: f64) -> ColliderBuilder {
         for i in 0..n {
             let (a, b) = (j * n + i, j * n + (i + 1) % n);
             let (c, d) = (a + n, b + n);
-            // Wound so the normals point out of the hull.
-            indices.push([a, c, b]);
-            indices.push([b, c, d]);
+            // Wound so the normals point out of the hull: (b − a) × (c − a) is outward.
+            indices.push([a, b, c]);
+            indices.push([b, d, c]);
         }
     }
     ColliderBuilder::trimesh(vertices, indices).expect("a hull mesh has no degenerate facet")
@@ -755,21 +770,34 @@ impl Steel {
         }
     }
 
+    /// The legs' extensions a robot is set down with: on a hull those that put every pair on
+    /// the steel at its heading (`ferroclimb_model::hull`, as the hull controller keeps them).
+    fn initial_legs(self, robot: &RobotSpec) -> [f64; 3] {
+        match self {
+            Steel::Plane => [0.0; 3],
+            Steel::Cylinder { radius } => {
+                let e = hull::leg_extensions(radius, robot.initial.z, robot.pairs.each_ref().map(|p| p.axle_x));
+                std::array::from_fn(|i| e[i].min(robot.pairs[i].stroke))
+            }
+        }
+    }
+
     /// How far the chassis sinks toward a hull from its height on a plane until its first
-    /// wheel rim touches, m (a rigid chassis on a convex hull stands on the rims nearest it).
-    fn sag(self, robot: &RobotSpec) -> f64 {
+    /// wheel rim touches, with the legs raised by `legs`, m (a rigid chassis on a convex hull
+    /// stands on the rims nearest it).
+    fn sag(self, robot: &RobotSpec, legs: [f64; 3]) -> f64 {
         let Steel::Cylinder { radius } = self else {
             return 0.0;
         };
         let (s, c) = robot.initial.z.sin_cos();
         let mut sag = f64::INFINITY;
-        for pair in &robot.pairs {
+        for (pair, raised) in robot.pairs.iter().zip(legs) {
             for side in [1.0, -1.0] {
                 for rim in [1.0, -1.0] {
                     let lateral = side * pair.track / 2.0 + rim * f64::from(WHEEL_HALF_WIDTH);
                     // The rim point's offset around the hull from the chassis centre.
                     let around = pair.axle_x * c - lateral * s;
-                    sag = sag.min(radius - (radius * radius - around * around).max(0.0).sqrt());
+                    sag = sag.min(radius - (radius * radius - around * around).max(0.0).sqrt() + raised);
                 }
             }
         }
@@ -1038,32 +1066,36 @@ mod tests {
     }
 
     #[test]
-    fn around_a_large_hull_its_x_is_the_arc_length_and_its_heading_stays() {
-        // Heading around a hull the end axles (±0.30 m) stand R − √(R² − 0.3²) below the middle
-        // one's tangent plane: 4.5 mm on a 10 m hull, where the end magnets still hold; 15 mm on
-        // a 3 m hull, where the rigid chassis rocks on the middle pair and one end and slides
-        // (0.48 m in 10 s, measured).
-        let r = 10.0;
+    fn around_a_tank_hull_with_the_middle_pair_raised_by_the_sag_all_six_wheels_hold() {
+        // Heading around a 3 m hull the end axles (±0.30 m) stand 15 mm below the middle one's
+        // tangent plane: a rigid chassis on its legs at rest stands on the middle pair and one
+        // end and slides (0.48 m in 10 s, measured). It is set down, and kept, with the middle
+        // leg raised by that sag.
         let mut robot = paper_robot(true);
         robot.initial = Pose::new(0.0, 0.0, 0.0);
-        let mut p = Physics::new(&tank(r), &robot, PhysicsSettings::default(), 1e-3);
-        run(&mut p, 1.0, 0.0, [0.0; 3]);
-        let settled = p.pose();
-        run(&mut p, 10.0, 0.03 / 0.05, [0.0; 3]);
-        let moved = p.pose() - settled;
-        // 0.3 m around: the chassis has turned 0.03 rad about the hull's axis. Gravity pulls
-        // sideways on the robot; it slides 12.5 mm down in the 10 s (measured; < 5 mm on a
-        // plane wall): the end wheels carry less pull.
-        assert!((moved.x - 0.3).abs() < 0.02 && moved.y.abs() < 0.02, "{moved:?}");
-        assert!(moved.z.abs() < 0.02, "{moved:?}");
-        let b = &p.bodies[p.chassis];
-        let turned = f64::from((b.rotation() * Vector::X).z).asin();
-        let expected = -p.pose().x / r;
+        let sag = 3.0 - (9.0f64 - 0.09).sqrt();
+        let legs = [0.0, sag, 0.0];
+        let mut p = Physics::new(&tank(3.0), &robot, PhysicsSettings::default(), 1e-3);
+        let set = p.leg_extensions();
         assert!(
-            (turned - expected).abs() < 0.005,
-            "turned {turned} rad about the axis, expected {expected}"
+            set[0].abs() < 1e-4 && (set[1] - sag).abs() < 1e-4 && set[2].abs() < 1e-4,
+            "{set:?}"
         );
-        assert!(p.readings().gaps.iter().all(|g| *g < 0.009), "{:?}", p.readings());
+        // Every magnet engaged: the middle pair is raised onto the hull, not lifted off it.
+        let mut steps = |p: &mut Physics, seconds: f64, wheel: f64| {
+            for _ in 0..(seconds / 1e-3).round() as usize {
+                p.step([Some(wheel); 6], legs, 1e-3);
+            }
+        };
+        steps(&mut p, 2.0, 0.0);
+        let settled = p.pose();
+        assert!(p.readings().gaps.iter().all(|g| *g < 0.005), "{:?}", p.readings());
+        steps(&mut p, 10.0, 0.03 / 0.05);
+        let moved = p.pose() - settled;
+        // It slides 14.6 mm down in the 10 s (measured; < 5 mm on a plane wall): the wheels
+        // roll over a facet edge every 0.1 m (finer facets slide more: 27 mm at 0.05 m).
+        assert!((moved.x - 0.3).abs() < 0.02 && moved.y.abs() < 0.02, "{moved:?}");
+        assert!(p.readings().gaps.iter().all(|g| *g < 0.005), "{:?}", p.readings());
     }
 
     /// The paper's arm (§4.3 links 2 and 3) on the robot heading up the wall; links 1, 4 and 5
