@@ -219,7 +219,10 @@ impl Simulation {
                 ticks: ticks as usize,
                 platform: control && !arm,
                 arm: control && arm,
-                crossing: control && matches!(controller, Controller::Platform(p) if p.crossing.is_some()),
+                // The crossing's record, or the robot's physics readings in any rapier run.
+                crossing: control
+                    && matches!(controller, Controller::Platform(p)
+                        if p.crossing.is_some() || matches!(scene.backend, Backend::Rapier { .. })),
             },
         ));
         match &scene.backend {

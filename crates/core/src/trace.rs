@@ -158,6 +158,9 @@ impl CrossingTrace {
     }
 }
 
+/// The phase recorded for a physics run without a crossing machine.
+pub const NO_MACHINE: (u8, u8) = (255, 255);
+
 /// A crossing phase as numbers for the record: kind 0 Driving, 1 Approach, 2 Lift, 3 Advance,
 /// 4 Lower, 5 Confirm, 6 Hold; pair 0 front, 1 middle, 2 rear, 255 none.
 pub fn phase_code(p: ferroclimb_control::crossing::Phase) -> (u8, u8) {
@@ -176,6 +179,9 @@ pub fn phase_code(p: ferroclimb_control::crossing::Phase) -> (u8, u8) {
 
 /// The name of a phase code, e.g. `lift front`.
 pub fn phase_name((kind, pair): (u8, u8)) -> String {
+    if (kind, pair) == NO_MACHINE {
+        return "none".into();
+    }
     let kind = ["driving", "approach", "lift", "advance", "lower", "confirm", "hold"]
         .get(usize::from(kind))
         .copied()

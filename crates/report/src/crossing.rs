@@ -2,7 +2,10 @@
 
 use std::{fmt::Write as _, path::Path};
 
-use ferroclimb_core::{CrossingSample, trace::phase_name};
+use ferroclimb_core::{
+    CrossingSample,
+    trace::{NO_MACHINE, phase_name},
+};
 use serde::Serialize;
 
 use crate::{
@@ -18,25 +21,29 @@ gap_fl,gap_fr,gap_ml,gap_mr,gap_rl,gap_rr,\
 pull_fl,pull_fr,pull_ml,pull_mr,pull_rl,pull_rr,\
 margin,lidar,phase";
 
-/// The crossing trace as CSV text (the phase as words, an empty lidar cell when nothing is in
-/// range, `inf` for the margin on a surface where nothing can slide or tip).
+/// The crossing trace as CSV text (the phase as words, `none` without a crossing machine, an
+/// empty lidar cell when nothing is in range, an empty margin cell where no machine computed
+/// one, `inf` for the margin on a surface where nothing can slide or tip).
 pub fn crossing_csv(samples: &[CrossingSample]) -> String {
     let mut out = String::with_capacity(64 + samples.len() * 300);
     out.push_str(CROSSING_HEADER);
     out.push('\n');
     for s in samples {
-        let (t, margin) = ([s.t], [s.margin]);
+        let t = [s.t];
         let numbers = t
             .iter()
             .chain(&s.pose)
             .chain(&s.wheel_speed)
             .chain(&s.leg_extension)
             .chain(&s.magnet_gap)
-            .chain(&s.magnet_pull)
-            .chain(&margin);
+            .chain(&s.magnet_pull);
         for v in numbers {
             let _ = write!(out, "{v},");
         }
+        if !s.margin.is_nan() {
+            let _ = write!(out, "{}", s.margin);
+        }
+        out.push(',');
         if s.lidar.is_finite() {
             let _ = write!(out, "{}", s.lidar);
         }
@@ -52,8 +59,9 @@ pub struct CrossingMetrics {
     pub crossings: u32,
     /// From the first phase that is not driving to driving again after the rear pair, s.
     pub crossing_time_s: Option<f64>,
-    /// The least adhesion margin of the pairs on the wall over the run.
-    pub min_adhesion_margin: f64,
+    /// The least adhesion margin of the pairs on the wall over the run (`None` without a
+    /// crossing machine, which computes it).
+    pub min_adhesion_margin: Option<f64>,
     /// The largest distance the robot lost down the wall (along gravity) from the highest point
     /// it had reached, m.
     pub max_slip_down_m: f64,
@@ -82,7 +90,7 @@ impl CrossingMetrics {
         let (mut highest, mut slip, mut gap, mut lift, mut margin) = (f64::MIN, 0.0f64, 0.0f64, 0.0f64, f64::INFINITY);
         let mut last = (0u8, 255u8);
         for s in samples {
-            if s.phase.0 != 0 && started.is_none() {
+            if s.phase.0 != 0 && s.phase != NO_MACHINE && started.is_none() {
                 started = Some(s.t);
             }
             if s.phase.0 == 0 && last == (5, 2) {
@@ -95,11 +103,14 @@ impl CrossingMetrics {
             let h = height(s);
             highest = highest.max(h);
             slip = slip.max(highest - h);
-            margin = margin.min(s.margin);
+            if !s.margin.is_nan() {
+                margin = margin.min(s.margin);
+            }
             for pair in 0..3 {
                 lift = lift.max(s.leg_extension[pair]);
                 let landing = matches!(s.phase.0, 2..=5) && usize::from(s.phase.1) == pair;
-                if s.leg_extension[pair] < 0.002 && !landing {
+                // Without a machine no pair leaves the steel (a hull's legs raise pairs onto it).
+                if (s.phase == NO_MACHINE || s.leg_extension[pair] < 0.002) && !landing {
                     gap = gap.max(s.magnet_gap[2 * pair]).max(s.magnet_gap[2 * pair + 1]);
                 }
             }
@@ -107,7 +118,7 @@ impl CrossingMetrics {
         Self {
             crossings,
             crossing_time_s: time,
-            min_adhesion_margin: margin,
+            min_adhesion_margin: samples.iter().any(|s| !s.margin.is_nan()).then_some(margin),
             max_slip_down_m: slip,
             max_gap_on_wall_m: gap,
             max_lift_m: lift,
@@ -174,7 +185,7 @@ mod tests {
         assert!((m.max_slip_down_m - 0.002).abs() < 1e-12, "{m:?}");
         assert_eq!(m.max_gap_on_wall_m, 0.004);
         assert_eq!(m.max_lift_m, 0.09);
-        assert!((m.min_adhesion_margin - 1.91).abs() < 1e-12);
+        assert!((m.min_adhesion_margin.unwrap() - 1.91).abs() < 1e-12);
         assert_eq!(m.final_phase, "driving");
         let csv = crossing_csv(&samples[..1]);
         assert_eq!(csv.lines().next(), Some(CROSSING_HEADER));
@@ -183,5 +194,30 @@ mod tests {
             csv.lines().nth(1).unwrap().split(',').count(),
             CROSSING_HEADER.split(',').count()
         );
+    }
+
+    #[test]
+    fn a_run_without_a_machine_has_no_margin_no_crossing_and_every_pair_on_the_wall() {
+        let samples = [
+            CrossingSample {
+                margin: f64::NAN,
+                ..sample(0.0, 0.0, NO_MACHINE, [0.0, 0.015, 0.0], 0.003)
+            },
+            CrossingSample {
+                margin: f64::NAN,
+                magnet_gap: [0.003, 0.003, 0.0045, 0.003, 0.003, 0.003],
+                ..sample(1.0, -0.004, NO_MACHINE, [0.0, 0.015, 0.0], 0.003)
+            },
+        ];
+        let m = CrossingMetrics::compute(&samples, [0.0, -9.81, 0.0]);
+        assert_eq!((m.crossings, m.crossing_time_s, m.min_adhesion_margin), (0, None, None));
+        // The middle pair, raised onto a hull, still stands on the steel.
+        assert_eq!(m.max_gap_on_wall_m, 0.0045);
+        assert!(
+            (m.max_slip_down_m - 0.004).abs() < 1e-12 && m.final_phase == "none",
+            "{m:?}"
+        );
+        let csv = crossing_csv(&samples[..1]);
+        assert!(csv.lines().nth(1).unwrap().ends_with(",,,none"), "{csv}");
     }
 }

@@ -82,9 +82,13 @@ fn record_crossing(
     clock: Res<ControlClock>,
     mut trace: ResMut<CrossingTrace>,
 ) {
-    let (Some(telemetry), Ok(pose)) = (telemetry, poses.single()) else {
+    let Ok(pose) = poses.single() else {
         return;
     };
+    // A physics run without a crossing machine records its robot all the same.
+    let (phase, margin) = telemetry.map_or((ferroclimb_core::trace::NO_MACHINE, f64::NAN), |t| {
+        (ferroclimb_core::trace::phase_code(t.phase), t.margin)
+    });
     let mut s = CrossingSample {
         t: clock.now(),
         pose: pose.0.into(),
@@ -92,8 +96,8 @@ fn record_crossing(
         leg_extension: [0.0; 3],
         magnet_gap: [0.0; 6],
         magnet_pull: [0.0; 6],
-        phase: ferroclimb_core::trace::phase_code(telemetry.phase),
-        margin: telemetry.margin,
+        phase,
+        margin,
         lidar: lidars.iter().find_map(|l| l.0).unwrap_or(f64::NAN),
     };
     for (w, speed) in &wheels {

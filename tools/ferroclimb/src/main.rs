@@ -671,20 +671,27 @@ fn print_summary(executed: Executed) -> Result<(), String> {
             ),
         }
         if let Some(c) = outputs.crossing.get(&r.name) {
-            let crossed = match c.crossing_time_s {
-                Some(t) if c.crossings > 0 => format!("{} obstacle(s) crossed, the first in {t:.3} s", c.crossings),
-                _ => "no obstacle crossed".to_string(),
-            };
-            println!(
-                "  {:<24} crossing: {crossed}; min adhesion margin {:.2}; max slip down {:.1} mm; \
-                 max gap on the wall {:.1} mm; max lift {:.1} mm; ends {}",
-                "",
-                c.min_adhesion_margin,
+            let physics = format!(
+                "max slip down {:.1} mm; max gap on the wall {:.1} mm; max lift {:.1} mm",
                 c.max_slip_down_m * 1e3,
                 c.max_gap_on_wall_m * 1e3,
-                c.max_lift_m * 1e3,
-                c.final_phase
+                c.max_lift_m * 1e3
             );
+            match c.min_adhesion_margin {
+                Some(margin) => {
+                    let crossed = match c.crossing_time_s {
+                        Some(t) if c.crossings > 0 => {
+                            format!("{} obstacle(s) crossed, the first in {t:.3} s", c.crossings)
+                        }
+                        _ => "no obstacle crossed".to_string(),
+                    };
+                    println!(
+                        "  {:<24} crossing: {crossed}; min adhesion margin {margin:.2}; {physics}; ends {}",
+                        "", c.final_phase
+                    );
+                }
+                None => println!("  {:<24} physics: {physics}", ""),
+            }
         }
     }
     if !outputs.claims.is_empty() {
