@@ -44,7 +44,7 @@ mod tests {
         ) {
             let e = leg_extensions(radius, theta, [front, middle, rear]);
             prop_assert!(e.iter().all(|x| *x >= 0.0));
-            prop_assert!(e.iter().any(|x| *x == 0.0));
+            prop_assert!(e.contains(&0.0));
             // Every wheel ends on the steel: drop + extension is the same for all three.
             let reach: Vec<f64> = (0..3).map(|i| drop_under(radius, theta, [front, middle, rear][i]) + e[i]).collect();
             prop_assert!((reach[0] - reach[1]).abs() < 1e-12 && (reach[1] - reach[2]).abs() < 1e-12);

@@ -61,7 +61,6 @@ pub(crate) const MIN_LINK_MASS: f64 = 0.05;
 /// The arm's bodies and joints in the world.
 pub(crate) struct ArmBodies {
     joints: [MultibodyJointHandle; 5],
-    drives: [JointDrive; 5],
 }
 
 fn v(x: f64, y: f64, z: f64) -> Vector {
@@ -133,10 +132,7 @@ impl ArmBodies {
             mb.forward_kinematics(bodies, true);
             mb.update_rigid_bodies(bodies, false);
         }
-        Self {
-            joints,
-            drives: spec.links.map(|l| JointDrive::Hold(l.initial)),
-        }
+        Self { joints }
     }
 
     /// Sets what drives each joint from the next step on.
@@ -156,8 +152,8 @@ impl ArmBodies {
                 }
                 // The drive's current loop: a velocity motor asking for far more speed than the
                 // joint can reach, so it saturates at |τ| in τ's direction — exactly τ, solved
-                // with the joint (torques put on the link bodies instead came out 20× too
-                // strong in rapier 0.36's multibody, measured).
+                // with the joint (torques put on the link bodies instead ran away in rapier
+                // 0.36's multibody: −1 N·m swung q3 by 2.4 rad in 100 ms, measured).
                 JointDrive::Torque(tau) => {
                     let speed = if tau >= 0.0 { TORQUE_SPEED } else { -TORQUE_SPEED };
                     data.set_motor(JointAxis::AngX, 0.0, speed, 0.0, TORQUE_GAIN);
@@ -165,7 +161,6 @@ impl ArmBodies {
                 }
             }
         }
-        self.drives = drives;
     }
 
     /// Each joint's (q, q̇), rad and rad/s.
