@@ -1082,7 +1082,7 @@ mod tests {
             "{set:?}"
         );
         // Every magnet engaged: the middle pair is raised onto the hull, not lifted off it.
-        let mut steps = |p: &mut Physics, seconds: f64, wheel: f64| {
+        let steps = |p: &mut Physics, seconds: f64, wheel: f64| {
             for _ in 0..(seconds / 1e-3).round() as usize {
                 p.step([Some(wheel); 6], legs, 1e-3);
             }
