@@ -64,6 +64,6 @@ fn drives_around_a_tank_hull_on_all_six_wheels() {
     // Every magnet stays on the steel: the middle leg holds the hull's 15 mm sag.
     assert!(worst_gap < 0.005, "a magnet opened to {worst_gap} m");
     assert!((middle - 0.01504).abs() < 0.001, "middle leg at {middle} m");
-    // Gravity pulls sideways on it: it slides 53 mm down in the 30 s (measured).
-    assert!(1.0 - lowest < 0.08, "slid {} m down", 1.0 - lowest);
+    // Gravity pulls sideways on it: it slides 16.8 mm down in the 30 s (measured).
+    assert!(1.0 - lowest < 0.03, "slid {} m down", 1.0 - lowest);
 }

@@ -257,7 +257,10 @@ impl Physics {
         let ground = bodies.insert(RigidBodyBuilder::fixed());
         let steel = match world.steel {
             Steel::Plane => ColliderBuilder::cuboid(100.0, 100.0, 0.5).translation(Vector::new(0.0, 0.0, -0.5)),
-            Steel::Cylinder { radius } => hull(radius),
+            // A cylinder's axis is its local y.
+            Steel::Cylinder { radius } => {
+                ColliderBuilder::cylinder(HULL_HALF_LENGTH, radius as f32).translation(v(0.0, 0.0, -radius))
+            }
         };
         colliders.insert_with_parent(steel.friction(mu).collision_groups(env), ground, &mut bodies);
         for b in &world.bars {
@@ -366,7 +369,7 @@ impl Physics {
                         .can_sleep(false),
                 );
                 colliders.insert_with_parent(
-                    ColliderBuilder::cylinder(WHEEL_HALF_WIDTH, r as f32)
+                    wheel_shape(world.steel, r as f32)
                         .mass(WHEEL_MASS)
                         .friction(mu)
                         .collision_groups(own),
@@ -565,8 +568,7 @@ impl Physics {
                     Steel::Plane => query
                         .cast_ray(&Ray::new(origin, down), 1.0, true)
                         .map_or(f64::INFINITY, |(_, toi)| f64::from(toi)),
-                    // The true hull, not its mesh (a ray through a shared edge can miss both
-                    // facets); a hull carries no obstacles.
+                    // The hull itself, in closed form (a hull carries no obstacles).
                     Steel::Cylinder { radius } => hull_distance(radius, origin, down).unwrap_or(f64::INFINITY),
                 }
                 .max(self.rest_gaps[n]);
@@ -702,41 +704,6 @@ fn environment<'a>(
     broad_phase.as_query_pipeline(narrow_phase.query_dispatcher(), bodies, colliders, filter)
 }
 
-/// Facet width of a hull's mesh, m. A wheel on a rapier cylinder touches at one rim and
-/// chatters (measured: gaps jumping 3–14 mm from tick to tick, 7 mm slip in 2 s); on a facet
-/// it stands as on a plane. 0.1 m facets lie within 0.5 mm of a 3 m hull.
-const FACET: f64 = 0.1;
-/// Half the length of a hull's mesh along its axis, and its rows, m.
-const HULL_HALF_LENGTH: f64 = 20.0;
-const HULL_ROW: f64 = 1.0;
-
-/// The outside of a hull of `radius` (axis along y through (0, ·, −radius)) as a mesh whose
-/// facets touch the cylinder along their centre lines, one centred on the origin.
-fn hull(radius: f64) -> ColliderBuilder {
-    let n = ((std::f64::consts::TAU * radius / FACET).ceil() as u32).max(64);
-    let rows = (2.0 * HULL_HALF_LENGTH / HULL_ROW).round() as u32;
-    let corner = radius / (std::f64::consts::PI / f64::from(n)).cos();
-    let mut vertices = Vec::new();
-    for j in 0..=rows {
-        let y = -HULL_HALF_LENGTH + f64::from(j) * HULL_ROW;
-        for i in 0..n {
-            let a = (f64::from(i) + 0.5) * std::f64::consts::TAU / f64::from(n);
-            vertices.push(v(corner * a.sin(), y, corner * a.cos() - radius));
-        }
-    }
-    let mut indices = Vec::new();
-    for j in 0..rows {
-        for i in 0..n {
-            let (a, b) = (j * n + i, j * n + (i + 1) % n);
-            let (c, d) = (a + n, b + n);
-            // Wound so the normals point out of the hull: (b − a) × (c − a) is outward.
-            indices.push([a, b, c]);
-            indices.push([b, d, c]);
-        }
-    }
-    ColliderBuilder::trimesh(vertices, indices).expect("a hull mesh has no degenerate facet")
-}
-
 /// Distance along the unit direction `dir` from `origin` to the hull of `radius` (axis along y
 /// through (0, ·, −radius)), if the ray meets it; zero from inside.
 fn hull_distance(radius: f64, origin: Vector, dir: Vector) -> Option<f64> {
@@ -752,6 +719,26 @@ fn hull_distance(radius: f64, origin: Vector, dir: Vector) -> Option<f64> {
         return None;
     }
     Some((-b - disc.sqrt()) / a)
+}
+
+/// Half the length of a hull along its axis, m.
+const HULL_HALF_LENGTH: f32 = 100.0;
+/// The rounding of a wheel's rims on a hull, m. A sharp-rimmed wheel on rapier's cylinder
+/// touches at one rim and chatters (gaps jumping 3–14 mm from tick to tick, 7 mm slip in 2 s;
+/// on a mesh of 0.1 m facets it slid 10–15 mm per 10 s driving around, rolling over the facet
+/// edges): measured.
+const HULL_WHEEL_RIM: f32 = 0.005;
+
+/// A wheel's collider: a cylinder (axis local y), its rims rounded on a hull.
+fn wheel_shape(steel: Steel, radius: f32) -> ColliderBuilder {
+    match steel {
+        Steel::Plane => ColliderBuilder::cylinder(WHEEL_HALF_WIDTH, radius),
+        Steel::Cylinder { .. } => ColliderBuilder::round_cylinder(
+            WHEEL_HALF_WIDTH - HULL_WHEEL_RIM,
+            radius - HULL_WHEEL_RIM,
+            HULL_WHEEL_RIM,
+        ),
+    }
 }
 
 impl Steel {
@@ -1092,9 +1079,8 @@ mod tests {
         assert!(p.readings().gaps.iter().all(|g| *g < 0.005), "{:?}", p.readings());
         steps(&mut p, 10.0, 0.03 / 0.05);
         let moved = p.pose() - settled;
-        // It slides 14.6 mm down in the 10 s (measured; < 5 mm on a plane wall): the wheels
-        // roll over a facet edge every 0.1 m (finer facets slide more: 27 mm at 0.05 m).
-        assert!((moved.x - 0.3).abs() < 0.02 && moved.y.abs() < 0.02, "{moved:?}");
+        // Gravity pulls sideways on it: 3.3 mm down in the 10 s (measured), as on a plane wall.
+        assert!((moved.x - 0.3).abs() < 0.02 && moved.y.abs() < 0.005, "{moved:?}");
         assert!(p.readings().gaps.iter().all(|g| *g < 0.005), "{:?}", p.readings());
     }
 
