@@ -1056,8 +1056,9 @@ mod tests {
     fn around_a_tank_hull_with_the_middle_pair_raised_by_the_sag_all_six_wheels_hold() {
         // Heading around a 3 m hull the end axles (±0.30 m) stand 15 mm below the middle one's
         // tangent plane: a rigid chassis on its legs at rest stands on the middle pair and one
-        // end and slides (0.48 m in 10 s, measured). It is set down, and kept, with the middle
-        // leg raised by that sag.
+        // end: driven around for 10 s with its legs at zero it slid 0.28 m, turned 0.64 rad and
+        // opened magnets 10–50 mm (measured). It is set down, and kept, with the middle leg
+        // raised by that sag.
         let mut robot = paper_robot(true);
         robot.initial = Pose::new(0.0, 0.0, 0.0);
         let sag = 3.0 - (9.0f64 - 0.09).sqrt();
