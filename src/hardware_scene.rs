@@ -6,8 +6,10 @@ use ferroclimb_hardware::emulator::{EmulatedRobot, Framing};
 use ferroclimb_model::DiffDrive;
 use ferroclimb_scene::{
     Scene,
-    drives::{DriveSet, ModbusLink},
-    schema::{Backend, Part, SensorSpec},
+    schema::{
+        Backend, Part, SensorSpec,
+        hardware::{DriveSet, ModbusLink},
+    },
     spawn,
 };
 

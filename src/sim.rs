@@ -82,8 +82,24 @@ pub struct RunPlan {
     pub mass_scale: f64,
 }
 
+impl RunPlan {
+    /// The run of one controller on its own settings: an arm controller's nominal model at its
+    /// `nominal_mass_scale`, named as the controller.
+    pub fn of(controller: &Controller) -> Self {
+        let mass_scale = match controller {
+            Controller::Arm(arm) => arm.nominal_mass_scale.get(),
+            Controller::Platform(_) => 1.0,
+        };
+        Self {
+            name: controller.name().into(),
+            controller: controller.clone(),
+            mass_scale,
+        }
+    }
+}
+
 /// Every run of a scene: one per controller, or for arm controllers one per scale of
-/// `run.nominal_mass_sweep` when it is set.
+/// `run.nominal_mass_sweep` when it is set (named `<controller>@<scale>`).
 pub fn plan(scene: &Scene) -> Vec<RunPlan> {
     let sweep = &scene.run.nominal_mass_sweep;
     let mut plans = Vec::new();
@@ -94,16 +110,7 @@ pub fn plan(scene: &Scene) -> Vec<RunPlan> {
                 controller: c.clone(),
                 mass_scale: k.get(),
             })),
-            Controller::Arm(arm) => plans.push(RunPlan {
-                name: arm.name.clone(),
-                controller: c.clone(),
-                mass_scale: arm.nominal_mass_scale.get(),
-            }),
-            Controller::Platform(p) => plans.push(RunPlan {
-                name: p.name.clone(),
-                controller: c.clone(),
-                mass_scale: 1.0,
-            }),
+            _ => plans.push(RunPlan::of(c)),
         }
     }
     plans
@@ -153,15 +160,10 @@ pub fn ticks(scene: &Scene) -> u64 {
 }
 
 impl Simulation {
-    /// Builds the app for `controller` with its own nominal model (see [`Simulation::planned`]).
+    /// Builds the app for `controller` on its own settings ([`RunPlan::of`]); a sweep's runs
+    /// are built with [`Simulation::planned`] from [`plan`].
     pub fn new(scene: &Scene, controller: &Controller) -> Result<Self, RunError> {
-        let plan = plan(scene).into_iter().find(|p| p.name == controller.name());
-        let plan = plan.unwrap_or(RunPlan {
-            name: controller.name().into(),
-            controller: controller.clone(),
-            mass_scale: 0.8,
-        });
-        Self::planned(scene, &plan)
+        Self::planned(scene, &RunPlan::of(controller))
     }
 
     /// Builds the app for one planned run: tick schedule, safety, recording, the scene's

@@ -202,7 +202,7 @@ fn no_drives_at_the_address_is_a_clear_error() {
     let addr = emulator.addr();
     drop(emulator);
     if let ferroclimb::scene::schema::Backend::Hardware(hw) = &mut loaded.scene.backend {
-        hw.link = ferroclimb::scene::drives::ModbusLink::Tcp {
+        hw.link = ferroclimb::scene::schema::hardware::ModbusLink::Tcp {
             address: addr.to_string(),
             connections: Default::default(),
         };

@@ -5,7 +5,9 @@ mod common;
 
 use common::{root, scene_dir};
 use ferroclimb::{
-    Simulation, bare, plan,
+    Simulation, bare,
+    core::arm::ArmController,
+    plan,
     prelude::{ArmJoint, ArmJointCommand, JointState, Safety},
     report, scene,
 };
@@ -124,6 +126,41 @@ fn nominal_mass_sweep_plans_one_run_per_scale() {
     assert_eq!(names[..4], ["cnn@0.5", "cnn@0.8", "cnn@1", "cnn@1.5"]);
     let p = plan(&s.scene).into_iter().find(|p| p.name == "smc@1.5").unwrap();
     assert_eq!(p.mass_scale, 1.5);
+}
+
+/// The nominal model the spawned arm controller believes in.
+fn nominal(sim: &Simulation) -> ferroclimb::model::arm::TwoLinkArm {
+    let world = sim.world();
+    let mut controllers = world.try_query::<&ArmController>().unwrap();
+    controllers.iter(world).next().expect("an arm controller").gains.nominal
+}
+
+#[test]
+fn the_sweep_scale_and_the_controller_scale_reach_the_run() {
+    let path = edited_arm_scene(
+        "sweep-reaches",
+        "Arm(name: \"smc\"),",
+        "Arm(name: \"smc\", nominal_mass_scale: 1.2),",
+    );
+    let s = scene::load(&path).unwrap();
+    let plant = scene::spawn::arm_plant(&s.scene).unwrap();
+    // A controller built on its own takes its own scale (not a default written elsewhere).
+    let smc = s.scene.controllers.iter().find(|c| c.name() == "smc").unwrap();
+    let sim = Simulation::new(&s.scene, smc).unwrap();
+    assert_eq!(nominal(&sim), plant.with_mass_scale(1.2));
+    // Each run of a sweep takes the sweep's scale.
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(
+        &path,
+        text.replacen("seed: 0,", "seed: 0, nominal_mass_sweep: [0.5, 1.5],", 1),
+    )
+    .unwrap();
+    let s = scene::load(&path).unwrap();
+    for (name, k) in [("smc@0.5", 0.5), ("smc@1.5", 1.5), ("cnn@0.5", 0.5)] {
+        let p = plan(&s.scene).into_iter().find(|p| p.name == name).unwrap();
+        let sim = Simulation::planned(&s.scene, &p).unwrap();
+        assert_eq!(nominal(&sim), plant.with_mass_scale(k), "{name}");
+    }
 }
 
 #[test]

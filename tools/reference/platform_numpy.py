@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Independent numpy implementation of the §4.1 platform run (EQUATIONS.md §1).
+"""Independent numpy implementation of the §4.1 platform run (docs/equations.md §1).
 
 Written from the equations, not from the Rust code, to cross-check ferroclimb's CSVs and to
 time a reference implementation on this machine:

@@ -59,7 +59,7 @@ impl fmt::Display for ArmFault {
 
 impl std::error::Error for ArmFault {}
 
-/// One tick, in the order of EQUATIONS.md §2: e, ė, s → push e into the CNN's history →
+/// One tick, in the order of docs/equations.md §2: e, ė, s → push e into the CNN's history →
 /// forward → τ (eq. 27) → gradient step with this sample's s.
 pub fn step(
     gains: &ArmGains,

@@ -1,4 +1,4 @@
-//! Run metrics, defined once for every scene (EQUATIONS.md §3).
+//! Run metrics, defined once for every scene (docs/equations.md §3).
 
 use rustfft::{FftPlanner, num_complex::Complex};
 

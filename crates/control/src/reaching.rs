@@ -102,7 +102,7 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// Table 2, v row (EQUATIONS.md §1), α = 0.5.
+    /// Table 2, v row (docs/equations.md §1), α = 0.5.
     fn v_row() -> NewReachingLaw {
         NewReachingLaw::new(1.0, 0.89, 1.5, 1.7, 0.5, 0.5)
     }

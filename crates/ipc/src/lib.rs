@@ -12,6 +12,7 @@
 //! free of the ECS).
 
 pub mod camera;
+pub mod json;
 pub mod messages;
 pub mod node;
 pub mod topics;

@@ -1,4 +1,4 @@
-//! Reference trajectories for the platform (§4.1 and EQUATIONS.md §1).
+//! Reference trajectories for the platform (§4.1 and docs/equations.md §1).
 
 use crate::platform::{Pose, Twist};
 
@@ -205,7 +205,7 @@ mod tests {
 
     #[test]
     fn consistent_reference_matches_the_paper_closed_form() {
-        // EQUATIONS.md §1: x_d = 1 + 1.5 sin t + d (cos t − 1), y_d = 1.5 (1 − cos t) + d sin t.
+        // docs/equations.md §1: x_d = 1 + 1.5 sin t + d (cos t − 1), y_d = 1.5 (1 − cos t) + d sin t.
         let d = 0.025;
         let r = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
             Pose::new(1.0, 0.0, 0.0),

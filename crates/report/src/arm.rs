@@ -1,4 +1,4 @@
-//! Outputs of arm runs: CSV, metrics (EQUATIONS.md §3) and the §4.3 claims.
+//! Outputs of arm runs: CSV, metrics (docs/equations.md §3) and the §4.3 claims.
 
 use std::collections::BTreeMap;
 

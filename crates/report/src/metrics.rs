@@ -1,4 +1,4 @@
-//! Metrics of a platform run (EQUATIONS.md §3), as written to `metrics.json`.
+//! Metrics of a platform run (docs/equations.md §3), as written to `metrics.json`.
 
 use std::collections::BTreeMap;
 

@@ -7,12 +7,12 @@
 //! Architecture invariant: no plugin code here. Which plugins a scene selects is decided by
 //! the facade from `Scene::backend` and `Scene::controllers`.
 
-pub mod drives;
 pub mod error;
 pub mod load;
 pub mod locate;
 pub mod schema;
 pub mod spawn;
+pub mod text;
 pub mod validate;
 pub mod values;
 pub mod weights;

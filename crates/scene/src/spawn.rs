@@ -326,21 +326,10 @@ pub fn arm_gains(
     })
 }
 
-/// The CNN's shape from its scene entry (two joints).
-pub fn cnn_shape(spec: &schema::CnnShapeSpec) -> ferroclimb_control::cnn::CnnShape {
-    ferroclimb_control::cnn::CnnShape {
-        joints: 2,
-        delays: spec.delays.into(),
-        conv1_kernels: spec.conv1_kernels.into(),
-        conv1_width: spec.conv1_width.into(),
-        conv2_kernels: spec.conv2_kernels.into(),
-    }
-}
-
 /// Builds the CNN of a compensator entry, loading its initial weights.
 pub fn cnn(spec: &schema::CnnSpec) -> Result<ferroclimb_control::cnn::CnnCompensator, crate::SceneError> {
     use ferroclimb_control::cnn::{CnnCompensator, CnnLearning, CnnWeights, LearnedLayers, UpdateScale};
-    let shape = cnn_shape(&spec.shape);
+    let shape = crate::weights::cnn_shape(&spec.shape);
     let weights = match &spec.init {
         schema::WeightsInit::File(path) => crate::weights::load_weights(std::path::Path::new(path), &shape)?,
         schema::WeightsInit::Uniform(seed) => CnnWeights::uniform(&shape, *seed),

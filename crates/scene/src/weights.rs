@@ -1,12 +1,17 @@
 //! CNN weight files in RON: `(w1: [[[..]]], b1: [..], w2: [[..]], b2: [..], wv: [[..]], bv: [..])`,
-//! nested by kernel, row and column like `../shared/paper/cnn_init_seed0.ron`.
+//! nested by kernel, row and column like `scenes/weights/cnn_init_seed0.ron`.
 
 use std::path::Path;
 
 use ferroclimb_control::cnn::{CnnShape, CnnWeights};
 use serde::{Deserialize, Serialize};
 
-use crate::{error::SceneError, load::ron_options, values::Real};
+use crate::{
+    error::SceneError,
+    schema,
+    text::{parse_error, ron_options},
+    values::Real,
+};
 
 /// A weights file as written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -45,7 +50,7 @@ pub fn load_weights(path: &Path, shape: &CnnShape) -> Result<CnnWeights, SceneEr
         .map_err(|e| SceneError::at(path, None, format!("cannot read the weights file: {e}")))?;
     let file: WeightsFile<Real> = ron_options()
         .from_str(&text)
-        .map_err(|e| crate::load::parse_error(path, &text, &e))?;
+        .map_err(|e| parse_error(path, &text, &e))?;
     let (n, m1, k, m2, w) = (
         shape.joints,
         shape.conv1_kernels,
@@ -110,6 +115,17 @@ pub fn weights_text(weights: &CnnWeights, shape: &CnnShape) -> String {
     match ron::ser::to_string_pretty(&file, ron::ser::PrettyConfig::new()) {
         Ok(body) => header + &body + "\n",
         Err(e) => format!("// the weights could not be written: {e}\n"),
+    }
+}
+
+/// The CNN's shape from its scene entry (two joints).
+pub fn cnn_shape(spec: &schema::CnnShapeSpec) -> ferroclimb_control::cnn::CnnShape {
+    ferroclimb_control::cnn::CnnShape {
+        joints: 2,
+        delays: spec.delays.into(),
+        conv1_kernels: spec.conv1_kernels.into(),
+        conv1_width: spec.conv1_width.into(),
+        conv2_kernels: spec.conv2_kernels.into(),
     }
 }
 

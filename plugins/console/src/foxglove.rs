@@ -26,7 +26,7 @@ pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 /// The channels: (id, topic, schema name, JSON schema).
 fn channels() -> Vec<(u32, String, &'static str, String)> {
     let wanted = ["state", "command", "telemetry", "status"];
-    ferroclimb_logger::schemas()
+    ferroclimb_ipc::json::schemas()
         .into_iter()
         .filter(|(_, topic, _)| wanted.contains(topic))
         .enumerate()

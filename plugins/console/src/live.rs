@@ -267,7 +267,7 @@ fn push_thinned<T>(v: &mut Vec<T>, x: T) {
 }
 
 fn drain(p: &Ports, live: &Mutex<Live>, forward: &impl Fn(Forwarded)) {
-    use ferroclimb_logger::{command_json, state_json, status_json, telemetry_json};
+    use ferroclimb_ipc::json::{command_json, state_json, status_json, telemetry_json};
     let mut l = lock(live);
     while let Ok(Some(s)) = p.state.receive() {
         let t = s.stamp_ns as f64 * 1e-9;

@@ -6,7 +6,7 @@ use std::{
     time::{Duration, Instant},
 };
 
-use ferroclimb_scene::drives::{Connections, ModbusLink, Parity, Table};
+use ferroclimb_scene::schema::hardware::{Connections, ModbusLink, Parity, Table};
 use futures_util::future::join_all;
 use tokio_modbus::{
     ExceptionCode, Request, Response, Slave,

@@ -21,7 +21,7 @@ use std::{
 };
 
 use ferroclimb_model::{DiffDrive, Pose, noise::NoiseSource, platform::kinematics_rk4_step};
-use ferroclimb_scene::drives::{DriveMap, DriveSet, Field, SideName, Table};
+use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Field, SideName, Table};
 use tokio_modbus::{ExceptionCode, Request, Response, SlaveRequest, server::Service};
 
 use crate::map::{decode, encode};

@@ -22,7 +22,7 @@ use ferroclimb_core::{
     robot::{LiftLeg, LiftLegExtension, LiftLegTarget, PoseMeasurement, Side, Wheel, WheelSpeed, WheelSpeedCommand},
     safety::{FaultCause, Safety},
 };
-use ferroclimb_scene::drives::{DriveMap, DriveSet, Hardware, SideName};
+use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Hardware, SideName};
 
 use crate::{
     bus::{Bus, Exchange},

@@ -1,7 +1,7 @@
 //! The register map as pure functions: SI values to register words and back, and the reads
 //! a device needs each tick. No I/O.
 
-use ferroclimb_scene::drives::{DriveMap, Field, Format, Localiser, Table, span};
+use ferroclimb_scene::schema::hardware::{DriveMap, Field, Format, Localiser, Table, span};
 
 /// A value that does not fit its register.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]

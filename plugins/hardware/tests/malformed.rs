@@ -11,7 +11,7 @@ use ferroclimb_hardware::{
     bus::{Bus, Exchange, ModbusException, UnitError},
     map::Read,
 };
-use ferroclimb_scene::drives::{Connections, ModbusLink, Table};
+use ferroclimb_scene::schema::hardware::{Connections, ModbusLink, Table};
 
 /// Serves Modbus TCP on a free port, answering each request frame with `answer(frame)`
 /// (no answer if it returns an empty frame).
@@ -138,10 +138,10 @@ fn a_write_echo_for_other_registers_is_malformed() {
     // Function 16 echoes (address, count); this one echoes another address.
     let addr = drive(|req| reply(req, 0, &[16, 0, 9, 0, 1]));
     let mut bus = bus(addr, 100, Duration::ZERO);
-    let field = ferroclimb_scene::drives::Field {
+    let field = ferroclimb_scene::schema::hardware::Field {
         address: 1,
         table: Table::Holding,
-        format: ferroclimb_scene::drives::Format::I16,
+        format: ferroclimb_scene::schema::hardware::Format::I16,
         scale: ferroclimb_scene::values::Positive::new(0.01).unwrap(),
     };
     let words = ferroclimb_hardware::map::encode(&field, 1.0, false).unwrap();

@@ -17,12 +17,12 @@ use ferroclimb_hardware::{
     map::{self, Read as RegisterRead},
 };
 use ferroclimb_model::{DiffDrive, Pose};
-use ferroclimb_scene::drives::{DriveSet, ModbusLink, Parity};
+use ferroclimb_scene::schema::hardware::{DriveSet, ModbusLink, Parity};
 
 fn drive_set() -> DriveSet {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/parts/paper_drives.ron");
     let text = std::fs::read_to_string(path).unwrap();
-    ferroclimb_scene::load::ron_options().from_str(&text).unwrap()
+    ferroclimb_scene::text::ron_options().from_str(&text).unwrap()
 }
 
 /// A pty pair: the master side as a file, the slave's path, and the slave fd kept open so the
@@ -111,7 +111,7 @@ fn rtu_on_a_serial_port_reads_a_drive() {
     let wheel = &set.wheel_drive;
     let unit = set.wheels[0].unit;
     let control = wheel.control.as_ref().unwrap();
-    let word = |v: f64, f: &ferroclimb_scene::drives::Field| map::encode(f, v, false).unwrap();
+    let word = |v: f64, f: &ferroclimb_scene::schema::hardware::Field| map::encode(f, v, false).unwrap();
     let ex = Exchange {
         unit,
         writes: vec![

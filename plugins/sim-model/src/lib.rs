@@ -2,8 +2,8 @@
 //!
 //! Owns the true platform state (pose, true centroid offset d), which no other crate can see;
 //! it reads wheel speed and lift-leg commands and writes pose, encoder, leg and magnet-gap
-//! measurements. Discretisation as EQUATIONS.md §1: (v, ω) held over the step, pose by RK4.
-//! Arm joints 2 and 3 follow eq. (10) (EQUATIONS.md §2: τ held, RK4, the disturbance evaluated
+//! measurements. Discretisation as docs/equations.md §1: (v, ω) held over the step, pose by RK4.
+//! Arm joints 2 and 3 follow eq. (10) (docs/equations.md §2: τ held, RK4, the disturbance evaluated
 //! inside the step); joints 1, 4 and 5 stay where the scene puts them. A `Hold` command brakes
 //! the arm: both joints stop where they are.
 

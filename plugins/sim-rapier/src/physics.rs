@@ -5,8 +5,9 @@
 //! surface_axes`); gravity is expressed in this frame, so a vertical wall, a floor and an
 //! overhead surface differ only in the gravity vector.
 //!
-//! Joints as the rapier note found them to work for this machine: the wheel axles are impulse
-//! revolute joints with velocity motors (multibody wheels block skid-steer turning). The lift
+//! Joints as measured to hold a robot on a wall in rapier 0.36 (`docs/physics.md`): the wheel
+//! axles are impulse revolute joints with velocity motors (multibody wheels block skid-steer
+//! turning). The lift
 //! legs are either ideal position servos that move the axles' anchors on the chassis
 //! ([`LegJoints::Anchored`], the default) or leg bodies on multibody prismatic joints with
 //! position motors ([`LegJoints::Multibody`], three times the step time). A magnet's pull
@@ -154,7 +155,7 @@ impl Default for PhysicsSettings {
 
 /// A lift leg with its servo and magnets, and a wheel, kg (part of the robot's mass). Lighter
 /// parts (1 kg and 0.5 kg were tried) make rapier's solver diverge when a pair lands and its
-/// magnets pull 800 N each: the mass-ratio problem of the rapier note.
+/// magnets pull 800 N each: rapier's solver copes badly with large mass ratios across a joint.
 const LEG_MASS: f32 = 5.0;
 const WHEEL_MASS: f32 = 1.5;
 const WHEEL_HALF_WIDTH: f32 = 0.02;

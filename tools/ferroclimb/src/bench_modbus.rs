@@ -14,8 +14,10 @@ use ferroclimb::{
     hardware_scene,
     scene::{
         self,
-        drives::{Connections, ModbusLink},
-        schema::Backend,
+        schema::{
+            Backend,
+            hardware::{Connections, ModbusLink},
+        },
     },
 };
 

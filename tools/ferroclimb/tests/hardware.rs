@@ -101,7 +101,10 @@ fn wheel_speed(addr: &str) -> f64 {
             bus::{Bus, Exchange},
             map,
         },
-        scene::{self, drives::ModbusLink, schema::Backend},
+        scene::{
+            self,
+            schema::{Backend, hardware::ModbusLink},
+        },
     };
     let loaded = scene::load(root().join("scenes/paper_platform_hw.ron")).unwrap();
     let Backend::Hardware(hw) = &loaded.scene.backend else {

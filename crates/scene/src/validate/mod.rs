@@ -2,6 +2,8 @@
 
 use std::{collections::BTreeSet, path::Path};
 
+mod hardware;
+
 use crate::{
     error::SceneError,
     locate::Locator,
@@ -325,7 +327,7 @@ pub fn scene(
                     .into(),
             ));
         }
-        crate::drives::validate(hw, robot).map_err(|(keys, m)| match (keys.first(), drives_file) {
+        hardware::validate(hw, robot).map_err(|(keys, m)| match (keys.first(), drives_file) {
             (Some(&"drives"), Some((file, at))) => SceneError::at(file, at.key(&keys[1..]), m),
             _ => {
                 let keys: Vec<&str> = std::iter::once("backend").chain(keys).collect();

@@ -1,0 +1,430 @@
+//! The controllers: the adaptive platform SMC with its reaching laws and crossing, and the arm SMC with its CNN.
+
+use serde::{Deserialize, Serialize};
+
+use crate::values::{AboveOne, Fraction, NonNegative, Positive, Real};
+
+use super::*;
+
+/// A controller to run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Controller {
+    /// The adaptive sliding-mode platform controller (§3.2).
+    Platform(PlatformController),
+    /// The sliding-mode arm controller with optional CNN compensation (§3.5).
+    Arm(ArmController),
+}
+
+impl Controller {
+    /// The controller's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Platform(p) => &p.name,
+            Self::Arm(a) => &a.name,
+        }
+    }
+}
+
+/// The arm controller of eq. (27) on joints 2 and 3.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmController {
+    /// Name; also the CSV file name. Letters, digits, `_` and `-`.
+    pub name: String,
+    /// The joint trajectory to track.
+    #[serde(default)]
+    pub reference: JointReference,
+    /// Λ = diag(λ2, λ3).
+    #[serde(default = "default_lambda")]
+    pub lambda: (Positive, Positive),
+    /// β.
+    #[serde(default = "default_beta")]
+    pub beta: Positive,
+    /// η.
+    #[serde(default = "default_eta")]
+    pub eta: NonNegative,
+    /// The nominal model M0 = k M (eq. 11–12): the controller's belief about the link masses.
+    #[serde(default = "default_nominal_mass_scale")]
+    pub nominal_mass_scale: Positive,
+    /// Largest |τ| the controller may command before it faults, N·m.
+    #[serde(default = "default_torque_limit")]
+    pub torque_limit: Positive,
+    /// The compensator V_D.
+    #[serde(default)]
+    pub compensator: Compensator,
+}
+
+/// Joint trajectories.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum JointReference {
+    /// §4.3: q_d = (cos t, sin t).
+    #[default]
+    Paper,
+    /// q_d,i = offset_i + cos_i cos ω t + sin_i sin ω t.
+    Sinusoid {
+        /// Offsets, rad.
+        offset: (Real, Real),
+        /// Cosine amplitudes, rad.
+        cos: (Real, Real),
+        /// Sine amplitudes, rad.
+        sin: (Real, Real),
+        /// ω, rad/s.
+        omega: Real,
+    },
+}
+
+/// What compensates the model uncertainty.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Compensator {
+    /// V_D = 0: plain (or, with a large η, robust) SMC.
+    #[default]
+    None,
+    /// The online-learning CNN of §3.4.
+    Cnn(CnnSpec),
+}
+
+/// The CNN compensator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CnnSpec {
+    /// Network shape; Table 3 by default.
+    #[serde(default)]
+    pub shape: CnnShapeSpec,
+    /// Initial weights.
+    pub init: WeightsInit,
+    /// r_w.
+    #[serde(default = "default_rate")]
+    pub rate_weights: Positive,
+    /// r_b.
+    #[serde(default = "default_rate")]
+    pub rate_biases: Positive,
+    /// Per time (scale dt) or per sample (scale 1).
+    #[serde(default)]
+    pub update: UpdateName,
+    /// Which layers learn.
+    #[serde(default)]
+    pub layers: LayersName,
+    /// Inference-mode batch normalisation with this ε after each convolution, or none.
+    #[serde(default)]
+    pub batch_norm: Option<Positive>,
+    /// Largest |V_D| before the network counts as diverged.
+    #[serde(default = "default_output_limit")]
+    pub output_limit: Positive,
+}
+
+/// The CNN's shape.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CnnShapeSpec {
+    /// z, delayed errors in the input.
+    pub delays: u8,
+    /// M1, conv1 kernels.
+    pub conv1_kernels: u8,
+    /// Width of a conv1 kernel (its height is the 2 joints).
+    pub conv1_width: u8,
+    /// M2, conv2 kernels.
+    pub conv2_kernels: u8,
+}
+
+impl Default for CnnShapeSpec {
+    fn default() -> Self {
+        Self {
+            delays: 5,
+            conv1_kernels: 5,
+            conv1_width: 2,
+            conv2_kernels: 5,
+        }
+    }
+}
+
+/// Where the initial weights come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum WeightsInit {
+    /// A weights file (relative to the scene), e.g. `cnn_init_seed0.ron` or a run's saved weights.
+    File(String),
+    /// U[−1, 1] from this seed.
+    Uniform(u64),
+}
+
+/// Update scale names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum UpdateName {
+    /// θ̇ = −r ∂L/∂θ (scale dt).
+    #[default]
+    PerTime,
+    /// One step of r per sample.
+    PerSample,
+}
+
+/// Learned-layer names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LayersName {
+    /// Every layer learns.
+    #[default]
+    All,
+    /// Only the output layer learns.
+    OutputOnly,
+}
+
+/// The adaptive platform controller (eq. 5–8).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlatformController {
+    /// Name; also the CSV file name. Letters, digits, `_` and `-`.
+    pub name: String,
+    /// The trajectory to track.
+    pub reference: Reference,
+    /// R1, the reaching law of s1 (v row of Table 2).
+    pub law_v: ReachingLawSpec,
+    /// R2, the reaching law of s2 (ω row of Table 2).
+    pub law_omega: ReachingLawSpec,
+    /// γ, adaptation gain.
+    pub gamma: Positive,
+    /// d̂(0), initial estimate of the centroid offset, m.
+    pub d_hat0: Real,
+    /// Which adaptive law (eq. 8).
+    #[serde(default)]
+    pub adaptive_law: AdaptiveLawName,
+    /// Smallest |denominator| of eq. 7 before the controller faults.
+    #[serde(default = "default_min_denominator")]
+    pub min_denominator: Positive,
+    /// Largest |x|, |y| a pose measurement may report before it is treated as broken, m.
+    #[serde(default = "default_position_limit")]
+    pub position_limit: Positive,
+    /// The obstacle-crossing sequence of Fig. 2 (needs a Lidar sensor and the Rapier backend).
+    #[serde(default)]
+    pub crossing: Option<CrossingSpec>,
+}
+
+/// Reference trajectories.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Reference {
+    /// The platform model driven by constant (v_d, ω_d) with offset d from `start`.
+    Consistent {
+        /// Start pose.
+        start: PoseSpec,
+        /// v_d, m/s.
+        v_d: Real,
+        /// ω_d, rad/s.
+        omega_d: Real,
+        /// d of the reference model, m.
+        d: Real,
+    },
+    /// The paper's printed x_d = cos t, y_d = sin t, θ_d = t (inconsistent with v_d, ω_d).
+    Literal {
+        /// v_d, m/s.
+        v_d: Real,
+        /// ω_d, rad/s.
+        omega_d: Real,
+    },
+    /// A preset path as the operator sets it (§4.2): lines and arcs in mm at a speed in
+    /// mm/min, from `start`; the reference stands at the end afterwards.
+    Preset {
+        /// Start pose.
+        start: PoseSpec,
+        /// Speed along the path, mm/min (the robot's limit is 1800).
+        speed_mm_min: Positive,
+        /// The pieces, at most 8.
+        pieces: Vec<PieceSpec>,
+        /// d of the reference model, m.
+        #[serde(default = "zero_real")]
+        d: Real,
+    },
+}
+
+/// A piece of a preset path.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Piece")]
+pub enum PieceSpec {
+    /// Straight ahead.
+    Line {
+        /// Length, mm.
+        mm: Positive,
+    },
+    /// An arc.
+    Arc {
+        /// Radius, mm.
+        radius_mm: Positive,
+        /// Angle, degrees, positive to the left.
+        degrees: Real,
+    },
+}
+
+/// Reaching laws.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "ReachingLaw")]
+pub enum ReachingLawSpec {
+    /// The new law, eq. (6).
+    New {
+        /// k1 > 0.
+        k1: Positive,
+        /// k2 > 0.
+        k2: Positive,
+        /// k3 > 0.
+        k3: Positive,
+        /// a > 1.
+        a: AboveOne,
+        /// 0 < b < 1.
+        b: Fraction,
+        /// 0 < α < 1.
+        #[serde(default = "default_alpha")]
+        alpha: Fraction,
+    },
+    /// R(s) = −k sgn s.
+    ConstantRate {
+        /// k > 0.
+        k: Positive,
+    },
+    /// R(s) = −ε sgn s − k s.
+    Exponential {
+        /// ε > 0.
+        epsilon: Positive,
+        /// k > 0.
+        k: Positive,
+    },
+    /// R(s) = −k |s|^α sgn s.
+    Power {
+        /// k > 0.
+        k: Positive,
+        /// 0 < α < 1.
+        alpha: Fraction,
+    },
+}
+
+/// Adaptive law variants (eq. 8).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename = "AdaptiveLaw")]
+pub enum AdaptiveLawName {
+    /// The law the Lyapunov proof needs (ω in the last term).
+    #[default]
+    Derived,
+    /// The law as printed (ω_d in the last term).
+    Printed,
+}
+
+/// Thresholds and geometry of the obstacle crossing (Fig. 2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Crossing")]
+pub struct CrossingSpec {
+    /// A lidar range at or below this is an obstacle, m.
+    #[serde(default = "default_trigger_range")]
+    pub trigger_range: Positive,
+    /// Depth of an obstacle along the travel (the lidar sees its near face only), m.
+    #[serde(default = "default_obstacle_depth")]
+    pub obstacle_depth: Positive,
+    /// Distance kept between a wheel and the obstacle, m.
+    #[serde(default = "default_clearance")]
+    pub clearance: Positive,
+    /// Leg extension that clears the obstacle, m (at most the stroke).
+    #[serde(default = "default_lift_height")]
+    pub lift_height: Positive,
+    /// An extension within this of its target has arrived, m.
+    #[serde(default = "default_extension_tolerance")]
+    pub extension_tolerance: Positive,
+    /// A magnet within this of its rest gap is attached, m.
+    #[serde(default = "default_gap_tolerance")]
+    pub gap_tolerance: Positive,
+    /// Time with a lowered pair's magnets at rest gap that confirms adhesion, s.
+    #[serde(default = "default_confirm_time")]
+    pub confirm_time: Positive,
+    /// Longest wait for that confirmation before holding, s.
+    #[serde(default = "default_confirm_timeout")]
+    pub confirm_timeout: Positive,
+    /// The least adhesion margin of the pairs left on the wall that allows a lift.
+    #[serde(default = "default_min_margin")]
+    pub min_margin: Positive,
+    /// Forward speed while crossing, m/s.
+    #[serde(default = "default_creep_speed")]
+    pub creep_speed: Positive,
+}
+
+fn default_alpha() -> Fraction {
+    Fraction::new(0.5).expect("0.5 is a fraction")
+}
+
+fn default_min_denominator() -> Positive {
+    Positive::new(1e-3).expect("positive")
+}
+
+fn default_position_limit() -> Positive {
+    Positive::new(1e3).expect("positive")
+}
+
+fn default_lambda() -> (Positive, Positive) {
+    (
+        Positive::new(10.0).expect("positive"),
+        Positive::new(10.0).expect("positive"),
+    )
+}
+
+fn default_beta() -> Positive {
+    Positive::new(100.0).expect("positive")
+}
+
+fn default_eta() -> NonNegative {
+    NonNegative::new(1.0).expect("non-negative")
+}
+
+fn default_nominal_mass_scale() -> Positive {
+    Positive::new(0.8).expect("positive")
+}
+
+fn default_torque_limit() -> Positive {
+    Positive::new(1000.0).expect("positive")
+}
+
+fn default_rate() -> Positive {
+    Positive::new(5.0).expect("positive")
+}
+
+fn default_output_limit() -> Positive {
+    Positive::new(1e4).expect("positive")
+}
+
+fn default_trigger_range() -> Positive {
+    Positive::new(0.30).expect("positive")
+}
+
+fn default_obstacle_depth() -> Positive {
+    Positive::new(0.09).expect("positive")
+}
+
+fn default_clearance() -> Positive {
+    Positive::new(0.03).expect("positive")
+}
+
+fn default_lift_height() -> Positive {
+    Positive::new(0.095).expect("positive")
+}
+
+fn default_extension_tolerance() -> Positive {
+    Positive::new(0.004).expect("positive")
+}
+
+fn default_gap_tolerance() -> Positive {
+    Positive::new(0.0015).expect("positive")
+}
+
+fn default_confirm_time() -> Positive {
+    Positive::new(0.05).expect("positive")
+}
+
+fn default_confirm_timeout() -> Positive {
+    Positive::new(5.0).expect("positive")
+}
+
+fn default_min_margin() -> Positive {
+    Positive::new(1.5).expect("positive")
+}
+
+fn default_creep_speed() -> Positive {
+    Positive::new(0.03).expect("positive")
+}
