@@ -8,9 +8,9 @@
 //! `ferroclimb-model` and `ferroclimb-control`) and writes no files (that is
 //! `ferroclimb-report`).
 
+pub mod backend;
 pub mod bare;
-pub mod hardware_scene;
-pub mod physics_scene;
+pub mod controllers;
 pub mod sim;
 pub mod trace_file;
 

@@ -9,17 +9,12 @@ use ferroclimb_core::{
     Safety, SafetyPlugin, TickPlugin, TickRunner, arm::ArmCompensator,
 };
 use ferroclimb_ipc::TopicSet;
-use ferroclimb_model::arm::Joints2;
-use ferroclimb_plugin_control::{
-    ArmControlPlugin, CrossingPlugin, CrossingSettings, HullLegsPlugin, PlatformControlPlugin,
-};
 use ferroclimb_record::TracePlugin;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, Controller, Disturbance, InjectedFault, Surface},
+    schema::{Backend, Controller},
     spawn,
 };
-use ferroclimb_sim_model::{ModelBackendPlugin, PoseFault};
 
 /// A run could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -227,89 +222,14 @@ impl Simulation {
                         if p.crossing.is_some() || matches!(scene.backend, Backend::Rapier { .. })),
             },
         ));
-        match &scene.backend {
-            _ if !backend => {}
-            Backend::Hardware(hardware) => {
-                // Alone, the adapter keeps the tick on the wall clock; in a deployment on the
-                // wall clock the link does.
-                let pace = !matches!(role, Role::Sim { link, .. } if wall(link));
-                app.add_plugins(ferroclimb_hardware::HardwareBackendPlugin {
-                    hardware: (**hardware).clone(),
-                    pace,
-                });
-                if let Some(e) = app.world().get_resource::<ferroclimb_hardware::HardwareError>() {
-                    return Err(RunError::Hardware(e.0.clone()));
-                }
-            }
-            Backend::Rapier { .. } => {
-                if let Some(plugin) = crate::physics_scene::rapier_plugin(scene, arm) {
-                    app.add_plugins(plugin);
-                }
-            }
-            Backend::Model {
-                inject,
-                arm_disturbance,
-            } => {
-                let tick = |at: f64| (at / dt).round() as u64;
-                let inject = inject
-                    .iter()
-                    .map(|f| match *f {
-                        InjectedFault::NonFinitePose { at } => PoseFault::NonFinite { tick: tick(at.get()) },
-                        InjectedFault::PoseOffset { at, dx } => PoseFault::Offset {
-                            tick: tick(at.get()),
-                            dx: dx.get(),
-                        },
-                    })
-                    .collect();
-                let arm_disturbance = match arm_disturbance {
-                    Disturbance::None => (Joints2::zeros(), 0.0),
-                    Disturbance::Sine { amplitude, omega } => {
-                        (Joints2::new(amplitude.0.get(), amplitude.1.get()), omega.get())
-                    }
-                };
-                app.add_plugins(ModelBackendPlugin {
-                    seed: scene.run.seed,
-                    inject,
-                    arm_disturbance,
-                    simulate_arm: arm,
-                });
-            }
+        if backend {
+            // Alone, the hardware adapter keeps the tick on the wall clock; in a deployment on
+            // the wall clock the link does.
+            let pace = !matches!(role, Role::Sim { link, .. } if wall(link));
+            crate::backend::add(&mut app, scene, arm, pace)?;
         }
-        match controller {
-            _ if !control => {}
-            Controller::Platform(spec) => {
-                app.add_plugins(PlatformControlPlugin {
-                    position_limit: spec.position_limit.get(),
-                });
-                if let Surface::Cylinder { radius } = &scene.world.surface {
-                    app.add_plugins(HullLegsPlugin { radius: radius.get() });
-                }
-                if let Some(c) = &spec.crossing {
-                    let ticks = |s: f64| (s / dt).round().max(1.0) as u32;
-                    let g = crate::physics_scene::surface_gravity(scene);
-                    app.add_plugins(CrossingPlugin {
-                        settings: CrossingSettings {
-                            trigger_range: c.trigger_range.get(),
-                            obstacle_depth: c.obstacle_depth.get(),
-                            clearance: c.clearance.get(),
-                            lift_height: c.lift_height.get(),
-                            extension_tolerance: c.extension_tolerance.get(),
-                            gap_tolerance: c.gap_tolerance.get(),
-                            confirm_ticks: ticks(c.confirm_time.get()),
-                            confirm_timeout: ticks(c.confirm_timeout.get()),
-                            min_margin: c.min_margin.get(),
-                            creep_speed: c.creep_speed.get(),
-                        },
-                        gravity: [g.x, g.y, g.z],
-                        friction: scene.world.friction.get(),
-                    });
-                }
-                spawn::spawn_platform_controller(app.world_mut(), spec);
-            }
-            Controller::Arm(spec) => {
-                app.add_plugins(ArmControlPlugin);
-                spawn::spawn_arm_controller(app.world_mut(), scene, spec, &plan.name, plan.mass_scale)?;
-            }
+        if control {
+            crate::controllers::add(&mut app, scene, plan)?;
         }
         spawn::spawn_robot(app.world_mut(), scene, dt);
         let runner = TickRunner::new(&mut app)?;

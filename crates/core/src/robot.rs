@@ -129,6 +129,9 @@ pub struct Magnet {
     pub pull: PullCurve,
     /// Air gap with the leg retracted and the wheels on the wall, m.
     pub rest_gap: f64,
+    /// Electro-permanent: it pulls only while its [`MagnetCommand`] is engaged. A permanent
+    /// magnet always pulls.
+    pub switchable: bool,
 }
 
 /// Measured magnet air gap, m.

@@ -11,8 +11,10 @@ use ferroclimb_core::{
     },
 };
 use ferroclimb_model::{
-    ConstantTwistPath, DiffDrive, PathPiece, Pose, PresetPath, ReferenceTrajectory, Twist, magnet::PullCurve,
+    ConstantTwistPath, DiffDrive, PathPiece, Pose, PresetPath, ReferenceTrajectory, Twist, adhesion::surface_axes,
+    magnet::PullCurve,
 };
+use nalgebra::Vector3;
 
 use crate::{
     schema::{self, AdaptiveLawName, JointKindName, PairName, Part, PullSpec, ReachingLawSpec, Reference, SensorSpec},
@@ -127,6 +129,25 @@ pub fn pull_curve(spec: &PullSpec) -> PullCurve {
     }
 }
 
+/// Gravity of the scene in its surface frame (x, y along the surface, z out of it).
+pub fn surface_gravity(scene: &schema::Scene) -> Vector3<f64> {
+    let (gx, gy, gz) = &scene.world.gravity;
+    let g = Vector3::new(gx.get(), gy.get(), gz.get());
+    let n = surface_normal(scene);
+    let (e1, e2) = surface_axes(n);
+    Vector3::new(g.dot(&e1), g.dot(&e2), g.dot(&n))
+}
+
+/// The surface's outward unit normal (validated non-zero). A cylinder's (axis along world z)
+/// at the origin of its unrolled coordinates: world x, so the unrolled x runs around the hull
+/// along world y there and the unrolled y up its axis (`surface_axes(x)` = (y, z)).
+pub fn surface_normal(scene: &schema::Scene) -> Vector3<f64> {
+    match &scene.world.surface {
+        schema::Surface::Plane { normal } => Vector3::new(normal.0.get(), normal.1.get(), normal.2.get()).normalize(),
+        schema::Surface::Cylinder { .. } => Vector3::x(),
+    }
+}
+
 /// Spawns the whole robot of a validated scene: body, six wheels, three lift legs, six
 /// magnets, five arm joints and the sensors. Returns the robot's root entity.
 pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity {
@@ -185,6 +206,7 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
                     side,
                     pull: pull_curve(&w.magnet.pull),
                     rest_gap: w.magnet.rest_gap.get(),
+                    switchable: w.magnet.switchable,
                 },
                 MagnetGap(w.magnet.rest_gap.get()),
                 MagnetPull(0.0),

@@ -8,29 +8,35 @@
 
 pub mod arm;
 pub mod physics;
+pub mod spec;
 
-use arm::JointDrive;
+use arm::{ArmLink, ArmSpec, JointDrive};
 use ferroclimb_core::{
     ControlClock, Tick, TickSet,
     ecs::*,
     robot::{
-        ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension,
-        LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Sensor, SensorKind, Wheel,
-        WheelSpeed, WheelSpeedCommand,
+        ArmJoint, ArmJointCommand, Body, ImuMeasurement, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
+        LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Robot,
+        Sensor, SensorKind, Side, Wheel, WheelSpeed, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{Pose, noise::NoiseSource};
-use physics::{Physics, PhysicsSettings, RobotSpec, WorldSpec};
+use physics::Physics;
+use spec::{PairSpec, PhysicsSettings, RobotSpec, WorldSpec};
 
-/// Simulates the robot with rapier3d.
+/// Simulates the robot with rapier3d. The robot itself comes from its entities (as for every
+/// backend); the plugin holds only the world and the backend's own settings.
 #[derive(Clone, Debug)]
 pub struct RapierBackendPlugin {
     /// The surface, gravity in its frame, friction and obstacles.
     pub world: WorldSpec,
-    /// The robot as rigid bodies.
-    pub robot: RobotSpec,
     /// Solver and actuators.
     pub settings: PhysicsSettings,
+    /// Lidar height above the surface, m.
+    pub lidar_height: f64,
+    /// Simulate the arm as multibody links (an arm controller's run); else it stays rigid on
+    /// the chassis, as its held joints keep it.
+    pub simulate_arm: bool,
     /// Seed of the measurement noise.
     pub seed: u64,
     /// Control period, s.
@@ -67,8 +73,96 @@ impl Plugin for RapierBackendPlugin {
     }
 }
 
-fn init_world(mut commands: Commands, setup: Res<Setup>, sensors: Query<&Sensor>) {
-    let s = &setup.0;
+/// The robot as rapier will build it, from the robot's entities: body and initial pose, the
+/// three wheel pairs with their magnets and legs, and (with `simulate_arm`) the five arm
+/// joints at their measured positions, on the chassis's top face. `None` if the entities do
+/// not make a whole robot (scene validation guarantees they do).
+pub fn robot_spec(world: &mut World, lidar_height: f64, simulate_arm: bool) -> Option<RobotSpec> {
+    let (body, initial) = world
+        .query_filtered::<(&Body, &InitialPose), With<Robot>>()
+        .iter(world)
+        .next()
+        .map(|(b, p)| (*b, p.0))?;
+    let legs: Vec<LiftLeg> = world.query::<&LiftLeg>().iter(world).copied().collect();
+    let magnets: Vec<Magnet> = world.query::<&Magnet>().iter(world).cloned().collect();
+    let mut wheels: Vec<Wheel> = world
+        .query::<&Wheel>()
+        .iter(world)
+        .copied()
+        .filter(|w| w.side == Side::Left)
+        .collect();
+    wheels.sort_by_key(|w| w.pair);
+    let pairs: Vec<PairSpec> = wheels
+        .iter()
+        .map(|w| {
+            let magnet = magnets.iter().find(|m| m.pair == w.pair && m.side == Side::Left)?;
+            let (stroke, leg_speed) = legs
+                .iter()
+                .find(|l| l.pair == w.pair)
+                .map_or((0.0, 0.0), |l| (l.stroke, l.speed));
+            Some(PairSpec {
+                axle_x: w.axle_x,
+                track: 2.0 * w.lateral_y,
+                radius: w.radius,
+                driven: w.driven,
+                pull: magnet.pull.clone(),
+                rest_gap: magnet.rest_gap,
+                switchable: magnet.switchable,
+                stroke,
+                leg_speed,
+            })
+        })
+        .collect::<Option<_>>()?;
+    let arm = simulate_arm.then(|| arm_spec(world, &body)).flatten();
+    Some(RobotSpec {
+        mass: body.mass,
+        payload: body.payload,
+        size: body.size,
+        centroid_offset: body.centroid_offset,
+        belly: body.belly,
+        pairs: pairs.try_into().ok()?,
+        initial,
+        lidar_height,
+        arm,
+    })
+}
+
+/// The arm's five joints at their measured positions, on the chassis's top face at its centre;
+/// `None` unless the robot has exactly five (rotary, pitch, pitch, pitch, rotary).
+fn arm_spec(world: &mut World, body: &Body) -> Option<ArmSpec> {
+    let mut joints: Vec<(ArmJoint, JointState)> = world
+        .query::<(&ArmJoint, &JointState)>()
+        .iter(world)
+        .map(|(j, s)| (*j, *s))
+        .collect();
+    joints.sort_by_key(|(j, _)| j.index);
+    let links: [ArmLink; 5] = joints
+        .iter()
+        .map(|(j, s)| ArmLink {
+            pitch: j.kind == JointKind::Pitch,
+            limits: j.limits,
+            initial: s.q,
+            length: j.link_length,
+            mass: j.link_mass,
+        })
+        .collect::<Vec<_>>()
+        .try_into()
+        .ok()?;
+    Some(ArmSpec {
+        base: [0.0, 0.0, body.size[2] / 2.0],
+        links,
+    })
+}
+
+fn init_world(world: &mut World) {
+    let s = world.resource::<Setup>().0.clone();
+    let Some(robot) = robot_spec(world, s.lidar_height, s.simulate_arm) else {
+        tracing::error!(
+            "the rapier backend found no whole robot (body, three wheel pairs, magnets); nothing is simulated"
+        );
+        return;
+    };
+    let sensors: Vec<Sensor> = world.query::<&Sensor>().iter(world).copied().collect();
     let pose = sensors.iter().find(|x| x.kind == SensorKind::Pose);
     let lidar = sensors
         .iter()
@@ -78,14 +172,15 @@ fn init_world(mut commands: Commands, setup: Res<Setup>, sensors: Query<&Sensor>
         .iter()
         .find(|x| x.kind == SensorKind::Imu)
         .map(|i| (u64::from(i.divider.max(1)), i.noise_std, None));
-    commands.insert_resource(RapierWorld {
-        physics: Physics::new(&s.world, &s.robot, s.settings, s.dt),
+    let rapier = RapierWorld {
+        physics: Physics::new(&s.world, &robot, s.settings, s.dt),
         noise: NoiseSource::new(s.seed, 1),
         pose_noise_std: pose.map_or(0.0, |p| p.noise_std),
         pose_divider: pose.map_or(1, |p| u64::from(p.divider.max(1))),
         lidar,
         imu,
-    });
+    };
+    world.insert_resource(rapier);
 }
 
 type Measured<'w, 's> = (

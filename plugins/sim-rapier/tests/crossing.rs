@@ -7,7 +7,10 @@ use ferroclimb_model::{
     adhesion::{AdhesionLoad, SupportPoint, margin},
     magnet::PullCurve,
 };
-use ferroclimb_sim_rapier::physics::{Bar, PairSpec, Physics, PhysicsSettings, RobotSpec, Steel, WorldSpec};
+use ferroclimb_sim_rapier::{
+    physics::Physics,
+    spec::{Bar, PairSpec, PhysicsSettings, RobotSpec, Steel, WorldSpec},
+};
 use nalgebra::{Vector2, Vector3};
 
 fn robot(f0: f64) -> RobotSpec {

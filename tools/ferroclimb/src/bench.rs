@@ -58,7 +58,7 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         "scene `{}`, run `{}`, {ticks} ticks per run, {runs} runs\n",
         s.name, plan.name
     );
-    if let Some(plugin) = ferroclimb::physics_scene::rapier_plugin(s, matches!(plan.controller, Controller::Arm(_))) {
+    if let Some(plugin) = ferroclimb::backend::rapier::plugin(s, matches!(plan.controller, Controller::Arm(_))) {
         return physics(s, &plan, plugin, ticks.min(20_000), runs);
     }
     match &plan.controller {
@@ -196,8 +196,17 @@ fn physics(
     ticks: usize,
     runs: usize,
 ) -> Result<(), String> {
-    use ferroclimb_sim_rapier::physics::{LegJoints, Physics, PhysicsSettings};
+    use ferroclimb_sim_rapier::{
+        physics::Physics,
+        spec::{LegJoints, PhysicsSettings},
+    };
     let dt = s.run.dt.get();
+    // The robot exactly as the backend builds it: from the entities of the scene's first run.
+    let robot = {
+        let mut sim = Simulation::planned(s, plan).map_err(|e| e.to_string())?;
+        ferroclimb_sim_rapier::robot_spec(sim.world_mut(), plugin.lidar_height, plugin.simulate_arm)
+            .ok_or("the scene's robot is not whole")?
+    };
     let runs = runs.clamp(1, 5);
     // The baseline: the same robot with the other leg model.
     let other = match plugin.settings.legs {
@@ -211,14 +220,14 @@ fn physics(
     let (mut step, mut baseline, mut rays, mut tick) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..runs {
         // Climb straight at 0.03 m/s, as the scene's path does before its obstacle.
-        let w = 0.03 / plugin.robot.pairs[1].radius;
-        let mut b = Physics::new(&plugin.world, &plugin.robot, baseline_settings, dt);
+        let w = 0.03 / robot.pairs[1].radius;
+        let mut b = Physics::new(&plugin.world, &robot, baseline_settings, dt);
         for _ in 0..ticks {
             let t0 = Instant::now();
             b.step([Some(w); 6], [0.0; 3], dt);
             baseline.push(t0.elapsed().as_nanos() as f64);
         }
-        let mut p = Physics::new(&plugin.world, &plugin.robot, plugin.settings, dt);
+        let mut p = Physics::new(&plugin.world, &robot, plugin.settings, dt);
         for _ in 0..ticks {
             let t0 = Instant::now();
             p.step([Some(w); 6], [0.0; 3], dt);

@@ -10,8 +10,8 @@ use std::{
 };
 
 use ferroclimb::{
+    backend::hardware as hardware_backend,
     hardware::{Adapter, emulator::Emulator},
-    hardware_scene,
     scene::{
         self,
         schema::{
@@ -24,7 +24,7 @@ use ferroclimb::{
 /// Runs the benchmark for the scene's drive set.
 pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
-    let (drives, robot, _, framing) = hardware_scene::emulation(&loaded.scene)?;
+    let (drives, robot, _, framing) = hardware_backend::emulation(&loaded.scene)?;
     let Backend::Hardware(hw) = &loaded.scene.backend else {
         return Err("not a hardware scene".into());
     };

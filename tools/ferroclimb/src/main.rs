@@ -277,7 +277,7 @@ fn console(
 fn emulate_drives(path: &std::path::Path, bind: Option<std::net::SocketAddr>) -> Result<(), String> {
     use std::sync::atomic::{AtomicBool, Ordering};
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
-    let (drives, robot, address, framing) = ferroclimb::hardware_scene::emulation(&loaded.scene)?;
+    let (drives, robot, address, framing) = ferroclimb::backend::hardware::emulation(&loaded.scene)?;
     let bind = bind.unwrap_or(address);
     let emulator = ferroclimb::hardware::emulator::Emulator::start(&drives, robot, bind, framing)
         .map_err(|e| format!("cannot serve on {bind}: {e}"))?;
@@ -603,7 +603,7 @@ fn write(loaded: LoadedScene, dir: PathBuf, runs: Vec<RunTrace>) -> Result<Execu
             crossing: &r.crossing,
         })
         .collect();
-    let g = ferroclimb::physics_scene::surface_gravity(s);
+    let g = scene::spawn::surface_gravity(s);
     let outputs = report::write_outputs(
         &dir,
         &s.name,

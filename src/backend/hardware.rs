@@ -1,8 +1,12 @@
-//! A scene's hardware backend as the emulator's inputs: the drive set and the robot it moves.
+//! `backend: Hardware(link: ..., drives: ...)`: the Modbus drive adapter, and the same scene
+//! entry as the emulator's inputs (the drive set and the robot it moves).
 
 use std::net::SocketAddr;
 
-use ferroclimb_hardware::emulator::{EmulatedRobot, Framing};
+use ferroclimb_hardware::{
+    HardwareBackendPlugin,
+    emulator::{EmulatedRobot, Framing},
+};
 use ferroclimb_model::DiffDrive;
 use ferroclimb_scene::{
     Scene,
@@ -12,6 +16,18 @@ use ferroclimb_scene::{
     },
     spawn,
 };
+
+/// The drive adapter of `scene`, or `None` if its backend is not `Hardware`. With `pace`, the
+/// adapter keeps the tick on the wall clock itself.
+pub fn plugin(scene: &Scene, pace: bool) -> Option<HardwareBackendPlugin> {
+    let Backend::Hardware(hardware) = &scene.backend else {
+        return None;
+    };
+    Some(HardwareBackendPlugin {
+        hardware: (**hardware).clone(),
+        pace,
+    })
+}
 
 /// What `ferroclimb emulate drives` serves for a scene: its drive set, the robot, the
 /// scene's address and framing. An error if the scene has no hardware backend or uses a
