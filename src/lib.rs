@@ -12,7 +12,6 @@ pub mod backend;
 pub mod bare;
 pub mod controllers;
 pub mod sim;
-pub mod trace_file;
 
 pub use ferroclimb_bridge as bridge;
 pub use ferroclimb_control as control;
@@ -21,8 +20,9 @@ pub use ferroclimb_hardware as hardware;
 pub use ferroclimb_ipc as ipc;
 pub use ferroclimb_model as model;
 pub use ferroclimb_report as report;
+pub use ferroclimb_report::{FinishedRun, RunFault, RunKind};
 pub use ferroclimb_scene as scene;
-pub use sim::{ControllerRun, Role, RunError, RunKind, RunPlan, Simulation, plan, run_scene};
+pub use sim::{Role, RunError, RunPlan, Simulation, plan, run_scene};
 
 /// What plugin authors and tests usually need.
 pub mod prelude {
@@ -35,5 +35,6 @@ pub mod prelude {
     pub use ferroclimb_scene::{LoadedScene, Scene, SceneError, load};
     pub use ferroclimb_sim_model::ModelBackendPlugin;
 
-    pub use crate::sim::{ControllerRun, Simulation, run_scene};
+    pub use crate::sim::{Simulation, run_scene};
+    pub use ferroclimb_report::FinishedRun;
 }

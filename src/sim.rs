@@ -3,13 +3,13 @@
 use bevy_app::App;
 
 use ferroclimb_bridge::{CtrlBridgePlugin, LinkClock, LinkError, LinkSettings, SimBridgePlugin};
-use ferroclimb_control::cnn::{CnnShape, CnnWeights};
 use ferroclimb_core::{
-    ArmSample, ArmTrace, ControlClock, CrossingSample, CrossingTrace, Fault, FaultCause, PlatformSample, PlatformTrace,
-    Safety, SafetyPlugin, TickPlugin, TickRunner, arm::ArmCompensator,
+    ArmTrace, ControlClock, CrossingTrace, FaultCause, PlatformTrace, Safety, SafetyPlugin, TickPlugin, TickRunner,
+    arm::ArmCompensator,
 };
 use ferroclimb_ipc::TopicSet;
 use ferroclimb_record::TracePlugin;
+use ferroclimb_report::{FinishedRun, RunFault, RunKind};
 use ferroclimb_scene::{
     Scene,
     schema::{Backend, Controller},
@@ -109,34 +109,6 @@ pub fn plan(scene: &Scene) -> Vec<RunPlan> {
         }
     }
     plans
-}
-
-/// What a run controlled.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum RunKind {
-    /// The platform: `samples` holds the trace.
-    Platform,
-    /// The arm: `arm` holds the trace.
-    Arm,
-}
-
-/// The outcome of one controller's run.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ControllerRun {
-    /// The run's name.
-    pub name: String,
-    /// Platform or arm.
-    pub kind: RunKind,
-    /// Platform samples, one per control tick until the end or the fault (platform controllers).
-    pub samples: Vec<PlatformSample>,
-    /// Arm samples, one per control tick until the end or the fault (arm controllers).
-    pub arm: Vec<ArmSample>,
-    /// Crossing samples, one per control tick (platform controllers with a crossing).
-    pub crossing: Vec<CrossingSample>,
-    /// The fault that stopped the run early, if any.
-    pub fault: Option<Fault>,
-    /// The CNN's shape and weights at the end of the run, if the controller learns.
-    pub learned: Option<(CnnShape, CnnWeights)>,
 }
 
 /// One controller of a scene, ready to step: the app with the scene's plugins and entities.
@@ -264,7 +236,7 @@ impl Simulation {
     /// Runs to the end of the scene's duration (a wall-clock controller's clock may jump ahead
     /// to the backend's), or until a fault stops it: any fault in one process or in lockstep;
     /// on the wall clock, a lost link stops the controller and nothing stops the backend.
-    pub fn run(mut self) -> ControllerRun {
+    pub fn run(mut self) -> FinishedRun {
         loop {
             let world = self.app.world();
             if world.resource::<ControlClock>().tick >= self.ticks {
@@ -286,20 +258,20 @@ impl Simulation {
     }
 
     /// The run so far.
-    pub fn finish(mut self) -> ControllerRun {
+    pub fn finish(mut self) -> FinishedRun {
         let world = self.app.world_mut();
         let samples = std::mem::take(&mut world.resource_mut::<PlatformTrace>().samples);
         let arm = std::mem::take(&mut world.resource_mut::<ArmTrace>().samples);
         let crossing = std::mem::take(&mut world.resource_mut::<CrossingTrace>().samples);
-        let fault = world.resource::<Safety>().fault().cloned();
+        let fault = world.resource::<Safety>().fault().map(RunFault::from);
         let learned = world
             .query::<&ArmCompensator>()
             .iter(world)
             .find_map(|c| c.0.as_ref().map(|cnn| (*cnn.shape(), cnn.weights().clone())));
-        ControllerRun {
+        FinishedRun {
             name: self.name,
             kind: self.kind,
-            samples,
+            platform: samples,
             arm,
             crossing,
             fault,
@@ -309,7 +281,7 @@ impl Simulation {
 }
 
 /// Runs every planned run of the scene, one after another, each in its own app.
-pub fn run_scene(scene: &Scene) -> Result<Vec<ControllerRun>, RunError> {
+pub fn run_scene(scene: &Scene) -> Result<Vec<FinishedRun>, RunError> {
     plan(scene)
         .iter()
         .map(|p| Simulation::planned(scene, p).map(Simulation::run))

@@ -47,8 +47,8 @@ fn a_run_against_the_emulated_drives_tracks_the_reference() {
     let (loaded, emulator) = hardware_scene("hw-run", 4.0, "PerUnit");
     let run = simulation(&loaded).run();
     assert!(run.fault.is_none(), "no fault: {:?}", run.fault);
-    assert_eq!(run.samples.len(), 4000);
-    let last = run.samples.last().unwrap();
+    assert_eq!(run.platform.len(), 4000);
+    let last = run.platform.last().unwrap();
     for (i, e) in last.error.iter().enumerate() {
         assert!(e.abs() < 0.02, "error {i} at the end {e}");
     }
@@ -68,7 +68,7 @@ fn a_shared_connection_runs_too() {
     let (loaded, _emulator) = hardware_scene("hw-shared", 1.0, "Shared");
     let run = simulation(&loaded).run();
     assert!(run.fault.is_none(), "no fault: {:?}", run.fault);
-    assert_eq!(run.samples.len(), 1000);
+    assert_eq!(run.platform.len(), 1000);
 }
 
 /// Steps `n` ticks.

@@ -16,12 +16,12 @@ fn paper_arm() -> scene::LoadedScene {
     scene::load(root().join("scenes/paper_arm.ron")).expect("paper arm scene")
 }
 
-fn run(s: &scene::Scene, name: &str) -> ferroclimb::ControllerRun {
+fn run(s: &scene::Scene, name: &str) -> ferroclimb::FinishedRun {
     let p = plan(s).into_iter().find(|p| p.name == name).expect("planned run");
     Simulation::planned(s, &p).unwrap().run()
 }
 
-fn metrics(r: &ferroclimb::ControllerRun) -> report::arm::ArmMetrics {
+fn metrics(r: &ferroclimb::FinishedRun) -> report::arm::ArmMetrics {
     assert!(r.fault.is_none(), "{}: {:?}", r.name, r.fault);
     report::arm::ArmMetrics::compute(&r.arm, 1e-3, None)
 }

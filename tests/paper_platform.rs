@@ -16,8 +16,8 @@ fn same_scene_twice_gives_byte_identical_csvs() {
     assert_eq!(a.len(), 2);
     for (x, y) in a.iter().zip(&b) {
         let (cx, cy) = (
-            report::csv::platform_csv(&x.samples),
-            report::csv::platform_csv(&y.samples),
+            report::csv::platform_csv(&x.platform),
+            report::csv::platform_csv(&y.platform),
         );
         assert_eq!(cx.lines().count(), 10_001, "header + one row per tick");
         assert!(cx == cy, "controller {} differs between two runs", x.name);
@@ -31,8 +31,8 @@ fn the_ecs_adds_nothing_to_the_numbers() {
     let runs = run_scene(&s.scene).unwrap();
     for (i, run) in runs.iter().enumerate() {
         let mut b = bare::from_scene(&s.scene, i).unwrap();
-        let bare_samples: Vec<_> = (0..run.samples.len()).map(|_| b.tick().unwrap()).collect();
-        assert_eq!(run.samples, bare_samples, "controller {}", run.name);
+        let bare_samples: Vec<_> = (0..run.platform.len()).map(|_| b.tick().unwrap()).collect();
+        assert_eq!(run.platform, bare_samples, "controller {}", run.name);
     }
 }
 
@@ -43,7 +43,7 @@ fn reproduction_keeps_its_measured_behaviour() {
     let metrics = |name: &str| {
         let r = runs.iter().find(|r| r.name == name).unwrap();
         assert!(r.fault.is_none(), "{name}: {:?}", r.fault);
-        report::PlatformMetrics::compute(&r.samples, 1e-3, 0.025, None)
+        report::PlatformMetrics::compute(&r.platform, 1e-3, 0.025, None)
     };
     let (new, trad) = (metrics("new"), metrics("traditional"));
     let settle = |m: &report::PlatformMetrics, sig: &str, thr: f64| m.settling_at(sig, thr).and_then(|s| s.time());
@@ -79,7 +79,7 @@ fn claims_table_reports_every_claim_with_a_verdict() {
     let runs = run_scene(&s.scene).unwrap();
     let m: Vec<_> = runs
         .iter()
-        .map(|r| report::PlatformMetrics::compute(&r.samples, 1e-3, 0.025, None))
+        .map(|r| report::PlatformMetrics::compute(&r.platform, 1e-3, 0.025, None))
         .collect();
     let claims = report::platform_claims(&m[0], &m[1], 0.025);
     assert_eq!(claims.len(), 5);

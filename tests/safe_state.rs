@@ -58,8 +58,8 @@ fn nan_pose_latches_a_fault_and_stops_the_wheels() {
     let world = sim.world_mut();
     assert!(world.query::<&WheelSpeed>().iter(world).all(|w| w.0 == 0.0));
     let run = sim.finish();
-    assert_eq!(run.samples.len(), 500, "nothing recorded from the faulted tick on");
-    assert!(run.samples.iter().all(|s| s.twist.iter().all(|v| v.is_finite())));
+    assert_eq!(run.platform.len(), 500, "nothing recorded from the faulted tick on");
+    assert!(run.platform.iter().all(|s| s.twist.iter().all(|v| v.is_finite())));
 }
 
 #[test]
@@ -91,7 +91,7 @@ fn controller_singularity_is_a_fault_not_a_nan() {
     let text = fault.to_string();
     assert!(text.contains("platform controller: eq. 7 denominator"), "{text}");
     assert!(text.contains("is too close to zero (d̂ = -0.1756)"), "{text}");
-    assert!(run.samples.is_empty());
+    assert!(run.platform.is_empty());
 }
 
 #[test]

@@ -162,8 +162,8 @@ fn the_same_scene_twice_gives_the_same_numbers() {
     let scene = wall_seam("wall-seam-twice", None, Some(25.0));
     let a = simulation(&scene).run();
     let b = simulation(&scene).run();
-    assert_eq!(a.samples.len(), 25_000);
-    assert!(a.samples == b.samples, "two runs of one scene differ");
+    assert_eq!(a.platform.len(), 25_000);
+    assert!(a.platform == b.platform, "two runs of one scene differ");
 }
 
 #[test]

@@ -12,9 +12,12 @@ pub mod crossing;
 pub mod csv;
 pub mod metrics;
 pub mod plot;
+pub mod run;
+pub mod trace_file;
 
 pub use claims::{Claim, Verdict, platform_claims, table};
 pub use metrics::{PlatformMetrics, Settling};
+pub use run::{FinishedRun, RunFault, RunKind};
 
 /// An output file that could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -44,27 +47,6 @@ use std::{
 
 use ferroclimb_core::{ArmSample, PlatformSample};
 use serde::Serialize;
-
-/// A finished trace of either kind.
-#[derive(Clone, Copy)]
-pub enum TraceRef<'a> {
-    /// A platform controller's samples.
-    Platform(&'a [PlatformSample]),
-    /// An arm controller's samples.
-    Arm(&'a [ArmSample]),
-}
-
-/// One controller's finished run, as the report needs it.
-pub struct RunRecord<'a> {
-    /// Run name.
-    pub name: &'a str,
-    /// Its samples.
-    pub trace: TraceRef<'a>,
-    /// The fault that ended it early, if any.
-    pub fault: Option<String>,
-    /// Crossing samples (physics runs with the crossing sequence), else empty.
-    pub crossing: &'a [ferroclimb_core::CrossingSample],
-}
 
 /// The metrics of one run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -103,7 +85,7 @@ pub fn write_outputs(
     scene: &str,
     dt: f64,
     d_true: f64,
-    runs: &[RunRecord<'_>],
+    runs: &[FinishedRun],
     expanded_scene: &str,
     gravity: [f64; 3],
 ) -> Result<Outputs, ReportError> {
@@ -121,25 +103,28 @@ pub fn write_outputs(
     let mut crossing_metrics = BTreeMap::new();
     let (mut platform, mut arms) = (Vec::new(), Vec::new());
     for r in runs {
-        let (text, metrics) = match r.trace {
-            TraceRef::Platform(s) => {
+        let fault = r.fault.as_ref().map(RunFault::to_string);
+        let (text, metrics) = match r.kind {
+            RunKind::Platform => {
+                let s = &r.platform;
                 platform.push(plot::Series {
-                    name: r.name,
+                    name: &r.name,
                     samples: s,
                 });
                 (
                     csv::platform_csv(s),
-                    ControllerMetrics::Platform(PlatformMetrics::compute(s, dt, d_true, r.fault.clone())),
+                    ControllerMetrics::Platform(PlatformMetrics::compute(s, dt, d_true, fault)),
                 )
             }
-            TraceRef::Arm(s) => {
+            RunKind::Arm => {
+                let s = &r.arm;
                 arms.push(plot::Series {
-                    name: r.name,
+                    name: &r.name,
                     samples: s,
                 });
                 (
                     arm::arm_csv(s),
-                    ControllerMetrics::Arm(arm::ArmMetrics::compute(s, dt, r.fault.clone())),
+                    ControllerMetrics::Arm(arm::ArmMetrics::compute(s, dt, fault)),
                 )
             }
         };
@@ -148,19 +133,19 @@ pub fn write_outputs(
         if !r.crossing.is_empty() {
             put(
                 &format!("{}_crossing.csv", r.name),
-                crossing::crossing_csv(r.crossing).as_bytes(),
+                crossing::crossing_csv(&r.crossing).as_bytes(),
                 &mut files,
             )?;
             crossing_metrics.insert(
                 r.name.to_string(),
-                crossing::CrossingMetrics::compute(r.crossing, gravity),
+                crossing::CrossingMetrics::compute(&r.crossing, gravity),
             );
             let png = dir.join(format!("{}_legs.png", r.name));
             crossing::leg_timeline(
                 &png,
                 &[plot::Series {
-                    name: r.name,
-                    samples: r.crossing,
+                    name: &r.name,
+                    samples: &r.crossing,
                 }],
             )?;
             files.push(png);

@@ -22,11 +22,11 @@ use ferroclimb::{
     bridge::{LinkClock, LinkSettings},
     ipc::TopicSet,
     plan,
+    report::trace_file,
     scene::{
         self,
         schema::{ClockName, PluginName, Scene},
     },
-    trace_file,
 };
 
 /// Exit code after Ctrl-C or SIGTERM (128 + SIGINT, as shells report it).
@@ -139,7 +139,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         let dir = args.out.ok_or("the controller process needs --out")?;
         std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| e.to_string())?;
         crate::save_weights(&dir, &result)?;
-        trace_file::write(&trace_path(&dir, run), &crate::trace_of(result)).map_err(|e| e.to_string())?;
+        trace_file::write(&trace_path(&dir, run), &result).map_err(|e| e.to_string())?;
     }
     Ok(faulted)
 }

@@ -13,10 +13,9 @@ use clap::{Parser, Subcommand};
 mod launch;
 
 use ferroclimb::{
-    RunKind,
-    report::{self, ControllerMetrics, RunRecord, TraceRef},
+    FinishedRun,
+    report::{self, ControllerMetrics},
     scene::{self, LoadedScene},
-    trace_file::RunTrace,
 };
 
 #[derive(Parser)]
@@ -547,7 +546,7 @@ pub(crate) fn output_dir(loaded: &LoadedScene, out: Option<PathBuf>) -> PathBuf 
 /// A finished `ferroclimb run`: the scene, each controller's run and the files written.
 pub(crate) struct Executed {
     loaded: LoadedScene,
-    runs: Vec<RunTrace>,
+    runs: Vec<FinishedRun>,
     outputs: report::Outputs,
     dir: PathBuf,
 }
@@ -562,24 +561,11 @@ pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Ex
     for r in &runs {
         save_weights(&dir, r)?;
     }
-    let traces = runs.into_iter().map(trace_of).collect();
-    write(loaded, dir, traces)
-}
-
-/// A finished run as a trace (the fault as its text).
-fn trace_of(r: ferroclimb::ControllerRun) -> RunTrace {
-    RunTrace {
-        name: r.name,
-        kind: r.kind,
-        platform: r.samples,
-        arm: r.arm,
-        crossing: r.crossing,
-        fault: r.fault.map(|f| f.to_string()),
-    }
+    write(loaded, dir, runs)
 }
 
 /// Learned CNN weights, so a later scene can start from them (`init: File(...)`).
-fn save_weights(dir: &std::path::Path, r: &ferroclimb::ControllerRun) -> Result<(), String> {
+fn save_weights(dir: &std::path::Path, r: &FinishedRun) -> Result<(), String> {
     if let Some((shape, weights)) = &r.learned {
         let path = dir.join(format!("{}_weights.ron", r.name));
         report::csv::write_atomic(&path, scene::weights::weights_text(weights, shape).as_bytes())
@@ -589,27 +575,15 @@ fn save_weights(dir: &std::path::Path, r: &ferroclimb::ControllerRun) -> Result<
 }
 
 /// Writes the CSVs, metrics.json, plots and the expanded scene for finished runs.
-fn write(loaded: LoadedScene, dir: PathBuf, runs: Vec<RunTrace>) -> Result<Executed, String> {
+fn write(loaded: LoadedScene, dir: PathBuf, runs: Vec<FinishedRun>) -> Result<Executed, String> {
     let s = &loaded.scene;
-    let records: Vec<RunRecord<'_>> = runs
-        .iter()
-        .map(|r| RunRecord {
-            name: &r.name,
-            trace: match r.kind {
-                RunKind::Platform => TraceRef::Platform(&r.platform),
-                RunKind::Arm => TraceRef::Arm(&r.arm),
-            },
-            fault: r.fault.clone(),
-            crossing: &r.crossing,
-        })
-        .collect();
     let g = scene::spawn::surface_gravity(s);
     let outputs = report::write_outputs(
         &dir,
         &s.name,
         s.run.dt.get(),
         s.robot.body.centroid_offset.get(),
-        &records,
+        &runs,
         &scene::expand(s),
         [g.x, g.y, g.z],
     )

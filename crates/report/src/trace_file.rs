@@ -1,4 +1,4 @@
-//! A run's trace as a file, so a controller process can hand it to the launcher, which writes
+//! A finished run as a file, so a controller process can hand it to the launcher, which writes
 //! the same outputs as a single-process run. Little-endian f64s: exact, and read back bit for
 //! bit.
 
@@ -6,26 +6,10 @@ use std::path::Path;
 
 use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample};
 
-use crate::sim::RunKind;
+use crate::run::{FinishedRun, RunFault, RunKind};
 
-const MAGIC: &[u8; 8] = b"FCTRACE2";
-
-/// A run as the launcher needs it: name, kind, samples and the fault text.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RunTrace {
-    /// Run name.
-    pub name: String,
-    /// Platform or arm.
-    pub kind: RunKind,
-    /// Platform samples.
-    pub platform: Vec<PlatformSample>,
-    /// Arm samples.
-    pub arm: Vec<ArmSample>,
-    /// Crossing samples.
-    pub crossing: Vec<CrossingSample>,
-    /// The latched fault, as text.
-    pub fault: Option<String>,
-}
+/// Version 3: the fault as tick, time and cause.
+const MAGIC: &[u8; 8] = b"FCTRACE3";
 
 fn platform_values(s: &PlatformSample) -> [f64; 18] {
     let mut v = [0.0; 18];
@@ -116,7 +100,7 @@ fn crossing_sample(v: &[f64]) -> CrossingSample {
 }
 
 /// Writes `trace` to `path` (through a temporary file and a rename).
-pub fn write(path: &Path, trace: &RunTrace) -> std::io::Result<()> {
+pub fn write(path: &Path, trace: &FinishedRun) -> std::io::Result<()> {
     let mut out = Vec::with_capacity(64 + 144 * (trace.platform.len() + trace.arm.len()));
     out.extend_from_slice(MAGIC);
     let text = |out: &mut Vec<u8>, s: &str| {
@@ -129,7 +113,13 @@ pub fn write(path: &Path, trace: &RunTrace) -> std::io::Result<()> {
         RunKind::Arm => 1,
     });
     out.push(u8::from(trace.fault.is_some()));
-    text(&mut out, trace.fault.as_deref().unwrap_or(""));
+    let (tick, t, cause) = trace
+        .fault
+        .as_ref()
+        .map_or((0, 0.0, ""), |f| (f.tick, f.t, f.cause.as_str()));
+    out.extend_from_slice(&tick.to_le_bytes());
+    out.extend_from_slice(&t.to_le_bytes());
+    text(&mut out, cause);
     let rows: Vec<[f64; 18]> = match trace.kind {
         RunKind::Platform => trace.platform.iter().map(platform_values).collect(),
         RunKind::Arm => trace.arm.iter().map(arm_values).collect(),
@@ -186,12 +176,12 @@ impl<'a> Reader<'a> {
 }
 
 /// Reads a trace written by [`write`].
-pub fn read(path: &Path) -> Result<RunTrace, String> {
+pub fn read(path: &Path) -> Result<FinishedRun, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read trace {}: {e}", path.display()))?;
     parse(&bytes).ok_or_else(|| format!("{} is not a complete ferroclimb trace", path.display()))
 }
 
-fn parse(bytes: &[u8]) -> Option<RunTrace> {
+fn parse(bytes: &[u8]) -> Option<FinishedRun> {
     let mut r = Reader { bytes, at: 0 };
     if r.take(8)? != MAGIC {
         return None;
@@ -203,7 +193,9 @@ fn parse(bytes: &[u8]) -> Option<RunTrace> {
         _ => return None,
     };
     let has_fault = r.take(1)?[0] == 1;
-    let fault = r.text()?;
+    let tick = r.u64()?;
+    let t = f64::from_le_bytes(r.take(8)?.try_into().ok()?);
+    let cause = r.text()?;
     let n = r.u64()? as usize;
     let rows: Vec<Vec<f64>> = (0..n).map(|_| r.row(18)).collect::<Option<_>>()?;
     let m = r.u64()? as usize;
@@ -214,13 +206,14 @@ fn parse(bytes: &[u8]) -> Option<RunTrace> {
         RunKind::Platform => (rows.iter().map(|v| platform_sample(v)).collect(), Vec::new()),
         RunKind::Arm => (Vec::new(), rows.iter().map(|v| arm_sample(v)).collect()),
     };
-    Some(RunTrace {
+    Some(FinishedRun {
         name,
         kind,
         platform,
         arm,
         crossing,
-        fault: has_fault.then_some(fault),
+        fault: has_fault.then_some(RunFault { tick, t, cause }),
+        learned: None,
     })
 }
 
@@ -242,7 +235,7 @@ mod tests {
         };
         let dir = std::env::temp_dir().join(format!("ferroclimb-trace-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let trace = RunTrace {
+        let trace = FinishedRun {
             name: "new".into(),
             kind: RunKind::Platform,
             platform: vec![p; 3],
@@ -258,7 +251,12 @@ mod tests {
                 margin: 1.83,
                 lidar: 0.7,
             }],
-            fault: Some("x".into()),
+            fault: Some(RunFault {
+                tick: 3,
+                t: 0.003,
+                cause: "x".into(),
+            }),
+            learned: None,
         };
         write(&dir.join("a.trace"), &trace).unwrap();
         assert_eq!(read(&dir.join("a.trace")).unwrap(), trace);
@@ -273,17 +271,18 @@ mod tests {
             v_d: [13.0, 14.0],
             tau: [15.0, 16.0],
         };
-        let trace = RunTrace {
+        let trace = FinishedRun {
             name: "cnn".into(),
             kind: RunKind::Arm,
             platform: vec![],
             arm: vec![a; 2],
             crossing: vec![],
             fault: None,
+            learned: None,
         };
         write(&dir.join("b.trace"), &trace).unwrap();
         assert_eq!(read(&dir.join("b.trace")).unwrap(), trace);
-        std::fs::write(dir.join("c.trace"), b"FCTRACE1\x03").unwrap();
+        std::fs::write(dir.join("c.trace"), b"FCTRACE2\x03").unwrap();
         assert!(
             read(&dir.join("c.trace"))
                 .unwrap_err()
