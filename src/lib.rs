@@ -19,6 +19,7 @@ pub use ferroclimb_core as core;
 pub use ferroclimb_hardware as hardware;
 pub use ferroclimb_ipc as ipc;
 pub use ferroclimb_model as model;
+pub use ferroclimb_register_map as register_map;
 pub use ferroclimb_report as report;
 pub use ferroclimb_report::{FinishedRun, RunFault, RunKind};
 pub use ferroclimb_scene as scene;

@@ -8,11 +8,10 @@ use std::time::Duration;
 
 use common::{root, scene_dir};
 use ferroclimb::{
-    backend::hardware as hardware_backend,
-    hardware::emulator::{Emulator, EmulatorFaults},
     prelude::*,
     scene::{self, LoadedScene},
 };
+use ferroclimb_emulator::{Emulator, EmulatorFaults};
 
 /// The hardware scene with one controller, `duration` s, served by a fresh emulator on a
 /// free port (`connections` is `Shared` or `PerUnit`).
@@ -22,7 +21,7 @@ fn hardware_scene(test: &str, duration: f64, connections: &str) -> (LoadedScene,
     let path = dir.join("scene.ron");
     std::fs::write(&path, &text).unwrap();
     let loaded = scene::load(&path).unwrap();
-    let (drives, robot, _, framing) = hardware_backend::emulation(&loaded.scene).unwrap();
+    let (drives, robot, _, framing) = ferroclimb_emulator::from_scene(&loaded.scene).unwrap();
     let emulator = Emulator::start(&drives, robot, "127.0.0.1:0".parse().unwrap(), framing).unwrap();
     let text = text
         .replace("127.0.0.1:5502", &emulator.addr().to_string())
@@ -174,7 +173,7 @@ fn a_drive_reporting_its_own_fault_stops_the_robot() {
 fn the_adapter_reconnects_and_a_reset_resumes() {
     let (loaded, emulator) = hardware_scene("hw-reconnect", 3.0, "Shared");
     let addr = emulator.addr();
-    let (drives, robot, _, framing) = hardware_backend::emulation(&loaded.scene).unwrap();
+    let (drives, robot, _, framing) = ferroclimb_emulator::from_scene(&loaded.scene).unwrap();
     let mut sim = simulation(&loaded);
     steps(&mut sim, 100);
     drop(emulator);

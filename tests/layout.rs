@@ -11,9 +11,10 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The layers, lowest first; `ARCHITECTURE.md` states the same rule. A crate may depend on
-/// crates of a lower layer only: never on one of its own layer (so plugins never call each
-/// other) nor above it.
+/// The layers, lowest first; `ARCHITECTURE.md` states the same rule. A crate's
+/// `[dependencies]` may name crates of a lower layer only: never one of its own layer (so
+/// plugins never call each other, nor processes) nor above it. `[dev-dependencies]` are free:
+/// a test may wire any crates together.
 const LAYERS: &[&[&str]] = &[
     // Pure math and the message types: nothing of ours below them.
     &["ferroclimb-model", "ferroclimb-ipc"],
@@ -22,7 +23,9 @@ const LAYERS: &[&[&str]] = &[
     &["ferroclimb-core"],
     // The scene format, and the files written after a run.
     &["ferroclimb-scene", "ferroclimb-report"],
-    // ECS plugins, and the standalone processes beside them.
+    // Pure functions over a scene's data: the drives' register map.
+    &["ferroclimb-register-map"],
+    // ECS plugins (`plugins/`).
     &[
         "ferroclimb-plugin-control",
         "ferroclimb-sim-model",
@@ -30,11 +33,15 @@ const LAYERS: &[&[&str]] = &[
         "ferroclimb-record",
         "ferroclimb-bridge",
         "ferroclimb-hardware",
+    ],
+    // The facade, where a scene becomes an app; and the standalone processes (`tools/`), which
+    // are no ECS apps.
+    &[
+        "ferroclimb",
         "ferroclimb-logger",
         "ferroclimb-console",
+        "ferroclimb-emulator",
     ],
-    // The facade: a scene becomes an app.
-    &["ferroclimb"],
     // The CLI.
     &["ferroclimb-cli"],
 ];
@@ -53,8 +60,8 @@ fn members() -> Vec<PathBuf> {
     dirs
 }
 
-/// A manifest's package name and the names of its ferroclimb dependencies (normal, dev and
-/// build), with the section each is in.
+/// A manifest's package name and the names of its ferroclimb dependencies (normal and build),
+/// with the section each is in.
 fn manifest(dir: &Path) -> (String, Vec<(String, String)>) {
     let text = std::fs::read_to_string(dir.join("Cargo.toml")).unwrap();
     let (mut section, mut name, mut deps) = (String::new(), None, Vec::new());
@@ -63,10 +70,7 @@ fn manifest(dir: &Path) -> (String, Vec<(String, String)>) {
             section = line.to_string();
         } else if section == "[package]" && line.starts_with("name") {
             name = line.split('"').nth(1).map(String::from);
-        } else if section.ends_with("dependencies]")
-            && !section.starts_with("[workspace")
-            && line.starts_with("ferroclimb")
-        {
+        } else if (section == "[dependencies]" || section == "[build-dependencies]") && line.starts_with("ferroclimb") {
             let dep = line.split(['.', ' ', '=']).next().unwrap().to_string();
             deps.push((section.clone(), dep));
         }
@@ -94,10 +98,29 @@ fn every_crate_depends_only_on_the_layers_below_it() {
         seen.insert(name, ());
     }
     assert!(wrong.is_empty(), "layering broken:\n{}", wrong.join("\n"));
-    // The check saw the whole workspace (so a renamed manifest cannot slip past it).
+    // The check saw the whole workspace (so a renamed manifest cannot slip past it), and ECS
+    // plugins are exactly what `plugins/` holds.
     for name in LAYERS.iter().flat_map(|l| l.iter()) {
         assert!(seen.contains_key(*name), "{name} is in LAYERS but not in the workspace");
     }
+    let in_plugins: Vec<String> = members()
+        .into_iter()
+        .filter(|d| d.starts_with(root().join("plugins")))
+        .map(|d| manifest(&d).0)
+        .collect();
+    let plugin_layer = layer_of("ferroclimb-hardware").unwrap();
+    for name in &in_plugins {
+        assert_eq!(
+            layer_of(name),
+            Some(plugin_layer),
+            "{name} is under plugins/ but is no ECS plugin"
+        );
+    }
+    assert_eq!(
+        in_plugins.len(),
+        LAYERS[plugin_layer].len(),
+        "an ECS plugin outside plugins/"
+    );
 }
 
 /// Every file of the repository that a person or a tool reads as text.

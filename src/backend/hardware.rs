@@ -1,21 +1,8 @@
-//! `backend: Hardware(link: ..., drives: ...)`: the Modbus drive adapter, and the same scene
-//! entry as the emulator's inputs (the drive set and the robot it moves).
+//! `backend: Hardware(link: ..., drives: ...)`: the Modbus drive adapter. (The emulator, a
+//! process of its own, reads the same entry: `ferroclimb_emulator::from_scene`.)
 
-use std::net::SocketAddr;
-
-use ferroclimb_hardware::{
-    HardwareBackendPlugin,
-    emulator::{EmulatedRobot, Framing},
-};
-use ferroclimb_model::DiffDrive;
-use ferroclimb_scene::{
-    Scene,
-    schema::{
-        Backend, Part, SensorSpec,
-        hardware::{DriveSet, ModbusLink},
-    },
-    spawn,
-};
+use ferroclimb_hardware::HardwareBackendPlugin;
+use ferroclimb_scene::{Scene, schema::Backend};
 
 /// The drive adapter of `scene`, or `None` if its backend is not `Hardware`. With `pace`, the
 /// adapter keeps the tick on the wall clock itself.
@@ -27,65 +14,4 @@ pub fn plugin(scene: &Scene, pace: bool) -> Option<HardwareBackendPlugin> {
         hardware: (**hardware).clone(),
         pace,
     })
-}
-
-/// What `ferroclimb emulate drives` serves for a scene: its drive set, the robot, the
-/// scene's address and framing. An error if the scene has no hardware backend or uses a
-/// serial port (the emulator serves TCP).
-pub fn emulation(scene: &Scene) -> Result<(DriveSet, EmulatedRobot, SocketAddr, Framing), String> {
-    let Backend::Hardware(hw) = &scene.backend else {
-        return Err("the scene's backend is not Hardware(...); nothing to emulate".into());
-    };
-    let drives = hw.drives().ok_or("the drive set was not resolved")?.clone();
-    let (address, framing) = match &hw.link {
-        ModbusLink::Tcp { address, .. } => (address, Framing::Tcp),
-        ModbusLink::RtuOverTcp { address } => (address, Framing::RtuOverTcp),
-        ModbusLink::Rtu { device, .. } => {
-            return Err(format!(
-                "the scene's link is the serial port {device}; the emulator serves Modbus TCP and RTU over TCP (use link: RtuOverTcp(...) to emulate RTU framing)"
-            ));
-        }
-    };
-    let address: SocketAddr = address.parse().map_err(|e| format!("link address `{address}`: {e}"))?;
-    let robot = &scene.robot;
-    let driven = robot.wheel_pairs.iter().find_map(|p| match p {
-        Part::Inline(w) if w.driven => Some(w),
-        _ => None,
-    });
-    let driven = driven.ok_or("the robot has no driven wheel pair")?;
-    let legs = drives
-        .legs
-        .iter()
-        .map(|l| {
-            robot
-                .lift_legs
-                .iter()
-                .find_map(|p| match p {
-                    Part::Inline(leg) if leg.pair == l.pair => Some((leg.stroke.get(), leg.speed.get())),
-                    _ => None,
-                })
-                .unwrap_or((0.0, 0.0))
-        })
-        .collect();
-    let pose_noise_std = robot
-        .sensors
-        .iter()
-        .find_map(|s| match s {
-            SensorSpec::Pose { noise_std, .. } => Some(noise_std.get()),
-            _ => None,
-        })
-        .unwrap_or(0.0);
-    let emulated = EmulatedRobot {
-        drive: DiffDrive {
-            wheel_radius: driven.radius.get(),
-            half_track: driven.track.get() / 2.0,
-        },
-        d: robot.body.centroid_offset.get(),
-        start: spawn::pose(&robot.initial_pose),
-        legs,
-        pose_noise_std,
-        seed: scene.run.seed,
-        dt: scene.run.dt.get(),
-    };
-    Ok((drives, emulated, address, framing))
 }

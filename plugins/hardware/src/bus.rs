@@ -14,7 +14,7 @@ use tokio_modbus::{
     prelude::SlaveContext,
 };
 
-use crate::map::{Read, ReadBack, Words};
+use ferroclimb_register_map::{Read, ReadBack, Words};
 
 pub use tokio_modbus::ExceptionCode as ModbusException;
 

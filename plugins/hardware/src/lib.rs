@@ -1,6 +1,6 @@
 //! The hardware backend: the robot's six wheel drives, three lift-leg actuators and its
-//! localiser over Modbus TCP or RTU, and `emulator`, a drive set that serves the same
-//! register map for tests and for running the whole stack on one machine.
+//! localiser over Modbus TCP or RTU. (`ferroclimb-emulator`, a standalone process, serves the
+//! same register map for tests and for running the whole stack on one machine.)
 //!
 //! Owns the bus and the drives' state (missed answers, enable, fault bits). It reads wheel
 //! speed and lift-leg set-points after the safe-state guard and writes encoders, leg
@@ -8,11 +8,10 @@
 //! stops answering, answers wrongly or reports a fault latches `FaultCause::Drive` naming its
 //! unit; the guard then commands the safe state, which this backend writes to every drive
 //! that still answers (wheels 0, legs hold). The register map is the scene's
-//! (`ferroclimb_scene::drives`): a user maps their own drives in data.
+//! (`ferroclimb_scene::schema::hardware`, encoded by `ferroclimb_register_map`): a user maps
+//! their own drives in data.
 
 pub mod bus;
-pub mod emulator;
-pub mod map;
 
 use std::time::{Duration, Instant};
 
@@ -24,10 +23,9 @@ use ferroclimb_core::{
 };
 use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Hardware, SideName};
 
-use crate::{
-    bus::{Bus, Exchange},
-    map::{Read, ReadBack, decode, encode},
-};
+use ferroclimb_register_map::{self as map, Read, ReadBack, decode, encode};
+
+use crate::bus::{Bus, Exchange};
 
 /// Drives the robot's hardware over Modbus. The scene's `Hardware` backend entry.
 #[derive(Clone, Debug)]

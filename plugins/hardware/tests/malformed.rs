@@ -7,10 +7,8 @@ use std::{
     time::Duration,
 };
 
-use ferroclimb_hardware::{
-    bus::{Bus, Exchange, ModbusException, UnitError},
-    map::Read,
-};
+use ferroclimb_hardware::bus::{Bus, Exchange, ModbusException, UnitError};
+use ferroclimb_register_map::Read;
 use ferroclimb_scene::schema::hardware::{Connections, ModbusLink, Table};
 
 /// Serves Modbus TCP on a free port, answering each request frame with `answer(frame)`
@@ -144,7 +142,7 @@ fn a_write_echo_for_other_registers_is_malformed() {
         format: ferroclimb_scene::schema::hardware::Format::I16,
         scale: ferroclimb_scene::values::Positive::new(0.01).unwrap(),
     };
-    let words = ferroclimb_hardware::map::encode(&field, 1.0, false).unwrap();
+    let words = ferroclimb_register_map::encode(&field, 1.0, false).unwrap();
     let ex = Exchange {
         unit: 1,
         writes: vec![(1, words)],

@@ -10,8 +10,7 @@ use std::{
 };
 
 use ferroclimb::{
-    backend::hardware as hardware_backend,
-    hardware::{Adapter, emulator::Emulator},
+    hardware::Adapter,
     scene::{
         self,
         schema::{
@@ -20,11 +19,12 @@ use ferroclimb::{
         },
     },
 };
+use ferroclimb_emulator::Emulator;
 
 /// Runs the benchmark for the scene's drive set.
 pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
-    let (drives, robot, _, framing) = hardware_backend::emulation(&loaded.scene)?;
+    let (drives, robot, _, framing) = ferroclimb_emulator::from_scene(&loaded.scene)?;
     let Backend::Hardware(hw) = &loaded.scene.backend else {
         return Err("not a hardware scene".into());
     };

@@ -276,9 +276,9 @@ fn console(
 fn emulate_drives(path: &std::path::Path, bind: Option<std::net::SocketAddr>) -> Result<(), String> {
     use std::sync::atomic::{AtomicBool, Ordering};
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
-    let (drives, robot, address, framing) = ferroclimb::backend::hardware::emulation(&loaded.scene)?;
+    let (drives, robot, address, framing) = ferroclimb_emulator::from_scene(&loaded.scene)?;
     let bind = bind.unwrap_or(address);
-    let emulator = ferroclimb::hardware::emulator::Emulator::start(&drives, robot, bind, framing)
+    let emulator = ferroclimb_emulator::Emulator::start(&drives, robot, bind, framing)
         .map_err(|e| format!("cannot serve on {bind}: {e}"))?;
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     let flag = stop.clone();

@@ -97,10 +97,8 @@ fn emulate_refuses_a_scene_without_hardware() {
 /// A wheel drive's measured speed, read over Modbus beside the adapter.
 fn wheel_speed(addr: &str) -> f64 {
     use ferroclimb::{
-        hardware::{
-            bus::{Bus, Exchange},
-            map,
-        },
+        hardware::bus::{Bus, Exchange},
+        register_map as map,
         scene::{
             self,
             schema::{Backend, hardware::ModbusLink},

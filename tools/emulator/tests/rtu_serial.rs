@@ -11,12 +11,10 @@ use std::{
     time::Duration,
 };
 
-use ferroclimb_hardware::{
-    bus::{Bus, Exchange},
-    emulator::{EmulatedRobot, Emulator, Framing},
-    map::{self, Read as RegisterRead},
-};
+use ferroclimb_emulator::{EmulatedRobot, Emulator, Framing};
+use ferroclimb_hardware::bus::{Bus, Exchange};
 use ferroclimb_model::{DiffDrive, Pose};
+use ferroclimb_register_map::{self as map, Read as RegisterRead};
 use ferroclimb_scene::schema::hardware::{DriveSet, ModbusLink, Parity};
 
 fn drive_set() -> DriveSet {

@@ -8,6 +8,9 @@
 //! unknown registers answer IllegalDataAddress. A new session — every drive disabled, then
 //! one enabled — starts from the scene's start pose, as if the operator had carried the
 //! robot back. Faults can be switched on for tests (`EmulatorFaults`).
+//!
+//! A standalone process (`ferroclimb emulate drives`), not an ECS plugin: it stands where the
+//! robot's drives would, on the far side of the bus from `ferroclimb-hardware`.
 
 use std::{
     collections::{BTreeMap, BTreeSet},
@@ -24,7 +27,11 @@ use ferroclimb_model::{DiffDrive, Pose, noise::NoiseSource, platform::kinematics
 use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Field, SideName, Table};
 use tokio_modbus::{ExceptionCode, Request, Response, SlaveRequest, server::Service};
 
-use crate::map::{decode, encode};
+use ferroclimb_register_map::{decode, encode};
+
+mod scene;
+
+pub use scene::from_scene;
 
 /// The robot the emulator moves.
 #[derive(Clone, Debug)]
