@@ -138,7 +138,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
     if is_ctrl {
         let dir = args.out.ok_or("the controller process needs --out")?;
         std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| e.to_string())?;
-        crate::save_weights(&dir, &result)?;
+        crate::cmd::run::save_weights(&dir, &result)?;
         trace_file::write(&trace_path(&dir, run), &result).map_err(|e| e.to_string())?;
     }
     Ok(faulted)
@@ -170,7 +170,7 @@ impl Member {
 /// writes the outputs (and leaves each run's `<run>.mcap` when the deployment logs).
 pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Result<(), String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
-    let dir = crate::output_dir(&loaded, out);
+    let dir = crate::cmd::run::output_dir(&loaded, out);
     std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the ferroclimb executable: {e}"))?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -271,7 +271,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
         traces.push(trace_file::read(&trace_path(&dir, &p.name))?);
     }
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
-    crate::print_summary(crate::write(loaded, dir, traces)?)
+    crate::cmd::run::print_summary(crate::cmd::run::write(loaded, dir, traces)?)
 }
 
 /// Waits for the logger's `ready` line.

@@ -19,6 +19,22 @@ use ferroclimb::ipc::{
 const STATE_BYTES: usize = std::mem::size_of::<RobotState>();
 const COMMAND_BYTES: usize = std::mem::size_of::<ActuatorCommand>();
 
+/// The far end of `bench-ipc` (started by it as `ferroclimb echo KIND`).
+pub fn echo(
+    kind: &str,
+    prefix: Option<String>,
+    path: Option<std::path::PathBuf>,
+    rounds: u64,
+    bytes: usize,
+) -> Result<(), String> {
+    match kind {
+        "iox" => echo_iox(&prefix.unwrap_or_default(), rounds),
+        "camera" => echo_camera(&prefix.unwrap_or_default(), rounds),
+        "uds" => echo_uds(&path.unwrap_or_default(), rounds, bytes),
+        other => Err(format!("unknown echo `{other}`; expected iox, camera or uds")),
+    }
+}
+
 /// The echo side of the raw iceoryx2 ping-pong: answers state k with command k.
 pub fn echo_iox(prefix: &str, rounds: u64) -> Result<(), String> {
     let topics = TopicSet::new(prefix);

@@ -83,7 +83,7 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
     let mut e2e = Vec::new();
     for _ in 0..runs.clamp(1, 10) {
         let t0 = Instant::now();
-        black_box(crate::execute(path, Some(dir.clone()))?);
+        black_box(crate::cmd::run::execute(path, Some(dir.clone()))?);
         e2e.push(t0.elapsed().as_nanos() as f64);
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -1,0 +1,230 @@
+//! The command line: every command and its options, as clap parses them.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "ferroclimb", version, about = "Run and inspect ferroclimb scenes")]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// Run every controller of a scene and write CSVs, metrics.json and plots.
+    Run {
+        /// The scene file.
+        scene: PathBuf,
+        /// Output folder (default: the scene's run.output, else out/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run the scene as the processes of its deployment section (default: logger, controller
+    /// and simulator per run) joined by iceoryx2, and write the same outputs as `run`.
+    Launch {
+        /// The scene file.
+        scene: PathBuf,
+        /// Output folder (default as for `run`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Longest wait for a peer's message, ms (default: the deployment's link_timeout_ms).
+        #[arg(long)]
+        timeout_ms: Option<u64>,
+    },
+    /// One process of a launched deployment (started by `launch`, or by hand to restart one).
+    #[command(hide = true)]
+    Process {
+        /// `sim`, `ctrl` or `log`.
+        role: String,
+        /// The scene file.
+        scene: PathBuf,
+        /// The planned run this process plays a part of.
+        #[arg(long)]
+        run: String,
+        /// The deployment's topic prefix.
+        #[arg(long)]
+        prefix: String,
+        /// The process's name in status and heartbeats (default: the role).
+        #[arg(long)]
+        name: Option<String>,
+        /// Where the controller writes its trace and weights.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Longest wait for a peer's message, ms (default: the deployment's link_timeout_ms).
+        #[arg(long)]
+        timeout_ms: Option<u64>,
+    },
+    /// Ask every process of a running deployment to leave its safe state. The backend then
+    /// waits for a command produced after the reset before it moves again.
+    Reset {
+        /// The deployment's prefix (`<scene>/<run>/<launcher pid>` for `launch`).
+        #[arg(long)]
+        prefix: String,
+    },
+    /// Check a scene: parse, resolve includes, validate.
+    Check {
+        /// The scene file.
+        scene: PathBuf,
+    },
+    /// Scene tools.
+    Scene {
+        #[command(subcommand)]
+        command: SceneCommand,
+    },
+    /// Serve the operator console: a web page to set the preset path and speed, start, pause,
+    /// stop and reset runs and watch the robot live; Foxglove's WebSocket protocol beside it.
+    Console {
+        /// The scene whose robot and controller the runs use.
+        #[arg(default_value = "scenes/console.ron")]
+        scene: PathBuf,
+        /// Port on 127.0.0.1 (0 picks a free one).
+        #[arg(long, default_value_t = 8080)]
+        port: u16,
+        /// Serve on this address instead of loopback (e.g. 0.0.0.0:8080): the page can start
+        /// and stop the robot, so only on a network you trust.
+        #[arg(long)]
+        bind: Option<std::net::SocketAddr>,
+        /// Port on 127.0.0.1 for Foxglove's WebSocket protocol (0 picks a free one).
+        #[arg(long, default_value_t = 8765)]
+        foxglove_port: u16,
+        /// Do not serve Foxglove.
+        #[arg(long)]
+        no_foxglove: bool,
+        /// Where runs write their outputs.
+        #[arg(long, default_value = "out/console")]
+        out: PathBuf,
+    },
+    /// Stand in for hardware on this machine.
+    Emulate {
+        #[command(subcommand)]
+        command: EmulateCommand,
+    },
+    /// Benchmark the link: the framework's closed-loop tick between processes, a raw iceoryx2
+    /// ping-pong and a Unix-socket ping-pong (build with --release).
+    BenchIpc {
+        /// The scene whose first run is launched for the framework's tick.
+        #[arg(default_value = "scenes/paper_platform.ron")]
+        scene: PathBuf,
+        /// Round trips of each ping-pong.
+        #[arg(long, default_value_t = 20_000)]
+        rounds: u64,
+    },
+    /// Benchmark the hardware adapter's Modbus TCP over loopback against the emulated drives:
+    /// a raw tokio-modbus round trip, one tick's I/O for every unit (shared connection and
+    /// one per unit), and the highest control rate held (build with --release).
+    BenchModbus {
+        /// A scene with a Hardware(...) backend.
+        #[arg(default_value = "scenes/paper_platform_hw.ron")]
+        scene: PathBuf,
+        /// Ticks of each timing.
+        #[arg(long, default_value_t = 5_000)]
+        rounds: u64,
+    },
+    /// The far end of a `bench-ipc` ping-pong (started by it).
+    #[command(hide = true)]
+    Echo {
+        /// `iox`, `camera` or `uds`.
+        kind: String,
+        /// Topic prefix (iox, camera).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Socket path (uds).
+        #[arg(long)]
+        path: Option<PathBuf>,
+        /// Round trips.
+        #[arg(long)]
+        rounds: u64,
+        /// Bytes of each message (uds).
+        #[arg(long, default_value_t = 0)]
+        bytes: usize,
+    },
+    /// Processes (mode, heartbeat, fault) and topic rates of running deployments.
+    Top {
+        /// One deployment's prefix (default: every deployment in shared memory).
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Sampling window, ms.
+        #[arg(long, default_value_t = 1000)]
+        window_ms: u64,
+        /// Repeat until interrupted.
+        #[arg(long)]
+        watch: bool,
+    },
+    /// Live topics of a running deployment.
+    Topic {
+        #[command(subcommand)]
+        command: TopicCommand,
+    },
+    /// Read MCAP logs written by `launch`.
+    Log {
+        #[command(subcommand)]
+        command: LogCommand,
+    },
+    /// Benchmark the control tick and a whole run (build with --release).
+    Bench {
+        /// The scene whose first controller is benchmarked.
+        #[arg(default_value = "scenes/paper_platform.ron")]
+        scene: PathBuf,
+        /// Repetitions of the whole-run benchmarks.
+        #[arg(long, default_value_t = 30)]
+        runs: usize,
+    },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum TopicCommand {
+    /// Print a topic's messages as JSON lines.
+    Echo {
+        /// state, command, status, heartbeat or reset.
+        topic: String,
+        /// The deployment's prefix (`<scene>/<run>/<launcher pid>` for `launch`).
+        #[arg(long)]
+        prefix: String,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+        /// Stop after this long without a message, ms.
+        #[arg(long, default_value_t = 2000)]
+        idle_ms: u64,
+    },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum LogCommand {
+    /// Topics, message counts, rates and duration of a log.
+    Info {
+        /// The MCAP file.
+        file: PathBuf,
+    },
+    /// One topic of a log as CSV.
+    Csv {
+        /// The MCAP file.
+        file: PathBuf,
+        /// The topic (state, command, status, heartbeat, reset).
+        topic: String,
+    },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum EmulateCommand {
+    /// Serve the scene's drive register map over Modbus with emulated motors and platform
+    /// kinematics, until Ctrl-C.
+    Drives {
+        /// A scene with a Hardware(...) backend.
+        scene: PathBuf,
+        /// Address to serve on (default: the scene's link address; port 0 picks a free one).
+        #[arg(long)]
+        bind: Option<std::net::SocketAddr>,
+    },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum SceneCommand {
+    /// Print the scene with includes inlined and every default written out.
+    Expand {
+        /// The scene file.
+        scene: PathBuf,
+    },
+}

@@ -1,0 +1,51 @@
+//! `ferroclimb log info | log csv` and `topic echo`: read an MCAP log, or a live topic.
+
+use std::path::Path;
+
+use crate::print_out;
+
+/// Topics, message counts, rates and duration of a log.
+pub(crate) fn info(path: &Path) -> Result<(), String> {
+    let info = ferroclimb_logger::info(path).map_err(|e| e.to_string())?;
+    println!(
+        "{}{}",
+        path.display(),
+        if info.truncated {
+            " (cut short: read up to its last complete chunk)"
+        } else {
+            ""
+        }
+    );
+    let (mut first, mut last) = (u64::MAX, 0u64);
+    for (topic, t) in &info.topics {
+        let span = (t.span_ns.1 - t.span_ns.0) as f64 * 1e-9;
+        let rate = if span > 0.0 {
+            (t.count.saturating_sub(1)) as f64 / span
+        } else {
+            0.0
+        };
+        println!("  {topic:<10} {:>8} messages  {rate:>10.1} Hz", t.count);
+        first = first.min(t.span_ns.0);
+        last = last.max(t.span_ns.1);
+    }
+    if first <= last {
+        println!("  duration {:.3} s", (last - first) as f64 * 1e-9);
+    }
+    Ok(())
+}
+
+/// One topic of a log as CSV on stdout.
+pub(crate) fn csv(path: &Path, topic: &str) -> Result<(), String> {
+    ferroclimb_logger::csv(path, topic)
+        .map_err(|e| e.to_string())
+        .and_then(|t| print_out(&t))
+}
+
+/// Prints the messages of a live topic as JSON lines.
+pub(crate) fn echo(topic: &str, prefix: String, count: Option<u64>, idle_ms: u64) -> Result<(), String> {
+    let topics = ferroclimb::ipc::TopicSet::new(prefix);
+    let idle = std::time::Duration::from_millis(idle_ms);
+    ferroclimb_logger::echo(&topics, topic, count, idle, |line| println!("{line}"))
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}

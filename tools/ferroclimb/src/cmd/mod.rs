@@ -1,0 +1,13 @@
+//! One module per command.
+
+pub(crate) mod bench;
+pub(crate) mod bench_ipc;
+pub(crate) mod bench_modbus;
+pub(crate) mod check;
+pub(crate) mod console;
+pub(crate) mod emulate;
+pub(crate) mod launch;
+pub(crate) mod log;
+pub(crate) mod reset;
+pub(crate) mod run;
+pub(crate) mod top;

@@ -1,0 +1,163 @@
+//! `ferroclimb run`: every controller of a scene in this process, and the outputs of a run
+//! (CSVs, metrics.json, plots, the claims) that `launch` writes the same way.
+
+use std::path::PathBuf;
+
+use ferroclimb::{
+    FinishedRun,
+    report::{self, ControllerMetrics},
+    scene::{self, LoadedScene},
+};
+
+/// The output folder: `--out`, else the scene's `run.output`, else `out/<scene name>`.
+pub(crate) fn output_dir(loaded: &LoadedScene, out: Option<PathBuf>) -> PathBuf {
+    out.unwrap_or_else(|| {
+        let configured = &loaded.scene.run.output;
+        if configured.is_empty() {
+            PathBuf::from("out").join(&loaded.scene.name)
+        } else {
+            PathBuf::from(configured)
+        }
+    })
+}
+
+/// A finished `ferroclimb run`: the scene, each controller's run and the files written.
+pub(crate) struct Executed {
+    loaded: LoadedScene,
+    runs: Vec<FinishedRun>,
+    outputs: report::Outputs,
+    dir: PathBuf,
+}
+
+/// Loads the scene, runs every controller in this process and writes the outputs.
+pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Executed, String> {
+    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let dir = output_dir(&loaded, out);
+    tracing::info!(scene = %loaded.scene.name, out = %dir.display(), "running");
+    let runs = ferroclimb::run_scene(&loaded.scene).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    for r in &runs {
+        save_weights(&dir, r)?;
+    }
+    write(loaded, dir, runs)
+}
+
+/// Learned CNN weights, so a later scene can start from them (`init: File(...)`).
+pub(crate) fn save_weights(dir: &std::path::Path, r: &FinishedRun) -> Result<(), String> {
+    if let Some((shape, weights)) = &r.learned {
+        let path = dir.join(format!("{}_weights.ron", r.name));
+        report::csv::write_atomic(&path, scene::weights::weights_text(weights, shape).as_bytes())
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Writes the CSVs, metrics.json, plots and the expanded scene for finished runs.
+pub(crate) fn write(loaded: LoadedScene, dir: PathBuf, runs: Vec<FinishedRun>) -> Result<Executed, String> {
+    let s = &loaded.scene;
+    let g = scene::spawn::surface_gravity(s);
+    let outputs = report::write_outputs(
+        &dir,
+        &s.name,
+        s.run.dt.get(),
+        s.robot.body.centroid_offset.get(),
+        &runs,
+        &scene::expand(s),
+        [g.x, g.y, g.z],
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(Executed {
+        loaded,
+        runs,
+        outputs,
+        dir,
+    })
+}
+
+/// Runs every controller of the scene in this process, writes the outputs, prints the summary.
+pub(crate) fn run(path: &std::path::Path, out: Option<PathBuf>) -> Result<(), String> {
+    print_summary(execute(path, out)?)
+}
+
+/// What `run` and `launch` print: a line per run, the claims, and the faults as the error.
+pub(crate) fn print_summary(executed: Executed) -> Result<(), String> {
+    let Executed {
+        loaded,
+        runs,
+        outputs,
+        dir,
+    } = executed;
+    let s = &loaded.scene;
+    println!("scene `{}`: {} run(s), output in {}", s.name, runs.len(), dir.display());
+    let show = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.3} s"));
+    let num = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{v:.2e}"));
+    for r in &runs {
+        match &outputs.controllers[&r.name] {
+            ControllerMetrics::Platform(m) => {
+                let st = |sig: &str| show(m.settling_at(sig, 0.01).and_then(report::Settling::time));
+                println!(
+                    "  {:<24} {} ticks, t(|e|<0.01): x_e {}, y_e {}, θ_e {}; d̂ end {:.5} m; HFrms>50Hz v {:.2e}, ω {:.2e}",
+                    r.name,
+                    m.ticks,
+                    st("x_e"),
+                    st("y_e"),
+                    st("theta_e"),
+                    m.d_hat_final.unwrap_or(f64::NAN),
+                    m.hf_rms_above_50hz["v"],
+                    m.hf_rms_above_50hz["omega"],
+                );
+            }
+            ControllerMetrics::Arm(m) => println!(
+                "  {:<24} {} ticks, t(max|e|<0.01) {}, t(max|e|<0.001) {}; max|e| on [0,0.5] s {}, after 0.5 s {}, after 1 s {}; \
+                 RMS e [1,10] s {} / {}; TV τ [1,10] s {} / {}",
+                r.name,
+                m.ticks,
+                show(m.settling_at("e", 0.01)),
+                show(m.settling_at("e", 0.001)),
+                num(m.max_error_until_0_5s),
+                num(m.max_error_after_0_5s),
+                num(m.max_error_after_1s),
+                num(m.rms_error_1_10s["e2"]),
+                num(m.rms_error_1_10s["e3"]),
+                num(m.total_variation_tau_1_10s["tau2"]),
+                num(m.total_variation_tau_1_10s["tau3"]),
+            ),
+        }
+        if let Some(c) = outputs.crossing.get(&r.name) {
+            let physics = format!(
+                "max slip down {:.1} mm; max gap on the wall {:.1} mm; max lift {:.1} mm",
+                c.max_slip_down_m * 1e3,
+                c.max_gap_on_wall_m * 1e3,
+                c.max_lift_m * 1e3
+            );
+            match c.min_adhesion_margin {
+                Some(margin) => {
+                    let crossed = match c.crossing_time_s {
+                        Some(t) if c.crossings > 0 => {
+                            format!("{} obstacle(s) crossed, the first in {t:.3} s", c.crossings)
+                        }
+                        _ => "no obstacle crossed".to_string(),
+                    };
+                    println!(
+                        "  {:<24} crossing: {crossed}; min adhesion margin {margin:.2}; {physics}; ends {}",
+                        "", c.final_phase
+                    );
+                }
+                None => println!("  {:<24} physics: {physics}", ""),
+            }
+        }
+    }
+    if !outputs.claims.is_empty() {
+        println!();
+        print!("{}", report::table(&outputs.claims));
+    }
+    let faults: Vec<String> = runs
+        .iter()
+        .filter_map(|r| r.fault.as_ref().map(|f| format!("controller `{}`: {f}", r.name)))
+        .collect();
+    if faults.is_empty() {
+        Ok(())
+    } else {
+        Err(faults.join("; "))
+    }
+}
