@@ -1,0 +1,241 @@
+//! The controller's end of the link: takes state k in Sense (and the operator's commands and
+//! resets), publishes command k and the telemetry in World.
+
+use std::time::{Duration, Instant};
+
+use bevy_ecs::prelude::*;
+use ferroclimb_core::{
+    ControlClock, FaultCause, Safety,
+    platform::{CrossingTelemetry, OperatorReset, PlatformTelemetry, ReferenceClock},
+    robot::{
+        ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
+        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
+    },
+};
+use ferroclimb_ipc::{
+    ActuatorCommand, IpcError, OperatorCommand, Reset, RobotState, Telemetry, TopicSet,
+    messages::{operator, telemetry},
+    node::{open_node, publisher, subscriber},
+    topics::{COMMAND, OPERATOR, RESET, STATE, TELEMETRY},
+};
+use iceoryx2::{
+    port::{publisher::Publisher, subscriber::Subscriber},
+    prelude::*,
+};
+
+use crate::{
+    LinkClock, LinkSettings, stamp_ns,
+    status::StatusPort,
+    wait::{await_newest, await_seq, received, reset_requested},
+};
+
+/// The controller's end of the link.
+pub(crate) struct CtrlLink {
+    state: Subscriber<ipc::Service, RobotState, ()>,
+    command: Publisher<ipc::Service, ActuatorCommand, ()>,
+    reset: Subscriber<ipc::Service, Reset, ()>,
+    operator: Subscriber<ipc::Service, OperatorCommand, ()>,
+    telemetry: Publisher<ipc::Service, Telemetry, ()>,
+    status: StatusPort,
+    timeout: Duration,
+    clock: LinkClock,
+    _node: Node<ipc::Service>,
+}
+
+pub(crate) fn ctrl_link(topics: &TopicSet, settings: &LinkSettings) -> Result<CtrlLink, IpcError> {
+    let node = open_node(&format!("ferroclimb-{}", settings.process))?;
+    let state = subscriber::<RobotState>(&node, topics, &STATE)?;
+    let reset = subscriber::<Reset>(&node, topics, &RESET)?;
+    let operator = subscriber::<OperatorCommand>(&node, topics, &OPERATOR)?;
+    let command = publisher::<ActuatorCommand>(&node, topics, &COMMAND)?;
+    let telemetry = publisher::<Telemetry>(&node, topics, &TELEMETRY)?;
+    let status = StatusPort::open(&node, topics, &settings.process)?;
+    Ok(CtrlLink {
+        state,
+        command,
+        reset,
+        operator,
+        telemetry,
+        status,
+        timeout: settings.timeout,
+        clock: settings.clock,
+        _node: node,
+    })
+}
+
+pub(crate) fn ctrl_status(mut link: NonSendMut<CtrlLink>, safety: Res<Safety>, clock: Res<ControlClock>) {
+    link.status.update(&safety, &clock);
+}
+
+type MeasuredQueries<'w, 's> = (
+    Query<'w, 's, &'static mut PoseMeasurement>,
+    Query<'w, 's, (&'static Wheel, &'static mut WheelSpeed)>,
+    Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
+    Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
+    Query<'w, 's, (&'static ArmJoint, &'static mut JointState)>,
+    Query<'w, 's, &'static mut LidarRange>,
+    Query<'w, 's, &'static mut ImuMeasurement>,
+);
+
+/// Sense (controller): takes a reset, then waits for state k and writes it into the
+/// measurement components. On the wall clock it takes the newest state and its clock jumps to
+/// that state's tick.
+pub(crate) fn apply_state(
+    link: NonSend<CtrlLink>,
+    (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
+    mut clock: ResMut<ControlClock>,
+    safety: Res<Safety>,
+    (operator, mut path): (Option<ResMut<OperatorReset>>, Option<ResMut<ReferenceClock>>),
+) {
+    if reset_requested(&link.reset) {
+        safety.request_reset();
+        if let Some(mut operator) = operator {
+            operator.pending = true;
+        }
+    }
+    while let Ok(Some(c)) = link.operator.receive() {
+        let by = c.by.as_str().to_string();
+        tracing::warn!(action = c.action, by = %by, "operator command");
+        match c.action {
+            operator::PAUSE | operator::RESUME => match path.as_mut() {
+                Some(p) => p.held = c.action == operator::PAUSE,
+                None => tracing::error!("no platform path to pause or resume; ignored"),
+            },
+            operator::STOP => safety.report(FaultCause::OperatorStop { by }, &clock),
+            other => tracing::error!(action = other, "unknown operator command ignored"),
+        }
+    }
+    let k = clock.tick;
+    let got = match link.clock {
+        LinkClock::Lockstep => await_seq(&link.state, |s: &RobotState| s.seq, k, link.timeout, || {}),
+        LinkClock::WallClock { .. } => await_newest(
+            &link.state,
+            |s: &RobotState| s.seq,
+            (k, k),
+            Instant::now() + link.timeout,
+            || {},
+        ),
+    };
+    let Some(s) = received(got, STATE.name, link.timeout, &safety, &clock) else {
+        return;
+    };
+    clock.tick = s.seq;
+    for mut p in &mut poses {
+        p.0 = s.pose.into();
+    }
+    for (w, mut speed) in &mut wheels {
+        speed.0 = s.wheel_speed[w.pair.wheel_slot(w.side)];
+    }
+    for (l, mut ext) in &mut legs {
+        ext.0 = s.lift_leg_extension[l.pair.slot()];
+    }
+    for (m, mut gap, pull) in &mut magnets {
+        gap.0 = s.magnet_gap[m.pair.wheel_slot(m.side)];
+        if let Some(mut pull) = pull {
+            pull.0 = s.magnet_pull[m.pair.wheel_slot(m.side)];
+        }
+    }
+    for mut range in &mut lidars {
+        range.0 = (s.lidar_valid == 1).then_some(s.lidar_range);
+    }
+    if s.imu_valid == 1 {
+        for mut imu in &mut imus {
+            imu.gyro.copy_from_slice(&s.imu[..3]);
+            imu.accel.copy_from_slice(&s.imu[3..]);
+        }
+    }
+    for (j, mut state) in &mut joints {
+        if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
+            *state = JointState {
+                q: s.joint_q[i],
+                dq: s.joint_dq[i],
+            };
+        }
+    }
+}
+
+type SetPointQueries<'w, 's> = (
+    Query<'w, 's, (&'static Wheel, &'static WheelSpeedCommand)>,
+    Query<'w, 's, (&'static LiftLeg, &'static LiftLegTarget)>,
+    Query<'w, 's, (&'static ArmJoint, &'static ArmJointCommand)>,
+    Query<'w, 's, (&'static Magnet, &'static MagnetCommand)>,
+);
+
+type TelemetryInputs<'w, 's> = (
+    Query<'w, 's, &'static PlatformTelemetry>,
+    Option<Res<'w, CrossingTelemetry>>,
+    Option<Res<'w, ReferenceClock>>,
+);
+
+/// World (controller): this tick's set-points, after the safe-state guard, as command k, and
+/// the platform controller's telemetry.
+pub(crate) fn publish_command(
+    link: NonSend<CtrlLink>,
+    (wheels, legs, joints, magnets): SetPointQueries,
+    clock: Res<ControlClock>,
+    safety: Res<Safety>,
+    (platform, crossing, path): TelemetryInputs,
+) {
+    if let Ok(p) = platform.single() {
+        let mut t = Telemetry {
+            seq: clock.tick,
+            stamp_ns: stamp_ns(&clock),
+            pose_d: [0.0; 3],
+            error: [0.0; 3],
+            twist: [0.0; 2],
+            d_hat: 0.0,
+            path_time: path.as_ref().map_or(clock.now(), |p| p.ticks as f64 * clock.dt()),
+            margin: crossing.as_ref().map_or(0.0, |c| c.margin),
+            crossing_phase: crossing.as_ref().map_or(0, |c| {
+                let (kind, pair) = ferroclimb_core::trace::phase_code(c.phase);
+                u32::from(kind) | u32::from(pair) << 8
+            }),
+            flags: if path.as_ref().is_some_and(|p| p.held) {
+                telemetry::PAUSED
+            } else {
+                0
+            },
+        };
+        if let Some(s) = &p.0 {
+            t.pose_d = s.reference.pose.into();
+            t.error = s.step.error.into();
+            t.twist = [s.step.twist.v, s.step.twist.omega];
+            t.d_hat = s.d_hat_used;
+            t.flags |= telemetry::STEPPED;
+        }
+        if let Err(e) = link.telemetry.send_copy(t) {
+            tracing::debug!("telemetry not published: {e:?}");
+        }
+    }
+    let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(&clock));
+    for (w, cmd) in &wheels {
+        c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;
+    }
+    for (l, target) in &legs {
+        c.lift_leg_target[l.pair.slot()] = target.0;
+    }
+    for (m, cmd) in &magnets {
+        if !cmd.engaged {
+            c.magnets_released |= 1 << m.pair.wheel_slot(m.side);
+        }
+    }
+    for (j, cmd) in &joints {
+        if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
+            match *cmd {
+                ArmJointCommand::Torque(t) => c.joint_torque[i] = t,
+                ArmJointCommand::Hold(q) => {
+                    c.joint_hold_q[i] = q;
+                    c.joint_hold_mask |= 1 << i;
+                }
+            }
+        }
+    }
+    if let Err(e) = link.command.send_copy(c) {
+        safety.report(
+            FaultCause::Link {
+                message: format!("cannot publish command: {e:?}"),
+            },
+            &clock,
+        );
+    }
+}

@@ -1,0 +1,280 @@
+//! The simulator's (or hardware adapter's) end of the link: publishes state k in Estimate,
+//! takes command k in Actuate.
+
+use std::time::{Duration, Instant};
+
+use bevy_ecs::prelude::*;
+use ferroclimb_core::{
+    ControlClock, FaultCause, Safety,
+    robot::{
+        ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
+        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
+    },
+};
+use ferroclimb_ipc::{
+    ActuatorCommand, IpcError, Reset, RobotState, TopicSet,
+    node::{open_node, publisher, subscriber},
+    topics::{COMMAND, RESET, STATE},
+};
+use iceoryx2::{
+    port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
+    prelude::*,
+};
+
+use crate::{
+    LinkClock, LinkSettings, stamp_ns,
+    status::StatusPort,
+    wait::{await_newest, await_seq, received, reset_requested, sleep_until},
+};
+
+/// The simulator's end of the link.
+pub(crate) struct SimLink {
+    state: Publisher<ipc::Service, RobotState, ()>,
+    command: Subscriber<ipc::Service, ActuatorCommand, ()>,
+    reset: Subscriber<ipc::Service, Reset, ()>,
+    status: StatusPort,
+    timeout: Duration,
+    clock: LinkClock,
+    /// Wall clock: when tick 0 was due (set when the first command arrives).
+    t0: Option<Instant>,
+    /// The tick whose command was applied last.
+    last_applied: Option<u64>,
+    /// The tick of the last reset: only commands answering later states are fresh.
+    reset_at: Option<u64>,
+    /// Ticks in a row without a fresh command (wall clock).
+    missed: u32,
+    round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
+    // Kept last so the ports drop first.
+    _node: Node<ipc::Service>,
+}
+
+/// Opens the simulator's ports (subscriber first, so no command can be missed).
+pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<SimLink, IpcError> {
+    let timeout = settings.timeout;
+    let round_trips = settings
+        .round_trips
+        .clone()
+        .map(|p| (p, Vec::with_capacity(1 << 16), Instant::now()));
+    let node = open_node(&format!("ferroclimb-{}", settings.process))?;
+    let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
+    let reset = subscriber::<Reset>(&node, topics, &RESET)?;
+    let state = publisher::<RobotState>(&node, topics, &STATE)?;
+    let status = StatusPort::open(&node, topics, &settings.process)?;
+    Ok(SimLink {
+        state,
+        command,
+        reset,
+        status,
+        timeout,
+        clock: settings.clock,
+        t0: None,
+        last_applied: None,
+        reset_at: None,
+        missed: 0,
+        round_trips,
+        _node: node,
+    })
+}
+
+impl Drop for SimLink {
+    fn drop(&mut self) {
+        if let Some((path, times, _)) = &self.round_trips {
+            let text: String = times.iter().map(|t| format!("{t}\n")).collect();
+            if let Err(e) = std::fs::write(path, text) {
+                tracing::error!(path = %path.display(), error = %e, "cannot write the round trips");
+            }
+        }
+    }
+}
+
+pub(crate) fn sim_status(mut link: NonSendMut<SimLink>, safety: Res<Safety>, clock: Res<ControlClock>) {
+    link.status.update(&safety, &clock);
+}
+
+type StateQueries<'w, 's> = (
+    Query<'w, 's, &'static PoseMeasurement>,
+    Query<'w, 's, (&'static Wheel, &'static WheelSpeed)>,
+    Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension)>,
+    Query<'w, 's, (&'static Magnet, &'static MagnetGap, Option<&'static MagnetPull>)>,
+    Query<'w, 's, (&'static ArmJoint, &'static JointState)>,
+    Query<'w, 's, &'static LidarRange>,
+    Query<'w, 's, &'static ImuMeasurement>,
+);
+
+/// Estimate (simulator): the measurements of tick k as `RobotState` k.
+pub(crate) fn publish_state(
+    mut link: NonSendMut<SimLink>,
+    (poses, wheels, legs, magnets, joints, lidars, imus): StateQueries,
+    clock: Res<ControlClock>,
+    safety: Res<Safety>,
+) {
+    let mut s = RobotState::zeroed(clock.tick, stamp_ns(&clock));
+    if let Ok(p) = poses.single() {
+        s.pose = p.0.into();
+    }
+    for (w, speed) in &wheels {
+        s.wheel_speed[w.pair.wheel_slot(w.side)] = speed.0;
+    }
+    for (l, ext) in &legs {
+        s.lift_leg_extension[l.pair.slot()] = ext.0;
+    }
+    for (m, gap, pull) in &magnets {
+        s.magnet_gap[m.pair.wheel_slot(m.side)] = gap.0;
+        s.magnet_pull[m.pair.wheel_slot(m.side)] = pull.map_or(0.0, |p| p.0);
+    }
+    if let Some(range) = lidars.iter().find_map(|l| l.0) {
+        s.lidar_range = range;
+        s.lidar_valid = 1;
+    }
+    if let Some(imu) = imus.iter().next() {
+        s.imu[..3].copy_from_slice(&imu.gyro);
+        s.imu[3..].copy_from_slice(&imu.accel);
+        s.imu_valid = 1;
+    }
+    for (j, state) in &joints {
+        if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
+            s.joint_q[i] = state.q;
+            s.joint_dq[i] = state.dq;
+        }
+    }
+    if let (LinkClock::WallClock { .. }, Some(t0)) = (link.clock, link.t0) {
+        sleep_until(t0 + Duration::from_secs_f64(clock.tick as f64 * clock.dt));
+    }
+    if let Some((_, _, sent)) = &mut link.round_trips {
+        *sent = Instant::now();
+    }
+    if let Err(e) = link.state.send_copy(s) {
+        safety.report(
+            FaultCause::Link {
+                message: format!("cannot publish state: {e:?}"),
+            },
+            &clock,
+        );
+    }
+}
+
+type SetPoints<'w, 's> = (
+    Query<'w, 's, (&'static Wheel, &'static mut WheelSpeedCommand)>,
+    Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegTarget)>,
+    Query<'w, 's, (&'static ArmJoint, &'static mut ArmJointCommand)>,
+    Query<'w, 's, (&'static Magnet, &'static mut MagnetCommand)>,
+);
+
+/// Actuate (simulator): takes a reset, then waits for command k and applies it to the
+/// set-points.
+pub(crate) fn apply_command(
+    mut link: NonSendMut<SimLink>,
+    set_points: SetPoints,
+    clock: Res<ControlClock>,
+    safety: Res<Safety>,
+) {
+    if let Some(c) = take_command(&mut link, &clock, &safety) {
+        if let Some((_, times, sent)) = &mut link.round_trips {
+            times.push(sent.elapsed().as_nanos() as u64);
+        }
+        apply(&c, set_points);
+    }
+}
+
+/// Takes a reset, then waits for command k: the command to apply, or `None` (a fault stands,
+/// or none came). In lockstep a missing command is a stale-input fault; on the wall clock the
+/// wait ends when the next tick is due, and `watchdog_ticks` such ticks in a row are a
+/// watchdog fault.
+fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Option<ActuatorCommand> {
+    let k = clock.tick;
+    if reset_requested(&link.reset) {
+        // The latch clears at this tick's guard; command k may have been produced before the
+        // controller saw the reset, so only commands of later ticks are fresh.
+        safety.request_reset();
+        link.reset_at = Some(k);
+        link.missed = 0;
+    }
+    let publisher = &link.state;
+    let also = || {
+        let _ = publisher.update_connections();
+    };
+    let c = match link.clock {
+        LinkClock::Lockstep => {
+            if safety.is_faulted() {
+                return None;
+            }
+            let got = await_seq(&link.command, |c: &ActuatorCommand| c.seq, k, link.timeout, also);
+            received(got, COMMAND.name, link.timeout, safety, clock)?
+        }
+        LinkClock::WallClock { watchdog_ticks } => {
+            let due = link.t0.map_or(Instant::now() + link.timeout, |t0| {
+                t0 + Duration::from_secs_f64((k + 1) as f64 * clock.dt)
+            });
+            let min = [link.last_applied, link.reset_at]
+                .into_iter()
+                .flatten()
+                .max()
+                .map_or(0, |s| s + 1);
+            let got = await_newest(&link.command, |c: &ActuatorCommand| c.seq, (min, k), due, also);
+            if link.t0.is_none() {
+                // The clock starts with the first command (or when the controller is late).
+                link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));
+            }
+            match got {
+                Ok(Some(c)) => {
+                    link.missed = 0;
+                    link.last_applied = Some(c.seq);
+                    if safety.is_faulted() {
+                        return None;
+                    }
+                    c
+                }
+                Ok(None) => {
+                    link.missed += 1;
+                    if link.last_applied.is_none() && link.reset_at.is_none() {
+                        let waited_ms = link.timeout.as_millis() as u64;
+                        safety.report(
+                            FaultCause::StaleInput {
+                                topic: COMMAND.name,
+                                tick: k,
+                                waited_ms,
+                            },
+                            clock,
+                        );
+                    } else if link.missed >= watchdog_ticks {
+                        safety.report(
+                            FaultCause::Watchdog {
+                                ticks: link.missed,
+                                last_command: link.last_applied,
+                            },
+                            clock,
+                        );
+                    }
+                    return None;
+                }
+                Err(message) => {
+                    safety.report(FaultCause::Link { message }, clock);
+                    return None;
+                }
+            }
+        }
+    };
+    Some(c)
+}
+
+/// Writes command `c` into the set-point components.
+fn apply(c: &ActuatorCommand, (mut wheels, mut legs, mut joints, mut magnets): SetPoints) {
+    for (w, mut cmd) in &mut wheels {
+        cmd.0 = c.wheel_speed[w.pair.wheel_slot(w.side)];
+    }
+    for (l, mut target) in &mut legs {
+        target.0 = c.lift_leg_target[l.pair.slot()];
+    }
+    for (m, mut cmd) in &mut magnets {
+        cmd.engaged = c.magnets_released & (1 << m.pair.wheel_slot(m.side)) == 0;
+    }
+    for (j, mut cmd) in &mut joints {
+        if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
+            *cmd = if c.joint_hold_mask & (1 << i) != 0 {
+                ArmJointCommand::Hold(c.joint_hold_q[i])
+            } else {
+                ArmJointCommand::Torque(c.joint_torque[i])
+            };
+        }
+    }
+}
