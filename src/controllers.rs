@@ -11,7 +11,7 @@ use ferroclimb_scene::{
     spawn,
 };
 
-use crate::{RunError, RunPlan};
+use crate::plan::{RunError, RunPlan};
 
 /// Adds the planned run's controller to `app`: its plugins and its entity.
 pub(crate) fn add(app: &mut App, scene: &Scene, plan: &RunPlan) -> Result<(), RunError> {

@@ -11,6 +11,7 @@
 pub mod backend;
 pub mod bare;
 pub mod controllers;
+pub mod plan;
 pub mod sim;
 
 pub use ferroclimb_bridge as bridge;
@@ -23,7 +24,8 @@ pub use ferroclimb_register_map as register_map;
 pub use ferroclimb_report as report;
 pub use ferroclimb_report::{FinishedRun, RunFault, RunKind};
 pub use ferroclimb_scene as scene;
-pub use sim::{Role, RunError, RunPlan, Simulation, plan, run_scene};
+pub use plan::{RunError, RunPlan, plan};
+pub use sim::{Role, Simulation, run_scene};
 
 /// What plugin authors and tests usually need.
 pub mod prelude {

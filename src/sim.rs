@@ -16,22 +16,7 @@ use ferroclimb_scene::{
     spawn,
 };
 
-/// A run could not be set up.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// The plugins the scene selected do not form a valid tick schedule.
-    #[error(transparent)]
-    Schedule(#[from] ferroclimb_core::tick::ScheduleError),
-    /// A controller could not be built from its scene entry.
-    #[error(transparent)]
-    Scene(#[from] ferroclimb_scene::SceneError),
-    /// The link to the other processes could not be opened.
-    #[error("{0}")]
-    Link(String),
-    /// The hardware backend could not reach its drives.
-    #[error("hardware: {0}")]
-    Hardware(String),
-}
+use crate::plan::{RunError, RunPlan, plan, ticks};
 
 /// Which part of a run a process plays.
 #[derive(Clone, Debug)]
@@ -66,51 +51,6 @@ enum FaultStop {
     LinkLost,
 }
 
-/// One run of a scene: a controller, its name, and for arm controllers the nominal-mass scale.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RunPlan {
-    /// The run's name (the controller's, with `@<scale>` in a sweep).
-    pub name: String,
-    /// The controller.
-    pub controller: Controller,
-    /// Nominal model = scale × true masses (arm controllers).
-    pub mass_scale: f64,
-}
-
-impl RunPlan {
-    /// The run of one controller on its own settings: an arm controller's nominal model at its
-    /// `nominal_mass_scale`, named as the controller.
-    pub fn of(controller: &Controller) -> Self {
-        let mass_scale = match controller {
-            Controller::Arm(arm) => arm.nominal_mass_scale.get(),
-            Controller::Platform(_) => 1.0,
-        };
-        Self {
-            name: controller.name().into(),
-            controller: controller.clone(),
-            mass_scale,
-        }
-    }
-}
-
-/// Every run of a scene: one per controller, or for arm controllers one per scale of
-/// `run.nominal_mass_sweep` when it is set (named `<controller>@<scale>`).
-pub fn plan(scene: &Scene) -> Vec<RunPlan> {
-    let sweep = &scene.run.nominal_mass_sweep;
-    let mut plans = Vec::new();
-    for c in &scene.controllers {
-        match c {
-            Controller::Arm(arm) if !sweep.is_empty() => plans.extend(sweep.iter().map(|k| RunPlan {
-                name: format!("{}@{}", arm.name, k.get()),
-                controller: c.clone(),
-                mass_scale: k.get(),
-            })),
-            _ => plans.push(RunPlan::of(c)),
-        }
-    }
-    plans
-}
-
 /// One controller of a scene, ready to step: the app with the scene's plugins and entities.
 pub struct Simulation {
     app: App,
@@ -119,11 +59,6 @@ pub struct Simulation {
     stop: FaultStop,
     name: String,
     kind: RunKind,
-}
-
-/// Number of ticks in a scene's run (validated to be whole).
-pub fn ticks(scene: &Scene) -> u64 {
-    (scene.run.duration.get() / scene.run.dt.get()).round() as u64
 }
 
 impl Simulation {

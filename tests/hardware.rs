@@ -15,7 +15,12 @@ use ferroclimb_emulator::{Emulator, EmulatorFaults};
 
 /// The hardware scene with one controller, `duration` s, served by a fresh emulator on a
 /// free port (`connections` is `Shared` or `PerUnit`).
+/// The hardware scene against emulated drives on a free port. The test's thread runs the
+/// adapter's wall-clock tick, so it asks for real-time scheduling as a deployment's drive
+/// adapter would (granted to root, as in CI): on a loaded machine a tick at the default
+/// policy can wait longer than the drives' communication timeout.
 fn hardware_scene(test: &str, duration: f64, connections: &str) -> (LoadedScene, Emulator) {
+    ferroclimb_realtime::try_fifo_this_thread(test);
     let dir = scene_dir(test);
     let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron")).unwrap();
     let path = dir.join("scene.ron");
@@ -51,11 +56,16 @@ fn a_run_against_the_emulated_drives_tracks_the_reference() {
     for (i, e) in last.error.iter().enumerate() {
         assert!(e.abs() < 0.02, "error {i} at the end {e}");
     }
-    // The pose the controller saw is the emulator's (no noise in the scene), to the
-    // localiser's µm resolution and one tick of motion (≤ 1.5 mm at 1.5 m/s).
+    // The pose the controller saw is the emulator's true pose behind the localiser's answer
+    // (no noise in the scene), to the registers' µm resolution and one tick of motion
+    // (≤ 1.5 mm at 1.5 m/s: the run's end may read once more), however late the machine ran.
     let truth = emulator.truth();
+    let at = truth.localised.expect("the localiser answered");
     let seen = last.pose;
-    assert!((truth.pose.x - seen[0]).abs() < 3e-3 && (truth.pose.y - seen[1]).abs() < 3e-3);
+    assert!(
+        (at.x - seen[0]).abs() < 3e-3 && (at.y - seen[1]).abs() < 3e-3,
+        "seen {seen:?}, true at the localiser's answer {at:?}"
+    );
     // The run's end left the drives disabled and still.
     std::thread::sleep(Duration::from_millis(100));
     let speeds = emulator.truth().wheel_speeds;

@@ -16,8 +16,8 @@ fn root() -> PathBuf {
 /// plugins never call each other, nor processes) nor above it. `[dev-dependencies]` are free:
 /// a test may wire any crates together.
 const LAYERS: &[&[&str]] = &[
-    // Pure math and the message types: nothing of ours below them.
-    &["ferroclimb-model", "ferroclimb-ipc"],
+    // Pure math, the message types, thread scheduling: nothing of ours below them.
+    &["ferroclimb-model", "ferroclimb-ipc", "ferroclimb-realtime"],
     &["ferroclimb-control"],
     // The ECS vocabulary.
     &["ferroclimb-core"],

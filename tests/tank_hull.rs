@@ -17,7 +17,7 @@ fn climbs_a_tank_hull_up_its_axis_on_the_path() {
     let p = plan(&scene).into_iter().next().unwrap();
     let mut sim = Simulation::planned(&scene, &p).unwrap();
     let (mut worst_gap, mut drift) = (0.0f64, 0.0f64);
-    let ticks = ferroclimb::sim::ticks(&scene);
+    let ticks = ferroclimb::plan::ticks(&scene);
     for _ in 0..ticks {
         sim.step();
         let w = sim.world_mut();
@@ -44,7 +44,7 @@ fn drives_around_a_tank_hull_on_all_six_wheels() {
     let p = plan(&scene).into_iter().next().unwrap();
     let mut sim = Simulation::planned(&scene, &p).unwrap();
     let (mut worst_gap, mut lowest, mut middle) = (0.0f64, f64::MAX, 0.0f64);
-    for _ in 0..ferroclimb::sim::ticks(&scene) {
+    for _ in 0..ferroclimb::plan::ticks(&scene) {
         sim.step();
         let w = sim.world_mut();
         lowest = lowest.min(w.query::<&PoseMeasurement>().single(w).unwrap().0.y);

@@ -23,7 +23,7 @@ fn run(name: &str) -> (f64, f64, f64) {
     let mut sim = Simulation::planned(&scene, &p).unwrap();
     let (mut sum, mut n, mut moved, mut held) = (0.0, 0usize, 0.0f64, 0.0f64);
     let mut start = None;
-    for k in 0..ferroclimb::sim::ticks(&scene) {
+    for k in 0..ferroclimb::plan::ticks(&scene) {
         sim.step();
         let w = sim.world_mut();
         let pose = w.query::<&PoseMeasurement>().single(w).unwrap().0;

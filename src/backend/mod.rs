@@ -10,7 +10,7 @@ pub mod rapier;
 use bevy_app::App;
 use ferroclimb_scene::{Scene, schema::Backend};
 
-use crate::RunError;
+use crate::plan::RunError;
 
 /// Adds the scene's backend to `app`. With `arm`, an arm controller runs, so the simulators
 /// simulate the arm; with `pace`, the hardware adapter keeps the tick on the wall clock itself

@@ -10,7 +10,9 @@
 //! robot back. Faults can be switched on for tests (`EmulatorFaults`).
 //!
 //! A standalone process (`ferroclimb emulate drives`), not an ECS plugin: it stands where the
-//! robot's drives would, on the far side of the bus from `ferroclimb-hardware`.
+//! robot's drives would, on the far side of the bus from `ferroclimb-hardware`. Its two
+//! threads ask for `SCHED_FIFO` (granted to root), as a drive's firmware keeps its own
+//! timing whatever the computer beside it does.
 
 use std::{
     collections::{BTreeMap, BTreeSet},
@@ -137,6 +139,9 @@ struct State {
     session: bool,
     /// Every write received: (unit, address, words), when recording.
     writes: Option<Vec<(u8, u16, Vec<u16>)>>,
+    /// The true pose behind the localiser's registers now, and behind its last answer.
+    localised: Pose,
+    answered: Option<Pose>,
 }
 
 /// The emulator's ground truth, for tests.
@@ -148,6 +153,9 @@ pub struct Truth {
     pub wheel_speeds: Vec<f64>,
     /// Leg extensions, m, in the order of `DriveSet::legs`.
     pub leg_extensions: Vec<f64>,
+    /// The true pose when the localiser last answered a request (what a client saw, less the
+    /// noise and the registers' resolution), if it has answered one.
+    pub localised: Option<Pose>,
 }
 
 /// A running emulator; dropping it stops it.
@@ -191,6 +199,7 @@ impl Emulator {
         for f in [&set.localiser.x, &set.localiser.y, &set.localiser.theta] {
             loc.declare(f);
         }
+        let robot_start_pose = robot.start;
         let state = State {
             set: set.clone(),
             units,
@@ -221,6 +230,8 @@ impl Emulator {
             faults: EmulatorFaults::default(),
             session: false,
             writes: None,
+            localised: robot_start_pose,
+            answered: None,
         };
         let state = Arc::new(Mutex::new(state));
         lock(&state).publish();
@@ -233,6 +244,8 @@ impl Emulator {
         let server = std::thread::Builder::new()
             .name("emulator-modbus".into())
             .spawn(move || {
+                // Drives answer in bounded time whatever else the machine runs.
+                ferroclimb_realtime::try_fifo_this_thread("emulator-modbus");
                 let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
                     Ok(rt) => rt,
                     Err(e) => {
@@ -285,6 +298,7 @@ impl Emulator {
         let physics = std::thread::Builder::new()
             .name("emulator-physics".into())
             .spawn(move || {
+                ferroclimb_realtime::try_fifo_this_thread("emulator-physics");
                 let dt = lock(&physics_state).robot.dt;
                 let t0 = Instant::now();
                 let mut k: u64 = 0;
@@ -342,6 +356,7 @@ impl Emulator {
             pose: s.pose,
             wheel_speeds: s.wheels.iter().map(|w| w.speed).collect(),
             leg_extensions: s.legs.iter().map(|l| l.ext).collect(),
+            localised: s.answered,
         }
     }
 }
@@ -467,6 +482,7 @@ impl State {
             self.pose.z + self.noise.gaussian(std),
         );
         let l = self.set.localiser.clone();
+        self.localised = self.pose;
         let r = self.units.entry(l.unit).or_default();
         for (f, v) in [(&l.x, noisy.x), (&l.y, noisy.y), (&l.theta, noisy.z)] {
             if let Ok(w) = encode(f, v, false) {
@@ -482,6 +498,9 @@ impl State {
         }
         if let Some(code) = self.faults.exception.get(&unit) {
             return Err(*code);
+        }
+        if unit == self.set.localiser.unit {
+            self.answered = Some(self.localised);
         }
         let r = self.units.get_mut(&unit).ok_or(ExceptionCode::GatewayTargetDevice)?;
         let read = |t: &BTreeMap<u16, u16>, a: u16, n: u16| -> Result<Vec<u16>, ExceptionCode> {

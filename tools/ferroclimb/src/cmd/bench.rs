@@ -50,7 +50,7 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         .into_iter()
         .next()
         .ok_or("the scene has no controller")?;
-    let ticks = ferroclimb::sim::ticks(s) as usize;
+    let ticks = ferroclimb::plan::ticks(s) as usize;
     if cfg!(debug_assertions) {
         println!("warning: debug build; build with --release for meaningful numbers");
     }

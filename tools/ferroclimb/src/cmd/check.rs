@@ -15,7 +15,7 @@ pub(crate) fn run(path: &Path) -> Result<(), String> {
         path.display(),
         s.name,
         s.controllers.len(),
-        ferroclimb::sim::ticks(s),
+        ferroclimb::plan::ticks(s),
         s.run.dt
     );
     Ok(())

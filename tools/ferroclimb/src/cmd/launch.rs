@@ -107,7 +107,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
     if args.role == "log" {
         let dir = args.out.ok_or("the logger needs --out")?;
         let stop = ferroclimb_logger::StopRule {
-            last_tick: ferroclimb::sim::ticks(s).saturating_sub(1),
+            last_tick: ferroclimb::plan::ticks(s).saturating_sub(1),
             idle: link.timeout,
         };
         let path = dir.join(format!("{run}.mcap"));
