@@ -17,6 +17,8 @@ pub mod messages;
 pub mod node;
 pub mod topics;
 
-pub use messages::{ActuatorCommand, Heartbeat, OperatorCommand, Reset, RobotState, Status, Telemetry, Text};
+pub use messages::{
+    ActuatorCommand, Heartbeat, LogProgress, OperatorCommand, Reset, RobotState, Status, Telemetry, Text,
+};
 pub use node::{IpcError, open_node};
 pub use topics::{Topic, TopicSet};

@@ -251,6 +251,21 @@ pub struct Heartbeat {
     pub process: Text,
 }
 
+/// The logger's progress: how far it has recorded the per-tick topics. In lockstep the
+/// simulator does not run more than [`crate::topics::LOG_WINDOW`] ticks ahead of it, so the
+/// subscribers' buffers never overflow and the log loses nothing.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::LogProgress")]
+pub struct LogProgress {
+    /// Sequence number.
+    pub seq: u64,
+    /// The newest state's tick recorded, plus one (0: none yet).
+    pub state_next: u64,
+    /// The newest command's tick recorded, plus one (0: none yet).
+    pub command_next: u64,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -77,6 +77,20 @@ pub const OPERATOR: Topic = Topic {
     buffer: 16,
 };
 
+/// The logger's progress, logger → simulator (lockstep). Not itself logged.
+pub const LOG_PROGRESS: Topic = Topic {
+    name: "log_progress",
+    max_publishers: 1,
+    max_subscribers: 4,
+    history: 1,
+    buffer: 16,
+};
+
+/// How many ticks a lockstep simulator may run ahead of the logger's progress: half the
+/// buffer of the per-tick topics it records (state, command, telemetry), so what is published
+/// while the logger catches up still fits.
+pub const LOG_WINDOW: u64 = (STATE.buffer / 2) as u64;
+
 /// All topics, for the logger and introspection.
 pub const ALL: [Topic; 7] = [STATE, COMMAND, STATUS, HEARTBEAT, RESET, TELEMETRY, OPERATOR];
 
@@ -135,6 +149,12 @@ mod tests {
         let (a, b) = (TopicSet::unique("x"), TopicSet::unique("x"));
         assert_ne!(a.service_name(&STATE), b.service_name(&STATE));
         assert!(ALL.iter().all(|t| t.max_publishers >= 1 && t.max_subscribers >= 2));
+        // The window leaves room in every per-tick topic the logger records.
+        assert!(
+            [STATE, COMMAND, TELEMETRY]
+                .iter()
+                .all(|t| LOG_WINDOW * 2 <= t.buffer as u64)
+        );
         assert_eq!(prefix_of(&t.service_name(&STATUS), &STATUS), Some("paper_platform"));
         assert_eq!(prefix_of(&t.service_name(&STATE), &STATUS), None);
         assert_eq!(prefix_of("ferroclimb/status", &STATUS), None);

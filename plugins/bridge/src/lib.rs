@@ -20,6 +20,7 @@
 //! controller's, `wait` the bounded waits both use, `status` the status and heartbeat.
 
 mod ctrl;
+mod log_gate;
 mod sim;
 mod status;
 mod wait;
@@ -59,6 +60,9 @@ pub struct LinkSettings {
     /// Simulator only: write each tick's round trip (state sent → command received, ns) to
     /// this file at the end, for `ferroclimb bench-ipc`.
     pub round_trips: Option<std::path::PathBuf>,
+    /// Simulator in lockstep with a logger in the deployment: publish state k only once the
+    /// logger has recorded tick k − `LOG_WINDOW`, so the log loses nothing.
+    pub wait_for_logger: bool,
 }
 
 /// The simulator or hardware side: publishes state, applies commands.

@@ -14,7 +14,7 @@ use ferroclimb_core::{
 use ferroclimb_ipc::{
     ActuatorCommand, IpcError, Reset, RobotState, TopicSet,
     node::{open_node, publisher, subscriber},
-    topics::{COMMAND, RESET, STATE},
+    topics::{COMMAND, LOG_WINDOW, RESET, STATE},
 };
 use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
@@ -22,7 +22,9 @@ use iceoryx2::{
 };
 
 use crate::{
-    LinkClock, LinkSettings, stamp_ns,
+    LinkClock, LinkSettings,
+    log_gate::LogGate,
+    stamp_ns,
     status::StatusPort,
     wait::{await_newest, await_seq, received, reset_requested, sleep_until},
 };
@@ -44,6 +46,8 @@ pub(crate) struct SimLink {
     /// Ticks in a row without a fresh command (wall clock).
     missed: u32,
     round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
+    /// Lockstep with a logger: the logger's progress, which state k waits for.
+    log_gate: Option<LogGate>,
     // Kept last so the ports drop first.
     _node: Node<ipc::Service>,
 }
@@ -60,6 +64,10 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
     let reset = subscriber::<Reset>(&node, topics, &RESET)?;
     let state = publisher::<RobotState>(&node, topics, &STATE)?;
     let status = StatusPort::open(&node, topics, &settings.process)?;
+    let log_gate = match settings.clock {
+        LinkClock::Lockstep if settings.wait_for_logger => Some(LogGate::open(&node, topics)?),
+        _ => None,
+    };
     Ok(SimLink {
         state,
         command,
@@ -72,6 +80,7 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         reset_at: None,
         missed: 0,
         round_trips,
+        log_gate,
         _node: node,
     })
 }
@@ -139,6 +148,11 @@ pub(crate) fn publish_state(
     }
     if let (LinkClock::WallClock { .. }, Some(t0)) = (link.clock, link.t0) {
         sleep_until(t0 + Duration::from_secs_f64(clock.tick as f64 * clock.dt));
+    }
+    // A stalled logger is let go well before the controller's own wait for this state runs out.
+    let stall = link.timeout / 4;
+    if let Some(gate) = &mut link.log_gate {
+        gate.before_state(clock.tick, LOG_WINDOW, stall);
     }
     if let Some((_, _, sent)) = &mut link.round_trips {
         *sent = Instant::now();

@@ -187,6 +187,59 @@ fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
 }
 
 #[test]
+fn a_logger_that_falls_behind_holds_the_lockstep_and_its_log_loses_nothing() {
+    use std::io::BufRead;
+    let (prefix, out) = (format!("test/{}/slow-log", std::process::id()), temp("slow-log"));
+    std::fs::create_dir_all(&out).unwrap();
+    let spawn = |role: &str, piped: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"));
+        c.current_dir(root()).args(process_args(role, &prefix, "5000"));
+        c.args(["--out", out.to_str().unwrap()]);
+        if piped {
+            c.stdout(std::process::Stdio::piped());
+        }
+        c.spawn().unwrap()
+    };
+    let mut log = spawn("log", true);
+    let mut line = String::new();
+    std::io::BufReader::new(log.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "ready");
+    let (mut ctrl, mut sim) = (spawn("ctrl", false), spawn("sim", false));
+    // Once the log has begun, stop the logger for 400 ms, far longer than the lockstep needs
+    // to fill the subscribers' buffers (256 ticks), then let it go on.
+    let start = std::time::Instant::now();
+    while std::fs::metadata(out.join("new.mcap")).map_or(0, |m| m.len()) < 64 * 1024 {
+        assert!(start.elapsed().as_secs() < 30, "the logger wrote nothing");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let signal = |name: &str| {
+        let ok = Command::new("kill")
+            .args([&format!("-{name}"), &log.id().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "kill -{name}");
+    };
+    signal("STOP");
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    signal("CONT");
+    assert!(ctrl.wait().unwrap().success());
+    assert!(sim.wait().unwrap().success());
+    assert!(log.wait().unwrap().success());
+    // Every tick of every per-tick topic is in the log, in order.
+    for topic in ["state", "command", "telemetry"] {
+        let seqs: Vec<u64> = rows(&out.join("new.mcap"), topic)
+            .iter()
+            .map(|r| r["seq"].parse().unwrap())
+            .collect();
+        assert_eq!(seqs.len(), 10_000, "{topic}: {} of 10000 recorded", seqs.len());
+        assert!(seqs.iter().enumerate().all(|(k, s)| *s == k as u64), "{topic}: a gap");
+    }
+}
+
+#[test]
 fn topic_echo_prints_a_live_topic() {
     let prefix = format!("test/{}/echo", std::process::id());
     let mut sim = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))

@@ -14,10 +14,10 @@ use std::{
 };
 
 use ferroclimb_ipc::{
-    ActuatorCommand, Heartbeat, IpcError, Reset, RobotState, Status, TopicSet,
+    ActuatorCommand, Heartbeat, IpcError, LogProgress, Reset, RobotState, Status, TopicSet,
     json::{command_json, heartbeat_json, operator_json, reset_json, schemas, state_json, status_json, telemetry_json},
-    node::{open_node, subscriber},
-    topics::{COMMAND, HEARTBEAT, RESET, STATE, STATUS},
+    node::{open_node, publisher, subscriber},
+    topics::{COMMAND, HEARTBEAT, LOG_PROGRESS, RESET, STATE, STATUS},
 };
 use serde_json::Value;
 
@@ -159,6 +159,14 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
     let reset = subscriber::<Reset>(&node, topics, &RESET)?;
     let telemetry = subscriber::<ferroclimb_ipc::Telemetry>(&node, topics, &ferroclimb_ipc::topics::TELEMETRY)?;
     let operator = subscriber::<ferroclimb_ipc::OperatorCommand>(&node, topics, &ferroclimb_ipc::topics::OPERATOR)?;
+    // How far the log has got: a lockstep simulator waits for it rather than overrun the
+    // subscribers' buffers.
+    let progress = publisher::<LogProgress>(&node, topics, &LOG_PROGRESS)?;
+    let mut recorded = LogProgress {
+        seq: 0,
+        state_next: 0,
+        command_next: 0,
+    };
     let file = File::create(path).map_err(|e| file_err(path, e))?;
     let mut w = mcap::WriteOptions::new()
         .compression(None)
@@ -190,11 +198,13 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         let recv = |e: &dyn std::fmt::Debug| file_err(path, format!("receive: {e:?}"));
         while let Some(s) = state.receive().map_err(|e| recv(&e))? {
             last_stamp = s.stamp_ns;
+            recorded.state_next = recorded.state_next.max(s.seq + 1);
             put(&mut w, ch.state, s.stamp_ns, state_json(&s))?;
             got = true;
         }
         while let Some(c) = command.receive().map_err(|e| recv(&e))? {
             put(&mut w, ch.command, c.stamp_ns, command_json(&c))?;
+            recorded.command_next = recorded.command_next.max(c.seq + 1);
             done |= c.seq >= stop.last_tick;
             got = true;
         }
@@ -219,6 +229,11 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
             // As a reset: the operator's wall clock, logged at the tick it arrived in.
             put(&mut w, ch.operator, last_stamp, operator_json(&c))?;
             got = true;
+        }
+        if got {
+            recorded.seq += 1;
+            // Losing a progress sample only delays the simulator until the next one.
+            let _ = progress.send_copy(recorded);
         }
         if last_pass {
             break;

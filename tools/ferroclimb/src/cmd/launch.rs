@@ -88,6 +88,7 @@ fn link(s: &Scene, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
         },
         process: name.to_string(),
         round_trips: None,
+        wait_for_logger: d.processes.iter().any(|p| p.plugins.contains(&PluginName::Logger)),
     }
 }
 
