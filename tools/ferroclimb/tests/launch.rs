@@ -1,7 +1,10 @@
 //! `ferroclimb launch`: a simulator and a controller process per run, joined by iceoryx2 in
 //! lockstep, give the same bytes as the single-process `ferroclimb run`.
 
-use std::{path::Path, process::Command};
+use std::{
+    path::Path,
+    process::{Child, Command},
+};
 
 mod common;
 
@@ -143,10 +146,12 @@ fn a_controller_fault_stops_the_deployment_and_is_reported() {
     );
 }
 
-#[test]
-fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
+/// Run `new` of the paper platform as its three processes, started by hand as `launch` would
+/// (logger first); returns once the log holds `bytes`: the output folder, logger, controller
+/// and simulator.
+fn logged_run(label: &str, bytes: u64) -> (std::path::PathBuf, Child, Child, Child) {
     use std::io::BufRead;
-    let (prefix, out) = (format!("test/{}/kill-log", std::process::id()), temp("kill-log"));
+    let (prefix, out) = (format!("test/{}/{label}", std::process::id()), temp(label));
     std::fs::create_dir_all(&out).unwrap();
     let spawn = |role: &str, piped: bool| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"));
@@ -163,13 +168,19 @@ fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
         .read_line(&mut line)
         .unwrap();
     assert_eq!(line.trim(), "ready");
-    let (mut ctrl, mut sim) = (spawn("ctrl", false), spawn("sim", false));
-    // Kill it once a few chunks are on disk (a full log is about 6 MB), well before the end.
+    let (ctrl, sim) = (spawn("ctrl", false), spawn("sim", false));
     let start = std::time::Instant::now();
-    while std::fs::metadata(out.join("new.mcap")).map_or(0, |m| m.len()) < 256 * 1024 {
+    while std::fs::metadata(out.join("new.mcap")).map_or(0, |m| m.len()) < bytes {
         assert!(start.elapsed().as_secs() < 30, "the logger wrote nothing");
-        std::thread::sleep(std::time::Duration::from_millis(2));
+        std::thread::sleep(std::time::Duration::from_millis(1));
     }
+    (out, log, ctrl, sim)
+}
+
+#[test]
+fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
+    // Kill it once a few chunks are on disk (a full log is about 6 MB), well before the end.
+    let (out, mut log, mut ctrl, mut sim) = logged_run("kill-log", 256 * 1024);
     log.kill().unwrap(); // SIGKILL
     log.wait().unwrap();
     assert!(
@@ -188,32 +199,9 @@ fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
 
 #[test]
 fn a_logger_that_falls_behind_holds_the_lockstep_and_its_log_loses_nothing() {
-    use std::io::BufRead;
-    let (prefix, out) = (format!("test/{}/slow-log", std::process::id()), temp("slow-log"));
-    std::fs::create_dir_all(&out).unwrap();
-    let spawn = |role: &str, piped: bool| {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"));
-        c.current_dir(root()).args(process_args(role, &prefix, "5000"));
-        c.args(["--out", out.to_str().unwrap()]);
-        if piped {
-            c.stdout(std::process::Stdio::piped());
-        }
-        c.spawn().unwrap()
-    };
-    let mut log = spawn("log", true);
-    let mut line = String::new();
-    std::io::BufReader::new(log.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert_eq!(line.trim(), "ready");
-    let (mut ctrl, mut sim) = (spawn("ctrl", false), spawn("sim", false));
     // Once the log has begun, stop the logger for 400 ms, far longer than the lockstep needs
     // to fill the subscribers' buffers (256 ticks), then let it go on.
-    let start = std::time::Instant::now();
-    while std::fs::metadata(out.join("new.mcap")).map_or(0, |m| m.len()) < 64 * 1024 {
-        assert!(start.elapsed().as_secs() < 30, "the logger wrote nothing");
-        std::thread::sleep(std::time::Duration::from_millis(1));
-    }
+    let (out, mut log, mut ctrl, mut sim) = logged_run("slow-log", 64 * 1024);
     let signal = |name: &str| {
         let ok = Command::new("kill")
             .args([&format!("-{name}"), &log.id().to_string()])
