@@ -85,6 +85,41 @@ fn launch_runs_the_controller_against_the_emulated_drives() {
 }
 
 #[test]
+fn a_run_whose_adapter_held_the_robot_is_not_a_success() {
+    // The drives go away mid-run: the adapter latches a drive fault and holds the robot safe
+    // to the end, while the controller, which sees only stale states, finishes its run. The
+    // launch must say so and exit non-zero, not report the controller's run as a success.
+    let (mut emu, addr) = emulator();
+    let scene = scene_file("hw-held", &addr, 2.0, 200);
+    // One run only, so nothing but the held robot can make the launch fail.
+    let text = std::fs::read_to_string(&scene).unwrap();
+    let second = text
+        .find("        Platform(\n            name: \"traditional\"")
+        .unwrap();
+    let end = second + text[second..].find("        ),\n").unwrap() + "        ),\n".len();
+    std::fs::write(&scene, format!("{}{}", &text[..second], &text[end..])).unwrap();
+    let out = scene.parent().unwrap().join("out");
+    let launch = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .args(["launch", scene.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The drives answer for about the first half second of the first run, then stop for good.
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    let _ = emu.kill();
+    let _ = emu.wait();
+    let o = launch.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a held run passed as a success:\n{stderr}");
+    assert!(
+        stderr.contains("process `sim` held the robot: fault at t =") && stderr.contains("drive unit"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn emulate_refuses_a_scene_without_hardware() {
     let o = ferroclimb(&["emulate", "drives", "scenes/paper_platform.ron"]);
     assert!(!o.status.success());

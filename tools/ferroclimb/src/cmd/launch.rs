@@ -141,12 +141,22 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| e.to_string())?;
         crate::cmd::run::save_weights(&dir, &result)?;
         trace_file::write(&trace_path(&dir, run), &result).map_err(|e| e.to_string())?;
+    } else if let (Some(fault), Some(dir)) = (&result.fault, &args.out) {
+        // The backend's fault is not in the controller's trace: hand it to the launcher, so a
+        // run whose backend held the robot never passes as a success.
+        std::fs::create_dir_all(runs_dir(dir)).map_err(|e| e.to_string())?;
+        std::fs::write(fault_path(dir, run, &name), fault.to_string()).map_err(|e| e.to_string())?;
     }
     Ok(faulted)
 }
 
 fn runs_dir(out: &Path) -> PathBuf {
     out.join(".runs")
+}
+
+/// Where a process other than the controller leaves the fault it ended with.
+fn fault_path(out: &Path, run: &str, process: &str) -> PathBuf {
+    runs_dir(out).join(format!("{run}.{process}.fault"))
 }
 
 fn trace_path(out: &Path, run: &str) -> PathBuf {
@@ -172,6 +182,8 @@ impl Member {
 pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Result<(), String> {
     let loaded = scene::load(path).map_err(|e| e.to_string())?;
     let dir = crate::cmd::run::output_dir(&loaded, out);
+    // A hand-over folder left by a launch that was killed must not speak for this one.
+    let _ = std::fs::remove_dir_all(runs_dir(&dir));
     std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the ferroclimb executable: {e}"))?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -189,6 +201,8 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
             .position(|q| p.plugins.contains(q))
     });
     let mut traces = Vec::new();
+    // Faults latched by the backend, which the controller's trace does not show.
+    let mut held = Vec::new();
     for p in plan(&loaded.scene) {
         let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
         tracing::info!(run = %p.name, %prefix, "launching");
@@ -209,9 +223,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
             if let Some(ms) = timeout_ms {
                 c.args(["--timeout-ms", &ms.to_string()]);
             }
-            if plugin != PluginName::Backend {
-                c.arg("--out").arg(&dir);
-            }
+            c.arg("--out").arg(&dir);
             if plugin == PluginName::Logger {
                 c.stdout(std::process::Stdio::piped());
             }
@@ -248,6 +260,14 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
             );
             std::process::exit(INTERRUPTED);
         }
+        for m in members.iter().filter(|m| m.plugin == PluginName::Backend) {
+            if let Ok(fault) = std::fs::read_to_string(fault_path(&dir, &p.name, &m.name)) {
+                held.push(format!(
+                    "run `{}`: process `{}` held the robot: {fault}",
+                    p.name, m.name
+                ));
+            }
+        }
         let ok = |s: &Option<ExitStatus>| s.is_some_and(|s| s.success() || s.code() == Some(i32::from(FAULTED)));
         let ctrl_faulted = members
             .iter()
@@ -261,18 +281,24 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
                 PluginName::Backend => !(ok(&m.status) || ctrl_faulted && loaded.scene.clock() == ClockName::Lockstep),
             };
             if failed {
-                return Err(format!(
+                held.push(format!(
                     "run `{}`: {} failed ({})",
                     p.name,
                     m.describe(),
                     describe(m.status)
                 ));
+                return Err(held.join("; "));
             }
         }
         traces.push(trace_file::read(&trace_path(&dir, &p.name))?);
     }
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
-    crate::cmd::run::print_summary(crate::cmd::run::write(loaded, dir, traces)?)
+    let summary = crate::cmd::run::print_summary(crate::cmd::run::write(loaded, dir, traces)?);
+    match (summary, held.is_empty()) {
+        (summary, true) => summary,
+        (Ok(()), false) => Err(held.join("; ")),
+        (Err(e), false) => Err(format!("{e}; {}", held.join("; "))),
+    }
 }
 
 /// Waits for the logger's `ready` line.
