@@ -32,7 +32,7 @@ pub fn status_json(s: &Status) -> Value {
 
 /// The message as JSON, as the log writes it.
 pub fn heartbeat_json(h: &Heartbeat) -> Value {
-    json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "process": h.process.as_str()})
+    json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "uptime_ns": h.uptime_ns, "process": h.process.as_str()})
 }
 
 /// The message as JSON, as the log writes it.
@@ -109,7 +109,7 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
         (
             "ferroclimb::Heartbeat",
             HEARTBEAT.name,
-            schema("Heartbeat", &[], &["seq", "stamp_ns"], &["process"]),
+            schema("Heartbeat", &[], &["seq", "stamp_ns", "uptime_ns"], &["process"]),
         ),
         (
             "ferroclimb::Reset",

@@ -245,8 +245,11 @@ pub mod operator {
 pub struct Heartbeat {
     /// Sequence number.
     pub seq: u64,
-    /// Time stamp, ns (monotonic).
+    /// Time stamp, ns: the deployment's clock (the control tick's time, t = k·dt), like every
+    /// per-tick message, so one log's channels share one time base.
     pub stamp_ns: u64,
+    /// How long the process has been up, ns (its own monotonic clock): liveness on the wall.
+    pub uptime_ns: u64,
     /// The process's name in the deployment.
     pub process: Text,
 }
@@ -290,7 +293,7 @@ mod tests {
         );
         assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8);
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);
-        assert_eq!(std::mem::size_of::<Heartbeat>(), 8 + 8 + 128);
+        assert_eq!(std::mem::size_of::<Heartbeat>(), 8 + 8 + 8 + 128);
         assert_eq!(std::mem::size_of::<Reset>(), 8 + 8 + 128);
     }
 }

@@ -44,10 +44,11 @@ impl StatusPort {
 
     pub(crate) fn update(&mut self, safety: &Safety, clock: &ControlClock) {
         if clock.tick.is_multiple_of(HEARTBEAT_TICKS) {
-            // Liveness on the wall clock (monotonic since the process started).
             let beat = Heartbeat {
                 seq: clock.tick / HEARTBEAT_TICKS,
-                stamp_ns: self.started.elapsed().as_nanos() as u64,
+                stamp_ns: stamp_ns(clock),
+                // Liveness on the wall clock (monotonic since the process started).
+                uptime_ns: self.started.elapsed().as_nanos() as u64,
                 process: Text::new(&self.process),
             };
             let _ = self.heartbeat.send_copy(beat);

@@ -225,6 +225,14 @@ fn a_logger_that_falls_behind_holds_the_lockstep_and_its_log_loses_nothing() {
         assert_eq!(seqs.len(), 10_000, "{topic}: {} of 10000 recorded", seqs.len());
         assert!(seqs.iter().enumerate().all(|(k, s)| *s == k as u64), "{topic}: a gap");
     }
+    // One time base: every channel's log time goes forward, heartbeats included (two
+    // processes beat every 100 ticks: 20 Hz of the run's time).
+    let info = ferroclimb(&["log", "info", out.join("new.mcap").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(info.status.success() && !text.contains("backwards"), "{text}");
+    let beats = text.lines().find(|l| l.trim_start().starts_with("heartbeat")).unwrap();
+    let hz: f64 = beats.split_whitespace().nth(3).unwrap().parse().unwrap();
+    assert!((19.0..21.0).contains(&hz), "{beats}");
 }
 
 #[test]

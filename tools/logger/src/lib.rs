@@ -175,13 +175,18 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         .map_err(|e| file_err(path, e))?;
     let ch = add_channels(&mut w, path)?;
     ready();
-    let mut counts: BTreeMap<u16, u32> = BTreeMap::new();
+    // Per channel: messages written, and the last log time.
+    let mut counts: BTreeMap<u16, (u32, u64)> = BTreeMap::new();
     let mut put = |w: &mut mcap::Writer<BufWriter<File>>, channel: u16, stamp: u64, v: Value| -> Result<(), LogError> {
-        let n = counts.entry(channel).or_insert(0);
+        let (n, last) = counts.entry(channel).or_insert((0, 0));
+        // publish_time is the message's own stamp (the run's clock). log_time is when the log
+        // took it, on the same clock: never earlier than the channel's previous message, as
+        // samples of several publishers (each process's heartbeat) arrive in no common order.
+        *last = (*last).max(stamp);
         let header = mcap::records::MessageHeader {
             channel_id: channel,
             sequence: *n,
-            log_time: stamp,
+            log_time: *last,
             publish_time: stamp,
         };
         *n += 1;
@@ -263,7 +268,7 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
     ];
     Ok(names
         .iter()
-        .map(|(id, name)| (name.to_string(), u64::from(counts.get(id).copied().unwrap_or(0))))
+        .map(|(id, name)| (name.to_string(), u64::from(counts.get(id).map_or(0, |c| c.0))))
         .collect())
 }
 
@@ -274,6 +279,11 @@ pub struct TopicInfo {
     pub count: u64,
     /// First and last log time, ns.
     pub span_ns: (u64, u64),
+    /// Messages whose log time is earlier than the one before them on the channel (each
+    /// channel's log time should only go forward).
+    pub backwards: u64,
+    /// The log time of the last message read, ns.
+    last_ns: u64,
 }
 
 /// The topics of a log, and whether it ended early (a killed logger).
@@ -313,8 +323,12 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
         let t = topics.entry(m.channel.topic.clone()).or_insert(TopicInfo {
             count: 0,
             span_ns: (m.log_time, m.log_time),
+            backwards: 0,
+            last_ns: m.log_time,
         });
         t.count += 1;
+        t.backwards += u64::from(m.log_time < t.last_ns);
+        t.last_ns = m.log_time;
         t.span_ns = (t.span_ns.0.min(m.log_time), t.span_ns.1.max(m.log_time));
     })?;
     Ok(LogInfo { topics, truncated })

@@ -24,7 +24,11 @@ pub(crate) fn info(path: &Path) -> Result<(), String> {
         } else {
             0.0
         };
-        println!("  {topic:<10} {:>8} messages  {rate:>10.1} Hz", t.count);
+        let backwards = match t.backwards {
+            0 => String::new(),
+            n => format!("  (log time went backwards {n} times)"),
+        };
+        println!("  {topic:<10} {:>8} messages  {rate:>10.1} Hz{backwards}", t.count);
         first = first.min(t.span_ns.0);
         last = last.max(t.span_ns.1);
     }
