@@ -59,6 +59,15 @@ pub enum FaultCause {
         /// What went wrong.
         problem: String,
     },
+    /// Another process of the deployment holds the robot in its safe state (its status says
+    /// so): the controller freezes with it rather than integrate against a robot that does
+    /// not move.
+    PeerHold {
+        /// The process that holds, e.g. `sim`.
+        process: String,
+        /// Its fault, as it reported it.
+        cause: String,
+    },
 }
 
 impl fmt::Display for FaultCause {
@@ -76,6 +85,7 @@ impl fmt::Display for FaultCause {
             Self::Link { message } => write!(f, "link: {message}"),
             Self::OperatorStop { by } => write!(f, "stopped by the operator ({by})"),
             Self::Drive { unit, device, problem } => write!(f, "drive unit {unit} ({device}): {problem}"),
+            Self::PeerHold { process, cause } => write!(f, "process `{process}` holds the robot: {cause}"),
             Self::Watchdog { ticks, last_command } => {
                 write!(f, "watchdog: no fresh command for {ticks} ticks")?;
                 match last_command {

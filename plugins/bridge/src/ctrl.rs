@@ -13,10 +13,10 @@ use ferroclimb_core::{
     },
 };
 use ferroclimb_ipc::{
-    ActuatorCommand, IpcError, OperatorCommand, Reset, RobotState, Telemetry, TopicSet,
-    messages::{operator, telemetry},
+    ActuatorCommand, IpcError, OperatorCommand, Reset, RobotState, Status, Telemetry, TopicSet,
+    messages::{mode, operator, telemetry},
     node::{open_node, publisher, subscriber},
-    topics::{COMMAND, OPERATOR, RESET, STATE, TELEMETRY},
+    topics::{COMMAND, OPERATOR, RESET, STATE, STATUS, TELEMETRY},
 };
 use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber},
@@ -37,6 +37,10 @@ pub(crate) struct CtrlLink {
     operator: Subscriber<ipc::Service, OperatorCommand, ()>,
     telemetry: Publisher<ipc::Service, Telemetry, ()>,
     status: StatusPort,
+    /// Every process's status: a peer in its safe state holds the robot, so the controller
+    /// freezes too (no wind-up of d̂ or the path against a robot that does not move).
+    peers: Subscriber<ipc::Service, Status, ()>,
+    process: String,
     timeout: Duration,
     clock: LinkClock,
     _node: Node<ipc::Service>,
@@ -50,6 +54,7 @@ pub(crate) fn ctrl_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Ct
     let command = publisher::<ActuatorCommand>(&node, topics, &COMMAND)?;
     let telemetry = publisher::<Telemetry>(&node, topics, &TELEMETRY)?;
     let status = StatusPort::open(&node, topics, &settings.process)?;
+    let peers = subscriber::<Status>(&node, topics, &STATUS)?;
     Ok(CtrlLink {
         state,
         command,
@@ -57,6 +62,8 @@ pub(crate) fn ctrl_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Ct
         operator,
         telemetry,
         status,
+        peers,
+        process: settings.process.clone(),
         timeout: settings.timeout,
         clock: settings.clock,
         _node: node,
@@ -103,6 +110,17 @@ pub(crate) fn apply_state(
             },
             operator::STOP => safety.report(FaultCause::OperatorStop { by }, &clock),
             other => tracing::error!(action = other, "unknown operator command ignored"),
+        }
+    }
+    // Each status sample is taken once: a hold reported before a reset is not taken again
+    // after it.
+    while let Ok(Some(peer)) = link.peers.receive() {
+        if peer.mode == mode::SAFE_HOLD && peer.process.as_str() != link.process {
+            let cause = FaultCause::PeerHold {
+                process: peer.process.as_str().to_string(),
+                cause: peer.fault.as_str().to_string(),
+            };
+            safety.report(cause, &clock);
         }
     }
     let k = clock.tick;

@@ -117,6 +117,19 @@ fn a_run_whose_adapter_held_the_robot_is_not_a_success() {
         stderr.contains("process `sim` held the robot: fault at t =") && stderr.contains("drive unit"),
         "{stderr}"
     );
+    // The controller knew: it froze with the backend (its own fault names the holder) instead
+    // of integrating d̂ and its path against a robot that did not move; its record ends there.
+    assert!(stderr.contains("controller `new`: fault at t ="), "{stderr}");
+    assert!(stderr.contains("process `sim` holds the robot: drive unit"), "{stderr}");
+    let csv = std::fs::read_to_string(out.join("new.csv")).unwrap();
+    let last = csv.lines().last().unwrap();
+    let t: f64 = last.split(',').next().unwrap().parse().unwrap();
+    let d_hat: f64 = last.rsplit(',').next().unwrap().parse().unwrap();
+    assert!(
+        t < 1.9,
+        "the controller's record ran on to t = {t} s while the robot was held"
+    );
+    assert!(d_hat.abs() < 0.1, "d̂ wound up to {d_hat} m");
 }
 
 #[test]
