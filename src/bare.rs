@@ -73,7 +73,7 @@ pub fn from_scene(scene: &ferroclimb_scene::Scene, index: usize) -> Option<BareP
         _ => None,
     })?;
     Some(BarePlatform {
-        gains: spawn::platform_gains(spec),
+        gains: spawn::platform_gains(scene, spec),
         reference: spawn::reference(&spec.reference),
         drive: DiffDrive {
             wheel_radius: driven.radius.get(),

@@ -26,7 +26,7 @@ pub(crate) fn add(app: &mut App, scene: &Scene, plan: &RunPlan) -> Result<(), Ru
             if let Some(c) = &spec.crossing {
                 app.add_plugins(crossing_plugin(scene, c));
             }
-            spawn::spawn_platform_controller(app.world_mut(), spec);
+            spawn::spawn_platform_controller(app.world_mut(), scene, spec);
         }
         Controller::Arm(spec) => {
             app.add_plugins(ArmControlPlugin);

@@ -31,6 +31,22 @@ fn robot_error_of(test: &str, from: &str, to: &str) -> (String, String) {
 }
 
 #[test]
+fn a_d_hat_range_that_excludes_d_hat0_is_refused_at_its_key() {
+    let (err, text) = error_of(
+        "d-hat-range",
+        "d_hat0: 0.06,",
+        "d_hat0: 0.06, d_hat_range: (-0.05, 0.05),",
+    );
+    let (l, c) = position_of(&text, "d_hat_range");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: controller `new`: d_hat_range (-0.05, 0.05) with d_hat0 0.06; expected lower < upper with d_hat0 between them"
+        )
+    );
+}
+
+#[test]
 fn malformed_ron() {
     let (err, text) = error_of(
         "malformed",
@@ -49,8 +65,8 @@ fn unknown_key() {
         err,
         format!(
             "scene.ron:{l}:{c}: Unexpected field named `dhat_typo` in `Platform`, expected one of `name`, `reference`, \
-             `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, `position_limit`, or `crossing` \
-             instead"
+             `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, `d_hat_range`, `position_limit`, \
+             or `crossing` instead"
         )
     );
 }

@@ -33,6 +33,9 @@ pub struct PlatformGains {
     pub adaptive: AdaptiveLaw,
     /// Smallest |1 + A_ye x_e + A_ye d̂| accepted before the controller faults.
     pub min_denominator: f64,
+    /// [lower, upper] of d̂, m: the adaptive law (eq. 8) is projected onto this physical
+    /// interval (a centroid lies within the body), so d̂ never winds up whatever the error.
+    pub d_hat_range: [f64; 2],
 }
 
 /// Switching functions of eq. (5) and the partial derivatives of A.
@@ -96,8 +99,10 @@ pub struct PlatformStep {
     pub twist: Twist,
     /// d̂̇, eq. (8).
     pub d_hat_rate: f64,
-    /// d̂ for the next step: d̂ + dt·d̂̇ (forward Euler).
+    /// d̂ for the next step: d̂ + dt·d̂̇ (forward Euler), projected onto `d_hat_range`.
     pub d_hat: f64,
+    /// The projection held d̂ at a bound of `d_hat_range` this step.
+    pub d_hat_at_bound: bool,
 }
 
 /// Adaptive controller, eq. (7): ω first, then v, which uses it.
@@ -192,12 +197,17 @@ pub fn step(
     let sin_cos = error.z.sin_cos();
     let (twist, surface) = control_with(gains, &error, sin_cos, reference, d_hat)?;
     let d_hat_rate = adaptive_rate_with(gains, sin_cos, &surface, twist, reference);
+    let free = d_hat + dt * d_hat_rate;
+    // Projection: max/min rather than clamp, which panics on a reversed range.
+    let [lo, hi] = gains.d_hat_range;
+    let projected = free.max(lo).min(hi);
     Ok(PlatformStep {
         error,
         surface,
         twist,
         d_hat_rate,
-        d_hat: d_hat + dt * d_hat_rate,
+        d_hat: projected,
+        d_hat_at_bound: projected != free,
     })
 }
 
@@ -224,6 +234,7 @@ mod tests {
             gamma: 0.1,
             adaptive,
             min_denominator: 1e-6,
+            d_hat_range: [f64::NEG_INFINITY, f64::INFINITY],
         }
     }
 
@@ -269,6 +280,32 @@ mod tests {
             prop_assert!((v_dot - expected).abs() < 1e-9, "V̇ {v_dot} expected {expected}");
             prop_assert!(v_dot <= 1e-12);
         }
+    }
+
+    /// The projection of eq. 8: d̂ never leaves its interval, says when it holds it there,
+    /// and leaves a step inside the interval untouched.
+    #[test]
+    fn the_estimate_is_projected_onto_its_interval() {
+        let free = paper_gains(AdaptiveLaw::Derived);
+        let bounded = PlatformGains {
+            d_hat_range: [0.05, 0.07],
+            ..free
+        };
+        let r = reference(1.5, 1.0, 0.0);
+        // Far from the reference with a long step, so d̂ leaves the narrow interval.
+        let pose = Pose::new(1.0, 1.0, std::f64::consts::FRAC_PI_3);
+        let a = step(&free, &pose, &r, 0.06, 0.1).unwrap();
+        let b = step(&bounded, &pose, &r, 0.06, 0.1).unwrap();
+        assert!(
+            !(0.05..=0.07).contains(&a.d_hat),
+            "the free step stays inside: {}",
+            a.d_hat
+        );
+        let bound = if a.d_hat > 0.07 { 0.07 } else { 0.05 };
+        assert_eq!((b.d_hat, b.d_hat_at_bound), (bound, true));
+        assert_eq!((b.twist, b.d_hat_rate), (a.twist, a.d_hat_rate));
+        let small = step(&bounded, &pose, &r, 0.06, 1e-9).unwrap();
+        assert!(!small.d_hat_at_bound && small.d_hat == step(&free, &pose, &r, 0.06, 1e-9).unwrap().d_hat);
     }
 
     /// V decreases along a finely integrated closed loop (continuous time, derived law).

@@ -145,6 +145,7 @@ fn platform_tick() {
         gamma: 0.1,
         adaptive: AdaptiveLaw::Derived,
         min_denominator: 1e-3,
+        d_hat_range: [f64::NEG_INFINITY, f64::INFINITY],
     };
     let r = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
         Pose::new(1.0, 0.0, 0.0),

@@ -209,6 +209,8 @@ pub mod telemetry {
     pub const STEPPED: u32 = 1;
     /// The operator paused the path.
     pub const PAUSED: u32 = 2;
+    /// d̂ is held at a bound of its interval (the projection of eq. 8 acted).
+    pub const D_HAT_AT_BOUND: u32 = 4;
 }
 
 /// An operator's command to the controller: pause or resume the path, or stop the robot.

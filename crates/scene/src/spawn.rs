@@ -65,8 +65,19 @@ pub fn reaching_law(spec: &ReachingLawSpec) -> ReachingLaw {
     }
 }
 
-/// The gains of a platform controller entry.
-pub fn platform_gains(spec: &schema::PlatformController) -> PlatformGains {
+/// The bounds of d̂ for a platform controller entry: its own, else the body's half length.
+pub fn d_hat_range(scene: &schema::Scene, spec: &schema::PlatformController) -> [f64; 2] {
+    match spec.d_hat_range {
+        Some((lo, hi)) => [lo.get(), hi.get()],
+        None => {
+            let half = scene.robot.body.size.0.get() / 2.0;
+            [-half, half]
+        }
+    }
+}
+
+/// The gains of a platform controller entry of `scene`.
+pub fn platform_gains(scene: &schema::Scene, spec: &schema::PlatformController) -> PlatformGains {
     PlatformGains {
         law_v: reaching_law(&spec.law_v),
         law_omega: reaching_law(&spec.law_omega),
@@ -76,6 +87,7 @@ pub fn platform_gains(spec: &schema::PlatformController) -> PlatformGains {
             AdaptiveLawName::Printed => AdaptiveLaw::Printed,
         },
         min_denominator: spec.min_denominator.get(),
+        d_hat_range: d_hat_range(scene, spec),
     }
 }
 
@@ -277,12 +289,16 @@ fn sensor_divider(rate_hz: f64, dt: f64) -> u32 {
 }
 
 /// Spawns a platform controller with its reference and initial estimate d̂(0).
-pub fn spawn_platform_controller(world: &mut World, spec: &schema::PlatformController) -> Entity {
+pub fn spawn_platform_controller(
+    world: &mut World,
+    scene: &schema::Scene,
+    spec: &schema::PlatformController,
+) -> Entity {
     world
         .spawn((
             PlatformController {
                 name: spec.name.clone(),
-                gains: platform_gains(spec),
+                gains: platform_gains(scene, spec),
             },
             PlatformReference(reference(&spec.reference)),
             CentroidEstimate(spec.d_hat0.get()),

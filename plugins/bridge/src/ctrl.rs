@@ -220,6 +220,9 @@ pub(crate) fn publish_command(
             t.twist = [s.step.twist.v, s.step.twist.omega];
             t.d_hat = s.d_hat_used;
             t.flags |= telemetry::STEPPED;
+            if s.step.d_hat_at_bound {
+                t.flags |= telemetry::D_HAT_AT_BOUND;
+            }
         }
         if let Err(e) = link.telemetry.send_copy(t) {
             tracing::debug!("telemetry not published: {e:?}");

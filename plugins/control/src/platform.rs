@@ -158,6 +158,7 @@ mod tests {
                     gamma: 0.1,
                     adaptive: AdaptiveLaw::Derived,
                     min_denominator: 1e-3,
+                    d_hat_range: [f64::NEG_INFINITY, f64::INFINITY],
                 },
             },
             PlatformReference(ReferenceTrajectory::Literal {

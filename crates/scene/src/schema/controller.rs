@@ -192,6 +192,10 @@ pub struct PlatformController {
     /// Smallest |denominator| of eq. 7 before the controller faults.
     #[serde(default = "default_min_denominator")]
     pub min_denominator: Positive,
+    /// (lower, upper) bounds of d̂, m, onto which the adaptive law is projected. `None`: the
+    /// body's half length either way (the centroid lies within the body).
+    #[serde(default)]
+    pub d_hat_range: Option<(Real, Real)>,
     /// Largest |x|, |y| a pose measurement may report before it is treated as broken, m.
     #[serde(default = "default_position_limit")]
     pub position_limit: Positive,

@@ -206,6 +206,19 @@ pub fn scene(
         }
         match c {
             Controller::Platform(p) => {
+                if let Some((lo, hi)) = p.d_hat_range
+                    && !(lo.get() < hi.get() && (lo.get()..=hi.get()).contains(&p.d_hat0.get()))
+                {
+                    return Err(err(
+                        &["controllers", "d_hat_range"],
+                        format!(
+                            "controller `{name}`: d_hat_range ({}, {}) with d_hat0 {}; expected lower < upper with d_hat0 between them",
+                            lo.get(),
+                            hi.get(),
+                            p.d_hat0.get()
+                        ),
+                    ));
+                }
                 if let crate::schema::Reference::Preset {
                     pieces, speed_mm_min, ..
                 } = &p.reference
