@@ -201,8 +201,9 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
             .position(|q| p.plugins.contains(q))
     });
     let mut traces = Vec::new();
-    // Faults latched by the backend, which the controller's trace does not show.
-    let mut held = Vec::new();
+    // What made the launch fail, in order: faults a backend latched (which the controller's trace
+    // does not show), then a failed process.
+    let mut problems = Vec::new();
     for p in plan(&loaded.scene) {
         let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
         tracing::info!(run = %p.name, %prefix, "launching");
@@ -262,7 +263,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
         }
         for m in members.iter().filter(|m| m.plugin == PluginName::Backend) {
             if let Ok(fault) = std::fs::read_to_string(fault_path(&dir, &p.name, &m.name)) {
-                held.push(format!(
+                problems.push(format!(
                     "run `{}`: process `{}` held the robot: {fault}",
                     p.name, m.name
                 ));
@@ -281,23 +282,23 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
                 PluginName::Backend => !(ok(&m.status) || ctrl_faulted && loaded.scene.clock() == ClockName::Lockstep),
             };
             if failed {
-                held.push(format!(
+                problems.push(format!(
                     "run `{}`: {} failed ({})",
                     p.name,
                     m.describe(),
                     describe(m.status)
                 ));
-                return Err(held.join("; "));
+                return Err(problems.join("; "));
             }
         }
         traces.push(trace_file::read(&trace_path(&dir, &p.name))?);
     }
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
     let summary = crate::cmd::run::print_summary(crate::cmd::run::write(loaded, dir, traces)?);
-    match (summary, held.is_empty()) {
+    match (summary, problems.is_empty()) {
         (summary, true) => summary,
-        (Ok(()), false) => Err(held.join("; ")),
-        (Err(e), false) => Err(format!("{e}; {}", held.join("; "))),
+        (Ok(()), false) => Err(problems.join("; ")),
+        (Err(e), false) => Err(format!("{e}; {}", problems.join("; "))),
     }
 }
 
