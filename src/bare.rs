@@ -58,16 +58,12 @@ impl BarePlatform {
 /// model backend; `None` if that controller is not a platform controller.
 pub fn from_scene(scene: &ferroclimb_scene::Scene, index: usize) -> Option<BarePlatform> {
     use ferroclimb_scene::{
-        schema::{Backend, Controller},
+        schema::{ModelBackend, PlatformController},
         spawn,
     };
-    let Controller::Platform(spec) = scene.controllers.get(index)? else {
-        return None;
-    };
+    let spec = scene.controllers.get(index)?.get::<PlatformController>()?;
     // The bare loop is the kinematic model; a physics backend has no bare twin.
-    if !matches!(scene.backend, Backend::Model { .. }) {
-        return None;
-    }
+    scene.backend.get::<ModelBackend>()?;
     let driven = scene.robot.wheel_pairs.iter().find_map(|p| match p {
         ferroclimb_scene::schema::Part::Inline(w) if w.driven => Some(w),
         _ => None,
@@ -132,19 +128,14 @@ impl BareArm {
 /// A bare run of a planned arm run of the scene; `None` if it is not an arm controller.
 pub fn arm_from_scene(scene: &ferroclimb_scene::Scene, plan: &crate::RunPlan) -> Option<BareArm> {
     use ferroclimb_scene::{
-        schema::{Backend, Compensator, Controller, Disturbance},
+        schema::{ArmController, Compensator, Disturbance, ModelBackend},
         spawn,
     };
-    let Controller::Arm(spec) = &plan.controller else {
-        return None;
-    };
+    let spec = plan.controller.get::<ArmController>()?;
     let joints = &scene.robot.arm.joints;
     let (q2, q3) = (joints.get(1)?.initial.get(), joints.get(2)?.initial.get());
     // The bare arm is the model backend's plant; another backend has no bare twin.
-    let Backend::Model { arm_disturbance, .. } = &scene.backend else {
-        return None;
-    };
-    let disturbance = match arm_disturbance {
+    let disturbance = match &scene.backend.get::<ModelBackend>()?.arm_disturbance {
         Disturbance::None => (ferroclimb_model::arm::Joints2::zeros(), 0.0),
         Disturbance::Sine { amplitude, omega } => (
             ferroclimb_model::arm::Joints2::new(amplitude.0.get(), amplitude.1.get()),

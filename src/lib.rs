@@ -12,6 +12,7 @@ pub mod backend;
 pub mod bare;
 pub mod controllers;
 pub mod plan;
+pub mod registry;
 pub mod sim;
 
 pub use ferroclimb_bridge as bridge;
@@ -25,6 +26,7 @@ pub use ferroclimb_report as report;
 pub use ferroclimb_report::{FinishedRun, RunFault, RunKind};
 pub use ferroclimb_scene as scene;
 pub use plan::{RunError, RunPlan, plan};
+pub use registry::{BackendContext, BackendPlugin, ControllerPlugin, PLUGIN_API, Registry, SensorPlugin, load};
 pub use sim::{Role, Simulation, run_scene};
 
 /// What plugin authors and tests usually need.
@@ -35,7 +37,11 @@ pub mod prelude {
     };
     pub use ferroclimb_plugin_control::{ArmControlPlugin, PlatformControlPlugin};
     pub use ferroclimb_record::TracePlugin;
-    pub use ferroclimb_scene::{LoadedScene, Scene, SceneError, load};
+    pub use ferroclimb_scene::{LoadedScene, Scene, SceneError};
+
+    pub use crate::registry::{
+        BackendContext, BackendPlugin, ControllerPlugin, PLUGIN_API, Registry, SensorPlugin, load,
+    };
     pub use ferroclimb_sim_model::ModelBackendPlugin;
 
     pub use crate::sim::{Simulation, run_scene};

@@ -3,6 +3,8 @@
 
 use ferroclimb_scene::{Scene, schema::Controller};
 
+use crate::registry::{self, ControllerCode};
+
 /// A run could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -18,6 +20,9 @@ pub enum RunError {
     /// The hardware backend could not reach its drives.
     #[error("hardware: {0}")]
     Hardware(String),
+    /// A plugin could not be added (a kind registered outside the registry, or its own error).
+    #[error("plugin: {0}")]
+    Plugin(String),
 }
 
 /// One run of a scene: a controller, its name, and for arm controllers the nominal-mass scale.
@@ -32,13 +37,11 @@ pub struct RunPlan {
 }
 
 impl RunPlan {
-    /// The run of one controller on its own settings: an arm controller's nominal model at its
-    /// `nominal_mass_scale`, named as the controller.
+    /// The run of one controller on its own settings (an arm controller's nominal model at its
+    /// `nominal_mass_scale`), named as the controller.
     pub fn of(controller: &Controller) -> Self {
-        let mass_scale = match controller {
-            Controller::Arm(arm) => arm.nominal_mass_scale.get(),
-            Controller::Platform(_) => 1.0,
-        };
+        let mass_scale =
+            registry::code::<ControllerCode>(controller.kind()).map_or(1.0, |c| (c.mass_scale)(controller.spec()));
         Self {
             name: controller.name().into(),
             controller: controller.clone(),
@@ -47,20 +50,21 @@ impl RunPlan {
     }
 }
 
-/// Every run of a scene: one per controller, or for arm controllers one per scale of
-/// `run.nominal_mass_sweep` when it is set (named `<controller>@<scale>`).
+/// Every run of a scene: what each controller's kind says its runs are (one per controller;
+/// for arm controllers one per scale of `run.nominal_mass_sweep` when it is set, named
+/// `<controller>@<scale>`).
 pub fn plan(scene: &Scene) -> Vec<RunPlan> {
-    let sweep = &scene.run.nominal_mass_sweep;
     let mut plans = Vec::new();
     for c in &scene.controllers {
-        match c {
-            Controller::Arm(arm) if !sweep.is_empty() => plans.extend(sweep.iter().map(|k| RunPlan {
-                name: format!("{}@{}", arm.name, k.get()),
-                controller: c.clone(),
-                mass_scale: k.get(),
-            })),
-            _ => plans.push(RunPlan::of(c)),
-        }
+        let runs = match registry::code::<ControllerCode>(c.kind()) {
+            Ok(code) => (code.runs)(c.spec(), scene),
+            Err(_) => vec![(c.name().to_string(), 1.0)],
+        };
+        plans.extend(runs.into_iter().map(|(name, mass_scale)| RunPlan {
+            name,
+            controller: c.clone(),
+            mass_scale,
+        }));
     }
     plans
 }

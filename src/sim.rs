@@ -10,13 +10,12 @@ use ferroclimb_core::{
 use ferroclimb_ipc::TopicSet;
 use ferroclimb_record::TracePlugin;
 use ferroclimb_report::{FinishedRun, RunFault, RunKind};
-use ferroclimb_scene::{
-    Scene,
-    schema::{Backend, Controller},
-    spawn,
-};
+use ferroclimb_scene::{Scene, schema::Controller, spawn};
 
-use crate::plan::{RunError, RunPlan, plan, ticks};
+use crate::{
+    plan::{RunError, RunPlan, plan, ticks},
+    registry::{BackendContext, SensorCode},
+};
 
 /// Which part of a run a process plays.
 #[derive(Clone, Debug)]
@@ -81,7 +80,8 @@ impl Simulation {
         let dt = scene.run.dt.get();
         let ticks = ticks(scene);
         let mut app = App::empty();
-        let arm = matches!(controller, Controller::Arm(_));
+        let kind = crate::registry::controls(controller)?;
+        let arm = kind == RunKind::Arm;
         let wall = |link: &LinkSettings| matches!(link.clock, LinkClock::WallClock { .. });
         let (backend, control, stop) = match role {
             Role::Single => (true, true, FaultStop::Always),
@@ -121,21 +121,25 @@ impl Simulation {
             SafetyPlugin,
             TracePlugin {
                 ticks: ticks as usize,
-                platform: control && !arm,
+                platform: control && kind == RunKind::Platform,
                 arm: control && arm,
-                // The crossing's record, or the robot's physics readings in any rapier run.
+                // The crossing's record, or the robot's physics readings in any physics run.
                 crossing: control
-                    && matches!(controller, Controller::Platform(p)
-                        if p.crossing.is_some() || matches!(scene.backend, Backend::Rapier { .. })),
+                    && kind == RunKind::Platform
+                    && (crate::registry::crosses_obstacles(controller) || crate::backend::physics(scene)),
             },
         ));
         if backend {
             // Alone, the hardware adapter keeps the tick on the wall clock; in a deployment on
             // the wall clock the link does.
             let pace = !matches!(role, Role::Sim { link, .. } if wall(link));
-            crate::backend::add(&mut app, scene, arm, pace)?;
+            crate::backend::add(&mut app, scene, BackendContext { arm, pace })?;
         }
         if control {
+            for sensor in &scene.sensors {
+                let code = crate::registry::code::<SensorCode>(sensor.kind())?;
+                (code.build)(sensor.spec(), &mut app, scene)?;
+            }
             crate::controllers::add(&mut app, scene, plan)?;
         }
         spawn::spawn_robot(app.world_mut(), scene, dt);
@@ -146,10 +150,7 @@ impl Simulation {
             ticks,
             stop,
             name: plan.name.clone(),
-            kind: match controller {
-                Controller::Platform(_) => RunKind::Platform,
-                Controller::Arm(_) => RunKind::Arm,
-            },
+            kind,
         })
     }
 

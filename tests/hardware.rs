@@ -7,10 +7,7 @@ mod common;
 use std::time::Duration;
 
 use common::{root, scene_dir};
-use ferroclimb::{
-    prelude::*,
-    scene::{self, LoadedScene},
-};
+use ferroclimb::{prelude::*, scene::LoadedScene};
 use ferroclimb_emulator::{Emulator, EmulatorFaults};
 
 /// The hardware scene with one controller, `duration` s, served by a fresh emulator on a
@@ -25,7 +22,7 @@ fn hardware_scene(test: &str, duration: f64, connections: &str) -> (LoadedScene,
     let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron")).unwrap();
     let path = dir.join("scene.ron");
     std::fs::write(&path, &text).unwrap();
-    let loaded = scene::load(&path).unwrap();
+    let loaded = ferroclimb::load(&path).unwrap();
     let (drives, robot, _, framing) = ferroclimb_emulator::from_scene(&loaded.scene).unwrap();
     let emulator = Emulator::start(&drives, robot, "127.0.0.1:0".parse().unwrap(), framing).unwrap();
     let text = text
@@ -33,7 +30,7 @@ fn hardware_scene(test: &str, duration: f64, connections: &str) -> (LoadedScene,
         .replace("connections: PerUnit", &format!("connections: {connections}"))
         .replace("duration: 10.0", &format!("duration: {duration}"));
     std::fs::write(&path, text).unwrap();
-    let mut loaded = scene::load(&path).unwrap();
+    let mut loaded = ferroclimb::load(&path).unwrap();
     loaded.scene.controllers.truncate(1);
     (loaded, emulator)
 }
@@ -210,7 +207,11 @@ fn no_drives_at_the_address_is_a_clear_error() {
     let (mut loaded, emulator) = hardware_scene("hw-nobody", 1.0, "Shared");
     let addr = emulator.addr();
     drop(emulator);
-    if let ferroclimb::scene::schema::Backend::Hardware(hw) = &mut loaded.scene.backend {
+    if let Some(hw) = loaded
+        .scene
+        .backend
+        .get_mut::<ferroclimb::scene::schema::hardware::Hardware>()
+    {
         hw.link = ferroclimb::scene::schema::hardware::ModbusLink::Tcp {
             address: addr.to_string(),
             connections: Default::default(),

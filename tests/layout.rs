@@ -44,7 +44,12 @@ const LAYERS: &[&[&str]] = &[
     ],
     // The CLI.
     &["ferroclimb-cli"],
+    // Users' crates (`examples/`): they see only the facade and the CLI.
+    &["ferroclimb-first-plugin"],
 ];
+
+/// What a user's crate may name of ours: the facade (its plugin API) and the CLI.
+const USER_API: &[&str] = &["ferroclimb", "ferroclimb-cli"];
 
 fn layer_of(name: &str) -> Option<usize> {
     LAYERS.iter().position(|l| l.contains(&name))
@@ -121,6 +126,18 @@ fn every_crate_depends_only_on_the_layers_below_it() {
         LAYERS[plugin_layer].len(),
         "an ECS plugin outside plugins/"
     );
+    // A user's crate is written against the public API only, as a crate outside this
+    // repository would be.
+    for dir in members().into_iter().filter(|d| d.starts_with(root().join("examples"))) {
+        let (name, deps) = manifest(&dir);
+        assert_eq!(layer_of(&name), Some(LAYERS.len() - 1), "{name} is under examples/");
+        for (_, dep) in deps {
+            assert!(
+                USER_API.contains(&dep.as_str()),
+                "{name} names {dep}, which is not the user API"
+            );
+        }
+    }
 }
 
 /// Every file of the repository that a person or a tool reads as text.

@@ -13,7 +13,7 @@ use ferroclimb::{
 };
 
 fn paper_arm() -> scene::LoadedScene {
-    scene::load(root().join("scenes/paper_arm.ron")).expect("paper arm scene")
+    ferroclimb::load(root().join("scenes/paper_arm.ron")).expect("paper arm scene")
 }
 
 fn run(s: &scene::Scene, name: &str) -> ferroclimb::FinishedRun {
@@ -100,14 +100,14 @@ fn warm_start_from_saved_weights_shrinks_the_first_half_second() {
     let on_reference = text.replacen("{\"q2\": 1.0, \"q3\": 1.0,", "{\"q2\": 1.0, \"q3\": 0.0,", 1);
     assert_ne!(on_reference, text);
     std::fs::write(&path, &on_reference).unwrap();
-    let warm = scene::load(&path).unwrap();
+    let warm = ferroclimb::load(&path).unwrap();
     let cold_text = on_reference.replacen(
         "File(\"weights/learned.ron\")",
         "File(\"weights/cnn_init_seed0.ron\")",
         1,
     );
     std::fs::write(&path, cold_text).unwrap();
-    let cold = scene::load(&path).unwrap();
+    let cold = ferroclimb::load(&path).unwrap();
     let first = |s: &scene::LoadedScene| metrics(&run(&s.scene, "cnn")).max_error_until_0_5s.unwrap();
     let (w, c) = (first(&warm), first(&cold));
     assert!(w < 0.5 * c, "warm {w} vs cold {c}");
@@ -120,7 +120,7 @@ fn nominal_mass_sweep_plans_one_run_per_scale() {
         "seed: 0,",
         "seed: 0, nominal_mass_sweep: [0.5, 0.8, 1.0, 1.5],",
     );
-    let s = scene::load(&path).unwrap();
+    let s = ferroclimb::load(&path).unwrap();
     let names: Vec<String> = plan(&s.scene).into_iter().map(|p| p.name).collect();
     assert_eq!(names.len(), 16);
     assert_eq!(names[..4], ["cnn@0.5", "cnn@0.8", "cnn@1", "cnn@1.5"]);
@@ -142,7 +142,7 @@ fn the_sweep_scale_and_the_controller_scale_reach_the_run() {
         "Arm(name: \"smc\"),",
         "Arm(name: \"smc\", nominal_mass_scale: 1.2),",
     );
-    let s = scene::load(&path).unwrap();
+    let s = ferroclimb::load(&path).unwrap();
     let plant = scene::spawn::arm_plant(&s.scene).unwrap();
     // A controller built on its own takes its own scale (not a default written elsewhere).
     let smc = s.scene.controllers.iter().find(|c| c.name() == "smc").unwrap();
@@ -155,7 +155,7 @@ fn the_sweep_scale_and_the_controller_scale_reach_the_run() {
         text.replacen("seed: 0,", "seed: 0, nominal_mass_sweep: [0.5, 1.5],", 1),
     )
     .unwrap();
-    let s = scene::load(&path).unwrap();
+    let s = ferroclimb::load(&path).unwrap();
     for (name, k) in [("smc@0.5", 0.5), ("smc@1.5", 1.5), ("cnn@0.5", 0.5)] {
         let p = plan(&s.scene).into_iter().find(|p| p.name == name).unwrap();
         let sim = Simulation::planned(&s.scene, &p).unwrap();
@@ -170,7 +170,7 @@ fn weights_of_the_wrong_shape_are_refused_at_check() {
         "Cnn(init: File(\"weights/cnn_init_seed0.ron\"), update: PerTime",
         "Cnn(shape: (delays: 6, conv1_kernels: 5, conv1_width: 2, conv2_kernels: 5), init: File(\"weights/cnn_init_seed0.ron\"), update: PerTime",
     );
-    let err = scene::load(&path).unwrap_err().to_string();
+    let err = ferroclimb::load(&path).unwrap_err().to_string();
     assert!(err.contains("cnn_init_seed0.ron:"), "{err}");
     assert!(
         err.contains(": layer `w2` is 5 × 4; the CNN shape needs 5 × 5"),
@@ -192,7 +192,7 @@ fn non_finite_weights_are_refused_with_their_position() {
     let dir = path.parent().unwrap();
     let good = std::fs::read_to_string(dir.join("weights/cnn_init_seed0.ron")).unwrap();
     std::fs::write(dir.join("weights/nan.ron"), good.replacen("b1: [", "b1: [NaN, ", 1)).unwrap();
-    let err = scene::load(&path).unwrap_err().to_string();
+    let err = ferroclimb::load(&path).unwrap_err().to_string();
     let (l, c) = common::position_of(&good.replacen("b1: [", "b1: [NaN, ", 1), "NaN");
     assert!(
         err.contains(&format!("nan.ron:{l}:{c}: `b1`: found NaN, expected a finite number")),
@@ -207,7 +207,7 @@ fn a_diverging_learning_rate_faults_and_the_arm_holds() {
         "update: PerSample, layers: OutputOnly",
         "update: PerSample, layers: All, rate_weights: 500.0, rate_biases: 500.0",
     );
-    let s = scene::load(&path).unwrap();
+    let s = ferroclimb::load(&path).unwrap();
     let p = plan(&s.scene)
         .into_iter()
         .find(|p| p.name == "cnn_output_per_sample")

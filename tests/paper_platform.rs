@@ -6,7 +6,7 @@ mod common;
 use ferroclimb::{bare, report, run_scene, scene};
 
 fn paper() -> scene::LoadedScene {
-    scene::load(common::root().join("scenes/paper_platform.ron")).expect("paper scene")
+    ferroclimb::load(common::root().join("scenes/paper_platform.ron")).expect("paper scene")
 }
 
 #[test]

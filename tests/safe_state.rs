@@ -4,11 +4,11 @@
 mod common;
 
 use common::{edited_scene, scene_dir};
-use ferroclimb::{prelude::*, scene};
+use ferroclimb::prelude::*;
 
 fn simulation(test: &str, from: &str, to: &str) -> Simulation {
     let dir = scene_dir(test);
-    let loaded = scene::load(edited_scene(&dir, "scene.ron", from, to)).unwrap();
+    let loaded = ferroclimb::load(edited_scene(&dir, "scene.ron", from, to)).unwrap();
     let controller = loaded.scene.controllers[0].clone();
     Simulation::new(&loaded.scene, &controller).unwrap()
 }
@@ -97,7 +97,7 @@ fn controller_singularity_is_a_fault_not_a_nan() {
 #[test]
 fn after_a_reset_the_path_goes_on_from_where_the_robot_stood() {
     let dir = scene_dir("reset-path");
-    let loaded = scene::load(edited_scene(&dir, "scene.ron", "", "")).unwrap();
+    let loaded = ferroclimb::load(edited_scene(&dir, "scene.ron", "", "")).unwrap();
     let controller = loaded.scene.controllers[0].clone();
     let mut sim = Simulation::new(&loaded.scene, &controller).unwrap();
     let reference = |sim: &mut Simulation| {

@@ -11,7 +11,9 @@ fn error_of(test: &str, from: &str, to: &str) -> (String, String) {
     let dir = scene_dir(test);
     let path = edited_scene(&dir, "scene.ron", from, to);
     let text = std::fs::read_to_string(&path).unwrap();
-    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    let err = ferroclimb::load(&path)
+        .expect_err("the scene must be refused")
+        .to_string();
     let prefix = format!("{}/", dir.display());
     (err.replace(&prefix, ""), text)
 }
@@ -22,7 +24,9 @@ fn robot_error_of(test: &str, from: &str, to: &str) -> (String, String) {
     let dir = scene_dir(test);
     let path = edited_scene(&dir, "scene.ron", "", "");
     let robot = common::edit_part(&dir, "paper_robot.ron", from, to);
-    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    let err = ferroclimb::load(&path)
+        .expect_err("the scene must be refused")
+        .to_string();
     let prefix = format!("{}/", dir.display());
     (
         err.replace(&prefix, ""),
@@ -203,20 +207,22 @@ fn sensor_rate_that_is_not_a_tick_divider() {
 
 #[test]
 fn missing_scene_file() {
-    let err = scene::load("no/such/scene.ron").unwrap_err().to_string();
+    let err = ferroclimb::load("no/such/scene.ron").unwrap_err().to_string();
     assert!(err.starts_with("no/such/scene.ron: cannot read the scene: "), "{err}");
 }
 
 #[test]
 fn expanded_scene_reads_back_to_the_same_scene() {
-    let loaded = scene::load("scenes/paper_platform.ron").unwrap();
+    let loaded = ferroclimb::load("scenes/paper_platform.ron").unwrap();
     let text = scene::expand(&loaded.scene);
     assert!(
         text.contains("min_denominator: 0.001"),
         "defaults are written out:\n{text}"
     );
     assert!(!text.contains("Include("), "includes are inlined:\n{text}");
-    let again = scene::load_str(std::path::Path::new("expanded.ron"), &text).unwrap();
+    let again = ferroclimb::Registry::paper()
+        .load_str(std::path::Path::new("expanded.ron"), &text)
+        .unwrap();
     assert_eq!(again.scene, loaded.scene);
 }
 
@@ -285,7 +291,7 @@ fn every_scene_in_the_repository_checks() {
     for entry in std::fs::read_dir(common::root().join("scenes")).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "ron") {
-            scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            ferroclimb::load(&path).unwrap_or_else(|e| panic!("{e}"));
             checked += 1;
         }
     }
@@ -305,7 +311,9 @@ fn scene_error_of(file: &str, test: &str, from: &str, to: &str) -> (String, Stri
     let edited = text.replacen(from, to, 1);
     let path = dir.join("scene.ron");
     std::fs::write(&path, &edited).unwrap();
-    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    let err = ferroclimb::load(&path)
+        .expect_err("the scene must be refused")
+        .to_string();
     (err.replace(&format!("{}/", dir.display()), ""), edited)
 }
 
@@ -375,7 +383,7 @@ fn a_preset_path_faster_than_the_robot_is_refused() {
     let edited = text.replacen("speed_mm_min: 700.0", "speed_mm_min: 2400.0", 1);
     let path = dir.join("scene.ron");
     std::fs::write(&path, &edited).unwrap();
-    let err = scene::load(&path).expect_err("refused").to_string();
+    let err = ferroclimb::load(&path).expect_err("refused").to_string();
     let (l, c) = position_of(&edited, "speed_mm_min");
     assert_eq!(
         err.replace(&format!("{}/", dir.display()), ""),
@@ -398,7 +406,9 @@ fn hardware_error_of(test: &str, in_scene: bool, from: &str, to: &str) -> String
     }
     let path = dir.join("scene.ron");
     std::fs::write(&path, text).unwrap();
-    let err = scene::load(&path).expect_err("the scene must be refused").to_string();
+    let err = ferroclimb::load(&path)
+        .expect_err("the scene must be refused")
+        .to_string();
     err.replace(&format!("{}/", dir.display()), "")
 }
 

@@ -8,12 +8,12 @@ use common::root;
 use ferroclimb::{
     Simulation,
     core::robot::{MagnetGap, PoseMeasurement},
-    plan, scene,
+    plan,
 };
 
 #[test]
 fn climbs_a_tank_hull_up_its_axis_on_the_path() {
-    let scene = scene::load(root().join("scenes/tank_hull.ron")).unwrap().scene;
+    let scene = ferroclimb::load(root().join("scenes/tank_hull.ron")).unwrap().scene;
     let p = plan(&scene).into_iter().next().unwrap();
     let mut sim = Simulation::planned(&scene, &p).unwrap();
     let (mut worst_gap, mut drift) = (0.0f64, 0.0f64);
@@ -40,7 +40,7 @@ fn climbs_a_tank_hull_up_its_axis_on_the_path() {
 #[test]
 fn drives_around_a_tank_hull_on_all_six_wheels() {
     use ferroclimb::core::robot::{LiftLeg, LiftLegExtension, WheelPair};
-    let scene = scene::load(root().join("scenes/tank_girth.ron")).unwrap().scene;
+    let scene = ferroclimb::load(root().join("scenes/tank_girth.ron")).unwrap().scene;
     let p = plan(&scene).into_iter().next().unwrap();
     let mut sim = Simulation::planned(&scene, &p).unwrap();
     let (mut worst_gap, mut lowest, mut middle) = (0.0f64, f64::MAX, 0.0f64);

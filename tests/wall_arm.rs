@@ -11,14 +11,14 @@ use ferroclimb::{
         arm::ArmTelemetry,
         robot::{ArmJoint, JointState, PoseMeasurement},
     },
-    plan, scene,
+    plan,
 };
 
 /// RMS tracking error of joints 2 and 3 over [1 s, end], the largest move of the chassis after
 /// it has settled, and
 /// the largest excursion of the held joints 1, 4 and 5, for the run named `name`.
 fn run(name: &str) -> (f64, f64, f64) {
-    let scene = scene::load(root().join("scenes/wall_arm.ron")).unwrap().scene;
+    let scene = ferroclimb::load(root().join("scenes/wall_arm.ron")).unwrap().scene;
     let p = plan(&scene).into_iter().find(|p| p.name == name).unwrap();
     let mut sim = Simulation::planned(&scene, &p).unwrap();
     let (mut sum, mut n, mut moved, mut held) = (0.0, 0usize, 0.0f64, 0.0f64);

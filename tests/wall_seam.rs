@@ -9,7 +9,7 @@ use ferroclimb::{
     Simulation,
     core::robot::{LiftLegExtension, LiftLegTarget, Magnet, MagnetGap, PoseMeasurement},
     plan,
-    scene::{self, Scene},
+    scene::Scene,
 };
 use ferroclimb_control::crossing::{HoldReason, Phase};
 use ferroclimb_plugin_control::Crossing;
@@ -26,7 +26,7 @@ fn wall_seam(test: &str, part_edit: Option<(&str, &str, &str)>, duration: Option
     }
     let path = dir.join("wall_seam.ron");
     std::fs::write(&path, text).unwrap();
-    scene::load(&path).unwrap().scene
+    ferroclimb::load(&path).unwrap().scene
 }
 
 fn pair_of(p: ferroclimb_control::crossing::Pair) -> ferroclimb::core::robot::WheelPair {

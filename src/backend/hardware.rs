@@ -1,17 +1,38 @@
 //! `backend: Hardware(link: ..., drives: ...)`: the Modbus drive adapter. (The emulator, a
 //! process of its own, reads the same entry: `ferroclimb_emulator::from_scene`.)
 
-use ferroclimb_hardware::HardwareBackendPlugin;
-use ferroclimb_scene::{Scene, schema::Backend};
+use bevy_app::App;
+use ferroclimb_hardware::{HardwareBackendPlugin, HardwareError};
+use ferroclimb_scene::{
+    Scene,
+    schema::{ClockName, hardware::Hardware},
+};
+
+use crate::{
+    plan::RunError,
+    registry::{BackendContext, BackendPlugin},
+};
+
+impl BackendPlugin for Hardware {
+    const CLOCK: ClockName = ClockName::WallClock;
+
+    fn build(&self, app: &mut App, scene: &Scene, context: BackendContext) -> Result<(), RunError> {
+        if let Some(plugin) = plugin(scene, context.pace) {
+            app.add_plugins(plugin);
+        }
+        match app.world().get_resource::<HardwareError>() {
+            Some(e) => Err(RunError::Hardware(e.0.clone())),
+            None => Ok(()),
+        }
+    }
+}
 
 /// The drive adapter of `scene`, or `None` if its backend is not `Hardware`. With `pace`, the
 /// adapter keeps the tick on the wall clock itself.
 pub fn plugin(scene: &Scene, pace: bool) -> Option<HardwareBackendPlugin> {
-    let Backend::Hardware(hardware) = &scene.backend else {
-        return None;
-    };
+    let hardware = scene.backend.get::<Hardware>()?;
     Some(HardwareBackendPlugin {
-        hardware: (**hardware).clone(),
+        hardware: hardware.clone(),
         pace,
     })
 }

@@ -1,5 +1,5 @@
-//! Where a scene's `backend` entry becomes a backend plugin: one module per backend, each one
-//! function from the scene to that backend's plugin. Every backend receives the robot the same
+//! Where a scene's `backend` entry becomes a backend plugin: one module per backend kind, each
+//! its `BackendPlugin` implementation and one function from the scene to its plugin. Every backend receives the robot the same
 //! way, as the entities `ferroclimb_scene::spawn::spawn_robot` made; its plugin carries only
 //! its own settings (and, for a simulator, the world).
 
@@ -8,31 +8,28 @@ pub mod model;
 pub mod rapier;
 
 use bevy_app::App;
-use ferroclimb_scene::{Scene, schema::Backend};
+use ferroclimb_scene::Scene;
 
-use crate::plan::RunError;
+use crate::{
+    plan::RunError,
+    registry::{self, BackendCode, BackendContext, Registry},
+};
 
-/// Adds the scene's backend to `app`. With `arm`, an arm controller runs, so the simulators
-/// simulate the arm; with `pace`, the hardware adapter keeps the tick on the wall clock itself
-/// (alone; in a wall-clock deployment the link does).
-pub(crate) fn add(app: &mut App, scene: &Scene, arm: bool, pace: bool) -> Result<(), RunError> {
-    match &scene.backend {
-        Backend::Model { .. } => {
-            app.add_plugins(model::plugin(scene, arm));
-        }
-        Backend::Rapier { .. } => {
-            if let Some(plugin) = rapier::plugin(scene, arm) {
-                app.add_plugins(plugin);
-            }
-        }
-        Backend::Hardware(_) => {
-            if let Some(plugin) = hardware::plugin(scene, pace) {
-                app.add_plugins(plugin);
-            }
-            if let Some(e) = app.world().get_resource::<ferroclimb_hardware::HardwareError>() {
-                return Err(RunError::Hardware(e.0.clone()));
-            }
-        }
-    }
-    Ok(())
+/// Registers ferroclimb's own backend kinds, `Model`, `Rapier` and `Hardware`.
+pub(crate) fn register(registry: &mut Registry) {
+    registry
+        .backend::<ferroclimb_scene::schema::ModelBackend>("Model")
+        .backend::<ferroclimb_scene::schema::RapierBackend>("Rapier")
+        .backend::<ferroclimb_scene::schema::hardware::Hardware>("Hardware");
+}
+
+/// Adds the scene's backend to `app` through its kind.
+pub(crate) fn add(app: &mut App, scene: &Scene, context: BackendContext) -> Result<(), RunError> {
+    let code = registry::code::<BackendCode>(scene.backend.kind())?;
+    (code.build)(scene.backend.spec(), app, scene, context)
+}
+
+/// Whether the scene's backend records physics readings.
+pub(crate) fn physics(scene: &Scene) -> bool {
+    registry::code::<BackendCode>(scene.backend.kind()).is_ok_and(|c| c.physics)
 }

@@ -1,23 +1,33 @@
 //! `backend: Model(...)`: the exact kinematic model of the platform (and eq. 10 for the arm).
 
+use bevy_app::App;
 use ferroclimb_model::arm::Joints2;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, Disturbance, InjectedFault},
+    schema::{Disturbance, InjectedFault, ModelBackend},
 };
 use ferroclimb_sim_model::{ModelBackendPlugin, PoseFault};
+
+use crate::{
+    plan::RunError,
+    registry::{BackendContext, BackendPlugin},
+};
+
+impl BackendPlugin for ModelBackend {
+    fn build(&self, app: &mut App, scene: &Scene, context: BackendContext) -> Result<(), RunError> {
+        app.add_plugins(plugin(scene, context.arm));
+        Ok(())
+    }
+}
 
 /// The model backend of `scene` (any backend entry but `Model` gives the model without
 /// injected faults or disturbance); with `arm`, it simulates arm joints 2 and 3.
 pub fn plugin(scene: &Scene, arm: bool) -> ModelBackendPlugin {
     let dt = scene.run.dt.get();
     let tick = |at: f64| (at / dt).round() as u64;
-    let (inject, arm_disturbance) = match &scene.backend {
-        Backend::Model {
-            inject,
-            arm_disturbance,
-        } => (inject.as_slice(), arm_disturbance),
-        _ => (&[][..], &Disturbance::None),
+    let (inject, arm_disturbance) = match scene.backend.get::<ModelBackend>() {
+        Some(m) => (m.inject.as_slice(), &m.arm_disturbance),
+        None => (&[][..], &Disturbance::None),
     };
     let inject = inject
         .iter()

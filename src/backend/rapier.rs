@@ -1,11 +1,28 @@
 //! `backend: Rapier(...)`: the rapier3d world (steel, gravity in the surface frame, friction,
 //! obstacles) and the solver settings. The robot comes from its entities.
 
+use bevy_app::App;
 use ferroclimb_scene::{
     Scene,
-    schema::{Backend, LegModel, Obstacle, Surface},
+    schema::{LegModel, Obstacle, RapierBackend, Surface},
     spawn::surface_gravity,
 };
+
+use crate::{
+    plan::RunError,
+    registry::{BackendContext, BackendPlugin},
+};
+
+impl BackendPlugin for RapierBackend {
+    const PHYSICS: bool = true;
+
+    fn build(&self, app: &mut App, scene: &Scene, context: BackendContext) -> Result<(), RunError> {
+        if let Some(plugin) = plugin(scene, context.arm) {
+            app.add_plugins(plugin);
+        }
+        Ok(())
+    }
+}
 use ferroclimb_sim_rapier::{
     RapierBackendPlugin,
     spec::{Bar, LegJoints, PhysicsSettings, Steel, WorldSpec},
@@ -15,7 +32,7 @@ use ferroclimb_sim_rapier::{
 /// arm is simulated as multibody links (for an arm controller's run), else it stays rigid on
 /// the chassis as its held joints keep it.
 pub fn plugin(scene: &Scene, arm: bool) -> Option<RapierBackendPlugin> {
-    let Backend::Rapier {
+    let RapierBackend {
         substeps,
         solver_iterations,
         wheel_gain,
@@ -23,10 +40,7 @@ pub fn plugin(scene: &Scene, arm: bool) -> Option<RapierBackendPlugin> {
         legs,
         leg_motor,
         lidar_height,
-    } = &scene.backend
-    else {
-        return None;
-    };
+    } = scene.backend.get::<RapierBackend>()?;
     let g = surface_gravity(scene);
     let world = WorldSpec {
         steel: match &scene.world.surface {

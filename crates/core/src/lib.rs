@@ -18,7 +18,7 @@ pub mod trace;
 pub use platform::*;
 pub use robot::*;
 pub use safety::{Fault, FaultCause, Safety, SafetyPlugin};
-pub use tick::{ControlClock, SafeStateGuard, Tick, TickPlugin, TickRunner, TickSet};
+pub use tick::{ControlClock, EstimateStage, SafeStateGuard, Tick, TickPlugin, TickRunner, TickSet};
 pub use trace::{ArmSample, ArmTrace, CrossingSample, CrossingTrace, PlatformSample, PlatformTrace};
 
 /// Re-exports of bevy's ECS and app types, so plugins depend on one version through us.

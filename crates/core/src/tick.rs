@@ -27,6 +27,16 @@ pub enum TickSet {
     Record,
 }
 
+/// The order inside [`TickSet::Estimate`]: sensor plugins form their measurements from the
+/// backend's readings first, then the controllers check what they are about to read.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum EstimateStage {
+    /// Sensor plugins (estimators) write measurements.
+    Sensors,
+    /// Controllers' input checks (a NaN or out-of-range value latches a fault).
+    Checks,
+}
+
 /// Runs after every Actuate system and before the World: overrides actuator set-points with
 /// the safe state while a fault is latched.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -86,6 +96,11 @@ impl Plugin for TickPlugin {
                         TickSet::Record,
                     )
                         .chain(),
+                )
+                .configure_sets(
+                    (EstimateStage::Sensors, EstimateStage::Checks)
+                        .chain()
+                        .in_set(TickSet::Estimate),
                 );
         });
         app.insert_resource(ControlClock::new(self.dt));

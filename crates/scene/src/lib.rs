@@ -8,6 +8,7 @@
 //! the facade from `Scene::backend` and `Scene::controllers`.
 
 pub mod error;
+pub mod kind;
 pub mod load;
 pub mod locate;
 pub mod schema;

@@ -9,6 +9,7 @@ use serde::de::DeserializeOwned;
 
 use crate::{
     error::SceneError,
+    kind::Kinds,
     locate::Locator,
     schema::{ParamValue, Part, Robot, Scene, SceneFile},
     text::{describe, ron_options},
@@ -24,17 +25,22 @@ pub struct LoadedScene {
     pub scene: Scene,
 }
 
-/// Reads, resolves and validates the scene at `path`.
-pub fn load(path: impl AsRef<Path>) -> Result<LoadedScene, SceneError> {
+/// Reads, resolves and validates the scene at `path`; its controllers, backend and sensors
+/// may be of the `kinds` given.
+pub fn load(path: impl AsRef<Path>, kinds: &Kinds) -> Result<LoadedScene, SceneError> {
     let path = path.as_ref();
     let text =
         std::fs::read_to_string(path).map_err(|e| SceneError::at(path, None, format!("cannot read the scene: {e}")))?;
-    load_str(path, &text)
+    load_str(path, &text, kinds)
 }
 
 /// Parses, resolves and validates scene `text`, reporting errors against `path`; includes
 /// are resolved relative to `path`'s folder.
-pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
+pub fn load_str(path: &Path, text: &str, kinds: &Kinds) -> Result<LoadedScene, SceneError> {
+    kinds.scope(|| load_in_scope(path, text))
+}
+
+fn load_in_scope(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
     let file: SceneFile = parse(path, text, &Substitutions::default())?;
     let parent = IncludeSite {
         path: path.to_path_buf(),
@@ -78,7 +84,7 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
     let mut backend = file.backend;
     // An included drive set keeps its file, so its errors point into it.
     let mut drives_site = None;
-    if let crate::schema::Backend::Hardware(hw) = &mut backend
+    if let Some(hw) = backend.get_mut::<crate::schema::hardware::Hardware>()
         && let Part::Include { file, params } = &hw.drives
     {
         let (drives, site) = parent.include(file, params, &mut seen)?;
@@ -92,6 +98,7 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
         world: file.world,
         backend,
         controllers: file.controllers,
+        sensors: file.sensors,
         run: file.run,
         deployment: file.deployment,
     };
@@ -108,10 +115,12 @@ pub fn load_str(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
 /// Makes every CNN weights file path absolute (relative paths are relative to the scene) and
 /// checks that it loads with the controller's shape, so `check` reports a bad file.
 fn resolve_weights(scene: &mut Scene, path: &Path, at: &Locator) -> Result<(), SceneError> {
-    use crate::schema::{Compensator, Controller, WeightsInit};
+    use crate::schema::{ArmController, Compensator, WeightsInit};
     let base = path.parent().unwrap_or(Path::new("."));
     for c in &mut scene.controllers {
-        let Controller::Arm(arm) = c else { continue };
+        let Some(arm) = c.get_mut::<ArmController>() else {
+            continue;
+        };
         let Compensator::Cnn(cnn) = &mut arm.compensator else {
             continue;
         };

@@ -23,18 +23,27 @@ pub fn parse_error(path: &Path, text: &str, e: &ron::error::SpannedError) -> Sce
 pub(crate) fn describe(code: &ron::Error, text: &str, line: usize, col: usize) -> String {
     use ron::Error as E;
     let message = code.to_string();
-    match code {
-        E::Message(_) | E::InvalidValueForType { .. } => match Locator::new(text).key_before(line, col) {
-            Some(key) => format!("`{key}`: {message}"),
-            None => message,
-        },
+    let class = match code {
+        // A kind's parameters are parsed behind a type erasure, which keeps only the message
+        // of the parser's own errors: read the class back from it.
+        E::Message(m) => class_of_message(m),
+        E::InvalidValueForType { .. } => Class::Value,
         E::NoSuchStructField { .. }
         | E::NoSuchEnumVariant { .. }
         | E::MissingStructField { .. }
         | E::DuplicateStructField { .. }
-        | E::ExpectedDifferentStructName { .. } => message,
-        E::Eof => "the file ends too early; expected the rest of the value (a closing `)` or `]`?)".into(),
-        _ => {
+        | E::ExpectedDifferentStructName { .. } => Class::Field,
+        E::Eof => Class::Eof,
+        _ => Class::Syntax,
+    };
+    match class {
+        Class::Value => match Locator::new(text).key_before(line, col) {
+            Some(key) => format!("`{key}`: {message}"),
+            None => message,
+        },
+        Class::Field => message,
+        Class::Eof => "the file ends too early; expected the rest of the value (a closing `)` or `]`?)".into(),
+        Class::Syntax => {
             let mut m = message;
             if let Some(first) = m.get(..1) {
                 m = first.to_lowercase() + &m[1..];
@@ -45,6 +54,69 @@ pub(crate) fn describe(code: &ron::Error, text: &str, line: usize, col: usize) -
             }
         }
     }
+}
+
+/// How a message is shown.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Class {
+    /// A value was refused: name its key.
+    Value,
+    /// A field or variant: the message names it.
+    Field,
+    /// The text ended.
+    Eof,
+    /// The syntax: say what was found.
+    Syntax,
+}
+
+/// The class of a message that may be one of ron's own errors as text.
+fn class_of_message(m: &str) -> Class {
+    use ron::Error as E;
+    const FIELD: [&str; 5] = [
+        "Unexpected field named `",
+        "Unexpected missing field named `",
+        "Unexpected duplicate field named `",
+        "Unexpected variant named `",
+        "Unexpected enum variant named `",
+    ];
+    if FIELD.iter().any(|f| m.starts_with(f)) || crate::kind::is_unknown_kind(m) {
+        return Class::Field;
+    }
+    if m == E::Eof.to_string() {
+        return Class::Eof;
+    }
+    let syntax = [
+        E::ExpectedArray,
+        E::ExpectedArrayEnd,
+        E::ExpectedBoolean,
+        E::ExpectedComma,
+        E::ExpectedChar,
+        E::ExpectedFloat,
+        E::ExpectedInteger,
+        E::ExpectedOption,
+        E::ExpectedOptionEnd,
+        E::ExpectedMap,
+        E::ExpectedMapColon,
+        E::ExpectedMapEnd,
+        E::ExpectedStructLike,
+        E::ExpectedUnit,
+        E::ExpectedString,
+        E::ExpectedStringEnd,
+        E::ExpectedIdentifier,
+        E::IntegerOutOfBounds,
+        E::TrailingCharacters,
+        E::UnclosedBlockComment,
+        E::UnderscoreAtBeginning,
+        E::FloatUnderscore,
+    ];
+    if syntax.iter().any(|e| e.to_string() == m)
+        || m.starts_with("Unexpected char ")
+        || m.starts_with("Invalid digit ")
+        || m.starts_with("Expected opening `(` for struct ")
+    {
+        return Class::Syntax;
+    }
+    Class::Value
 }
 
 /// The text that starts at (line, col), after any whitespace: up to 24 characters.

@@ -2,7 +2,7 @@
 
 use ferroclimb_control::arm_smc;
 use ferroclimb_core::{
-    ControlClock, FaultCause, Safety, Tick, TickSet,
+    ControlClock, EstimateStage, FaultCause, Safety, Tick, TickSet,
     arm::{ArmCompensator, ArmController, ArmReference, ArmTelemetry, ArmTelemetrySample},
     ecs::*,
     robot::{ArmJoint, ArmJointCommand, JointState},
@@ -18,7 +18,7 @@ impl Plugin for ArmControlPlugin {
         app.add_systems(
             Tick,
             (
-                check_joints.in_set(TickSet::Estimate),
+                check_joints.in_set(EstimateStage::Checks),
                 control_arm.in_set(TickSet::Control),
                 command_joints.in_set(TickSet::Actuate),
             ),

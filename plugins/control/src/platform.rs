@@ -2,7 +2,7 @@
 
 use ferroclimb_control::platform_smc;
 use ferroclimb_core::{
-    ControlClock, FaultCause, Safety, Tick, TickSet,
+    ControlClock, EstimateStage, FaultCause, Safety, Tick, TickSet,
     ecs::*,
     platform::{
         CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry, ReferenceClock,
@@ -40,7 +40,7 @@ impl Plugin for PlatformControlPlugin {
             .add_systems(
                 Tick,
                 (
-                    check_pose.in_set(TickSet::Estimate),
+                    check_pose.in_set(EstimateStage::Checks),
                     track_reference.in_set(TickSet::Control),
                     command_wheels.in_set(TickSet::Actuate).in_set(WheelCommands),
                 ),

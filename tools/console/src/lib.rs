@@ -32,7 +32,7 @@ use axum::{
     routing::{get, post},
 };
 use ferroclimb_ipc::messages::operator;
-use ferroclimb_scene::{Scene, schema::Controller};
+use ferroclimb_scene::{Scene, kind::Kinds, schema::PlatformController};
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
@@ -51,6 +51,8 @@ pub struct ConsoleOptions {
     pub exe: PathBuf,
     /// Where runs write their outputs (one folder per run).
     pub work_dir: PathBuf,
+    /// The kinds the scene may name (the registry of the binary that serves the console).
+    pub kinds: Kinds,
 }
 
 /// A launched run.
@@ -97,12 +99,12 @@ pub fn serve(
     stop: Arc<AtomicBool>,
     ready: impl FnOnce(SocketAddr, Option<SocketAddr>),
 ) -> Result<(), String> {
-    let loaded = ferroclimb_scene::load(&options.scene).map_err(|e| e.to_string())?;
+    let loaded = ferroclimb_scene::load(&options.scene, &options.kinds).map_err(|e| e.to_string())?;
     if !loaded
         .scene
         .controllers
         .iter()
-        .any(|c| matches!(c, Controller::Platform(_)))
+        .any(|c| c.get::<PlatformController>().is_some())
     {
         return Err(format!(
             "{}: the console needs a scene with a platform controller",
@@ -190,7 +192,12 @@ fn path_request(console: &Console, body: &Bytes) -> Result<PathPlan, String> {
     let plan = path::parse(text, &v["speed_mm_min"])?;
     // The scene's own checks too (the same as `ferroclimb check`).
     let scene = path::scene_for(&console.base, &plan, 2.0)?;
-    ferroclimb_scene::load_str(&console.options.scene, &ferroclimb_scene::expand(&scene)).map_err(|e| e.to_string())?;
+    ferroclimb_scene::load_str(
+        &console.options.scene,
+        &ferroclimb_scene::expand(&scene),
+        &console.options.kinds,
+    )
+    .map_err(|e| e.to_string())?;
     Ok(plan)
 }
 

@@ -7,7 +7,7 @@ use ferroclimb_model::{
 };
 use ferroclimb_scene::{
     Scene,
-    schema::{Controller, PieceSpec, Reference},
+    schema::{PieceSpec, PlatformController, Reference},
     values::{Positive, Real},
 };
 use serde::Serialize;
@@ -165,13 +165,13 @@ pub fn scene_for(base: &Scene, plan: &PathPlan, settle_s: f64) -> Result<Scene, 
     let first = scene
         .controllers
         .iter()
-        .position(|c| matches!(c, Controller::Platform(_)))
+        .position(|c| c.get::<PlatformController>().is_some())
         .ok_or("the console's scene has no platform controller")?;
     let mut controller = scene.controllers.swap_remove(first);
     let start = scene.robot.initial_pose;
-    let Controller::Platform(p) = &mut controller else {
-        unreachable!("position found a platform controller")
-    };
+    let p = controller
+        .get_mut::<PlatformController>()
+        .ok_or("the console's scene has no platform controller")?;
     let d = match &p.reference {
         Reference::Preset { d, .. } => *d,
         _ => Real::new(0.0).ok_or("d")?,

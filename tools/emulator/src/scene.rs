@@ -7,8 +7,8 @@ use ferroclimb_model::DiffDrive;
 use ferroclimb_scene::{
     Scene,
     schema::{
-        Backend, Part, SensorSpec,
-        hardware::{DriveSet, ModbusLink},
+        Part, SensorSpec,
+        hardware::{DriveSet, Hardware, ModbusLink},
     },
     spawn,
 };
@@ -19,8 +19,11 @@ use crate::{EmulatedRobot, Framing};
 /// scene's address and framing. An error if the scene has no hardware backend or uses a
 /// serial port (the emulator serves TCP).
 pub fn from_scene(scene: &Scene) -> Result<(DriveSet, EmulatedRobot, SocketAddr, Framing), String> {
-    let Backend::Hardware(hw) = &scene.backend else {
-        return Err("the scene's backend is not Hardware(...); nothing to emulate".into());
+    let Some(hw) = scene.backend.get::<Hardware>() else {
+        return Err(format!(
+            "the scene's backend is {}(...), not Hardware(...); nothing to emulate",
+            scene.backend.kind_name()
+        ));
     };
     let drives = hw.drives().ok_or("the drive set was not resolved")?.clone();
     let (address, framing) = match &hw.link {

@@ -6,13 +6,15 @@ use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(name = "ferroclimb", version, about = "Run and inspect ferroclimb scenes")]
-pub(crate) struct Cli {
+pub(crate) struct Args {
     #[command(subcommand)]
     pub(crate) command: Command,
 }
 
 #[derive(Subcommand)]
 pub(crate) enum Command {
+    /// List the plugin kinds a scene may name with this binary.
+    Kinds,
     /// Run every controller of a scene and write CSVs, metrics.json and plots.
     Run {
         /// The scene file.

@@ -138,7 +138,7 @@ fn emulate_refuses_a_scene_without_hardware() {
     assert!(!o.status.success());
     assert_eq!(
         String::from_utf8_lossy(&o.stderr).trim(),
-        "error: the scene's backend is not Hardware(...); nothing to emulate"
+        "error: the scene's backend is Model(...), not Hardware(...); nothing to emulate"
     );
 }
 
@@ -147,15 +147,10 @@ fn wheel_speed(addr: &str) -> f64 {
     use ferroclimb::{
         hardware::bus::{Bus, Exchange},
         register_map as map,
-        scene::{
-            self,
-            schema::{Backend, hardware::ModbusLink},
-        },
+        scene::schema::hardware::{Hardware, ModbusLink},
     };
-    let loaded = scene::load(root().join("scenes/paper_platform_hw.ron")).unwrap();
-    let Backend::Hardware(hw) = &loaded.scene.backend else {
-        unreachable!()
-    };
+    let loaded = ferroclimb::load(root().join("scenes/paper_platform_hw.ron")).unwrap();
+    let hw = loaded.scene.backend.get::<Hardware>().expect("a hardware scene");
     let set = hw.drives().unwrap();
     let link = ModbusLink::Tcp {
         address: addr.to_string(),

@@ -4,50 +4,63 @@ use serde::{Deserialize, Serialize};
 
 use crate::values::{NonNegative, Positive, Real};
 
-use super::*;
+/// What moves the robot: `Kind(params...)` of a registered backend kind (ferroclimb's own
+/// are `Model`, `Rapier` and `Hardware`).
+pub type Backend = crate::kind::Entry<crate::kind::BackendSlot>;
 
-/// What moves the robot.
+/// `Model(...)`: the exact kinematic model (the paper's reproduction).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename = "Model")]
+pub struct ModelBackend {
+    /// Sensor faults to inject, for testing the safe state.
+    #[serde(default)]
+    pub inject: Vec<InjectedFault>,
+    /// Disturbance torque on arm joints 2 and 3.
+    #[serde(default)]
+    pub arm_disturbance: Disturbance,
+}
+
+/// `Rapier(...)`: rapier3d rigid-body physics on the world's surface: magnets, lift legs,
+/// wheel contact and slip, obstacles, lidar ray casts.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub enum Backend {
-    /// The exact kinematic model (the paper's reproduction).
-    Model {
-        /// Sensor faults to inject, for testing the safe state.
-        #[serde(default)]
-        inject: Vec<InjectedFault>,
-        /// Disturbance torque on arm joints 2 and 3.
-        #[serde(default)]
-        arm_disturbance: Disturbance,
-    },
-    /// rapier3d rigid-body physics on the world's surface: magnets, lift legs, wheel contact
-    /// and slip, obstacles, lidar ray casts.
-    Rapier {
-        /// Physics steps per control tick.
-        #[serde(default = "default_substeps")]
-        substeps: u32,
-        /// Solver iterations per step.
-        #[serde(default = "default_solver_iterations")]
-        solver_iterations: u32,
-        /// Wheel velocity-motor gain, N·m·s/rad.
-        #[serde(default = "default_wheel_gain")]
-        wheel_gain: Positive,
-        /// Wheel torque limit, N·m.
-        #[serde(default = "default_wheel_torque")]
-        wheel_torque: Positive,
-        /// How the lift legs are modelled.
-        #[serde(default)]
-        legs: LegModel,
-        /// Lift-leg position motor of `Multibody` legs: stiffness N/m, damping N·s/m, force
-        /// limit N.
-        #[serde(default = "default_leg_motor")]
-        leg_motor: (Positive, Positive, Positive),
-        /// Height of the forward lidar above the surface, m.
-        #[serde(default = "default_lidar_height")]
-        lidar_height: Positive,
-    },
-    /// The robot's drives over Modbus (or `ferroclimb emulate drives` standing in for them),
-    /// on the wall clock.
-    Hardware(Box<hardware::Hardware>),
+#[serde(deny_unknown_fields, rename = "Rapier")]
+pub struct RapierBackend {
+    /// Physics steps per control tick.
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    /// Solver iterations per step.
+    #[serde(default = "default_solver_iterations")]
+    pub solver_iterations: u32,
+    /// Wheel velocity-motor gain, N·m·s/rad.
+    #[serde(default = "default_wheel_gain")]
+    pub wheel_gain: Positive,
+    /// Wheel torque limit, N·m.
+    #[serde(default = "default_wheel_torque")]
+    pub wheel_torque: Positive,
+    /// How the lift legs are modelled.
+    #[serde(default)]
+    pub legs: LegModel,
+    /// Lift-leg position motor of `Multibody` legs: stiffness N/m, damping N·s/m, force
+    /// limit N.
+    #[serde(default = "default_leg_motor")]
+    pub leg_motor: (Positive, Positive, Positive),
+    /// Height of the forward lidar above the surface, m.
+    #[serde(default = "default_lidar_height")]
+    pub lidar_height: Positive,
+}
+
+impl Default for RapierBackend {
+    fn default() -> Self {
+        Self {
+            substeps: default_substeps(),
+            solver_iterations: default_solver_iterations(),
+            wheel_gain: default_wheel_gain(),
+            wheel_torque: default_wheel_torque(),
+            legs: LegModel::default(),
+            leg_motor: default_leg_motor(),
+            lidar_height: default_lidar_height(),
+        }
+    }
 }
 
 /// The rapier backend's lift legs.

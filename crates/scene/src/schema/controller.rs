@@ -6,25 +6,9 @@ use crate::values::{AboveOne, Fraction, NonNegative, Positive, Real};
 
 use super::*;
 
-/// A controller to run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub enum Controller {
-    /// The adaptive sliding-mode platform controller (§3.2).
-    Platform(PlatformController),
-    /// The sliding-mode arm controller with optional CNN compensation (§3.5).
-    Arm(ArmController),
-}
-
-impl Controller {
-    /// The controller's name.
-    pub fn name(&self) -> &str {
-        match self {
-            Self::Platform(p) => &p.name,
-            Self::Arm(a) => &a.name,
-        }
-    }
-}
+/// A controller to run: `Kind(name: ..., params...)` of a registered controller kind
+/// (ferroclimb's own are `Platform` and `Arm`).
+pub type Controller = crate::kind::Entry<crate::kind::ControllerSlot>;
 
 /// The arm controller of eq. (27) on joints 2 and 3.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

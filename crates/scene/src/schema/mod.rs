@@ -43,6 +43,10 @@ pub struct Scene<R = Robot> {
     pub backend: Backend,
     /// Controllers; `run` runs the scene once per controller.
     pub controllers: Vec<Controller>,
+    /// Sensor plugins: software that produces measurements for the controllers from other
+    /// measurements (an estimator), in the controller's process.
+    #[serde(default)]
+    pub sensors: Vec<SensorPlugin>,
     /// Step, duration, seed and output.
     pub run: Run,
     /// How `ferroclimb launch` splits the scene into processes (default: simulator, controller
@@ -52,16 +56,15 @@ pub struct Scene<R = Robot> {
 }
 
 impl<R> Scene<R> {
-    /// How the backend keeps time: the deployment's clock, else the wall clock for hardware
-    /// (drives do not wait) and lockstep for a simulator.
+    /// How the backend keeps time: the deployment's clock, else its kind's (the wall clock for
+    /// hardware, whose drives do not wait; lockstep for a simulator).
     pub fn clock(&self) -> ClockName {
-        match (self.deployment.clock, &self.backend) {
-            (Some(c), _) => c,
-            (None, Backend::Hardware(_)) => ClockName::WallClock,
-            (None, _) => ClockName::Lockstep,
-        }
+        self.deployment.clock.unwrap_or(self.backend.kind().clock)
     }
 }
+
+/// A sensor plugin: `Kind(params...)` of a registered sensor kind.
+pub type SensorPlugin = crate::kind::Entry<crate::kind::SensorSlot>;
 
 /// A scene as written in its file, before its robot include is resolved.
 pub type SceneFile = Scene<Part<Robot>>;
@@ -76,6 +79,7 @@ impl Scene {
             world: self.world.clone(),
             backend: self.backend.clone(),
             controllers: self.controllers.clone(),
+            sensors: self.sensors.clone(),
             run: self.run.clone(),
             deployment: self.deployment.clone(),
         }

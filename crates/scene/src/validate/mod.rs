@@ -6,9 +6,11 @@ mod hardware;
 
 use crate::{
     error::SceneError,
+    kind::Problem,
     locate::Locator,
     schema::{
-        Compensator, Controller, Deployment, JointKindName, Part, PluginName, PullSpec, Scene, SensorSpec, Surface,
+        ArmController, Compensator, Deployment, JointKindName, Part, PlatformController, PluginName, PullSpec,
+        RapierBackend, Scene, SensorSpec, Surface,
     },
 };
 
@@ -134,7 +136,7 @@ pub fn scene(
     }
 
     // Physics backends: a plane surface; obstacles need one.
-    let physics = matches!(scene.backend, crate::schema::Backend::Rapier { .. });
+    let physics = scene.backend.get::<RapierBackend>().is_some();
     if physics && let Surface::Cylinder { .. } = scene.world.surface {
         if !scene.world.obstacles.is_empty() {
             return Err(err(
@@ -159,9 +161,10 @@ pub fn scene(
         }
     }
     if let Surface::Cylinder { .. } = scene.world.surface
-        && let Some(name) = scene.controllers.iter().find_map(|c| match c {
-            Controller::Platform(p) if p.crossing.is_some() => Some(&p.name),
-            _ => None,
+        && let Some(name) = scene.controllers.iter().find_map(|c| {
+            c.get::<PlatformController>()
+                .filter(|p| p.crossing.is_some())
+                .map(|p| &p.name)
         })
     {
         return Err(err(
@@ -204,121 +207,22 @@ pub fn scene(
                 format!("controller name `{name}` is used twice; expected unique names"),
             ));
         }
-        match c {
-            Controller::Platform(p) => {
-                if let Some((lo, hi)) = p.d_hat_range
-                    && !(lo.get() < hi.get() && (lo.get()..=hi.get()).contains(&p.d_hat0.get()))
-                {
-                    return Err(err(
-                        &["controllers", "d_hat_range"],
-                        format!(
-                            "controller `{name}`: d_hat_range ({}, {}) with d_hat0 {}; expected lower < upper with d_hat0 between them",
-                            lo.get(),
-                            hi.get(),
-                            p.d_hat0.get()
-                        ),
-                    ));
-                }
-                if let crate::schema::Reference::Preset {
-                    pieces, speed_mm_min, ..
-                } = &p.reference
-                {
-                    let zero_arc = pieces
-                        .iter()
-                        .any(|x| matches!(x, crate::schema::PieceSpec::Arc { degrees, .. } if degrees.get() == 0.0));
-                    if pieces.is_empty() || pieces.len() > ferroclimb_model::reference::MAX_SEGMENTS || zero_arc {
-                        return Err(err(
-                            &["controllers", "pieces"],
-                            format!(
-                                "controller `{name}`: a preset path of {} piece(s); expected 1 to {} lines and arcs with a non-zero angle",
-                                pieces.len(),
-                                ferroclimb_model::reference::MAX_SEGMENTS
-                            ),
-                        ));
-                    }
-                    if speed_mm_min.get() > 1800.0 {
-                        return Err(err(
-                            &["controllers", "speed_mm_min"],
-                            format!(
-                                "controller `{name}`: speed {} mm/min; expected at most the robot's 1800 mm/min",
-                                speed_mm_min.get()
-                            ),
-                        ));
-                    }
-                }
-                if let Some(c) = &p.crossing {
-                    if !physics {
-                        return Err(err(
-                            &["controllers", "crossing"],
-                            format!(
-                                "controller `{name}` crosses obstacles; expected backend: Rapier(...) (the Model backend has no obstacles)"
-                            ),
-                        ));
-                    }
-                    if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Lidar { .. })) {
-                        return Err(err(
-                            &["controllers", "crossing"],
-                            format!("controller `{name}` crosses obstacles; expected a Lidar sensor in robot.sensors"),
-                        ));
-                    }
-                    let stroke = robot
-                        .lift_legs
-                        .iter()
-                        .filter_map(inline)
-                        .map(|l| l.stroke.get())
-                        .fold(f64::INFINITY, f64::min);
-                    if c.lift_height.get() > stroke {
-                        return Err(err(
-                            &["controllers", "lift_height"],
-                            format!(
-                                "controller `{name}`: crossing lift_height {} m is more than the legs' stroke {stroke} m",
-                                c.lift_height.get()
-                            ),
-                        ));
-                    }
-                }
-                if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
-                    return Err(err(
-                        &["robot", "sensors"],
-                        format!(
-                            "controller `{name}` needs a pose measurement; expected a Pose sensor in robot.sensors"
-                        ),
-                    ));
-                }
-            }
-            Controller::Arm(arm) => {
-                let links = &robot.arm.joints[1..3];
-                if links
-                    .iter()
-                    .any(|j| j.link_mass.get() <= 0.0 || j.link_length.get() <= 0.0)
-                {
-                    return Err(err(
-                        &["robot", "arm", "joints"],
-                        format!(
-                            "controller `{name}` drives joints 2 and 3; expected their link_mass and link_length > 0"
-                        ),
-                    ));
-                }
-                if let Compensator::Cnn(cnn) = &arm.compensator {
-                    let s = &cnn.shape;
-                    if s.delays == 0
-                        || s.conv1_kernels == 0
-                        || s.conv2_kernels == 0
-                        || s.conv1_width == 0
-                        || s.conv1_width > s.delays
-                    {
-                        return Err(err(
-                            &["controllers", "shape"],
-                            format!(
-                                "controller `{name}`: CNN shape {s:?}; expected every size >= 1 and conv1_width <= delays"
-                            ),
-                        ));
-                    }
-                }
-            }
-        }
+        c.check(scene).map_err(|p| {
+            let keys: Vec<&str> = p.keys.iter().map(String::as_str).collect();
+            err(&keys, p.message)
+        })?;
     }
-    let arms = scene.controllers.iter().any(|c| matches!(c, Controller::Arm(_)));
+    for sensor in &scene.sensors {
+        sensor.check(scene).map_err(|p| {
+            let keys: Vec<&str> = p.keys.iter().map(String::as_str).collect();
+            err(&keys, p.message)
+        })?;
+    }
+    scene.backend.check(scene).map_err(|p| {
+        let keys: Vec<&str> = p.keys.iter().map(String::as_str).collect();
+        err(&keys, p.message)
+    })?;
+    let arms = scene.controllers.iter().any(|c| c.get::<ArmController>().is_some());
     if !scene.run.nominal_mass_sweep.is_empty() && !arms {
         return Err(err(
             &["run", "nominal_mass_sweep"],
@@ -326,7 +230,7 @@ pub fn scene(
         ));
     }
     deployment(&scene.deployment).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
-    if let crate::schema::Backend::Hardware(hw) = &scene.backend {
+    if let Some(hw) = scene.backend.get::<crate::schema::hardware::Hardware>() {
         if scene.deployment.clock == Some(crate::schema::ClockName::Lockstep) {
             return Err(err(
                 &["deployment", "clock"],
@@ -347,6 +251,123 @@ pub fn scene(
                 err(&keys, format!("backend: {m}"))
             }
         })?;
+    }
+    Ok(())
+}
+
+/// The cross-value checks of a `Platform` controller: its d̂ interval, its preset path, its
+/// crossing (a physics backend, a lidar, the legs' stroke) and the pose sensor it needs.
+pub fn platform_controller(p: &PlatformController, scene: &Scene) -> Result<(), Problem> {
+    let robot = &scene.robot;
+    let name = &p.name;
+    let physics = scene.backend.get::<RapierBackend>().is_some();
+    if let Some((lo, hi)) = p.d_hat_range
+        && !(lo.get() < hi.get() && (lo.get()..=hi.get()).contains(&p.d_hat0.get()))
+    {
+        return Err(Problem::at(
+            &["controllers", "d_hat_range"],
+            format!(
+                "controller `{name}`: d_hat_range ({}, {}) with d_hat0 {}; expected lower < upper with d_hat0 between them",
+                lo.get(),
+                hi.get(),
+                p.d_hat0.get()
+            ),
+        ));
+    }
+    if let crate::schema::Reference::Preset {
+        pieces, speed_mm_min, ..
+    } = &p.reference
+    {
+        let zero_arc = pieces
+            .iter()
+            .any(|x| matches!(x, crate::schema::PieceSpec::Arc { degrees, .. } if degrees.get() == 0.0));
+        if pieces.is_empty() || pieces.len() > ferroclimb_model::reference::MAX_SEGMENTS || zero_arc {
+            return Err(Problem::at(
+                &["controllers", "pieces"],
+                format!(
+                    "controller `{name}`: a preset path of {} piece(s); expected 1 to {} lines and arcs with a non-zero angle",
+                    pieces.len(),
+                    ferroclimb_model::reference::MAX_SEGMENTS
+                ),
+            ));
+        }
+        if speed_mm_min.get() > 1800.0 {
+            return Err(Problem::at(
+                &["controllers", "speed_mm_min"],
+                format!(
+                    "controller `{name}`: speed {} mm/min; expected at most the robot's 1800 mm/min",
+                    speed_mm_min.get()
+                ),
+            ));
+        }
+    }
+    if let Some(c) = &p.crossing {
+        if !physics {
+            return Err(Problem::at(
+                &["controllers", "crossing"],
+                format!(
+                    "controller `{name}` crosses obstacles; expected backend: Rapier(...) (the Model backend has no obstacles)"
+                ),
+            ));
+        }
+        if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Lidar { .. })) {
+            return Err(Problem::at(
+                &["controllers", "crossing"],
+                format!("controller `{name}` crosses obstacles; expected a Lidar sensor in robot.sensors"),
+            ));
+        }
+        let stroke = robot
+            .lift_legs
+            .iter()
+            .filter_map(inline)
+            .map(|l| l.stroke.get())
+            .fold(f64::INFINITY, f64::min);
+        if c.lift_height.get() > stroke {
+            return Err(Problem::at(
+                &["controllers", "lift_height"],
+                format!(
+                    "controller `{name}`: crossing lift_height {} m is more than the legs' stroke {stroke} m",
+                    c.lift_height.get()
+                ),
+            ));
+        }
+    }
+    if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
+        return Err(Problem::at(
+            &["robot", "sensors"],
+            format!("controller `{name}` needs a pose measurement; expected a Pose sensor in robot.sensors"),
+        ));
+    }
+    Ok(())
+}
+
+/// The cross-value checks of an `Arm` controller: the links it drives and its CNN's shape.
+pub fn arm_controller(arm: &ArmController, scene: &Scene) -> Result<(), Problem> {
+    let robot = &scene.robot;
+    let name = &arm.name;
+    let links = &robot.arm.joints[1..3];
+    if links
+        .iter()
+        .any(|j| j.link_mass.get() <= 0.0 || j.link_length.get() <= 0.0)
+    {
+        return Err(Problem::at(
+            &["robot", "arm", "joints"],
+            format!("controller `{name}` drives joints 2 and 3; expected their link_mass and link_length > 0"),
+        ));
+    }
+    if let Compensator::Cnn(cnn) = &arm.compensator {
+        let s = &cnn.shape;
+        if s.delays == 0
+            || s.conv1_kernels == 0
+            || s.conv2_kernels == 0
+            || s.conv1_width == 0
+            || s.conv1_width > s.delays
+        {
+            return Err(Problem::at(
+                &["controllers", "shape"],
+                format!("controller `{name}`: CNN shape {s:?}; expected every size >= 1 and conv1_width <= delays"),
+            ));
+        }
     }
     Ok(())
 }

@@ -7,7 +7,7 @@ use ferroclimb::{
     Simulation, bare,
     scene::{
         self,
-        schema::{Compensator, Controller},
+        schema::{ArmController, Compensator, PlatformController},
     },
 };
 
@@ -44,7 +44,7 @@ fn show(label: &str, unit: &str, scale: f64, s: &Stats) {
 }
 
 pub fn run(path: &Path, runs: usize) -> Result<(), String> {
-    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let s = &loaded.scene;
     let plan = ferroclimb::plan(s)
         .into_iter()
@@ -58,25 +58,30 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         "scene `{}`, run `{}`, {ticks} ticks per run, {runs} runs\n",
         s.name, plan.name
     );
-    if let Some(plugin) = ferroclimb::backend::rapier::plugin(s, matches!(plan.controller, Controller::Arm(_))) {
+    let arm = plan.controller.get::<ArmController>();
+    if let Some(plugin) = ferroclimb::backend::rapier::plugin(s, arm.is_some()) {
         return physics(s, &plan, plugin, ticks.min(20_000), runs);
     }
-    match &plan.controller {
-        Controller::Platform(_) => {
-            let bare = || bare::from_scene(s, 0).ok_or("the first controller is not a platform controller");
-            compare(s, &plan, ticks, runs, bare, |b| {
-                black_box(b.tick());
-            })?;
+    // The baseline is the bare loop of ferroclimb's own controllers on the model backend.
+    if let Some(spec) = arm {
+        if let Compensator::Cnn(cnn) = &spec.compensator {
+            cnn_tick(cnn, runs)?;
         }
-        Controller::Arm(spec) => {
-            if let Compensator::Cnn(cnn) = &spec.compensator {
-                cnn_tick(cnn, runs)?;
-            }
-            let bare = || bare::arm_from_scene(s, &plan).ok_or("the first controller is not an arm controller");
-            compare(s, &plan, ticks, runs, bare, |b| {
-                black_box(b.tick());
-            })?;
-        }
+        let bare = || bare::arm_from_scene(s, &plan).ok_or("the first controller is not an arm controller");
+        compare(s, &plan, ticks, runs, bare, |b| {
+            black_box(b.tick());
+        })?;
+    } else if plan.controller.get::<PlatformController>().is_some() {
+        let bare = || bare::from_scene(s, 0).ok_or("the first controller is not a platform controller");
+        compare(s, &plan, ticks, runs, bare, |b| {
+            black_box(b.tick());
+        })?;
+    } else {
+        return Err(format!(
+            "controller `{}` is of kind `{}`, which has no bare baseline; bench measures ferroclimb's Platform and Arm",
+            plan.controller.name(),
+            plan.controller.kind_name()
+        ));
     }
     // End to end: load, run every controller, write CSVs, metrics and plots.
     let dir = std::env::temp_dir().join(format!("ferroclimb-bench-{}", std::process::id()));

@@ -222,7 +222,7 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
 
     // The framework: the simulator process of the scene's first run, in lockstep with its
     // controller process; each tick's round trip from state sent to command received.
-    let loaded = ferroclimb::scene::load(scene).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(scene).map_err(|e| e.to_string())?;
     let plan = ferroclimb::plan(&loaded.scene)
         .into_iter()
         .next()

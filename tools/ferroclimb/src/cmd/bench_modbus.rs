@@ -11,21 +11,15 @@ use std::{
 
 use ferroclimb::{
     hardware::Adapter,
-    scene::{
-        self,
-        schema::{
-            Backend,
-            hardware::{Connections, ModbusLink},
-        },
-    },
+    scene::schema::hardware::{Connections, Hardware, ModbusLink},
 };
 use ferroclimb_emulator::Emulator;
 
 /// Runs the benchmark for the scene's drive set.
 pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
-    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let (drives, robot, _, framing) = ferroclimb_emulator::from_scene(&loaded.scene)?;
-    let Backend::Hardware(hw) = &loaded.scene.backend else {
+    let Some(hw) = loaded.scene.backend.get::<Hardware>() else {
         return Err("not a hardware scene".into());
     };
     let emulator =
@@ -44,7 +38,7 @@ pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
     let mut medians = Vec::new();
     let mut rates = Vec::new();
     for connections in [Connections::Shared, Connections::PerUnit] {
-        let mut hw = (**hw).clone();
+        let mut hw = hw.clone();
         hw.link = ModbusLink::Tcp {
             address: addr.to_string(),
             connections,

@@ -8,7 +8,7 @@ use crate::print_out;
 
 /// Loads and validates a scene, and says what it holds.
 pub(crate) fn run(path: &Path) -> Result<(), String> {
-    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let s = &loaded.scene;
     println!(
         "ok: {}: scene `{}`, {} controller(s), {} ticks of {} s",
@@ -23,7 +23,8 @@ pub(crate) fn run(path: &Path) -> Result<(), String> {
 
 /// Prints the scene with its includes inlined and every default written out.
 pub(crate) fn expand(path: &Path) -> Result<(), String> {
-    scene::load(path)
+    crate::registry()
+        .load(path)
         .map_err(|e| e.to_string())
         .and_then(|s| print_out(&scene::expand(&s.scene)))
 }

@@ -20,6 +20,7 @@ pub(crate) fn serve(
         foxglove,
         exe,
         work_dir: out,
+        kinds: crate::registry().kinds().clone(),
     };
     ferroclimb_console::serve(options, stop, |page, fox| {
         println!("console on http://{page}/");

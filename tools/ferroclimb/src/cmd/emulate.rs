@@ -1,11 +1,9 @@
 //! `ferroclimb emulate drives`: the scene's drives, emulated on loopback.
 
-use ferroclimb::scene;
-
 /// Serves the scene's drives until Ctrl-C or SIGTERM.
 pub(crate) fn drives(path: &std::path::Path, bind: Option<std::net::SocketAddr>) -> Result<(), String> {
     use std::sync::atomic::{AtomicBool, Ordering};
-    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let (drives, robot, address, framing) = ferroclimb_emulator::from_scene(&loaded.scene)?;
     let bind = bind.unwrap_or(address);
     let emulator = ferroclimb_emulator::Emulator::start(&drives, robot, bind, framing)

@@ -23,10 +23,7 @@ use ferroclimb::{
     ipc::TopicSet,
     plan,
     report::trace_file,
-    scene::{
-        self,
-        schema::{ClockName, PluginName, Scene},
-    },
+    scene::schema::{ClockName, PluginName, Scene},
 };
 
 /// Exit code after Ctrl-C or SIGTERM (128 + SIGINT, as shells report it).
@@ -94,7 +91,7 @@ fn link(s: &Scene, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
 
 /// Plays one role; returns whether the run ended on a fault.
 fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
-    let loaded = scene::load(args.path).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(args.path).map_err(|e| e.to_string())?;
     let s = &loaded.scene;
     let run = args.run;
     let plan = plan(s)
@@ -180,7 +177,7 @@ impl Member {
 /// Starts the deployment's processes for every planned run, one run after another, then
 /// writes the outputs (and leaves each run's `<run>.mcap` when the deployment logs).
 pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Result<(), String> {
-    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let dir = crate::cmd::run::output_dir(&loaded, out);
     // A hand-over folder left by a launch that was killed must not speak for this one.
     let _ = std::fs::remove_dir_all(runs_dir(&dir));

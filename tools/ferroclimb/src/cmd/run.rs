@@ -31,7 +31,7 @@ pub(crate) struct Executed {
 
 /// Loads the scene, runs every controller in this process and writes the outputs.
 pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Executed, String> {
-    let loaded = scene::load(path).map_err(|e| e.to_string())?;
+    let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let dir = output_dir(&loaded, out);
     tracing::info!(scene = %loaded.scene.name, out = %dir.display(), "running");
     let runs = ferroclimb::run_scene(&loaded.scene).map_err(|e| e.to_string())?;
