@@ -472,3 +472,49 @@ fn a_link_address_that_is_not_ip_and_port_is_refused() {
         )
     );
 }
+
+#[test]
+fn a_scene_of_another_format_is_refused_at_its_format_key_before_its_keys_are_read() {
+    // A future format may spell keys differently: the format is what is reported.
+    let (err, text) = error_of(
+        "format",
+        "    name: \"paper_platform\",",
+        "    format: 2,\n    name: \"paper_platform\",\n    renamed_key: 1,",
+    );
+    let (l, c) = position_of(&text, "format");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: scene format 2; this ferroclimb reads format 1 (`ferroclimb scene expand` prints a scene in it)"
+        )
+    );
+    // The current format, written out, is read like an unset one.
+    let dir = common::scene_dir("format-1");
+    let path = edited_scene(
+        &dir,
+        "scene.ron",
+        "    name: \"paper_platform\",",
+        "    format: 1,\n    name: \"paper_platform\",",
+    );
+    assert_eq!(ferroclimb::load(&path).unwrap().scene.format, 1);
+}
+
+#[test]
+fn an_unknown_kind_lists_the_registered_ones_in_each_slot() {
+    let (err, text) = error_of("unknown-backend", "backend: Model(),", "backend: Modle(),");
+    let (l, c) = position_of(&text, "Modle");
+    assert_eq!(
+        err,
+        format!("scene.ron:{l}:{c}: unknown backend kind `Modle`; registered: `Hardware`, `Model`, `Rapier`")
+    );
+    let (err, text) = error_of(
+        "unknown-sensor",
+        "backend: Model(),",
+        "backend: Model(),\n    sensors: [Odometry()],",
+    );
+    let (l, c) = position_of(&text, "Odometry");
+    assert_eq!(
+        err,
+        format!("scene.ron:{l}:{c}: unknown sensor kind `Odometry`; registered: none")
+    );
+}

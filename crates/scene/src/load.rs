@@ -41,6 +41,7 @@ pub fn load_str(path: &Path, text: &str, kinds: &Kinds) -> Result<LoadedScene, S
 }
 
 fn load_in_scope(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
+    check_format(path, text)?;
     let file: SceneFile = parse(path, text, &Substitutions::default())?;
     let parent = IncludeSite {
         path: path.to_path_buf(),
@@ -92,6 +93,7 @@ fn load_in_scope(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
         drives_site = Some(site);
     }
     let mut scene = Scene {
+        format: file.format,
         name: file.name,
         robot,
         start: None,
@@ -110,6 +112,32 @@ fn load_in_scope(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
         path: path.to_path_buf(),
         scene,
     })
+}
+
+/// A scene written for another format is refused at its `format` key, before its other keys
+/// (which that format may spell differently) are read. Text that does not parse this far is
+/// left to the full parse, which says what is wrong with it.
+fn check_format(path: &Path, text: &str) -> Result<(), SceneError> {
+    #[derive(serde::Deserialize)]
+    #[serde(rename = "Scene")]
+    struct FormatOnly {
+        #[serde(default)]
+        format: Option<u32>,
+    }
+    let Ok(FormatOnly { format: Some(format) }) = ron_options().from_str::<FormatOnly>(text) else {
+        return Ok(());
+    };
+    if format == crate::schema::FORMAT {
+        return Ok(());
+    }
+    Err(SceneError::at(
+        path,
+        Locator::new(text).key(&["format"]),
+        format!(
+            "scene format {format}; this ferroclimb reads format {} (`ferroclimb scene expand` prints a scene in it)",
+            crate::schema::FORMAT
+        ),
+    ))
 }
 
 /// Makes every CNN weights file path absolute (relative paths are relative to the scene) and

@@ -28,6 +28,10 @@ pub use world::*;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene<R = Robot> {
+    /// The scene format this file is written in ([`FORMAT`]); unset, the current one. A file
+    /// of another format is refused before anything else in it is read.
+    #[serde(default = "current_format")]
+    pub format: u32,
     /// Name of the scene, used for the default output folder.
     pub name: String,
     /// The robot: written in place as `Inline(Robot(...))`, or `Include(file: ..., params: ...)`
@@ -66,6 +70,15 @@ impl<R> Scene<R> {
 /// A sensor plugin: `Kind(params...)` of a registered sensor kind.
 pub type SensorPlugin = crate::kind::Entry<crate::kind::SensorSlot>;
 
+/// The scene format this crate reads and writes: 1 is the format with plugin kinds
+/// (`Kind(params...)` entries in `controllers`, `backend` and `sensors`). A change that an older
+/// scene would be misread under increments it.
+pub const FORMAT: u32 = 1;
+
+fn current_format() -> u32 {
+    FORMAT
+}
+
 /// A scene as written in its file, before its robot include is resolved.
 pub type SceneFile = Scene<Part<Robot>>;
 
@@ -73,6 +86,7 @@ impl Scene {
     /// The same scene with its robot written in place, as a file would hold it.
     pub fn to_file(&self) -> SceneFile {
         Scene {
+            format: self.format,
             name: self.name.clone(),
             robot: Part::Inline(self.robot.clone()),
             start: None,

@@ -63,7 +63,7 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         return physics(s, &plan, plugin, ticks.min(20_000), runs);
     }
     // The baseline is the bare loop of ferroclimb's own controllers on the model backend.
-    if let Some(spec) = arm {
+    if let Some(spec) = arm.filter(|_| bare::arm_from_scene(s, &plan).is_some()) {
         if let Compensator::Cnn(cnn) = &spec.compensator {
             cnn_tick(cnn, runs)?;
         }
@@ -71,17 +71,15 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         compare(s, &plan, ticks, runs, bare, |b| {
             black_box(b.tick());
         })?;
-    } else if plan.controller.get::<PlatformController>().is_some() {
+    } else if plan.controller.get::<PlatformController>().is_some() && bare::from_scene(s, 0).is_some() {
         let bare = || bare::from_scene(s, 0).ok_or("the first controller is not a platform controller");
         compare(s, &plan, ticks, runs, bare, |b| {
             black_box(b.tick());
         })?;
     } else {
-        return Err(format!(
-            "controller `{}` is of kind `{}`, which has no bare baseline; bench measures ferroclimb's Platform and Arm",
-            plan.controller.name(),
-            plan.controller.kind_name()
-        ));
+        // Without a bare twin (a kind of the user's, a backend other than the model), each
+        // run's tick is measured against the scene's first run in the same process.
+        return side_by_side(s, ticks, runs);
     }
     // End to end: load, run every controller, write CSVs, metrics and plots.
     let dir = std::env::temp_dir().join(format!("ferroclimb-bench-{}", std::process::id()));
@@ -189,6 +187,37 @@ fn compare<B>(
     show("  bare functions", "ms", 1e6, &br);
     show("  ECS (build app + run + trace)", "ms", 1e6, &er);
     println!("  ECS / bare = {:.2}x\n", er.median / br.median);
+    Ok(())
+}
+
+/// The ECS tick of every run of the scene, each against the first.
+fn side_by_side(s: &scene::Scene, ticks: usize, runs: usize) -> Result<(), String> {
+    const BATCH: usize = 100;
+    let plans = ferroclimb::plan(s);
+    let mut rows = Vec::new();
+    for plan in &plans {
+        let mut ns = Vec::new();
+        for _ in 0..runs.max(3) {
+            let mut sim = Simulation::planned(s, plan).map_err(|e| e.to_string())?;
+            for _ in 0..ticks / BATCH {
+                let t0 = Instant::now();
+                for _ in 0..BATCH {
+                    sim.step();
+                }
+                ns.push(t0.elapsed().as_nanos() as f64 / BATCH as f64);
+            }
+            black_box(sim.finish());
+        }
+        rows.push((plan, stats(ns)));
+    }
+    println!("one control tick of each run (mean of {BATCH}-tick batches), against the first:");
+    let first = rows[0].1.median;
+    for (plan, st) in &rows {
+        let label = format!("  {} ({})", plan.name, plan.controller.kind_name());
+        show(&label, "ns", 1.0, st);
+        println!("{:<44} {:.2}x of `{}`", "", st.median / first, rows[0].0.name);
+    }
+    println!();
     Ok(())
 }
 
