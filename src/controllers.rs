@@ -7,10 +7,11 @@ use ferroclimb_plugin_control::{
 };
 use ferroclimb_report::RunKind;
 use ferroclimb_scene::{
-    Scene,
+    Scene, SceneError,
     kind::Problem,
-    schema::{ArmController, CrossingSpec, PlatformController, Surface},
-    spawn, validate,
+    load::Resolver,
+    schema::{ArmController, Compensator, CrossingSpec, PlatformController, SensorSpec, Surface, WeightsInit},
+    spawn, validate, weights,
 };
 
 use crate::{
@@ -43,7 +44,7 @@ impl ControllerPlugin for PlatformController {
     }
 
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
-        validate::platform_controller(self, scene)
+        check_platform(self, scene)
     }
 
     fn crosses_obstacles(&self) -> bool {
@@ -68,6 +69,8 @@ impl ControllerPlugin for PlatformController {
 /// `Arm(...)`: the arm SMC of eq. 27 on joints 2 and 3, with its CNN compensator; a scene's
 /// `run.nominal_mass_sweep` runs it once per nominal-model scale.
 impl ControllerPlugin for ArmController {
+    const MASS_SWEEP: bool = true;
+
     fn name(&self) -> &str {
         &self.name
     }
@@ -77,11 +80,36 @@ impl ControllerPlugin for ArmController {
     }
 
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
-        validate::arm_controller(self, scene)
+        check_arm(self, scene)
     }
 
     fn mass_scale(&self) -> f64 {
         self.nominal_mass_scale.get()
+    }
+
+    /// A weights file is made absolute (relative to the scene) and checked to load with the
+    /// controller's shape, so `check` reports a bad file.
+    fn resolve(&mut self, resolver: &mut Resolver<'_>) -> Result<(), SceneError> {
+        let Compensator::Cnn(cnn) = &mut self.compensator else {
+            return Ok(());
+        };
+        let WeightsInit::File(file) = &mut cnn.init else {
+            return Ok(());
+        };
+        // A shape the checks will refuse has no weights to read yet.
+        if validate::cnn_shape(&cnn.shape).is_err() {
+            return Ok(());
+        }
+        let here = resolver.place(file);
+        let absolute = resolver.file(file, "weights file")?;
+        weights::load_weights(&absolute, &weights::cnn_shape(&cnn.shape)).map_err(|e| {
+            e.with_note(format!(
+                "initial weights of controller `{}`, given at {here}",
+                self.name
+            ))
+        })?;
+        *file = absolute.display().to_string();
+        Ok(())
     }
 
     fn runs(&self, scene: &Scene) -> Vec<(String, f64)> {
@@ -100,6 +128,122 @@ impl ControllerPlugin for ArmController {
         spawn::spawn_arm_controller(app.world_mut(), scene, self, &run.name, run.mass_scale)?;
         Ok(())
     }
+}
+
+/// The cross-value checks of a `Platform` controller: its d̂ interval, its preset path, its
+/// crossing (a physics backend, a lidar, the legs' stroke) and the pose sensor it needs.
+fn check_platform(p: &PlatformController, scene: &Scene) -> Result<(), Problem> {
+    let robot = &scene.robot;
+    let name = &p.name;
+    let physics = scene.backend.kind().geometry;
+    if p.crossing.is_some() && matches!(scene.world.surface, Surface::Cylinder { .. }) {
+        return Err(Problem::at(
+            &["controllers", "crossing"],
+            format!(
+                "controller `{name}` has a crossing on a Cylinder hull, where its legs follow the hull's curvature; obstacles stand on Plane surfaces only"
+            ),
+        ));
+    }
+    if let Some((lo, hi)) = p.d_hat_range
+        && !(lo.get() < hi.get() && (lo.get()..=hi.get()).contains(&p.d_hat0.get()))
+    {
+        return Err(Problem::at(
+            &["controllers", "d_hat_range"],
+            format!(
+                "controller `{name}`: d_hat_range ({}, {}) with d_hat0 {}; expected lower < upper with d_hat0 between them",
+                lo.get(),
+                hi.get(),
+                p.d_hat0.get()
+            ),
+        ));
+    }
+    if let ferroclimb_scene::schema::Reference::Preset {
+        pieces, speed_mm_min, ..
+    } = &p.reference
+    {
+        let zero_arc = pieces
+            .iter()
+            .any(|x| matches!(x, ferroclimb_scene::schema::PieceSpec::Arc { degrees, .. } if degrees.get() == 0.0));
+        if pieces.is_empty() || pieces.len() > ferroclimb_model::reference::MAX_SEGMENTS || zero_arc {
+            return Err(Problem::at(
+                &["controllers", "pieces"],
+                format!(
+                    "controller `{name}`: a preset path of {} piece(s); expected 1 to {} lines and arcs with a non-zero angle",
+                    pieces.len(),
+                    ferroclimb_model::reference::MAX_SEGMENTS
+                ),
+            ));
+        }
+        if speed_mm_min.get() > 1800.0 {
+            return Err(Problem::at(
+                &["controllers", "speed_mm_min"],
+                format!(
+                    "controller `{name}`: speed {} mm/min; expected at most the robot's 1800 mm/min",
+                    speed_mm_min.get()
+                ),
+            ));
+        }
+    }
+    if let Some(c) = &p.crossing {
+        if !physics {
+            return Err(Problem::at(
+                &["controllers", "crossing"],
+                format!(
+                    "controller `{name}` crosses obstacles; expected a backend that simulates them, e.g. Rapier(...) (the {} backend has no obstacles)",
+                    scene.backend.kind_name()
+                ),
+            ));
+        }
+        if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Lidar { .. })) {
+            return Err(Problem::at(
+                &["controllers", "crossing"],
+                format!("controller `{name}` crosses obstacles; expected a Lidar sensor in robot.sensors"),
+            ));
+        }
+        let stroke = robot
+            .lift_legs
+            .iter()
+            .filter_map(validate::inline)
+            .map(|l| l.stroke.get())
+            .fold(f64::INFINITY, f64::min);
+        if c.lift_height.get() > stroke {
+            return Err(Problem::at(
+                &["controllers", "lift_height"],
+                format!(
+                    "controller `{name}`: crossing lift_height {} m is more than the legs' stroke {stroke} m",
+                    c.lift_height.get()
+                ),
+            ));
+        }
+    }
+    if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
+        return Err(Problem::at(
+            &["robot", "sensors"],
+            format!("controller `{name}` needs a pose measurement; expected a Pose sensor in robot.sensors"),
+        ));
+    }
+    Ok(())
+}
+
+/// The cross-value checks of an `Arm` controller: the links it drives and its CNN's shape.
+fn check_arm(arm: &ArmController, scene: &Scene) -> Result<(), Problem> {
+    let robot = &scene.robot;
+    let name = &arm.name;
+    let links = &robot.arm.joints[1..3];
+    if links
+        .iter()
+        .any(|j| j.link_mass.get() <= 0.0 || j.link_length.get() <= 0.0)
+    {
+        return Err(Problem::at(
+            &["robot", "arm", "joints"],
+            format!("controller `{name}` drives joints 2 and 3; expected their link_mass and link_length > 0"),
+        ));
+    }
+    if let Compensator::Cnn(cnn) = &arm.compensator {
+        validate::cnn_shape(&cnn.shape)
+            .map_err(|m| Problem::at(&["controllers", "shape"], format!("controller `{name}`: {m}")))?;
+    }
+    Ok(())
 }
 
 /// The obstacle crossing of a platform controller: its thresholds (times as whole ticks), the

@@ -13,6 +13,7 @@ use ferroclimb_report::RunKind;
 use ferroclimb_scene::{
     LoadedScene, Scene, SceneError,
     kind::{Kind, Kinds, Problem, Slot, Spec},
+    load::Resolver,
     schema::{ClockName, Controller},
 };
 use serde::{Serialize, de::DeserializeOwned};
@@ -26,6 +27,10 @@ pub const PLUGIN_API: u32 = 1;
 
 /// A controller kind: its parameters are `Self`, parsed from `Kind(name: ..., ...)`.
 pub trait ControllerPlugin: Serialize + DeserializeOwned + Clone + Debug + Send + Sync + 'static {
+    /// It runs once per scale of `run.nominal_mass_sweep` (its `runs` reads the sweep); a
+    /// sweep in a scene with no such controller is refused.
+    const MASS_SWEEP: bool = false;
+
     /// Its name: runs, CSV files and traces are named after it (letters, digits, `_`, `-`).
     fn name(&self) -> &str;
 
@@ -37,6 +42,13 @@ pub trait ControllerPlugin: Serialize + DeserializeOwned + Clone + Debug + Send 
     /// a backend it cannot run on); a problem names the keys it concerns.
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
         let _ = scene;
+        Ok(())
+    }
+
+    /// Reads what its parameters name in files (an include, a weights file), relative to the
+    /// scene, before the checks; errors point where the scene names the file.
+    fn resolve(&mut self, resolver: &mut Resolver<'_>) -> Result<(), SceneError> {
+        let _ = resolver;
         Ok(())
     }
 
@@ -78,12 +90,20 @@ pub trait BackendPlugin: Serialize + DeserializeOwned + Clone + Debug + Send + S
     /// for each command), `WallClock` for hardware (drives do not wait).
     const CLOCK: ClockName = ClockName::Lockstep;
 
-    /// It records physics readings (contacts, slip, magnet gaps): the crossing trace is kept.
+    /// It simulates the world's geometry (obstacles, contacts) and records physics readings
+    /// (slip, magnet gaps): obstacles may be set, and the crossing trace is kept.
     const PHYSICS: bool = false;
 
     /// Checks against the loaded scene.
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
         let _ = scene;
+        Ok(())
+    }
+
+    /// Reads what its parameters name in files (an include, a weights file), relative to the
+    /// scene, before the checks; errors point where the scene names the file.
+    fn resolve(&mut self, resolver: &mut Resolver<'_>) -> Result<(), SceneError> {
+        let _ = resolver;
         Ok(())
     }
 
@@ -98,6 +118,13 @@ pub trait SensorPlugin: Serialize + DeserializeOwned + Clone + Debug + Send + Sy
     /// Checks against the loaded scene.
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
         let _ = scene;
+        Ok(())
+    }
+
+    /// Reads what its parameters name in files (an include, a weights file), relative to the
+    /// scene, before the checks; errors point where the scene names the file.
+    fn resolve(&mut self, resolver: &mut Resolver<'_>) -> Result<(), SceneError> {
+        let _ = resolver;
         Ok(())
     }
 
@@ -123,6 +150,13 @@ pub(crate) struct BackendCode {
 /// How the facade adds a sensor kind's plugins.
 pub(crate) struct SensorCode {
     pub build: fn(&dyn Spec, &mut App, &Scene) -> Result<(), RunError>,
+}
+
+fn resolve_as<T: ControllerPlugin>(s: &mut dyn Spec, r: &mut Resolver<'_>) -> Result<(), SceneError> {
+    match s.as_any_mut().downcast_mut::<T>() {
+        Some(t) => t.resolve(r),
+        None => Ok(()),
+    }
 }
 
 fn typed<T: 'static>(spec: &dyn Spec) -> Result<&T, RunError> {
@@ -177,6 +211,8 @@ impl Registry {
         };
         let kind = Kind::new::<T>(Slot::Controller, name, Arc::new(code) as Arc<dyn Any + Send + Sync>)
             .with_label(|s| s.as_any().downcast_ref::<T>().map(T::name))
+            .with_resolve(resolve_as::<T>)
+            .with_mass_sweep(T::MASS_SWEEP)
             .with_check(|s, scene| match s.as_any().downcast_ref::<T>() {
                 Some(t) => t.check(scene),
                 None => Ok(()),
@@ -193,6 +229,11 @@ impl Registry {
         };
         let kind = Kind::new::<T>(Slot::Backend, name, Arc::new(code) as Arc<dyn Any + Send + Sync>)
             .with_clock(T::CLOCK)
+            .with_geometry(T::PHYSICS)
+            .with_resolve(|s, r| match s.as_any_mut().downcast_mut::<T>() {
+                Some(t) => t.resolve(r),
+                None => Ok(()),
+            })
             .with_check(|s, scene| match s.as_any().downcast_ref::<T>() {
                 Some(t) => t.check(scene),
                 None => Ok(()),

@@ -324,7 +324,7 @@ fn physics_settings_are_checked_against_the_backend_and_the_robot() {
     assert_eq!(
         err,
         format!(
-            "scene.ron:{l}:{c}: world.obstacles are set but the Model backend has no geometry; expected backend: Rapier(...)"
+            "scene.ron:{l}:{c}: world.obstacles are set but the Model backend has no geometry; expected a backend that simulates it, e.g. Rapier(...)"
         )
     );
     let (err, text) = wall_seam_error_of(

@@ -15,7 +15,11 @@ use serde::{
     de::{self, DeserializeOwned, DeserializeSeed, EnumAccess, VariantAccess, Visitor},
 };
 
-use crate::schema::{ClockName, Scene};
+use crate::{
+    error::SceneError,
+    load::Resolver,
+    schema::{ClockName, Scene},
+};
 
 /// The parameters of one kind, type-erased: any serde type that is `Clone + Debug`.
 pub trait Spec: erased_serde::Serialize + fmt::Debug + Send + Sync + 'static {
@@ -64,28 +68,56 @@ impl Slot {
 }
 
 /// A cross-value problem a kind finds in a scene: the keys it concerns (located in the scene
-/// file, e.g. `["controllers", "kx"]`) and what was expected.
+/// file, e.g. `["controllers", "kx"]`, or in a file the kind included) and what was expected.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Problem {
     /// Key path, outermost first; empty for the whole scene.
     pub keys: Vec<String>,
     /// What was found and what was expected.
     pub message: String,
+    /// The included file the keys are in ([`Resolver::include`]); `None`: the scene file.
+    pub source: Option<Source>,
 }
 
 impl Problem {
-    /// A problem at `keys`.
+    /// A problem at `keys` of the scene file.
     pub fn at(keys: &[&str], message: impl Into<String>) -> Self {
         Self {
             keys: keys.iter().map(|k| (*k).to_string()).collect(),
             message: message.into(),
+            source: None,
         }
+    }
+
+    /// A problem at `keys` of the included file `source`.
+    pub fn in_file(source: &Source, keys: &[&str], message: impl Into<String>) -> Self {
+        Self {
+            source: Some(source.clone()),
+            ..Self::at(keys, message)
+        }
+    }
+}
+
+/// A file a kind included while its scene was loaded, kept so that later problems point into
+/// it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Source {
+    /// The file.
+    pub path: std::path::PathBuf,
+    /// Its text after parameter substitution.
+    pub text: Arc<str>,
+}
+
+impl fmt::Debug for Source {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Source({})", self.path.display())
     }
 }
 
 type ParseFn = fn(&mut dyn erased_serde::Deserializer<'_>) -> Result<Box<dyn Spec>, erased_serde::Error>;
 type NameFn = fn(&dyn Spec) -> Option<&str>;
 type CheckFn = fn(&dyn Spec, &Scene) -> Result<(), Problem>;
+type ResolveFn = fn(&mut dyn Spec, &mut Resolver<'_>) -> Result<(), SceneError>;
 
 /// One registered kind: its name and slot, how to parse, name and check its parameters, and
 /// an opaque payload for the registry that made it (the plugin builder).
@@ -96,9 +128,14 @@ pub struct Kind {
     pub name: &'static str,
     /// How a backend of this kind keeps time when the deployment does not say.
     pub clock: ClockName,
+    /// A backend of this kind simulates the world's geometry (obstacles, contacts).
+    pub geometry: bool,
+    /// A controller of this kind runs once per scale of `run.nominal_mass_sweep`.
+    pub mass_sweep: bool,
     parse: ParseFn,
     label: NameFn,
     check: CheckFn,
+    resolve: ResolveFn,
     /// What the registry keeps with the kind (the facade: how to add its plugins).
     pub payload: Arc<dyn Any + Send + Sync>,
 }
@@ -126,9 +163,12 @@ impl Kind {
             slot,
             name,
             clock: ClockName::Lockstep,
+            geometry: false,
+            mass_sweep: false,
             parse: parse_as::<T>,
             label: |_| None,
             check: |_, _| Ok(()),
+            resolve: |_, _| Ok(()),
             payload,
         }
     }
@@ -148,6 +188,25 @@ impl Kind {
     /// The clock a backend of this kind keeps by default.
     pub fn with_clock(mut self, clock: ClockName) -> Self {
         self.clock = clock;
+        self
+    }
+
+    /// Whether a backend of this kind simulates the world's geometry.
+    pub fn with_geometry(mut self, geometry: bool) -> Self {
+        self.geometry = geometry;
+        self
+    }
+
+    /// Whether a controller of this kind runs once per scale of `run.nominal_mass_sweep`.
+    pub fn with_mass_sweep(mut self, sweeps: bool) -> Self {
+        self.mass_sweep = sweeps;
+        self
+    }
+
+    /// What the kind reads from files while the scene is loaded (includes, weight files),
+    /// before the checks.
+    pub fn with_resolve(mut self, resolve: ResolveFn) -> Self {
+        self.resolve = resolve;
         self
     }
 }
@@ -272,6 +331,11 @@ impl<S: SlotOf> Entry<S> {
     /// The kind's cross-value checks against `scene`.
     pub fn check(&self, scene: &Scene) -> Result<(), Problem> {
         (self.kind.check)(&*self.spec, scene)
+    }
+
+    /// The kind's reading of files, relative to the scene.
+    pub fn resolve(&mut self, resolver: &mut Resolver<'_>) -> Result<(), SceneError> {
+        (self.kind.resolve)(&mut *self.spec, resolver)
     }
 
     /// The parameters as RON, for comparison and messages.

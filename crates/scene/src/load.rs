@@ -9,7 +9,7 @@ use serde::de::DeserializeOwned;
 
 use crate::{
     error::SceneError,
-    kind::Kinds,
+    kind::{Kinds, Source},
     locate::Locator,
     schema::{ParamValue, Part, Robot, Scene, SceneFile},
     text::{describe, ron_options},
@@ -46,6 +46,7 @@ fn load_in_scope(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
     let parent = IncludeSite {
         path: path.to_path_buf(),
         locator: Locator::new(text),
+        text: text.into(),
     };
     let mut seen = BTreeMap::new();
     // The robot may itself be included; its parts are then relative to the robot's file.
@@ -82,32 +83,32 @@ fn load_in_scope(path: &Path, text: &str) -> Result<LoadedScene, SceneError> {
     if let Some(start) = file.start {
         robot.initial_pose = start;
     }
-    let mut backend = file.backend;
-    // An included drive set keeps its file, so its errors point into it.
-    let mut drives_site = None;
-    if let Some(hw) = backend.get_mut::<crate::schema::hardware::Hardware>()
-        && let Part::Include { file, params } = &hw.drives
-    {
-        let (drives, site) = parent.include(file, params, &mut seen)?;
-        hw.drives = Part::Inline(drives);
-        drives_site = Some(site);
-    }
     let mut scene = Scene {
         format: file.format,
         name: file.name,
         robot,
         start: None,
         world: file.world,
-        backend,
+        backend: file.backend,
         controllers: file.controllers,
         sensors: file.sensors,
         run: file.run,
         deployment: file.deployment,
     };
+    // Each kind reads what it names in files (a drive set, weights), relative to the scene.
+    let mut resolver = Resolver {
+        site: &parent,
+        seen: &mut seen,
+    };
+    scene.backend.resolve(&mut resolver)?;
+    for c in &mut scene.controllers {
+        c.resolve(&mut resolver)?;
+    }
+    for s in &mut scene.sensors {
+        s.resolve(&mut resolver)?;
+    }
     let robot_at = robot_site.as_ref().map(|r| (r.path.as_path(), &r.locator));
-    let drives_at = drives_site.as_ref().map(|d| (d.path.as_path(), &d.locator));
-    validate::scene(&scene, (path, &parent.locator), robot_at, drives_at)?;
-    resolve_weights(&mut scene, path, &parent.locator)?;
+    validate::scene(&scene, (path, &parent.locator), robot_at)?;
     Ok(LoadedScene {
         path: path.to_path_buf(),
         scene,
@@ -140,41 +141,6 @@ fn check_format(path: &Path, text: &str) -> Result<(), SceneError> {
     ))
 }
 
-/// Makes every CNN weights file path absolute (relative paths are relative to the scene) and
-/// checks that it loads with the controller's shape, so `check` reports a bad file.
-fn resolve_weights(scene: &mut Scene, path: &Path, at: &Locator) -> Result<(), SceneError> {
-    use crate::schema::{ArmController, Compensator, WeightsInit};
-    let base = path.parent().unwrap_or(Path::new("."));
-    for c in &mut scene.controllers {
-        let Some(arm) = c.get_mut::<ArmController>() else {
-            continue;
-        };
-        let Compensator::Cnn(cnn) = &mut arm.compensator else {
-            continue;
-        };
-        let WeightsInit::File(file) = &mut cnn.init else {
-            continue;
-        };
-        let site = at.string(file, 0);
-        let here = match site {
-            Some((l, col)) => format!("{}:{l}:{col}", path.display()),
-            None => path.display().to_string(),
-        };
-        let target = base.join(&*file);
-        let absolute = std::fs::canonicalize(&target).map_err(|e| {
-            SceneError::at(
-                path,
-                site,
-                format!("cannot read weights file `{}`: {e}", target.display()),
-            )
-        })?;
-        crate::weights::load_weights(&absolute, &crate::weights::cnn_shape(&cnn.shape))
-            .map_err(|e| e.with_note(format!("initial weights of controller `{}`, given at {here}", arm.name)))?;
-        *file = absolute.display().to_string();
-    }
-    Ok(())
-}
-
 /// The scene written back as RON, with includes inlined and every default written out.
 pub fn expand(scene: &Scene) -> String {
     let pretty = ron::ser::PrettyConfig::new()
@@ -204,6 +170,52 @@ fn parse<T: DeserializeOwned>(path: &Path, text: &str, subs: &Substitutions) -> 
 struct IncludeSite {
     path: PathBuf,
     locator: Locator,
+    text: std::sync::Arc<str>,
+}
+
+/// What a kind may read while its scene is loaded: parts and files named relative to the
+/// scene, with errors at the place the scene names them.
+pub struct Resolver<'a> {
+    site: &'a IncludeSite,
+    seen: &'a mut BTreeMap<String, usize>,
+}
+
+impl Resolver<'_> {
+    /// Replaces an `Include(file, params)` part by the part it names; returns the included file
+    /// (for [`Problem::in_file`](crate::kind::Problem::in_file)), or `None` for a part written
+    /// in place.
+    pub fn include<T: DeserializeOwned>(&mut self, part: &mut Part<T>) -> Result<Option<Source>, SceneError> {
+        let Part::Include { file, params } = &*part else {
+            return Ok(None);
+        };
+        let (value, site) = self.site.include(file, params, self.seen)?;
+        *part = Part::Inline(value);
+        Ok(Some(Source {
+            path: site.path,
+            text: site.text,
+        }))
+    }
+
+    /// The file `name` written in the scene, relative to it, as an absolute path; an error at
+    /// the place the scene names it if it cannot be read (`what` names the file's role).
+    pub fn file(&self, name: &str, what: &str) -> Result<PathBuf, SceneError> {
+        let target = self.site.path.parent().unwrap_or(Path::new(".")).join(name);
+        std::fs::canonicalize(&target).map_err(|e| {
+            SceneError::at(
+                &self.site.path,
+                self.site.locator.string(name, 0),
+                format!("cannot read {what} `{}`: {e}", target.display()),
+            )
+        })
+    }
+
+    /// Where the scene writes the string `s`, as `file:line:col` (for notes).
+    pub fn place(&self, s: &str) -> String {
+        match self.site.locator.string(s, 0) {
+            Some((l, c)) => format!("{}:{l}:{c}", self.site.path.display()),
+            None => self.site.path.display().to_string(),
+        }
+    }
 }
 
 impl IncludeSite {
@@ -252,6 +264,7 @@ impl IncludeSite {
             IncludeSite {
                 locator: Locator::new(&text),
                 path: target,
+                text: text.into(),
             },
         ))
     }

@@ -19,6 +19,9 @@ pub struct Hardware {
     /// The drives and their register map, usually `Include(file: "parts/....ron")`. Always
     /// `Inline` after loading.
     pub drives: Part<DriveSet>,
+    /// The file the drive set was included from, so its problems point into it.
+    #[serde(skip)]
+    pub drives_source: Option<crate::kind::Source>,
 }
 
 impl Hardware {

@@ -2,16 +2,11 @@
 
 use std::{collections::BTreeSet, path::Path};
 
-mod hardware;
-
 use crate::{
     error::SceneError,
     kind::Problem,
     locate::Locator,
-    schema::{
-        ArmController, Compensator, Deployment, JointKindName, Part, PlatformController, PluginName, PullSpec,
-        RapierBackend, Scene, SensorSpec, Surface,
-    },
+    schema::{Deployment, JointKindName, Part, PluginName, PullSpec, Scene, SensorSpec, Surface},
 };
 
 /// The most ticks one run may have (the trace is kept in memory).
@@ -23,11 +18,18 @@ pub fn scene(
     scene: &Scene,
     (path, at): (&Path, &Locator),
     robot_file: Option<(&Path, &Locator)>,
-    drives_file: Option<(&Path, &Locator)>,
 ) -> Result<(), SceneError> {
     let err = |keys: &[&str], msg: String| match (keys.first(), robot_file) {
         (Some(&"robot"), Some((file, robot_at))) => SceneError::at(file, robot_at.key(&keys[1..]), msg),
         _ => SceneError::at(path, at.key(keys), msg),
+    };
+    // A kind's problem, in the scene (or the robot's file) or in a file the kind included.
+    let problem = |p: Problem| {
+        let keys: Vec<&str> = p.keys.iter().map(String::as_str).collect();
+        match &p.source {
+            Some(source) => SceneError::at(&source.path, Locator::new(&source.text).key(&keys), p.message),
+            None => err(&keys, p.message),
+        }
     };
 
     if scene.name.trim().is_empty() {
@@ -135,8 +137,8 @@ pub fn scene(
         ));
     }
 
-    // Physics backends: a plane surface; obstacles need one.
-    let physics = scene.backend.get::<RapierBackend>().is_some();
+    // Backends that simulate the geometry: obstacles need one, and stand on a plane.
+    let physics = scene.backend.kind().geometry;
     if physics && let Surface::Cylinder { .. } = scene.world.surface {
         if !scene.world.obstacles.is_empty() {
             return Err(err(
@@ -160,24 +162,13 @@ pub fn scene(
             ));
         }
     }
-    if let Surface::Cylinder { .. } = scene.world.surface
-        && let Some(name) = scene.controllers.iter().find_map(|c| {
-            c.get::<PlatformController>()
-                .filter(|p| p.crossing.is_some())
-                .map(|p| &p.name)
-        })
-    {
-        return Err(err(
-            &["controllers", "crossing"],
-            format!(
-                "controller `{name}` has a crossing on a Cylinder hull, where its legs follow the hull's curvature; obstacles stand on Plane surfaces only"
-            ),
-        ));
-    }
     if !physics && !scene.world.obstacles.is_empty() {
         return Err(err(
             &["world", "obstacles"],
-            "world.obstacles are set but the Model backend has no geometry; expected backend: Rapier(...)".into(),
+            format!(
+                "world.obstacles are set but the {} backend has no geometry; expected a backend that simulates it, e.g. Rapier(...)",
+                scene.backend.kind_name()
+            ),
         ));
     }
 
@@ -207,167 +198,29 @@ pub fn scene(
                 format!("controller name `{name}` is used twice; expected unique names"),
             ));
         }
-        c.check(scene).map_err(|p| {
-            let keys: Vec<&str> = p.keys.iter().map(String::as_str).collect();
-            err(&keys, p.message)
-        })?;
+        c.check(scene).map_err(problem)?;
     }
     for sensor in &scene.sensors {
-        sensor.check(scene).map_err(|p| {
-            let keys: Vec<&str> = p.keys.iter().map(String::as_str).collect();
-            err(&keys, p.message)
-        })?;
+        sensor.check(scene).map_err(problem)?;
     }
-    scene.backend.check(scene).map_err(|p| {
-        let keys: Vec<&str> = p.keys.iter().map(String::as_str).collect();
-        err(&keys, p.message)
-    })?;
-    let arms = scene.controllers.iter().any(|c| c.get::<ArmController>().is_some());
-    if !scene.run.nominal_mass_sweep.is_empty() && !arms {
+    scene.backend.check(scene).map_err(problem)?;
+    let sweeps = scene.controllers.iter().any(|c| c.kind().mass_sweep);
+    if !scene.run.nominal_mass_sweep.is_empty() && !sweeps {
         return Err(err(
             &["run", "nominal_mass_sweep"],
             "run.nominal_mass_sweep is set but the scene has no arm controller to sweep".into(),
         ));
     }
     deployment(&scene.deployment).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
-    if let Some(hw) = scene.backend.get::<crate::schema::hardware::Hardware>() {
-        if scene.deployment.clock == Some(crate::schema::ClockName::Lockstep) {
-            return Err(err(
-                &["deployment", "clock"],
-                "deployment.clock is Lockstep but the backend is Hardware; drives do not wait for a controller, expected WallClock (or no clock)".into(),
-            ));
-        }
-        if arms {
-            return Err(err(
-                &["controllers"],
-                "the Hardware backend drives the wheels and lift legs; an arm controller needs a simulator backend"
-                    .into(),
-            ));
-        }
-        hardware::validate(hw, robot).map_err(|(keys, m)| match (keys.first(), drives_file) {
-            (Some(&"drives"), Some((file, at))) => SceneError::at(file, at.key(&keys[1..]), m),
-            _ => {
-                let keys: Vec<&str> = std::iter::once("backend").chain(keys).collect();
-                err(&keys, format!("backend: {m}"))
-            }
-        })?;
-    }
     Ok(())
 }
 
-/// The cross-value checks of a `Platform` controller: its d̂ interval, its preset path, its
-/// crossing (a physics backend, a lidar, the legs' stroke) and the pose sensor it needs.
-pub fn platform_controller(p: &PlatformController, scene: &Scene) -> Result<(), Problem> {
-    let robot = &scene.robot;
-    let name = &p.name;
-    let physics = scene.backend.get::<RapierBackend>().is_some();
-    if let Some((lo, hi)) = p.d_hat_range
-        && !(lo.get() < hi.get() && (lo.get()..=hi.get()).contains(&p.d_hat0.get()))
-    {
-        return Err(Problem::at(
-            &["controllers", "d_hat_range"],
-            format!(
-                "controller `{name}`: d_hat_range ({}, {}) with d_hat0 {}; expected lower < upper with d_hat0 between them",
-                lo.get(),
-                hi.get(),
-                p.d_hat0.get()
-            ),
+/// A CNN shape with every size at least 1 and the first kernel no wider than the input.
+pub fn cnn_shape(s: &crate::schema::CnnShapeSpec) -> Result<(), String> {
+    if s.delays == 0 || s.conv1_kernels == 0 || s.conv2_kernels == 0 || s.conv1_width == 0 || s.conv1_width > s.delays {
+        return Err(format!(
+            "CNN shape {s:?}; expected every size >= 1 and conv1_width <= delays"
         ));
-    }
-    if let crate::schema::Reference::Preset {
-        pieces, speed_mm_min, ..
-    } = &p.reference
-    {
-        let zero_arc = pieces
-            .iter()
-            .any(|x| matches!(x, crate::schema::PieceSpec::Arc { degrees, .. } if degrees.get() == 0.0));
-        if pieces.is_empty() || pieces.len() > ferroclimb_model::reference::MAX_SEGMENTS || zero_arc {
-            return Err(Problem::at(
-                &["controllers", "pieces"],
-                format!(
-                    "controller `{name}`: a preset path of {} piece(s); expected 1 to {} lines and arcs with a non-zero angle",
-                    pieces.len(),
-                    ferroclimb_model::reference::MAX_SEGMENTS
-                ),
-            ));
-        }
-        if speed_mm_min.get() > 1800.0 {
-            return Err(Problem::at(
-                &["controllers", "speed_mm_min"],
-                format!(
-                    "controller `{name}`: speed {} mm/min; expected at most the robot's 1800 mm/min",
-                    speed_mm_min.get()
-                ),
-            ));
-        }
-    }
-    if let Some(c) = &p.crossing {
-        if !physics {
-            return Err(Problem::at(
-                &["controllers", "crossing"],
-                format!(
-                    "controller `{name}` crosses obstacles; expected backend: Rapier(...) (the Model backend has no obstacles)"
-                ),
-            ));
-        }
-        if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Lidar { .. })) {
-            return Err(Problem::at(
-                &["controllers", "crossing"],
-                format!("controller `{name}` crosses obstacles; expected a Lidar sensor in robot.sensors"),
-            ));
-        }
-        let stroke = robot
-            .lift_legs
-            .iter()
-            .filter_map(inline)
-            .map(|l| l.stroke.get())
-            .fold(f64::INFINITY, f64::min);
-        if c.lift_height.get() > stroke {
-            return Err(Problem::at(
-                &["controllers", "lift_height"],
-                format!(
-                    "controller `{name}`: crossing lift_height {} m is more than the legs' stroke {stroke} m",
-                    c.lift_height.get()
-                ),
-            ));
-        }
-    }
-    if !robot.sensors.iter().any(|s| matches!(s, SensorSpec::Pose { .. })) {
-        return Err(Problem::at(
-            &["robot", "sensors"],
-            format!("controller `{name}` needs a pose measurement; expected a Pose sensor in robot.sensors"),
-        ));
-    }
-    Ok(())
-}
-
-/// The cross-value checks of an `Arm` controller: the links it drives and its CNN's shape.
-pub fn arm_controller(arm: &ArmController, scene: &Scene) -> Result<(), Problem> {
-    let robot = &scene.robot;
-    let name = &arm.name;
-    let links = &robot.arm.joints[1..3];
-    if links
-        .iter()
-        .any(|j| j.link_mass.get() <= 0.0 || j.link_length.get() <= 0.0)
-    {
-        return Err(Problem::at(
-            &["robot", "arm", "joints"],
-            format!("controller `{name}` drives joints 2 and 3; expected their link_mass and link_length > 0"),
-        ));
-    }
-    if let Compensator::Cnn(cnn) = &arm.compensator {
-        let s = &cnn.shape;
-        if s.delays == 0
-            || s.conv1_kernels == 0
-            || s.conv2_kernels == 0
-            || s.conv1_width == 0
-            || s.conv1_width > s.delays
-        {
-            return Err(Problem::at(
-                &["controllers", "shape"],
-                format!("controller `{name}`: CNN shape {s:?}; expected every size >= 1 and conv1_width <= delays"),
-            ));
-        }
     }
     Ok(())
 }
@@ -469,7 +322,8 @@ pub fn sensor_rate(s: &SensorSpec) -> f64 {
     }
 }
 
-fn inline<T>(p: &Part<T>) -> Option<&T> {
+/// The part when it is written in place (every part is, after loading).
+pub fn inline<T>(p: &Part<T>) -> Option<&T> {
     match p {
         Part::Inline(t) => Some(t),
         Part::Include { .. } => None,

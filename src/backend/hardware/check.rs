@@ -1,10 +1,40 @@
-//! Checks of the hardware backend's drive set against the robot.
+//! The `Hardware` backend's checks: the clock, the controllers it can drive, and its drive set
+//! against the robot.
 
-use crate::schema::{PairName, Part, Robot, hardware::*};
+use ferroclimb_scene::{
+    Scene,
+    kind::Problem,
+    schema::{ArmController, ClockName, PairName, Part, Robot, hardware::*},
+};
+
+/// The cross-value checks of a `Hardware` backend: the wall clock, no arm controller (the
+/// adapter drives wheels and legs), and the drive set against the robot, whose problems point
+/// into the drive set's own file when it was included.
+pub(super) fn hardware_backend(hw: &Hardware, scene: &Scene) -> Result<(), Problem> {
+    if scene.deployment.clock == Some(ClockName::Lockstep) {
+        return Err(Problem::at(
+            &["deployment", "clock"],
+            "deployment.clock is Lockstep but the backend is Hardware; drives do not wait for a controller, expected WallClock (or no clock)",
+        ));
+    }
+    if scene.controllers.iter().any(|c| c.get::<ArmController>().is_some()) {
+        return Err(Problem::at(
+            &["controllers"],
+            "the Hardware backend drives the wheels and lift legs; an arm controller needs a simulator backend",
+        ));
+    }
+    validate(hw, &scene.robot).map_err(|(keys, m)| match (keys.first(), &hw.drives_source) {
+        (Some(&"drives"), Some(source)) => Problem::in_file(source, &keys[1..], m),
+        _ => {
+            let keys: Vec<&str> = std::iter::once("backend").chain(keys).collect();
+            Problem::at(&keys, format!("backend: {m}"))
+        }
+    })
+}
 
 /// Checks a drive set against the robot: every wheel and leg mapped once to its own unit,
 /// formats that fit, reads that fit one request. Errors are (keys, message) for the locator.
-pub(crate) fn validate(hw: &Hardware, robot: &Robot) -> Result<(), (Vec<&'static str>, String)> {
+fn validate(hw: &Hardware, robot: &Robot) -> Result<(), (Vec<&'static str>, String)> {
     use std::collections::BTreeSet;
     // Keys from the backend entry: `link` and `drives`, then keys inside the drive set.
     let at = |key: &'static str| vec!["drives", key];

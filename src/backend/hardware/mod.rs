@@ -4,9 +4,13 @@
 use bevy_app::App;
 use ferroclimb_hardware::{HardwareBackendPlugin, HardwareError};
 use ferroclimb_scene::{
-    Scene,
+    Scene, SceneError,
+    kind::Problem,
+    load::Resolver,
     schema::{ClockName, hardware::Hardware},
 };
+
+mod check;
 
 use crate::{
     plan::RunError,
@@ -15,6 +19,18 @@ use crate::{
 
 impl BackendPlugin for Hardware {
     const CLOCK: ClockName = ClockName::WallClock;
+
+    fn check(&self, scene: &Scene) -> Result<(), Problem> {
+        check::hardware_backend(self, scene)
+    }
+
+    /// An included drive set keeps its file, so its problems point into it.
+    fn resolve(&mut self, resolver: &mut Resolver<'_>) -> Result<(), SceneError> {
+        if let Some(source) = resolver.include(&mut self.drives)? {
+            self.drives_source = Some(source);
+        }
+        Ok(())
+    }
 
     fn build(&self, app: &mut App, scene: &Scene, context: BackendContext) -> Result<(), RunError> {
         if let Some(plugin) = plugin(scene, context.pace) {
