@@ -518,3 +518,26 @@ fn an_unknown_kind_lists_the_registered_ones_in_each_slot() {
         format!("scene.ron:{l}:{c}: unknown sensor kind `Odometry`; registered: none")
     );
 }
+
+#[test]
+fn a_watchdog_given_twice_or_a_priority_out_of_range_is_refused_at_its_key() {
+    let (err, text) = deployment_error_of(
+        "watchdog-twice",
+        "Deployment(clock: WallClock, watchdog: Millis(20), watchdog_ticks: 5)",
+    );
+    let (l, c) = position_of(&text, "watchdog_ticks");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: deployment.watchdog_ticks is set with watchdog; expected one of them (watchdog_ticks: N is watchdog: Ticks(N))"
+        )
+    );
+    let (err, _) = deployment_error_of(
+        "priority",
+        "Deployment(clock: WallClock, processes: [Process(name: \"log\", plugins: [Logger]), Process(name: \"ctrl\", plugins: [Controller]), Process(name: \"sim\", plugins: [Backend], realtime: Realtime(policy: Fifo(priority: 120)))])",
+    );
+    assert!(
+        err.contains("deployment.processes: `sim` asks for real-time priority 120; expected 1 to 99"),
+        "{err}"
+    );
+}

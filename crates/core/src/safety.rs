@@ -38,10 +38,13 @@ pub enum FaultCause {
     },
     /// The link to another process failed.
     Link { message: String },
-    /// On the wall clock, no fresh command arrived for `ticks` ticks in a row.
+    /// On the wall clock, no fresh command arrived for `ticks` ticks in a row, or for
+    /// `waited_ms` of wall time.
     Watchdog {
         /// Ticks without a fresh command.
         ticks: u32,
+        /// Wall time without a fresh command, ms, when the watchdog is set in time.
+        waited_ms: Option<u64>,
         /// The tick the last applied command answered, if one was applied.
         last_command: Option<u64>,
     },
@@ -86,8 +89,15 @@ impl fmt::Display for FaultCause {
             Self::OperatorStop { by } => write!(f, "stopped by the operator ({by})"),
             Self::Drive { unit, device, problem } => write!(f, "drive unit {unit} ({device}): {problem}"),
             Self::PeerHold { process, cause } => write!(f, "process `{process}` holds the robot: {cause}"),
-            Self::Watchdog { ticks, last_command } => {
-                write!(f, "watchdog: no fresh command for {ticks} ticks")?;
+            Self::Watchdog {
+                ticks,
+                waited_ms,
+                last_command,
+            } => {
+                match waited_ms {
+                    Some(ms) => write!(f, "watchdog: no fresh command for {ms} ms ({ticks} ticks)")?,
+                    None => write!(f, "watchdog: no fresh command for {ticks} ticks")?,
+                }
                 match last_command {
                     Some(k) => write!(f, " (last applied: the command of tick {k})"),
                     None => write!(f, " (none applied yet)"),
@@ -308,6 +318,7 @@ mod tests {
         let mut s = Safety::default();
         let cause = FaultCause::Watchdog {
             ticks: 3,
+            waited_ms: None,
             last_command: Some(7),
         };
         s.latch(cause.clone(), &clock);

@@ -9,7 +9,7 @@
 //! its safe state.
 //!
 //! On the wall clock ([`LinkClock::WallClock`]) the backend publishes state k at t₀ + k·dt and
-//! waits for a command only until the next tick is due; `watchdog_ticks` ticks in a row without
+//! waits for a command only until the next tick is due; the watchdog (ticks, or wall time) without
 //! a fresh command latch a `Watchdog` fault. The controller follows the backend's ticks (its
 //! clock jumps to the newest state's). A `Reset` message clears the latch in every process; the
 //! backend then applies only commands that answer a state published after the reset, so a
@@ -42,9 +42,20 @@ pub enum LinkClock {
     Lockstep,
     /// The backend ticks every dt on the wall clock and applies the newest fresh command.
     WallClock {
-        /// Ticks in a row without a fresh command before the backend's safe state.
-        watchdog_ticks: u32,
+        /// How long without a fresh command before the backend's safe state.
+        watchdog: Watchdog,
     },
+}
+
+/// A watchdog limit on the wall clock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Watchdog {
+    /// Ticks in a row without a fresh command.
+    Ticks(u32),
+    /// Wall time since the last fresh command (or since the clock started, or the reset):
+    /// unlike a tick count it does not trip while a late backend catches up on its ticks
+    /// faster than the controller can answer them.
+    Time(Duration),
 }
 
 /// How a process joins its link.

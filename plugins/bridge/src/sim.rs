@@ -22,7 +22,7 @@ use iceoryx2::{
 };
 
 use crate::{
-    LinkClock, LinkSettings,
+    LinkClock, LinkSettings, Watchdog,
     log_gate::LogGate,
     stamp_ns,
     status::StatusPort,
@@ -45,6 +45,8 @@ pub(crate) struct SimLink {
     reset_at: Option<u64>,
     /// Ticks in a row without a fresh command (wall clock).
     missed: u32,
+    /// When the last fresh command arrived (or the clock started, or the reset came).
+    fresh_at: Option<Instant>,
     round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
     /// Lockstep with a logger: the logger's progress, which state k waits for.
     log_gate: Option<LogGate>,
@@ -79,6 +81,7 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         last_applied: None,
         reset_at: None,
         missed: 0,
+        fresh_at: None,
         round_trips,
         log_gate,
         _node: node,
@@ -192,8 +195,8 @@ pub(crate) fn apply_command(
 
 /// Takes a reset, then waits for command k: the command to apply, or `None` (a fault stands,
 /// or none came). In lockstep a missing command is a stale-input fault; on the wall clock the
-/// wait ends when the next tick is due, and `watchdog_ticks` such ticks in a row are a
-/// watchdog fault.
+/// wait ends when the next tick is due, and the watchdog (so many such ticks in a row, or so
+/// long without a fresh command) is a fault.
 fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Option<ActuatorCommand> {
     let k = clock.tick;
     if reset_requested(&link.reset) {
@@ -202,6 +205,7 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
         safety.request_reset();
         link.reset_at = Some(k);
         link.missed = 0;
+        link.fresh_at = Some(Instant::now());
     }
     let publisher = &link.state;
     let also = || {
@@ -215,7 +219,7 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
             let got = await_seq(&link.command, |c: &ActuatorCommand| c.seq, k, link.timeout, also);
             received(got, COMMAND.name, link.timeout, safety, clock)?
         }
-        LinkClock::WallClock { watchdog_ticks } => {
+        LinkClock::WallClock { watchdog } => {
             let due = link.t0.map_or(Instant::now() + link.timeout, |t0| {
                 t0 + Duration::from_secs_f64((k + 1) as f64 * clock.dt)
             });
@@ -228,11 +232,13 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
             if link.t0.is_none() {
                 // The clock starts with the first command (or when the controller is late).
                 link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));
+                link.fresh_at.get_or_insert_with(Instant::now);
             }
             match got {
                 Ok(Some(c)) => {
                     link.missed = 0;
                     link.last_applied = Some(c.seq);
+                    link.fresh_at = Some(Instant::now());
                     if safety.is_faulted() {
                         return None;
                     }
@@ -250,14 +256,24 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
                             },
                             clock,
                         );
-                    } else if link.missed >= watchdog_ticks {
-                        safety.report(
-                            FaultCause::Watchdog {
-                                ticks: link.missed,
-                                last_command: link.last_applied,
-                            },
-                            clock,
-                        );
+                    } else {
+                        let waited = link.fresh_at.map(|t| t.elapsed());
+                        let (trips, waited_ms) = match watchdog {
+                            Watchdog::Ticks(n) => (link.missed >= n, None),
+                            Watchdog::Time(limit) => {
+                                (waited.is_some_and(|w| w >= limit), waited.map(|w| w.as_millis() as u64))
+                            }
+                        };
+                        if trips {
+                            safety.report(
+                                FaultCause::Watchdog {
+                                    ticks: link.missed,
+                                    waited_ms,
+                                    last_command: link.last_applied,
+                                },
+                                clock,
+                            );
+                        }
                     }
                     return None;
                 }

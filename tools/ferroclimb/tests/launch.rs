@@ -602,3 +602,80 @@ fn a_reset_with_no_deployment_listening_says_so() {
         "{stderr}"
     );
 }
+
+/// The wall-clock scene with `from` replaced by `to`, 1 s long, written into `out`.
+fn wall_clock_scene(out: &Path, from: &str, to: &str) -> String {
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform_wallclock.ron")).unwrap();
+    let edited = text.replace("duration: 4.0", "duration: 1.0").replacen(from, to, 1);
+    assert!(edited.contains(to), "the edit `{from}` applies");
+    // The robot is included relative to the scene: keep the scene beside its parts.
+    let path = root().join("scenes").join(format!(
+        ".{}-{}.ron",
+        out.file_name().unwrap().to_string_lossy(),
+        std::process::id()
+    ));
+    std::fs::write(&path, edited).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+#[test]
+fn a_refused_real_time_setting_is_reported_or_fails_its_process_by_name() {
+    // Best effort (the default): the run goes on and its output says what was not applied.
+    let out = temp("rt-report");
+    let scene = wall_clock_scene(
+        &out,
+        "Process(name: \"sim\", plugins: [Backend])",
+        "Process(name: \"sim\", plugins: [Backend], realtime: Realtime(cpus: [999]))",
+    );
+    let o = ferroclimb(&["launch", &scene, "--out", out.to_str().unwrap()]);
+    let _ = std::fs::remove_file(&scene);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{said}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        said.contains("note: run `new`: process `sim` runs without CPU affinity [999] refused: no CPU 999"),
+        "{said}"
+    );
+    // `refused: Fail`: the process stops with the setting named, and the launch fails.
+    let out = temp("rt-fail");
+    let scene = wall_clock_scene(
+        &out,
+        "Process(name: \"sim\", plugins: [Backend])",
+        "Process(name: \"sim\", plugins: [Backend], realtime: Realtime(cpus: [999], refused: Fail))",
+    );
+    let o = ferroclimb(&["launch", &scene, "--out", out.to_str().unwrap()]);
+    let _ = std::fs::remove_file(&scene);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("sim process of run `new`: real-time setting CPU affinity [999] refused: no CPU 999"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
+    let out = temp("wd-time");
+    let scene = wall_clock_scene(&out, "watchdog_ticks: 50", "watchdog: Millis(30)");
+    let prefix = format!("test/{}/wd-time", std::process::id());
+    let mut ctrl = start(&scene, "ctrl", "ctrl", &prefix, &out);
+    let sim = start(&scene, "sim", "sim", &prefix, &out);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    ctrl.kill().unwrap();
+    ctrl.wait().unwrap();
+    let sim_out = sim.wait_with_output().unwrap();
+    let _ = std::fs::remove_file(&scene);
+    let err = String::from_utf8_lossy(&sim_out.stderr);
+    // The backend held the robot, and said for how long it had waited, in ms and in ticks.
+    let fault = std::fs::read_to_string(out.join(".runs/new.sim.fault")).unwrap_or_default();
+    assert!(
+        fault.contains("watchdog: no fresh command for 3") && fault.contains(" ms ("),
+        "fault `{fault}`; stderr: {err}"
+    );
+    let waited: u64 = fault
+        .split("for ")
+        .nth(1)
+        .and_then(|r| r.split(" ms").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!((30..200).contains(&waited), "{fault}");
+}

@@ -16,13 +16,43 @@ pub struct Deployment {
     /// hardware (see [`Scene::clock`]).
     #[serde(default)]
     pub clock: Option<ClockName>,
-    /// Wall clock: ticks without a fresh command after which the backend enters the safe state.
-    #[serde(default = "default_watchdog_ticks")]
-    pub watchdog_ticks: u32,
+    /// Wall clock: how long the backend goes without a fresh command before it enters the
+    /// safe state, in wall time (`Millis(20)`, the default) or in ticks (`Ticks(3)`).
+    #[serde(default)]
+    pub watchdog: Option<WatchdogSpec>,
+    /// The watchdog in ticks, as scenes before `watchdog` wrote it (`watchdog_ticks: 50` is
+    /// `watchdog: Ticks(50)`); not together with `watchdog`.
+    #[serde(default)]
+    pub watchdog_ticks: Option<u32>,
     /// The longest wait for a peer's message, ms: per tick in lockstep; for the first message
     /// and the controller's wait for state on the wall clock. `--timeout-ms` overrides it.
     #[serde(default = "default_link_timeout_ms")]
     pub link_timeout_ms: u64,
+}
+
+impl Deployment {
+    /// The watchdog in effect: `watchdog`, else `watchdog_ticks`, else [`DEFAULT_WATCHDOG`].
+    pub fn watchdog(&self) -> WatchdogSpec {
+        self.watchdog
+            .or(self.watchdog_ticks.map(WatchdogSpec::Ticks))
+            .unwrap_or(DEFAULT_WATCHDOG)
+    }
+}
+
+/// The default watchdog: 20 ms without a fresh command. At the robot's top speed of
+/// 1800 mm/min (30 mm/s) that is 0.6 mm of travel before the drives are told to stop; at the
+/// §4.1 simulation's 1.5 m/s it is 30 mm. Twenty 1 ms ticks also ride out a scheduler delay of
+/// a few milliseconds on a loaded machine, which a 3-tick watchdog did not.
+pub const DEFAULT_WATCHDOG: WatchdogSpec = WatchdogSpec::Millis(20);
+
+/// A watchdog limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename = "Watchdog")]
+pub enum WatchdogSpec {
+    /// No fresh command for this many ms of wall time since the last fresh one.
+    Millis(u32),
+    /// No fresh command for this many ticks in a row.
+    Ticks(u32),
 }
 
 impl Default for Deployment {
@@ -30,7 +60,8 @@ impl Default for Deployment {
         Self {
             processes: default_processes(),
             clock: None,
-            watchdog_ticks: default_watchdog_ticks(),
+            watchdog: None,
+            watchdog_ticks: None,
             link_timeout_ms: default_link_timeout_ms(),
         }
     }
@@ -47,6 +78,80 @@ pub struct ProcessSpec {
     /// Extra environment variables, e.g. `{"RUST_LOG": "info"}` for one process.
     #[serde(default)]
     pub env: BTreeMap<String, String>,
+    /// Scheduling, CPU affinity and memory locking, applied by the process itself before its
+    /// first tick. Unset: on the wall clock the backend and controller processes ask for
+    /// [`Realtime::wall_clock_default`], best effort; otherwise nothing changes.
+    #[serde(default)]
+    pub realtime: Option<Realtime>,
+}
+
+/// A process's real-time settings.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Realtime {
+    /// The scheduling policy of its threads; unset, the inherited one.
+    #[serde(default)]
+    pub policy: Option<SchedPolicy>,
+    /// The CPUs it may run on (numbered from 0); empty, any.
+    #[serde(default)]
+    pub cpus: Vec<u16>,
+    /// Lock its memory (`mlockall`), so a page fault never delays a tick.
+    #[serde(default)]
+    pub lock_memory: bool,
+    /// KiB of stack to touch before the first tick.
+    #[serde(default)]
+    pub prefault_stack_kib: u32,
+    /// What a setting the OS refuses does: `Report` runs on and says so in the run's output,
+    /// `Fail` stops the process with an error naming it and the setting.
+    #[serde(default)]
+    pub refused: OnRefusal,
+}
+
+impl Realtime {
+    /// What a wall-clock backend or controller process asks for when the scene does not say:
+    /// `SCHED_FIFO` at priority 10 (low among real-time priorities, above every normal
+    /// thread: on 2 cores a normal thread can wait tens of ms for a core), memory locked and
+    /// 256 KiB of stack pre-faulted; refusals reported, not fatal.
+    pub fn wall_clock_default() -> Self {
+        Self {
+            policy: Some(SchedPolicy::Fifo { priority: 10 }),
+            cpus: Vec::new(),
+            lock_memory: true,
+            prefault_stack_kib: 256,
+            refused: OnRefusal::Report,
+        }
+    }
+}
+
+/// A scheduling policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum SchedPolicy {
+    /// The normal scheduler at a nice value (-20 to 19; below 0 needs privilege).
+    Normal {
+        /// The nice value.
+        nice: i8,
+    },
+    /// `SCHED_FIFO` at a real-time priority, 1 to 99 (needs `CAP_SYS_NICE`, e.g. root).
+    Fifo {
+        /// The priority.
+        priority: u8,
+    },
+    /// `SCHED_RR` at a real-time priority, 1 to 99.
+    RoundRobin {
+        /// The priority.
+        priority: u8,
+    },
+}
+
+/// What a refused real-time setting does.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum OnRefusal {
+    /// Run on; the launch's output lists what could not be applied.
+    #[default]
+    Report,
+    /// Stop the process with an error naming the setting.
+    Fail,
 }
 
 /// What a deployment's process can run.
@@ -71,7 +176,7 @@ pub enum ClockName {
     #[default]
     Lockstep,
     /// The backend ticks every dt on the wall clock, as hardware does, applying the newest
-    /// command; `watchdog_ticks` ticks without a fresh one put it in the safe state, and it
+    /// command; the `watchdog` without a fresh one puts it in the safe state, and it
     /// leaves that only after `ferroclimb reset` and a command produced after the reset.
     WallClock,
 }
@@ -81,16 +186,13 @@ fn default_processes() -> Vec<ProcessSpec> {
         name: name.into(),
         plugins: vec![plugin],
         env: BTreeMap::new(),
+        realtime: None,
     };
     vec![
         p("log", PluginName::Logger),
         p("ctrl", PluginName::Controller),
         p("sim", PluginName::Backend),
     ]
-}
-
-fn default_watchdog_ticks() -> u32 {
-    3
 }
 
 fn default_link_timeout_ms() -> u64 {

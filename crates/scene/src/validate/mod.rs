@@ -6,7 +6,9 @@ use crate::{
     error::SceneError,
     kind::Problem,
     locate::Locator,
-    schema::{Deployment, JointKindName, Part, PluginName, PullSpec, Scene, SensorSpec, Surface},
+    schema::{
+        Deployment, JointKindName, Part, PluginName, PullSpec, Scene, SchedPolicy, SensorSpec, Surface, WatchdogSpec,
+    },
 };
 
 /// The most ticks one run may have (the trace is kept in memory).
@@ -229,11 +231,26 @@ pub fn cnn_shape(s: &crate::schema::CnnShapeSpec) -> Result<(), String> {
 /// different processes (one process with both is `ferroclimb run`), and the logger alone.
 fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
     let at = |key: &'static str| vec!["deployment", key];
-    if d.watchdog_ticks == 0 {
+    if d.watchdog.is_some() && d.watchdog_ticks.is_some() {
         return Err((
             at("watchdog_ticks"),
-            "watchdog_ticks is 0; expected 1 or more ticks".into(),
+            "watchdog_ticks is set with watchdog; expected one of them (watchdog_ticks: N is watchdog: Ticks(N))"
+                .into(),
         ));
+    }
+    match d.watchdog() {
+        WatchdogSpec::Ticks(0) => {
+            let key = if d.watchdog_ticks.is_some() {
+                "watchdog_ticks"
+            } else {
+                "watchdog"
+            };
+            return Err((at(key), format!("{key} is 0; expected 1 or more ticks")));
+        }
+        WatchdogSpec::Millis(0) => {
+            return Err((at("watchdog"), "watchdog is Millis(0); expected 1 ms or more".into()));
+        }
+        _ => {}
     }
     if d.link_timeout_ms == 0 {
         return Err((
@@ -252,6 +269,29 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
                 at("processes"),
                 format!("processes: name `{}`; expected letters, digits, `_` or `-`", p.name),
             ));
+        }
+        if let Some(rt) = &p.realtime {
+            let priority = match rt.policy {
+                Some(SchedPolicy::Fifo { priority } | SchedPolicy::RoundRobin { priority }) => Some(priority),
+                _ => None,
+            };
+            if let Some(priority) = priority.filter(|p| !(1..=99).contains(p)) {
+                return Err((
+                    at("priority"),
+                    format!(
+                        "processes: `{}` asks for real-time priority {priority}; expected 1 to 99",
+                        p.name
+                    ),
+                ));
+            }
+            if let Some(SchedPolicy::Normal { nice }) = rt.policy
+                && !(-20..=19).contains(&nice)
+            {
+                return Err((
+                    at("nice"),
+                    format!("processes: `{}` asks for nice {nice}; expected -20 to 19", p.name),
+                ));
+            }
         }
         if !names.insert(p.name.as_str()) {
             return Err((

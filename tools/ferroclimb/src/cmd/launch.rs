@@ -19,11 +19,11 @@ use std::sync::{
 
 use ferroclimb::{
     Role, Simulation,
-    bridge::{LinkClock, LinkSettings},
+    bridge::{LinkClock, LinkSettings, Watchdog},
     ipc::TopicSet,
     plan,
     report::trace_file,
-    scene::schema::{ClockName, PluginName, Scene},
+    scene::schema::{ClockName, PluginName, Scene, WatchdogSpec},
 };
 
 /// Exit code after Ctrl-C or SIGTERM (128 + SIGINT, as shells report it).
@@ -80,7 +80,10 @@ fn link(s: &Scene, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
         clock: match s.clock() {
             ClockName::Lockstep => LinkClock::Lockstep,
             ClockName::WallClock => LinkClock::WallClock {
-                watchdog_ticks: d.watchdog_ticks,
+                watchdog: match d.watchdog() {
+                    WatchdogSpec::Ticks(n) => Watchdog::Ticks(n),
+                    WatchdogSpec::Millis(ms) => Watchdog::Time(Duration::from_millis(u64::from(ms))),
+                },
             },
         },
         process: name.to_string(),
@@ -101,6 +104,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
     let topics = TopicSet::new(args.prefix);
     let name = args.name.unwrap_or_else(|| args.role.to_string());
     let mut link = link(s, &name, args.timeout_ms);
+    apply_realtime(s, &name, args.role, args.out.as_deref(), run)?;
     tracing::info!(process = %name, role = args.role, run, prefix = args.prefix, "started");
     if args.role == "log" {
         let dir = args.out.ok_or("the logger needs --out")?;
@@ -145,6 +149,54 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         std::fs::write(fault_path(dir, run, &name), fault.to_string()).map_err(|e| e.to_string())?;
     }
     Ok(faulted)
+}
+
+/// The real-time settings of process `name` (the scene's, or on the wall clock the default of
+/// a backend or controller process), applied in this, the main thread, before any other
+/// starts. A refusal fails the process if the scene says `refused: Fail`; otherwise it is
+/// logged and left for the launcher, which lists it in the run's output.
+fn apply_realtime(s: &Scene, name: &str, role: &str, out: Option<&Path>, run: &str) -> Result<(), String> {
+    use ferroclimb::scene::schema::{OnRefusal, Realtime, SchedPolicy};
+    use ferroclimb_realtime::{Policy, Settings};
+    let spec = s.deployment.processes.iter().find(|p| p.name == name);
+    let wall_default = (s.clock() == ClockName::WallClock && role != "log").then(Realtime::wall_clock_default);
+    let Some(rt) = spec.and_then(|p| p.realtime.clone()).or(wall_default) else {
+        return Ok(());
+    };
+    let settings = Settings {
+        policy: rt.policy.map(|p| match p {
+            SchedPolicy::Normal { nice } => Policy::Normal { nice: i32::from(nice) },
+            SchedPolicy::Fifo { priority } => Policy::Fifo {
+                priority: i32::from(priority),
+            },
+            SchedPolicy::RoundRobin { priority } => Policy::RoundRobin {
+                priority: i32::from(priority),
+            },
+        }),
+        cpus: rt.cpus.iter().map(|&c| usize::from(c)).collect(),
+        lock_memory: rt.lock_memory,
+        prefault_stack_kib: rt.prefault_stack_kib as usize,
+    };
+    let applied = settings.apply();
+    tracing::info!(process = name, applied = ?applied.applied, "real-time settings");
+    if applied.refused.is_empty() {
+        return Ok(());
+    }
+    let refused: Vec<String> = applied.refused.iter().map(ToString::to_string).collect();
+    if rt.refused == OnRefusal::Fail {
+        return Err(format!("real-time setting {}", refused.join("; ")));
+    }
+    tracing::warn!(process = name, "real-time: {}", refused.join("; "));
+    if let Some(dir) = out {
+        std::fs::create_dir_all(runs_dir(dir)).map_err(|e| e.to_string())?;
+        std::fs::write(realtime_path(dir, run, name), refused.join("\n")).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Where a process leaves the real-time settings the OS refused it.
+fn realtime_path(out: &Path, run: &str, process: &str) -> PathBuf {
+    runs_dir(out).join(format!("{run}.{process}.realtime"))
 }
 
 fn runs_dir(out: &Path) -> PathBuf {
@@ -201,6 +253,8 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
     // What made the launch fail, in order: faults a backend latched (which the controller's trace
     // does not show), then a failed process.
     let mut problems = Vec::new();
+    // Real-time settings the OS refused (best effort): said in the output, not a failure.
+    let mut notes = Vec::new();
     for p in plan(&loaded.scene) {
         let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
         tracing::info!(run = %p.name, %prefix, "launching");
@@ -258,6 +312,13 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
             );
             std::process::exit(INTERRUPTED);
         }
+        for m in &members {
+            if let Ok(refused) = std::fs::read_to_string(realtime_path(&dir, &p.name, &m.name)) {
+                for r in refused.lines() {
+                    notes.push(format!("run `{}`: process `{}` runs without {r}", p.name, m.name));
+                }
+            }
+        }
         for m in members.iter().filter(|m| m.plugin == PluginName::Backend) {
             if let Ok(fault) = std::fs::read_to_string(fault_path(&dir, &p.name, &m.name)) {
                 problems.push(format!(
@@ -292,6 +353,9 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
     }
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
     let summary = crate::cmd::run::print_summary(crate::cmd::run::write(loaded, dir, traces)?);
+    if !notes.is_empty() {
+        crate::print_out(&notes.iter().map(|n| format!("note: {n}\n")).collect::<String>())?;
+    }
     match (summary, problems.is_empty()) {
         (summary, true) => summary,
         (Ok(()), false) => Err(problems.join("; ")),
