@@ -173,6 +173,13 @@ impl Simulation {
     /// to the backend's), or until a fault stops it: any fault in one process or in lockstep;
     /// on the wall clock, a lost link stops the controller and nothing stops the backend.
     pub fn run(mut self) -> FinishedRun {
+        self.run_to_end();
+        self.finish()
+    }
+
+    /// [`Simulation::run`] without finishing: the world stays open for inspection (a
+    /// deployment's process reads its link's timing) before [`Simulation::finish`].
+    pub fn run_to_end(&mut self) {
         loop {
             let world = self.app.world();
             if world.resource::<ControlClock>().tick >= self.ticks {
@@ -190,7 +197,6 @@ impl Simulation {
                 break;
             }
         }
-        self.finish()
     }
 
     /// The run so far.

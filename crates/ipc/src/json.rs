@@ -32,7 +32,9 @@ pub fn status_json(s: &Status) -> Value {
 
 /// The message as JSON, as the log writes it.
 pub fn heartbeat_json(h: &Heartbeat) -> Value {
-    json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "uptime_ns": h.uptime_ns, "process": h.process.as_str()})
+    json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "uptime_ns": h.uptime_ns, "timed_ticks": h.timed_ticks,
+           "exec_ns": h.exec_ns, "late_ns": h.late_ns, "deadline_misses": h.deadline_misses,
+           "process": h.process.as_str()})
 }
 
 /// The message as JSON, as the log writes it.
@@ -109,7 +111,12 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
         (
             "ferroclimb::Heartbeat",
             HEARTBEAT.name,
-            schema("Heartbeat", &[], &["seq", "stamp_ns", "uptime_ns"], &["process"]),
+            schema(
+                "Heartbeat",
+                &["exec_ns", "late_ns"],
+                &["seq", "stamp_ns", "uptime_ns", "timed_ticks", "deadline_misses"],
+                &["process"],
+            ),
         ),
         (
             "ferroclimb::Reset",

@@ -252,6 +252,16 @@ pub struct Heartbeat {
     pub stamp_ns: u64,
     /// How long the process has been up, ns (its own monotonic clock): liveness on the wall.
     pub uptime_ns: u64,
+    /// Ticks timed so far (since the process started).
+    pub timed_ticks: u64,
+    /// The process's own work per tick, ns (simulator: command received → next state ready;
+    /// controller: state received → command sent): median, p99, p99.9 and max so far.
+    pub exec_ns: [u64; 4],
+    /// Wall clock, simulator: how late each state was published after it was due, ns: median,
+    /// p99, p99.9 and max so far (zeros elsewhere).
+    pub late_ns: [u64; 4],
+    /// Ticks whose work or lateness exceeded one period so far.
+    pub deadline_misses: u64,
     /// The process's name in the deployment.
     pub process: Text,
 }
@@ -295,7 +305,7 @@ mod tests {
         );
         assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8);
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);
-        assert_eq!(std::mem::size_of::<Heartbeat>(), 8 + 8 + 8 + 128);
+        assert_eq!(std::mem::size_of::<Heartbeat>(), 8 * (3 + 1 + 4 + 4 + 1) + 128);
         assert_eq!(std::mem::size_of::<Reset>(), 8 + 8 + 128);
     }
 }

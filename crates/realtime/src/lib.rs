@@ -12,6 +12,8 @@
 //! Owns only the system calls; it must not decide policy for a whole process (the launcher
 //! does that from the scene's deployment section).
 
+pub mod timing;
+
 /// The real-time priority these threads use by default: low among real-time priorities (1–99),
 /// so anything the operator runs at a higher one still comes first.
 pub const DEFAULT_PRIORITY: i32 = 10;

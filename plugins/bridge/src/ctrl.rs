@@ -24,7 +24,7 @@ use iceoryx2::{
 };
 
 use crate::{
-    LinkClock, LinkSettings, stamp_ns,
+    LinkClock, LinkSettings, LinkTiming, stamp_ns,
     status::StatusPort,
     wait::{await_newest, await_seq, received, reset_requested},
 };
@@ -70,8 +70,13 @@ pub(crate) fn ctrl_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Ct
     })
 }
 
-pub(crate) fn ctrl_status(mut link: NonSendMut<CtrlLink>, safety: Res<Safety>, clock: Res<ControlClock>) {
-    link.status.update(&safety, &clock);
+pub(crate) fn ctrl_status(
+    mut link: NonSendMut<CtrlLink>,
+    safety: Res<Safety>,
+    clock: Res<ControlClock>,
+    timing: Res<LinkTiming>,
+) {
+    link.status.update(&safety, &clock, &timing);
 }
 
 type MeasuredQueries<'w, 's> = (
@@ -92,7 +97,11 @@ pub(crate) fn apply_state(
     (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
     mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
-    (operator, mut path): (Option<ResMut<OperatorReset>>, Option<ResMut<ReferenceClock>>),
+    (operator, mut path, mut timing): (
+        Option<ResMut<OperatorReset>>,
+        Option<ResMut<ReferenceClock>>,
+        ResMut<LinkTiming>,
+    ),
 ) {
     if reset_requested(&link.reset) {
         safety.request_reset();
@@ -137,6 +146,7 @@ pub(crate) fn apply_state(
     let Some(s) = received(got, STATE.name, link.timeout, &safety, &clock) else {
         return;
     };
+    timing.start();
     clock.tick = s.seq;
     for mut p in &mut poses {
         p.0 = s.pose.into();
@@ -193,6 +203,7 @@ pub(crate) fn publish_command(
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     (platform, crossing, path): TelemetryInputs,
+    mut timing: ResMut<LinkTiming>,
 ) {
     if let Ok(p) = platform.single() {
         let mut t = Telemetry {
@@ -259,4 +270,5 @@ pub(crate) fn publish_command(
             &clock,
         );
     }
+    timing.end(clock.dt);
 }

@@ -32,7 +32,10 @@ use ferroclimb_core::{
     ControlClock, Tick, TickSet,
     ecs::{App, Plugin},
 };
+use std::time::Instant;
+
 use ferroclimb_ipc::{IpcError, TopicSet};
+use ferroclimb_realtime::timing::Histogram;
 pub use wait::{await_newest, await_seq};
 
 /// How the two ends of a link keep time.
@@ -92,6 +95,50 @@ pub struct CtrlBridgePlugin {
     pub settings: LinkSettings,
 }
 
+/// Each tick's timing in this process, ns. `exec` is the process's own work per tick
+/// (simulator: command k received → state k + 1 ready; controller: state k received →
+/// command k sent); `late`, on the wall clock, how late the simulator published each state
+/// after it was due. A value above one period counts as a deadline miss. Recording does not
+/// allocate.
+#[derive(Resource, Clone, Debug)]
+pub struct LinkTiming {
+    /// The process's work per tick.
+    pub exec: Histogram,
+    /// The simulator's lateness on the wall clock.
+    pub late: Histogram,
+    work_from: Option<Instant>,
+}
+
+impl Default for LinkTiming {
+    fn default() -> Self {
+        Self {
+            exec: Histogram::new(u64::MAX),
+            late: Histogram::new(u64::MAX),
+            work_from: None,
+        }
+    }
+}
+
+impl LinkTiming {
+    /// The process's work for this tick starts now.
+    fn start(&mut self) {
+        self.work_from = Some(Instant::now());
+    }
+
+    /// The process's work for this tick is done; a value above `dt` is a miss.
+    fn end(&mut self, dt: f64) {
+        if let Some(t) = self.work_from.take() {
+            self.exec.set_deadline((dt * 1e9) as u64);
+            self.exec.record(t.elapsed().as_nanos() as u64);
+        }
+    }
+
+    /// Ticks whose work or lateness exceeded a period.
+    pub fn misses(&self) -> u64 {
+        self.exec.summary().misses + self.late.summary().misses
+    }
+}
+
 /// The link could not be opened.
 #[derive(Resource, Debug)]
 pub struct LinkError(pub String);
@@ -106,6 +153,7 @@ fn install<L: 'static, M>(
     match link {
         Ok(link) => {
             app.insert_non_send(link);
+            app.init_resource::<LinkTiming>();
             app.add_systems(Tick, systems);
         }
         Err(e) => {

@@ -22,7 +22,7 @@ use iceoryx2::{
 };
 
 use crate::{
-    LinkClock, LinkSettings, Watchdog,
+    LinkClock, LinkSettings, LinkTiming, Watchdog,
     log_gate::LogGate,
     stamp_ns,
     status::StatusPort,
@@ -99,8 +99,13 @@ impl Drop for SimLink {
     }
 }
 
-pub(crate) fn sim_status(mut link: NonSendMut<SimLink>, safety: Res<Safety>, clock: Res<ControlClock>) {
-    link.status.update(&safety, &clock);
+pub(crate) fn sim_status(
+    mut link: NonSendMut<SimLink>,
+    safety: Res<Safety>,
+    clock: Res<ControlClock>,
+    timing: Res<LinkTiming>,
+) {
+    link.status.update(&safety, &clock, &timing);
 }
 
 type StateQueries<'w, 's> = (
@@ -119,7 +124,11 @@ pub(crate) fn publish_state(
     (poses, wheels, legs, magnets, joints, lidars, imus): StateQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
+    mut timing: ResMut<LinkTiming>,
 ) {
+    // The backend's work since the last command came: the world's step and this tick's
+    // readings.
+    timing.end(clock.dt);
     let mut s = RobotState::zeroed(clock.tick, stamp_ns(&clock));
     if let Ok(p) = poses.single() {
         s.pose = p.0.into();
@@ -150,7 +159,10 @@ pub(crate) fn publish_state(
         }
     }
     if let (LinkClock::WallClock { .. }, Some(t0)) = (link.clock, link.t0) {
-        sleep_until(t0 + Duration::from_secs_f64(clock.tick as f64 * clock.dt));
+        let due = t0 + Duration::from_secs_f64(clock.tick as f64 * clock.dt);
+        sleep_until(due);
+        timing.late.set_deadline((clock.dt * 1e9) as u64);
+        timing.late.record(due.elapsed().as_nanos() as u64);
     }
     // A stalled logger is let go well before the controller's own wait for this state runs out.
     let stall = link.timeout / 4;
@@ -184,8 +196,10 @@ pub(crate) fn apply_command(
     set_points: SetPoints,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
+    mut timing: ResMut<LinkTiming>,
 ) {
     if let Some(c) = take_command(&mut link, &clock, &safety) {
+        timing.start();
         if let Some((_, times, sent)) = &mut link.round_trips {
             times.push(sent.elapsed().as_nanos() as u64);
         }

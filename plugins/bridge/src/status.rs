@@ -14,7 +14,7 @@ use iceoryx2::{
     prelude::*,
 };
 
-use crate::stamp_ns;
+use crate::{LinkTiming, stamp_ns};
 
 /// Publishes the process's mode and latched fault (at the first tick and whenever it changes)
 /// and a heartbeat every 100 ticks.
@@ -42,13 +42,21 @@ impl StatusPort {
         })
     }
 
-    pub(crate) fn update(&mut self, safety: &Safety, clock: &ControlClock) {
+    pub(crate) fn update(&mut self, safety: &Safety, clock: &ControlClock, timing: &LinkTiming) {
         if clock.tick.is_multiple_of(HEARTBEAT_TICKS) {
+            let quantiles = |h: &ferroclimb_realtime::timing::Histogram| {
+                let s = h.summary();
+                [s.p50, s.p99, s.p999, s.max]
+            };
             let beat = Heartbeat {
                 seq: clock.tick / HEARTBEAT_TICKS,
                 stamp_ns: stamp_ns(clock),
                 // Liveness on the wall clock (monotonic since the process started).
                 uptime_ns: self.started.elapsed().as_nanos() as u64,
+                timed_ticks: timing.exec.summary().count,
+                exec_ns: quantiles(&timing.exec),
+                late_ns: quantiles(&timing.late),
+                deadline_misses: timing.misses(),
                 process: Text::new(&self.process),
             };
             let _ = self.heartbeat.send_copy(beat);

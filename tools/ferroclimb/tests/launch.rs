@@ -576,6 +576,12 @@ fn top_shows_processes_rates_and_the_fault_of_a_deployment() {
     // The backend ticks at 1 kHz on the wall clock.
     let rate: f64 = line("state ").split_whitespace().nth(1).unwrap().parse().unwrap();
     assert!((500.0..1500.0).contains(&rate), "{text}");
+    // Both processes report their tick timing: work per tick, and misses out of ticks timed.
+    for process in ["sim:", "ctrl:"] {
+        let row = line(process);
+        let ticks: u64 = row.split_whitespace().last().unwrap().parse().unwrap();
+        assert!(ticks > 0, "{text}");
+    }
     ctrl.kill().unwrap();
     ctrl.wait().unwrap();
     std::thread::sleep(std::time::Duration::from_millis(300));
@@ -634,6 +640,24 @@ fn a_refused_real_time_setting_is_reported_or_fails_its_process_by_name() {
     assert!(
         said.contains("note: run `new`: process `sim` runs without CPU affinity [999] refused: no CPU 999"),
         "{said}"
+    );
+    // Every process's tick timing is in timing.json: the work per tick of both, and how late
+    // the wall-clock backend published its states.
+    let timing: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("timing.json")).unwrap()).unwrap();
+    for (process, what) in [("sim", "exec"), ("sim", "late"), ("ctrl", "exec")] {
+        let t = &timing["new"][process][what];
+        assert!(t["ticks"].as_u64().unwrap() > 100, "{process} {what}: {timing}");
+        assert!(
+            t["p50_us"].as_f64().unwrap() <= t["max_us"].as_f64().unwrap(),
+            "{timing}"
+        );
+    }
+    // metrics.json stays what `run` writes: no timing in it.
+    assert!(
+        !std::fs::read_to_string(out.join("metrics.json"))
+            .unwrap()
+            .contains("p99_us")
     );
     // `refused: Fail`: the process stops with the setting named, and the launch fails.
     let out = temp("rt-fail");

@@ -19,7 +19,7 @@ use std::sync::{
 
 use ferroclimb::{
     Role, Simulation,
-    bridge::{LinkClock, LinkSettings, Watchdog},
+    bridge::{LinkClock, LinkSettings, LinkTiming, Watchdog},
     ipc::TopicSet,
     plan,
     report::trace_file,
@@ -132,7 +132,14 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         other => return Err(format!("unknown role `{other}`; expected sim, ctrl or log")),
     };
     let is_ctrl = matches!(role, Role::Ctrl { .. });
-    let result = Simulation::with_role(s, &plan, &role).map_err(|e| e.to_string())?.run();
+    let mut sim = Simulation::with_role(s, &plan, &role).map_err(|e| e.to_string())?;
+    sim.run_to_end();
+    let timing = sim.world().get_resource::<LinkTiming>().cloned();
+    let result = sim.finish();
+    if let (Some(timing), Some(dir)) = (&timing, &args.out) {
+        std::fs::create_dir_all(runs_dir(dir)).map_err(|e| e.to_string())?;
+        std::fs::write(timing_path(dir, run, &name), timing_text(timing)).map_err(|e| e.to_string())?;
+    }
     if let Some(fault) = &result.fault {
         eprintln!("{name} process of run `{run}`: {fault}");
     }
@@ -192,6 +199,44 @@ fn apply_realtime(s: &Scene, name: &str, role: &str, out: Option<&Path>, run: &s
         std::fs::write(realtime_path(dir, run, name), refused.join("\n")).map_err(|e| e.to_string())?;
     }
     Ok(())
+}
+
+/// Where a process leaves its tick timing.
+fn timing_path(out: &Path, run: &str, process: &str) -> PathBuf {
+    runs_dir(out).join(format!("{run}.{process}.timing"))
+}
+
+/// A process's timing as a line per histogram: `name count p50 p99 p999 max misses` (ns).
+fn timing_text(t: &LinkTiming) -> String {
+    let mut text = String::new();
+    for (name, h) in [("exec", &t.exec), ("late", &t.late)] {
+        let s = h.summary();
+        if s.count > 0 {
+            text += &format!(
+                "{name} {} {} {} {} {} {}\n",
+                s.count, s.p50, s.p99, s.p999, s.max, s.misses
+            );
+        }
+    }
+    text
+}
+
+/// Reads [`timing_text`] back as JSON: `{"exec": {"ticks": .., "p50_us": .., ...}, ...}`.
+fn timing_json(text: &str) -> serde_json::Value {
+    let mut map = serde_json::Map::new();
+    for line in text.lines() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let n = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+        let us = |i: usize| n(i) as f64 / 1e3;
+        if let Some(name) = f.first() {
+            map.insert(
+                (*name).to_string(),
+                serde_json::json!({"ticks": n(1), "p50_us": us(2), "p99_us": us(3), "p999_us": us(4),
+                                   "max_us": us(5), "deadline_misses": n(6)}),
+            );
+        }
+    }
+    serde_json::Value::Object(map)
 }
 
 /// Where a process leaves the real-time settings the OS refused it.
@@ -255,6 +300,9 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
     let mut problems = Vec::new();
     // Real-time settings the OS refused (best effort): said in the output, not a failure.
     let mut notes = Vec::new();
+    // Each process's tick timing, by run: `timing.json` (never the same twice, so not in
+    // `metrics.json`, which a lockstep launch writes bit for bit as `run` does).
+    let mut timing = std::collections::BTreeMap::new();
     for p in plan(&loaded.scene) {
         let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
         tracing::info!(run = %p.name, %prefix, "launching");
@@ -313,6 +361,12 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
             std::process::exit(INTERRUPTED);
         }
         for m in &members {
+            if let Ok(text) = std::fs::read_to_string(timing_path(&dir, &p.name, &m.name)) {
+                timing
+                    .entry(p.name.clone())
+                    .or_insert_with(serde_json::Map::new)
+                    .insert(m.name.clone(), timing_json(&text));
+            }
             if let Ok(refused) = std::fs::read_to_string(realtime_path(&dir, &p.name, &m.name)) {
                 for r in refused.lines() {
                     notes.push(format!("run `{}`: process `{}` runs without {r}", p.name, m.name));
@@ -352,6 +406,10 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
         traces.push(trace_file::read(&trace_path(&dir, &p.name))?);
     }
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
+    if !timing.is_empty() {
+        let json = serde_json::to_string_pretty(&timing).map_err(|e| e.to_string())?;
+        std::fs::write(dir.join("timing.json"), json + "\n").map_err(|e| format!("cannot write timing.json: {e}"))?;
+    }
     let summary = crate::cmd::run::print_summary(crate::cmd::run::write(loaded, dir, traces)?);
     if !notes.is_empty() {
         crate::print_out(&notes.iter().map(|n| format!("note: {n}\n")).collect::<String>())?;

@@ -24,6 +24,7 @@ struct TopicSeen {
 /// What one window saw of a process.
 #[derive(Default)]
 struct ProcessSeen {
+    last_beat: Option<Heartbeat>,
     status: Option<Status>,
     beats: u64,
 }
@@ -68,7 +69,9 @@ fn sample(prefix: &str, window: Duration) -> Result<String, String> {
             let t = seen.entry(HEARTBEAT.name).or_default();
             t.count += 1;
             t.last_seq = Some(h.seq);
-            processes.entry(h.process.as_str().to_string()).or_default().beats += 1;
+            let p = processes.entry(h.process.as_str().to_string()).or_default();
+            p.beats += 1;
+            p.last_beat = Some(*h);
             got = true;
         }
         while let Ok(Some(_)) = reset.receive() {
@@ -105,6 +108,34 @@ fn sample(prefix: &str, window: Duration) -> Result<String, String> {
     }
     if processes.is_empty() {
         let _ = writeln!(out, "  (no process reported in the window)");
+    }
+    // Each process's tick timing since it started, from its newest heartbeat.
+    let timed: Vec<_> = processes
+        .iter()
+        .filter_map(|(name, p)| p.last_beat.filter(|h| h.timed_ticks > 0).map(|h| (name, h)))
+        .collect();
+    if !timed.is_empty() {
+        let _ = writeln!(
+            out,
+            "  timing        work p50 / p99 / max µs    late p99 / max µs   misses / ticks"
+        );
+        let us = |ns: u64| ns as f64 / 1e3;
+        for (name, h) in timed {
+            let [p50, p99, _, max] = h.exec_ns;
+            let late = if h.late_ns[3] > 0 {
+                format!("{:.0} / {:.0}", us(h.late_ns[1]), us(h.late_ns[3]))
+            } else {
+                "-".into()
+            };
+            let _ = writeln!(
+                out,
+                "  {:<13} {:<26} {late:<19} {} / {}",
+                format!("{name}:"),
+                format!("{:.0} / {:.0} / {:.0}", us(p50), us(p99), us(max)),
+                h.deadline_misses,
+                h.timed_ticks
+            );
+        }
     }
     let _ = writeln!(out, "  topic         rate        last seq");
     for t in [STATE, COMMAND, HEARTBEAT] {
