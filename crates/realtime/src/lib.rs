@@ -9,8 +9,9 @@
 //! (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % by default) keeps a runaway real-time thread
 //! from locking the machine; the threads this is meant for sleep between ticks.
 //!
-//! Owns only the system calls; it must not decide policy for a whole process (the launcher
-//! does that from the scene's deployment section).
+//! Also the per-tick timing histogram (`timing`). Owns only the system calls and that
+//! histogram; it must not decide policy for a process (the scene's deployment section does,
+//! and each process applies its own settings at start).
 
 pub mod timing;
 

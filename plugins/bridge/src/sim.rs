@@ -45,8 +45,11 @@ pub(crate) struct SimLink {
     reset_at: Option<u64>,
     /// Ticks in a row without a fresh command (wall clock).
     missed: u32,
-    /// When the last fresh command arrived (or the clock started, or the reset came).
-    fresh_at: Option<Instant>,
+    /// When the oldest state no fresh command has answered yet was published: the time the
+    /// controller has had to answer. (Counted from the state, not from the last command, so a
+    /// backend that stalls between applying a command and publishing the next state does not
+    /// blame the controller for its own delay.)
+    unanswered_since: Option<Instant>,
     round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
     /// Lockstep with a logger: the logger's progress, which state k waits for.
     log_gate: Option<LogGate>,
@@ -81,7 +84,7 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         last_applied: None,
         reset_at: None,
         missed: 0,
-        fresh_at: None,
+        unanswered_since: None,
         round_trips,
         log_gate,
         _node: node,
@@ -172,6 +175,7 @@ pub(crate) fn publish_state(
     if let Some((_, _, sent)) = &mut link.round_trips {
         *sent = Instant::now();
     }
+    link.unanswered_since.get_or_insert_with(Instant::now);
     if let Err(e) = link.state.send_copy(s) {
         safety.report(
             FaultCause::Link {
@@ -219,7 +223,7 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
         safety.request_reset();
         link.reset_at = Some(k);
         link.missed = 0;
-        link.fresh_at = Some(Instant::now());
+        link.unanswered_since = None;
     }
     let publisher = &link.state;
     let also = || {
@@ -246,13 +250,12 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
             if link.t0.is_none() {
                 // The clock starts with the first command (or when the controller is late).
                 link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));
-                link.fresh_at.get_or_insert_with(Instant::now);
             }
             match got {
                 Ok(Some(c)) => {
                     link.missed = 0;
                     link.last_applied = Some(c.seq);
-                    link.fresh_at = Some(Instant::now());
+                    link.unanswered_since = None;
                     if safety.is_faulted() {
                         return None;
                     }
@@ -271,7 +274,7 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
                             clock,
                         );
                     } else {
-                        let waited = link.fresh_at.map(|t| t.elapsed());
+                        let waited = link.unanswered_since.map(|t| t.elapsed());
                         let (trips, waited_ms) = match watchdog {
                             Watchdog::Ticks(n) => (link.missed >= n, None),
                             Watchdog::Time(limit) => {

@@ -11,7 +11,8 @@ use axum::{
         State,
         ws::{Message, WebSocket, WebSocketUpgrade},
     },
-    response::Response,
+    http::{HeaderMap, StatusCode, header},
+    response::{IntoResponse, Response},
     routing::get,
 };
 use futures_util::{SinkExt, StreamExt};
@@ -46,7 +47,26 @@ pub fn router(messages: broadcast::Sender<Arc<Forwarded>>) -> Router {
     Router::new().route("/", get(upgrade)).with_state(messages)
 }
 
-async fn upgrade(ws: WebSocketUpgrade, State(messages): State<broadcast::Sender<Arc<Forwarded>>>) -> Response {
+async fn upgrade(
+    ws: WebSocketUpgrade,
+    headers: HeaderMap,
+    State(messages): State<broadcast::Sender<Arc<Forwarded>>>,
+) -> Response {
+    // A client that does not speak the protocol is refused rather than sent frames it will
+    // misread.
+    let asked = headers
+        .get_all(header::SEC_WEBSOCKET_PROTOCOL)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .any(|p| p.trim() == SUBPROTOCOL);
+    if !asked {
+        return (
+            StatusCode::BAD_REQUEST,
+            format!("expected the WebSocket subprotocol {SUBPROTOCOL}"),
+        )
+            .into_response();
+    }
     ws.protocols([SUBPROTOCOL])
         .on_upgrade(move |socket| session(socket, messages.subscribe()))
 }

@@ -9,6 +9,7 @@
 //! `status`. Every command is checked here before anything reaches the robot.
 
 pub mod foxglove;
+pub mod guard;
 pub mod live;
 pub mod path;
 
@@ -36,7 +37,7 @@ use ferroclimb_scene::{Scene, kind::Kinds, schema::PlatformController};
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
-use crate::{live::Watcher, path::PathPlan};
+use crate::{guard::Guard, live::Watcher, path::PathPlan};
 
 /// How the console is served.
 #[derive(Clone, Debug)]
@@ -53,6 +54,10 @@ pub struct ConsoleOptions {
     pub work_dir: PathBuf,
     /// The kinds the scene may name (the registry of the binary that serves the console).
     pub kinds: Kinds,
+    /// The secret every API request and the Foxglove WebSocket must carry (`guard`).
+    pub token: String,
+    /// Origins accepted besides the console's own.
+    pub allow_origins: Vec<String>,
 }
 
 /// A launched run.
@@ -144,14 +149,18 @@ pub fn serve(
         };
         let fox_addr = fox.as_ref().and_then(|l| l.local_addr().ok());
         ready(addr, fox_addr);
-        let app = router(console.clone());
+        let app = guarded(
+            router(console.clone()),
+            Guard::new(addr, &options.token, &options.allow_origins),
+        );
         let stopping = |stop: Arc<AtomicBool>| async move {
             while !stop.load(Ordering::Relaxed) {
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
         };
-        if let Some(fox) = fox {
-            let fox_app = foxglove::router(fox_tx.clone());
+        if let (Some(fox), Some(fox_addr)) = (fox, fox_addr) {
+            let guard = Guard::new(fox_addr, &options.token, &options.allow_origins).everywhere();
+            let fox_app = guarded(foxglove::router(fox_tx.clone()), guard);
             let s = stop.clone();
             tokio::spawn(async move {
                 let _ = axum::serve(fox, fox_app).with_graceful_shutdown(stopping(s)).await;
@@ -167,6 +176,22 @@ pub fn serve(
         terminate(&mut run.child);
     }
     result
+}
+
+/// `router` behind `guard`: every request is checked before it is routed.
+fn guarded(router: Router, guard: Guard) -> Router {
+    let guard = Arc::new(guard);
+    router.layer(axum::middleware::from_fn(
+        move |req: axum::extract::Request, next: axum::middleware::Next| {
+            let guard = guard.clone();
+            async move {
+                match guard.check(req.method(), req.uri(), req.headers()) {
+                    Ok(()) => next.run(req).await,
+                    Err(refusal) => refusal,
+                }
+            }
+        },
+    ))
 }
 
 fn router(console: Arc<Console>) -> Router {

@@ -5,9 +5,11 @@
 //!
 //! Drives behave as drives do: set-points are taken only while the control word enables
 //! them, a drive that receives no write for `comm_timeout_ms` stops (wheels to 0, legs hold),
-//! unknown registers answer IllegalDataAddress. A new session — every drive disabled, then
-//! one enabled — starts from the scene's start pose, as if the operator had carried the
-//! robot back. Faults can be switched on for tests (`EmulatorFaults`).
+//! unknown registers answer IllegalDataAddress. When a session ends — every drive disabled,
+//! or its client silent past the communication timeout — the robot is back at the scene's
+//! start pose, as if the operator had carried it there, so the next session's first reading
+//! (taken before it enables a drive) is the start. Faults can be switched on for tests
+//! (`EmulatorFaults`).
 //!
 //! A standalone process (`ferroclimb emulate drives`), not an ECS plugin: it stands where the
 //! robot's drives would, on the far side of the bus from `ferroclimb-hardware`. Its two
@@ -386,11 +388,16 @@ impl State {
         on && r.last_write.is_some_and(|t| t.elapsed() <= timeout)
     }
 
+    /// Some drive is enabled and its client still writes to it (within the communication
+    /// timeout): a session is on.
     fn any_enabled(&self) -> bool {
+        let timeout = Duration::from_millis(u64::from(self.set.emulation.comm_timeout_ms));
         let on = |unit: &u8, m: &DriveMap| {
-            m.control
-                .as_ref()
-                .is_some_and(|c| self.units.get(unit).and_then(|r| r.holding.get(&c.address)) == Some(&c.enable))
+            m.control.as_ref().is_some_and(|c| {
+                self.units.get(unit).is_some_and(|r| {
+                    r.holding.get(&c.address) == Some(&c.enable) && r.last_write.is_some_and(|t| t.elapsed() <= timeout)
+                })
+            })
         };
         self.wheels.iter().any(|w| on(&w.unit, &self.set.wheel_drive))
             || self.legs.iter().any(|l| on(&l.unit, &self.set.leg_drive))
@@ -400,7 +407,11 @@ impl State {
     fn step(&mut self) {
         let dt = self.robot.dt;
         let session = self.any_enabled();
-        if session && !self.session {
+        // The operator carries the robot back to the start when a session ends (every drive
+        // disabled, or silent past its communication timeout), so the next session's first
+        // reading is already the start pose — a client reads the localiser before it enables
+        // a drive. A session that starts from elsewhere (the emulator's own start) is reset too.
+        if session != self.session {
             self.pose = self.robot.start;
             self.wheels.iter_mut().for_each(|w| w.speed = 0.0);
             self.legs.iter_mut().for_each(|l| l.ext = 0.0);

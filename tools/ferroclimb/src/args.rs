@@ -97,6 +97,13 @@ pub(crate) enum Command {
         /// Where runs write their outputs.
         #[arg(long, default_value = "out/console")]
         out: PathBuf,
+        /// Read the console's token from this file instead of making a fresh one (at least
+        /// 16 characters; every API request and the Foxglove WebSocket must carry it).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// Also accept requests from this origin (e.g. https://app.foxglove.dev); repeatable.
+        #[arg(long)]
+        allow_origin: Vec<String>,
     },
     /// Stand in for hardware on this machine.
     Emulate {

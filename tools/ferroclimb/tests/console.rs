@@ -6,11 +6,11 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{Console, console, http};
+use common::{Console, console, http_with};
 use serde_json::{Value, json};
 
 fn live(c: &Console) -> Value {
-    http(&c.page, "GET", "/api/live", "").1
+    c.api("GET", "/api/live", "").1
 }
 
 /// Polls the live view until `done` holds (or panics after `secs`).
@@ -30,7 +30,7 @@ fn wait_for(c: &Console, secs: u64, what: &str, done: impl Fn(&Value) -> bool) -
 fn bad_commands_are_refused_with_a_message_and_nothing_starts() {
     let c = console("console-refuse");
     let refused = |path: &str, body: &str| {
-        let (status, v) = http(&c.page, "POST", path, body);
+        let (status, v) = c.api("POST", path, body);
         (status, v["error"].as_str().unwrap_or_default().to_string())
     };
     let cases = [
@@ -74,8 +74,7 @@ fn bad_commands_are_refused_with_a_message_and_nothing_starts() {
         (409, "no run is going; nothing to reset".to_string())
     );
     assert_eq!(live(&c)["run"]["state"], "idle", "nothing was launched");
-    let (status, preview) = http(
-        &c.page,
+    let (status, preview) = c.api(
         "POST",
         "/api/path",
         r#"{"path": "L 400, A 200 -90, L 485.84", "speed_mm_min": "700"}"#,
@@ -87,19 +86,14 @@ fn bad_commands_are_refused_with_a_message_and_nothing_starts() {
     );
     let length = preview["length_mm"].as_f64().unwrap();
     assert!((preview["duration_s"].as_f64().unwrap() - length / 700.0 * 60.0).abs() < 1e-6);
-    let page = http(&c.page, "GET", "/", "").1;
+    let page = c.api("GET", "/", "").1;
     assert!(page.as_str().unwrap().contains("ferroclimb console"));
 }
 
 #[test]
 fn a_run_is_started_paused_stopped_reset_and_finishes() {
     let c = console("console-run");
-    let (status, started) = http(
-        &c.page,
-        "POST",
-        "/api/start",
-        r#"{"path": "L 120", "speed_mm_min": 1800}"#,
-    );
+    let (status, started) = c.api("POST", "/api/start", r#"{"path": "L 120", "speed_mm_min": 1800}"#);
     assert_eq!(status, 200, "{started}");
     // 120 mm at 30 mm/s: 4 s, plus 2 s to settle.
     assert_eq!(started["duration_s"], json!(6.0));
@@ -107,7 +101,7 @@ fn a_run_is_started_paused_stopped_reset_and_finishes() {
         v["live"]["pose"][1].as_f64().unwrap_or(0.0) > 1.02
     });
     assert_eq!(v["run"]["state"], "running");
-    assert_eq!(http(&c.page, "POST", "/api/pause", "").0, 200);
+    assert_eq!(c.api("POST", "/api/pause", "").0, 200);
     let paused = wait_for(&c, 5, "paused", |v| v["live"]["paused"] == json!(true));
     let at = paused["live"]["path_time"].as_f64().unwrap();
     std::thread::sleep(Duration::from_millis(300));
@@ -116,9 +110,9 @@ fn a_run_is_started_paused_stopped_reset_and_finishes() {
         at,
         "the path stands still"
     );
-    assert_eq!(http(&c.page, "POST", "/api/resume", "").0, 200);
+    assert_eq!(c.api("POST", "/api/resume", "").0, 200);
     wait_for(&c, 5, "resumed", |v| v["live"]["path_time"].as_f64().unwrap() > at);
-    assert_eq!(http(&c.page, "POST", "/api/stop", "").0, 200);
+    assert_eq!(c.api("POST", "/api/stop", "").0, 200);
     let held = wait_for(&c, 5, "stopped", |v| {
         v["live"]["processes"]["ctrl"]["mode"] == "safe hold"
     });
@@ -126,7 +120,7 @@ fn a_run_is_started_paused_stopped_reset_and_finishes() {
         held["live"]["processes"]["ctrl"]["fault"],
         "stopped by the operator (console)"
     );
-    assert_eq!(http(&c.page, "POST", "/api/reset", "").0, 200);
+    assert_eq!(c.api("POST", "/api/reset", "").0, 200);
     wait_for(&c, 5, "reset", |v| v["live"]["processes"]["ctrl"]["mode"] == "running");
     let end = wait_for(&c, 30, "finished", |v| v["run"]["state"] != "running");
     assert_eq!(end["run"]["state"], "finished", "{end:#}");
@@ -151,12 +145,7 @@ fn a_run_is_started_paused_stopped_reset_and_finishes() {
 fn foxglove_clients_get_the_channels_and_the_live_state() {
     use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest, http::HeaderValue};
     let c = console("console-foxglove");
-    let (status, _) = http(
-        &c.page,
-        "POST",
-        "/api/start",
-        r#"{"path": "L 60", "speed_mm_min": 1800}"#,
-    );
+    let (status, _) = c.api("POST", "/api/start", r#"{"path": "L 60", "speed_mm_min": 1800}"#);
     assert_eq!(status, 200);
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -164,7 +153,9 @@ fn foxglove_clients_get_the_channels_and_the_live_state() {
         .unwrap();
     rt.block_on(async {
         use futures_util::{SinkExt, StreamExt};
-        let mut request = format!("ws://{}/", c.foxglove).into_client_request().unwrap();
+        let mut request = format!("ws://{}/?token={}", c.foxglove, c.token)
+            .into_client_request()
+            .unwrap();
         request.headers_mut().insert(
             "Sec-WebSocket-Protocol",
             HeaderValue::from_static("foxglove.websocket.v1"),
@@ -233,4 +224,86 @@ fn a_console_on_a_port_in_use_says_which_and_why() {
         err.contains(&format!("error: cannot serve the console on 127.0.0.1:{port}: ")) && err.contains("in use"),
         "{err}"
     );
+}
+
+#[test]
+fn the_console_obeys_only_its_operator() {
+    let c = console("console-guard");
+    let start = r#"{"path": "L 60", "speed_mm_min": 1800}"#;
+    let bearer = format!("Bearer {}", c.token);
+    let refused = |extra: &[(&str, &str)]| {
+        let (status, v) = http_with(&c.page, "POST", "/api/start", start, extra);
+        (status, v["error"].as_str().unwrap_or_default().to_string())
+    };
+    // A page from another origin, with the token even: refused (before, a text/plain POST
+    // with `Origin: http://evil.example` started a run).
+    let (status, e) = refused(&[("Authorization", &bearer), ("Origin", "http://evil.example")]);
+    assert_eq!(status, 403, "{e}");
+    assert!(
+        e.contains("Origin `http://evil.example` may not use this console"),
+        "{e}"
+    );
+    // A text/plain form post (what a cross-origin page can send without asking).
+    let (status, e) = refused(&[("Authorization", &bearer), ("Content-Type", "text/plain")]);
+    assert_eq!(
+        (status, e.as_str()),
+        (415, "a command must be sent as application/json")
+    );
+    // No token, a wrong one.
+    for extra in [
+        &[][..],
+        &[("Authorization", "Bearer 0123456789abcdef0123456789abcdef")][..],
+    ] {
+        let (status, e) = refused(extra);
+        assert_eq!(status, 401, "{e}");
+        assert!(e.starts_with("missing or wrong token"), "{e}");
+    }
+    // A foreign Host (DNS rebinding) may not read the live view either.
+    let (status, v) = http_with(
+        &c.page,
+        "GET",
+        "/api/live",
+        "",
+        &[("Authorization", &bearer), ("Host", "evil.example:8080")],
+    );
+    assert_eq!(status, 403, "{v}");
+    // Nothing was started by any of them.
+    assert_eq!(live(&c)["run"]["state"], "idle");
+    // The Foxglove WebSocket: no token, another origin, or no subprotocol are refused.
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        use tokio_tungstenite::tungstenite::{client::IntoClientRequest, http::HeaderValue};
+        let attempt = |url: String, origin: Option<&'static str>, protocol: bool| async move {
+            let mut request = url.into_client_request().unwrap();
+            if protocol {
+                request.headers_mut().insert(
+                    "Sec-WebSocket-Protocol",
+                    HeaderValue::from_static("foxglove.websocket.v1"),
+                );
+            }
+            if let Some(o) = origin {
+                request.headers_mut().insert("Origin", HeaderValue::from_static(o));
+            }
+            tokio_tungstenite::connect_async(request).await.map(|_| ())
+        };
+        let with_token = format!("ws://{}/?token={}", c.foxglove, c.token);
+        assert!(
+            attempt(with_token.clone(), None, true).await.is_ok(),
+            "the operator's client connects"
+        );
+        assert!(
+            attempt(format!("ws://{}/", c.foxglove), None, true).await.is_err(),
+            "no token"
+        );
+        assert!(
+            attempt(with_token.clone(), Some("http://evil.example"), true)
+                .await
+                .is_err(),
+            "a foreign origin"
+        );
+        assert!(attempt(with_token, None, false).await.is_err(), "no subprotocol");
+    });
 }

@@ -147,7 +147,12 @@ fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish()
     let c = console("console-browser");
     let profile = common::temp("chromium-profile");
     let d = Driver::start(&profile);
-    d.call("POST", "/url", json!({"url": format!("http://{}/", c.page)}));
+    // As the operator opens it: the address the console printed, with its token.
+    d.call(
+        "POST",
+        "/url",
+        json!({"url": format!("http://{}/?token={}", c.page, c.token)}),
+    );
     wait("the page loads the scene", 10, || d.text("#scene") == "scene console");
 
     // Drawing: a click ahead and to the right of a 100 mm line's end adds a right turn to it.

@@ -2,13 +2,43 @@
 
 use std::path::PathBuf;
 
+/// The console's options.
+pub(crate) struct Serve {
+    pub scene: PathBuf,
+    pub bind: std::net::SocketAddr,
+    pub foxglove: Option<std::net::SocketAddr>,
+    pub out: PathBuf,
+    pub token_file: Option<PathBuf>,
+    pub allow_origins: Vec<String>,
+}
+
 /// Serves the console until Ctrl-C or SIGTERM.
 pub(crate) fn serve(
-    scene: PathBuf,
-    bind: std::net::SocketAddr,
-    foxglove: Option<std::net::SocketAddr>,
-    out: PathBuf,
+    Serve {
+        scene,
+        bind,
+        foxglove,
+        out,
+        token_file,
+        allow_origins,
+    }: Serve,
 ) -> Result<(), String> {
+    let token = match token_file {
+        Some(f) => {
+            let t =
+                std::fs::read_to_string(&f).map_err(|e| format!("cannot read the token file {}: {e}", f.display()))?;
+            let t = t.trim().to_string();
+            if t.len() < 16 || !t.chars().all(|c| c.is_ascii_graphic()) {
+                return Err(format!(
+                    "the token in {} is {} characters; expected at least 16 printable ones",
+                    f.display(),
+                    t.len()
+                ));
+            }
+            t
+        }
+        None => ferroclimb_console::guard::fresh_token()?,
+    };
     use std::sync::atomic::{AtomicBool, Ordering};
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -21,11 +51,14 @@ pub(crate) fn serve(
         exe,
         work_dir: out,
         kinds: crate::registry().kinds().clone(),
+        token: token.clone(),
+        allow_origins,
     };
     ferroclimb_console::serve(options, stop, |page, fox| {
-        println!("console on http://{page}/");
+        // The token is the operator's: anyone who reads it can drive the robot.
+        println!("console on http://{page}/?token={token}");
         if let Some(f) = fox {
-            println!("foxglove on ws://{f}/");
+            println!("foxglove on ws://{f}/?token={token}");
         }
         use std::io::Write as _;
         let _ = std::io::stdout().flush();

@@ -37,7 +37,22 @@ pub struct Console {
     pub child: Child,
     pub page: String,
     pub foxglove: String,
+    /// The token it printed, which every API request carries.
+    pub token: String,
     pub out: PathBuf,
+}
+
+impl Console {
+    /// One API request as the operator's page makes it: the token, JSON.
+    pub fn api(&self, method: &str, path: &str, body: &str) -> (u16, Value) {
+        http_with(
+            &self.page,
+            method,
+            path,
+            body,
+            &[("Authorization", &format!("Bearer {}", self.token))],
+        )
+    }
 }
 
 impl Drop for Console {
@@ -66,19 +81,20 @@ pub fn console(name: &str) -> Console {
         .spawn()
         .expect("start the console");
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    // `console on http://ADDR/?token=TOKEN`, then `foxglove on ws://ADDR/?token=TOKEN`.
     let mut addr = |prefix: &str| {
         let line = lines.next().unwrap().unwrap();
-        line.strip_prefix(prefix)
-            .unwrap_or_else(|| panic!("{line:?}"))
-            .trim_end_matches('/')
-            .to_string()
+        let rest = line.strip_prefix(prefix).unwrap_or_else(|| panic!("{line:?}"));
+        let (addr, token) = rest.split_once("/?token=").unwrap_or_else(|| panic!("{line:?}"));
+        (addr.to_string(), token.to_string())
     };
-    let page = addr("console on http://");
-    let foxglove = addr("foxglove on ws://");
+    let (page, token) = addr("console on http://");
+    let (foxglove, _) = addr("foxglove on ws://");
     Console {
         child,
         page,
         foxglove,
+        token,
         out,
     }
 }
@@ -86,12 +102,28 @@ pub fn console(name: &str) -> Console {
 /// One HTTP/1.1 request; (status, JSON body, or the body as a JSON string if it is not
 /// JSON). Reads the body by its Content-Length: some servers keep the connection open.
 pub fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
+    http_with(addr, method, path, body, &[])
+}
+
+/// [`http`] with extra headers; a `Host` or `Content-Type` among them replaces the default.
+pub fn http_with(addr: &str, method: &str, path: &str, body: &str, extra: &[(&str, &str)]) -> (u16, Value) {
     let s = TcpStream::connect(addr).unwrap();
     s.set_read_timeout(Some(std::time::Duration::from_secs(60))).unwrap();
     let mut w = s.try_clone().unwrap();
+    let given = |name: &str| extra.iter().any(|(k, _)| k.eq_ignore_ascii_case(name));
+    let mut head = format!("{method} {path} HTTP/1.1\r\n");
+    if !given("host") {
+        head += &format!("Host: {addr}\r\n");
+    }
+    if !given("content-type") {
+        head += "Content-Type: application/json\r\n";
+    }
+    for (k, v) in extra {
+        head += &format!("{k}: {v}\r\n");
+    }
     write!(
         w,
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        "{head}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
         body.len()
     )
     .unwrap();
