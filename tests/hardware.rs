@@ -232,14 +232,13 @@ fn a_second_run_against_the_same_drives_starts_at_the_start_pose() {
     // As `launch` runs a scene's runs one after another against one drive set: the second
     // run's first reading must be the start pose, not where the first run left the robot
     // (which made the second controller's first command a set-point of 1e17 rad/s).
-    let (loaded, emulator) = hardware_scene("hw-twice", 0.5, "PerUnit");
+    let (loaded, _emulator) = hardware_scene("hw-twice", 0.5, "PerUnit");
     let first = simulation(&loaded).run();
     assert!(first.fault.is_none(), "{:?}", first.fault);
-    let moved = emulator.truth().pose;
-    let start = first.platform[0].pose;
+    let (start, end) = (first.platform[0].pose, first.platform.last().unwrap().pose);
     assert!(
-        (moved.x - start[0]).hypot(moved.y - start[1]) > 0.1,
-        "the first run moved: {moved:?}"
+        (end[0] - start[0]).hypot(end[1] - start[1]) > 0.1,
+        "the first run moved: {end:?}"
     );
     // Between the runs the adapter has disabled the drives (as `launch`'s next process would
     // start only after this one ended).

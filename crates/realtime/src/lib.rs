@@ -38,27 +38,7 @@ impl std::error::Error for Refused {}
 
 /// Puts the calling thread under `SCHED_FIFO` at `priority` (1–99).
 pub fn fifo_this_thread(priority: i32) -> Result<(), Refused> {
-    let asked = format!("SCHED_FIFO priority {priority}");
-    if !(1..=99).contains(&priority) {
-        return Err(Refused {
-            asked,
-            reason: "a real-time priority is 1 to 99".into(),
-        });
-    }
-    let param = libc::sched_param {
-        sched_priority: priority,
-    };
-    // SAFETY: `param` is a valid sched_param for the duration of the call; pid 0 is the
-    // calling thread.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(Refused {
-            asked,
-            reason: std::io::Error::last_os_error().to_string(),
-        })
-    }
+    set_policy(Policy::Fifo { priority })
 }
 
 /// [`fifo_this_thread`] at [`DEFAULT_PRIORITY`], logging a refusal once per thread at `debug`

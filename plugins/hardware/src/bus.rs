@@ -157,7 +157,13 @@ impl Bus {
                 for c in conns.iter_mut() {
                     ensure(c, link, timeout, reconnect).await;
                 }
-                join_all(conns.iter_mut().zip(exchanges).map(|(c, ex)| run_on(c, ex, timeout))).await
+                join_all(
+                    conns
+                        .iter_mut()
+                        .zip(exchanges)
+                        .map(|(c, ex)| run_on(c, ex, timeout, true)),
+                )
+                .await
             })
         } else {
             let c = &mut conns[0];
@@ -167,7 +173,7 @@ impl Bus {
                 let mut out = Vec::with_capacity(exchanges.len());
                 for ex in exchanges {
                     ensure(c, link, timeout, reconnect).await;
-                    out.push(run_on(c, ex, timeout).await);
+                    out.push(run_on(c, ex, timeout, false).await);
                 }
                 out
             })
@@ -176,20 +182,24 @@ impl Bus {
 }
 
 /// One device's exchange on its connection. A malformed answer or a broken connection drops
-/// the connection, so nothing left in it is taken for a later answer. A timeout keeps it: a
-/// silent unit on a shared bus must not cut off the others, and an answer that comes late
-/// carries the wrong transaction id (TCP) or unit and function (RTU), so it is refused as
+/// the connection, so nothing left in it is taken for a later answer. A timeout on a unit's
+/// own connection (`own`) drops it too, so the answer that comes late dies with the old socket
+/// and the next tick starts clean on a new one (kept, the late answer was read as the next
+/// transaction's, refused as malformed, and a single delay cost the unit three ticks). On a
+/// shared bus a timeout keeps the connection — a silent unit must not cut off the others — and
+/// a late answer, with the wrong transaction id (TCP) or unit and function (RTU), is refused as
 /// malformed, which drops the connection and reopens it before the next transaction.
-async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
+async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration, own: bool) -> Result<ReadBack, UnitError> {
     let Some(ctx) = c.ctx.as_mut() else {
         return Err(UnitError::Disconnected(c.last_error.clone()));
     };
     let result = transact(ctx, ex, timeout).await;
-    let drop_conn = matches!(&result, Err(UnitError::Malformed(_) | UnitError::Transport(_)));
+    let drop_conn = matches!(&result, Err(UnitError::Malformed(_) | UnitError::Transport(_)))
+        || own && matches!(&result, Err(UnitError::Timeout(_)));
     if drop_conn {
         c.last_error = result.as_ref().err().map(ToString::to_string).unwrap_or_default();
         c.ctx = None;
-        c.resync = matches!(&result, Err(UnitError::Malformed(_)));
+        c.resync = matches!(&result, Err(UnitError::Malformed(_) | UnitError::Timeout(_)));
     }
     result
 }

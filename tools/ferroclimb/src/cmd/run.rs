@@ -123,6 +123,12 @@ pub(crate) fn print_summary(executed: Executed) -> Result<(), String> {
                 num(m.total_variation_tau_1_10s["tau3"]),
             ),
         }
+        if let Some(f) = &r.fault {
+            println!(
+                "  {:<24} FAULTED at t = {:.3} s (tick {}): {}",
+                "", f.t, f.tick, f.cause
+            );
+        }
         if let Some(c) = outputs.crossing.get(&r.name) {
             let physics = format!(
                 "max slip down {:.1} mm; max gap on the wall {:.1} mm; max lift {:.1} mm",
