@@ -145,7 +145,7 @@ fn a_run_is_started_paused_stopped_reset_and_finishes() {
 fn foxglove_clients_get_the_channels_and_the_live_state() {
     use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest, http::HeaderValue};
     let c = console("console-foxglove");
-    let (status, _) = c.api("POST", "/api/start", r#"{"path": "L 60", "speed_mm_min": 1800}"#);
+    let (status, _) = c.api("POST", "/api/start", r#"{"path": "L 300", "speed_mm_min": 1800}"#);
     assert_eq!(status, 200);
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -200,6 +200,50 @@ fn foxglove_clients_get_the_channels_and_the_live_state() {
         assert!(payload["pose"].is_array(), "{payload}");
         let stamp = u64::from_le_bytes(frame[5..13].try_into().unwrap());
         assert_eq!(json!(stamp), payload["stamp_ns"]);
+
+        // A second client that floods the server with garbage is told why and closed; the
+        // first goes on receiving its frames.
+        let mut request = format!("ws://{}/?token={}", c.foxglove, c.token)
+            .into_client_request()
+            .unwrap();
+        request.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            HeaderValue::from_static("foxglove.websocket.v1"),
+        );
+        let (mut flood, _) = tokio_tungstenite::connect_async(request).await.unwrap();
+        for _ in 0..200 {
+            if flood.send(Message::Text("{not json".into())).await.is_err() {
+                break;
+            }
+        }
+        let ended = tokio::time::timeout(Duration::from_secs(10), async {
+            let mut refused = 0;
+            while let Some(m) = flood.next().await {
+                match m {
+                    Ok(Message::Text(t)) => {
+                        let v: Value = serde_json::from_str(&t).unwrap();
+                        if v["op"] == "status" && v["level"] == 2 {
+                            refused += 1;
+                        }
+                    }
+                    Ok(Message::Close(_)) | Err(_) => break,
+                    _ => {}
+                }
+            }
+            refused
+        })
+        .await;
+        let refused = ended.expect("the flooder is closed within 10 s");
+        assert!(refused >= 1, "the flooder was told why: {refused} refusals");
+        let more = tokio::time::timeout(Duration::from_secs(10), async {
+            loop {
+                if let Some(Ok(Message::Binary(b))) = ws.next().await {
+                    return b;
+                }
+            }
+        })
+        .await;
+        assert!(more.is_ok(), "the first client still gets frames");
     });
 }
 
