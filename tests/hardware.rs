@@ -106,7 +106,9 @@ fn a_drive_that_stops_answering_latches_a_fault_naming_it_and_the_rest_hold_safe
     );
     steps(&mut sim, 300);
     // Every drive still answering was told to stop (wheels) or hold (legs), and nothing else
-    // was written after the fault: the safe state, not a replay.
+    // was written after the fault: the safe state, not a replay. A unit whose connection was
+    // reopened (a timeout on a loaded machine drops it) is enabled again before any target,
+    // which with a zero target holds the wheel rather than letting it run free.
     let writes = emulator.writes();
     let after: Vec<_> = writes.iter().skip_while(|w| w.2 != [0]).collect();
     assert!(!after.is_empty());
@@ -114,6 +116,7 @@ fn a_drive_that_stops_answering_latches_a_fault_naming_it_and_the_rest_hold_safe
         match (unit, address) {
             (1..=6, 1) => assert_eq!(words, &[0], "unit {unit} speed"),
             (7..=9, 1) => assert_eq!(words, &[0, 0], "unit {unit} leg target"),
+            (1..=9, 0) => assert_eq!(words, &[15], "unit {unit}: only the enable word after a reconnect"),
             _ => panic!("unexpected write {unit} {address} {words:?}"),
         }
     }

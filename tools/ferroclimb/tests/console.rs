@@ -153,14 +153,18 @@ fn foxglove_clients_get_the_channels_and_the_live_state() {
         .unwrap();
     rt.block_on(async {
         use futures_util::{SinkExt, StreamExt};
-        let mut request = format!("ws://{}/?token={}", c.foxglove, c.token)
-            .into_client_request()
-            .unwrap();
-        request.headers_mut().insert(
-            "Sec-WebSocket-Protocol",
-            HeaderValue::from_static("foxglove.websocket.v1"),
-        );
-        let (mut ws, response) = tokio_tungstenite::connect_async(request).await.unwrap();
+        // The operator's client: the printed address with its token, Foxglove's subprotocol.
+        let request = || {
+            let mut r = format!("ws://{}/?token={}", c.foxglove, c.token)
+                .into_client_request()
+                .unwrap();
+            r.headers_mut().insert(
+                "Sec-WebSocket-Protocol",
+                HeaderValue::from_static("foxglove.websocket.v1"),
+            );
+            r
+        };
+        let (mut ws, response) = tokio_tungstenite::connect_async(request()).await.unwrap();
         assert_eq!(
             response.headers().get("sec-websocket-protocol").unwrap(),
             "foxglove.websocket.v1"
@@ -203,14 +207,7 @@ fn foxglove_clients_get_the_channels_and_the_live_state() {
 
         // A second client that floods the server with garbage is told why and closed; the
         // first goes on receiving its frames.
-        let mut request = format!("ws://{}/?token={}", c.foxglove, c.token)
-            .into_client_request()
-            .unwrap();
-        request.headers_mut().insert(
-            "Sec-WebSocket-Protocol",
-            HeaderValue::from_static("foxglove.websocket.v1"),
-        );
-        let (mut flood, _) = tokio_tungstenite::connect_async(request).await.unwrap();
+        let (mut flood, _) = tokio_tungstenite::connect_async(request()).await.unwrap();
         for _ in 0..200 {
             if flood.send(Message::Text("{not json".into())).await.is_err() {
                 break;
