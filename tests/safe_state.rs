@@ -127,3 +127,54 @@ fn after_a_reset_the_path_goes_on_from_where_the_robot_stood() {
     let ahead = ((after.x - before.x).powi(2) + (after.y - before.y).powi(2)).sqrt();
     assert!(ahead < 0.01, "the reference moved {ahead} m during the hold");
 }
+
+#[test]
+fn a_held_arm_neither_learns_nor_lets_its_reference_run_on() {
+    let loaded = ferroclimb::load(common::root().join("scenes/paper_arm.ron")).unwrap();
+    let cnn = loaded
+        .scene
+        .controllers
+        .iter()
+        .find(|c| c.name().contains("cnn"))
+        .expect("a CNN arm controller")
+        .clone();
+    let mut sim = Simulation::new(&loaded.scene, &cnn).unwrap();
+    let weights = |sim: &mut Simulation| {
+        let world = sim.world_mut();
+        let c = world
+            .query::<&ferroclimb::core::arm::ArmCompensator>()
+            .single(world)
+            .unwrap();
+        c.0.as_ref().map(|n| n.weights().clone())
+    };
+    for _ in 0..500 {
+        sim.step();
+    }
+    let (learned, path) = (weights(&mut sim), sim.world().resource::<ReferenceClock>().ticks);
+    let clock = *sim.world().resource::<ControlClock>();
+    sim.world()
+        .resource::<Safety>()
+        .report(FaultCause::OperatorStop { by: "test".into() }, &clock);
+    for _ in 0..300 {
+        sim.step();
+    }
+    assert_safe(&mut sim);
+    // Held for 300 ticks: the CNN learned nothing and the reference's time stood still.
+    assert_eq!(weights(&mut sim), learned, "the CNN learned while the arm was held");
+    let held = sim.world().resource::<ReferenceClock>().ticks;
+    assert!(
+        held <= path + 1,
+        "the reference ran on from tick {path} to {held} while held"
+    );
+    sim.world().resource::<Safety>().request_reset();
+    for _ in 0..10 {
+        sim.step();
+    }
+    assert!(!sim.world().resource::<Safety>().is_faulted());
+    let after = sim.world().resource::<ReferenceClock>().ticks;
+    assert!(
+        (held + 5..=held + 11).contains(&after),
+        "after the reset the reference goes on: {held} → {after}"
+    );
+    assert_ne!(weights(&mut sim), learned, "and the CNN learns again");
+}

@@ -5,6 +5,7 @@ use ferroclimb_core::{
     ControlClock, EstimateStage, FaultCause, Safety, Tick, TickSet,
     arm::{ArmCompensator, ArmController, ArmReference, ArmTelemetry, ArmTelemetrySample},
     ecs::*,
+    platform::ReferenceClock,
     robot::{ArmJoint, ArmJointCommand, JointState},
 };
 use ferroclimb_model::arm::Joints2;
@@ -15,7 +16,7 @@ pub struct ArmControlPlugin;
 
 impl Plugin for ArmControlPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(
+        app.init_resource::<ReferenceClock>().add_systems(
             Tick,
             (
                 check_joints.in_set(EstimateStage::Checks),
@@ -50,12 +51,20 @@ fn measured(joints: &Query<(&ArmJoint, &JointState)>, which: [u8; 2]) -> Option<
     Some((Joints2::new(a.q, b.q), Joints2::new(a.dq, b.dq)))
 }
 
+/// The SMC step with the CNN's learning. While a fault holds the arm nothing steps, so nothing
+/// learns, and the reference's time waits (`ReferenceClock`), so after a reset the arm goes
+/// on from where it stopped rather than chasing a trajectory that ran on. Without a hold the
+/// reference's time is the control clock's, bit for bit.
 fn control_arm(
     mut controllers: Query<(&ArmController, &ArmReference, &mut ArmCompensator, &mut ArmTelemetry)>,
     joints: Query<(&ArmJoint, &JointState)>,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
+    mut path: Option<ResMut<ReferenceClock>>,
 ) {
+    let t = path
+        .as_mut()
+        .map_or(clock.now(), |p| p.advance(clock.tick, clock.dt(), safety.is_faulted()));
     for (ctrl, reference, mut compensator, mut telemetry) in &mut controllers {
         telemetry.0 = None;
         if safety.is_faulted() {
@@ -64,7 +73,7 @@ fn control_arm(
         let Some((q, dq)) = measured(&joints, ctrl.joints) else {
             continue;
         };
-        let r = reference.0.at(clock.now());
+        let r = reference.0.at(t);
         match arm_smc::step(&ctrl.gains, &q, &dq, &r, compensator.0.as_mut(), clock.dt()) {
             Ok(step) => {
                 telemetry.0 = Some(ArmTelemetrySample {
