@@ -311,3 +311,22 @@ pub(crate) fn crosses_obstacles(controller: &Controller) -> bool {
 pub fn load(path: impl AsRef<Path>) -> Result<LoadedScene, SceneError> {
     Registry::paper().load(path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plugin_written_for_another_api_is_refused_by_name() {
+        let mut r = Registry::paper();
+        assert_eq!(r.check_api(), Ok(()));
+        r.require_api("old-plugins", PLUGIN_API + 1);
+        assert_eq!(
+            r.check_api().unwrap_err(),
+            format!(
+                "the plugins of `old-plugins` were written for plugin API {}; this ferroclimb has plugin API {PLUGIN_API}",
+                PLUGIN_API + 1
+            )
+        );
+    }
+}

@@ -260,3 +260,23 @@ fn the_robot_carries_its_arm_geometry_from_the_scene() {
         .unwrap();
     assert!((geometry.forward(&q) - target).norm() < 1e-9);
 }
+
+#[test]
+fn a_weights_file_that_cannot_be_read_is_refused_where_the_scene_names_it() {
+    let dir = common::scene_dir("missing-weights");
+    let text = std::fs::read_to_string(root().join("scenes/paper_arm_warm.ron"))
+        .unwrap()
+        .replace("weights/cnn_init_seed0.ron", "weights/missing.ron");
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, &text).unwrap();
+    let err = ferroclimb::load(&path).unwrap_err().to_string();
+    let (l, c) = common::position_of(&text, "\"weights/missing.ron\"");
+    assert!(
+        err.starts_with(&format!(
+            "{}:{l}:{c}: cannot read weights file `{}`: ",
+            path.display(),
+            dir.join("weights/missing.ron").display()
+        )),
+        "{err}"
+    );
+}

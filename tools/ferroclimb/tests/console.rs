@@ -348,3 +348,27 @@ fn the_console_obeys_only_its_operator() {
         assert!(attempt(with_token, None, false).await.is_err(), "no subprotocol");
     });
 }
+
+#[test]
+fn a_token_file_too_short_to_be_a_secret_is_refused() {
+    let dir = common::temp("console-token");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("token");
+    std::fs::write(&file, "short\n").unwrap();
+    let o = common::ferroclimb(&[
+        "console",
+        "--port",
+        "0",
+        "--no-foxglove",
+        "--token-file",
+        file.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr).trim(),
+        format!(
+            "error: the token in {} is 5 characters; expected at least 16 printable ones",
+            file.display()
+        )
+    );
+}
