@@ -4,9 +4,10 @@
 
 mod common;
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use common::{root, scene_dir};
+use ferroclimb::scene::schema::{Part, hardware::DriveSet};
 use ferroclimb::{prelude::*, scene::LoadedScene};
 use ferroclimb_emulator::{Emulator, EmulatorFaults};
 
@@ -100,9 +101,11 @@ fn a_drive_that_stops_answering_latches_a_fault_naming_it_and_the_rest_hold_safe
     });
     emulator.record_writes();
     steps(&mut sim, 10);
-    assert_eq!(
-        fault_text(&sim).as_deref(),
-        Some("drive unit 3 (Middle Left wheel): no answer within 20 ms (3 ticks in a row)")
+    let fault = fault_text(&sim).unwrap_or_default();
+    assert!(
+        fault.starts_with("drive unit 3 (Middle Left wheel): no answer for ")
+            && fault.ends_with(" ms (the others are stopped within safe_within_ms 30)"),
+        "{fault}"
     );
     steps(&mut sim, 300);
     // Every drive still answering was told to stop (wheels) or hold (legs), and nothing else
@@ -129,6 +132,98 @@ fn a_drive_that_stops_answering_latches_a_fault_naming_it_and_the_rest_hold_safe
     );
     let world = sim.world_mut();
     assert!(world.query::<&WheelSpeedCommand>().iter(world).all(|c| c.0 == 0.0));
+}
+
+/// The loaded scene's drive set, to edit.
+fn drives_mut(loaded: &mut LoadedScene) -> &mut DriveSet {
+    let hw = loaded
+        .scene
+        .backend
+        .get_mut::<ferroclimb::scene::schema::hardware::Hardware>()
+        .expect("a hardware backend");
+    match &mut hw.drives {
+        Part::Inline(d) => d,
+        Part::Include { .. } => panic!("the drive set is resolved on loading"),
+    }
+}
+
+#[test]
+fn a_silent_unit_stops_the_others_within_safe_within_ms_whatever_the_timeouts() {
+    for connections in ["PerUnit", "Shared"] {
+        let (mut loaded, emulator) = hardware_scene(&format!("hw-bounded-{connections}"), 3.0, connections);
+        // Per-transaction timeouts that alone would take 5 × 100 ms to give up on the unit.
+        let d = drives_mut(&mut loaded);
+        (d.timeout_ms, d.max_missed) = (100, 5);
+        let limit = Duration::from_millis(d.safe_within_ms.into());
+        let mut sim = simulation(&loaded);
+        steps(&mut sim, 300);
+        assert_eq!(fault_text(&sim), None, "{connections}");
+        emulator.record_writes();
+        let silent_at = Instant::now();
+        emulator.set_faults(EmulatorFaults {
+            silent: [3].into(),
+            ..Default::default()
+        });
+        steps(&mut sim, 20);
+        let fault = fault_text(&sim).unwrap_or_default();
+        assert!(
+            fault.starts_with("drive unit 3 (Middle Left wheel): no answer for "),
+            "{connections}: {fault}"
+        );
+        let writes = emulator.timed_writes();
+        for unit in [1, 2, 4, 5, 6] {
+            let stop = writes
+                .iter()
+                .find(|w| w.unit == unit && w.address == 1 && w.words == [0] && w.at >= silent_at)
+                .unwrap_or_else(|| panic!("{connections}: unit {unit} was never told to stop"));
+            let took = stop.at - silent_at;
+            assert!(
+                took <= limit,
+                "{connections}: unit {unit} stopped {} ms after unit 3 went silent; the limit is {} ms",
+                took.as_millis(),
+                limit.as_millis()
+            );
+        }
+    }
+}
+
+#[test]
+fn on_every_new_connection_the_enable_word_goes_out_before_any_target() {
+    for connections in ["PerUnit", "Shared"] {
+        let (loaded, emulator) = hardware_scene(&format!("hw-enable-{connections}"), 3.0, connections);
+        emulator.record_writes();
+        let mut sim = simulation(&loaded);
+        steps(&mut sim, 200);
+        // Unit 3 answers 30 ms late, past the 20 ms timeout: its connection is dropped (its
+        // own) or the late answer lands in the next unit's transaction (shared), and the
+        // adapter reconnects.
+        emulator.set_faults(EmulatorFaults {
+            late: [(3, Duration::from_millis(30))].into(),
+            ..Default::default()
+        });
+        steps(&mut sim, 30);
+        emulator.set_faults(EmulatorFaults::default());
+        steps(&mut sim, 300);
+        sim.world().resource::<Safety>().request_reset();
+        steps(&mut sim, 100);
+        let writes = emulator.timed_writes();
+        let mut first = std::collections::BTreeMap::new();
+        for w in &writes {
+            first.entry((w.unit, w.connection)).or_insert(w);
+        }
+        let opened = writes.iter().map(|w| w.connection).max().unwrap_or(0);
+        assert!(
+            opened > 1,
+            "{connections}: the adapter reconnected ({opened} connections)"
+        );
+        for ((unit, connection), w) in first {
+            assert_eq!(
+                (w.address, w.words.as_slice()),
+                (0, &[15][..]),
+                "{connections}: the first write to unit {unit} on connection {connection} is the enable word"
+            );
+        }
+    }
 }
 
 #[test]

@@ -541,3 +541,16 @@ fn a_watchdog_given_twice_or_a_priority_out_of_range_is_refused_at_its_key() {
         "{err}"
     );
 }
+
+#[test]
+fn a_safe_state_budget_under_three_ticks_is_refused_in_the_drive_file() {
+    let err = hardware_error_of("hw-budget", false, "safe_within_ms: 30,", "safe_within_ms: 2,");
+    let text = std::fs::read_to_string(common::root().join("scenes/parts/paper_drives.ron")).unwrap();
+    let (l, c) = position_of(&text, "safe_within_ms:");
+    assert_eq!(
+        err,
+        format!(
+            "parts/paper_drives.ron:{l}:{c}: drives: safe_within_ms 2 is 2.0 ticks of dt = 0.001 s; expected at least 3 ticks"
+        )
+    );
+}

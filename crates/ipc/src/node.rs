@@ -105,8 +105,48 @@ pub fn publisher<T: Debug + ZeroCopySend + 'static>(
     let factory = service::<T>(node, topics, topic)?;
     factory.publisher_builder().create().map_err(|e| IpcError::Service {
         service: topics.service_name(topic),
-        message: format!("{e:?}"),
+        message: match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => format!(
+                "another process already publishes on it (it allows {}); a stray process holds the deployment's service ({e:?})",
+                topic.max_publishers
+            ),
+            e => format!("{e:?}"),
+        },
     })
+}
+
+/// The services in shared memory under `prefix` (`ferroclimb/<prefix>/...`), sorted: empty
+/// for a deployment that has not started.
+pub fn services_under(prefix: &str) -> Result<Vec<String>, IpcError> {
+    let head = format!("ferroclimb/{prefix}/");
+    let mut found = Vec::new();
+    ipc::Service::list(Config::global_config(), |details| {
+        let name = details.static_details.name().as_str();
+        if name.starts_with(&head) {
+            found.push(name.to_string());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::Service {
+        service: format!("{head}*"),
+        message: format!("cannot list services: {e:?}"),
+    })?;
+    found.sort();
+    found.dedup();
+    Ok(found)
+}
+
+/// A prefix segment no other process can guess: 64 bits from the OS's random source, in hex.
+pub fn nonce() -> Result<String, IpcError> {
+    use std::io::Read;
+    let mut bytes = [0u8; 8];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .map_err(|e| IpcError::Service {
+            service: "a fresh prefix".into(),
+            message: format!("cannot read /dev/urandom: {e}"),
+        })?;
+    Ok(format!("{:016x}", u64::from_le_bytes(bytes)))
 }
 
 /// A subscriber of `T` on `topic`, buffering as many samples as the topic allows.
@@ -140,6 +180,13 @@ mod tests {
             wheel_speed: [seq as f64; 6],
             ..RobotState::zeroed(seq, seq * 1_000_000)
         }
+    }
+
+    #[test]
+    fn nonces_differ() {
+        let (a, b) = (nonce().unwrap(), nonce().unwrap());
+        assert_eq!(a.len(), 16);
+        assert_ne!(a, b);
     }
 
     #[test]
@@ -191,11 +238,20 @@ mod tests {
     fn a_second_publisher_on_a_single_publisher_topic_is_refused() {
         let topics = TopicSet::unique("one-publisher");
         let node = open_node("ferroclimb-test").unwrap();
+        assert!(services_under(topics.prefix()).unwrap().is_empty());
         let _first = publisher::<RobotState>(&node, &topics, &STATE).unwrap();
         let err = publisher::<RobotState>(&node, &topics, &STATE).unwrap_err().to_string();
         assert!(
-            err.starts_with(&format!("cannot open `{}`", topics.service_name(&STATE))),
+            err.starts_with(&format!(
+                "cannot open `{}`: another process already publishes on it (it allows 1)",
+                topics.service_name(&STATE)
+            )),
             "{err}"
+        );
+        // The service is there for a launcher to find before it starts a deployment.
+        assert_eq!(
+            services_under(topics.prefix()).unwrap(),
+            vec![topics.service_name(&STATE)]
         );
     }
 }

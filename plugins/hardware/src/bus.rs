@@ -27,6 +27,9 @@ pub enum UnitError {
     /// No answer within the deadline.
     #[error("no answer within {} ms", .0.as_millis())]
     Timeout(Duration),
+    /// Not asked: the caller's time for this unit ran out before its turn (`wait_until`).
+    #[error("not asked: its time to answer had run out")]
+    OutOfTime,
     /// The connection failed.
     #[error("connection failed: {0}")]
     Transport(String),
@@ -47,6 +50,14 @@ pub struct Exchange {
     pub writes: Vec<(u16, Words)>,
     /// Reads, in order.
     pub reads: Vec<Read>,
+    /// No wait for this unit's answers goes past this instant, whatever the bus timeout: the
+    /// caller's time budget for a unit that has gone silent. A transaction whose wait would
+    /// start at or after it is not sent (a request not waited for would answer late, into the
+    /// next transaction).
+    pub wait_until: Option<Instant>,
+    /// On a shared wire, run after the others (a unit that did not answer last time must not
+    /// delay the units that do).
+    pub last: bool,
 }
 
 struct Conn {
@@ -77,6 +88,15 @@ async fn ensure(c: &mut Conn, link: &ModbusLink, timeout: Duration, reconnect: D
         }
         Err(e) => c.last_error = e,
     }
+}
+
+/// Whether an exchange reopens lost connections first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reopen {
+    /// Reopen when due (at once after a resynchronising drop, else every `reconnect`).
+    WhenDue,
+    /// Leave lost connections closed: their units fail with `Disconnected`.
+    Never,
 }
 
 /// The bus to the drives.
@@ -149,13 +169,24 @@ impl Bus {
     /// per-unit connections, else one after another. Lost connections are reopened first
     /// when due.
     pub fn exchange(&mut self, exchanges: &[Exchange]) -> Vec<Result<ReadBack, UnitError>> {
+        self.exchange_on(exchanges, Reopen::WhenDue)
+    }
+
+    /// [`Bus::exchange`], choosing whether lost connections are reopened. A caller that
+    /// writes an enable word on every new connection reopens only in the exchange before the
+    /// one that writes: a connection opened in the middle of a write exchange would carry a
+    /// set-point ahead of its enable word.
+    pub fn exchange_on(&mut self, exchanges: &[Exchange], reopen: Reopen) -> Vec<Result<ReadBack, UnitError>> {
         let (timeout, reconnect) = (self.timeout, self.reconnect);
         let link = &self.link;
         let conns = &mut self.conns;
+        let reopen = reopen == Reopen::WhenDue;
         if self.parallel {
             self.rt.block_on(async {
-                for c in conns.iter_mut() {
-                    ensure(c, link, timeout, reconnect).await;
+                if reopen {
+                    for c in conns.iter_mut() {
+                        ensure(c, link, timeout, reconnect).await;
+                    }
                 }
                 join_all(
                     conns
@@ -169,13 +200,21 @@ impl Bus {
             let c = &mut conns[0];
             // RTU and a shared TCP connection: one transaction at a time on the wire; a
             // connection dropped to resynchronise is reopened before the next unit's turn.
+            // The units marked `last` go after the others.
             self.rt.block_on(async {
-                let mut out = Vec::with_capacity(exchanges.len());
-                for ex in exchanges {
-                    ensure(c, link, timeout, reconnect).await;
-                    out.push(run_on(c, ex, timeout, false).await);
+                let mut out: Vec<Option<Result<ReadBack, UnitError>>> = vec![None; exchanges.len()];
+                let order = (0..exchanges.len())
+                    .filter(|&i| !exchanges[i].last)
+                    .chain((0..exchanges.len()).filter(|&i| exchanges[i].last));
+                for i in order {
+                    if reopen {
+                        ensure(c, link, timeout, reconnect).await;
+                    }
+                    out[i] = Some(run_on(c, &exchanges[i], timeout, false).await);
                 }
-                out
+                out.into_iter()
+                    .map(|r| r.unwrap_or_else(|| Err(UnitError::Disconnected("not run".into()))))
+                    .collect()
             })
         }
     }
@@ -206,6 +245,10 @@ async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration, own: bool) -> Re
 
 async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
     ctx.set_slave(Slave(ex.unit));
+    let timeout = Wait {
+        timeout,
+        until: ex.wait_until,
+    };
     for (address, words) in &ex.writes {
         let (a, n) = (*address, words.as_slice().len() as u16);
         // `call` for the same reason as the reads: the echo is checked here, without asserts.
@@ -244,9 +287,22 @@ async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result
     Ok(back)
 }
 
-async fn call<T>(timeout: Duration, fut: impl Future<Output = tokio_modbus::Result<T>>) -> Result<T, UnitError> {
-    match tokio::time::timeout(timeout, fut).await {
-        Err(_) => Err(UnitError::Timeout(timeout)),
+/// How long one transaction may wait: the bus timeout, cut at the caller's instant.
+#[derive(Clone, Copy)]
+struct Wait {
+    timeout: Duration,
+    until: Option<Instant>,
+}
+
+async fn call<T>(wait: Wait, fut: impl Future<Output = tokio_modbus::Result<T>>) -> Result<T, UnitError> {
+    let now = Instant::now();
+    let deadline = wait.until.map_or(now + wait.timeout, |u| u.min(now + wait.timeout));
+    let Some(allowed) = deadline.checked_duration_since(now).filter(|d| !d.is_zero()) else {
+        // Not sent: nothing would wait for its answer.
+        return Err(UnitError::OutOfTime);
+    };
+    match tokio::time::timeout(allowed, fut).await {
+        Err(_) => Err(UnitError::Timeout(allowed)),
         Ok(Err(tokio_modbus::Error::Protocol(e))) => Err(UnitError::Malformed(e.to_string())),
         // The codecs report undecodable frames as InvalidData (bad length or function) or
         // UnexpectedEof (a field cut short); a lost connection is BrokenPipe or NotConnected.

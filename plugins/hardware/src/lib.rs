@@ -25,7 +25,7 @@ use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Hardware, SideName}
 
 use ferroclimb_register_map::{self as map, Read, ReadBack, decode, encode};
 
-use crate::bus::{Bus, Exchange};
+use crate::bus::{Bus, Exchange, Reopen, UnitError};
 
 /// Drives the robot's hardware over Modbus. The scene's `Hardware` backend entry.
 #[derive(Clone, Debug)]
@@ -80,6 +80,11 @@ struct Device {
     not_enabled: u32,
     /// Last good reading, held while an answer is missing.
     value: [f64; 3],
+    /// Since when it has not answered (the start of the tick of its first unanswered
+    /// request); `None` while it answers.
+    silent_since: Option<Instant>,
+    /// It did not answer this tick's read: no write is sent to it this tick.
+    silent_now: bool,
 }
 
 /// The adapter: bus, devices, pacing.
@@ -92,6 +97,9 @@ pub struct Adapter {
     /// Ticks that began later than one dt after they were due.
     pub overruns: u64,
     exchanges: Vec<Exchange>,
+    /// The longest silence of a unit before the fault that stops the others: two thirds of
+    /// `safe_within_ms`, the last third kept for the tick that writes the safe state.
+    silence: Duration,
 }
 
 impl Adapter {
@@ -111,6 +119,8 @@ impl Adapter {
                 enabled_on: 0,
                 not_enabled: 0,
                 value: [0.0; 3],
+                silent_since: None,
+                silent_now: false,
             })
         };
         for w in &set.wheels {
@@ -143,10 +153,13 @@ impl Adapter {
             "localiser".into(),
             map::localiser_reads(&set.localiser),
         );
+        let silence = Duration::from_micros(u64::from(set.safe_within_ms) * 2000 / 3);
+        // No single wait may outlast the silence a unit is allowed.
+        let timeout = Duration::from_millis(u64::from(set.timeout_ms)).min(silence);
         let bus = Bus::open(
             &hw.link,
             devices.len(),
-            Duration::from_millis(u64::from(set.timeout_ms)),
+            timeout,
             Duration::from_millis(u64::from(set.reconnect_ms)),
         )?;
         let exchanges = devices
@@ -164,6 +177,7 @@ impl Adapter {
             t0: None,
             overruns: 0,
             exchanges,
+            silence,
         })
     }
 
@@ -187,8 +201,50 @@ impl Adapter {
         }
     }
 
+    /// The waits of an exchange: a silent unit's end where its silence would pass the limit
+    /// (unless the robot is `held` already: then there is nothing left to protect and it gets
+    /// the whole timeout, which lets a slow unit come back), and it goes after the others.
+    fn budget(&mut self, held: bool) {
+        for (ex, d) in self.exchanges.iter_mut().zip(&self.devices) {
+            ex.last = d.silent_since.is_some();
+            ex.wait_until = d.silent_since.filter(|_| !held).map(|t| t + self.silence);
+        }
+    }
+
+    /// Notes who answered in an exchange that began at `start`; a fault for a unit silent
+    /// past the limit unless the robot is `held` already.
+    fn silences(&mut self, results: &[Result<ReadBack, UnitError>], start: Instant, held: bool) -> Vec<FaultCause> {
+        let mut faults = Vec::new();
+        let limit = self.set.safe_within_ms;
+        for ((d, r), ex) in self.devices.iter_mut().zip(results).zip(&self.exchanges) {
+            if ex.writes.is_empty() && ex.reads.is_empty() {
+                continue;
+            }
+            match r {
+                Err(
+                    UnitError::Timeout(_) | UnitError::OutOfTime | UnitError::Disconnected(_) | UnitError::Transport(_),
+                ) => {
+                    let since = *d.silent_since.get_or_insert(start);
+                    let silent = since.elapsed();
+                    if !held && silent >= self.silence {
+                        faults.push(drive_fault(
+                            d,
+                            format!(
+                                "no answer for {} ms (the others are stopped within safe_within_ms {limit})",
+                                silent.as_millis()
+                            ),
+                        ));
+                    }
+                }
+                // An answer, even an exception or a malformed one: the unit talks.
+                _ => d.silent_since = None,
+            }
+        }
+        faults
+    }
+
     /// Reads every device; returns the faults found.
-    fn read(&mut self, clock: &ControlClock) -> Vec<FaultCause> {
+    fn read(&mut self, clock: &ControlClock, held: bool) -> Vec<FaultCause> {
         if self.pace {
             self.pace(clock);
         }
@@ -196,12 +252,21 @@ impl Adapter {
             ex.writes.clear();
             ex.reads.clone_from(&d.reads);
         }
-        let results = self.bus.exchange(&self.exchanges);
-        let mut faults = Vec::new();
+        self.budget(held);
+        let start = Instant::now();
+        let results = self.bus.exchange_on(&self.exchanges, Reopen::WhenDue);
+        let mut faults = self.silences(&results, start, held);
         for (i, result) in results.into_iter().enumerate() {
             let role = self.devices[i].role;
             let map = self.map_of(role).cloned();
             let d = &mut self.devices[i];
+            d.silent_now = matches!(
+                &result,
+                Err(UnitError::Timeout(_)
+                    | UnitError::OutOfTime
+                    | UnitError::Disconnected(_)
+                    | UnitError::Transport(_))
+            );
             match result
                 .map_err(|e| e.to_string())
                 .and_then(|back| reading(role, map.as_ref(), &self.set, &back))
@@ -227,8 +292,15 @@ impl Adapter {
     }
 
     /// Writes every drive's target (and its enable word after a (re)connection); returns the
-    /// faults found.
-    fn write(&mut self, wheels: &[(WheelPair, Side, Option<f64>)], legs: &[(WheelPair, f64, f64)]) -> Vec<FaultCause> {
+    /// faults found. A unit that did not answer this tick's read is not written to: the time
+    /// goes to the units that answer. No connection is reopened here, so the enable word
+    /// always goes out ahead of the first target on a new connection.
+    fn write(
+        &mut self,
+        wheels: &[(WheelPair, Side, Option<f64>)],
+        legs: &[(WheelPair, f64, f64)],
+        held: bool,
+    ) -> Vec<FaultCause> {
         let mut faults = Vec::new();
         // The mean command of each side's commanded wheels, without allocating.
         let side_mean = |side: Side| {
@@ -262,6 +334,9 @@ impl Adapter {
                 Role::Localiser => continue,
             };
             let d = &mut self.devices[i];
+            if d.silent_now {
+                continue;
+            }
             if let Some(c) = &map.control
                 && d.enabled_on != generation
             {
@@ -288,7 +363,10 @@ impl Adapter {
                 ex.writes.push((map.target.address, w));
             }
         }
-        let results = self.bus.exchange(&self.exchanges);
+        self.budget(held);
+        let start = Instant::now();
+        let results = self.bus.exchange_on(&self.exchanges, Reopen::Never);
+        faults.extend(self.silences(&results, start, held));
         // The end of the tick: it failed for a device if its read or its write did.
         for (d, r) in self.devices.iter_mut().zip(results) {
             match r.err().map(|e| e.to_string()).or(d.read_error.take()) {
@@ -308,7 +386,7 @@ impl Adapter {
     pub fn exchange_once(&mut self) -> usize {
         let clock = ControlClock::new(1.0);
         let pace = std::mem::replace(&mut self.pace, false);
-        let faults = self.read(&clock);
+        let faults = self.read(&clock, false);
         self.pace = pace;
         faults.len()
     }
@@ -331,7 +409,7 @@ impl Adapter {
                 _ => None,
             })
             .collect();
-        self.write(&wheels, &legs).len()
+        self.write(&wheels, &legs, true).len()
     }
 
     /// The number of devices (drives and the localiser).
@@ -434,7 +512,8 @@ fn read_drives(
     mut legs: Query<(&LiftLeg, &mut LiftLegExtension)>,
     mut poses: Query<&mut PoseMeasurement>,
 ) {
-    for f in adapter.read(&clock) {
+    let held = safety.fault().is_some();
+    for f in adapter.read(&clock, held) {
         safety.report(f, &clock);
     }
     for d in &adapter.devices {
@@ -471,7 +550,8 @@ fn write_drives(
         .map(|(w, c)| (w.pair, w.side, c.filter(|_| w.driven).map(|c| c.0)))
         .collect();
     let legs: Vec<_> = legs.iter().map(|(l, t, e)| (l.pair, t.0, e.0)).collect();
-    for f in adapter.write(&wheels, &legs) {
+    let held = safety.fault().is_some();
+    for f in adapter.write(&wheels, &legs, held) {
         safety.report(f, &clock);
     }
 }

@@ -70,6 +70,7 @@ fn read_three_registers() -> Exchange {
             start: 0,
             count: 3,
         }],
+        ..Default::default()
     }
 }
 
@@ -147,6 +148,7 @@ fn a_write_echo_for_other_registers_is_malformed() {
         unit: 1,
         writes: vec![(1, words)],
         reads: vec![],
+        ..Default::default()
     };
     let e = bus.exchange(&[ex]).remove(0).unwrap_err();
     assert_eq!(

@@ -23,6 +23,21 @@ pub(super) fn hardware_backend(hw: &Hardware, scene: &Scene) -> Result<(), Probl
             "the Hardware backend drives the wheels and lift legs; an arm controller needs a simulator backend",
         ));
     }
+    if let Some(d) = hw.drives() {
+        // The safe state goes out in a tick's write: the budget must hold a silent unit's wait
+        // and the tick that follows it.
+        let ticks = f64::from(d.safe_within_ms) * 1e-3 / scene.run.dt.get();
+        if ticks < 3.0 {
+            let m = format!(
+                "drives: safe_within_ms {} is {ticks:.1} ticks of dt = {} s; expected at least 3 ticks",
+                d.safe_within_ms, scene.run.dt
+            );
+            return Err(match &hw.drives_source {
+                Some(source) => Problem::in_file(source, &["safe_within_ms"], m),
+                None => Problem::at(&["backend", "drives", "safe_within_ms"], format!("backend: {m}")),
+            });
+        }
+    }
     validate(hw, &scene.robot).map_err(|(keys, m)| match (keys.first(), &hw.drives_source) {
         (Some(&"drives"), Some(source)) => Problem::in_file(source, &keys[1..], m),
         _ => {

@@ -275,9 +275,18 @@ fn launch(c: &Console, plan: &PathPlan) -> Result<Value, String> {
     std::fs::write(&scene_file, &text).map_err(|e| format!("{}: {e}", scene_file.display()))?;
     let log = std::fs::File::create(dir.join("launch.log")).map_err(|e| e.to_string())?;
     let out = dir.join("out");
+    // The console names the deployment's prefix (fresh and unguessable, as `launch` would
+    // pick) so it knows where to watch.
+    let base = format!(
+        "{}/console{id}-{}",
+        scene.name,
+        ferroclimb_ipc::node::nonce().map_err(|e| e.to_string())?
+    );
     let child = Command::new(&c.options.exe)
         .arg("launch")
         .arg(&scene_file)
+        .arg("--prefix")
+        .arg(&base)
         .arg("--out")
         .arg(&out)
         .stdout(log.try_clone().map_err(|e| e.to_string())?)
@@ -286,7 +295,7 @@ fn launch(c: &Console, plan: &PathPlan) -> Result<Value, String> {
         .spawn()
         .map_err(|e| format!("cannot launch the run: {e}"))?;
     let controller = scene.controllers[0].name().to_string();
-    let prefix = format!("{}/{}/{}", scene.name, controller, child.id());
+    let prefix = format!("{base}/{controller}");
     c.watcher.watch(&prefix)?;
     tracing::info!(%prefix, dir = %dir.display(), "run launched");
     *lock(&c.ended) = None;

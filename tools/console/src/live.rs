@@ -16,7 +16,7 @@ use std::{
 use ferroclimb_ipc::{
     ActuatorCommand, OperatorCommand, Reset, RobotState, Status, Telemetry, Text, TopicSet,
     messages::{mode, telemetry},
-    node::{open_node, publisher, subscriber},
+    node::{open_node, publisher, services_under, subscriber},
     topics::{COMMAND, OPERATOR, RESET, STATE, STATUS, TELEMETRY},
 };
 use iceoryx2::{
@@ -121,6 +121,19 @@ fn unix_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
+/// The console's ports on a deployment's topics.
+fn open_ports(node: &Node<ipc::Service>, topics: &TopicSet) -> Result<Ports, String> {
+    let e = |e: ferroclimb_ipc::IpcError| e.to_string();
+    Ok(Ports {
+        state: subscriber(node, topics, &STATE).map_err(e)?,
+        command: subscriber(node, topics, &COMMAND).map_err(e)?,
+        telemetry: subscriber(node, topics, &TELEMETRY).map_err(e)?,
+        status: subscriber(node, topics, &STATUS).map_err(e)?,
+        operator: publisher(node, topics, &OPERATOR).map_err(e)?,
+        reset: publisher(node, topics, &RESET).map_err(e)?,
+    })
+}
+
 impl Watcher {
     /// Starts the thread; `forward` receives every message for Foxglove.
     pub fn start(forward: impl Fn(Forwarded) + Send + 'static) -> Result<Self, String> {
@@ -143,30 +156,35 @@ impl Watcher {
                     }
                 };
                 let mut ports: Option<Ports> = None;
+                // A deployment asked for but not started yet: its ports are opened once its
+                // own processes have created a service, never before — the launcher refuses
+                // to start on services someone else already holds.
+                let mut pending: Option<String> = None;
                 let mut seq = 0u64;
                 while !thread_stop.load(Ordering::Relaxed) {
+                    if let Some(prefix) = pending.take() {
+                        if services_under(&prefix).is_ok_and(|s| !s.is_empty()) {
+                            match open_ports(&node, &TopicSet::new(&prefix)) {
+                                Ok(p) => ports = Some(p),
+                                Err(e) => tracing::warn!(%prefix, "cannot watch the run: {e}"),
+                            }
+                        } else {
+                            pending = Some(prefix);
+                        }
+                    }
                     while let Ok((req, reply)) = rx.try_recv() {
                         let result = match req {
                             Request::Watch(prefix) => {
-                                let topics = TopicSet::new(&prefix);
-                                let opened = (|| -> Result<Ports, String> {
-                                    let e = |e: ferroclimb_ipc::IpcError| e.to_string();
-                                    Ok(Ports {
-                                        state: subscriber(&node, &topics, &STATE).map_err(e)?,
-                                        command: subscriber(&node, &topics, &COMMAND).map_err(e)?,
-                                        telemetry: subscriber(&node, &topics, &TELEMETRY).map_err(e)?,
-                                        status: subscriber(&node, &topics, &STATUS).map_err(e)?,
-                                        operator: publisher(&node, &topics, &OPERATOR).map_err(e)?,
-                                        reset: publisher(&node, &topics, &RESET).map_err(e)?,
-                                    })
-                                })();
-                                opened.map(|p| {
-                                    ports = Some(p);
-                                    *lock(&thread_live) = Live {
-                                        prefix: Some(prefix),
-                                        ..Live::default()
-                                    };
-                                })
+                                ports = None;
+                                pending = Some(prefix.clone());
+                                *lock(&thread_live) = Live {
+                                    prefix: Some(prefix),
+                                    ..Live::default()
+                                };
+                                Ok(())
+                            }
+                            Request::Operator(..) | Request::Reset(_) if ports.is_none() && pending.is_some() => {
+                                Err("the run is starting; try again in a moment".into())
                             }
                             Request::Operator(action, by) => match &ports {
                                 None => Err("no run is being watched".into()),

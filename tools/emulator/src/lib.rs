@@ -18,11 +18,12 @@
 
 use std::{
     collections::{BTreeMap, BTreeSet},
-    future::{Ready, ready},
+    future::Future,
     net::SocketAddr,
+    pin::Pin,
     sync::{
         Arc, Mutex, MutexGuard,
-        atomic::{AtomicBool, Ordering},
+        atomic::{AtomicBool, AtomicU64, Ordering},
     },
     time::{Duration, Instant},
 };
@@ -67,6 +68,24 @@ pub struct EmulatorFaults {
     pub drive_fault: BTreeMap<u8, u16>,
     /// Units that answer reads but refuse every write (ServerDeviceFailure).
     pub refuse_writes: BTreeSet<u8>,
+    /// Units that answer this late (on a shared connection the late answer arrives while the
+    /// client waits for the next unit's).
+    pub late: BTreeMap<u8, Duration>,
+}
+
+/// One write a drive took, as recorded after `Emulator::record_writes`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Write {
+    /// The unit written to.
+    pub unit: u8,
+    /// The first register.
+    pub address: u16,
+    /// The words written.
+    pub words: Vec<u16>,
+    /// When the emulator took it.
+    pub at: Instant,
+    /// The client connection it came on, counted from 1 in the order they were accepted.
+    pub connection: u64,
 }
 
 /// How the emulator frames Modbus.
@@ -140,7 +159,7 @@ struct State {
     /// Some drive is enabled (a new session starts when one is enabled after none was).
     session: bool,
     /// Every write received: (unit, address, words), when recording.
-    writes: Option<Vec<(u8, u16, Vec<u16>)>>,
+    writes: Option<Vec<Write>>,
     /// The true pose behind the localiser's registers now, and behind its last answer.
     localised: Pose,
     answered: Option<Pose>,
@@ -266,9 +285,11 @@ impl Emulator {
                     let abort = async {
                         let _ = rx.await;
                     };
+                    let connections = Arc::new(AtomicU64::new(0));
                     let new_service = move |_addr: SocketAddr| {
                         Ok(Some(Session {
                             state: serve_state.clone(),
+                            connection: connections.fetch_add(1, Ordering::Relaxed) + 1,
                         }))
                     };
                     let on_error = |e: std::io::Error| tracing::debug!("emulator: connection ended: {e}");
@@ -346,8 +367,16 @@ impl Emulator {
         lock(&self.state).writes = Some(Vec::new());
     }
 
-    /// The writes recorded so far.
+    /// The writes recorded so far: (unit, address, words).
     pub fn writes(&self) -> Vec<(u8, u16, Vec<u16>)> {
+        self.timed_writes()
+            .into_iter()
+            .map(|w| (w.unit, w.address, w.words))
+            .collect()
+    }
+
+    /// The writes recorded so far, with when and on which connection each came.
+    pub fn timed_writes(&self) -> Vec<Write> {
         lock(&self.state).writes.clone().unwrap_or_default()
     }
 
@@ -502,7 +531,7 @@ impl State {
         }
     }
 
-    fn serve(&mut self, req: SlaveRequest<'_>) -> Result<Option<Response>, ExceptionCode> {
+    fn serve(&mut self, req: SlaveRequest<'_>, connection: u64) -> Result<Option<Response>, ExceptionCode> {
         let unit = req.slave;
         if self.faults.silent.contains(&unit) || !self.units.contains_key(&unit) {
             return Ok(None);
@@ -538,7 +567,13 @@ impl State {
             }
             r.last_write = Some(Instant::now());
             if let Some(log) = &mut self.writes {
-                log.push((unit, a, words.to_vec()));
+                log.push(Write {
+                    unit,
+                    address: a,
+                    words: words.to_vec(),
+                    at: Instant::now(),
+                    connection,
+                });
             }
             Ok(())
         };
@@ -562,15 +597,28 @@ impl State {
 #[derive(Clone)]
 struct Session {
     state: Arc<Mutex<State>>,
+    connection: u64,
 }
+
+type Answer = Result<Option<Response>, ExceptionCode>;
 
 impl Service for Session {
     type Request = SlaveRequest<'static>;
     type Response = Option<Response>;
     type Exception = ExceptionCode;
-    type Future = Ready<Result<Option<Response>, ExceptionCode>>;
+    type Future = Pin<Box<dyn Future<Output = Answer> + Send>>;
 
     fn call(&self, req: Self::Request) -> Self::Future {
-        ready(lock(&self.state).serve(req))
+        let unit = req.slave;
+        let mut state = lock(&self.state);
+        let late = state.faults.late.get(&unit).copied();
+        let answer = state.serve(req, self.connection);
+        drop(state);
+        Box::pin(async move {
+            if let Some(late) = late {
+                tokio::time::sleep(late).await;
+            }
+            answer
+        })
     }
 }

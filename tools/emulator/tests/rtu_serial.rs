@@ -100,6 +100,7 @@ fn rtu_on_a_serial_port_reads_a_drive() {
             unit: loc.unit,
             writes: vec![],
             reads,
+            ..Default::default()
         }])
         .remove(0)
         .unwrap();
@@ -117,6 +118,7 @@ fn rtu_on_a_serial_port_reads_a_drive() {
             (wheel.target.address, word(10.0, &wheel.target)),
         ],
         reads: map::drive_reads(wheel),
+        ..Default::default()
     };
     let mut speed = 0.0;
     for _ in 0..50 {

@@ -34,6 +34,11 @@ pub(crate) enum Command {
         /// Longest wait for a peer's message, ms (default: the deployment's link_timeout_ms).
         #[arg(long)]
         timeout_ms: Option<u64>,
+        /// Topic prefix of the deployment, each run under `<prefix>/<run>` (default: a fresh
+        /// one no other process can guess, `<scene>/<run>/<pid>-<64 random bits>`). Refused if
+        /// any process already holds a service under it.
+        #[arg(long)]
+        prefix: Option<String>,
     },
     /// One process of a launched deployment (started by `launch`, or by hand to restart one).
     #[command(hide = true)]

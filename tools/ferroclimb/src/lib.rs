@@ -165,7 +165,12 @@ fn dispatch(command: Command) -> Result<(), String> {
         Command::Scene {
             command: SceneCommand::Expand { scene },
         } => cmd::check::expand(&scene),
-        Command::Launch { scene, out, timeout_ms } => cmd::launch::launch(&scene, out, timeout_ms),
+        Command::Launch {
+            scene,
+            out,
+            timeout_ms,
+            prefix,
+        } => cmd::launch::launch(&scene, out, timeout_ms, prefix.as_deref()),
         Command::Process { .. } => unreachable!("handled by Cli::run_from"),
         Command::Kinds => kinds(),
         Command::Reset { prefix } => cmd::reset::run(&prefix),

@@ -167,6 +167,7 @@ fn wheel_speed(addr: &str) -> f64 {
         unit: set.wheels[2].unit,
         writes: vec![],
         reads: map::drive_reads(&set.wheel_drive),
+        ..Default::default()
     };
     let back = bus.exchange(&[ex]).remove(0).unwrap();
     map::decode(

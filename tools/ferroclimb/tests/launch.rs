@@ -609,6 +609,35 @@ fn a_reset_with_no_deployment_listening_says_so() {
     );
 }
 
+#[test]
+fn a_launch_refuses_a_prefix_whose_service_another_process_holds() {
+    use ferroclimb::ipc::{TopicSet, messages::ActuatorCommand, node, topics::COMMAND};
+    // A stray process took the one publisher of run `new`'s command topic before the launch.
+    let base = format!("test/{}/squat", std::process::id());
+    let topics = TopicSet::new(format!("{base}/new"));
+    let squatter = node::open_node("ferroclimb-test-squatter").unwrap();
+    let _held = node::publisher::<ActuatorCommand>(&squatter, &topics, &COMMAND).unwrap();
+    let out = temp("squat");
+    let o = ferroclimb(&[
+        "launch",
+        "scenes/paper_platform.ron",
+        "--prefix",
+        &base,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "error: run `new`: service `ferroclimb/{base}/new/command` is already held by another process before the deployment started"
+        )),
+        "{stderr}"
+    );
+    // Nothing was started: no output of the run.
+    assert!(!out.join("new.csv").exists());
+}
+
 /// The wall-clock scene with `from` replaced by `to`, 1 s long, written into `out`.
 fn wall_clock_scene(out: &Path, from: &str, to: &str) -> String {
     let text = std::fs::read_to_string(root().join("scenes/paper_platform_wallclock.ron")).unwrap();

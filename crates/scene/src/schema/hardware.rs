@@ -107,6 +107,12 @@ pub struct DriveSet {
     /// The shortest time between attempts to reconnect a lost connection, ms.
     #[serde(default = "default_reconnect_ms")]
     pub reconnect_ms: u32,
+    /// The longest wall time, ms, from a unit's first unanswered request to the safe state
+    /// written to every other unit, whatever `timeout_ms` and `max_missed` allow: the waits
+    /// for a silent unit are cut to fit, and silence this long is a fault at once. 30 ms is
+    /// 45 mm of travel at the wheels' full 1.5 m/s.
+    #[serde(default = "default_safe_within_ms")]
+    pub safe_within_ms: u32,
     /// The register map of a wheel drive (target and actual in rad/s of the wheel).
     pub wheel_drive: DriveMap,
     /// The register map of a lift-leg actuator (target and actual in m of extension).
@@ -131,6 +137,9 @@ fn default_max_missed() -> u32 {
 }
 fn default_reconnect_ms() -> u32 {
     200
+}
+fn default_safe_within_ms() -> u32 {
+    30
 }
 
 /// One register map, shared by the drives of one kind.

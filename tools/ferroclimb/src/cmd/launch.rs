@@ -271,10 +271,30 @@ impl Member {
     }
 }
 
+/// A deployment starts only on services nobody holds: a process that opened one of them first
+/// (a stray tool, another launch under the same `--prefix`) would take the one publisher a
+/// topic allows, or read what it should not, and the run would fail later with a stale input.
+fn refuse_squatters(prefix: &str) -> Result<(), String> {
+    let held = ferroclimb::ipc::node::services_under(prefix).map_err(|e| e.to_string())?;
+    match held.as_slice() {
+        [] => Ok(()),
+        [first, ..] => Err(format!(
+            "service `{first}` is already held by another process before the deployment started ({} service{} under prefix `{prefix}`); stop that process, or launch without --prefix to get a fresh one",
+            held.len(),
+            if held.len() == 1 { "" } else { "s" }
+        )),
+    }
+}
+
 /// Starts the deployment's processes for every planned run, one run after another, then
 /// writes the outputs (and leaves each run's `<run>.mcap` when the deployment logs).
-pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Result<(), String> {
+pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix: Option<&str>) -> Result<(), String> {
     let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
+    // The launcher's own node cleans up what dead processes left, so a service still listed
+    // under the prefix belongs to a live process.
+    let _node =
+        ferroclimb::ipc::open_node(&format!("ferroclimb-launch-{}", std::process::id())).map_err(|e| e.to_string())?;
+    let nonce = ferroclimb::ipc::node::nonce().map_err(|e| e.to_string())?;
     let dir = crate::cmd::run::output_dir(&loaded, out);
     // A hand-over folder left by a launch that was killed must not speak for this one.
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
@@ -304,7 +324,11 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>) -> Res
     // `metrics.json`, which a lockstep launch writes bit for bit as `run` does).
     let mut timing = std::collections::BTreeMap::new();
     for p in plan(&loaded.scene) {
-        let prefix = format!("{}/{}/{}", loaded.scene.name, p.name, std::process::id());
+        let prefix = match prefix {
+            Some(base) => format!("{base}/{}", p.name),
+            None => format!("{}/{}/{}-{nonce}", loaded.scene.name, p.name, std::process::id()),
+        };
+        refuse_squatters(&prefix).map_err(|e| format!("run `{}`: {e}", p.name))?;
         tracing::info!(run = %p.name, %prefix, "launching");
         let mut members: Vec<Member> = Vec::new();
         let kill_all = |members: &mut Vec<Member>| {
