@@ -43,7 +43,7 @@ const LAYERS: &[&[&str]] = &[
         "ferroclimb-emulator",
     ],
     // The CLI.
-    &["ferroclimb-cli"],
+    &["ferroclimb-cli", "ferroclimb-fuzz"],
     // Users' crates (`examples/`): they see only the facade and the CLI.
     &["ferroclimb-first-plugin"],
 ];

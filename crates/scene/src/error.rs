@@ -39,12 +39,82 @@ impl fmt::Display for SceneError {
         if let Some((line, col)) = self.position {
             write!(f, ":{line}:{col}")?;
         }
-        write!(f, ": {}", self.message)?;
+        write!(f, ": {}", elide(&self.message))?;
         for note in &self.notes {
-            write!(f, "\n  note: {note}")?;
+            write!(f, "\n  note: {}", elide(note))?;
         }
         Ok(())
     }
 }
 
 impl std::error::Error for SceneError {}
+
+/// The longest quoted piece of input a message repeats, characters.
+const QUOTED: usize = 60;
+/// The longest message, characters.
+const MESSAGE: usize = 1000;
+
+/// A message that quotes hostile input, shortened so it still says what was wrong: a quoted
+/// piece (between backticks or double quotes) over 60 characters keeps its first 40 and says how
+/// long it was, and a message over 1000 characters is cut. Messages of the framework quote what
+/// they found; a file, a client or a drive can make that a megabyte.
+pub fn elide(message: &str) -> std::borrow::Cow<'_, str> {
+    let long_quote = message
+        .split(['`', '"'])
+        .skip(1)
+        .step_by(2)
+        .any(|q| q.chars().count() > QUOTED);
+    if !long_quote && message.chars().count() <= MESSAGE {
+        return std::borrow::Cow::Borrowed(message);
+    }
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(open) = rest.find(['`', '"']) {
+        let quote = &rest[open..open + 1];
+        let Some(len) = rest[open + 1..].find(quote) else {
+            break;
+        };
+        let inner = &rest[open + 1..open + 1 + len];
+        out.push_str(&rest[..=open]);
+        let n = inner.chars().count();
+        if n > QUOTED {
+            out.extend(inner.chars().take(40));
+            out.push_str(&format!("… ({n} characters)"));
+        } else {
+            out.push_str(inner);
+        }
+        out.push_str(quote);
+        rest = &rest[open + 2 + len..];
+    }
+    out.push_str(rest);
+    let n = out.chars().count();
+    if n > MESSAGE {
+        out = out.chars().take(MESSAGE - 40).collect::<String>() + &format!("… ({n} characters in all)");
+    }
+    std::borrow::Cow::Owned(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_messages_pass_and_long_quotes_are_cut_to_what_they_say() {
+        assert_eq!(elide("expected `)`, found `]`"), "expected `)`, found `]`");
+        let long = "x".repeat(5000);
+        let m = format!("found invalid identifier \"{long}\" at the start; expected `Robot`");
+        let e = elide(&m);
+        assert_eq!(
+            e,
+            format!(
+                "found invalid identifier \"{}… (5000 characters)\" at the start; expected `Robot`",
+                "x".repeat(40)
+            )
+        );
+        // An unclosed quote, and a message long without quotes.
+        let unclosed = format!("piece `{}", "é".repeat(3000));
+        let e = elide(&unclosed);
+        assert!(e.chars().count() <= 1000 && e.ends_with("characters in all)"), "{e}");
+        assert_eq!(elide(""), "");
+    }
+}

@@ -243,7 +243,9 @@ async fn run_on(c: &mut Conn, ex: &Exchange, timeout: Duration, own: bool) -> Re
     result
 }
 
-async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
+/// One unit's exchange on an attached context (`tokio_modbus::client::{tcp, rtu}::attach` over
+/// any stream): every answer checked against its request, nothing asserted.
+pub async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result<ReadBack, UnitError> {
     ctx.set_slave(Slave(ex.unit));
     let timeout = Wait {
         timeout,
@@ -256,7 +258,7 @@ async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result
         match call(timeout, ctx.call(request)).await? {
             Response::WriteMultipleRegisters(ra, rn) if (ra, rn) == (a, n) => {}
             other => {
-                return Err(UnitError::Malformed(format!(
+                return Err(malformed(format!(
                     "answer {other:?} to a write of {n} registers at {a}"
                 )));
             }
@@ -272,10 +274,10 @@ async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result
         };
         let words = match call(timeout, ctx.call(request)).await? {
             Response::ReadHoldingRegisters(w) | Response::ReadInputRegisters(w) => w,
-            other => return Err(UnitError::Malformed(format!("answer {other:?} to a register read"))),
+            other => return Err(malformed(format!("answer {other:?} to a register read"))),
         };
         if words.len() != usize::from(r.count) {
-            return Err(UnitError::Malformed(format!(
+            return Err(malformed(format!(
                 "{} registers asked at {}, {} returned",
                 r.count,
                 r.start,
@@ -285,6 +287,11 @@ async fn transact(ctx: &mut Context, ex: &Exchange, timeout: Duration) -> Result
         back.blocks.push((*r, words));
     }
     Ok(back)
+}
+
+/// A malformed answer, its message shortened: a drive's garbage is quoted back in it.
+fn malformed(message: String) -> UnitError {
+    UnitError::Malformed(ferroclimb_scene::error::elide(&message).into_owned())
 }
 
 /// How long one transaction may wait: the bus timeout, cut at the caller's instant.
@@ -303,7 +310,7 @@ async fn call<T>(wait: Wait, fut: impl Future<Output = tokio_modbus::Result<T>>)
     };
     match tokio::time::timeout(allowed, fut).await {
         Err(_) => Err(UnitError::Timeout(allowed)),
-        Ok(Err(tokio_modbus::Error::Protocol(e))) => Err(UnitError::Malformed(e.to_string())),
+        Ok(Err(tokio_modbus::Error::Protocol(e))) => Err(malformed(e.to_string())),
         // The codecs report undecodable frames as InvalidData (bad length or function) or
         // UnexpectedEof (a field cut short); a lost connection is BrokenPipe or NotConnected.
         Ok(Err(tokio_modbus::Error::Transport(e)))
@@ -312,7 +319,7 @@ async fn call<T>(wait: Wait, fut: impl Future<Output = tokio_modbus::Result<T>>)
                 std::io::ErrorKind::InvalidData | std::io::ErrorKind::UnexpectedEof
             ) =>
         {
-            Err(UnitError::Malformed(e.to_string()))
+            Err(malformed(e.to_string()))
         }
         Ok(Err(tokio_modbus::Error::Transport(e))) => Err(UnitError::Transport(e.to_string())),
         Ok(Ok(Err(code))) => Err(UnitError::Exception(code)),

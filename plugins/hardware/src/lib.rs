@@ -21,7 +21,7 @@ use ferroclimb_core::{
     robot::{LiftLeg, LiftLegExtension, LiftLegTarget, PoseMeasurement, Side, Wheel, WheelSpeed, WheelSpeedCommand},
     safety::{FaultCause, Safety},
 };
-use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Hardware, SideName};
+use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Hardware, Localiser, SideName};
 
 use ferroclimb_register_map::{self as map, Read, ReadBack, decode, encode};
 
@@ -274,7 +274,7 @@ impl Adapter {
                 Ok(Reading { value, status }) => {
                     d.value = value;
                     d.read_error = None;
-                    if let Some((faulted, enabled, code)) = status {
+                    if let Some(DriveReport { faulted, enabled, code }) = status {
                         if faulted {
                             faults.push(drive_fault(d, format!("reports a fault (code {code:#06x})")));
                         }
@@ -452,48 +452,31 @@ fn drive_fault(d: &Device, problem: String) -> FaultCause {
 
 struct Reading {
     value: [f64; 3],
-    /// (faulted, enabled, fault code) when the map has a status word.
-    status: Option<(bool, bool, u16)>,
+    /// When the map has a status word.
+    status: Option<DriveReport>,
+}
+
+/// What a drive's status word and fault code say.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DriveReport {
+    /// Its fault bit.
+    pub faulted: bool,
+    /// Its enabled bit.
+    pub enabled: bool,
+    /// Its fault code (0 without a fault-code register).
+    pub code: u16,
 }
 
 /// Decodes one device's answer and checks it against its limits.
 fn reading(role: Role, map: Option<&DriveMap>, set: &DriveSet, back: &ReadBack) -> Result<Reading, String> {
-    let missing = |what: &str| format!("the answer lacks the {what} registers");
     match (role, map) {
-        (Role::Localiser, _) => {
-            let l = &set.localiser;
-            let mut value = [0.0; 3];
-            for (v, (f, name)) in value.iter_mut().zip([(&l.x, "x"), (&l.y, "y"), (&l.theta, "theta")]) {
-                *v = decode(f, back.field(f).ok_or_else(|| missing(name))?, false);
-            }
-            let limit = l.limit.get();
-            if value[0].abs() > limit || value[1].abs() > limit {
-                return Err(format!("reports a pose ({}, {}) beyond ±{limit} m", value[0], value[1]));
-            }
-            Ok(Reading { value, status: None })
-        }
+        (Role::Localiser, _) => Ok(Reading {
+            value: localiser_answer(&set.localiser, back)?,
+            status: None,
+        }),
         (Role::Wheel { .. } | Role::Leg { .. }, Some(map)) => {
             let invert = matches!(role, Role::Wheel { invert: true, .. });
-            let v = decode(
-                &map.actual,
-                back.field(&map.actual).ok_or_else(|| missing("actual"))?,
-                invert,
-            );
-            let limit = map.limit.get();
-            if v.abs() > limit {
-                return Err(format!("reports {v}, beyond the drive's limit ±{limit}"));
-            }
-            let status = match map::drive_status(map, back) {
-                Some(s) => {
-                    let code = map
-                        .fault_code
-                        .as_ref()
-                        .and_then(|f| back.field(f).map(|w| decode(f, w, false) as u16))
-                        .unwrap_or(0);
-                    Some((s.faulted, s.enabled, code))
-                }
-                None => None,
-            };
+            let (v, status) = drive_answer(map, invert, back)?;
             Ok(Reading {
                 value: [v, 0.0, 0.0],
                 status,
@@ -501,6 +484,50 @@ fn reading(role: Role, map: Option<&DriveMap>, set: &DriveSet, back: &ReadBack) 
         }
         (_, None) => Err("no register map".into()),
     }
+}
+
+fn missing(what: &str) -> String {
+    format!("the answer lacks the {what} registers")
+}
+
+/// The localiser's answer, (x, y, θ) in m and rad, checked against its limit.
+pub fn localiser_answer(l: &Localiser, back: &ReadBack) -> Result<[f64; 3], String> {
+    let mut value = [0.0; 3];
+    for (v, (f, name)) in value.iter_mut().zip([(&l.x, "x"), (&l.y, "y"), (&l.theta, "theta")]) {
+        *v = decode(f, back.field(f).ok_or_else(|| missing(name))?, false);
+    }
+    let limit = l.limit.get();
+    if value[0].abs() > limit || value[1].abs() > limit {
+        return Err(format!("reports a pose ({}, {}) beyond ±{limit} m", value[0], value[1]));
+    }
+    Ok(value)
+}
+
+/// A drive's answer: its actual value in SI units (checked against the map's limit) and, when
+/// the map has a status word, (faulted, enabled, fault code).
+pub fn drive_answer(map: &DriveMap, invert: bool, back: &ReadBack) -> Result<(f64, Option<DriveReport>), String> {
+    let v = decode(
+        &map.actual,
+        back.field(&map.actual).ok_or_else(|| missing("actual"))?,
+        invert,
+    );
+    let limit = map.limit.get();
+    if v.abs() > limit {
+        return Err(format!("reports {v}, beyond the drive's limit ±{limit}"));
+    }
+    let status = map::drive_status(map, back).map(|s| {
+        let code = map
+            .fault_code
+            .as_ref()
+            .and_then(|f| back.field(f).map(|w| decode(f, w, false) as u16))
+            .unwrap_or(0);
+        DriveReport {
+            faulted: s.faulted,
+            enabled: s.enabled,
+            code,
+        }
+    });
+    Ok((v, status))
 }
 
 /// Sense: pace the tick, read every device, publish encoders, leg extensions and the pose.

@@ -161,7 +161,8 @@ pub struct Client {
 }
 
 fn status(level: u8, message: String) -> Value {
-    json!({"op": "status", "level": level, "message": message})
+    // A refusal quotes what the client sent; a hostile client is not echoed back in full.
+    json!({"op": "status", "level": level, "message": ferroclimb_scene::error::elide(&message)})
 }
 
 impl Client {

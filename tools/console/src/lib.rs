@@ -95,7 +95,8 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 fn refuse(status: StatusCode, message: impl Into<String>) -> Response {
-    (status, Json(json!({"error": message.into()}))).into_response()
+    let message = ferroclimb_scene::error::elide(&message.into()).into_owned();
+    (status, Json(json!({"error": message}))).into_response()
 }
 
 /// Serves the console until `stop` is set; `ready` gets the page's and Foxglove's addresses.
@@ -210,19 +211,24 @@ fn router(console: Arc<Console>) -> Router {
 
 /// The body as `{"path": "...", "speed_mm_min": ...}`, checked.
 fn path_request(console: &Console, body: &Bytes) -> Result<PathPlan, String> {
+    checked_request(&console.base, &console.options.scene, &console.options.kinds, body)
+}
+
+/// A path request's body checked as the console checks it before anything is launched: JSON,
+/// the path's text and speed, and the scene they make from `base` (read from `scene`).
+pub fn checked_request(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<PathPlan, String> {
+    checked(base, scene, kinds, body).map_err(|e| ferroclimb_scene::error::elide(&e).into_owned())
+}
+
+fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<PathPlan, String> {
     let v: Value = serde_json::from_slice(body).map_err(|e| format!("the request is not JSON: {e}"))?;
     let text = v["path"]
         .as_str()
         .ok_or("the request has no `path` text (e.g. \"L 700\")")?;
     let plan = path::parse(text, &v["speed_mm_min"])?;
     // The scene's own checks too (the same as `ferroclimb check`).
-    let scene = path::scene_for(&console.base, &plan, 2.0)?;
-    ferroclimb_scene::load_str(
-        &console.options.scene,
-        &ferroclimb_scene::expand(&scene),
-        &console.options.kinds,
-    )
-    .map_err(|e| e.to_string())?;
+    let made = path::scene_for(base, &plan, 2.0)?;
+    ferroclimb_scene::load_str(scene, &ferroclimb_scene::expand(&made), kinds).map_err(|e| e.to_string())?;
     Ok(plan)
 }
 

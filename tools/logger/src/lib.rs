@@ -295,9 +295,9 @@ pub struct LogInfo {
     pub truncated: bool,
 }
 
-/// Reads every message that can be read; a file cut short reads up to its last complete chunk.
-fn messages(path: &Path, mut each: impl FnMut(&mcap::Message<'_>)) -> Result<bool, LogError> {
-    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
+/// Reads every message that can be read from a log's bytes (`path` names it in errors); a file
+/// cut short reads up to its last complete chunk.
+fn messages_of(path: &Path, bytes: &[u8], mut each: impl FnMut(&mcap::Message<'_>)) -> Result<bool, LogError> {
     // A cut file still starts with the magic; anything else is not a log at all.
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(file_err(
@@ -306,20 +306,45 @@ fn messages(path: &Path, mut each: impl FnMut(&mcap::Message<'_>)) -> Result<boo
         ));
     }
     let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
-    let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| file_err(path, e))?;
-    for m in stream {
-        match m {
-            Ok(m) => each(&m),
-            Err(_) => return Ok(true),
+    let stream = mcap::MessageStream::new_with_options(bytes, options).map_err(|e| file_err(path, e))?;
+    // mcap 0.26's reader overflows its arithmetic on some corrupt record lengths (a panic in a
+    // debug build; found by `ferroclimb-fuzz mcap`, about 5% of mutated logs): caught here, at
+    // the boundary, and said as what it is.
+    let mut read = 0u64;
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        for m in stream {
+            match m {
+                Ok(m) => {
+                    read += 1;
+                    each(&m);
+                }
+                Err(_) => return true,
+            }
         }
+        false
+    }));
+    match outcome {
+        Ok(true) => Ok(true),
+        Ok(false) => Ok(!bytes.ends_with(mcap::MAGIC)),
+        Err(_) => Err(file_err(
+            path,
+            format!(
+                "a corrupt record after {read} messages: its lengths do not fit the file (a damaged log, not one cut short)"
+            ),
+        )),
     }
-    Ok(!bytes.ends_with(mcap::MAGIC))
 }
 
 /// Topics, counts and time spans of an MCAP log.
 pub fn info(path: &Path) -> Result<LogInfo, LogError> {
+    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
+    info_of(path, &bytes)
+}
+
+/// [`info`] of a log's bytes (`path` names it in errors).
+pub fn info_of(path: &Path, bytes: &[u8]) -> Result<LogInfo, LogError> {
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
-    let truncated = messages(path, |m| {
+    let truncated = messages_of(path, bytes, |m| {
         let t = topics.entry(m.channel.topic.clone()).or_insert(TopicInfo {
             count: 0,
             span_ns: (m.log_time, m.log_time),
@@ -337,9 +362,15 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
 /// One topic of a log as CSV: a header of the message's fields (arrays flattened as
 /// `name[i]`) and a row per message.
 pub fn csv(path: &Path, topic: &str) -> Result<String, LogError> {
+    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
+    csv_of(path, &bytes, topic)
+}
+
+/// [`csv`] of a log's bytes (`path` names it in errors).
+pub fn csv_of(path: &Path, bytes: &[u8], topic: &str) -> Result<String, LogError> {
     let mut rows: Vec<Value> = Vec::new();
     let mut parse_error = None;
-    messages(path, |m| {
+    messages_of(path, bytes, |m| {
         if m.channel.topic == topic {
             match serde_json::from_slice::<Value>(&m.data) {
                 Ok(v) => rows.push(v),
@@ -443,5 +474,26 @@ mod tests {
         let partial = info(&cut).unwrap();
         assert!(partial.truncated);
         assert!(partial.topics.values().map(|t| t.count).sum::<u64>() < 200);
+        // A record inside the first chunk claiming to run past the chunk's end: mcap 0.26's
+        // reader overflows on it (a panic in a debug build); the log is refused by name.
+        let mut broken = bytes.clone();
+        let mut chunk = mcap::MAGIC.len();
+        while broken[chunk] != 0x06 {
+            let len = u64::from_le_bytes(broken[chunk + 1..chunk + 9].try_into().unwrap());
+            chunk += 9 + len as usize;
+        }
+        // opcode, length, start, end, uncompressed size, crc, compression "" , records length.
+        let records = chunk + 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8;
+        let in_chunk = u64::from_le_bytes(broken[records - 8..records].try_into().unwrap());
+        broken[records + 1..records + 9].copy_from_slice(&(in_chunk + 16).to_le_bytes());
+        let err = info_of(Path::new("broken.mcap"), &broken).err().map(|e| e.to_string());
+        if cfg!(debug_assertions) {
+            assert_eq!(
+                err.as_deref(),
+                Some(
+                    "broken.mcap: a corrupt record after 0 messages: its lengths do not fit the file (a damaged log, not one cut short)"
+                )
+            );
+        }
     }
 }

@@ -4,9 +4,25 @@ use std::path::Path;
 
 use crate::print_out;
 
+/// Runs `f` with panics kept off the terminal: the logger turns a panic inside the MCAP reader
+/// (a corrupt record) into an error of its own, which is what the user should read.
+fn quietly<T>(f: impl FnOnce() -> T) -> T {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let out = f();
+    std::panic::set_hook(hook);
+    out
+}
+
+/// A name read from a file, printable: control characters (a terminal's escape sequences) shown
+/// as `?`.
+fn printable(name: &str) -> String {
+    name.chars().map(|c| if c.is_control() { '?' } else { c }).collect()
+}
+
 /// Topics, message counts, rates and duration of a log.
 pub(crate) fn info(path: &Path) -> Result<(), String> {
-    let info = ferroclimb_logger::info(path).map_err(|e| e.to_string())?;
+    let info = quietly(|| ferroclimb_logger::info(path)).map_err(|e| e.to_string())?;
     println!(
         "{}{}",
         path.display(),
@@ -28,6 +44,7 @@ pub(crate) fn info(path: &Path) -> Result<(), String> {
             0 => String::new(),
             n => format!("  (log time went backwards {n} times)"),
         };
+        let topic = printable(topic);
         println!("  {topic:<10} {:>8} messages  {rate:>10.1} Hz{backwards}", t.count);
         first = first.min(t.span_ns.0);
         last = last.max(t.span_ns.1);
@@ -40,7 +57,7 @@ pub(crate) fn info(path: &Path) -> Result<(), String> {
 
 /// One topic of a log as CSV on stdout.
 pub(crate) fn csv(path: &Path, topic: &str) -> Result<(), String> {
-    ferroclimb_logger::csv(path, topic)
+    quietly(|| ferroclimb_logger::csv(path, topic))
         .map_err(|e| e.to_string())
         .and_then(|t| print_out(&t))
 }
