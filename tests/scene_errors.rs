@@ -554,3 +554,27 @@ fn a_safe_state_budget_under_three_ticks_is_refused_in_the_drive_file() {
         )
     );
 }
+
+#[test]
+fn a_restart_policy_is_for_a_wall_clock_controller_only() {
+    let (err, _) = deployment_error_of(
+        "restart-lockstep",
+        "Deployment(processes: [Process(name: \"sim\", plugins: [Backend]), Process(name: \"ctrl\", plugins: [Controller], restart: OnFailure(max: 2, backoff_ms: 100))])",
+    );
+    assert!(
+        err.ends_with(
+            "deployment.processes: `ctrl` restarts OnFailure in a Lockstep deployment; expected Never (a lockstep run cannot take a new process mid-run), or clock: WallClock"
+        ),
+        "{err}"
+    );
+    let (err, _) = deployment_error_of(
+        "restart-backend",
+        "Deployment(clock: WallClock, processes: [Process(name: \"sim\", plugins: [Backend], restart: OnFailure(max: 2, backoff_ms: 100)), Process(name: \"ctrl\", plugins: [Controller])])",
+    );
+    assert!(
+        err.ends_with(
+            "deployment.processes: `sim` runs the Backend and restarts OnFailure; expected Never (a new backend would start the run's clock again from tick 0): only a controller process restarts"
+        ),
+        "{err}"
+    );
+}

@@ -14,14 +14,16 @@ pub fn state_json(s: &RobotState) -> Value {
     json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "pose": s.pose, "wheel_speed": s.wheel_speed,
            "lift_leg_extension": s.lift_leg_extension, "magnet_gap": s.magnet_gap, "joint_q": s.joint_q,
            "joint_dq": s.joint_dq, "imu": s.imu, "imu_valid": s.imu_valid, "magnet_pull": s.magnet_pull,
-           "lidar_range": s.lidar_range, "lidar_valid": s.lidar_valid})
+           "lidar_range": s.lidar_range, "lidar_valid": s.lidar_valid,
+           // -1: no command applied (`NONE_APPLIED`).
+           "applied": if s.applied == crate::messages::NONE_APPLIED { -1 } else { s.applied as i64 }})
 }
 
 /// The message as JSON, as the log writes it.
 pub fn command_json(c: &ActuatorCommand) -> Value {
     json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "wheel_speed": c.wheel_speed, "lift_leg_target": c.lift_leg_target,
            "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_mask": c.joint_hold_mask,
-           "magnets_released": c.magnets_released})
+           "magnets_released": c.magnets_released, "sent": c.sent})
 }
 
 /// The message as JSON, as the log writes it.
@@ -84,7 +86,7 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
                     "imu",
                     "magnet_pull",
                 ],
-                &["seq", "stamp_ns", "imu_valid", "lidar_range", "lidar_valid"],
+                &["seq", "stamp_ns", "imu_valid", "lidar_range", "lidar_valid", "applied"],
                 &[],
             ),
         ),
@@ -94,7 +96,7 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
             schema(
                 "ActuatorCommand",
                 &["wheel_speed", "lift_leg_target", "joint_torque", "joint_hold_q"],
-                &["seq", "stamp_ns", "joint_hold_mask", "magnets_released"],
+                &["seq", "stamp_ns", "joint_hold_mask", "magnets_released", "sent"],
                 &[],
             ),
         ),

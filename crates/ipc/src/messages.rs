@@ -70,7 +70,15 @@ pub struct RobotState {
     pub imu_valid: u32,
     /// 1 if the lidar sees an obstacle within its range.
     pub lidar_valid: u32,
+    /// The command the backend applied in the tick before this one (that command's `seq`), or
+    /// [`NONE_APPLIED`]: none came in time, or the backend held the robot in its safe state.
+    /// What a log needs to replay a wall-clock run, and what shows that no command made before
+    /// a fault is applied after it.
+    pub applied: u64,
 }
+
+/// `RobotState::applied` when the backend applied no command.
+pub const NONE_APPLIED: u64 = u64::MAX;
 
 impl RobotState {
     /// State k with every reading zero, to be filled in.
@@ -89,6 +97,7 @@ impl RobotState {
             lidar_range: 0.0,
             imu_valid: 0,
             lidar_valid: 0,
+            applied: NONE_APPLIED,
         }
     }
 }
@@ -115,6 +124,9 @@ pub struct ActuatorCommand {
     /// Bit i set: magnet i (FL, FR, ML, MR, RL, RR) is released; clear: engaged (the zero
     /// command engages every magnet).
     pub magnets_released: u32,
+    /// Commands its publisher sent before this one. `seq` skips when a controller on the wall
+    /// clock skips a state; this does not, so a gap in a log is a command the log lost.
+    pub sent: u64,
 }
 
 impl ActuatorCommand {
@@ -129,6 +141,7 @@ impl ActuatorCommand {
             joint_hold_q: [0.0; 5],
             joint_hold_mask: 0,
             magnets_released: 0,
+            sent: 0,
         }
     }
 }
@@ -146,7 +159,8 @@ pub mod mode {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("ferroclimb::Status")]
 pub struct Status {
-    /// Sequence number.
+    /// Statuses this process sent before this one (consecutive: a gap in a log is a lost
+    /// status).
     pub seq: u64,
     /// Time stamp, ns.
     pub stamp_ns: u64,
@@ -245,7 +259,8 @@ pub mod operator {
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("ferroclimb::Heartbeat")]
 pub struct Heartbeat {
-    /// Sequence number.
+    /// Heartbeats this process sent before this one (consecutive: a gap in a log is a lost
+    /// heartbeat).
     pub seq: u64,
     /// Time stamp, ns: the deployment's clock (the control tick's time, t = k·dt), like every
     /// per-tick message, so one log's channels share one time base.
@@ -301,9 +316,9 @@ mod tests {
         assert_eq!(std::mem::size_of::<Text>(), 128);
         assert_eq!(
             std::mem::size_of::<RobotState>(),
-            8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6 + 6 + 1) + 8
+            8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6 + 6 + 1) + 8 + 8
         );
-        assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8);
+        assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8 + 8);
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);
         assert_eq!(std::mem::size_of::<Heartbeat>(), 8 * (3 + 1 + 4 + 4 + 1) + 128);
         assert_eq!(std::mem::size_of::<Reset>(), 8 + 8 + 128);

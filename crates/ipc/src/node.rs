@@ -115,6 +115,59 @@ pub fn publisher<T: Debug + ZeroCopySend + 'static>(
     })
 }
 
+/// The event service that wakes the subscribers of `topic`: `<topic's service>.wake`. On the
+/// wall clock a waiting process sleeps on it instead of polling (each poll of a sleeping
+/// real-time thread is a context switch, tens of µs of CPU in a VM); iceoryx2 0.10 can lose a
+/// wake-up, so every wait on it is bounded and the subscriber is read after each.
+fn wake_service(
+    node: &Node<ipc::Service>,
+    topics: &TopicSet,
+    topic: &Topic,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    let name = format!("{}.wake", topics.service_name(topic));
+    let err = |e: &dyn Debug| IpcError::Service {
+        service: name.clone(),
+        message: format!("{e:?}"),
+    };
+    let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
+    node.service_builder(&service_name)
+        .event()
+        .max_notifiers(topic.max_publishers.max(2))
+        .max_listeners(topic.max_subscribers)
+        .open_or_create()
+        .map_err(|e| err(&e))
+}
+
+/// What the publisher of `topic` rings after each sample (see [`wake_service`]).
+pub fn notifier(
+    node: &Node<ipc::Service>,
+    topics: &TopicSet,
+    topic: &Topic,
+) -> Result<iceoryx2::port::notifier::Notifier<ipc::Service>, IpcError> {
+    wake_service(node, topics, topic)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| IpcError::Service {
+            service: format!("{}.wake", topics.service_name(topic)),
+            message: format!("{e:?}"),
+        })
+}
+
+/// What a subscriber of `topic` sleeps on (see [`wake_service`]).
+pub fn listener(
+    node: &Node<ipc::Service>,
+    topics: &TopicSet,
+    topic: &Topic,
+) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, IpcError> {
+    wake_service(node, topics, topic)?
+        .listener_builder()
+        .create()
+        .map_err(|e| IpcError::Service {
+            service: format!("{}.wake", topics.service_name(topic)),
+            message: format!("{e:?}"),
+        })
+}
+
 /// The services in shared memory under `prefix` (`ferroclimb/<prefix>/...`), sorted: empty
 /// for a deployment that has not started.
 pub fn services_under(prefix: &str) -> Result<Vec<String>, IpcError> {
@@ -180,6 +233,26 @@ mod tests {
             wheel_speed: [seq as f64; 6],
             ..RobotState::zeroed(seq, seq * 1_000_000)
         }
+    }
+
+    #[test]
+    fn a_wake_up_ends_a_wait_early_and_a_wait_without_one_is_bounded() {
+        let topics = TopicSet::unique("wake");
+        let node = open_node("ferroclimb-test").unwrap();
+        let listener = listener(&node, &topics, &STATE).unwrap();
+        let notifier = notifier(&node, &topics, &STATE).unwrap();
+        let t = std::time::Instant::now();
+        listener
+            .timed_wait(|_| {}, std::time::Duration::from_millis(50))
+            .unwrap();
+        assert!(
+            t.elapsed() >= std::time::Duration::from_millis(50),
+            "no wake-up: the bound"
+        );
+        notifier.notify().unwrap();
+        let t = std::time::Instant::now();
+        let woken = listener.timed_wait(|_| {}, std::time::Duration::from_secs(5)).unwrap();
+        assert!(woken >= 1 && t.elapsed() < std::time::Duration::from_secs(1));
     }
 
     #[test]

@@ -13,7 +13,10 @@
 //! histogram; it must not decide policy for a process (the scene's deployment section does,
 //! and each process applies its own settings at start).
 
+pub mod sleep;
 pub mod timing;
+
+pub use sleep::sleep_until;
 
 /// The real-time priority these threads use by default: low among real-time priorities (1–99),
 /// so anything the operator runs at a higher one still comes first.

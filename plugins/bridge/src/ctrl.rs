@@ -15,7 +15,7 @@ use ferroclimb_core::{
 use ferroclimb_ipc::{
     ActuatorCommand, IpcError, OperatorCommand, Reset, RobotState, Status, Telemetry, TopicSet,
     messages::{mode, operator, telemetry},
-    node::{open_node, publisher, subscriber},
+    node::{listener, notifier, open_node, publisher, subscriber},
     topics::{COMMAND, OPERATOR, RESET, STATE, STATUS, TELEMETRY},
 };
 use iceoryx2::{
@@ -26,13 +26,15 @@ use iceoryx2::{
 use crate::{
     LinkClock, LinkSettings, LinkTiming, stamp_ns,
     status::StatusPort,
-    wait::{await_newest, await_seq, received, reset_requested},
+    wait::{Wakes, await_newest, await_seq, received, reset_requested},
 };
 
 /// The controller's end of the link.
 pub(crate) struct CtrlLink {
     state: Subscriber<ipc::Service, RobotState, ()>,
     command: Publisher<ipc::Service, ActuatorCommand, ()>,
+    /// Commands published so far (`ActuatorCommand::sent`).
+    sent: u64,
     reset: Subscriber<ipc::Service, Reset, ()>,
     operator: Subscriber<ipc::Service, OperatorCommand, ()>,
     telemetry: Publisher<ipc::Service, Telemetry, ()>,
@@ -40,6 +42,8 @@ pub(crate) struct CtrlLink {
     /// Every process's status: a peer in its safe state holds the robot, so the controller
     /// freezes too (no wind-up of d̂ or the path against a robot that does not move).
     peers: Subscriber<ipc::Service, Status, ()>,
+    /// Wall clock: the command's wake-up for the backend, and the state's for this process.
+    wakes: Option<Wakes>,
     process: String,
     timeout: Duration,
     clock: LinkClock,
@@ -55,9 +59,18 @@ pub(crate) fn ctrl_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Ct
     let telemetry = publisher::<Telemetry>(&node, topics, &TELEMETRY)?;
     let status = StatusPort::open(&node, topics, &settings.process)?;
     let peers = subscriber::<Status>(&node, topics, &STATUS)?;
+    let wakes = match settings.clock {
+        LinkClock::WallClock { .. } => Some(Wakes {
+            ring: notifier(&node, topics, &COMMAND)?,
+            wait: listener(&node, topics, &STATE)?,
+        }),
+        LinkClock::Lockstep => None,
+    };
     Ok(CtrlLink {
+        wakes,
         state,
         command,
+        sent: 0,
         reset,
         operator,
         telemetry,
@@ -140,6 +153,7 @@ pub(crate) fn apply_state(
             |s: &RobotState| s.seq,
             (k, k),
             Instant::now() + link.timeout,
+            link.wakes.as_ref().map(|w| &w.wait),
             || {},
         ),
     };
@@ -198,7 +212,7 @@ type TelemetryInputs<'w, 's> = (
 /// World (controller): this tick's set-points, after the safe-state guard, as command k, and
 /// the platform controller's telemetry.
 pub(crate) fn publish_command(
-    link: NonSend<CtrlLink>,
+    mut link: NonSendMut<CtrlLink>,
     (wheels, legs, joints, magnets): SetPointQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
@@ -240,6 +254,7 @@ pub(crate) fn publish_command(
         }
     }
     let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(&clock));
+    c.sent = link.sent;
     for (w, cmd) in &wheels {
         c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;
     }
@@ -269,6 +284,11 @@ pub(crate) fn publish_command(
             },
             &clock,
         );
+    } else {
+        link.sent += 1;
+        if let Some(w) = &link.wakes {
+            let _ = w.ring.notify();
+        }
     }
     timing.end(clock.dt);
 }

@@ -13,7 +13,7 @@ use ferroclimb_core::{
 };
 use ferroclimb_ipc::{
     ActuatorCommand, IpcError, Reset, RobotState, TopicSet,
-    node::{open_node, publisher, subscriber},
+    node::{listener, notifier, open_node, publisher, subscriber},
     topics::{COMMAND, LOG_WINDOW, RESET, STATE},
 };
 use iceoryx2::{
@@ -26,7 +26,7 @@ use crate::{
     log_gate::LogGate,
     stamp_ns,
     status::StatusPort,
-    wait::{await_newest, await_seq, received, reset_requested, sleep_until},
+    wait::{Wakes, await_newest, await_seq, received, reset_requested, sleep_until},
 };
 
 /// The simulator's end of the link.
@@ -53,6 +53,10 @@ pub(crate) struct SimLink {
     round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
     /// Lockstep with a logger: the logger's progress, which state k waits for.
     log_gate: Option<LogGate>,
+    /// Wall clock: the state's wake-up for the controller, and the command's for this process.
+    wakes: Option<Wakes>,
+    /// The command applied in the last tick (`RobotState::applied`).
+    applied: u64,
     // Kept last so the ports drop first.
     _node: Node<ipc::Service>,
 }
@@ -73,6 +77,13 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         LinkClock::Lockstep if settings.wait_for_logger => Some(LogGate::open(&node, topics)?),
         _ => None,
     };
+    let wakes = match settings.clock {
+        LinkClock::WallClock { .. } => Some(Wakes {
+            ring: notifier(&node, topics, &STATE)?,
+            wait: listener(&node, topics, &COMMAND)?,
+        }),
+        LinkClock::Lockstep => None,
+    };
     Ok(SimLink {
         state,
         command,
@@ -87,6 +98,8 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         unanswered_since: None,
         round_trips,
         log_gate,
+        wakes,
+        applied: ferroclimb_ipc::messages::NONE_APPLIED,
         _node: node,
     })
 }
@@ -133,6 +146,7 @@ pub(crate) fn publish_state(
     // readings.
     timing.end(clock.dt);
     let mut s = RobotState::zeroed(clock.tick, stamp_ns(&clock));
+    s.applied = link.applied;
     if let Ok(p) = poses.single() {
         s.pose = p.0.into();
     }
@@ -183,6 +197,9 @@ pub(crate) fn publish_state(
             },
             &clock,
         );
+    } else if let Some(w) = &link.wakes {
+        // A lost ring costs the controller one bounded wait, never the state.
+        let _ = w.ring.notify();
     }
 }
 
@@ -202,7 +219,9 @@ pub(crate) fn apply_command(
     safety: Res<Safety>,
     mut timing: ResMut<LinkTiming>,
 ) {
-    if let Some(c) = take_command(&mut link, &clock, &safety) {
+    let taken = take_command(&mut link, &clock, &safety);
+    link.applied = taken.map_or(ferroclimb_ipc::messages::NONE_APPLIED, |c| c.seq);
+    if let Some(c) = taken {
         timing.start();
         if let Some((_, times, sent)) = &mut link.round_trips {
             times.push(sent.elapsed().as_nanos() as u64);
@@ -246,7 +265,8 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
                 .flatten()
                 .max()
                 .map_or(0, |s| s + 1);
-            let got = await_newest(&link.command, |c: &ActuatorCommand| c.seq, (min, k), due, also);
+            let wake = link.wakes.as_ref().map(|w| &w.wait);
+            let got = await_newest(&link.command, |c: &ActuatorCommand| c.seq, (min, k), due, wake, also);
             if link.t0.is_none() {
                 // The clock starts with the first command (or when the controller is late).
                 link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));

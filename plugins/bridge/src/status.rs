@@ -24,6 +24,7 @@ pub(crate) struct StatusPort {
     process: String,
     sent: Option<bool>,
     seq: u64,
+    beats: u64,
     started: Instant,
 }
 
@@ -38,6 +39,7 @@ impl StatusPort {
             process: process.to_string(),
             sent: None,
             seq: 0,
+            beats: 0,
             started: Instant::now(),
         })
     }
@@ -49,7 +51,7 @@ impl StatusPort {
                 [s.p50, s.p99, s.p999, s.max]
             };
             let beat = Heartbeat {
-                seq: clock.tick / HEARTBEAT_TICKS,
+                seq: self.beats,
                 stamp_ns: stamp_ns(clock),
                 // Liveness on the wall clock (monotonic since the process started).
                 uptime_ns: self.started.elapsed().as_nanos() as u64,
@@ -60,6 +62,7 @@ impl StatusPort {
                 process: Text::new(&self.process),
             };
             let _ = self.heartbeat.send_copy(beat);
+            self.beats += 1;
             // Status is sent on change only; this hands its last sample (the history) to
             // subscribers that joined since (`ferroclimb top`, `ferroclimb reset`).
             let _ = self.publisher.update_connections();

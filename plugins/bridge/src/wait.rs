@@ -7,14 +7,23 @@ use ferroclimb_core::{ControlClock, FaultCause, Safety};
 use ferroclimb_ipc::Reset;
 use iceoryx2::{port::subscriber::Subscriber, prelude::*};
 
+/// A process's wake-ups on the wall clock: the one it rings after publishing, the one it sleeps
+/// on while it waits for its peer.
+pub(crate) struct Wakes {
+    pub(crate) ring: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    pub(crate) wait: iceoryx2::port::listener::Listener<ipc::Service>,
+}
+
 /// Waits until `deadline` for samples with sequence number ≥ `min` and returns the newest of
-/// them, early once one ≥ `want` is in. Older samples are dropped. Between polls it calls
-/// `also`.
+/// them, early once one ≥ `want` is in. Older samples are dropped. Between polls it sleeps on
+/// `wake` (the publisher rings it after each sample), at most [`LOST_WAKE`] at a time, or
+/// without one for [`POLL`]; every few polls it calls `also`.
 pub fn await_newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
     sub: &Subscriber<ipc::Service, T, ()>,
     seq: impl Fn(&T) -> u64,
     (min, want): (u64, u64),
     deadline: Instant,
+    wake: Option<&iceoryx2::port::listener::Listener<ipc::Service>>,
     also: impl Fn(),
 ) -> Result<Option<T>, String> {
     let mut newest: Option<T> = None;
@@ -31,14 +40,36 @@ pub fn await_newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
             return Ok(newest);
         }
         polls += 1;
-        if polls < 200 {
-            std::thread::yield_now();
-        } else {
+        if polls.is_multiple_of(64) {
             also();
-            std::thread::sleep((deadline - now).min(Duration::from_micros(50)));
+        }
+        // Sleep between polls, never spin: this is the wall clock's wait, in real-time
+        // threads, where a busy wait gets every real-time thread of the core throttled (see
+        // `ferroclimb_realtime::sleep`). With a wake-up the sleep ends when the peer publishes;
+        // a lost one (iceoryx2 0.10) costs at most LOST_WAKE.
+        let left = deadline - now;
+        // Never a wait under a few µs on the listener: iceoryx2 0.10 sets the socket's receive
+        // timeout from it, and one that rounds to 0 µs blocks for ever (seen: a backend stuck
+        // in recvfrom once its controller was killed).
+        if !sleep_on(wake, LOST_WAKE.min(left)) {
+            std::thread::sleep(POLL.min(left));
         }
     }
 }
+
+/// The shortest wait on a wake-up (see `await_newest`).
+const MIN_WAKE_WAIT: Duration = Duration::from_micros(20);
+
+/// Sleeps on `wake` for `nap`; false if it did not (no wake-up, a nap too short to ask
+/// iceoryx2 for, an error), and the caller sleeps otherwise.
+fn sleep_on(wake: Option<&iceoryx2::port::listener::Listener<ipc::Service>>, nap: Duration) -> bool {
+    nap >= MIN_WAKE_WAIT && wake.is_some_and(|w| w.timed_wait(|_| {}, nap).is_ok())
+}
+
+/// The poll interval of a wait without a wake-up.
+pub const POLL: Duration = Duration::from_micros(50);
+/// The longest sleep on a wake-up: what a lost one costs.
+pub const LOST_WAKE: Duration = Duration::from_micros(250);
 
 /// The message a wait returned; without one, reports why (nothing within `timeout`: stale
 /// input on `topic`; a broken link) and returns `None`.
@@ -112,19 +143,38 @@ pub fn await_seq<T: Copy + std::fmt::Debug + ZeroCopySend>(
     }
 }
 
-/// Sleeps until `at`: the scheduler's sleep for most of it, then yields (sleep overshoots by
-/// tens of µs).
-pub(crate) fn sleep_until(at: Instant) {
-    loop {
-        let now = Instant::now();
-        if now >= at {
-            return;
-        }
-        let left = at - now;
-        if left > Duration::from_micros(200) {
-            std::thread::sleep(left - Duration::from_micros(150));
-        } else {
-            std::thread::yield_now();
-        }
+pub(crate) use ferroclimb_realtime::sleep_until;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferroclimb_ipc::{
+        RobotState, TopicSet,
+        node::{listener, open_node, subscriber},
+        topics::STATE,
+    };
+
+    #[test]
+    fn a_wait_that_ends_within_microseconds_returns_with_no_peer_to_wake_it() {
+        // In a thread, so a wait that never returns fails the test instead of hanging it.
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let topics = TopicSet::unique("short-wait");
+            let node = open_node("ferroclimb-test").unwrap();
+            let sub = subscriber::<RobotState>(&node, &topics, &STATE).unwrap();
+            let wake = listener(&node, &topics, &STATE).unwrap();
+            // What once blocked for ever: a nap under 1 µs, which iceoryx2 turns into a
+            // socket timeout of 0, "no timeout".
+            assert!(!sleep_on(Some(&wake), Duration::from_nanos(500)));
+            for us in [0u64, 1, 5, 19, 21, 300, 2000] {
+                let deadline = Instant::now() + Duration::from_micros(us);
+                let got = await_newest(&sub, |s: &RobotState| s.seq, (0, 0), deadline, Some(&wake), || {});
+                assert_eq!(got, Ok(None));
+                assert!(Instant::now() >= deadline);
+            }
+            tx.send(()).unwrap();
+        });
+        rx.recv_timeout(Duration::from_secs(10))
+            .expect("every wait returned at its deadline");
     }
 }

@@ -230,6 +230,8 @@ fn a_logger_that_falls_behind_holds_the_lockstep_and_its_log_loses_nothing() {
     let info = ferroclimb(&["log", "info", out.join("new.mcap").to_str().unwrap()]);
     let text = String::from_utf8_lossy(&info.stdout);
     assert!(info.status.success() && !text.contains("backwards"), "{text}");
+    // No gap in any publisher's numbers either (state, command, every status and heartbeat).
+    assert!(!text.contains("lost"), "{text}");
     let beats = text.lines().find(|l| l.trim_start().starts_with("heartbeat")).unwrap();
     let hz: f64 = beats.split_whitespace().nth(3).unwrap().parse().unwrap();
     assert!((19.0..21.0).contains(&hz), "{beats}");
@@ -682,12 +684,20 @@ fn a_refused_real_time_setting_is_reported_or_fails_its_process_by_name() {
             "{timing}"
         );
     }
-    // metrics.json stays what `run` writes: no timing in it.
-    assert!(
-        !std::fs::read_to_string(out.join("metrics.json"))
-            .unwrap()
-            .contains("p99_us")
+    // metrics.json has no timing in it; on the wall clock it says what the log recorded and
+    // lost: every one of the run's 1000 states is one or the other.
+    let metrics = std::fs::read_to_string(out.join("metrics.json")).unwrap();
+    assert!(!metrics.contains("p99_us"));
+    let metrics: serde_json::Value = serde_json::from_str(&metrics).unwrap();
+    let log = &metrics["log"]["new"];
+    let (recorded, lost) = (&log["recorded"], &log["lost"]);
+    assert!(lost.is_object(), "{log}");
+    assert_eq!(
+        recorded["state"].as_u64().unwrap() + lost["state"].as_u64().unwrap_or(0),
+        1000,
+        "{log}"
     );
+    assert!(recorded["command"].as_u64().unwrap() > 0, "{log}");
     // `refused: Fail`: the process stops with the setting named, and the launch fails.
     let out = temp("rt-fail");
     let scene = wall_clock_scene(
@@ -731,4 +741,86 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     assert!((30..200).contains(&waited), "{fault}");
+}
+
+/// The pids of the processes whose command line contains `pattern`.
+fn pids_of(pattern: &str) -> Vec<String> {
+    let o = Command::new("pgrep").args(["-f", pattern]).output().unwrap();
+    String::from_utf8_lossy(&o.stdout)
+        .split_whitespace()
+        .map(String::from)
+        .collect()
+}
+
+/// Polls `what` every 20 ms until it gives `Some`, for at most `secs`.
+fn within<T>(secs: u64, what: &str, f: impl Fn() -> Option<T>) -> T {
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(start.elapsed().as_secs() < secs, "{what} within {secs} s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_controller_that_dies_is_restarted_and_drives_again_after_a_reset() {
+    let out = temp("restart");
+    let scene = wall_clock_scene(
+        &out,
+        "Process(name: \"ctrl\", plugins: [Controller], env: {\"RUST_LOG\": \"warn\"})",
+        "Process(name: \"ctrl\", plugins: [Controller], env: {\"RUST_LOG\": \"warn\"}, restart: OnFailure(max: 2, backoff_ms: 100))",
+    );
+    // Long enough to kill, restart and reset within it on a loaded machine.
+    let text = std::fs::read_to_string(&scene)
+        .unwrap()
+        .replace("duration: 1.0", "duration: 8.0");
+    std::fs::write(&scene, text).unwrap();
+    let base = format!("test/{}/restart", std::process::id());
+    let launcher = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .args(["launch", &scene, "--prefix", &base, "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let ctrl = format!("process ctrl {scene} --run new --prefix {base}/new");
+    let first = within(20, "the controller starts", || pids_of(&ctrl).pop());
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    assert!(Command::new("kill").args(["-KILL", &first]).status().unwrap().success());
+    let second = within(20, "the controller is restarted", || {
+        pids_of(&ctrl).into_iter().find(|p| *p != first)
+    });
+    // The backend held the robot meanwhile (its watchdog); it drives again only after a reset.
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    within(10, "a reset is heard", || {
+        ferroclimb(&["reset", "--prefix", &format!("{base}/new")])
+            .status
+            .success()
+            .then_some(())
+    });
+    let o = launcher.wait_with_output().unwrap();
+    let _ = std::fs::remove_file(&scene);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        said.contains("note: run `new`: process `ctrl` was restarted 1 time (after signal: 9 (SIGKILL) at "),
+        "{said}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        pids_of(&second).is_empty() || pids_of(&ctrl).is_empty(),
+        "no controller is left"
+    );
+    // The log has the reset; the held robot's commands were still, and the restarted
+    // controller's last commands, after the reset, turn the wheels again.
+    let log = out.join("new.mcap");
+    assert!(!rows(&log, "reset").is_empty(), "the reset is in the log");
+    let commands = rows(&log, "command");
+    assert!(commands.iter().any(|r| !wheels_turn(r)), "the hold");
+    let last = &commands[commands.len().saturating_sub(50)..];
+    assert!(
+        !last.is_empty() && last.iter().all(wheels_turn),
+        "the wheels turn at the end"
+    );
 }

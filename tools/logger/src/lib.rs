@@ -44,6 +44,10 @@ fn file_err(path: &Path, e: impl std::fmt::Display) -> LogError {
     }
 }
 
+/// The log's own channel of lost messages: `{"topic", "publisher", "lost", "before"}` — `lost`
+/// messages of `publisher` on `topic` were not recorded before its number `before`.
+pub const LOSS: &str = "loss";
+
 /// When the logger stops.
 #[derive(Clone, Copy, Debug)]
 pub struct StopRule {
@@ -53,10 +57,44 @@ pub struct StopRule {
     pub idle: Duration,
 }
 
-/// Messages recorded per topic.
+/// Messages per topic.
 pub type Counts = BTreeMap<String, u64>;
 
+/// What a log recorded, and what its publishers sent that it does not have.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Recorded {
+    /// Messages written, per topic.
+    pub counts: Counts,
+    /// Messages lost, per topic (gaps in each publisher's counter: `state` and `command`, and
+    /// every process's `status` and `heartbeat`).
+    pub lost: Counts,
+}
+
+/// Finds lost messages: each publisher numbers what it sends one by one (a state's tick, a
+/// command's `sent`, a process's status and heartbeat `seq`), so a gap in what arrives is what
+/// the log lost — on the wall clock a subscriber's buffer overflows rather than holding the
+/// run. A number below the last one is a restarted publisher: counted afresh, nothing lost.
+#[derive(Debug, Default)]
+struct Gaps {
+    last: BTreeMap<(&'static str, String), u64>,
+}
+
+impl Gaps {
+    /// The messages lost before number `n` of `publisher` on `topic`.
+    fn see(&mut self, topic: &'static str, publisher: &str, n: u64) -> u64 {
+        let key = (topic, publisher.to_string());
+        let lost = match self.last.get(&key) {
+            None => n,
+            Some(&last) if n > last => n - last - 1,
+            Some(_) => 0,
+        };
+        self.last.insert(key, n);
+        lost
+    }
+}
+
 struct Channels {
+    loss: u16,
     state: u16,
     command: u16,
     status: u16,
@@ -67,6 +105,14 @@ struct Channels {
 }
 
 fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Channels, LogError> {
+    // Where the log says what it lost: one message per gap.
+    let loss_schema = ferroclimb_ipc::json::schema("Loss", &[], &["lost", "before"], &["topic", "publisher"]);
+    let loss_id = w
+        .add_schema("ferroclimb::Loss", "jsonschema", &loss_schema)
+        .map_err(|e| file_err(path, e))?;
+    let loss = w
+        .add_channel(loss_id, LOSS, "json", &BTreeMap::new())
+        .map_err(|e| file_err(path, e))?;
     let mut ids = Vec::new();
     for (name, topic, schema_data) in schemas() {
         let id = w
@@ -78,6 +124,7 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
         );
     }
     Ok(Channels {
+        loss,
         state: ids[0],
         command: ids[1],
         status: ids[2],
@@ -150,7 +197,7 @@ pub fn echo(
 }
 
 /// Subscribes to every topic of `topics`, calls `ready`, and records to `path` until `stop`.
-pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce()) -> Result<Counts, LogError> {
+pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce()) -> Result<Recorded, LogError> {
     let node = open_node("ferroclimb-log")?;
     let state = subscriber::<RobotState>(&node, topics, &STATE)?;
     let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
@@ -193,6 +240,16 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         w.write_to_known_channel(&header, v.to_string().as_bytes())
             .map_err(|e| file_err(path, e))
     };
+    let mut gaps = Gaps::default();
+    let mut lost = Counts::new();
+    // A gap: counted, and written to the log where it happened.
+    let mut gap = |topic: &'static str, publisher: &str, n: u64| {
+        let missing = gaps.see(topic, publisher, n);
+        (missing > 0).then(|| {
+            *lost.entry(topic.to_string()).or_default() += missing;
+            serde_json::json!({"topic": topic, "publisher": publisher, "lost": missing, "before": n})
+        })
+    };
     let (mut last_message, mut seen_any, mut done) = (Instant::now(), false, false);
     let mut last_stamp = 0u64;
     // After the last command, one more pass over every topic: a state published just before
@@ -204,20 +261,32 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         while let Some(s) = state.receive().map_err(|e| recv(&e))? {
             last_stamp = s.stamp_ns;
             recorded.state_next = recorded.state_next.max(s.seq + 1);
+            if let Some(v) = gap(STATE.name, "", s.seq) {
+                put(&mut w, ch.loss, s.stamp_ns, v)?;
+            }
             put(&mut w, ch.state, s.stamp_ns, state_json(&s))?;
             got = true;
         }
         while let Some(c) = command.receive().map_err(|e| recv(&e))? {
+            if let Some(v) = gap(COMMAND.name, "", c.sent) {
+                put(&mut w, ch.loss, c.stamp_ns, v)?;
+            }
             put(&mut w, ch.command, c.stamp_ns, command_json(&c))?;
             recorded.command_next = recorded.command_next.max(c.seq + 1);
             done |= c.seq >= stop.last_tick;
             got = true;
         }
         while let Some(s) = status.receive().map_err(|e| recv(&e))? {
+            if let Some(v) = gap(STATUS.name, s.process.as_str(), s.seq) {
+                put(&mut w, ch.loss, s.stamp_ns, v)?;
+            }
             put(&mut w, ch.status, s.stamp_ns, status_json(&s))?;
             got = true;
         }
         while let Some(h) = heartbeat.receive().map_err(|e| recv(&e))? {
+            if let Some(v) = gap(HEARTBEAT.name, h.process.as_str(), h.seq) {
+                put(&mut w, ch.loss, h.stamp_ns, v)?;
+            }
             put(&mut w, ch.heartbeat, h.stamp_ns, heartbeat_json(&h))?;
             got = true;
         }
@@ -266,10 +335,11 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
         (ch.telemetry, ferroclimb_ipc::topics::TELEMETRY.name),
         (ch.operator, ferroclimb_ipc::topics::OPERATOR.name),
     ];
-    Ok(names
+    let counts = names
         .iter()
         .map(|(id, name)| (name.to_string(), u64::from(counts.get(id).map_or(0, |c| c.0))))
-        .collect())
+        .collect();
+    Ok(Recorded { counts, lost })
 }
 
 /// What `ferroclimb log info` reports for one topic.
@@ -293,6 +363,8 @@ pub struct LogInfo {
     pub topics: BTreeMap<String, TopicInfo>,
     /// True if the file ends before its summary (the logger did not finish it).
     pub truncated: bool,
+    /// Messages the log says it lost, per topic (its `loss` channel).
+    pub lost: Counts,
 }
 
 /// Reads every message that can be read from a log's bytes (`path` names it in errors); a file
@@ -344,7 +416,14 @@ pub fn info(path: &Path) -> Result<LogInfo, LogError> {
 /// [`info`] of a log's bytes (`path` names it in errors).
 pub fn info_of(path: &Path, bytes: &[u8]) -> Result<LogInfo, LogError> {
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
+    let mut lost = Counts::new();
     let truncated = messages_of(path, bytes, |m| {
+        if m.channel.topic == LOSS
+            && let Ok(v) = serde_json::from_slice::<Value>(&m.data)
+            && let (Some(topic), Some(n)) = (v["topic"].as_str(), v["lost"].as_u64())
+        {
+            *lost.entry(topic.to_string()).or_default() += n;
+        }
         let t = topics.entry(m.channel.topic.clone()).or_insert(TopicInfo {
             count: 0,
             span_ns: (m.log_time, m.log_time),
@@ -356,7 +435,11 @@ pub fn info_of(path: &Path, bytes: &[u8]) -> Result<LogInfo, LogError> {
         t.last_ns = m.log_time;
         t.span_ns = (t.span_ns.0.min(m.log_time), t.span_ns.1.max(m.log_time));
     })?;
-    Ok(LogInfo { topics, truncated })
+    Ok(LogInfo {
+        topics,
+        truncated,
+        lost,
+    })
 }
 
 /// One topic of a log as CSV: a header of the message's fields (arrays flattened as
@@ -425,8 +508,50 @@ mod tests {
         ActuatorCommand {
             wheel_speed: [1.5; 6],
             joint_hold_mask: 0b11111,
+            sent: seq,
             ..ActuatorCommand::zeroed(seq, seq * 1_000_000)
         }
+    }
+
+    #[test]
+    fn gaps_in_a_publishers_numbers_are_counted_and_logged_as_lost() {
+        let topics = TopicSet::unique("logger-gaps");
+        let path = std::env::temp_dir().join(format!("ferroclimb-log-gaps-{}.mcap", std::process::id()));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (t, p) = (topics.clone(), path.clone());
+        let logger = std::thread::spawn(move || {
+            let stop = StopRule {
+                last_tick: 99,
+                idle: Duration::from_secs(5),
+            };
+            record(&t, &p, stop, || tx.send(()).unwrap())
+        });
+        rx.recv().unwrap();
+        let node = open_node("ferroclimb-test").unwrap();
+        let (sp, cp) = (
+            publisher::<RobotState>(&node, &topics, &STATE).unwrap(),
+            publisher::<ActuatorCommand>(&node, &topics, &COMMAND).unwrap(),
+        );
+        // States 40..=49 never reach the log (as if its buffer had overflowed); the controller
+        // skipped states 60..=69 (its commands' seq skips, their `sent` does not: no loss).
+        for k in (0..100).filter(|k| !(40..50).contains(k)) {
+            sp.send_copy(state(k)).unwrap();
+        }
+        for (sent, k) in (0..100).filter(|k| !(60..70).contains(k)).enumerate() {
+            cp.send_copy(ActuatorCommand {
+                sent: sent as u64,
+                ..command(k)
+            })
+            .unwrap();
+        }
+        let recorded = logger.join().unwrap().unwrap();
+        assert_eq!(recorded.counts["state"], 90);
+        assert_eq!(recorded.lost, [("state".to_string(), 10)].into());
+        let summary = info(&path).unwrap();
+        assert_eq!(summary.lost, [("state".to_string(), 10)].into());
+        assert_eq!(summary.topics[LOSS].count, 1);
+        let loss = csv(&path, LOSS).unwrap();
+        assert_eq!(loss, "before,lost,publisher,topic\n50,10,\"\",\"state\"\n");
     }
 
     #[test]
@@ -457,9 +582,12 @@ mod tests {
             sp.send_copy(state(k)).unwrap();
             cp.send_copy(command(k)).unwrap();
         }
-        let counts = logger.join().unwrap().unwrap();
+        let recorded = logger.join().unwrap().unwrap();
+        let counts = &recorded.counts;
         assert_eq!(counts["state"], 100);
         assert_eq!(counts["command"], 100);
+        // Command k was the publisher's k-th (`sent` = seq here): nothing lost.
+        assert!(recorded.lost.is_empty(), "{:?}", recorded.lost);
         let summary = info(&path).unwrap();
         assert!(!summary.truncated);
         assert_eq!(summary.topics["state"].count, 100);

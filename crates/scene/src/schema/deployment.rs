@@ -83,6 +83,28 @@ pub struct ProcessSpec {
     /// [`Realtime::wall_clock_default`], best effort; otherwise nothing changes.
     #[serde(default)]
     pub realtime: Option<Realtime>,
+    /// What the launcher does when the process dies: `Never` (the default) or
+    /// `OnFailure(max: 3, backoff_ms: 200)`. Wall clock only, and for the controller only (a new
+    /// logger would start a new file, a new backend the run's clock).
+    #[serde(default)]
+    pub restart: Restart,
+}
+
+/// A process's restart policy.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Restart {
+    /// A dead process stays dead; on the wall clock the backend's watchdog holds the robot.
+    #[default]
+    Never,
+    /// Started again (same arguments) after `backoff_ms` when it exits with a failure or is
+    /// killed, at most `max` times per run. A restarted controller joins the running backend,
+    /// which stays in its safe state until an operator's reset and a fresh command.
+    OnFailure {
+        /// Restarts per run.
+        max: u32,
+        /// Wait before each restart, ms.
+        backoff_ms: u64,
+    },
 }
 
 /// A process's real-time settings.
@@ -187,6 +209,7 @@ fn default_processes() -> Vec<ProcessSpec> {
         plugins: vec![plugin],
         env: BTreeMap::new(),
         realtime: None,
+        restart: Restart::Never,
     };
     vec![
         p("log", PluginName::Logger),

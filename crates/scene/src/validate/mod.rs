@@ -214,6 +214,7 @@ pub fn scene(
         ));
     }
     deployment(&scene.deployment).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
+    restarts(scene).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
     Ok(())
 }
 
@@ -223,6 +224,54 @@ pub fn cnn_shape(s: &crate::schema::CnnShapeSpec) -> Result<(), String> {
         return Err(format!(
             "CNN shape {s:?}; expected every size >= 1 and conv1_width <= delays"
         ));
+    }
+    Ok(())
+}
+
+/// Restarts are for the wall clock (a lockstep run cannot take a new process mid-run and stay
+/// reproducible) and for the controller only (a new logger would start a new file, a new
+/// backend the run's clock).
+fn restarts(scene: &crate::Scene) -> Result<(), (Vec<&'static str>, String)> {
+    use crate::schema::{ClockName, PluginName, Restart};
+    let at = vec!["deployment", "processes"];
+    for p in &scene.deployment.processes {
+        let Restart::OnFailure { max, .. } = p.restart else {
+            continue;
+        };
+        if scene.clock() == ClockName::Lockstep {
+            return Err((
+                at,
+                format!(
+                    "processes: `{}` restarts OnFailure in a Lockstep deployment; expected Never (a lockstep run cannot take a new process mid-run), or clock: WallClock",
+                    p.name
+                ),
+            ));
+        }
+        if let Some(which) = [PluginName::Logger, PluginName::Backend]
+            .into_iter()
+            .find(|q| p.plugins.contains(q))
+        {
+            let why = match which {
+                PluginName::Logger => "a new logger would start a new file",
+                _ => "a new backend would start the run's clock again from tick 0",
+            };
+            return Err((
+                at,
+                format!(
+                    "processes: `{}` runs the {which:?} and restarts OnFailure; expected Never ({why}): only a controller process restarts",
+                    p.name
+                ),
+            ));
+        }
+        if max == 0 {
+            return Err((
+                at,
+                format!(
+                    "processes: `{}` restarts OnFailure(max: 0); expected 1 or more, or Never",
+                    p.name
+                ),
+            ));
+        }
     }
     Ok(())
 }

@@ -23,7 +23,7 @@ use ferroclimb::{
     ipc::TopicSet,
     plan,
     report::trace_file,
-    scene::schema::{ClockName, PluginName, Scene, WatchdogSpec},
+    scene::schema::{ClockName, PluginName, ProcessSpec, Restart, Scene, WatchdogSpec},
 };
 
 /// Exit code after Ctrl-C or SIGTERM (128 + SIGINT, as shells report it).
@@ -113,7 +113,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
             idle: link.timeout,
         };
         let path = dir.join(format!("{run}.mcap"));
-        ferroclimb_logger::record(&topics, &path, stop, || {
+        let recorded = ferroclimb_logger::record(&topics, &path, stop, || {
             use std::io::Write;
             // The launcher starts the other processes once the logger has subscribed.
             let mut out = std::io::stdout();
@@ -121,6 +121,12 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
             let _ = out.flush();
         })
         .map_err(|e| e.to_string())?;
+        if recorded.lost.values().any(|n| *n > 0) {
+            tracing::warn!(lost = ?recorded.lost, "the log lost messages");
+        }
+        let counts = serde_json::json!({"recorded": recorded.counts, "lost": recorded.lost});
+        std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| e.to_string())?;
+        std::fs::write(log_counts_path(&dir, run), counts.to_string()).map_err(|e| e.to_string())?;
         return Ok(false);
     }
     let role = match args.role {
@@ -244,6 +250,22 @@ fn realtime_path(out: &Path, run: &str, process: &str) -> PathBuf {
     runs_dir(out).join(format!("{run}.{process}.realtime"))
 }
 
+/// Adds `"log": {run: {"recorded": {...}, "lost": {...}}}` to a written `metrics.json`.
+fn add_log_counts(path: &Path, logs: serde_json::Map<String, serde_json::Value>) -> Result<(), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut metrics: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    if let Some(m) = metrics.as_object_mut() {
+        m.insert("log".into(), serde_json::Value::Object(logs));
+    }
+    let text = serde_json::to_string_pretty(&metrics).map_err(|e| e.to_string())?;
+    std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// What the logger of a run recorded and lost (JSON), for the launcher.
+fn log_counts_path(out: &Path, run: &str) -> PathBuf {
+    runs_dir(out).join(format!("{run}.log.json"))
+}
+
 fn runs_dir(out: &Path) -> PathBuf {
     out.join(".runs")
 }
@@ -263,6 +285,9 @@ struct Member {
     plugin: PluginName,
     child: Child,
     status: Option<ExitStatus>,
+    restart: Restart,
+    /// Restarts so far in this run, and what each one followed.
+    restarts: Vec<String>,
 }
 
 impl Member {
@@ -323,6 +348,8 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
     // Each process's tick timing, by run: `timing.json` (never the same twice, so not in
     // `metrics.json`, which a lockstep launch writes bit for bit as `run` does).
     let mut timing = std::collections::BTreeMap::new();
+    // What each run's logger recorded and lost.
+    let mut logs = serde_json::Map::new();
     for p in plan(&loaded.scene) {
         let prefix = match prefix {
             Some(base) => format!("{base}/{}", p.name),
@@ -337,11 +364,10 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
                 let _ = m.child.wait();
             }
         };
-        for spec in &order {
+        let command = |spec: &ProcessSpec| {
             let plugin = spec.plugins[0];
-            let role = role_of(plugin);
             let mut c = Command::new(&exe);
-            c.args(["process", role])
+            c.args(["process", role_of(plugin)])
                 .arg(path)
                 .args(["--run", &p.name, "--prefix", &prefix, "--name", &spec.name]);
             if let Some(ms) = timeout_ms {
@@ -352,7 +378,11 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
                 c.stdout(std::process::Stdio::piped());
             }
             c.envs(&spec.env);
-            let child = match c.spawn() {
+            c
+        };
+        for spec in &order {
+            let plugin = spec.plugins[0];
+            let child = match command(spec).spawn() {
                 Ok(child) => child,
                 Err(e) => {
                     kill_all(&mut members);
@@ -364,6 +394,8 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
                 plugin,
                 child,
                 status: None,
+                restart: spec.restart,
+                restarts: Vec::new(),
             };
             if plugin == PluginName::Logger
                 && let Err(e) = wait_ready(&mut m.child)
@@ -373,7 +405,23 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
             }
             members.push(m);
         }
-        supervise(&mut members, loaded.scene.clock(), timeout, &stop);
+        let respawn = |name: &str| {
+            let spec = order.iter().find(|s| s.name == name).ok_or("no such process")?;
+            command(spec).spawn().map_err(|e| e.to_string())
+        };
+        supervise(&mut members, loaded.scene.clock(), timeout, &stop, &respawn);
+        for m in &members {
+            if !m.restarts.is_empty() {
+                notes.push(format!(
+                    "run `{}`: process `{}` was restarted {} time{} (after {})",
+                    p.name,
+                    m.name,
+                    m.restarts.len(),
+                    if m.restarts.len() == 1 { "" } else { "s" },
+                    m.restarts.join(", ")
+                ));
+            }
+        }
         if stop.load(Ordering::SeqCst) {
             kill_all(&mut members);
             let names: Vec<_> = members.iter().map(|m| format!("`{}`", m.name)).collect();
@@ -396,6 +444,25 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
                     notes.push(format!("run `{}`: process `{}` runs without {r}", p.name, m.name));
                 }
             }
+        }
+        if let Ok(text) = std::fs::read_to_string(log_counts_path(&dir, &p.name))
+            && let Ok(counts) = serde_json::from_str::<serde_json::Value>(&text)
+        {
+            let lost: Vec<String> = counts["lost"]
+                .as_object()
+                .into_iter()
+                .flatten()
+                .filter(|(_, n)| n.as_u64().is_some_and(|n| n > 0))
+                .map(|(t, n)| format!("{t} {n}"))
+                .collect();
+            if !lost.is_empty() {
+                notes.push(format!(
+                    "run `{}`: the log lost messages ({}); its `loss` channel says where",
+                    p.name,
+                    lost.join(", ")
+                ));
+            }
+            logs.insert(p.name.clone(), counts);
         }
         for m in members.iter().filter(|m| m.plugin == PluginName::Backend) {
             if let Ok(fault) = std::fs::read_to_string(fault_path(&dir, &p.name, &m.name)) {
@@ -434,7 +501,14 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
         let json = serde_json::to_string_pretty(&timing).map_err(|e| e.to_string())?;
         std::fs::write(dir.join("timing.json"), json + "\n").map_err(|e| format!("cannot write timing.json: {e}"))?;
     }
-    let summary = crate::cmd::run::print_summary(crate::cmd::run::write(loaded, dir, traces)?);
+    let wall = loaded.scene.clock() == ClockName::WallClock;
+    let executed = crate::cmd::run::write(loaded, dir.clone(), traces)?;
+    // On the wall clock `metrics.json` says what each log recorded and lost; a lockstep launch
+    // leaves it as `run` writes it, bit for bit (its log loses nothing: the simulator waits).
+    if wall && !logs.is_empty() {
+        add_log_counts(&dir.join("metrics.json"), logs)?;
+    }
+    let summary = crate::cmd::run::print_summary(executed);
     if !notes.is_empty() {
         crate::print_out(&notes.iter().map(|n| format!("note: {n}\n")).collect::<String>())?;
     }
@@ -467,7 +541,19 @@ fn wait_ready(log: &mut Child) -> Result<(), String> {
 /// once if the controller faulted; a failed backend stops the controller. On the wall clock the
 /// backend runs to its end whatever the controller does; once it has exited the controller gets
 /// `grace`. Returns early on Ctrl-C or SIGTERM.
-fn supervise(members: &mut [Member], clock: ClockName, grace: Duration, stop: &AtomicBool) {
+/// Whether a process that ended with `status` died (a crash or a kill) rather than ended its run
+/// (with success, or on a fault it reported).
+fn died(status: ExitStatus) -> bool {
+    !status.success() && status.code() != Some(i32::from(FAULTED))
+}
+
+fn supervise(
+    members: &mut [Member],
+    clock: ClockName,
+    grace: Duration,
+    stop: &AtomicBool,
+    respawn: &dyn Fn(&str) -> Result<Child, String>,
+) {
     let find = |members: &[Member], plugin| members.iter().position(|m| m.plugin == plugin);
     let (Some(c), Some(b)) = (
         find(members, PluginName::Controller),
@@ -476,6 +562,7 @@ fn supervise(members: &mut [Member], clock: ClockName, grace: Duration, stop: &A
         return;
     };
     let mut done_at: [Option<Instant>; 2] = [None, None];
+    let started = Instant::now();
     loop {
         if stop.load(Ordering::SeqCst) {
             return;
@@ -485,6 +572,30 @@ fn supervise(members: &mut [Member], clock: ClockName, grace: Duration, stop: &A
                 members[i].status = members[i].child.try_wait().ok().flatten();
                 if members[i].status.is_some() {
                     done_at[slot] = Some(Instant::now());
+                }
+            }
+            // A process that died while the backend runs on is started again, if its policy
+            // says so: on the wall clock the backend holds the robot meanwhile.
+            let m = &mut members[i];
+            if let (Some(st), Restart::OnFailure { max, backoff_ms }) = (m.status, m.restart)
+                && clock == ClockName::WallClock
+                && died(st)
+                && (m.restarts.len() as u32) < max
+            {
+                std::thread::sleep(Duration::from_millis(backoff_ms));
+                match respawn(&m.name) {
+                    Ok(child) => {
+                        tracing::warn!(process = %m.name, status = %describe(Some(st)), "restarted");
+                        m.restarts.push(format!(
+                            "{} at {:.2} s",
+                            describe(Some(st)),
+                            started.elapsed().as_secs_f64()
+                        ));
+                        m.child = child;
+                        m.status = None;
+                        done_at[slot] = None;
+                    }
+                    Err(e) => tracing::error!(process = %m.name, "cannot restart: {e}"),
                 }
             }
         }

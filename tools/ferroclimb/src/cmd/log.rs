@@ -52,6 +52,10 @@ pub(crate) fn info(path: &Path) -> Result<(), String> {
     if first <= last {
         println!("  duration {:.3} s", (last - first) as f64 * 1e-9);
     }
+    if !info.lost.is_empty() {
+        let lost: Vec<String> = info.lost.iter().map(|(t, n)| format!("{} {n}", printable(t))).collect();
+        println!("  lost {} (the `loss` channel says where)", lost.join(", "));
+    }
     Ok(())
 }
 
