@@ -176,6 +176,42 @@ pub(crate) enum Command {
         #[command(subcommand)]
         command: LogCommand,
     },
+    /// Run a wall-clock deployment for minutes and report deadline misses, watchdog trips,
+    /// log messages published and recorded, and each process's memory growth (build with
+    /// --release; not a test: it takes the time it runs).
+    Soak {
+        /// A wall-clock scene.
+        scene: PathBuf,
+        /// How long, minutes.
+        #[arg(long, default_value_t = 10.0)]
+        minutes: f64,
+        /// Serve the scene's drives with `emulate drives` in a process beside it (hardware
+        /// scenes).
+        #[arg(long)]
+        emulate: bool,
+        /// Output folder of the run.
+        #[arg(long, default_value = "out/soak")]
+        out: PathBuf,
+    },
+    /// Kill a random process of a wall-clock deployment at a random time, again and again, and
+    /// report the time to the safe state, stale commands applied, restarts and what was left in
+    /// shared memory (build with --release).
+    Chaos {
+        /// A wall-clock scene.
+        scene: PathBuf,
+        /// How many kills (one short deployment each).
+        #[arg(long, default_value_t = 20)]
+        kills: u32,
+        /// Seed of the victims and the kill times.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Serve the scene's drives with `emulate drives` in a process beside it.
+        #[arg(long)]
+        emulate: bool,
+        /// Output folder (one sub-folder per kill).
+        #[arg(long, default_value = "out/chaos")]
+        out: PathBuf,
+    },
     /// Benchmark the control tick and a whole run (build with --release).
     Bench {
         /// The scene whose first controller is benchmarked.

@@ -174,6 +174,19 @@ fn dispatch(command: Command) -> Result<(), String> {
         Command::Process { .. } => unreachable!("handled by Cli::run_from"),
         Command::Kinds => kinds(),
         Command::Reset { prefix } => cmd::reset::run(&prefix),
+        Command::Soak {
+            scene,
+            minutes,
+            emulate,
+            out,
+        } => cmd::soak::soak(&scene, minutes, emulate, &out),
+        Command::Chaos {
+            scene,
+            kills,
+            seed,
+            emulate,
+            out,
+        } => cmd::soak::chaos(&scene, kills, seed, emulate, &out),
         Command::Top {
             prefix,
             window_ms,

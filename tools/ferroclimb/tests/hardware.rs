@@ -42,8 +42,18 @@ fn emulator() -> (std::process::Child, String) {
 /// `watchdog` of that many ticks (a debug build on two cores beside other tests needs room).
 fn scene_file(name: &str, addr: &str, duration: f64, watchdog: u32) -> std::path::PathBuf {
     let dir = temp(name);
-    std::fs::create_dir_all(&dir).unwrap();
-    let parts = root().join("scenes/parts");
+    let parts = dir.join("parts");
+    std::fs::create_dir_all(&parts).unwrap();
+    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), parts.join(e.file_name())).unwrap();
+    }
+    // The emulated drives share the machine's two cores with the other tests and can stall
+    // for tens of ms, which real drives do not: a silence budget to match.
+    let drives = parts.join("paper_drives.ron");
+    let text = std::fs::read_to_string(&drives).unwrap();
+    assert!(text.contains("safe_within_ms: 30,"));
+    std::fs::write(&drives, text.replace("safe_within_ms: 30,", "safe_within_ms: 150,")).unwrap();
     let text = std::fs::read_to_string(root().join("scenes/paper_platform_hw.ron"))
         .unwrap()
         .replace("127.0.0.1:5502", addr)

@@ -408,6 +408,24 @@ fn a_killed_controller_trips_the_watchdog_and_a_restarted_one_drives_only_after_
     wait_ready(&mut log);
     let mut ctrl = start(scene, "ctrl", "ctrl", &prefix, &out);
     let sim = start(scene, "sim", "sim", &prefix, &out);
+    // Running for a while once it commands (not a fixed pause from its start: a loaded machine
+    // may take that long to start it).
+    let first = ferroclimb(&[
+        "topic",
+        "echo",
+        "command",
+        "--prefix",
+        &prefix,
+        "--count",
+        "1",
+        "--idle-ms",
+        "20000",
+    ]);
+    assert!(
+        first.status.success() && !first.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
     std::thread::sleep(std::time::Duration::from_millis(800));
     ctrl.kill().unwrap(); // SIGKILL: no goodbye, its ports stay registered
     ctrl.wait().unwrap();
@@ -463,7 +481,9 @@ fn a_killed_controller_trips_the_watchdog_and_a_restarted_one_drives_only_after_
         "the reset is logged"
     );
     // While the fault stood and until a command of a later tick came, the wheels stood still
-    // (the restarted controller was commanding them all along).
+    // and the backend applied no command at all (`applied` -1), whatever the restarted
+    // controller sent: it commands the wheels until the backend's hold reaches it on the
+    // status topic, then freezes — how soon depends on how fast it started.
     let state = rows(&mcap, "state");
     let seq = |r: &std::collections::BTreeMap<String, String>| r["seq"].parse::<u64>().unwrap();
     let held: Vec<_> = state
@@ -471,14 +491,18 @@ fn a_killed_controller_trips_the_watchdog_and_a_restarted_one_drives_only_after_
         .filter(|r| seq(r) > fault_tick + 1 && seq(r) <= reset_tick + 1)
         .collect();
     assert!(held.len() > 300 && held.iter().all(|r| !wheels_turn(r)));
-    assert!(state.iter().filter(|r| seq(r) > reset_tick + 1).any(wheels_turn));
-    let commands = rows(&mcap, "command");
     assert!(
-        commands
+        held.iter().all(|r| r["applied"] == "-1"),
+        "a command was applied while the fault stood"
+    );
+    assert!(state.iter().filter(|r| seq(r) > reset_tick + 1).any(wheels_turn));
+    // After the reset only commands of later ticks are applied.
+    assert!(
+        state
             .iter()
-            .filter(|c| seq(c) > fault_tick && seq(c) <= reset_tick)
-            .any(wheels_turn),
-        "the restarted controller did command the wheels while the fault stood"
+            .filter(|r| seq(r) > reset_tick + 1 && r["applied"] != "-1")
+            .all(|r| r["applied"].parse::<u64>().unwrap() > reset_tick.saturating_sub(1)),
+        "a command made before the reset was applied after it"
     );
 }
 
@@ -722,7 +746,25 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
     let prefix = format!("test/{}/wd-time", std::process::id());
     let mut ctrl = start(&scene, "ctrl", "ctrl", &prefix, &out);
     let sim = start(&scene, "sim", "sim", &prefix, &out);
-    std::thread::sleep(std::time::Duration::from_millis(300));
+    // Killed once it commands (a loaded machine may take longer than a fixed pause to start
+    // it, and then the backend's fault is the first command's absence, not the watchdog).
+    let first = ferroclimb(&[
+        "topic",
+        "echo",
+        "command",
+        "--prefix",
+        &prefix,
+        "--count",
+        "1",
+        "--idle-ms",
+        "20000",
+    ]);
+    assert!(
+        first.status.success() && !first.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    std::thread::sleep(std::time::Duration::from_millis(100));
     ctrl.kill().unwrap();
     ctrl.wait().unwrap();
     let sim_out = sim.wait_with_output().unwrap();
@@ -816,11 +858,53 @@ fn a_controller_that_dies_is_restarted_and_drives_again_after_a_reset() {
     // controller's last commands, after the reset, turn the wheels again.
     let log = out.join("new.mcap");
     assert!(!rows(&log, "reset").is_empty(), "the reset is in the log");
+    let holds = rows(&log, "status")
+        .into_iter()
+        .filter(|r| r["process"] == "sim" && r["mode"] == "1")
+        .count();
+    assert!(holds > 0, "the backend held the robot");
     let commands = rows(&log, "command");
-    assert!(commands.iter().any(|r| !wheels_turn(r)), "the hold");
     let last = &commands[commands.len().saturating_sub(50)..];
     assert!(
         !last.is_empty() && last.iter().all(wheels_turn),
         "the wheels turn at the end"
+    );
+}
+
+#[test]
+fn chaos_kills_a_process_and_reports_the_hold_the_restart_and_what_was_left() {
+    let out = temp("chaos");
+    let scene = wall_clock_scene(
+        &out,
+        "Process(name: \"ctrl\", plugins: [Controller], env: {\"RUST_LOG\": \"warn\"})",
+        "Process(name: \"ctrl\", plugins: [Controller], env: {\"RUST_LOG\": \"warn\"}, restart: OnFailure(max: 2, backoff_ms: 100))",
+    );
+    // Seed 5's first victim is the controller (the victims and times are the seed's).
+    let o = ferroclimb(&[
+        "chaos",
+        &scene,
+        "--kills",
+        "1",
+        "--seed",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let _ = std::fs::remove_file(&scene);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{said}\n{}", String::from_utf8_lossy(&o.stderr));
+    let row = said
+        .lines()
+        .find(|l| l.starts_with("| 0 |"))
+        .expect("a row for the kill");
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    // | # | killed | at s | safe after ms | held by | stale | restarted | reconnected | left | exit |
+    assert_eq!(cells[2], "ctrl", "{row}");
+    let safe_ms: f64 = cells[4].parse().expect("the backend held the robot");
+    assert!(safe_ms > 0.0 && cells[5].starts_with("sim: watchdog"), "{row}");
+    assert_eq!(
+        (cells[6], cells[7], cells[8], cells[9]),
+        ("0", "yes", "yes", "0"),
+        "{row}"
     );
 }

@@ -10,4 +10,5 @@ pub(crate) mod launch;
 pub(crate) mod log;
 pub(crate) mod reset;
 pub(crate) mod run;
+pub(crate) mod soak;
 pub(crate) mod top;
