@@ -252,8 +252,9 @@ impl Target for ModbusAnswers {
         if message.trim().is_empty() {
             return Err("empty".into());
         }
-        if message.chars().count() > 1000 {
-            return Err(format!("{} characters long (at most 1000)", message.chars().count()));
+        // At most 1000 characters (`elide`) after the error's own prefix.
+        if message.chars().count() > 1100 {
+            return Err(format!("{} characters long (at most 1100)", message.chars().count()));
         }
         Ok(())
     }

@@ -63,24 +63,21 @@ fn ron_tokens() -> Vec<Vec<u8>> {
     .collect()
 }
 
-/// A refusal of the scene loader names the file, and the line and column when it points at a
-/// place: `<file>.ron[:line:col]: message`.
+/// A refusal of the scene loader names the file it is about (the scene, a part, a weights
+/// file), and the line and column when it points at a place: `<path>[:line:col]: message`.
 fn scene_message(message: &str) -> Result<(), String> {
-    let Some((head, rest)) = message.split_once(".ron") else {
-        return Err("names no .ron file".into());
+    let first = message.lines().next().unwrap_or_default();
+    let Some((head, rest)) = first.split_once(": ") else {
+        return Err("no `file: ` at its start".into());
     };
-    if head.is_empty() || head.contains('\n') {
+    let path = match head.strip_suffix(|c: char| c.is_ascii_digit()) {
+        // `path:line:col`
+        Some(_) => head.rsplitn(3, ':').nth(2).unwrap_or(head),
+        None => head,
+    };
+    if path.is_empty() || path.contains(' ') || !(path.contains('/') || path.ends_with(".ron")) {
         return Err("the file name is missing".into());
     }
-    let rest = rest
-        .strip_prefix(':')
-        .and_then(|r| {
-            let (line, r) = r.split_once(':')?;
-            let (col, r) = r.split_once(':')?;
-            (line.parse::<u32>().is_ok() && col.parse::<u32>().is_ok()).then_some(r)
-        })
-        .or_else(|| rest.strip_prefix(':'))
-        .ok_or("no `:` after the file name")?;
     let text = rest.trim();
     if text.is_empty() {
         return Err("says nothing after the place".into());
@@ -386,8 +383,10 @@ mod tests {
     fn a_scene_refusal_must_name_its_file_and_place() {
         assert!(scene_message("scenes/x.ron:3:7: expected `)`").is_ok());
         assert!(scene_message("/tmp/a/parts/p.ron: cannot read: No such file").is_ok());
+        assert!(scene_message("/work/scenes/weights: cannot read the weights file: Is a directory").is_ok());
         assert!(scene_message("expected `)`").is_err());
         assert!(scene_message("scenes/x.ron:3:7: ").is_err());
         assert!(scene_message("x.ron").is_err());
+        assert!(scene_message("the thing: failed").is_err());
     }
 }
