@@ -410,22 +410,7 @@ fn a_killed_controller_trips_the_watchdog_and_a_restarted_one_drives_only_after_
     let sim = start(scene, "sim", "sim", &prefix, &out);
     // Running for a while once it commands (not a fixed pause from its start: a loaded machine
     // may take that long to start it).
-    let first = ferroclimb(&[
-        "topic",
-        "echo",
-        "command",
-        "--prefix",
-        &prefix,
-        "--count",
-        "1",
-        "--idle-ms",
-        "20000",
-    ]);
-    assert!(
-        first.status.success() && !first.stdout.is_empty(),
-        "{}",
-        String::from_utf8_lossy(&first.stderr)
-    );
+    first_command(&prefix);
     std::thread::sleep(std::time::Duration::from_millis(800));
     ctrl.kill().unwrap(); // SIGKILL: no goodbye, its ports stay registered
     ctrl.wait().unwrap();
@@ -748,22 +733,7 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
     let sim = start(&scene, "sim", "sim", &prefix, &out);
     // Killed once it commands (a loaded machine may take longer than a fixed pause to start
     // it, and then the backend's fault is the first command's absence, not the watchdog).
-    let first = ferroclimb(&[
-        "topic",
-        "echo",
-        "command",
-        "--prefix",
-        &prefix,
-        "--count",
-        "1",
-        "--idle-ms",
-        "20000",
-    ]);
-    assert!(
-        first.status.success() && !first.stdout.is_empty(),
-        "{}",
-        String::from_utf8_lossy(&first.stderr)
-    );
+    first_command(&prefix);
     std::thread::sleep(std::time::Duration::from_millis(100));
     ctrl.kill().unwrap();
     ctrl.wait().unwrap();
@@ -783,6 +753,26 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     assert!((30..200).contains(&waited), "{fault}");
+}
+
+/// Waits (at most 20 s) until the deployment under `prefix` publishes a command.
+fn first_command(prefix: &str) {
+    let first = ferroclimb(&[
+        "topic",
+        "echo",
+        "command",
+        "--prefix",
+        prefix,
+        "--count",
+        "1",
+        "--idle-ms",
+        "20000",
+    ]);
+    assert!(
+        first.status.success() && !first.stdout.is_empty(),
+        "no command: {}",
+        String::from_utf8_lossy(&first.stderr)
+    );
 }
 
 /// The pids of the processes whose command line contains `pattern`.

@@ -241,15 +241,7 @@ impl Target for ConsoleBody {
         .collect()
     }
     fn dictionary(&self) -> Vec<Vec<u8>> {
-        [
-            "{",
-            "}",
-            "[",
-            "]",
-            "\"",
-            ":",
-            ",",
-            "null",
+        with_json(&[
             "true",
             "\\u0000",
             "\\ud800",
@@ -264,10 +256,7 @@ impl Target for ConsoleBody {
             "\"path\": ",
             "\"speed_mm_min\": ",
             "é",
-        ]
-        .iter()
-        .map(|t| t.as_bytes().to_vec())
-        .collect()
+        ])
     }
     fn run(&mut self, input: &[u8]) -> Result<(), String> {
         ferroclimb_console::checked_request(&self.base, &self.scene, &self.kinds, input).map(|_| ())
@@ -275,6 +264,15 @@ impl Target for ConsoleBody {
     fn clear(&self, message: &str) -> Result<(), String> {
         short_and_said(message, 1000)
     }
+}
+
+/// JSON's own tokens, then `more`, as a mutator's dictionary.
+fn with_json(more: &[&str]) -> Vec<Vec<u8>> {
+    ["{", "}", "[", "]", "\"", ":", ",", "null"]
+        .iter()
+        .chain(more)
+        .map(|t| t.as_bytes().to_vec())
+        .collect()
 }
 
 /// A refusal an operator reads: something, and not a wall of echoed input.
@@ -315,15 +313,7 @@ impl Target for FoxgloveMessages {
         .collect()
     }
     fn dictionary(&self) -> Vec<Vec<u8>> {
-        [
-            "{",
-            "}",
-            "[",
-            "]",
-            "\"",
-            ":",
-            ",",
-            "null",
+        with_json(&[
             "\"op\": ",
             "\"subscribe\"",
             "\"unsubscribe\"",
@@ -336,10 +326,7 @@ impl Target for FoxgloveMessages {
             "-1",
             "\u{1e}",
             "{\"id\": 1, \"channelId\": 1}, ",
-        ]
-        .iter()
-        .map(|t| t.as_bytes().to_vec())
-        .collect()
+        ])
     }
     fn run(&mut self, input: &[u8]) -> Result<(), String> {
         let mut client = Client::new((1..=6).collect());
