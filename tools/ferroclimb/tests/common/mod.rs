@@ -40,6 +40,8 @@ pub struct Console {
     /// The token it printed, which every API request carries.
     pub token: String,
     pub out: PathBuf,
+    /// Its scene, written for the test (removed when it is dropped).
+    pub scene: PathBuf,
 }
 
 impl Console {
@@ -60,21 +62,23 @@ impl Drop for Console {
         // SIGTERM (via kill), so it stops its run's launcher too.
         let _ = Command::new("kill").arg(self.child.id().to_string()).status();
         let _ = self.child.wait();
+        let _ = std::fs::remove_file(&self.scene);
     }
 }
 
 pub fn console(name: &str) -> Console {
     let out = temp(name);
+    // The console's scene with a 500 ms watchdog: these tests are about the console, and a
+    // minute on the wall clock of a loaded CI machine has shown a stall of both real-time
+    // processes longer than the scene's 50 ticks (docs/deployment.md, the soak). Written
+    // beside the scene, so its relative paths resolve; `scenes/.gitignore` keeps it out.
+    let text = std::fs::read_to_string(root().join("scenes/console.ron")).expect("the console's scene");
+    let edited = text.replace("watchdog_ticks: 50", "watchdog: Millis(500)");
+    assert_ne!(edited, text, "the console's scene sets its watchdog");
+    let scene = format!("scenes/.{name}-{}.ron", std::process::id());
+    std::fs::write(root().join(&scene), edited).expect("write the scene");
     let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-        .args([
-            "console",
-            "scenes/console.ron",
-            "--port",
-            "0",
-            "--foxglove-port",
-            "0",
-            "--out",
-        ])
+        .args(["console", &scene, "--port", "0", "--foxglove-port", "0", "--out"])
         .arg(&out)
         .current_dir(root())
         .stdout(Stdio::piped())
@@ -96,6 +100,7 @@ pub fn console(name: &str) -> Console {
         foxglove,
         token,
         out,
+        scene: root().join(&scene),
     }
 }
 

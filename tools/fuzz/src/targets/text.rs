@@ -108,7 +108,9 @@ impl SceneText {
             .map_err(|e| format!("{}: {e}", dir.display()))?
             .filter_map(Result::ok)
             .map(|e| e.path())
+            // Not the hidden scratch scenes tests and tools write beside the real ones.
             .filter(|p| p.extension().is_some_and(|x| x == "ron"))
+            .filter(|p| !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
             .collect();
         files.sort();
         for f in files {
