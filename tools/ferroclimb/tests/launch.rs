@@ -898,3 +898,21 @@ fn chaos_kills_a_process_and_reports_the_hold_the_restart_and_what_was_left() {
         "{row}"
     );
 }
+
+#[test]
+fn soak_and_chaos_refuse_a_lockstep_scene_and_say_why() {
+    for args in [
+        vec!["soak", "scenes/paper_platform.ron", "--minutes", "0.01"],
+        vec!["chaos", "scenes/paper_platform.ron", "--kills", "1"],
+    ] {
+        let o = ferroclimb(&args);
+        assert!(!o.status.success());
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            stderr.contains(
+                "scenes/paper_platform.ron: its deployment runs in lockstep; soak and chaos run a wall-clock deployment (deployment: Deployment(clock: WallClock))"
+            ),
+            "{stderr}"
+        );
+    }
+}
