@@ -13,6 +13,17 @@ fn simulation(test: &str, from: &str, to: &str) -> Simulation {
     Simulation::new(&loaded.scene, &controller).unwrap()
 }
 
+/// An operator's stop, then `ticks` ticks held.
+fn stop_and_hold(sim: &mut Simulation, ticks: usize) {
+    let clock = *sim.world().resource::<ControlClock>();
+    sim.world()
+        .resource::<Safety>()
+        .report(FaultCause::OperatorStop { by: "test".into() }, &clock);
+    for _ in 0..ticks {
+        sim.step();
+    }
+}
+
 fn assert_safe(sim: &mut Simulation) {
     let world = sim.world_mut();
     let wheels: Vec<f64> = world.query::<&WheelSpeedCommand>().iter(world).map(|w| w.0).collect();
@@ -109,13 +120,7 @@ fn after_a_reset_the_path_goes_on_from_where_the_robot_stood() {
         sim.step();
     }
     let before = reference(&mut sim);
-    let clock = *sim.world().resource::<ControlClock>();
-    sim.world()
-        .resource::<Safety>()
-        .report(FaultCause::OperatorStop { by: "test".into() }, &clock);
-    for _ in 0..300 {
-        sim.step();
-    }
+    stop_and_hold(&mut sim, 300);
     assert!(sim.world().resource::<Safety>().is_faulted());
     sim.world().resource::<Safety>().request_reset();
     // The reset clears at this tick's guard; the controller steps again on the next.
@@ -151,13 +156,7 @@ fn a_held_arm_neither_learns_nor_lets_its_reference_run_on() {
         sim.step();
     }
     let (learned, path) = (weights(&mut sim), sim.world().resource::<ReferenceClock>().ticks);
-    let clock = *sim.world().resource::<ControlClock>();
-    sim.world()
-        .resource::<Safety>()
-        .report(FaultCause::OperatorStop { by: "test".into() }, &clock);
-    for _ in 0..300 {
-        sim.step();
-    }
+    stop_and_hold(&mut sim, 300);
     assert_safe(&mut sim);
     // Held for 300 ticks: the CNN learned nothing and the reference's time stood still.
     assert_eq!(weights(&mut sim), learned, "the CNN learned while the arm was held");

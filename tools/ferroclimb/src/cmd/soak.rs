@@ -180,13 +180,11 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         code.map_or("none (killed)".to_string(), |c| c.to_string())
     );
     let num = |v: &serde_json::Value| v.as_f64().map_or("—".to_string(), |x| format!("{x:.0}"));
-    for name in first
+    let names: std::collections::BTreeSet<&String> = first
         .keys()
         .chain(timing[&run].as_object().map(|m| m.keys()).into_iter().flatten())
-    {
-        if table.contains(&format!("| {name} |")) {
-            continue;
-        }
+        .collect();
+    for name in names {
         let t = &timing[&run][name];
         let (late, exec) = (&t["late"], &t["exec"]);
         let misses = late["deadline_misses"].as_u64().unwrap_or(0) + exec["deadline_misses"].as_u64().unwrap_or(0);
