@@ -1,0 +1,86 @@
+//! The steel surface's unrolled coordinates: a point (x, y) on the surface and a height h above
+//! it, to and from 3-D. A plane is z = 0 with (x, y) its own; a cylindrical hull of radius R
+//! has its axis along y through (0, ·, −R), x the arc length around it from the top line and h
+//! the distance outward from the steel. These are the coordinates the platform's pose and the
+//! seams are given in.
+
+use nalgebra::{Matrix3, Vector3};
+
+/// The shape of the steel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape {
+    /// The plane z = 0, normal +z.
+    Plane,
+    /// A cylinder of this radius, m, axis along y through (0, ·, −radius).
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+    },
+}
+
+impl Shape {
+    /// The 3-D point `h` above the surface point (x, y).
+    pub fn point(self, x: f64, y: f64, h: f64) -> Vector3<f64> {
+        match self {
+            Shape::Plane => Vector3::new(x, y, h),
+            Shape::Cylinder { radius } => {
+                let (s, c) = (x / radius).sin_cos();
+                Vector3::new((radius + h) * s, y, (radius + h) * c - radius)
+            }
+        }
+    }
+
+    /// The surface's frame at (x, y): columns are the unit directions of +x (around), +y and
+    /// the outward normal.
+    pub fn frame(self, x: f64, _y: f64) -> Matrix3<f64> {
+        match self {
+            Shape::Plane => Matrix3::identity(),
+            Shape::Cylinder { radius } => {
+                let (s, c) = (x / radius).sin_cos();
+                Matrix3::from_columns(&[Vector3::new(c, 0.0, -s), Vector3::y(), Vector3::new(s, 0.0, c)])
+            }
+        }
+    }
+
+    /// The surface coordinates (x, y) and height h of a 3-D point.
+    pub fn unroll(self, p: &Vector3<f64>) -> (f64, f64, f64) {
+        match self {
+            Shape::Plane => (p.x, p.y, p.z),
+            Shape::Cylinder { radius } => {
+                let (a, b) = (p.x, p.z + radius);
+                (radius * a.atan2(b), p.y, a.hypot(b) - radius)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn unroll_inverts_point(turn in -3.1..3.1f64, y in -3.0..3.0f64, h in -0.05..0.5f64, r in 1.0..5.0f64) {
+            // Within half a turn of the top line either way, where x is unique.
+            let x = turn * r;
+            for shape in [Shape::Plane, Shape::Cylinder { radius: r }] {
+                let (u, v, w) = shape.unroll(&shape.point(x, y, h));
+                prop_assert!((u - x).abs() < 1e-9 && (v - y).abs() < 1e-12 && (w - h).abs() < 1e-9);
+            }
+        }
+
+        /// The frame's columns are the point's derivatives: around, along and outward.
+        #[test]
+        fn the_frame_is_the_surface_derivative(x in -4.0..4.0f64, y in -3.0..3.0f64, r in 1.0..5.0f64) {
+            let shape = Shape::Cylinder { radius: r };
+            let f = shape.frame(x, y);
+            let e = 1e-6;
+            let dx = (shape.point(x + e, y, 0.0) - shape.point(x - e, y, 0.0)) / (2.0 * e);
+            let dh = (shape.point(x, y, e) - shape.point(x, y, -e)) / (2.0 * e);
+            prop_assert!((dx - f.column(0)).norm() < 1e-6);
+            prop_assert!((dh - f.column(2)).norm() < 1e-6);
+            prop_assert!((f.transpose() * f - Matrix3::identity()).norm() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,410 @@
+//! The seam camera: a laser-line profiler on the torch mount, as optics.
+//!
+//! A laser projects a sheet of light across the seam; a camera beside it, looking at the sheet
+//! from a baseline, sees the lit line on the steel as a stripe whose row gives the range
+//! (triangulation) and which dips where the groove is. This crate owns both ends of that:
+//! [`render`] makes the mono8 frame the camera would see of a given lit profile (what a
+//! simulator knows), and [`detect`] finds the groove in a frame and measures where it is
+//! (what a detector on the robot does). [`Optics`] is the one geometry they share.
+//!
+//! Sensor frame: origin at the laser's emitter, w along its central ray toward the steel, u
+//! across the seam along the lit line, v = w × u toward the camera's side being negative
+//! (the camera sits at v = −baseline). The sheet is the plane v = 0.
+//!
+//! Architecture invariant: pure functions over pixels and the sensor frame. No poses of the
+//! robot, no seams, no ECS, no I/O; nothing allocated per frame by `render` or `detect`
+//! beyond their scratch.
+
+use ferroclimb_model::noise::NoiseSource;
+
+/// The profiler's optics and image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Optics {
+    /// Pixels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// Focal length, px.
+    pub focal_px: f64,
+    /// Distance from the laser to the camera's centre, m (along −v).
+    pub baseline: f64,
+    /// Range along the laser's central ray where the camera's optical axis crosses the sheet,
+    /// m: the middle of the measuring range.
+    pub nominal_range: f64,
+}
+
+/// How the stripe looks: blur, brightness and the sensor's noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exposure {
+    /// Grey level of the unlit steel.
+    pub background: f64,
+    /// Grey level the stripe adds at its centre.
+    pub stripe: f64,
+    /// The stripe's Gaussian half-width across it, px (laser line width and defocus).
+    pub blur_px: f64,
+    /// Standard deviation of the pixels' noise, grey levels.
+    pub noise_std: f64,
+}
+
+impl Default for Exposure {
+    fn default() -> Self {
+        Self {
+            background: 20.0,
+            stripe: 180.0,
+            blur_px: 1.5,
+            noise_std: 4.0,
+        }
+    }
+}
+
+/// The camera's pose in the sensor frame: centre, optical axis and the image's x and y axes.
+#[derive(Clone, Copy, Debug)]
+struct CameraFrame {
+    centre: [f64; 3],
+    axis: [f64; 3],
+    x: [f64; 3],
+    y: [f64; 3],
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl Optics {
+    fn camera(&self) -> CameraFrame {
+        let n = self.baseline.hypot(self.nominal_range);
+        let axis = [0.0, self.baseline / n, self.nominal_range / n];
+        CameraFrame {
+            centre: [0.0, -self.baseline, 0.0],
+            axis,
+            x: [1.0, 0.0, 0.0],
+            // axis × x: rows grow toward the laser, i.e. toward shorter range.
+            y: [0.0, self.nominal_range / n, -self.baseline / n],
+        }
+    }
+
+    /// The pixel (column, row) where the lit point (u, w) of the sheet appears; `None` behind
+    /// the camera.
+    pub fn project(&self, u: f64, w: f64) -> Option<(f64, f64)> {
+        let c = self.camera();
+        let d = [u - c.centre[0], -c.centre[1], w - c.centre[2]];
+        let depth = dot(d, c.axis);
+        if depth <= 1e-9 {
+            return None;
+        }
+        Some((
+            f64::from(self.width) / 2.0 + self.focal_px * dot(d, c.x) / depth,
+            f64::from(self.height) / 2.0 + self.focal_px * dot(d, c.y) / depth,
+        ))
+    }
+
+    /// The sheet point (u, w) seen at pixel (column, row): the pixel's ray meets the sheet.
+    pub fn triangulate(&self, col: f64, row: f64) -> Option<(f64, f64)> {
+        let c = self.camera();
+        let (a, b) = (
+            (col - f64::from(self.width) / 2.0) / self.focal_px,
+            (row - f64::from(self.height) / 2.0) / self.focal_px,
+        );
+        let ray = [0, 1, 2].map(|i| c.axis[i] + a * c.x[i] + b * c.y[i]);
+        if ray[1] <= 1e-12 {
+            return None;
+        }
+        let t = -c.centre[1] / ray[1];
+        Some((c.centre[0] + t * ray[0], c.centre[2] + t * ray[2]))
+    }
+
+    /// Pixels in a frame.
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// A table of seeded pixel noise, long enough that each frame reads it from its own random
+/// offset: per-pixel Gaussian noise at the cost of a copy, the same for one seed everywhere.
+#[derive(Clone, Debug)]
+pub struct SensorNoise {
+    table: Vec<i8>,
+    draw: NoiseSource,
+}
+
+impl SensorNoise {
+    /// Noise for frames of `pixels`, standard deviation `std` grey levels, from `seed`.
+    pub fn new(pixels: usize, std: f64, seed: u64) -> Self {
+        let mut draw = NoiseSource::new(seed, 0xCA3E);
+        let table = (0..pixels * 2)
+            .map(|_| draw.gaussian(std).round().clamp(-127.0, 127.0) as i8)
+            .collect();
+        Self { table, draw }
+    }
+
+    fn frame(&mut self, pixels: usize) -> &[i8] {
+        let span = (self.table.len() - pixels).max(1) as u64;
+        let at = (self.draw.next_u64() % span) as usize;
+        &self.table[at..at + pixels]
+    }
+}
+
+/// Why a frame cannot be rendered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RenderError {
+    /// The buffer is not `width × height` bytes.
+    FrameSize {
+        /// Bytes given.
+        given: usize,
+        /// Bytes a frame needs.
+        needed: usize,
+    },
+}
+
+/// Renders into `frame` (mono8, row-major, `optics.width × optics.height`) what the camera
+/// sees of the lit profile `lit(u)`: the range w (m) of the steel on the sheet at u, or `None`
+/// where the sheet meets no steel (a root gap, the edge of a plate). The profile is sampled at
+/// four points per column over the image's width at the nominal range, each deposited as a
+/// Gaussian across rows and shared between its two columns; then noise, then 8 bits.
+pub fn render(
+    optics: &Optics,
+    exposure: &Exposure,
+    lit: impl Fn(f64) -> Option<f64>,
+    noise: &mut SensorNoise,
+    frame: &mut [u8],
+) -> Result<(), RenderError> {
+    let needed = optics.pixels();
+    if frame.len() != needed {
+        return Err(RenderError::FrameSize {
+            given: frame.len(),
+            needed,
+        });
+    }
+    let (w, h) = (optics.width as usize, optics.height as usize);
+    let bg = exposure.background;
+    for (px, n) in frame.iter_mut().zip(noise.frame(needed)) {
+        *px = (bg + f64::from(*n)).clamp(0.0, 255.0) as u8;
+    }
+    let Some((u_left, _)) = optics.triangulate(0.0, f64::from(optics.height) / 2.0) else {
+        return Ok(());
+    };
+    let u_right = -u_left;
+    let samples = 4 * w;
+    let sigma = exposure.blur_px.max(0.3);
+    let reach = (3.0 * sigma).ceil() as isize;
+    // Each sample carries a quarter of a column's light.
+    let gain = exposure.stripe / 4.0;
+    for i in 0..samples {
+        let u = u_left + (u_right - u_left) * (i as f64 + 0.5) / samples as f64;
+        let Some(range) = lit(u) else { continue };
+        let Some((col, row)) = optics.project(u, range) else {
+            continue;
+        };
+        let c0 = (col - 0.5).floor();
+        let frac = col - 0.5 - c0;
+        let r0 = row.round() as isize;
+        for (c, share) in [(c0 as isize, 1.0 - frac), (c0 as isize + 1, frac)] {
+            if c < 0 || c >= w as isize {
+                continue;
+            }
+            for r in (r0 - reach)..=(r0 + reach) {
+                if r < 0 || r >= h as isize {
+                    continue;
+                }
+                let d = (r as f64 + 0.5 - row) / sigma;
+                let add = gain * share * (-0.5 * d * d).exp();
+                let px = &mut frame[r as usize * w + c as usize];
+                *px = (f64::from(*px) + add).round().min(255.0) as u8;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What the detector measured in one frame, in the sensor frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeamReading {
+    /// The groove's centre across the sheet, m.
+    pub lateral: f64,
+    /// The plate's range along the laser's central ray at the groove's centre, m.
+    pub range: f64,
+    /// The plates' tilt across the sheet, rad (dw/du of the plate line).
+    pub tilt: f64,
+    /// The groove's width at the plate surface as seen, m.
+    pub width: f64,
+    /// Columns whose stripe was found.
+    pub columns: u32,
+}
+
+/// Why the detector found no seam in a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DetectError {
+    /// Not enough of the stripe is visible (columns found).
+    NoStripe(u32),
+    /// The stripe is there but shows no groove.
+    NoGroove,
+    /// The groove touches the image's edge, so its centre is not measurable.
+    GrooveAtEdge,
+    /// The buffer is not a frame of these optics.
+    FrameSize,
+}
+
+impl std::fmt::Display for DetectError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DetectError::NoStripe(n) => write!(f, "the laser stripe is not visible ({n} columns found)"),
+            DetectError::NoGroove => write!(f, "the stripe shows no groove"),
+            DetectError::GrooveAtEdge => write!(f, "the groove runs off the image's edge"),
+            DetectError::FrameSize => write!(f, "the frame's size does not match the camera"),
+        }
+    }
+}
+
+/// The detector's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Detection {
+    /// A column's peak must stand this many grey levels above the background to count.
+    pub min_contrast: f64,
+    /// Steel deeper than the plate line by this is groove, m.
+    pub min_depth: f64,
+}
+
+impl Default for Detection {
+    fn default() -> Self {
+        Self {
+            min_contrast: 50.0,
+            min_depth: 0.0003,
+        }
+    }
+}
+
+/// Scratch the detector reuses from frame to frame: one sheet point per column.
+#[derive(Clone, Debug, Default)]
+pub struct DetectScratch {
+    points: Vec<Option<(f64, f64)>>,
+}
+
+/// Finds the groove in `frame` and measures its centre and the plate's range there.
+///
+/// Per column: the brightest row, if it stands `min_contrast` above the background, refined
+/// to the intensity centroid of its neighbourhood and triangulated onto the sheet. The plate
+/// is a line w = w0 + k·u fitted by least squares to the points not deeper than it (three
+/// rounds, each dropping what lies `min_depth` beyond the last fit). The groove is the widest
+/// run of columns deeper than the plate or with no stripe (the root gap), the run holding the
+/// most depth, bounded by plate on both sides; its centre is the depth-weighted centroid of the run (integrated over u), which for a symmetric
+/// groove is its centre line whatever the gap hides.
+pub fn detect(
+    optics: &Optics,
+    settings: &Detection,
+    frame: &[u8],
+    scratch: &mut DetectScratch,
+) -> Result<SeamReading, DetectError> {
+    let (w, h) = (optics.width as usize, optics.height as usize);
+    if frame.len() != w * h || w < 8 || h < 8 {
+        return Err(DetectError::FrameSize);
+    }
+    // The background: the median of a sparse sample of the frame (the stripe covers little).
+    let mut sample: Vec<u8> = frame.iter().step_by(97).copied().collect();
+    let mid = sample.len() / 2;
+    let background = f64::from(*sample.select_nth_unstable(mid).1);
+    scratch.points.clear();
+    scratch.points.resize(w, None);
+    for col in 0..w {
+        let (mut best, mut at) = (0u8, 0usize);
+        for row in 0..h {
+            let v = frame[row * w + col];
+            if v > best {
+                (best, at) = (v, row);
+            }
+        }
+        let floor = background + settings.min_contrast / 2.0;
+        if f64::from(best) < background + settings.min_contrast {
+            continue;
+        }
+        let (mut sum, mut moment) = (0.0, 0.0);
+        for row in at.saturating_sub(5)..(at + 6).min(h) {
+            let v = (f64::from(frame[row * w + col]) - floor).max(0.0);
+            sum += v;
+            moment += v * (row as f64 + 0.5);
+        }
+        if sum > 0.0 {
+            scratch.points[col] = optics.triangulate(col as f64 + 0.5, moment / sum);
+        }
+    }
+    let found = scratch.points.iter().flatten().count() as u32;
+    if found < (w as u32) / 4 {
+        return Err(DetectError::NoStripe(found));
+    }
+    // The plate line, fitted away from the groove.
+    let mut line = (0.0, 0.0);
+    for round in 0..3 {
+        let (mut n, mut su, mut sw, mut suu, mut suw) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (u, r) in scratch.points.iter().flatten() {
+            if round > 0 && r - (line.0 + line.1 * u) > settings.min_depth {
+                continue;
+            }
+            n += 1.0;
+            su += u;
+            sw += r;
+            suu += u * u;
+            suw += u * r;
+        }
+        let det = n * suu - su * su;
+        if n < 2.0 || det.abs() < 1e-18 {
+            return Err(DetectError::NoGroove);
+        }
+        line = ((sw * suu - su * suw) / det, (n * suw - su * sw) / det);
+    }
+    let depth = |p: &Option<(f64, f64)>| p.map(|(u, r)| r - (line.0 + line.1 * u));
+    // Runs of groove columns (deeper than the plate, or dark), between plate columns.
+    let groove = |p: &Option<(f64, f64)>| depth(p).is_none_or(|d| d > settings.min_depth);
+    // The groove is the run holding the most depth; noise makes only shallow, short runs.
+    let (mut deepest, mut start) = (None::<(usize, usize, f64)>, None);
+    for col in 0..=w {
+        let in_groove = col < w && groove(&scratch.points[col]);
+        match (in_groove, start) {
+            (true, None) => start = Some(col),
+            (false, Some(s)) => {
+                let total: f64 = (s..col).filter_map(|c| depth(&scratch.points[c])).sum();
+                if total > 0.0 && deepest.is_none_or(|(_, _, d)| total > d) {
+                    deepest = Some((s, col, total));
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    let Some((a, b, _)) = deepest else {
+        return Err(DetectError::NoGroove);
+    };
+    if a == 0 || b == w {
+        return Err(DetectError::GrooveAtEdge);
+    }
+    // An integral over u, not a sum over columns: on the groove's flanks the columns are
+    // spaced unevenly in u (perspective), the flank facing the image centre more densely.
+    let seen: Vec<(f64, f64)> = scratch.points[a..b]
+        .iter()
+        .filter_map(|p| Some((p.as_ref()?.0, depth(p)?)))
+        .collect();
+    let (mut weight, mut moment) = (0.0, 0.0);
+    for pair in seen.windows(2) {
+        let ((u0, d0), (u1, d1)) = (pair[0], pair[1]);
+        let du = u1 - u0;
+        weight += (d0 + d1) / 2.0 * du;
+        moment += (d0 * u0 + d1 * u1) / 2.0 * du;
+    }
+    if weight <= 0.0 {
+        return Err(DetectError::NoGroove);
+    }
+    let lateral = moment / weight;
+    let edge = |col: usize| {
+        optics
+            .triangulate(col as f64, f64::from(optics.height) / 2.0)
+            .map_or(0.0, |p| p.0)
+    };
+    Ok(SeamReading {
+        lateral,
+        range: line.0 + line.1 * lateral,
+        tilt: line.1.atan(),
+        width: edge(b) - edge(a),
+        columns: found,
+    })
+}
+
+#[cfg(test)]
+mod tests;
