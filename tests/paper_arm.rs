@@ -247,10 +247,10 @@ fn the_robot_carries_its_arm_geometry_from_the_scene() {
         (geometry.base_height, geometry.a2, geometry.a3, geometry.tool),
         (0.10, 0.23, 0.27, 0.15000000000000002)
     );
-    // Stretched out horizontally the torch tip is a2 + a3 + tool ahead, at the base height.
+    // Stretched straight out of the base (q = 0) the tip is every link's length away.
     let tip = geometry.tip(&Joints5::zeros());
     assert!(
-        (tip.x - 0.65).abs() < 1e-12 && tip.y.abs() < 1e-12 && (tip.z - 0.10).abs() < 1e-12,
+        tip.x.abs() < 1e-12 && tip.y.abs() < 1e-12 && (tip.z - 0.75).abs() < 1e-12,
         "{tip}"
     );
     // The torch reaches a point of the workspace by IK within the joint limits.

@@ -47,3 +47,14 @@ pub struct Gravity(pub [f64; 3]);
 /// The 5-DOF arm's geometry, for forward and inverse kinematics of the torch.
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct ArmKinematics(pub ferroclimb_model::arm5::ArmGeometry);
+
+/// Where the arm's base stands on the chassis (on the robot's root entity): position in the
+/// chassis frame, m, and its turn about the chassis's z, rad. `ArmKinematics` works in the
+/// base frame this places.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct ArmMount {
+    /// (x, y, z) in the chassis frame (origin at the geometric centre), m.
+    pub position: [f64; 3],
+    /// Turn about the chassis's z, rad.
+    pub yaw: f64,
+}

@@ -1,12 +1,15 @@
 //! Kinematics of the 5-DOF welding arm: rotary, pitch, pitch, pitch, rotary.
 //!
-//! Joint 1 turns the arm about the base's vertical axis; joints 2–4 pitch the links in the
-//! arm's plane; joint 5 rolls the torch about its own axis. Link 4 and the torch lie on one
-//! axis, so the torch tip is set by joints 1–4 and its roll by joint 5. The task space is
-//! x = (p_x, p_y, p_z, φ, ψ): tip position, torch pitch φ = q2 + q3 + q4 in the arm's plane,
-//! and roll ψ = q5.
+//! The arm's frame is its base on the chassis, with the chassis's axes: x forward, y left, z
+//! out of the steel. At q = 0 every link stands straight out along z. Joint 1 turns the arm
+//! about z; joints 2–4 pitch the links in the arm's plane about its y, positive toward its x
+//! (so on a robot heading up a wall, q2 = 0 is "horizontal" as in eq. 10); joint 5 rolls the
+//! torch about its own axis. Link 4 and the torch lie on one axis, so the tip is set by joints
+//! 1–4 and the roll by joint 5. The task space is x = (p_x, p_y, p_z, φ, ψ): tip position,
+//! the torch's pitch φ = q2 + q3 + q4 in the arm's plane (φ = π points it straight at the
+//! steel) and its roll ψ = q5. These are the rapier plant's conventions, bit for bit.
 
-use nalgebra::{Matrix5, SVector, Vector3};
+use nalgebra::{Matrix5, Rotation3, SVector, Vector3};
 
 /// Joint positions q1..q5.
 pub type Joints5 = SVector<f64, 5>;
@@ -16,7 +19,7 @@ pub type TorchPose = SVector<f64, 5>;
 /// Geometry of the 5-DOF arm.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArmGeometry {
-    /// d1, height of joint 2 above the base, m.
+    /// d1, the length of link 1: joint 2's height above the base, m.
     pub base_height: f64,
     /// a2, length of link 2, m.
     pub a2: f64,
@@ -38,25 +41,34 @@ pub struct IkFailure {
 }
 
 impl ArmGeometry {
-    /// Radial reach r and height z of the tip in the arm's plane.
+    /// Radial reach r (in the base's xy plane, along the arm's azimuth q1) and height z of the
+    /// tip above the base.
     fn planar(&self, q: &Joints5) -> (f64, f64) {
         let (q2, q23, q234) = (q[1], q[1] + q[2], q[1] + q[2] + q[3]);
-        let r = self.a2 * q2.cos() + self.a3 * q23.cos() + self.tool * q234.cos();
-        let z = self.base_height + self.a2 * q2.sin() + self.a3 * q23.sin() + self.tool * q234.sin();
+        let r = self.a2 * q2.sin() + self.a3 * q23.sin() + self.tool * q234.sin();
+        let z = self.base_height + self.a2 * q2.cos() + self.a3 * q23.cos() + self.tool * q234.cos();
         (r, z)
     }
 
-    /// Forward kinematics: the torch pose for joint positions q.
+    /// Forward kinematics: the torch pose for joint positions q, in the base frame.
     pub fn forward(&self, q: &Joints5) -> TorchPose {
         let (r, z) = self.planar(q);
         let (s1, c1) = q[0].sin_cos();
         TorchPose::new(r * c1, r * s1, z, q[1] + q[2] + q[3], q[4])
     }
 
-    /// Tip position only.
+    /// Tip position only, in the base frame.
     pub fn tip(&self, q: &Joints5) -> Vector3<f64> {
         let x = self.forward(q);
         Vector3::new(x[0], x[1], x[2])
+    }
+
+    /// The torch's orientation in the base frame, Rz(q1)·Ry(q2 + q3 + q4)·Rz(q5): its z axis
+    /// is the torch axis (toward the tip), its x and y turn with the roll.
+    pub fn torch_rotation(&self, q: &Joints5) -> Rotation3<f64> {
+        Rotation3::from_axis_angle(&Vector3::z_axis(), q[0])
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), q[1] + q[2] + q[3])
+            * Rotation3::from_axis_angle(&Vector3::z_axis(), q[4])
     }
 
     /// Analytic Jacobian ∂x/∂q.
@@ -67,11 +79,11 @@ impl ArmGeometry {
         let (s234, c234) = q234.sin_cos();
         // ∂r/∂q_i and ∂z/∂q_i for the pitch joints 2–4.
         let dr = [
-            -(z - self.base_height),
-            -(self.a3 * q23.sin() + self.tool * s234),
-            -self.tool * s234,
+            z - self.base_height,
+            self.a3 * q23.cos() + self.tool * c234,
+            self.tool * c234,
         ];
-        let dz = [r, self.a3 * q23.cos() + self.tool * c234, self.tool * c234];
+        let dz = [-r, -(self.a3 * q23.sin() + self.tool * s234), -self.tool * s234];
         let mut j = Matrix5::zeros();
         j[(0, 0)] = -r * s1;
         j[(1, 0)] = r * c1;
@@ -169,6 +181,24 @@ mod tests {
                 prop_assert!(a.limits[i].0 <= q_ik[i] && q_ik[i] <= a.limits[i].1);
             }
         }
+    }
+
+    /// The torch's z axis runs from joint 4 to the tip, whatever the roll.
+    #[test]
+    fn the_torch_axis_points_from_the_wrist_to_the_tip() {
+        let a = arm();
+        for q in [
+            Joints5::new(0.3, 1.2, 1.0, 0.9, 0.4),
+            Joints5::new(-1.0, 0.2, -0.5, 1.7, -2.0),
+        ] {
+            let short = ArmGeometry { tool: 0.0, ..a };
+            let axis = a.torch_rotation(&q) * Vector3::z();
+            assert!((a.tip(&q) - short.tip(&q) - axis * a.tool).norm() < 1e-12);
+        }
+        // Straight out of the base at q = 0; pitched by π it points back at the steel.
+        assert!((a.tip(&Joints5::zeros()) - Vector3::new(0.0, 0.0, 0.75)).norm() < 1e-12);
+        let down = a.torch_rotation(&Joints5::new(0.0, 1.0, 1.0, std::f64::consts::PI - 2.0, 0.0)) * Vector3::z();
+        assert!((down + Vector3::z()).norm() < 1e-12);
     }
 
     #[test]

@@ -196,7 +196,7 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
     if let Some(geometry) = arm_geometry(scene) {
         world
             .entity_mut(root)
-            .insert(ferroclimb_core::arm::ArmKinematics(geometry));
+            .insert((ferroclimb_core::arm::ArmKinematics(geometry), arm_mount(scene)));
     }
     for w in &pairs {
         for (side, sign) in [(Side::Left, 1.0), (Side::Right, -1.0)] {
@@ -417,6 +417,20 @@ pub fn spawn_arm_controller(
             ArmTelemetry::default(),
         ))
         .id())
+}
+
+/// Where the arm's base stands: the scene's mount, or the chassis's top face at its centre.
+pub fn arm_mount(scene: &schema::Scene) -> ferroclimb_core::arm::ArmMount {
+    match &scene.robot.arm.mount {
+        Some(m) => ferroclimb_core::arm::ArmMount {
+            position: [m.position.0.get(), m.position.1.get(), m.position.2.get()],
+            yaw: m.yaw.get(),
+        },
+        None => ferroclimb_core::arm::ArmMount {
+            position: [0.0, 0.0, scene.robot.body.size.2.get() / 2.0],
+            yaw: 0.0,
+        },
+    }
 }
 
 /// The 5-DOF arm's kinematic geometry from the scene: joint 1's link is the base height, links

@@ -30,6 +30,8 @@ pub struct ArmLink {
 pub struct ArmSpec {
     /// Joint 1's position in the chassis frame (origin at the geometric centre), m.
     pub base: [f64; 3],
+    /// The base's turn about the chassis's z, rad: where joint 1's zero faces.
+    pub yaw: f64,
     /// Joints 1–5 from the base.
     pub links: [ArmLink; 5],
 }
@@ -61,6 +63,8 @@ pub(crate) const MIN_LINK_MASS: f64 = 0.05;
 /// The arm's bodies and joints in the world.
 pub(crate) struct ArmBodies {
     joints: [MultibodyJointHandle; 5],
+    /// The last link, the torch, and its length to the tip.
+    torch: (RigidBodyHandle, f32),
 }
 
 fn v(x: f64, y: f64, z: f64) -> Vector {
@@ -76,10 +80,15 @@ impl ArmBodies {
         bodies: &mut RigidBodySet,
         multibody_joints: &mut MultibodyJointSet,
     ) -> Self {
-        let chassis_pose = *bodies[chassis].position();
         let [bx, by, bz] = spec.base;
-        let (mut parent, mut anchor, mut along) = (chassis, v(bx, by, bz), v(bx, by, bz));
+        // The links are built in the base's frame, turned by the mount's yaw; joint 1's frame
+        // on the chassis carries the turn, the later joints' frames are their links'.
+        let mount = Pose3::from_parts(v(bx, by, bz), Rotation::from_rotation_z(spec.yaw as f32));
+        let base_pose = *bodies[chassis].position() * mount;
+        let (mut parent, mut along) = (chassis, Vector::ZERO);
+        let mut frame = mount;
         let mut joints = Vec::new();
+        let mut torch = (chassis, 0.0);
         for link in &spec.links {
             let mass = link.mass.max(MIN_LINK_MASS) as f32;
             let end = v(0.0, 0.0, link.length);
@@ -87,25 +96,29 @@ impl ArmBodies {
             let inertia = Vector::splat(mass * 1.0e-4);
             let body = bodies.insert(
                 RigidBodyBuilder::dynamic()
-                    .pose(chassis_pose * Pose3::from_translation(along))
+                    .pose(base_pose * Pose3::from_translation(along))
                     .additional_mass_properties(MassProperties::new(end, mass, inertia))
                     .can_sleep(false),
             );
             let axis = if link.pitch { Vector::Y } else { Vector::Z };
-            let joint = RevoluteJointBuilder::new(axis)
-                .local_anchor1(anchor)
+            let mut joint = RevoluteJointBuilder::new(axis)
                 .local_anchor2(Vector::ZERO)
                 .limits([link.limits[0] as f32, link.limits[1] as f32])
                 .motor_model(MotorModel::ForceBased)
                 .motor_position(link.initial as f32, HOLD[0], HOLD[1])
                 .motor_max_force(HOLD[2])
-                .contacts_enabled(false);
+                .contacts_enabled(false)
+                .build();
+            // The joint's frame on its parent is where the link starts, turned as the builder
+            // turned it to put the joint's axis on x.
+            joint.data.local_frame1 = frame * joint.data.local_frame1;
             let handle = multibody_joints
                 .insert(parent, body, joint, true)
                 .expect("an arm link on the chassis closes no loop");
             joints.push(handle);
+            torch = (body, link.length as f32);
             parent = body;
-            anchor = end;
+            frame = Pose3::from_translation(end);
             along += end;
         }
         let joints: [MultibodyJointHandle; 5] = joints.try_into().expect("five arm joints");
@@ -132,7 +145,14 @@ impl ArmBodies {
             mb.forward_kinematics(bodies, true);
             mb.update_rigid_bodies(bodies, false);
         }
-        Self { joints }
+        Self { joints, torch }
+    }
+
+    /// The torch tip's pose in the world: the last link's frame moved to its far end (its z
+    /// is the torch axis).
+    pub(crate) fn torch(&self, bodies: &RigidBodySet) -> Pose3 {
+        let (body, length) = self.torch;
+        *bodies[body].position() * Pose3::from_translation(Vector::new(0.0, 0.0, length))
     }
 
     /// Sets what drives each joint from the next step on.

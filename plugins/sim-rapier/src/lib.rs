@@ -13,6 +13,7 @@ pub mod spec;
 use arm::{ArmLink, ArmSpec, JointDrive};
 use ferroclimb_core::{
     ControlClock, Tick, TickSet,
+    arm::ArmMount,
     ecs::*,
     robot::{
         ArmJoint, ArmJointCommand, Body, ImuMeasurement, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
@@ -127,7 +128,8 @@ pub fn robot_spec(world: &mut World, lidar_height: f64, simulate_arm: bool) -> O
     })
 }
 
-/// The arm's five joints at their measured positions, on the chassis's top face at its centre;
+/// The arm's five joints at their measured positions, on its mount (the chassis's top face at
+/// its centre if the robot has none);
 /// `None` unless the robot has exactly five (rotary, pitch, pitch, pitch, rotary).
 fn arm_spec(world: &mut World, body: &Body) -> Option<ArmSpec> {
     let mut joints: Vec<(ArmJoint, JointState)> = world
@@ -148,8 +150,18 @@ fn arm_spec(world: &mut World, body: &Body) -> Option<ArmSpec> {
         .collect::<Vec<_>>()
         .try_into()
         .ok()?;
+    let mount = world
+        .query_filtered::<&ArmMount, With<Robot>>()
+        .iter(world)
+        .next()
+        .copied()
+        .unwrap_or(ArmMount {
+            position: [0.0, 0.0, body.size[2] / 2.0],
+            yaw: 0.0,
+        });
     Some(ArmSpec {
-        base: [0.0, 0.0, body.size[2] / 2.0],
+        base: mount.position,
+        yaw: mount.yaw,
         links,
     })
 }

@@ -135,8 +135,25 @@ pub struct LiftLegSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Arm {
+    /// Where the arm's base stands on the chassis; the top face's centre if absent.
+    #[serde(default)]
+    pub mount: Option<ArmMountSpec>,
     /// Joints from the base: Rotary, Pitch, Pitch, Pitch, Rotary.
     pub joints: Vec<ArmJointSpec>,
+}
+
+/// The arm's base on the chassis: its position in the chassis frame (origin at the geometric
+/// centre, x forward, z out of the steel) and its turn about the chassis's z, the direction
+/// joint 1's zero faces (π: backward, for a torch that trails the robot).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "ArmMount")]
+pub struct ArmMountSpec {
+    /// Position (x, y, z) in the chassis frame, m.
+    pub position: (Real, Real, Real),
+    /// Turn about the chassis's z, rad.
+    #[serde(default = "zero_real")]
+    pub yaw: Real,
 }
 
 /// Kind of arm joint.

@@ -268,6 +268,17 @@ impl Physics {
         self.arm.as_ref().map(|a| a.joints(&self.multibody_joints))
     }
 
+    /// The torch tip's pose in the world (the surface frame), if the arm is simulated: its
+    /// position and its orientation, z along the torch axis.
+    pub fn torch(&self) -> Option<Pose3> {
+        self.arm.as_ref().map(|a| a.torch(&self.bodies))
+    }
+
+    /// The chassis's pose in the world (its geometric centre and axes).
+    pub fn chassis_pose(&self) -> Pose3 {
+        *self.bodies[self.chassis].position()
+    }
+
     /// The geometric centre's pose on the surface: (x, y, heading of the body's forward axis),
     /// unrolled on a hull.
     pub fn pose(&self) -> Pose {

@@ -291,6 +291,7 @@ fn arm_on_the_wall(light: bool, q0: [f64; 2]) -> Physics {
     robot.initial = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
     robot.arm = Some(ArmSpec {
         base: [0.0, 0.0, 0.15],
+        yaw: 0.0,
         links: [
             link(false, l1.0, l1.1, 0.0),
             link(true, 0.23, 2.5, q0[0]),
@@ -369,4 +370,52 @@ fn the_lidar_sees_a_bar_ahead() {
     // The near face is at y = 0.955; the chassis front at 0.39.
     let range = p.lidar_range(2.0).expect("the bar is in range");
     assert!((range - (0.955 - 0.39)).abs() < 1e-3, "{range}");
+}
+
+/// The rapier arm is the arm `ArmGeometry` describes: set at joint positions, its torch tip and
+/// axes are the forward kinematics' on its mount on the chassis.
+#[test]
+fn the_rapier_torch_is_where_the_arm_kinematics_puts_it() {
+    use crate::arm::{ArmLink, ArmSpec};
+    use ferroclimb_model::arm5::{ArmGeometry, Joints5};
+    use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+    let lengths = [0.10, 0.23, 0.27, 0.10, 0.05];
+    let geometry = ArmGeometry {
+        base_height: lengths[0],
+        a2: lengths[1],
+        a3: lengths[2],
+        tool: lengths[3] + lengths[4],
+        limits: [(-3.0, 3.0); 5],
+    };
+    for (q, yaw) in [([0.3, 1.2, 1.1, 0.7, 0.5], 0.0), ([-0.4, 0.6, 1.4, 1.0, -1.2], 2.5)] {
+        let mut robot = paper_robot(true);
+        robot.initial = Pose::new(0.2, 0.1, 1.2);
+        robot.arm = Some(ArmSpec {
+            base: [0.3, 0.05, 0.15],
+            yaw,
+            links: std::array::from_fn(|i| ArmLink {
+                pitch: (1..4).contains(&i),
+                limits: [-3.0, 3.0],
+                initial: q[i],
+                length: lengths[i],
+                mass: 1.0,
+            }),
+        });
+        let p = Physics::new(&wall(vec![]), &robot, PhysicsSettings::default(), 1e-3);
+        let (chassis, torch) = (p.chassis_pose(), p.torch().unwrap());
+        let f = |v: Vector| Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z));
+        let quat = |r: Rotation| UnitQuaternion::from_quaternion(Quaternion::new(r.w, r.x, r.y, r.z).cast::<f64>());
+        let q = Joints5::from(q);
+        let mount = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        let expected = f(chassis.translation)
+            + quat(chassis.rotation) * (Vector3::new(0.3, 0.05, 0.15) + mount * geometry.tip(&q));
+        assert!(
+            (f(torch.translation) - expected).norm() < 1e-5,
+            "{} vs {expected}",
+            f(torch.translation)
+        );
+        let axes = (quat(chassis.rotation) * mount).to_rotation_matrix() * geometry.torch_rotation(&q);
+        let rapier = quat(torch.rotation).to_rotation_matrix();
+        assert!((axes.matrix() - rapier.matrix()).norm() < 1e-5, "{axes} vs {rapier}");
+    }
 }
