@@ -1,0 +1,487 @@
+//! The welding job's control math: where the torch goes, and when the arc burns.
+//!
+//! - [`SeamMap`]: what the seam camera found of the joint, by arc length along the drawn
+//!   line. The camera looks ahead of the torch; its readings are placed on the surface with
+//!   the pose measured when the frame was exposed, and the torch reads the map when it gets
+//!   there (look-ahead seam tracking).
+//! - [`chassis_in_world`], [`torch_goal`], [`solve_torch`]: from the measured platform pose
+//!   and a seam point to the arm's joint targets — the tip `standoff` off the plate, the torch
+//!   pointing into the steel leaning by the travel angle, the camera's line across the seam.
+//! - [`JointPrefilter`]: smooth joint references (q, q̇, q̈) for the joint controllers.
+//! - [`WeldMachine`]: approach → arc on → welding → end of seam → park, and the stops (out of
+//!   tolerance, out of reach, seam lost) that put the arc out with their reason.
+//!
+//! Nothing here reads ground truth: the inputs are measurements and the drawn seam.
+
+use ferroclimb_model::{
+    Pose,
+    arm5::{ArmGeometry, IkFailure, Joints5, TorchPose},
+    surface::Shape,
+};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
+
+/// One point the camera found: arc length along the drawn line, the joint's distance to the
+/// left of the drawn line, and the plate's height there (its departure from the nominal
+/// surface), m.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeamPoint {
+    /// s along the drawn line, m.
+    pub s: f64,
+    /// The joint's centre, left of the drawn line, m.
+    pub lateral: f64,
+    /// The plate surface's height above the nominal surface, m.
+    pub height: f64,
+}
+
+/// The seam as the camera found it, ordered by s, with room fixed at construction.
+#[derive(Clone, Debug, Default)]
+pub struct SeamMap {
+    points: Vec<SeamPoint>,
+    room: usize,
+}
+
+impl SeamMap {
+    /// A map holding up to `room` points (the oldest half goes when it is full).
+    pub fn with_room(room: usize) -> Self {
+        Self {
+            points: Vec::with_capacity(room.max(2)),
+            room: room.max(2),
+        }
+    }
+
+    /// Adds a point. A point at or behind the last (the camera moved back) replaces what lies
+    /// from it on.
+    pub fn insert(&mut self, p: SeamPoint) {
+        if !(p.s.is_finite() && p.lateral.is_finite() && p.height.is_finite()) {
+            return;
+        }
+        let keep = self.points.partition_point(|q| q.s < p.s);
+        self.points.truncate(keep);
+        if self.points.len() == self.room {
+            self.points.drain(..self.room / 2);
+        }
+        self.points.push(p);
+    }
+
+    /// The joint at `s`, interpolated between the points around it; `None` outside what the
+    /// camera has seen.
+    pub fn at(&self, s: f64) -> Option<SeamPoint> {
+        let (first, last) = (self.points.first()?, self.points.last()?);
+        if !(first.s..=last.s).contains(&s) {
+            return None;
+        }
+        let i = self.points.partition_point(|q| q.s < s);
+        if i == 0 {
+            return Some(*first);
+        }
+        let (a, b) = (self.points[i - 1], self.points[i]);
+        let f = if b.s > a.s { (s - a.s) / (b.s - a.s) } else { 1.0 };
+        Some(SeamPoint {
+            s,
+            lateral: a.lateral + f * (b.lateral - a.lateral),
+            height: a.height + f * (b.height - a.height),
+        })
+    }
+
+    /// The farthest point seen.
+    pub fn last(&self) -> Option<SeamPoint> {
+        self.points.last().copied()
+    }
+
+    /// Points held.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether nothing has been seen.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+/// The chassis's pose in the world from its measured surface pose (x, y, θ) and the height of
+/// its geometric centre above the steel: x forward, z out of the steel. The measurement has no
+/// tilt, so the chassis is taken as standing parallel to the surface.
+pub fn chassis_in_world(shape: Shape, pose: Pose, height: f64) -> Isometry3<f64> {
+    let frame = shape.frame(pose.x, pose.y);
+    let (e_x, e_y, n) = (
+        frame.column(0).into_owned(),
+        frame.column(1).into_owned(),
+        frame.column(2).into_owned(),
+    );
+    let (s, c) = pose.z.sin_cos();
+    let forward = e_x * c + e_y * s;
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[forward, n.cross(&forward), n]));
+    Isometry3::from_parts(
+        Translation3::from(shape.point(pose.x, pose.y, height)),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
+/// The arm's base in the chassis frame: its mount's position and yaw.
+pub fn mount_in_chassis(position: [f64; 3], yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(position[0], position[1], position[2]),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
+}
+
+/// Where the torch should be, in the arm's base frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TorchGoal {
+    /// Tip position, m.
+    pub tip: Vector3<f64>,
+    /// Unit torch axis, toward the steel.
+    pub axis: Vector3<f64>,
+    /// Unit travel direction (along the seam), for the camera's lead.
+    pub travel: Vector3<f64>,
+}
+
+/// The torch goal for the seam point at surface (x, y) with plate height `height`, the seam
+/// running along the surface direction `tangent`: the tip `standoff` off the plate along its
+/// normal, the axis into the steel leaning back from the travel direction by `travel_angle`
+/// (a drag angle, positive: the tip trails the torch's top), in the frame of `base`.
+pub fn torch_goal(
+    shape: Shape,
+    base: &Isometry3<f64>,
+    at: Vector2<f64>,
+    height: f64,
+    tangent: Vector2<f64>,
+    standoff: f64,
+    travel_angle: f64,
+) -> TorchGoal {
+    let frame = shape.frame(at.x, at.y);
+    let n = frame.column(2).into_owned();
+    let travel = (frame.column(0) * tangent.x + frame.column(1) * tangent.y).normalize();
+    let tip = shape.point(at.x, at.y, height + standoff);
+    let (s, c) = travel_angle.sin_cos();
+    let axis = -n * c + travel * s;
+    let inv = base.inverse();
+    TorchGoal {
+        tip: inv.transform_point(&Point3::from(tip)).coords,
+        axis: (inv.rotation * axis).normalize(),
+        travel: (inv.rotation * travel).normalize(),
+    }
+}
+
+/// Joint positions that put the torch at `goal`, by damped least squares from `q_now`: the tip
+/// and the torch's pitch in the arm's plane toward the goal's axis (the arm's 5 DOF set the
+/// tip, the axis within the plane through the base's z and the tip, and the roll), the roll
+/// turning the torch's x (the camera's lead) onto the travel direction.
+pub fn solve_torch(arm: &ArmGeometry, goal: &TorchGoal, q_now: &Joints5, tolerance: f64) -> Result<Joints5, IkFailure> {
+    // The arm's plane is set by the tip's azimuth, on the side the arm now reaches to.
+    let reach = arm.forward(q_now);
+    let sign = if (reach[0] * q_now[0].cos() + reach[1] * q_now[0].sin()) >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
+    let azimuth = (sign * goal.tip.y).atan2(sign * goal.tip.x);
+    let radial = Vector3::new(azimuth.cos(), azimuth.sin(), 0.0) * sign;
+    let phi = goal.axis.dot(&radial).atan2(goal.axis.z);
+    let target = TorchPose::new(goal.tip.x, goal.tip.y, goal.tip.z, phi, q_now[4]);
+    let mut q = arm.inverse(&target, q_now, 0.01, tolerance)?;
+    // Roll: the torch's x at q5 = 0 turned onto the travel direction about the torch axis.
+    let mut at_zero = q;
+    at_zero[4] = 0.0;
+    let t = arm.torch_rotation(&at_zero).inverse() * goal.travel;
+    let (lo, hi) = arm.limits[4];
+    let roll = t.y.atan2(t.x);
+    // Of the roll's turns within the limits, the one nearest the present roll.
+    let tau = std::f64::consts::TAU;
+    let nearest = roll + tau * ((q_now[4] - roll) / tau).round();
+    q[4] = [nearest, nearest - tau, nearest + tau]
+        .into_iter()
+        .filter(|r| (lo..=hi).contains(r))
+        .min_by(|a, b| (a - q_now[4]).abs().total_cmp(&(b - q_now[4]).abs()))
+        .unwrap_or(nearest.clamp(lo, hi));
+    Ok(q)
+}
+
+/// A critically damped second-order filter per joint: smooth references (q_d, q̇_d, q̈_d) for
+/// the joint controllers from joint targets that move in steps (each camera frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointPrefilter {
+    /// Natural frequency ω, rad/s.
+    pub omega: f64,
+    q: Joints5,
+    dq: Joints5,
+}
+
+/// A prefilter's output for one tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointReference5 {
+    /// q_d.
+    pub q: Joints5,
+    /// q̇_d.
+    pub dq: Joints5,
+    /// q̈_d.
+    pub ddq: Joints5,
+}
+
+impl JointPrefilter {
+    /// A filter at rest at `q`.
+    pub fn new(omega: f64, q: Joints5) -> Self {
+        Self {
+            omega,
+            q,
+            dq: Joints5::zeros(),
+        }
+    }
+
+    /// One tick toward `target`: q̈ = ω²(target − q) − 2ω q̇, semi-implicit Euler.
+    pub fn step(&mut self, target: &Joints5, dt: f64) -> JointReference5 {
+        let w = self.omega;
+        let ddq = (target - self.q) * (w * w) - self.dq * (2.0 * w);
+        self.dq += ddq * dt;
+        self.q += self.dq * dt;
+        JointReference5 {
+            q: self.q,
+            dq: self.dq,
+            ddq,
+        }
+    }
+
+    /// The filter's present q_d.
+    pub fn position(&self) -> Joints5 {
+        self.q
+    }
+}
+
+/// The weld's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeldSettings {
+    /// Where on the drawn line the weld starts and ends, m.
+    pub start: f64,
+    /// End, m.
+    pub end: f64,
+    /// Travel speed along the seam, m/s.
+    pub speed: f64,
+    /// Largest lateral and standoff error the arc may burn with, m.
+    pub tolerance: f64,
+    /// How long the torch may stay out of tolerance before the arc goes out, s.
+    pub out_of_tolerance_time: f64,
+    /// How long the torch must hold tolerance at the start before the arc strikes, s.
+    pub settle_time: f64,
+    /// How long the seam may stay unseen where the torch is before the weld stops, s.
+    pub seam_loss_time: f64,
+}
+
+/// Why a weld stopped before its end.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WeldStop {
+    /// The torch left the tolerance for longer than allowed (its last errors, m).
+    OutOfTolerance {
+        /// Lateral error, m.
+        lateral: f64,
+        /// Standoff error, m.
+        standoff: f64,
+        /// Where, s along the seam, m.
+        s: f64,
+    },
+    /// The arm cannot put the torch on the seam (IK residual, m).
+    OutOfReach {
+        /// Task-space residual.
+        residual: f64,
+        /// Where, m.
+        s: f64,
+    },
+    /// The camera has not seen the seam where the torch is.
+    SeamLost {
+        /// Where, m.
+        s: f64,
+    },
+}
+
+impl std::fmt::Display for WeldStop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            WeldStop::OutOfTolerance { lateral, standoff, s } => write!(
+                f,
+                "the torch left the tolerance at s = {s:.4} m (lateral {:.3} mm, standoff {:.3} mm)",
+                lateral * 1e3,
+                standoff * 1e3
+            ),
+            WeldStop::OutOfReach { residual, s } => write!(
+                f,
+                "the arm cannot reach the seam at s = {s:.4} m (inverse kinematics {:.2} mm short)",
+                residual * 1e3
+            ),
+            WeldStop::SeamLost { s } => write!(f, "the camera lost the seam at s = {s:.4} m"),
+        }
+    }
+}
+
+/// Where the weld is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WeldPhase {
+    /// The torch moves onto the start point; arc off, the platform waits.
+    Approach,
+    /// The arc burns and the torch travels along the seam.
+    Welding,
+    /// The end of the seam is welded: arc off, torch lifted, platform stopped.
+    Parked,
+    /// Stopped before the end: arc off, torch held, platform stopped.
+    Stopped(WeldStop),
+}
+
+impl WeldPhase {
+    /// A short name for the record.
+    pub fn name(&self) -> &'static str {
+        match self {
+            WeldPhase::Approach => "approach",
+            WeldPhase::Welding => "welding",
+            WeldPhase::Parked => "parked",
+            WeldPhase::Stopped(_) => "stopped",
+        }
+    }
+
+    /// A number for the record (0 approach, 1 welding, 2 parked, 3 stopped).
+    pub fn code(&self) -> u8 {
+        match self {
+            WeldPhase::Approach => 0,
+            WeldPhase::Welding => 1,
+            WeldPhase::Parked => 2,
+            WeldPhase::Stopped(_) => 3,
+        }
+    }
+}
+
+/// What the machine sees in one tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeldInputs {
+    /// Tick time, s.
+    pub t: f64,
+    /// The torch's estimated errors against the seam (lateral, standoff), m: measured joints
+    /// through the kinematics against the map's seam point; `None` where the map has none.
+    pub error: Option<(f64, f64)>,
+    /// The arm's inverse kinematics for the goal failed with this residual, m.
+    pub unreachable: Option<f64>,
+}
+
+/// What the machine asks for in one tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeldOutputs {
+    /// Arc on.
+    pub arc: bool,
+    /// Where along the seam the torch should be, m.
+    pub s: f64,
+    /// The platform's path may advance.
+    pub travel: bool,
+    /// Lift the torch off the seam (parked).
+    pub lifted: bool,
+}
+
+/// The weld sequence as a state machine; [`WeldMachine::step`] once per tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeldMachine {
+    settings: WeldSettings,
+    phase: WeldPhase,
+    /// Where the torch should be along the seam, m.
+    s: f64,
+    /// Since when the torch has been in tolerance (approach) or out of it (welding), s.
+    since: Option<f64>,
+    /// Since when the seam has been unseen at the torch, s.
+    unseen_since: Option<f64>,
+}
+
+impl WeldMachine {
+    /// A weld about to approach its start.
+    pub fn new(settings: WeldSettings) -> Self {
+        Self {
+            settings,
+            phase: WeldPhase::Approach,
+            s: settings.start,
+            since: None,
+            unseen_since: None,
+        }
+    }
+
+    /// The present phase.
+    pub fn phase(&self) -> WeldPhase {
+        self.phase
+    }
+
+    /// Stops the weld from outside (a fault): arc off at once.
+    pub fn stop(&mut self, why: WeldStop) {
+        if matches!(self.phase, WeldPhase::Approach | WeldPhase::Welding) {
+            self.phase = WeldPhase::Stopped(why);
+        }
+    }
+
+    fn outputs(&self) -> WeldOutputs {
+        WeldOutputs {
+            arc: self.phase == WeldPhase::Welding,
+            s: self.s,
+            travel: self.phase == WeldPhase::Welding,
+            lifted: self.phase == WeldPhase::Parked,
+        }
+    }
+
+    /// One tick of `dt`.
+    pub fn step(&mut self, input: &WeldInputs, dt: f64) -> WeldOutputs {
+        let c = self.settings;
+        let within = input
+            .error
+            .map(|(l, h)| l.abs() <= c.tolerance && h.abs() <= c.tolerance);
+        if let Some(residual) = input.unreachable
+            && matches!(self.phase, WeldPhase::Approach | WeldPhase::Welding)
+        {
+            self.phase = WeldPhase::Stopped(WeldStop::OutOfReach { residual, s: self.s });
+            return self.outputs();
+        }
+        match self.phase {
+            WeldPhase::Approach => {
+                if within == Some(true) {
+                    let since = *self.since.get_or_insert(input.t);
+                    if input.t - since >= c.settle_time {
+                        self.phase = WeldPhase::Welding;
+                        self.since = None;
+                    }
+                } else {
+                    self.since = None;
+                }
+            }
+            WeldPhase::Welding => {
+                match within {
+                    None => {
+                        let since = *self.unseen_since.get_or_insert(input.t);
+                        if input.t - since >= c.seam_loss_time {
+                            self.phase = WeldPhase::Stopped(WeldStop::SeamLost { s: self.s });
+                            return self.outputs();
+                        }
+                    }
+                    Some(ok) => {
+                        self.unseen_since = None;
+                        if ok {
+                            self.since = None;
+                        } else {
+                            let since = *self.since.get_or_insert(input.t);
+                            if input.t - since >= c.out_of_tolerance_time {
+                                let (lateral, standoff) = input.error.unwrap_or_default();
+                                self.phase = WeldPhase::Stopped(WeldStop::OutOfTolerance {
+                                    lateral,
+                                    standoff,
+                                    s: self.s,
+                                });
+                                return self.outputs();
+                            }
+                        }
+                    }
+                }
+                let out = self.outputs();
+                self.s += c.speed * dt;
+                if self.s >= c.end {
+                    self.s = c.end;
+                    self.phase = WeldPhase::Parked;
+                }
+                return out;
+            }
+            WeldPhase::Parked | WeldPhase::Stopped(_) => {}
+        }
+        self.outputs()
+    }
+}
+
+#[cfg(test)]
+mod tests;
