@@ -11,7 +11,7 @@ fn arm() -> ArmGeometry {
         tool: 0.15,
         limits: [
             (-PI, PI),
-            (-1.5708, 2.0944),
+            (-std::f64::consts::FRAC_PI_2, 2.0944),
             (-2.618, 2.618),
             (-2.0944, 2.0944),
             (-PI, PI),
