@@ -30,6 +30,7 @@ const LAYERS: &[&[&str]] = &[
         "ferroclimb-plugin-control",
         "ferroclimb-sim-model",
         "ferroclimb-sim-rapier",
+        "ferroclimb-sim-camera",
         "ferroclimb-record",
         "ferroclimb-bridge",
         "ferroclimb-hardware",

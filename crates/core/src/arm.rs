@@ -17,7 +17,12 @@ pub struct ArmController {
 
 /// The joint trajectory the arm tracks.
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
-pub struct ArmReference(pub JointSinusoid);
+pub enum ArmReference {
+    /// A sinusoid in the reference's time (§4.3).
+    Sinusoid(JointSinusoid),
+    /// A set-point another system (the weld) writes each tick; `None` holds the arm.
+    Setpoint(Option<JointReferenceSample>),
+}
 
 /// The CNN compensator's weights and delay line, or `None` for plain SMC.
 #[derive(Component, Clone, Debug)]

@@ -211,6 +211,8 @@ pub enum SensorKind {
     Imu,
     /// Forward lidar distance.
     Lidar,
+    /// The laser-line seam camera on the torch.
+    SeamCamera,
 }
 
 /// A sensor with its rate and noise.

@@ -62,6 +62,12 @@ pub enum FaultCause {
         /// What went wrong.
         problem: String,
     },
+    /// The weld stopped before the end of its seam (out of tolerance, out of reach, the seam
+    /// lost): the arc goes out and the robot holds.
+    Weld {
+        /// Why, in words.
+        reason: String,
+    },
     /// Another process of the deployment holds the robot in its safe state (its status says
     /// so): the controller freezes with it rather than integrate against a robot that does
     /// not move.
@@ -89,6 +95,7 @@ impl fmt::Display for FaultCause {
             Self::OperatorStop { by } => write!(f, "stopped by the operator ({by})"),
             Self::Drive { unit, device, problem } => write!(f, "drive unit {unit} ({device}): {problem}"),
             Self::PeerHold { process, cause } => write!(f, "process `{process}` holds the robot: {cause}"),
+            Self::Weld { reason } => write!(f, "weld stopped: {reason}"),
             Self::Watchdog {
                 ticks,
                 waited_ms,
@@ -220,13 +227,15 @@ impl Plugin for SafetyPlugin {
 }
 
 /// While a fault is latched: wheels stop, legs hold their measured extension (so magnets stay
-/// where they are), every magnet is engaged, arm joints hold their measured position.
+/// where they are), every magnet is engaged, arm joints hold their measured position, the arc
+/// is out.
 fn enforce_safe_state(
     mut safety: ResMut<Safety>,
     mut wheels: Query<&mut WheelSpeedCommand>,
     mut legs: Query<(&LiftLegExtension, &mut LiftLegTarget)>,
     mut magnets: Query<&mut MagnetCommand>,
     mut joints: Query<(&JointState, &mut ArmJointCommand)>,
+    mut arcs: Query<&mut crate::weld::ArcCommand>,
 ) {
     safety.settle();
     if !safety.is_faulted() {
@@ -245,6 +254,9 @@ fn enforce_safe_state(
         if !matches!(*cmd, ArmJointCommand::Hold(_)) {
             *cmd = ArmJointCommand::Hold(state.q);
         }
+    }
+    for mut arc in &mut arcs {
+        arc.on = false;
     }
 }
 

@@ -37,6 +37,26 @@ pub enum EstimateStage {
     Checks,
 }
 
+/// The order inside [`TickSet::Sense`]: the backend reads its world first, then the sensors
+/// it simulates from what it read (the seam camera renders from the torch's true pose).
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SenseStage {
+    /// The backend's measurements.
+    Backend,
+    /// Simulated sensors that see the backend's world.
+    Simulated,
+}
+
+/// The order inside [`TickSet::Control`]: planners that set a controller's reference (the
+/// weld: the torch's joints, the platform's path clock) run before the trackers.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ControlStage {
+    /// Set the references.
+    Plan,
+    /// Track them.
+    Track,
+}
+
 /// Runs after every Actuate system and before the World: overrides actuator set-points with
 /// the safe state while a fault is latched.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -101,7 +121,9 @@ impl Plugin for TickPlugin {
                     (EstimateStage::Sensors, EstimateStage::Checks)
                         .chain()
                         .in_set(TickSet::Estimate),
-                );
+                )
+                .configure_sets((SenseStage::Backend, SenseStage::Simulated).chain().in_set(TickSet::Sense))
+                .configure_sets((ControlStage::Plan, ControlStage::Track).chain().in_set(TickSet::Control));
         });
         app.insert_resource(ControlClock::new(self.dt));
     }

@@ -19,5 +19,9 @@ pub mod values;
 pub mod weights;
 
 pub use error::SceneError;
+
+/// The most bytes a seam camera's frame may have: the camera topic's frame
+/// (`ferroclimb_ipc::camera::FRAME_BYTES`; `tests/weld.rs` checks they agree).
+pub const CAMERA_FRAME_BYTES: usize = 1 << 20;
 pub use load::{LoadedScene, expand, load, load_str};
 pub use schema::Scene;

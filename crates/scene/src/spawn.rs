@@ -102,6 +102,13 @@ pub fn reference(spec: &Reference) -> ReferenceTrajectory {
         Reference::Literal { v_d, omega_d } => ReferenceTrajectory::Literal {
             twist: Twist::new(v_d.get(), omega_d.get()),
         },
+        // Only a weld's platform has it (the checks refuse it elsewhere), and the weld builds
+        // that path from its seam (`spawn_platform_controller_on`).
+        Reference::Seam => ReferenceTrajectory::Consistent(ConstantTwistPath::new(
+            ferroclimb_model::Pose::zeros(),
+            Twist::new(0.0, 0.0),
+            0.0,
+        )),
         Reference::Preset {
             start,
             speed_mm_min,
@@ -262,6 +269,7 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
             SensorSpec::Encoders { .. } => (SensorKind::Encoders, 0.0),
             SensorSpec::Imu { noise_std, .. } => (SensorKind::Imu, noise_std.get()),
             SensorSpec::Lidar { noise_std, .. } => (SensorKind::Lidar, noise_std.get()),
+            SensorSpec::SeamCamera { noise_std, .. } => (SensorKind::SeamCamera, noise_std.get()),
         };
         let sensor = Sensor {
             kind,
@@ -279,8 +287,91 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
         if kind == SensorKind::Imu {
             e.insert(ImuMeasurement::default());
         }
+        if let Some(camera) = seam_camera(s, dt) {
+            e.insert((
+                camera,
+                ferroclimb_core::weld::CameraImage::default(),
+                ferroclimb_core::weld::SeamMeasurement::default(),
+            ));
+        }
     }
     root
+}
+
+/// The seam camera of a `SeamCamera` sensor entry at control period `dt`.
+pub fn seam_camera(s: &SensorSpec, dt: f64) -> Option<ferroclimb_core::weld::SeamCamera> {
+    let SensorSpec::SeamCamera {
+        rate_hz,
+        latency_ms,
+        width,
+        height,
+        focal_px,
+        baseline,
+        range,
+        lead,
+        rise,
+        blur_px,
+        noise_std,
+    } = s
+    else {
+        return None;
+    };
+    Some(ferroclimb_core::weld::SeamCamera {
+        optics: ferroclimb_vision::Optics {
+            width: *width,
+            height: *height,
+            focal_px: focal_px.get(),
+            baseline: baseline.get(),
+            nominal_range: range.get(),
+        },
+        exposure: ferroclimb_vision::Exposure {
+            blur_px: blur_px.get(),
+            noise_std: noise_std.get(),
+            ..ferroclimb_vision::Exposure::default()
+        },
+        lead: lead.get(),
+        rise: rise.get(),
+        divider: sensor_divider(rate_hz.get(), dt),
+        latency: (latency_ms.get() / 1e3 / dt).round() as u32,
+    })
+}
+
+/// The world's seams as they really are (the fit-up's wander included), by name.
+pub fn seams(scene: &schema::Scene) -> Vec<(String, ferroclimb_model::seam::Seam)> {
+    scene
+        .world
+        .seams
+        .iter()
+        .filter_map(|s| Some((s.name.clone(), seam(s, true)?)))
+        .collect()
+}
+
+/// A seam of the scene: as drawn (`real` false), or with its fit-up's wander.
+pub fn seam(spec: &schema::SeamSpec, real: bool) -> Option<ferroclimb_model::seam::Seam> {
+    use ferroclimb_model::seam::{FitUp, Groove, Seam};
+    let points = spec
+        .points
+        .iter()
+        .map(|(x, y)| nalgebra::Vector2::new(x.get(), y.get()))
+        .collect();
+    let groove = Groove {
+        width: spec.groove.width.get(),
+        depth: spec.groove.depth.get(),
+        gap: spec.groove.gap.get(),
+    };
+    let fit_up = match (&spec.fit_up, real) {
+        (Some(f), true) => FitUp::new(f.amplitude.get(), f.wavelength.get(), f.seed),
+        _ => FitUp::none(),
+    };
+    Seam::new(points, groove, fit_up).ok()
+}
+
+/// The steel's shape in the surface frame the poses and seams are in.
+pub fn surface_shape(scene: &schema::Scene) -> ferroclimb_model::surface::Shape {
+    match &scene.world.surface {
+        schema::Surface::Plane { .. } => ferroclimb_model::surface::Shape::Plane,
+        schema::Surface::Cylinder { radius } => ferroclimb_model::surface::Shape::Cylinder { radius: radius.get() },
+    }
 }
 
 /// Ticks between samples of a sensor of `rate_hz` at period `dt` (validated to be whole).
@@ -294,13 +385,23 @@ pub fn spawn_platform_controller(
     scene: &schema::Scene,
     spec: &schema::PlatformController,
 ) -> Entity {
+    spawn_platform_controller_on(world, scene, spec, reference(&spec.reference))
+}
+
+/// Spawns a platform controller on a path of its owner's (a weld's, along its seam).
+pub fn spawn_platform_controller_on(
+    world: &mut World,
+    scene: &schema::Scene,
+    spec: &schema::PlatformController,
+    path: ReferenceTrajectory,
+) -> Entity {
     world
         .spawn((
             PlatformController {
                 name: spec.name.clone(),
                 gains: platform_gains(scene, spec),
             },
-            PlatformReference(reference(&spec.reference)),
+            PlatformReference(path),
             CentroidEstimate(spec.d_hat0.get()),
             PlatformCommand::default(),
             PlatformTelemetry::default(),
@@ -335,6 +436,13 @@ pub fn joint_reference(spec: &schema::JointReference) -> ferroclimb_model::arm::
     use ferroclimb_model::arm::{JointSinusoid, Joints2};
     match spec {
         schema::JointReference::Paper => JointSinusoid::paper(),
+        // A weld writes the arm's set-points; this never runs (`ArmReference::Setpoint`).
+        schema::JointReference::Torch => JointSinusoid {
+            offset: Joints2::zeros(),
+            cos: Joints2::zeros(),
+            sin: Joints2::zeros(),
+            omega: 0.0,
+        },
         schema::JointReference::Sinusoid {
             offset,
             cos,
@@ -412,7 +520,7 @@ pub fn spawn_arm_controller(
                 gains,
                 joints: [2, 3],
             },
-            ArmReference(joint_reference(&spec.reference)),
+            ArmReference::Sinusoid(joint_reference(&spec.reference)),
             ArmCompensator(compensator),
             ArmTelemetry::default(),
         ))

@@ -277,6 +277,8 @@ impl Default for Detection {
 #[derive(Clone, Debug, Default)]
 pub struct DetectScratch {
     points: Vec<Option<(f64, f64)>>,
+    best: Vec<(u8, u32)>,
+    sample: Vec<u8>,
 }
 
 /// Finds the groove in `frame` and measures its centre and the plate's range there.
@@ -299,19 +301,24 @@ pub fn detect(
         return Err(DetectError::FrameSize);
     }
     // The background: the median of a sparse sample of the frame (the stripe covers little).
-    let mut sample: Vec<u8> = frame.iter().step_by(97).copied().collect();
-    let mid = sample.len() / 2;
-    let background = f64::from(*sample.select_nth_unstable(mid).1);
+    scratch.sample.clear();
+    scratch.sample.extend(frame.iter().step_by(97));
+    let mid = scratch.sample.len() / 2;
+    let background = f64::from(*scratch.sample.select_nth_unstable(mid).1);
     scratch.points.clear();
     scratch.points.resize(w, None);
-    for col in 0..w {
-        let (mut best, mut at) = (0u8, 0usize);
-        for row in 0..h {
-            let v = frame[row * w + col];
-            if v > best {
-                (best, at) = (v, row);
+    // Each column's brightest row, scanning the frame row by row (in memory order).
+    scratch.best.clear();
+    scratch.best.resize(w, (0, 0));
+    for (row, pixels) in frame.chunks_exact(w).enumerate() {
+        for (best, &v) in scratch.best.iter_mut().zip(pixels) {
+            if v > best.0 {
+                *best = (v, row as u32);
             }
         }
+    }
+    for col in 0..w {
+        let (best, at) = (scratch.best[col].0, scratch.best[col].1 as usize);
         let floor = background + settings.min_contrast / 2.0;
         if f64::from(best) < background + settings.min_contrast {
             continue;

@@ -2,7 +2,7 @@
 
 use ferroclimb_control::arm_smc;
 use ferroclimb_core::{
-    ControlClock, EstimateStage, FaultCause, Safety, Tick, TickSet,
+    ControlClock, ControlStage, EstimateStage, FaultCause, Safety, Tick, TickSet,
     arm::{ArmCompensator, ArmController, ArmReference, ArmTelemetry, ArmTelemetrySample},
     ecs::*,
     platform::ReferenceClock,
@@ -20,7 +20,7 @@ impl Plugin for ArmControlPlugin {
             Tick,
             (
                 check_joints.in_set(EstimateStage::Checks),
-                control_arm.in_set(TickSet::Control),
+                control_arm.in_set(ControlStage::Track),
                 command_joints.in_set(TickSet::Actuate),
             ),
         );
@@ -62,9 +62,12 @@ fn control_arm(
     safety: Res<Safety>,
     mut path: Option<ResMut<ReferenceClock>>,
 ) {
-    let t = path
-        .as_mut()
-        .map_or(clock.now(), |p| p.advance(clock.tick, clock.dt(), safety.is_faulted()));
+    // Only a sinusoid runs on the reference's clock; a set-point's time is its writer's.
+    let clocked = controllers.iter().any(|(_, r, _, _)| matches!(r, ArmReference::Sinusoid(_)));
+    let t = match path.as_mut() {
+        Some(p) if clocked => p.advance(clock.tick, clock.dt(), safety.is_faulted()),
+        _ => clock.now(),
+    };
     for (ctrl, reference, mut compensator, mut telemetry) in &mut controllers {
         telemetry.0 = None;
         if safety.is_faulted() {
@@ -73,7 +76,11 @@ fn control_arm(
         let Some((q, dq)) = measured(&joints, ctrl.joints) else {
             continue;
         };
-        let r = reference.0.at(t);
+        let r = match reference {
+            ArmReference::Sinusoid(s) => s.at(t),
+            ArmReference::Setpoint(Some(r)) => *r,
+            ArmReference::Setpoint(None) => continue,
+        };
         match arm_smc::step(&ctrl.gains, &q, &dq, &r, compensator.0.as_mut(), clock.dt()) {
             Ok(step) => {
                 telemetry.0 = Some(ArmTelemetrySample {

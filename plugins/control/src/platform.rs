@@ -2,7 +2,7 @@
 
 use ferroclimb_control::platform_smc;
 use ferroclimb_core::{
-    ControlClock, EstimateStage, FaultCause, Safety, Tick, TickSet,
+    ControlClock, ControlStage, EstimateStage, FaultCause, Safety, Tick, TickSet,
     ecs::*,
     platform::{
         CentroidEstimate, PlatformCommand, PlatformController, PlatformReference, PlatformTelemetry, ReferenceClock,
@@ -41,7 +41,7 @@ impl Plugin for PlatformControlPlugin {
                 Tick,
                 (
                     check_pose.in_set(EstimateStage::Checks),
-                    track_reference.in_set(TickSet::Control),
+                    track_reference.in_set(ControlStage::Track),
                     command_wheels.in_set(TickSet::Actuate).in_set(WheelCommands),
                 ),
             );

@@ -12,9 +12,10 @@ pub mod spec;
 
 use arm::{ArmLink, ArmSpec, JointDrive};
 use ferroclimb_core::{
-    ControlClock, Tick, TickSet,
+    ControlClock, SenseStage, Tick, TickSet,
     arm::ArmMount,
     ecs::*,
+    weld::TorchTruth,
     robot::{
         ArmJoint, ArmJointCommand, Body, ImuMeasurement, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
         LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Robot,
@@ -63,11 +64,12 @@ struct Setup(RapierBackendPlugin);
 impl Plugin for RapierBackendPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(Setup(self.clone()))
+            .init_resource::<TorchTruth>()
             .add_systems(bevy_app::Startup, init_world)
             .add_systems(
                 Tick,
                 (
-                    (measure, measure_arm).chain().in_set(TickSet::Sense),
+                    (measure, measure_arm).chain().in_set(SenseStage::Backend),
                     step_world.in_set(TickSet::World),
                 ),
             );
@@ -264,9 +266,27 @@ fn measure(
     }
 }
 
-/// Sense: the arm's joints, where the arm is simulated (else they keep what the scene set).
-fn measure_arm(world: Option<Res<RapierWorld>>, mut joints: Query<(&ArmJoint, &mut JointState)>) {
-    let Some(measured) = world.and_then(|w| w.physics.arm_joints()) else {
+/// Sense: the arm's joints, where the arm is simulated (else they keep what the scene set),
+/// and the torch's true pose for the simulated camera and the record.
+fn measure_arm(
+    world: Option<Res<RapierWorld>>,
+    mut joints: Query<(&ArmJoint, &mut JointState)>,
+    mut truth: ResMut<TorchTruth>,
+) {
+    let Some(world) = world else { return };
+    truth.0 = world.physics.torch().map(|p| {
+        let (t, r) = (p.translation, p.rotation);
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                f64::from(r.w),
+                f64::from(r.x),
+                f64::from(r.y),
+                f64::from(r.z),
+            )),
+        )
+    });
+    let Some(measured) = world.physics.arm_joints() else {
         return;
     };
     for (joint, mut state) in &mut joints {

@@ -46,6 +46,8 @@ pub enum JointReference {
     /// §4.3: q_d = (cos t, sin t).
     #[default]
     Paper,
+    /// Wherever a `Weld` controller puts the torch (only in a weld's `arm`).
+    Torch,
     /// q_d,i = offset_i + cos_i cos ω t + sin_i sin ω t.
     Sinusoid {
         /// Offsets, rad.
@@ -203,6 +205,9 @@ pub enum Reference {
         /// d of the reference model, m.
         d: Real,
     },
+    /// Along the seam a `Weld` controller welds, at its travel speed (only in a weld's
+    /// `platform`).
+    Seam,
     /// The paper's printed x_d = cos t, y_d = sin t, θ_d = t (inconsistent with v_d, ω_d).
     Literal {
         /// v_d, m/s.
@@ -415,4 +420,85 @@ fn default_min_margin() -> Positive {
 
 fn default_creep_speed() -> Positive {
     Positive::new(0.03).expect("positive")
+}
+
+/// The welding job (docs/welding.md): the platform follows a seam of the world at the travel
+/// speed, the arm holds the torch on the joint the seam camera finds, and the weld sequence
+/// strikes and puts out the arc.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeldController {
+    /// Name; also the CSV files' name. Letters, digits, `_` and `-`.
+    pub name: String,
+    /// The seam to weld, by its name in `world.seams`.
+    pub seam: String,
+    /// Travel speed along the seam, mm/min.
+    pub speed_mm_min: Positive,
+    /// Where the weld starts along the seam's drawn line, m.
+    #[serde(default = "zero_non_negative")]
+    pub start: NonNegative,
+    /// Where it ends, m; the seam's end if absent.
+    #[serde(default)]
+    pub end: Option<Positive>,
+    /// Tip to plate, m.
+    #[serde(default = "default_standoff")]
+    pub standoff: Positive,
+    /// Drag angle along the travel, degrees.
+    #[serde(default = "zero_real")]
+    pub travel_angle_deg: Real,
+    /// Largest lateral and standoff error the arc burns with, m.
+    #[serde(default = "default_weld_tolerance")]
+    pub tolerance: Positive,
+    /// How long the torch may be out of tolerance before the arc goes out, ms.
+    #[serde(default = "default_out_of_tolerance_ms")]
+    pub out_of_tolerance_ms: Positive,
+    /// How long the torch holds tolerance at the start before the arc strikes, ms.
+    #[serde(default = "default_settle_ms")]
+    pub settle_ms: Positive,
+    /// How long the camera may not see the seam where the torch is before the weld stops, ms.
+    #[serde(default = "default_seam_loss_ms")]
+    pub seam_loss_ms: Positive,
+    /// How far the torch lifts when parked at the end, m.
+    #[serde(default = "default_park_lift")]
+    pub park_lift: Positive,
+    /// The joint prefilter's natural frequency, rad/s.
+    #[serde(default = "default_prefilter")]
+    pub prefilter: Positive,
+    /// The platform controller: a `Platform(...)` entry with `reference: Seam`.
+    pub platform: Controller,
+    /// The arm controller of joints 2 and 3: an `Arm(...)` entry with `reference: Torch`;
+    /// joints 1, 4 and 5 are held by their drives' position loops.
+    pub arm: Controller,
+}
+
+fn zero_non_negative() -> NonNegative {
+    NonNegative::new(0.0).expect("zero")
+}
+
+fn default_standoff() -> Positive {
+    Positive::new(0.003).expect("positive")
+}
+
+fn default_weld_tolerance() -> Positive {
+    Positive::new(0.0005).expect("positive")
+}
+
+fn default_out_of_tolerance_ms() -> Positive {
+    Positive::new(200.0).expect("positive")
+}
+
+fn default_settle_ms() -> Positive {
+    Positive::new(300.0).expect("positive")
+}
+
+fn default_seam_loss_ms() -> Positive {
+    Positive::new(500.0).expect("positive")
+}
+
+fn default_park_lift() -> Positive {
+    Positive::new(0.05).expect("positive")
+}
+
+fn default_prefilter() -> Positive {
+    Positive::new(30.0).expect("positive")
 }

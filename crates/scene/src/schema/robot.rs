@@ -220,6 +220,42 @@ pub enum SensorSpec {
         #[serde(default = "zero")]
         noise_std: NonNegative,
     },
+    /// The laser-line seam camera on the torch: a laser sheet across the seam `lead` ahead of
+    /// the tip, seen by a camera `baseline` beside it (docs/welding.md).
+    SeamCamera {
+        /// Frames per second.
+        rate_hz: Positive,
+        /// Exposure to delivery, ms (a whole number of control ticks).
+        #[serde(default = "default_camera_latency")]
+        latency_ms: NonNegative,
+        /// Pixels per row.
+        #[serde(default = "default_camera_pixels")]
+        width: u32,
+        /// Rows.
+        #[serde(default = "default_camera_pixels")]
+        height: u32,
+        /// Focal length, px.
+        #[serde(default = "default_camera_focal")]
+        focal_px: Positive,
+        /// Laser to camera, m.
+        #[serde(default = "default_camera_baseline")]
+        baseline: Positive,
+        /// The middle of the measuring range along the laser's ray, m.
+        #[serde(default = "default_camera_range")]
+        range: Positive,
+        /// Where the sheet meets the plate ahead of the tip, m.
+        #[serde(default = "default_camera_lead")]
+        lead: Positive,
+        /// The laser's height up the torch axis from the tip, m.
+        #[serde(default = "default_camera_rise")]
+        rise: Positive,
+        /// The stripe's blur, px (Gaussian σ across it).
+        #[serde(default = "default_camera_blur")]
+        blur_px: Positive,
+        /// Pixel noise, grey levels (σ).
+        #[serde(default = "default_camera_noise")]
+        noise_std: NonNegative,
+    },
 }
 
 fn zero() -> NonNegative {
@@ -228,4 +264,40 @@ fn zero() -> NonNegative {
 
 fn default_belly() -> Positive {
     Positive::new(0.13).expect("positive")
+}
+
+fn default_camera_latency() -> NonNegative {
+    NonNegative::new(20.0).expect("non-negative")
+}
+
+fn default_camera_pixels() -> u32 {
+    1024
+}
+
+fn default_camera_focal() -> Positive {
+    Positive::new(2400.0).expect("positive")
+}
+
+fn default_camera_baseline() -> Positive {
+    Positive::new(0.06).expect("positive")
+}
+
+fn default_camera_range() -> Positive {
+    Positive::new(0.10).expect("positive")
+}
+
+fn default_camera_lead() -> Positive {
+    Positive::new(0.03).expect("positive")
+}
+
+fn default_camera_rise() -> Positive {
+    Positive::new(0.097).expect("positive")
+}
+
+fn default_camera_blur() -> Positive {
+    Positive::new(1.5).expect("positive")
+}
+
+fn default_camera_noise() -> NonNegative {
+    NonNegative::new(4.0).expect("non-negative")
 }

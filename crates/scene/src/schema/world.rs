@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::values::{Positive, Real};
+use crate::values::{NonNegative, Positive, Real};
 
 /// The world: the steel surface and gravity. The kinematic model backend does not use it
 /// (it has no forces); physics backends do.
@@ -21,6 +21,58 @@ pub struct World {
     /// Obstacles on the surface (physics backends).
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
+    /// Weld seams in the steel.
+    #[serde(default)]
+    pub seams: Vec<SeamSpec>,
+}
+
+/// A weld seam: a drawn line on the surface (its unrolled coordinates, the frame poses are in),
+/// the V groove cut along it, and how far the real joint wanders from the drawing.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Seam")]
+pub struct SeamSpec {
+    /// Its name, for the weld controller to name it. Letters, digits, `_` and `-`.
+    pub name: String,
+    /// The drawn line's points (x, y), m: at least two, consecutive points apart.
+    pub points: Vec<(Real, Real)>,
+    /// The groove.
+    pub groove: GrooveSpec,
+    /// The fit-up: how the real joint departs from the drawn line (none if absent).
+    #[serde(default)]
+    pub fit_up: Option<FitUpSpec>,
+}
+
+/// A butt joint's V groove.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "Groove")]
+pub struct GrooveSpec {
+    /// Width at the plate surface, m.
+    pub width: Positive,
+    /// Depth to the root, m.
+    pub depth: Positive,
+    /// Root gap, m (less than the width).
+    #[serde(default = "zero_non_negative")]
+    pub gap: NonNegative,
+}
+
+/// The real joint's wander from the drawn line: smooth, seeded, at most `amplitude`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "FitUp")]
+pub struct FitUpSpec {
+    /// Largest departure, m.
+    pub amplitude: NonNegative,
+    /// Longest wavelength along the seam, m.
+    pub wavelength: Positive,
+    /// Seed of the wander's phases.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn zero_non_negative() -> NonNegative {
+    NonNegative::new(0.0).expect("zero")
 }
 
 impl Default for World {
@@ -30,6 +82,7 @@ impl Default for World {
             surface: default_surface(),
             friction: default_friction(),
             obstacles: Vec::new(),
+            seams: Vec::new(),
         }
     }
 }

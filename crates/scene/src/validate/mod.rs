@@ -128,6 +128,19 @@ pub fn scene(
         }
     }
 
+    for s in &robot.sensors {
+        if let SensorSpec::SeamCamera {
+            latency_ms,
+            width,
+            height,
+            ..
+        } = s
+        {
+            camera(latency_ms.get(), *width, *height, dt).map_err(|m| err(&["robot", "sensors"], m))?;
+        }
+    }
+    seams(scene).map_err(|(keys, m)| err(&keys, m))?;
+
     if let Surface::Plane { normal } = &scene.world.surface
         && normal.0.get() == 0.0
         && normal.1.get() == 0.0
@@ -401,13 +414,69 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
     Ok(())
 }
 
+/// A seam camera's latency is whole ticks and its frame fits the camera topic.
+fn camera(latency_ms: f64, width: u32, height: u32, dt: f64) -> Result<(), String> {
+    let ticks = latency_ms / 1e3 / dt;
+    if (ticks - ticks.round()).abs() > 1e-6 * ticks.max(1.0) {
+        return Err(format!(
+            "robot.sensors: SeamCamera latency {latency_ms} ms with dt = {dt} s; expected a whole number of ticks"
+        ));
+    }
+    let pixels = u64::from(width) * u64::from(height);
+    let most = crate::CAMERA_FRAME_BYTES as u64;
+    if width < 16 || height < 16 || pixels > most {
+        return Err(format!(
+            "robot.sensors: SeamCamera of {width} × {height} pixels; expected at least 16 × 16 and at most {most} pixels (the camera topic's frame)"
+        ));
+    }
+    Ok(())
+}
+
+/// Seams: unique file-safe names, two or more points with no two in a row alike, a root gap
+/// narrower than the groove.
+fn seams(scene: &Scene) -> Result<(), (Vec<&'static str>, String)> {
+    let mut names = BTreeSet::new();
+    for seam in &scene.world.seams {
+        let name = &seam.name;
+        let safe = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !safe || !names.insert(name.as_str()) {
+            return Err((
+                vec!["world", "seams", "name"],
+                format!("world.seams: name `{name}`; expected a unique name of letters, digits, `_` or `-`"),
+            ));
+        }
+        let points: Vec<(f64, f64)> = seam.points.iter().map(|(x, y)| (x.get(), y.get())).collect();
+        if points.len() < 2 || points.windows(2).any(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1) < 1e-6) {
+            return Err((
+                vec!["world", "seams", "points"],
+                format!(
+                    "world.seams `{name}`: {} point(s); expected at least two, no two in a row closer than 1 µm",
+                    points.len()
+                ),
+            ));
+        }
+        if seam.groove.gap.get() >= seam.groove.width.get() {
+            return Err((
+                vec!["world", "seams", "groove"],
+                format!(
+                    "world.seams `{name}`: root gap {} m is not narrower than the groove's width {} m",
+                    seam.groove.gap.get(),
+                    seam.groove.width.get()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The rate of a sensor, Hz.
 pub fn sensor_rate(s: &SensorSpec) -> f64 {
     match s {
         SensorSpec::Pose { rate_hz, .. }
         | SensorSpec::Encoders { rate_hz }
         | SensorSpec::Imu { rate_hz, .. }
-        | SensorSpec::Lidar { rate_hz, .. } => rate_hz.get(),
+        | SensorSpec::Lidar { rate_hz, .. }
+        | SensorSpec::SeamCamera { rate_hz, .. } => rate_hz.get(),
     }
 }
 

@@ -1,0 +1,160 @@
+//! Components of the welding job: the seam camera and its frames, the detector's measurement,
+//! the arc, and the weld controller's state and outputs. The world's true seams and the
+//! torch's true pose are here too, for the simulator's camera and the record only: no
+//! controller reads them.
+
+use bevy_ecs::prelude::*;
+use ferroclimb_control::weld::{JointPrefilter, SeamMap, TorchGoal, WeldMachine, WeldPhase};
+use ferroclimb_model::{arm5::Joints5, seam::Seam, surface::Shape};
+use ferroclimb_vision::{DetectError, Exposure, Optics, SeamReading};
+use nalgebra::Isometry3;
+
+/// The laser-line seam camera on the torch (a sensor entity's component).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct SeamCamera {
+    /// Image and triangulation geometry.
+    pub optics: Optics,
+    /// Stripe and noise.
+    pub exposure: Exposure,
+    /// Where the laser's sheet meets the plate ahead of the tip, along the torch's x, m (at
+    /// the nominal standoff with the torch square to the plate).
+    pub lead: f64,
+    /// How far up the torch axis from the tip the laser sits, m.
+    pub rise: f64,
+    /// Control ticks between frames.
+    pub divider: u32,
+    /// Control ticks from exposure to delivery.
+    pub latency: u32,
+}
+
+/// The newest frame the camera delivered (mono8, `optics.width × optics.height`).
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct CameraImage {
+    /// Frame number, from 1; 0 before the first frame.
+    pub seq: u64,
+    /// The control tick it was exposed at.
+    pub exposed: u64,
+    /// Delivered in this tick.
+    pub fresh: bool,
+    /// The pixels.
+    pub pixels: Vec<u8>,
+}
+
+/// What a seam detector made of the newest frame: present in the tick the frame arrived.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct SeamMeasurement(pub Option<SeamDetection>);
+
+/// One frame's detection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeamDetection {
+    /// The frame's number.
+    pub seq: u64,
+    /// The control tick the frame was exposed at.
+    pub exposed: u64,
+    /// The seam in the sensor frame, or why none was found.
+    pub reading: Result<SeamReading, DetectError>,
+}
+
+/// The arc's set-point (on the robot's root entity): an actuator like the wheels, put out by
+/// the safe state.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ArcCommand {
+    /// Arc on.
+    pub on: bool,
+}
+
+/// The world's seams as they really are (fit-up wander included) on the steel's shape: the
+/// simulated camera's scene and the record's truth.
+#[derive(Resource, Clone, Debug)]
+pub struct SeamWorld {
+    /// The steel's shape.
+    pub shape: Shape,
+    /// Each seam with its name.
+    pub seams: Vec<(String, Seam)>,
+}
+
+/// The torch tip's true pose in the world (its z the torch axis), from a backend that
+/// simulates the arm. For the simulated camera and the record only.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct TorchTruth(pub Option<Isometry3<f64>>);
+
+/// A weld controller: the seam it welds (as drawn: no wander), the arm's placement and the
+/// weld's settings.
+#[derive(Component, Clone, Debug)]
+pub struct WeldController {
+    /// Its name in the scene.
+    pub name: String,
+    /// The seam's name in the world.
+    pub seam_name: String,
+    /// The seam as drawn (the controller never knows the fit-up).
+    pub drawn: Seam,
+    /// The steel's shape.
+    pub shape: Shape,
+    /// The chassis's geometric centre above the steel, m (the pose has no height).
+    pub chassis_height: f64,
+    /// Tip to plate along the normal, m.
+    pub standoff: f64,
+    /// Drag angle along the travel, rad.
+    pub travel_angle: f64,
+    /// How far the torch lifts off the seam when parked, m.
+    pub park_lift: f64,
+    /// IK tolerance (task-space residual accepted), m.
+    pub reach_tolerance: f64,
+}
+
+/// The weld controller's state: the sequence, the seam map, the joint prefilter and the
+/// recent measured poses the camera's readings are placed with.
+#[derive(Component, Clone, Debug)]
+pub struct WeldState {
+    /// The weld sequence.
+    pub machine: WeldMachine,
+    /// What the camera found.
+    pub map: SeamMap,
+    /// Smooth joint references.
+    pub prefilter: Option<JointPrefilter>,
+    /// (tick, pose x, y, θ, joints) of the last ticks, newest last, fixed room.
+    pub history: std::collections::VecDeque<(u64, [f64; 3], Joints5)>,
+    /// The last joint targets solved.
+    pub target: Option<Joints5>,
+}
+
+/// What the weld controller did this tick, for the record.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct WeldTelemetry(pub Option<WeldTelemetrySample>);
+
+/// One tick of the weld controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeldTelemetrySample {
+    /// The phase after the step.
+    pub phase: WeldPhase,
+    /// Where along the seam the torch should be, m.
+    pub s: f64,
+    /// Arc on.
+    pub arc: bool,
+    /// The torch goal, in the arm's base frame.
+    pub goal: Option<TorchGoal>,
+    /// The controller's estimate of the torch's (lateral, standoff) errors, m.
+    pub estimate: Option<(f64, f64)>,
+    /// The seam map's lateral offset where the torch should be, m.
+    pub seam_lateral: Option<f64>,
+    /// The latest detection placed on the surface: (s, lateral), m.
+    pub detected: Option<(f64, f64)>,
+}
+
+/// Where the torch tip really is against the seam nearest it, each tick (the simulated
+/// camera's plugin writes it; the record reads it).
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct WeldTruth(pub Option<WeldTruthSample>);
+
+/// The torch against the real joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeldTruthSample {
+    /// The tip in surface coordinates (x, y) and its height above the plate, m.
+    pub tip: [f64; 3],
+    /// The nearest joint point's arc length along the drawn line, m.
+    pub s: f64,
+    /// The tip's distance to the left of the joint, m.
+    pub lateral: f64,
+    /// The real joint's offset from the drawn line at `s` (the fit-up's wander), m.
+    pub wander: f64,
+}

@@ -1,0 +1,285 @@
+//! The seam camera in simulation: the frames a laser-line camera on the torch takes of the
+//! world's real seams (fit-up wander included), rendered from the torch's true pose and
+//! delivered after the camera's latency; and where the torch really is against the joint,
+//! for the record.
+//!
+//! It stands exactly where a hardware camera's driver would: it writes `CameraImage`, which is
+//! all a seam detector reads. It reads the backend's `TorchTruth` and the world's
+//! `SeamWorld`; it must not touch commands or controller state.
+
+use std::collections::VecDeque;
+
+use ferroclimb_core::{
+    ControlClock, SenseStage, Tick,
+    ecs::*,
+    weld::{CameraImage, SeamCamera, SeamWorld, TorchTruth, WeldTruth, WeldTruthSample},
+};
+use ferroclimb_model::{
+    seam::{Seam, left},
+    surface::Shape,
+};
+use ferroclimb_vision::{SensorNoise, render};
+use nalgebra::{Isometry3, Vector2, Vector3};
+
+/// Renders the seam cameras' frames and writes the weld's truth.
+#[derive(Clone, Debug)]
+pub struct SeamCameraSimPlugin {
+    /// The world's seams as they are.
+    pub world: SeamWorld,
+    /// Seed of the pixel noise.
+    pub seed: u64,
+}
+
+/// One camera's renderer: its noise, the frames on their way and spare buffers.
+struct Renderer {
+    camera: Entity,
+    noise: SensorNoise,
+    /// (deliver at tick, exposed at tick, frame number, pixels), oldest first.
+    in_flight: VecDeque<(u64, u64, u64, Vec<u8>)>,
+    spare: Vec<Vec<u8>>,
+    seq: u64,
+}
+
+#[derive(Resource, Default)]
+struct Renderers(Vec<Renderer>);
+
+impl Plugin for SeamCameraSimPlugin {
+    fn build(&self, app: &mut App) {
+        let seed = self.seed;
+        app.insert_resource(self.world.clone())
+            .init_resource::<TorchTruth>()
+            .init_resource::<WeldTruth>()
+            .init_resource::<Renderers>()
+            .add_systems(bevy_app::Startup, move |world: &mut World| start(world, seed))
+            .add_systems(Tick, (tell_truth, expose).chain().in_set(SenseStage::Simulated));
+    }
+}
+
+/// Every camera gets its noise and as many frame buffers as can be in flight, so a tick never
+/// allocates.
+fn start(world: &mut World, seed: u64) {
+    let cameras: Vec<(Entity, SeamCamera)> = world
+        .query::<(Entity, &SeamCamera)>()
+        .iter(world)
+        .map(|(e, c)| (e, *c))
+        .collect();
+    let renderers = cameras
+        .into_iter()
+        .enumerate()
+        .map(|(i, (camera, c))| {
+            let pixels = c.optics.pixels();
+            let room = (c.latency / c.divider.max(1)) as usize + 2;
+            Renderer {
+                camera,
+                noise: SensorNoise::new(pixels, c.exposure.noise_std, seed ^ (i as u64).wrapping_mul(0x9E37)),
+                in_flight: VecDeque::with_capacity(room),
+                spare: (0..room).map(|_| vec![0; pixels]).collect(),
+                seq: 0,
+            }
+        })
+        .collect();
+    world.insert_resource(Renderers(renderers));
+    let pixels: Vec<(Entity, usize)> = world
+        .query::<(Entity, &SeamCamera)>()
+        .iter(world)
+        .map(|(e, c)| (e, c.optics.pixels()))
+        .collect();
+    for (e, n) in pixels {
+        if let Some(mut image) = world.get_mut::<CameraImage>(e) {
+            image.pixels = vec![0; n];
+        }
+    }
+}
+
+/// The seam nearest a surface point, with where the point lies against its joint.
+fn nearest<'a>(world: &'a SeamWorld, at: Vector2<f64>) -> Option<(&'a Seam, ferroclimb_model::seam::SeamLocation)> {
+    world
+        .seams
+        .iter()
+        .map(|(_, seam)| (seam, seam.locate(at)))
+        .min_by(|a, b| a.1.lateral.abs().total_cmp(&b.1.lateral.abs()))
+}
+
+/// Where the torch tip is against the nearest joint.
+fn tell_truth(world: Res<SeamWorld>, torch: Res<TorchTruth>, mut truth: ResMut<WeldTruth>) {
+    truth.0 = torch.0.and_then(|t| {
+        let (x, y, h) = world.shape.unroll(&t.translation.vector);
+        let (seam, at) = nearest(&world, Vector2::new(x, y))?;
+        Some(WeldTruthSample {
+            tip: [x, y, h],
+            s: at.s,
+            lateral: at.lateral,
+            wander: seam.fit_up.at(at.s).0,
+        })
+    });
+}
+
+/// Distance along the unit `dir` from `origin` to the plate surface (h = 0) of `shape`.
+fn to_plate(shape: Shape, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+    match shape {
+        Shape::Plane => (dir.z < -1e-9).then(|| -origin.z / dir.z),
+        Shape::Cylinder { radius } => {
+            // The hull's axis runs along y through (0, ·, −R).
+            let (px, pz) = (origin.x, origin.z + radius);
+            let (a, b) = (dir.x * dir.x + dir.z * dir.z, px * dir.x + pz * dir.z);
+            let c = px * px + pz * pz - radius * radius;
+            let disc = b * b - a * c;
+            (a > 1e-12 && disc >= 0.0 && c > 0.0).then(|| (-b - disc.sqrt()) / a)
+        }
+    }
+}
+
+/// The range along the laser's ray at each point u of its sheet to the steel, grooves cut in:
+/// the sheet meets the joint nearest its centre; over the few millimetres of a frame the joint
+/// is straight (its wander bends it by less than a micrometre there).
+fn lit_profile(world: &SeamWorld, laser: &Isometry3<f64>) -> Option<impl Fn(f64) -> Option<f64> + use<>> {
+    let shape = world.shape;
+    let origin = laser.translation.vector;
+    let (across, along) = (laser.rotation * Vector3::y(), laser.rotation * Vector3::z());
+    let t0 = to_plate(shape, &origin, &along)?;
+    let centre = origin + along * t0;
+    let (x, y, _) = shape.unroll(&centre);
+    let (seam, at) = nearest(world, Vector2::new(x, y))?;
+    let (_, tangent) = seam.joint_at(at.s);
+    let frame = shape.frame(x, y);
+    let l = left(tangent);
+    let left3 = frame.column(0) * l.x + frame.column(1) * l.y;
+    let normal = frame.column(2).into_owned();
+    let groove = seam.groove;
+    let (lateral0, cos) = (at.lateral, -along.dot(&normal));
+    Some(move |u: f64| {
+        let start = origin + across * u;
+        let t = to_plate(shape, &start, &along)?;
+        let hit = start + along * t;
+        let lateral = lateral0 + (hit - centre).dot(&left3);
+        let depth = groove.depth_at(lateral)?;
+        Some(t + depth / cos.max(1e-6))
+    })
+}
+
+/// Exposes a frame on every camera's tick and delivers those whose latency has passed.
+fn expose(
+    clock: Res<ControlClock>,
+    world: Res<SeamWorld>,
+    torch: Res<TorchTruth>,
+    mut renderers: ResMut<Renderers>,
+    mut cameras: Query<(&SeamCamera, &mut CameraImage)>,
+) {
+    let k = clock.tick;
+    for r in &mut renderers.0 {
+        let Ok((camera, mut image)) = cameras.get_mut(r.camera) else {
+            continue;
+        };
+        image.fresh = false;
+        if k.is_multiple_of(u64::from(camera.divider.max(1)))
+            && let Some(tip) = torch.0
+            && let Some(mut frame) = r.spare.pop()
+        {
+            let laser = tip * Isometry3::translation(camera.lead, 0.0, -camera.rise);
+            let drawn = match lit_profile(&world, &laser) {
+                Some(lit) => render(&camera.optics, &camera.exposure, lit, &mut r.noise, &mut frame),
+                // No steel under the laser at all: an unlit frame.
+                None => render(&camera.optics, &camera.exposure, |_| None, &mut r.noise, &mut frame),
+            };
+            if drawn.is_ok() {
+                r.seq += 1;
+                r.in_flight.push_back((k + u64::from(camera.latency), k, r.seq, frame));
+            } else {
+                r.spare.push(frame);
+            }
+        }
+        while r.in_flight.front().is_some_and(|f| f.0 <= k) {
+            let Some((_, exposed, seq, pixels)) = r.in_flight.pop_front() else {
+                break;
+            };
+            let old = std::mem::replace(&mut image.pixels, pixels);
+            r.spare.push(old);
+            image.seq = seq;
+            image.exposed = exposed;
+            image.fresh = true;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferroclimb_model::seam::{FitUp, Groove};
+    use nalgebra::UnitQuaternion;
+
+    fn world() -> SeamWorld {
+        let seam = Seam::new(
+            vec![Vector2::new(1.0, 0.0), Vector2::new(1.0, 3.0)],
+            Groove {
+                width: 0.008,
+                depth: 0.004,
+                gap: 0.001,
+            },
+            FitUp::none(),
+        )
+        .unwrap();
+        SeamWorld {
+            shape: Shape::Plane,
+            seams: vec![("butt".into(), seam)],
+        }
+    }
+
+    /// A laser 0.1 m off the wall looking straight at it, its line (its y) across the vertical
+    /// seam along world x, its x up the seam.
+    fn laser(x: f64) -> Isometry3<f64> {
+        let m = nalgebra::Matrix3::from_columns(&[Vector3::y(), Vector3::x(), -Vector3::z()]);
+        let r = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m));
+        Isometry3::from_parts(nalgebra::Translation3::new(x, 1.0, 0.1), r)
+    }
+
+    #[test]
+    fn the_lit_profile_dips_into_the_groove_and_is_dark_over_the_gap() {
+        let w = world();
+        // The laser 2 mm right of the joint: the joint is at u = −2 mm.
+        let lit = lit_profile(&w, &laser(1.002)).unwrap();
+        assert!((lit(0.02).unwrap() - 0.1).abs() < 1e-12);
+        assert!((lit(0.0025).unwrap() - 0.1).abs() < 1e-12, "outside the groove");
+        assert_eq!(lit(-0.002), None, "the root gap");
+        // On the flank 1.5 mm from the joint: 4 mm × (4 − 1.5)/(4 − 0.5) deep.
+        let flank = lit(-0.0035).unwrap();
+        assert!((flank - (0.1 + 0.004 * 2.5 / 3.5)).abs() < 1e-12, "{flank}");
+    }
+
+    #[test]
+    fn frames_arrive_after_the_latency_in_order() {
+        use ferroclimb_core::{TickPlugin, TickRunner};
+        use ferroclimb_vision::{Exposure, Optics};
+        let mut app = App::new();
+        app.add_plugins(TickPlugin { dt: 0.001 });
+        app.add_plugins(SeamCameraSimPlugin { world: world(), seed: 1 });
+        let camera = SeamCamera {
+            optics: Optics {
+                width: 64,
+                height: 64,
+                focal_px: 200.0,
+                baseline: 0.06,
+                nominal_range: 0.1,
+            },
+            exposure: Exposure::default(),
+            lead: 0.03,
+            rise: 0.097,
+            divider: 10,
+            latency: 15,
+        };
+        let e = app.world_mut().spawn((camera, CameraImage::default())).id();
+        app.world_mut().insert_resource(TorchTruth(Some(laser(1.0))));
+        let mut runner = TickRunner::new(&mut app).unwrap();
+        let mut arrivals = Vec::new();
+        for k in 0..60u64 {
+            runner.step(app.world_mut());
+            let image = app.world().get::<CameraImage>(e).unwrap();
+            if image.fresh {
+                arrivals.push((k, image.exposed, image.seq, image.pixels.len()));
+            }
+        }
+        assert_eq!(
+            arrivals,
+            vec![(15, 0, 1, 4096), (25, 10, 2, 4096), (35, 20, 3, 4096), (45, 30, 4, 4096), (55, 40, 5, 4096)]
+        );
+    }
+}
