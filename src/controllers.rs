@@ -44,7 +44,7 @@ impl ControllerPlugin for PlatformController {
     }
 
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
-        check_platform(self, scene)
+        check_platform_in(self, scene, false)
     }
 
     fn crosses_obstacles(&self) -> bool {
@@ -80,6 +80,15 @@ impl ControllerPlugin for ArmController {
     }
 
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
+        if self.reference == ferroclimb_scene::schema::JointReference::Torch {
+            return Err(Problem::at(
+                &["controllers", "reference"],
+                format!(
+                    "controller `{}`: reference Torch is a weld's; expected it inside Weld(arm: ...)",
+                    self.name
+                ),
+            ));
+        }
         check_arm(self, scene)
     }
 
@@ -131,10 +140,17 @@ impl ControllerPlugin for ArmController {
 }
 
 /// The cross-value checks of a `Platform` controller: its d̂ interval, its preset path, its
-/// crossing (a physics backend, a lidar, the legs' stroke) and the pose sensor it needs.
-fn check_platform(p: &PlatformController, scene: &Scene) -> Result<(), Problem> {
+/// crossing (a physics backend, a lidar, the legs' stroke) and the pose sensor it needs; the
+/// seam's path only as a weld's platform (`in_weld`).
+pub(crate) fn check_platform_in(p: &PlatformController, scene: &Scene, in_weld: bool) -> Result<(), Problem> {
     let robot = &scene.robot;
     let name = &p.name;
+    if p.reference == ferroclimb_scene::schema::Reference::Seam && !in_weld {
+        return Err(Problem::at(
+            &["controllers", "reference"],
+            format!("controller `{name}`: reference Seam is a weld's path; expected it inside Weld(platform: ...)"),
+        ));
+    }
     let physics = scene.backend.kind().geometry;
     if p.crossing.is_some() && matches!(scene.world.surface, Surface::Cylinder { .. }) {
         return Err(Problem::at(
@@ -226,7 +242,7 @@ fn check_platform(p: &PlatformController, scene: &Scene) -> Result<(), Problem> 
 }
 
 /// The cross-value checks of an `Arm` controller: the links it drives and its CNN's shape.
-fn check_arm(arm: &ArmController, scene: &Scene) -> Result<(), Problem> {
+pub(crate) fn check_arm(arm: &ArmController, scene: &Scene) -> Result<(), Problem> {
     let robot = &scene.robot;
     let name = &arm.name;
     let links = &robot.arm.joints[1..3];

@@ -14,6 +14,7 @@ pub mod controllers;
 pub mod plan;
 pub mod registry;
 pub mod sim;
+pub mod weld;
 
 pub use ferroclimb_bridge as bridge;
 pub use ferroclimb_control as control;

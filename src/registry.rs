@@ -186,11 +186,12 @@ impl Registry {
     }
 
     /// ferroclimb's own kinds: the controllers `Platform` (the paper's adaptive SMC, its
-    /// crossing and hull legs) and `Arm` (the SMC with its CNN), the backends `Model`, `Rapier`
-    /// and `Hardware`.
+    /// crossing and hull legs), `Arm` (the SMC with its CNN) and `Weld` (the welding job), the
+    /// sensor `SeamDetector`, the backends `Model`, `Rapier` and `Hardware`.
     pub fn paper() -> Self {
         let mut r = Self::empty();
         crate::controllers::register(&mut r);
+        crate::weld::register(&mut r);
         crate::backend::register(&mut r);
         r
     }

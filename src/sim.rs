@@ -81,7 +81,8 @@ impl Simulation {
         let ticks = ticks(scene);
         let mut app = App::empty();
         let kind = crate::registry::controls(controller)?;
-        let arm = kind == RunKind::Arm;
+        let arm = matches!(kind, RunKind::Arm | RunKind::Weld);
+        let weld = kind == RunKind::Weld;
         let wall = |link: &LinkSettings| matches!(link.clock, LinkClock::WallClock { .. });
         let (backend, control, stop) = match role {
             Role::Single => (true, true, FaultStop::Always),
@@ -121,12 +122,13 @@ impl Simulation {
             SafetyPlugin,
             TracePlugin {
                 ticks: ticks as usize,
-                platform: control && kind == RunKind::Platform,
+                platform: control && matches!(kind, RunKind::Platform | RunKind::Weld),
                 arm: control && arm,
                 // The crossing's record, or the robot's physics readings in any physics run.
                 crossing: control
-                    && kind == RunKind::Platform
+                    && matches!(kind, RunKind::Platform | RunKind::Weld)
                     && (crate::registry::crosses_obstacles(controller) || crate::backend::physics(scene)),
+                weld: control && weld,
             },
         ));
         if backend {
@@ -134,6 +136,12 @@ impl Simulation {
             // the wall clock the link does.
             let pace = !matches!(role, Role::Sim { link, .. } if wall(link));
             crate::backend::add(&mut app, scene, BackendContext { arm, pace })?;
+            // The seam camera stands beside the backend, where a hardware camera would.
+            if let Some(camera) = crate::weld::camera_sim(scene)
+                && crate::backend::physics(scene)
+            {
+                app.add_plugins(camera);
+            }
         }
         if control {
             for sensor in &scene.sensors {
@@ -205,6 +213,7 @@ impl Simulation {
         let samples = std::mem::take(&mut world.resource_mut::<PlatformTrace>().samples);
         let arm = std::mem::take(&mut world.resource_mut::<ArmTrace>().samples);
         let crossing = std::mem::take(&mut world.resource_mut::<CrossingTrace>().samples);
+        let weld = std::mem::take(&mut world.resource_mut::<ferroclimb_core::WeldTrace>().samples);
         let fault = world.resource::<Safety>().fault().map(RunFault::from);
         let learned = world
             .query::<&ArmCompensator>()
@@ -216,6 +225,7 @@ impl Simulation {
             platform: samples,
             arm,
             crossing,
+            weld,
             fault,
             learned,
         }

@@ -139,8 +139,9 @@ pub struct TorchGoal {
 
 /// The torch goal for the seam point at surface (x, y) with plate height `height`, the seam
 /// running along the surface direction `tangent`: the tip `standoff` off the plate along its
-/// normal, the axis into the steel leaning back from the travel direction by `travel_angle`
-/// (a drag angle, positive: the tip trails the torch's top), in the frame of `base`.
+/// normal, the axis into the steel leaning toward the travel direction by `travel_angle`
+/// (positive: the tip leads the torch's top, a push angle; negative: a drag angle), in the
+/// frame of `base`.
 pub fn torch_goal(
     shape: Shape,
     base: &Isometry3<f64>,
@@ -253,6 +254,9 @@ impl JointPrefilter {
 pub struct WeldSettings {
     /// Where on the drawn line the weld starts and ends, m.
     pub start: f64,
+    /// How far before the start the torch sets off (arc off), so that the camera, which looks
+    /// ahead, has seen the start by the time the torch gets there, m.
+    pub run_in: f64,
     /// End, m.
     pub end: f64,
     /// Travel speed along the seam, m/s.
@@ -315,7 +319,7 @@ impl std::fmt::Display for WeldStop {
 /// Where the weld is.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum WeldPhase {
-    /// The torch moves onto the start point; arc off, the platform waits.
+    /// The torch runs in along the seam to the start point and settles there; arc off.
     Approach,
     /// The arc burns and the torch travels along the seam.
     Welding,
@@ -391,7 +395,7 @@ impl WeldMachine {
         Self {
             settings,
             phase: WeldPhase::Approach,
-            s: settings.start,
+            s: settings.start - settings.run_in,
             since: None,
             unseen_since: None,
         }
@@ -402,6 +406,11 @@ impl WeldMachine {
         self.phase
     }
 
+    /// Where along the seam the torch should be now, m.
+    pub fn s(&self) -> f64 {
+        self.s
+    }
+
     /// Stops the weld from outside (a fault): arc off at once.
     pub fn stop(&mut self, why: WeldStop) {
         if matches!(self.phase, WeldPhase::Approach | WeldPhase::Welding) {
@@ -410,10 +419,11 @@ impl WeldMachine {
     }
 
     fn outputs(&self) -> WeldOutputs {
+        let running_in = self.phase == WeldPhase::Approach && self.s < self.settings.start;
         WeldOutputs {
             arc: self.phase == WeldPhase::Welding,
             s: self.s,
-            travel: self.phase == WeldPhase::Welding,
+            travel: self.phase == WeldPhase::Welding || running_in,
             lifted: self.phase == WeldPhase::Parked,
         }
     }
@@ -431,6 +441,11 @@ impl WeldMachine {
             return self.outputs();
         }
         match self.phase {
+            WeldPhase::Approach if self.s < c.start => {
+                let out = self.outputs();
+                self.s = (self.s + c.speed * dt).min(c.start);
+                return out;
+            }
             WeldPhase::Approach => {
                 if within == Some(true) {
                     let since = *self.since.get_or_insert(input.t);

@@ -23,7 +23,9 @@ pub use safety::{Fault, FaultCause, Safety, SafetyPlugin};
 pub use tick::{
     ControlClock, ControlStage, EstimateStage, SafeStateGuard, SenseStage, Tick, TickPlugin, TickRunner, TickSet,
 };
-pub use trace::{ArmSample, ArmTrace, CrossingSample, CrossingTrace, PlatformSample, PlatformTrace};
+pub use trace::{
+    ArmSample, ArmTrace, CrossingSample, CrossingTrace, PlatformSample, PlatformTrace, WeldSample, WeldTrace,
+};
 
 /// Re-exports of bevy's ECS and app types, so plugins depend on one version through us.
 pub mod ecs {

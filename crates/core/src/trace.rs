@@ -191,3 +191,51 @@ pub fn phase_name((kind, pair): (u8, u8)) -> String {
         None => kind.to_string(),
     }
 }
+
+/// One control tick of a weld, as written to `<controller>_weld.csv`. NaN where a value does
+/// not exist that tick (no truth from a hardware backend, no seam seen yet).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeldSample {
+    /// t_k, s.
+    pub t: f64,
+    /// The weld phase (`WeldPhase::code`).
+    pub phase: u8,
+    /// The arc as commanded after the safe state: on or off.
+    pub arc: bool,
+    /// Where along the seam the torch should be, m.
+    pub s: f64,
+    /// The torch tip in surface coordinates and its height above the plate, m (truth).
+    pub tip: [f64; 3],
+    /// The nearest real joint point's s, m (truth).
+    pub seam_s: f64,
+    /// The tip's distance left of the real joint, m (truth).
+    pub lateral: f64,
+    /// The tip's height above the plate less the set standoff, m (truth).
+    pub standoff: f64,
+    /// The real joint's wander from the drawn line at `seam_s`, m (truth).
+    pub wander: f64,
+    /// The torch's travel (push positive) and work angles from the plate's normal, rad (truth).
+    pub angles: [f64; 2],
+    /// The controller's estimate of the (lateral, standoff) errors, m.
+    pub estimate: [f64; 2],
+    /// The latest detection placed on the surface: (s, lateral left of the drawn line), m.
+    pub detected: [f64; 2],
+    /// The detection's error against the real joint, m (truth).
+    pub detector_error: f64,
+}
+
+/// All weld samples of a run.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct WeldTrace {
+    /// The samples in tick order.
+    pub samples: Vec<WeldSample>,
+}
+
+impl WeldTrace {
+    /// An empty trace with room for `ticks` samples.
+    pub fn with_capacity(ticks: usize) -> Self {
+        Self {
+            samples: Vec::with_capacity(ticks),
+        }
+    }
+}

@@ -94,12 +94,16 @@ pub struct WeldController {
     pub chassis_height: f64,
     /// Tip to plate along the normal, m.
     pub standoff: f64,
-    /// Drag angle along the travel, rad.
+    /// Lean along the travel from the plate's normal, rad (positive: push).
     pub travel_angle: f64,
     /// How far the torch lifts off the seam when parked, m.
     pub park_lift: f64,
     /// IK tolerance (task-space residual accepted), m.
     pub reach_tolerance: f64,
+    /// Hold the arm in its starting posture (the platform-only baseline).
+    pub hold_arm: bool,
+    /// The joint prefilter's natural frequency, rad/s.
+    pub prefilter: f64,
 }
 
 /// The weld controller's state: the sequence, the seam map, the joint prefilter and the
@@ -157,4 +161,7 @@ pub struct WeldTruthSample {
     pub lateral: f64,
     /// The real joint's offset from the drawn line at `s` (the fit-up's wander), m.
     pub wander: f64,
+    /// The torch axis's lean along the joint (travel, push positive) and across it to its left
+    /// (work), from the plate's inward normal, rad.
+    pub angles: [f64; 2],
 }

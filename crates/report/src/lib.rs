@@ -14,6 +14,7 @@ pub mod metrics;
 pub mod plot;
 pub mod run;
 pub mod trace_file;
+pub mod weld;
 
 pub use claims::{Claim, Verdict, platform_claims, table};
 pub use metrics::{PlatformMetrics, Settling};
@@ -73,13 +74,18 @@ pub struct Outputs {
     /// Obstacle-crossing metrics per run that crossed (physics scenes).
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub crossing: BTreeMap<String, crossing::CrossingMetrics>,
+    /// Weld metrics per weld run.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub weld: BTreeMap<String, weld::WeldMetrics>,
     /// Files written.
     #[serde(skip)]
     pub files: Vec<PathBuf>,
 }
 
-/// Writes `<name>.csv` per run, `metrics.json`, the paper's figures for each kind of run
-/// (7–10 for the platform, 12–14 for the arm) and `scene.ron` (the expanded scene) into `dir`.
+/// Writes `<name>.csv` per run (and a weld's `<name>_arm.csv` and `<name>_weld.csv`),
+/// `metrics.json`, the paper's figures for each kind of run (7–10 for the platform and a
+/// weld's platform, 12–14 for the arm), the weld's plots and `scene.ron` (the expanded scene)
+/// into `dir`.
 pub fn write_outputs(
     dir: &Path,
     scene: &str,
@@ -101,7 +107,8 @@ pub fn write_outputs(
     put("scene.ron", expanded_scene.as_bytes(), &mut files)?;
     let mut controllers = BTreeMap::new();
     let mut crossing_metrics = BTreeMap::new();
-    let (mut platform, mut arms) = (Vec::new(), Vec::new());
+    let (mut platform, mut arms, mut welds) = (Vec::new(), Vec::new(), Vec::new());
+    let mut weld_metrics = BTreeMap::new();
     for r in runs {
         let fault = r.fault.as_ref().map(RunFault::to_string);
         let (text, metrics) = match r.kind {
@@ -125,6 +132,25 @@ pub fn write_outputs(
                 (
                     arm::arm_csv(s),
                     ControllerMetrics::Arm(arm::ArmMetrics::compute(s, dt, fault)),
+                )
+            }
+            // The platform's record under the run's name, the arm's and the weld's beside it.
+            RunKind::Weld => {
+                let s = &r.platform;
+                platform.push(plot::Series {
+                    name: &r.name,
+                    samples: s,
+                });
+                welds.push(plot::Series {
+                    name: &r.name,
+                    samples: &r.weld,
+                });
+                put(&format!("{}_arm.csv", r.name), arm::arm_csv(&r.arm).as_bytes(), &mut files)?;
+                put(&format!("{}_weld.csv", r.name), weld::weld_csv(&r.weld).as_bytes(), &mut files)?;
+                weld_metrics.insert(r.name.to_string(), weld::WeldMetrics::compute(&r.weld, dt, fault.clone()));
+                (
+                    csv::platform_csv(s),
+                    ControllerMetrics::Platform(PlatformMetrics::compute(s, dt, d_true, fault)),
                 )
             }
         };
@@ -176,6 +202,7 @@ pub fn write_outputs(
         controllers,
         claims,
         crossing: crossing_metrics,
+        weld: weld_metrics,
         files: Vec::new(),
     };
     let json = serde_json::to_string_pretty(&outputs).map_err(|e| ReportError::Plot {
@@ -207,6 +234,18 @@ pub fn write_outputs(
             draw(&dir.join(name), &arms)?;
             files.push(dir.join(name));
         }
+    }
+    if !welds.is_empty() {
+        let figures: [(&str, Figure<ferroclimb_core::WeldSample>); 2] = [
+            ("weld_path.png", weld::seam_path),
+            ("weld_errors.png", weld::errors),
+        ];
+        for (name, draw) in figures {
+            draw(&dir.join(name), &welds)?;
+            files.push(dir.join(name));
+        }
+        weld::speed(&dir.join("weld_speed.png"), &welds, dt)?;
+        files.push(dir.join("weld_speed.png"));
     }
     Ok(Outputs { files, ..outputs })
 }

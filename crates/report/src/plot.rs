@@ -75,6 +75,18 @@ pub fn time_panels<T: Timed>(
     panels: &[Panel<'_, T>],
     runs: &[Series<'_, T>],
 ) -> Result<(), ReportError> {
+    panels_against(path, caption, ("t [s]", &|s: &T| s.t()), panels, runs)
+}
+
+/// A grid of plots against `x` (its axis label and value; samples where a signal or x is not
+/// finite are left out): one panel per (title, signal), every controller in each panel.
+pub fn panels_against<T>(
+    path: &Path,
+    caption: &str,
+    (x_desc, x): (&str, &dyn Fn(&T) -> f64),
+    panels: &[Panel<'_, T>],
+    runs: &[Series<'_, T>],
+) -> Result<(), ReportError> {
     register_font();
     let root = BitMapBackend::new(path, (1000, 300 * panels.len() as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
@@ -83,42 +95,49 @@ pub fn time_panels<T: Timed>(
         .map_err(|e| plot_err(path, e))?;
     let areas = root.split_evenly((panels.len(), 1));
     for ((title, f, reference), area) in panels.iter().zip(areas.iter()) {
-        let (mut lo, mut hi, mut t_end) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut x_lo, mut x_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for r in runs {
             for s in r.samples {
-                let v = f(s);
-                lo = lo.min(v);
-                hi = hi.max(v);
-                t_end = t_end.max(s.t());
+                let (xv, v) = (x(s), f(s));
+                if xv.is_finite() && v.is_finite() {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                    x_lo = x_lo.min(xv);
+                    x_hi = x_hi.max(xv);
+                }
             }
         }
         if !(lo.is_finite() && hi.is_finite()) {
             continue;
         }
+        // Time axes start at 0, as the paper's figures do.
+        let x_lo = if x_desc.starts_with("t ") { x_lo.min(0.0) } else { x_lo };
         let pad = ((hi - lo) * 0.05).max(1e-9);
         let mut chart = ChartBuilder::on(area)
             .caption(*title, ("sans-serif", 16))
             .margin(8)
             .x_label_area_size(30)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..t_end.max(1e-9), (lo - pad)..(hi + pad))
+            .build_cartesian_2d(x_lo..x_hi.max(x_lo + 1e-9), (lo - pad)..(hi + pad))
             .map_err(|e| plot_err(path, e))?;
         chart
             .configure_mesh()
-            .x_desc("t [s]")
+            .x_desc(x_desc)
             .draw()
             .map_err(|e| plot_err(path, e))?;
+        let finite = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite();
         if let (Some(reference), Some(first)) = (reference, runs.first()) {
             chart
                 .draw_series(LineSeries::new(
-                    first.samples.iter().map(|s| (s.t(), reference(s))),
+                    first.samples.iter().map(|s| (x(s), reference(s))).filter(finite),
                     BLACK.stroke_width(1),
                 ))
                 .map_err(|e| plot_err(path, e))?
                 .label("reference")
                 .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
         }
-        draw_runs(&mut chart, path, runs, |s| (s.t(), f(s)))?;
+        draw_runs(&mut chart, path, runs, |s| (x(s), f(s)))?;
     }
     root.present().map_err(|e| plot_err(path, e))
 }
@@ -132,8 +151,9 @@ fn draw_runs<'a, DB: DrawingBackend + 'a, T>(
 ) -> Result<(), ReportError> {
     for (i, r) in runs.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
+        let points = r.samples.iter().map(&point).filter(|p| p.0.is_finite() && p.1.is_finite());
         chart
-            .draw_series(LineSeries::new(r.samples.iter().map(&point), color.stroke_width(2)))
+            .draw_series(LineSeries::new(points, color.stroke_width(2)))
             .map_err(|e| plot_err(path, e))?
             .label(r.name)
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));

@@ -5,7 +5,7 @@
 use std::fmt;
 
 use ferroclimb_control::cnn::{CnnShape, CnnWeights};
-use ferroclimb_core::{ArmSample, CrossingSample, Fault, PlatformSample};
+use ferroclimb_core::{ArmSample, CrossingSample, Fault, PlatformSample, WeldSample};
 
 /// What a run controlled.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -14,6 +14,8 @@ pub enum RunKind {
     Platform,
     /// The arm: `arm` holds the trace.
     Arm,
+    /// A weld: `platform`, `arm` and `weld` hold the traces.
+    Weld,
 }
 
 /// The fault that ended a run, as recorded: when it latched and what it said. It prints as
@@ -59,6 +61,8 @@ pub struct FinishedRun {
     /// Crossing and physics samples, one per control tick (platform runs with a crossing or
     /// on the rapier backend), else empty.
     pub crossing: Vec<CrossingSample>,
+    /// Weld samples, one per control tick (weld runs), else empty.
+    pub weld: Vec<WeldSample>,
     /// The fault that stopped the run early, if any.
     pub fault: Option<RunFault>,
     /// The CNN's shape and weights at the end of the run, if the controller learns. A trace

@@ -4,12 +4,12 @@
 
 use std::path::Path;
 
-use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample};
+use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample, WeldSample};
 
 use crate::run::{FinishedRun, RunFault, RunKind};
 
 /// Version 3: the fault as tick, time and cause.
-const MAGIC: &[u8; 8] = b"FCTRACE3";
+const MAGIC: &[u8; 8] = b"FCTRACE4";
 
 fn platform_values(s: &PlatformSample) -> [f64; 18] {
     let mut v = [0.0; 18];
@@ -65,6 +65,50 @@ fn arm_sample(v: &[f64]) -> ArmSample {
 
 const CROSSING_VALUES: usize = 30;
 
+const WELD_VALUES: usize = 19;
+
+fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
+    [
+        s.t,
+        f64::from(s.phase),
+        f64::from(u8::from(s.arc)),
+        s.s,
+        s.tip[0],
+        s.tip[1],
+        s.tip[2],
+        s.seam_s,
+        s.lateral,
+        s.standoff,
+        s.wander,
+        s.angles[0],
+        s.angles[1],
+        s.estimate[0],
+        s.estimate[1],
+        s.detected[0],
+        s.detected[1],
+        s.detector_error,
+        0.0,
+    ]
+}
+
+fn weld_sample(v: &[f64]) -> WeldSample {
+    WeldSample {
+        t: v[0],
+        phase: v[1] as u8,
+        arc: v[2] != 0.0,
+        s: v[3],
+        tip: [v[4], v[5], v[6]],
+        seam_s: v[7],
+        lateral: v[8],
+        standoff: v[9],
+        wander: v[10],
+        angles: [v[11], v[12]],
+        estimate: [v[13], v[14]],
+        detected: [v[15], v[16]],
+        detector_error: v[17],
+    }
+}
+
 fn crossing_values(s: &CrossingSample) -> [f64; CROSSING_VALUES] {
     let mut v = [0.0; CROSSING_VALUES];
     v[0] = s.t;
@@ -111,6 +155,7 @@ pub fn write(path: &Path, trace: &FinishedRun) -> std::io::Result<()> {
     out.push(match trace.kind {
         RunKind::Platform => 0,
         RunKind::Arm => 1,
+        RunKind::Weld => 2,
     });
     out.push(u8::from(trace.fault.is_some()));
     let (tick, t, cause) = trace
@@ -121,7 +166,7 @@ pub fn write(path: &Path, trace: &FinishedRun) -> std::io::Result<()> {
     out.extend_from_slice(&t.to_le_bytes());
     text(&mut out, cause);
     let rows: Vec<[f64; 18]> = match trace.kind {
-        RunKind::Platform => trace.platform.iter().map(platform_values).collect(),
+        RunKind::Platform | RunKind::Weld => trace.platform.iter().map(platform_values).collect(),
         RunKind::Arm => trace.arm.iter().map(arm_values).collect(),
     };
     out.extend_from_slice(&(rows.len() as u64).to_le_bytes());
@@ -133,6 +178,17 @@ pub fn write(path: &Path, trace: &FinishedRun) -> std::io::Result<()> {
     out.extend_from_slice(&(trace.crossing.len() as u64).to_le_bytes());
     for s in &trace.crossing {
         for v in crossing_values(s) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    // A weld's arm and its weld record follow.
+    if trace.kind == RunKind::Weld {
+        out.extend_from_slice(&(trace.arm.len() as u64).to_le_bytes());
+        for v in trace.arm.iter().flat_map(arm_values) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&(trace.weld.len() as u64).to_le_bytes());
+        for v in trace.weld.iter().flat_map(weld_values) {
             out.extend_from_slice(&v.to_le_bytes());
         }
     }
@@ -190,6 +246,7 @@ fn parse(bytes: &[u8]) -> Option<FinishedRun> {
     let kind = match r.take(1)?[0] {
         0 => RunKind::Platform,
         1 => RunKind::Arm,
+        2 => RunKind::Weld,
         _ => return None,
     };
     let has_fault = r.take(1)?[0] == 1;
@@ -202,16 +259,26 @@ fn parse(bytes: &[u8]) -> Option<FinishedRun> {
     let crossing = (0..m)
         .map(|_| r.row(CROSSING_VALUES).map(|v| crossing_sample(&v)))
         .collect::<Option<_>>()?;
-    let (platform, arm) = match kind {
-        RunKind::Platform => (rows.iter().map(|v| platform_sample(v)).collect(), Vec::new()),
+    let (platform, mut arm) = match kind {
+        RunKind::Platform | RunKind::Weld => (rows.iter().map(|v| platform_sample(v)).collect(), Vec::new()),
         RunKind::Arm => (Vec::new(), rows.iter().map(|v| arm_sample(v)).collect()),
     };
+    let mut weld = Vec::new();
+    if kind == RunKind::Weld {
+        let n = r.u64()? as usize;
+        arm = (0..n).map(|_| r.row(18).map(|v| arm_sample(&v))).collect::<Option<_>>()?;
+        let n = r.u64()? as usize;
+        weld = (0..n)
+            .map(|_| r.row(WELD_VALUES).map(|v| weld_sample(&v)))
+            .collect::<Option<_>>()?;
+    }
     Some(FinishedRun {
         name,
         kind,
         platform,
         arm,
         crossing,
+        weld,
         fault: has_fault.then_some(RunFault { tick, t, cause }),
         learned: None,
     })
@@ -251,6 +318,7 @@ mod tests {
                 margin: 1.83,
                 lidar: 0.7,
             }],
+            weld: vec![],
             fault: Some(RunFault {
                 tick: 3,
                 t: 0.003,
@@ -277,6 +345,7 @@ mod tests {
             platform: vec![],
             arm: vec![a; 2],
             crossing: vec![],
+            weld: vec![],
             fault: None,
             learned: None,
         };
@@ -288,5 +357,42 @@ mod tests {
                 .unwrap_err()
                 .ends_with("is not a complete ferroclimb trace")
         );
+    }
+
+    #[test]
+    fn a_weld_trace_round_trips_with_its_arm_and_weld_records() {
+        let dir = std::env::temp_dir().join(format!("ferroclimb-trace-weld-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let w = WeldSample {
+            t: 1.5,
+            phase: 1,
+            arc: true,
+            s: 0.2,
+            tip: [1.0, 0.2, 0.003],
+            seam_s: 0.2001,
+            lateral: 1e-4,
+            standoff: -2e-5,
+            wander: 0.001,
+            angles: [0.01, -0.02],
+            estimate: [1.1e-4, f64::NAN],
+            detected: [f64::NAN, f64::NAN],
+            detector_error: f64::NAN,
+        };
+        let trace = FinishedRun {
+            name: "weld".into(),
+            kind: RunKind::Weld,
+            platform: vec![],
+            arm: vec![],
+            crossing: vec![],
+            weld: vec![w; 2],
+            fault: None,
+            learned: None,
+        };
+        write(&dir.join("w.trace"), &trace).unwrap();
+        let back = read(&dir.join("w.trace")).unwrap();
+        // NaN never equals itself: compare the bits.
+        let bits = |t: &FinishedRun| t.weld.iter().flat_map(weld_values).map(f64::to_bits).collect::<Vec<_>>();
+        assert_eq!(bits(&back), bits(&trace));
+        assert_eq!((back.kind, back.weld.len(), back.name.as_str()), (RunKind::Weld, 2, "weld"));
     }
 }

@@ -436,7 +436,8 @@ pub fn joint_reference(spec: &schema::JointReference) -> ferroclimb_model::arm::
     use ferroclimb_model::arm::{JointSinusoid, Joints2};
     match spec {
         schema::JointReference::Paper => JointSinusoid::paper(),
-        // A weld writes the arm's set-points; this never runs (`ArmReference::Setpoint`).
+        // A weld writes the arm's set-points (`spawn_arm_controller` gives it a
+        // `ArmReference::Setpoint`); as a sinusoid it stands still.
         schema::JointReference::Torch => JointSinusoid {
             offset: Joints2::zeros(),
             cos: Joints2::zeros(),
@@ -520,7 +521,11 @@ pub fn spawn_arm_controller(
                 gains,
                 joints: [2, 3],
             },
-            ArmReference::Sinusoid(joint_reference(&spec.reference)),
+            match spec.reference {
+                // A weld writes the set-points; until it does, the arm holds.
+                schema::JointReference::Torch => ArmReference::Setpoint(None),
+                _ => ArmReference::Sinusoid(joint_reference(&spec.reference)),
+            },
             ArmCompensator(compensator),
             ArmTelemetry::default(),
         ))

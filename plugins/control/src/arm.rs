@@ -20,7 +20,8 @@ impl Plugin for ArmControlPlugin {
             Tick,
             (
                 check_joints.in_set(EstimateStage::Checks),
-                control_arm.in_set(ControlStage::Track),
+                // Both read the path clock; only one of them advances it (a sinusoid's).
+                control_arm.in_set(ControlStage::Track).after(crate::platform::track_reference),
                 command_joints.in_set(TickSet::Actuate),
             ),
         );
@@ -96,7 +97,7 @@ fn control_arm(
 }
 
 /// The controller's τ to its joints; without a fresh step, the joints hold where they are.
-fn command_joints(
+pub(crate) fn command_joints(
     controllers: Query<(&ArmController, &ArmTelemetry)>,
     mut joints: Query<(&ArmJoint, &JointState, &mut ArmJointCommand)>,
 ) {

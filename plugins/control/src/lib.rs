@@ -1,6 +1,6 @@
 //! ECS systems around `ferroclimb-control`: the platform's adaptive sliding-mode controller,
-//! the obstacle-crossing sequence, the legs that follow a hull, and the arm's sliding-mode controller with its
-//! online-learning CNN.
+//! the obstacle-crossing sequence, the legs that follow a hull, the arm's sliding-mode controller with its
+//! online-learning CNN, the seam detector and the welding job.
 //!
 //! Owns the systems that check measurements (Estimate), run the controllers (Control) and
 //! turn their outputs into actuator set-points (Actuate). They read only measurements and
@@ -10,8 +10,12 @@ mod arm;
 pub mod crossing;
 mod hull;
 mod platform;
+mod seam;
+mod weld;
 
 pub use arm::ArmControlPlugin;
 pub use crossing::{Crossing, CrossingPlugin, CrossingSettings};
 pub use hull::HullLegsPlugin;
 pub use platform::{PlatformControlPlugin, WheelCommands};
+pub use seam::SeamDetectorPlugin;
+pub use weld::{WELD_HISTORY, WeldPlugin};

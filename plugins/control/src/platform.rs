@@ -77,7 +77,7 @@ type ControllerQuery<'a> = (
     &'a mut PlatformTelemetry,
 );
 
-fn track_reference(
+pub(crate) fn track_reference(
     mut controllers: Query<ControllerQuery>,
     poses: Query<&PoseMeasurement>,
     clock: Res<ControlClock>,

@@ -6,9 +6,11 @@
 
 use ferroclimb_core::{
     ArmSample, ArmTrace, ControlClock, CrossingSample, CrossingTrace, PlatformSample, PlatformTrace, Tick, TickSet,
+    WeldSample, WeldTrace,
     arm::ArmTelemetry,
     ecs::*,
     platform::{CrossingTelemetry, PlatformTelemetry},
+    weld::{ArcCommand, SeamWorld, WeldController, WeldTelemetry, WeldTruth},
     robot::{LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed},
 };
 
@@ -23,6 +25,8 @@ pub struct TracePlugin {
     pub arm: bool,
     /// Record the crossing sequence and the physics readings.
     pub crossing: bool,
+    /// Record the weld.
+    pub weld: bool,
 }
 
 impl Plugin for TracePlugin {
@@ -35,6 +39,10 @@ impl Plugin for TracePlugin {
         }
         if self.arm {
             app.add_systems(Tick, record_arm.in_set(TickSet::Record));
+        }
+        app.insert_resource(WeldTrace::with_capacity(room(self.weld)));
+        if self.weld {
+            app.add_systems(Tick, record_weld.in_set(TickSet::Record));
         }
         app.insert_resource(CrossingTrace::with_capacity(room(self.crossing)));
         if self.crossing {
@@ -112,4 +120,42 @@ fn record_crossing(
         s.magnet_pull[i] = pull.map_or(0.0, |p| p.0);
     }
     trace.samples.push(s);
+}
+
+/// The weld: the controller's telemetry, the arc as commanded after the safe state, and, where
+/// the backend simulates it, the torch against the real joint.
+fn record_weld(
+    welds: Query<(&WeldController, &WeldTelemetry)>,
+    arcs: Query<&ArcCommand>,
+    truth: Option<Res<WeldTruth>>,
+    seams: Option<Res<SeamWorld>>,
+    clock: Res<ControlClock>,
+    mut trace: ResMut<WeldTrace>,
+) {
+    let Ok((weld, telemetry)) = welds.single() else { return };
+    let Some(sample) = telemetry.0 else { return };
+    let nan2 = [f64::NAN; 2];
+    let truth = truth.and_then(|t| t.0);
+    let detected = sample.detected.map_or(nan2, |(s, l)| [s, l]);
+    // The detection against the real joint of the welded seam at the detected s.
+    let detector_error = seams
+        .as_ref()
+        .and_then(|w| w.seams.iter().find(|(n, _)| *n == weld.seam_name))
+        .filter(|_| detected[0].is_finite())
+        .map_or(f64::NAN, |(_, seam)| detected[1] - seam.fit_up.at(detected[0]).0);
+    trace.samples.push(WeldSample {
+        t: clock.now(),
+        phase: sample.phase.code(),
+        arc: arcs.iter().any(|a| a.on),
+        s: sample.s,
+        tip: truth.map_or([f64::NAN; 3], |t| t.tip),
+        seam_s: truth.map_or(f64::NAN, |t| t.s),
+        lateral: truth.map_or(f64::NAN, |t| t.lateral),
+        standoff: truth.map_or(f64::NAN, |t| t.tip[2] - weld.standoff),
+        wander: truth.map_or(f64::NAN, |t| t.wander),
+        angles: truth.map_or(nan2, |t| t.angles),
+        estimate: sample.estimate.map_or(nan2, |(l, h)| [l, h]),
+        detected,
+        detector_error,
+    });
 }

@@ -92,7 +92,7 @@ fn start(world: &mut World, seed: u64) {
 }
 
 /// The seam nearest a surface point, with where the point lies against its joint.
-fn nearest<'a>(world: &'a SeamWorld, at: Vector2<f64>) -> Option<(&'a Seam, ferroclimb_model::seam::SeamLocation)> {
+fn nearest(world: &SeamWorld, at: Vector2<f64>) -> Option<(&Seam, ferroclimb_model::seam::SeamLocation)> {
     world
         .seams
         .iter()
@@ -105,11 +105,21 @@ fn tell_truth(world: Res<SeamWorld>, torch: Res<TorchTruth>, mut truth: ResMut<W
     truth.0 = torch.0.and_then(|t| {
         let (x, y, h) = world.shape.unroll(&t.translation.vector);
         let (seam, at) = nearest(&world, Vector2::new(x, y))?;
+        let (_, tangent) = seam.joint_at(at.s);
+        let frame = world.shape.frame(x, y);
+        let along: Vector3<f64> = frame.column(0) * tangent.x + frame.column(1) * tangent.y;
+        let l = left(tangent);
+        let across: Vector3<f64> = frame.column(0) * l.x + frame.column(1) * l.y;
+        let (axis, inward) = (t.rotation * Vector3::z(), -frame.column(2).into_owned());
         Some(WeldTruthSample {
             tip: [x, y, h],
             s: at.s,
             lateral: at.lateral,
             wander: seam.fit_up.at(at.s).0,
+            angles: [
+                axis.dot(&along).atan2(axis.dot(&inward)),
+                axis.dot(&across).atan2(axis.dot(&inward)),
+            ],
         })
     });
 }

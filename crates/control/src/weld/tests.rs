@@ -146,6 +146,7 @@ fn the_prefilter_settles_on_a_step_without_overshoot() {
 fn settings() -> WeldSettings {
     WeldSettings {
         start: 0.1,
+        run_in: 0.01,
         end: 0.2,
         speed: 0.01,
         tolerance: 0.0005,
@@ -172,8 +173,8 @@ fn a_weld_approaches_strikes_travels_and_parks_at_the_end() {
             arc_on_at = Some(t);
         }
     }
-    // Struck after the settle time; 0.1 m at 10 mm/s took 10 s.
-    assert!((arc_on_at.unwrap() - 0.2).abs() < 2e-3);
+    // Struck after 10 mm of run-in at 10 mm/s and the settle time; 0.1 m took 10 s more.
+    assert!((arc_on_at.unwrap() - 1.2).abs() < 3e-3, "{arc_on_at:?}");
     assert_eq!(m.phase(), WeldPhase::Parked);
     let out = m.step(&good(30.0), dt);
     assert!(!out.arc && out.lifted && !out.travel && out.s == 0.2);
@@ -264,7 +265,7 @@ fn an_unreachable_seam_stops_the_weld_with_its_reason() {
     };
     assert_eq!(
         why.to_string(),
-        "the arm cannot reach the seam at s = 0.1000 m (inverse kinematics 12.30 mm short)"
+        "the arm cannot reach the seam at s = 0.0900 m (inverse kinematics 12.30 mm short)"
     );
 }
 
@@ -279,7 +280,7 @@ proptest! {
         let c = settings();
         let mut m = WeldMachine::new(c);
         let dt = 0.01;
-        let (mut last_s, mut bad_run, mut terminal) = (c.start, 0.0f64, None);
+        let (mut last_s, mut bad_run, mut terminal) = (c.start - c.run_in, 0.0f64, None);
         for (k, (kind, l, h)) in steps.iter().enumerate() {
             let t = k as f64 * dt;
             let input = WeldInputs {

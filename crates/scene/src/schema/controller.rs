@@ -443,7 +443,8 @@ pub struct WeldController {
     /// Tip to plate, m.
     #[serde(default = "default_standoff")]
     pub standoff: Positive,
-    /// Drag angle along the travel, degrees.
+    /// The torch's lean along the travel from the plate's normal, degrees (positive: the tip
+    /// leads, a push angle; negative: a drag angle).
     #[serde(default = "zero_real")]
     pub travel_angle_deg: Real,
     /// Largest lateral and standoff error the arc burns with, m.
@@ -464,6 +465,10 @@ pub struct WeldController {
     /// The joint prefilter's natural frequency, rad/s.
     #[serde(default = "default_prefilter")]
     pub prefilter: Positive,
+    /// Hold the arm in its starting posture: the platform alone puts the torch on the seam
+    /// (the baseline that shows what the arm buys).
+    #[serde(default)]
+    pub hold_arm: bool,
     /// The platform controller: a `Platform(...)` entry with `reference: Seam`.
     pub platform: Controller,
     /// The arm controller of joints 2 and 3: an `Arm(...)` entry with `reference: Torch`;
@@ -501,4 +506,25 @@ fn default_park_lift() -> Positive {
 
 fn default_prefilter() -> Positive {
     Positive::new(30.0).expect("positive")
+}
+
+/// The seam detector of `ferroclimb_vision::detect` (a sensor kind: `sensors:
+/// [SeamDetector()]`): the groove in every frame of the robot's SeamCamera.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeamDetector {
+    /// A column's stripe must stand this many grey levels above the background.
+    #[serde(default = "default_min_contrast")]
+    pub min_contrast: Positive,
+    /// Steel this much deeper than the plate line is groove, m.
+    #[serde(default = "default_min_depth")]
+    pub min_depth: Positive,
+}
+
+fn default_min_contrast() -> Positive {
+    Positive::new(50.0).expect("positive")
+}
+
+fn default_min_depth() -> Positive {
+    Positive::new(0.0003).expect("positive")
 }

@@ -1,0 +1,369 @@
+//! The record of a weld: `<run>_weld.csv`, the `weld` metrics and the weld's plots.
+//!
+//! Errors are the truth the simulator knows (the tip against the real joint), taken while the
+//! arc burns; the travel speed is the tip's real speed along the joint over 0.5 s windows
+//! while welding; the coverage is what the arc covered of the joint between the weld's start
+//! and end.
+
+use std::{fmt::Write as _, path::Path};
+
+use ferroclimb_core::WeldSample;
+use serde::Serialize;
+
+use crate::{
+    ReportError,
+    plot::{self, Series, Timed},
+};
+
+impl Timed for WeldSample {
+    fn t(&self) -> f64 {
+        self.t
+    }
+}
+
+/// The header of `<run>_weld.csv`: lengths in m, angles in rad; empty cells where a value
+/// does not exist that tick.
+pub const WELD_HEADER: &str = "t,phase,arc,s,tip_x,tip_y,tip_h,seam_s,lateral_error,standoff_error,wander,\
+travel_angle,work_angle,estimate_lateral,estimate_standoff,detected_s,detected_lateral,detector_error";
+
+/// The phase's name for the record.
+pub fn phase_name(code: u8) -> &'static str {
+    ["approach", "welding", "parked", "stopped"]
+        .get(usize::from(code))
+        .copied()
+        .unwrap_or("unknown")
+}
+
+/// The weld trace as CSV text.
+pub fn weld_csv(samples: &[WeldSample]) -> String {
+    let mut out = String::with_capacity(64 + samples.len() * 260);
+    out.push_str(WELD_HEADER);
+    out.push('\n');
+    for s in samples {
+        let _ = write!(out, "{},{},{},{}", s.t, phase_name(s.phase), u8::from(s.arc), s.s);
+        let cells = s
+            .tip
+            .iter()
+            .chain([&s.seam_s, &s.lateral, &s.standoff, &s.wander])
+            .chain(&s.angles)
+            .chain(&s.estimate)
+            .chain(&s.detected)
+            .chain([&s.detector_error]);
+        for v in cells {
+            out.push(',');
+            if v.is_finite() {
+                let _ = write!(out, "{v}");
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// RMS and largest magnitude of an error, mm.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ErrorStats {
+    /// Root mean square, mm.
+    pub rms_mm: f64,
+    /// Largest |error|, mm.
+    pub max_mm: f64,
+}
+
+impl ErrorStats {
+    fn of(values: impl Iterator<Item = f64>) -> Option<Self> {
+        let (mut n, mut sq, mut max) = (0usize, 0.0, 0.0f64);
+        for v in values.filter(|v| v.is_finite()) {
+            n += 1;
+            sq += v * v;
+            max = max.max(v.abs());
+        }
+        (n > 0).then(|| Self {
+            rms_mm: (sq / n as f64).sqrt() * 1e3,
+            max_mm: max * 1e3,
+        })
+    }
+}
+
+/// The torch's real travel speed along the joint while welding, over 0.5 s windows, mm/min.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct TravelStats {
+    /// The set speed (the weld's own clock along the seam), mm/min.
+    pub set: f64,
+    /// Mean over the windows.
+    pub mean: f64,
+    /// Slowest window.
+    pub min: f64,
+    /// Fastest window.
+    pub max: f64,
+    /// Largest departure of a window from the set speed, % of it.
+    pub worst_pct: f64,
+}
+
+/// What a weld achieved.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct WeldMetrics {
+    /// The phase it ended in.
+    pub end_phase: String,
+    /// Seconds with the arc on.
+    pub arc_seconds: f64,
+    /// The tip against the real joint while the arc burns: lateral.
+    pub lateral: Option<ErrorStats>,
+    /// The tip's height above the plate less the set standoff while the arc burns.
+    pub standoff: Option<ErrorStats>,
+    /// Travel speed while welding.
+    pub travel: Option<TravelStats>,
+    /// The weld's span along the joint (where it was set to start and end), m.
+    pub span: Option<(f64, f64)>,
+    /// Joint length covered by the arc within the span, mm.
+    pub welded_mm: f64,
+    /// Unwelded stretches within the span, (from, to) in m along the joint.
+    pub gaps: Vec<(f64, f64)>,
+    /// Length welded more than once, mm (a restart's overlap).
+    pub overlap_mm: f64,
+    /// Camera detections placed on the seam.
+    pub detections: usize,
+    /// The detections' lateral error against the real joint.
+    pub detector: Option<ErrorStats>,
+    /// The controller's estimate of the lateral error against the truth while the arc burns.
+    pub estimate_error: Option<ErrorStats>,
+    /// Travel and work angles while the arc burns: mean, degrees.
+    pub angles_deg: Option<[f64; 2]>,
+    /// The fault that ended the run, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fault: Option<String>,
+}
+
+/// Gaps narrower than this are the sampling of one tick, not an unwelded stretch, m.
+const GAP_RESOLUTION: f64 = 1e-4;
+
+impl WeldMetrics {
+    /// Computes the metrics of a weld trace of period `dt`.
+    pub fn compute(samples: &[WeldSample], dt: f64, fault: Option<String>) -> Self {
+        let on: Vec<&WeldSample> = samples.iter().filter(|s| s.arc).collect();
+        let welding: Vec<&WeldSample> = samples.iter().filter(|s| s.phase == 1).collect();
+        let span = match (welding.first(), samples.iter().rev().find(|s| s.phase == 1 || s.phase == 2)) {
+            (Some(a), Some(b)) => Some((a.s, b.s)),
+            _ => None,
+        };
+        // What the arc covered: the tip's real s through each tick it burned, merged.
+        let mut stretches: Vec<(f64, f64)> = samples
+            .windows(2)
+            .filter(|w| w[0].arc && w[0].seam_s.is_finite() && w[1].seam_s.is_finite())
+            .map(|w| (w[0].seam_s.min(w[1].seam_s), w[0].seam_s.max(w[1].seam_s)))
+            .collect();
+        let travelled: f64 = stretches.iter().map(|(a, b)| b - a).sum();
+        stretches.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut merged: Vec<(f64, f64)> = Vec::new();
+        for (a, b) in stretches {
+            match merged.last_mut() {
+                Some(last) if a <= last.1 + GAP_RESOLUTION => last.1 = last.1.max(b),
+                _ => merged.push((a, b)),
+            }
+        }
+        let covered: f64 = merged.iter().map(|(a, b)| b - a).sum();
+        let (mut gaps, mut welded) = (Vec::new(), 0.0);
+        if let Some((start, end)) = span {
+            let mut at = start;
+            for (a, b) in &merged {
+                let (a, b) = (a.max(start), b.min(end));
+                if b <= a {
+                    continue;
+                }
+                if a > at + GAP_RESOLUTION {
+                    gaps.push((at, a));
+                }
+                welded += b - a;
+                at = at.max(b);
+            }
+            if end > at + GAP_RESOLUTION {
+                gaps.push((at, end));
+            }
+        }
+        let detections: Vec<&WeldSample> = samples.iter().filter(|s| s.detected[0].is_finite()).collect();
+        let angles = (!on.is_empty()).then(|| {
+            let n = on.len() as f64;
+            [0, 1].map(|i| on.iter().map(|s| s.angles[i]).sum::<f64>() / n * 180.0 / std::f64::consts::PI)
+        });
+        Self {
+            end_phase: samples.last().map_or("none", |s| phase_name(s.phase)).to_string(),
+            arc_seconds: on.len() as f64 * dt,
+            lateral: ErrorStats::of(on.iter().map(|s| s.lateral)),
+            standoff: ErrorStats::of(on.iter().map(|s| s.standoff)),
+            travel: travel(&welding, dt),
+            span,
+            welded_mm: welded * 1e3,
+            gaps,
+            overlap_mm: (travelled - covered).max(0.0) * 1e3,
+            detections: detections.len(),
+            detector: ErrorStats::of(detections.iter().map(|s| s.detector_error)),
+            estimate_error: ErrorStats::of(on.iter().map(|s| s.estimate[0] - s.lateral)),
+            angles_deg: angles.filter(|a| a.iter().all(|v| v.is_finite())),
+            fault,
+        }
+    }
+}
+
+/// The travel speed over 0.5 s windows of consecutive welding ticks.
+fn travel(welding: &[&WeldSample], dt: f64) -> Option<TravelStats> {
+    let window = (0.5 / dt).round().max(1.0) as usize;
+    let (first, last) = (welding.first()?, welding.last()?);
+    let duration = last.t - first.t;
+    if duration <= 0.0 {
+        return None;
+    }
+    let set = (last.s - first.s) / duration * 60_000.0;
+    let speeds: Vec<f64> = welding
+        .windows(window + 1)
+        .step_by(window)
+        // Only windows without a pause inside (consecutive ticks).
+        .filter(|w| ((w[window].t - w[0].t) / dt - window as f64).abs() < 0.5)
+        .filter(|w| w[0].seam_s.is_finite() && w[window].seam_s.is_finite())
+        .map(|w| (w[window].seam_s - w[0].seam_s) / (w[window].t - w[0].t) * 60_000.0)
+        .collect();
+    if speeds.is_empty() || set <= 0.0 {
+        return None;
+    }
+    let (min, max) = speeds.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+    Some(TravelStats {
+        set,
+        mean: speeds.iter().sum::<f64>() / speeds.len() as f64,
+        min,
+        max,
+        worst_pct: (min - set).abs().max((max - set).abs()) / set * 100.0,
+    })
+}
+
+/// `<run>_weld_path.png`: the real joint's and the torch's offsets from the drawn line, and
+/// the camera's detections, against the position along the seam.
+pub fn seam_path(path: &Path, runs: &[Series<'_, WeldSample>]) -> Result<(), ReportError> {
+    let joint = |s: &WeldSample| s.wander * 1e3;
+    let torch = |s: &WeldSample| (s.wander + s.lateral) * 1e3;
+    let seen = |s: &WeldSample| s.detected[1] * 1e3;
+    plot::panels_against(
+        path,
+        "The seam and the torch: offsets from the drawn line (black: the real joint)",
+        ("position along the seam [m]", &|s: &WeldSample| s.seam_s),
+        &[
+            ("torch tip [mm]", &torch, Some(&joint)),
+            ("camera detections [mm]", &seen, Some(&joint)),
+        ],
+        runs,
+    )
+}
+
+/// `<run>_weld_errors.png`: lateral and standoff errors against the position along the seam,
+/// while the arc burns.
+pub fn errors(path: &Path, runs: &[Series<'_, WeldSample>]) -> Result<(), ReportError> {
+    let burning = |v: f64, s: &WeldSample| if s.arc { v * 1e3 } else { f64::NAN };
+    let lateral = |s: &WeldSample| burning(s.lateral, s);
+    let standoff = |s: &WeldSample| burning(s.standoff, s);
+    plot::panels_against(
+        path,
+        "Torch errors against the real joint while the arc burns",
+        ("position along the seam [m]", &|s: &WeldSample| s.seam_s),
+        &[("lateral error [mm]", &lateral, None), ("standoff error [mm]", &standoff, None)],
+        runs,
+    )
+}
+
+/// `<run>_weld_speed.png`: the torch's real speed along the joint (50 ms differences) and the
+/// weld's phase against time.
+pub fn speed(path: &Path, runs: &[Series<'_, WeldSample>], dt: f64) -> Result<(), ReportError> {
+    let lag = (0.05 / dt).round().max(1.0) as usize;
+    let speeds: Vec<Vec<WeldSample>> = runs
+        .iter()
+        .map(|r| {
+            r.samples
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let before = &r.samples[i.saturating_sub(lag)];
+                    let v = if i >= lag { (s.seam_s - before.seam_s) / (s.t - before.t) * 60_000.0 } else { f64::NAN };
+                    WeldSample { s: v, ..*s }
+                })
+                .collect()
+        })
+        .collect();
+    let series: Vec<Series<'_, WeldSample>> = runs
+        .iter()
+        .zip(&speeds)
+        .map(|(r, v)| Series { name: r.name, samples: v })
+        .collect();
+    let v = |s: &WeldSample| s.s;
+    let phase = |s: &WeldSample| f64::from(s.phase);
+    plot::time_panels(
+        path,
+        "Travel along the seam",
+        &[
+            ("torch speed along the joint [mm/min]", &v, None),
+            ("phase (0 approach, 1 welding, 2 parked, 3 stopped)", &phase, None),
+        ],
+        &series,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(k: usize, arc: bool, seam_s: f64, lateral: f64) -> WeldSample {
+        WeldSample {
+            t: k as f64 * 0.001,
+            phase: if arc { 1 } else { 0 },
+            arc,
+            s: seam_s,
+            tip: [0.0; 3],
+            seam_s,
+            lateral,
+            standoff: 0.0,
+            wander: 0.0,
+            angles: [0.0; 2],
+            estimate: [lateral; 2],
+            detected: [f64::NAN; 2],
+            detector_error: f64::NAN,
+        }
+    }
+
+    #[test]
+    fn a_weld_with_a_break_reports_its_gap_and_errors() {
+        // 1 m/min along the joint for 3 s; the arc out between 1 s and 2 s.
+        let v = 1.0 / 60.0;
+        let samples: Vec<WeldSample> = (0..=3000)
+            .map(|k| {
+                let t = k as f64 * 0.001;
+                let arc = !(1000..2000).contains(&k);
+                let mut s = sample(k, arc, v * t, if k % 2 == 0 { 0.0002 } else { -0.0002 });
+                s.phase = 1;
+                s
+            })
+            .collect();
+        let m = WeldMetrics::compute(&samples, 0.001, None);
+        let lateral = m.lateral.unwrap();
+        assert!((lateral.rms_mm - 0.2).abs() < 1e-9 && (lateral.max_mm - 0.2).abs() < 1e-9);
+        assert_eq!(m.gaps.len(), 1);
+        let (a, b) = m.gaps[0];
+        assert!((a - v).abs() < 1e-4 && (b - 2.0 * v).abs() < 1e-4, "{:?}", m.gaps);
+        assert!((m.welded_mm - 2000.0 * v).abs() < 0.1, "{}", m.welded_mm);
+        assert!(m.overlap_mm < 1e-6);
+        let travel = m.travel.unwrap();
+        assert!((travel.set - 1000.0).abs() < 1e-6 && travel.worst_pct < 1e-6, "{travel:?}");
+    }
+
+    #[test]
+    fn welding_back_over_the_joint_counts_as_overlap() {
+        let mut samples: Vec<WeldSample> = (0..=100).map(|k| sample(k, true, k as f64 * 1e-4, 0.0)).collect();
+        // Back 3 mm and on again.
+        samples.extend((0..=60).map(|k| sample(101 + k, true, 0.01 - 0.003 + k as f64 * 1e-4, 0.0)));
+        let m = WeldMetrics::compute(&samples, 0.001, None);
+        assert!((m.overlap_mm - 3.0).abs() < 0.15, "{}", m.overlap_mm);
+        assert!(m.gaps.is_empty());
+    }
+
+    #[test]
+    fn the_csv_leaves_missing_values_empty() {
+        let text = weld_csv(&[sample(0, false, 0.5, 0.001)]);
+        let row = text.lines().nth(1).unwrap();
+        assert!(row.starts_with("0,approach,0,0.5,0,0,0,0.5,0.001,0,0,0,0,0.001,0.001,,,"), "{row}");
+        assert_eq!(row.split(',').count(), WELD_HEADER.split(',').count());
+    }
+}

@@ -1,0 +1,229 @@
+//! The welding job as ECS systems: each tick the weld places the camera's newest reading on the
+//! surface, puts the torch's goal on the mapped seam where the weld is, solves the arm for it,
+//! steps the weld sequence, and hands the references on — joints 2 and 3 to the arm's
+//! CNN-SMC (`ArmReference::Setpoint`), joints 1, 4 and 5 to their drives' position loops, the
+//! platform's path clock, and the arc.
+//!
+//! Reads measurements only (the pose, the joints, the detector's readings) and the seam as
+//! drawn; never the world's truth.
+
+use ferroclimb_control::weld::{
+    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch,
+    torch_goal,
+};
+use ferroclimb_core::{
+    ControlClock, ControlStage, FaultCause, Safety, Tick, TickSet,
+    arm::{ArmKinematics, ArmMount, ArmReference},
+    ecs::*,
+    platform::ReferenceClock,
+    robot::{ArmJoint, ArmJointCommand, JointState, PoseMeasurement, Robot},
+    weld::{ArcCommand, SeamCamera, SeamMeasurement, WeldController, WeldState, WeldTelemetry, WeldTelemetrySample},
+};
+use ferroclimb_model::{
+    Pose,
+    arm::JointReferenceSample,
+    arm5::Joints5,
+    seam::{Seam, left},
+};
+use nalgebra::{Isometry3, Point3, Translation3, Vector2, Vector3};
+
+/// Runs the weld: plan (Control, before the trackers) and command (Actuate).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct WeldPlugin;
+
+impl Plugin for WeldPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<ReferenceClock>().add_systems(
+            Tick,
+            (
+                plan_weld.in_set(ControlStage::Plan),
+                command_weld.in_set(TickSet::Actuate).after(crate::arm::command_joints),
+            ),
+        );
+    }
+}
+
+/// Measured poses kept for placing a frame's reading where it was exposed, ticks.
+pub const WELD_HISTORY: usize = 512;
+
+/// The drawn line at `s`, straight on past its ends (the torch runs in from before the start).
+fn drawn(seam: &Seam, s: f64) -> (Vector2<f64>, Vector2<f64>) {
+    let clamped = s.clamp(0.0, seam.length());
+    let (p, t) = seam.drawn_at(clamped);
+    (p + t * (s - clamped), t)
+}
+
+/// The torch's pose in the world from a measured pose and joints.
+fn torch_in_world(c: &WeldController, arm: &ArmKinematics, mount: &ArmMount, pose: Pose, q: &Joints5) -> Isometry3<f64> {
+    let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+    let tip = arm.0.tip(q);
+    let r = nalgebra::UnitQuaternion::from_rotation_matrix(&arm.0.torch_rotation(q));
+    base * Isometry3::from_parts(Translation3::from(tip), r)
+}
+
+/// The laser's reading placed on the surface: the sheet point (u, w) from the laser's pose
+/// when the frame was exposed, located against the drawn line.
+fn place_reading(c: &WeldController, laser: &Isometry3<f64>, lateral: f64, range: f64) -> SeamPoint {
+    let p = laser * Point3::new(0.0, lateral, range);
+    let (x, y, h) = c.shape.unroll(&p.coords);
+    let at = c.drawn.locate(Vector2::new(x, y));
+    SeamPoint {
+        s: at.s,
+        lateral: at.lateral,
+        height: h,
+    }
+}
+
+type Robots<'w, 's> = Query<'w, 's, (&'static ArmKinematics, &'static ArmMount), With<Robot>>;
+
+#[allow(clippy::too_many_arguments)]
+fn plan_weld(
+    mut welds: Query<(&WeldController, &mut WeldState, &mut WeldTelemetry)>,
+    mut arms: Query<&mut ArmReference>,
+    robot: Robots,
+    poses: Query<&PoseMeasurement>,
+    joints: Query<(&ArmJoint, &JointState)>,
+    cameras: Query<(&SeamCamera, &SeamMeasurement)>,
+    clock: Res<ControlClock>,
+    safety: Res<Safety>,
+    mut path: ResMut<ReferenceClock>,
+) {
+    let (Ok((arm, mount)), Ok(pose)) = (robot.single(), poses.single()) else {
+        return;
+    };
+    let pose = pose.0;
+    let mut q = Joints5::zeros();
+    for (j, s) in &joints {
+        if let Some(slot) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
+            q[slot] = s.q;
+        }
+    }
+    let dt = clock.dt();
+    for (c, mut state, mut telemetry) in &mut welds {
+        let state = &mut *state;
+        if state.history.len() == WELD_HISTORY {
+            state.history.pop_front();
+        }
+        state.history.push_back((clock.tick, pose.into(), q));
+        if safety.is_faulted() {
+            telemetry.0 = Some(WeldTelemetrySample {
+                phase: state.machine.phase(),
+                s: state.machine.s(),
+                arc: false,
+                goal: None,
+                estimate: None,
+                seam_lateral: None,
+                detected: None,
+            });
+            for mut r in &mut arms {
+                *r = ArmReference::Setpoint(None);
+            }
+            path.running = false;
+            continue;
+        }
+        // The camera's newest reading, placed with the pose and joints of its exposure.
+        let mut detected = None;
+        for (camera, measurement) in &cameras {
+            let Some(det) = measurement.0 else { continue };
+            let Ok(reading) = det.reading else { continue };
+            let Some((_, p, qe)) = state.history.iter().rev().find(|(k, _, _)| *k == det.exposed) else {
+                continue;
+            };
+            let torch = torch_in_world(c, arm, mount, Pose::from(*p), qe);
+            let laser = torch * Isometry3::translation(camera.lead, 0.0, -camera.rise);
+            let point = place_reading(c, &laser, reading.lateral, reading.range);
+            state.map.insert(point);
+            detected = Some((point.s, point.lateral));
+        }
+        // The goal: the mapped joint where the weld is (the drawn line before the camera has
+        // seen it), the torch lifted when parked.
+        let s = state.machine.s();
+        let mapped = state.map.at(s);
+        let (at, tangent) = drawn(&c.drawn, s);
+        let (lateral, height) = mapped.map_or((0.0, 0.0), |m| (m.lateral, m.height));
+        let lift = if state.machine.phase() == WeldPhase::Parked { c.park_lift } else { 0.0 };
+        let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+        let goal = torch_goal(
+            c.shape,
+            &base,
+            at + left(tangent) * lateral,
+            height,
+            tangent,
+            c.standoff + lift,
+            c.travel_angle,
+        );
+        let start = state.target.unwrap_or(q);
+        let (target, unreachable) = if c.hold_arm {
+            (state.target.unwrap_or(q), None)
+        } else {
+            match solve_torch(&arm.0, &goal, &start, 1e-9) {
+                Ok(t) => (t, None),
+                Err(f) if f.residual <= c.reach_tolerance => (f.best, None),
+                Err(f) => (start, Some(f.residual)),
+            }
+        };
+        // How far the torch (measured joints through the kinematics) is from the goal.
+        let estimate = mapped.map(|_| {
+            let tip_now = base * Point3::from(arm.0.tip(&q));
+            let tip_goal = base * Point3::from(goal.tip);
+            let frame = c.shape.frame(at.x, at.y);
+            let l = left(tangent);
+            let left3: Vector3<f64> = frame.column(0) * l.x + frame.column(1) * l.y;
+            let d = tip_now - tip_goal;
+            (d.dot(&left3), d.dot(&frame.column(2)))
+        });
+        let before = state.machine.phase();
+        let out = state.machine.step(
+            &WeldInputs {
+                t: clock.now(),
+                error: estimate,
+                unreachable,
+            },
+            dt,
+        );
+        if let (WeldPhase::Approach | WeldPhase::Welding, WeldPhase::Stopped(why)) = (before, state.machine.phase()) {
+            safety.report(FaultCause::Weld { reason: why.to_string() }, &clock);
+        }
+        let prefilter = state.prefilter.get_or_insert_with(|| JointPrefilter::new(c.prefilter, q));
+        let r = prefilter.step(&target, dt);
+        for mut a in &mut arms {
+            *a = ArmReference::Setpoint(Some(JointReferenceSample {
+                q: nalgebra::Vector2::new(r.q[1], r.q[2]),
+                dq: nalgebra::Vector2::new(r.dq[1], r.dq[2]),
+                ddq: nalgebra::Vector2::new(r.ddq[1], r.ddq[2]),
+            }));
+        }
+        path.running = out.travel;
+        state.target = Some(target);
+        telemetry.0 = Some(WeldTelemetrySample {
+            phase: state.machine.phase(),
+            s: out.s,
+            arc: out.arc,
+            goal: Some(goal),
+            estimate,
+            seam_lateral: mapped.map(|m| m.lateral),
+            detected,
+        });
+    }
+}
+
+/// Joints 1, 4 and 5 to their drives' position loops at the prefilter's q_d (joints 2 and 3
+/// are the arm controller's), and the arc.
+fn command_weld(
+    welds: Query<(&WeldState, &WeldTelemetry)>,
+    mut joints: Query<(&ArmJoint, &mut ArmJointCommand)>,
+    mut arcs: Query<&mut ArcCommand>,
+) {
+    for (state, telemetry) in &welds {
+        let Some(prefilter) = state.prefilter else { continue };
+        let q_d = prefilter.position();
+        for (joint, mut cmd) in &mut joints {
+            if matches!(joint.index, 1 | 4 | 5) {
+                *cmd = ArmJointCommand::Hold(q_d[usize::from(joint.index) - 1]);
+            }
+        }
+        for mut arc in &mut arcs {
+            arc.on = telemetry.0.is_some_and(|t| t.arc);
+        }
+    }
+}

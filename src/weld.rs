@@ -1,0 +1,332 @@
+//! Where a scene's `Weld(...)` controller and `SeamDetector()` sensor become plugins and
+//! entities: the platform SMC on a path along the seam, the arm's CNN-SMC on the torch's joint
+//! references, the weld sequence, the detector; on the simulator's side, the seam camera.
+
+use bevy_app::App;
+use ferroclimb_control::weld::{WeldMachine, WeldSettings, mount_in_chassis};
+use ferroclimb_core::weld::{ArcCommand, SeamWorld, WeldController as WeldComponent, WeldState, WeldTelemetry};
+use ferroclimb_model::{
+    ConstantTwistPath, Pose, ReferenceTrajectory, Twist,
+    arm5::Joints5,
+    seam::{Seam, left},
+};
+use ferroclimb_plugin_control::{ArmControlPlugin, PlatformControlPlugin, SeamDetectorPlugin, WeldPlugin};
+use ferroclimb_report::RunKind;
+use ferroclimb_scene::{
+    Scene,
+    kind::Problem,
+    load::Resolver,
+    schema::{
+        ArmController, JointReference, PlatformController, Reference, SeamDetector, SensorSpec, WeldController,
+    },
+    spawn,
+};
+use ferroclimb_sim_camera::SeamCameraSimPlugin;
+use ferroclimb_vision::Detection;
+
+use crate::{
+    plan::{RunError, RunPlan},
+    registry::{ControllerPlugin, Registry, SensorPlugin},
+};
+
+/// Registers the welding job's kinds: the `Weld` controller and the `SeamDetector` sensor.
+pub(crate) fn register(registry: &mut Registry) {
+    registry
+        .controller::<WeldController>("Weld")
+        .sensor::<SeamDetector>("SeamDetector");
+}
+
+/// How far before the weld's start the torch sets off beyond the camera's lead, m: the camera
+/// must have seen the start before the torch gets there.
+const RUN_IN_MARGIN: f64 = 0.02;
+
+fn platform(w: &WeldController) -> Option<&PlatformController> {
+    w.platform.get::<PlatformController>()
+}
+
+fn arm(w: &WeldController) -> Option<&ArmController> {
+    w.arm.get::<ArmController>()
+}
+
+fn camera_lead(scene: &Scene) -> Option<f64> {
+    scene.robot.sensors.iter().find_map(|s| match s {
+        SensorSpec::SeamCamera { lead, .. } => Some(lead.get()),
+        _ => None,
+    })
+}
+
+/// The seam as drawn, by name.
+fn drawn_seam(scene: &Scene, name: &str) -> Option<Seam> {
+    scene
+        .world
+        .seams
+        .iter()
+        .find(|s| s.name == name)
+        .and_then(|s| spawn::seam(s, false))
+}
+
+/// The arm's joints where the scene starts them.
+fn initial_joints(scene: &Scene) -> Joints5 {
+    let j = &scene.robot.arm.joints;
+    Joints5::from_fn(|i, _| j.get(i).map_or(0.0, |j| j.initial.get()))
+}
+
+/// Where the torch tip stands in the chassis frame at the arm's starting posture.
+fn torch_on_chassis(scene: &Scene) -> Option<nalgebra::Vector3<f64>> {
+    let geometry = spawn::arm_geometry(scene)?;
+    let mount = spawn::arm_mount(scene);
+    let tip = mount_in_chassis(mount.position, mount.yaw) * nalgebra::Point3::from(geometry.tip(&initial_joints(scene)));
+    Some(tip.coords)
+}
+
+/// The chassis's geometric centre above the steel, m.
+fn chassis_height(scene: &Scene) -> f64 {
+    scene.robot.body.belly.get() + scene.robot.body.size.2.get() / 2.0
+}
+
+/// The pose that puts the torch (at its starting posture) over the drawn line at `s`.
+pub fn pose_for_torch_at(scene: &Scene, seam: &Seam, s: f64) -> Option<Pose> {
+    let torch = torch_on_chassis(scene)?;
+    let (p, t) = seam.drawn_at(s.clamp(0.0, seam.length()));
+    let p = p + t * (s - s.clamp(0.0, seam.length()));
+    let heading = t.y.atan2(t.x);
+    // The chassis centre is the tip less its offset turned by the heading.
+    let offset = t * torch.x + left(t) * torch.y;
+    let centre = p - offset;
+    Some(Pose::new(centre.x, centre.y, heading))
+}
+
+impl ControllerPlugin for WeldController {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn controls(&self) -> RunKind {
+        RunKind::Weld
+    }
+
+    fn check(&self, scene: &Scene) -> Result<(), Problem> {
+        check_weld(self, scene)
+    }
+
+    /// The arm's weights file, resolved as an `Arm` entry's is.
+    fn resolve(&mut self, resolver: &mut Resolver<'_>) -> Result<(), ferroclimb_scene::SceneError> {
+        self.arm.resolve(resolver)?;
+        self.platform.resolve(resolver)
+    }
+
+    fn build(&self, app: &mut App, scene: &Scene, _run: &RunPlan) -> Result<(), RunError> {
+        let (Some(p), Some(a), Some(seam)) = (platform(self), arm(self), drawn_seam(scene, &self.seam)) else {
+            return Err(RunError::Plugin(format!("weld `{}` is not checked", self.name)));
+        };
+        let lead = camera_lead(scene).unwrap_or(0.0);
+        let run_in = lead + RUN_IN_MARGIN;
+        let start = self.start.get();
+        let end = self.end.map_or(seam.length(), |e| e.get());
+        let speed = self.speed_mm_min.get() / 60_000.0;
+        let path_start = pose_for_torch_at(scene, &seam, start - run_in)
+            .ok_or_else(|| RunError::Plugin("the robot has no five-joint arm".into()))?;
+        app.add_plugins((
+            PlatformControlPlugin {
+                position_limit: p.position_limit.get(),
+            },
+            ArmControlPlugin,
+            WeldPlugin,
+        ));
+        let path = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
+            path_start,
+            Twist::new(speed, 0.0),
+            p.d_hat0.get(),
+        ));
+        let world = app.world_mut();
+        spawn::spawn_platform_controller_on(world, scene, p, path);
+        spawn::spawn_arm_controller(world, scene, a, &a.name, 1.0)?;
+        world.spawn(ArcCommand::default());
+        let ms = |v: f64| v / 1e3;
+        world.spawn((
+            WeldComponent {
+                name: self.name.clone(),
+                seam_name: self.seam.clone(),
+                drawn: seam,
+                shape: spawn::surface_shape(scene),
+                chassis_height: chassis_height(scene),
+                standoff: self.standoff.get(),
+                travel_angle: self.travel_angle_deg.get().to_radians(),
+                park_lift: self.park_lift.get(),
+                reach_tolerance: 1e-4,
+                hold_arm: self.hold_arm,
+                prefilter: self.prefilter.get(),
+            },
+            WeldState {
+                machine: WeldMachine::new(WeldSettings {
+                    start,
+                    run_in,
+                    end,
+                    speed,
+                    tolerance: self.tolerance.get(),
+                    out_of_tolerance_time: ms(self.out_of_tolerance_ms.get()),
+                    settle_time: ms(self.settle_ms.get()),
+                    seam_loss_time: ms(self.seam_loss_ms.get()),
+                }),
+                map: ferroclimb_control::weld::SeamMap::with_room(SEAM_MAP_ROOM),
+                prefilter: None,
+                history: std::collections::VecDeque::with_capacity(ferroclimb_plugin_control::WELD_HISTORY),
+                target: None,
+            },
+            WeldTelemetry::default(),
+        ));
+        Ok(())
+    }
+}
+
+/// Camera readings a weld keeps (at 25 frames a second, 160 s of them).
+const SEAM_MAP_ROOM: usize = 4096;
+
+/// The cross-value checks of a weld: its seam, its platform and arm entries, the camera and a
+/// detector, the physics that simulates the arm, and the span it welds.
+fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
+    let name = &w.name;
+    let at = |keys: &[&str], m: String| Problem::at(keys, m);
+    let Some(spec) = scene.world.seams.iter().find(|s| s.name == w.seam) else {
+        let names: Vec<&str> = scene.world.seams.iter().map(|s| s.name.as_str()).collect();
+        return Err(at(
+            &["controllers", "seam"],
+            format!("weld `{name}`: no seam `{}` in world.seams (there are: {names:?})", w.seam),
+        ));
+    };
+    if spec.points.len() != 2 {
+        return Err(at(
+            &["controllers", "seam"],
+            format!(
+                "weld `{name}`: seam `{}` has {} points; the platform follows straight seams only (two points) so far",
+                w.seam,
+                spec.points.len()
+            ),
+        ));
+    }
+    let Some(p) = platform(w) else {
+        return Err(at(
+            &["controllers", "platform"],
+            format!("weld `{name}`: platform is a `{}` entry; expected Platform(...)", w.platform.kind_name()),
+        ));
+    };
+    if p.reference != Reference::Seam {
+        return Err(at(
+            &["controllers", "platform", "reference"],
+            format!("weld `{name}`: its platform follows the seam; expected reference: Seam"),
+        ));
+    }
+    if p.crossing.is_some() {
+        return Err(at(
+            &["controllers", "platform", "crossing"],
+            format!("weld `{name}`: a weld does not cross obstacles yet; expected no crossing"),
+        ));
+    }
+    let Some(a) = arm(w) else {
+        return Err(at(
+            &["controllers", "arm"],
+            format!("weld `{name}`: arm is a `{}` entry; expected Arm(...)", w.arm.kind_name()),
+        ));
+    };
+    if a.reference != JointReference::Torch {
+        return Err(at(
+            &["controllers", "arm", "reference"],
+            format!("weld `{name}`: its arm follows the torch; expected reference: Torch"),
+        ));
+    }
+    crate::controllers::check_platform_in(p, scene, true)?;
+    crate::controllers::check_arm(a, scene)?;
+    if camera_lead(scene).is_none() {
+        return Err(at(
+            &["robot", "sensors"],
+            format!("weld `{name}` sees the seam with a camera; expected a SeamCamera in robot.sensors"),
+        ));
+    }
+    if scene.sensors.is_empty() {
+        return Err(at(
+            &["sensors"],
+            format!("weld `{name}` needs a seam detector; expected one in sensors, e.g. SeamDetector()"),
+        ));
+    }
+    if scene.backend.get::<ferroclimb_scene::schema::RapierBackend>().is_none() {
+        return Err(at(
+            &["backend"],
+            format!(
+                "weld `{name}` needs the arm and the seams simulated; expected Rapier(...) (the {} backend has no camera)",
+                scene.backend.kind_name()
+            ),
+        ));
+    }
+    let length = drawn_seam(scene, &w.seam).map_or(0.0, |s| s.length());
+    let end = w.end.map_or(length, |e| e.get());
+    if !(w.start.get() < end && end <= length + 1e-9) {
+        return Err(at(
+            &["controllers", "end"],
+            format!(
+                "weld `{name}`: from {} m to {end} m along a seam of {length} m; expected start < end ≤ the seam's length",
+                w.start.get()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `SeamDetector(...)`: `ferroclimb_vision::detect` on every frame of the SeamCamera.
+impl SensorPlugin for SeamDetector {
+    fn check(&self, scene: &Scene) -> Result<(), Problem> {
+        if !scene.robot.sensors.iter().any(|s| matches!(s, SensorSpec::SeamCamera { .. })) {
+            return Err(Problem::at(
+                &["sensors"],
+                "SeamDetector reads the seam camera's frames; expected a SeamCamera in robot.sensors",
+            ));
+        }
+        Ok(())
+    }
+
+    fn build(&self, app: &mut App, _scene: &Scene) -> Result<(), RunError> {
+        app.add_plugins(SeamDetectorPlugin {
+            settings: Detection {
+                min_contrast: self.min_contrast.get(),
+                min_depth: self.min_depth.get(),
+            },
+        });
+        Ok(())
+    }
+}
+
+/// The simulator's seam camera for `scene`, if the robot has one and the world has seams.
+pub(crate) fn camera_sim(scene: &Scene) -> Option<SeamCameraSimPlugin> {
+    let has_camera = scene
+        .robot
+        .sensors
+        .iter()
+        .any(|s| matches!(s, SensorSpec::SeamCamera { .. }));
+    (has_camera && !scene.world.seams.is_empty()).then(|| SeamCameraSimPlugin {
+        world: SeamWorld {
+            shape: spawn::surface_shape(scene),
+            seams: spawn::seams(scene),
+        },
+        seed: scene.run.seed,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferroclimb_control::weld::chassis_in_world;
+
+    /// The start pose puts the torch of the starting posture over the seam's point.
+    #[test]
+    fn the_path_starts_with_the_torch_over_the_seam() {
+        let scene = crate::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/weld_wall.ron")))
+            .unwrap()
+            .scene;
+        let seam = drawn_seam(&scene, "butt").unwrap();
+        let pose = pose_for_torch_at(&scene, &seam, 0.1).unwrap();
+        let torch = torch_on_chassis(&scene).unwrap();
+        let chassis = chassis_in_world(spawn::surface_shape(&scene), pose, chassis_height(&scene));
+        let tip = chassis * nalgebra::Point3::from(torch);
+        let (p, _) = seam.drawn_at(0.1);
+        assert!((tip.x - p.x).abs() < 1e-9 && (tip.y - p.y).abs() < 1e-9, "{tip} vs {p}");
+    }
+}

@@ -1,0 +1,136 @@
+//! `scenes/weld_wall.ron` end to end, shortened: the trailing torch welds the wandering joint
+//! within tolerance, seen by the simulated camera; the arc goes out in the safe state; a seam
+//! the arm cannot reach stops the weld with its reason; the same scene twice gives the same
+//! bytes.
+
+mod common;
+
+use common::{root, scene_dir};
+use ferroclimb::{
+    FinishedRun, Simulation,
+    core::{ControlClock, FaultCause, Safety, weld::ArcCommand},
+    plan,
+    report::weld::WeldMetrics,
+    scene::Scene,
+};
+
+/// The weld scene for `seconds`, its `weld` run only, with `edit` (from, to) applied.
+fn weld_scene(test: &str, seconds: f64, edit: Option<(&str, &str)>) -> Scene {
+    let dir = scene_dir(test);
+    let weights = root().join("scenes/weights/cnn_init_seed0.ron");
+    let mut text = std::fs::read_to_string(root().join("scenes/weld_wall.ron"))
+        .unwrap()
+        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string())
+        .replace("duration: 180.0", &format!("duration: {seconds:?}"));
+    if let Some((from, to)) = edit {
+        assert!(text.contains(from), "weld_wall.ron has no `{from}`");
+        text = text.replacen(from, to, 1);
+    }
+    let path = dir.join("weld.ron");
+    std::fs::write(&path, text).unwrap();
+    ferroclimb::load(&path).unwrap().scene
+}
+
+fn run_weld(scene: &Scene) -> FinishedRun {
+    let plans = plan(scene);
+    let weld = plans.iter().find(|p| p.name == "weld").expect("a weld run");
+    Simulation::planned(scene, weld).unwrap().run()
+}
+
+/// 5 s of run-in, the arc struck, 4 s of welding.
+const SHORT: f64 = 9.5;
+
+#[test]
+fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
+    let run = run_weld(&weld_scene("weld-short", SHORT, None));
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
+    assert!(m.arc_seconds > 3.5, "{m:?}");
+    assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
+    assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
+    let travel = m.travel.unwrap();
+    assert!(travel.worst_pct <= 5.0, "{travel:?}");
+    // The camera saw the joint it welded (25 frames a second) and placed it well.
+    assert!(m.detections > 150, "{}", m.detections);
+    assert!(m.detector.unwrap().rms_mm <= 0.3, "{:?}", m.detector);
+    // Nothing unwelded behind the torch but the tick it struck in.
+    let unwelded: f64 = m.gaps.iter().map(|(a, b)| b - a).sum();
+    assert!(unwelded < 0.001, "{:?}", m.gaps);
+    // The joint really wanders there: following the drawn line would have missed it.
+    let wander = run.weld.iter().filter(|s| s.arc).map(|s| s.wander.abs()).fold(0.0, f64::max);
+    assert!(wander > 0.0005, "{wander}");
+}
+
+#[test]
+fn the_arc_goes_out_in_the_safe_state() {
+    let scene = weld_scene("weld-safe", SHORT, None);
+    let plans = plan(&scene);
+    let mut sim = Simulation::planned(&scene, &plans[0]).unwrap();
+    let arc = |sim: &mut Simulation| {
+        let world = sim.world_mut();
+        world.query::<&ArcCommand>().iter(world).any(|a| a.on)
+    };
+    for _ in 0..6000 {
+        sim.step();
+    }
+    assert!(arc(&mut sim), "welding by 6 s");
+    // A fault (the operator's stop): the safe state puts the arc out in the next tick.
+    let clock = *sim.world().resource::<ControlClock>();
+    sim.world()
+        .resource::<Safety>()
+        .report(FaultCause::OperatorStop { by: "test".into() }, &clock);
+    sim.step();
+    assert!(sim.world().resource::<Safety>().is_faulted());
+    assert!(!arc(&mut sim));
+    for _ in 0..100 {
+        sim.step();
+        assert!(!arc(&mut sim));
+    }
+}
+
+#[test]
+fn a_seam_out_of_the_arms_reach_stops_the_weld_with_its_reason() {
+    // The robot set down 1 m beside the seam's path: the torch cannot get onto it.
+    let scene = weld_scene(
+        "weld-reach",
+        1.0,
+        Some(("start: Pose(x: 1.0, y: 0.72", "start: Pose(x: 2.0, y: 0.72")),
+    );
+    let run = run_weld(&scene);
+    let fault = run.fault.expect("the weld stopped");
+    assert!(
+        fault.cause.starts_with("weld stopped: the arm cannot reach the seam at s = -0.0500 m"),
+        "{fault}"
+    );
+    assert!(run.weld.iter().all(|s| !s.arc));
+}
+
+#[test]
+fn the_same_weld_twice_gives_the_same_numbers() {
+    let scene = weld_scene("weld-twice", 5.5, None);
+    let bits = |r: &FinishedRun| {
+        ferroclimb::report::weld::weld_csv(&r.weld) + &ferroclimb::report::arm::arm_csv(&r.arm)
+    };
+    assert_eq!(bits(&run_weld(&scene)), bits(&run_weld(&scene)));
+}
+
+#[test]
+fn a_seam_camera_frame_fits_the_camera_topic() {
+    assert_eq!(ferroclimb::scene::CAMERA_FRAME_BYTES, ferroclimb::ipc::camera::FRAME_BYTES);
+}
+
+#[test]
+fn a_weld_naming_no_seam_of_the_world_is_refused_where_it_names_it() {
+    let dir = scene_dir("weld-no-seam");
+    let text = std::fs::read_to_string(root().join("scenes/weld_wall.ron"))
+        .unwrap()
+        .replace("weights/cnn_init_seed0.ron", &root().join("scenes/weights/cnn_init_seed0.ron").display().to_string())
+        .replacen("seam: \"butt\"", "seam: \"fillet\"", 1);
+    let path = dir.join("weld.ron");
+    std::fs::write(&path, &text).unwrap();
+    let err = ferroclimb::load(&path).unwrap_err().to_string();
+    let (l, c) = common::position_of(&text, "seam: \"fillet\"");
+    assert!(err.starts_with(&format!("{}:{l}:{c}: ", path.display())), "{err}");
+    assert!(err.contains("no seam `fillet` in world.seams"), "{err}");
+}
