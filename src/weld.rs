@@ -16,9 +16,7 @@ use ferroclimb_scene::{
     Scene,
     kind::Problem,
     load::Resolver,
-    schema::{
-        ArmController, JointReference, PlatformController, Reference, SeamDetector, SensorSpec, WeldController,
-    },
+    schema::{ArmController, JointReference, PlatformController, Reference, SeamDetector, SensorSpec, WeldController},
     spawn,
 };
 use ferroclimb_sim_camera::SeamCameraSimPlugin;
@@ -75,7 +73,8 @@ fn initial_joints(scene: &Scene) -> Joints5 {
 fn torch_on_chassis(scene: &Scene) -> Option<nalgebra::Vector3<f64>> {
     let geometry = spawn::arm_geometry(scene)?;
     let mount = spawn::arm_mount(scene);
-    let tip = mount_in_chassis(mount.position, mount.yaw) * nalgebra::Point3::from(geometry.tip(&initial_joints(scene)));
+    let tip =
+        mount_in_chassis(mount.position, mount.yaw) * nalgebra::Point3::from(geometry.tip(&initial_joints(scene)));
     Some(tip.coords)
 }
 
@@ -191,7 +190,10 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
         let names: Vec<&str> = scene.world.seams.iter().map(|s| s.name.as_str()).collect();
         return Err(at(
             &["controllers", "seam"],
-            format!("weld `{name}`: no seam `{}` in world.seams (there are: {names:?})", w.seam),
+            format!(
+                "weld `{name}`: no seam `{}` in world.seams (there are: {names:?})",
+                w.seam
+            ),
         ));
     };
     if spec.points.len() != 2 {
@@ -207,7 +209,10 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
     let Some(p) = platform(w) else {
         return Err(at(
             &["controllers", "platform"],
-            format!("weld `{name}`: platform is a `{}` entry; expected Platform(...)", w.platform.kind_name()),
+            format!(
+                "weld `{name}`: platform is a `{}` entry; expected Platform(...)",
+                w.platform.kind_name()
+            ),
         ));
     };
     if p.reference != Reference::Seam {
@@ -225,7 +230,10 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
     let Some(a) = arm(w) else {
         return Err(at(
             &["controllers", "arm"],
-            format!("weld `{name}`: arm is a `{}` entry; expected Arm(...)", w.arm.kind_name()),
+            format!(
+                "weld `{name}`: arm is a `{}` entry; expected Arm(...)",
+                w.arm.kind_name()
+            ),
         ));
     };
     if a.reference != JointReference::Torch {
@@ -274,7 +282,12 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
 /// `SeamDetector(...)`: `ferroclimb_vision::detect` on every frame of the SeamCamera.
 impl SensorPlugin for SeamDetector {
     fn check(&self, scene: &Scene) -> Result<(), Problem> {
-        if !scene.robot.sensors.iter().any(|s| matches!(s, SensorSpec::SeamCamera { .. })) {
+        if !scene
+            .robot
+            .sensors
+            .iter()
+            .any(|s| matches!(s, SensorSpec::SeamCamera { .. }))
+        {
             return Err(Problem::at(
                 &["sensors"],
                 "SeamDetector reads the seam camera's frames; expected a SeamCamera in robot.sensors",
@@ -318,9 +331,12 @@ mod tests {
     /// The start pose puts the torch of the starting posture over the seam's point.
     #[test]
     fn the_path_starts_with_the_torch_over_the_seam() {
-        let scene = crate::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/weld_wall.ron")))
-            .unwrap()
-            .scene;
+        let scene = crate::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scenes/weld_wall.ron"
+        )))
+        .unwrap()
+        .scene;
         let seam = drawn_seam(&scene, "butt").unwrap();
         let pose = pose_for_torch_at(&scene, &seam, 0.1).unwrap();
         let torch = torch_on_chassis(&scene).unwrap();

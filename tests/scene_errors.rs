@@ -515,7 +515,7 @@ fn an_unknown_kind_lists_the_registered_ones_in_each_slot() {
     let (l, c) = position_of(&text, "Odometry");
     assert_eq!(
         err,
-        format!("scene.ron:{l}:{c}: unknown sensor kind `Odometry`; registered: none")
+        format!("scene.ron:{l}:{c}: unknown sensor kind `Odometry`; registered: `SeamDetector`")
     );
 }
 

@@ -58,7 +58,12 @@ fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
     let unwelded: f64 = m.gaps.iter().map(|(a, b)| b - a).sum();
     assert!(unwelded < 0.001, "{:?}", m.gaps);
     // The joint really wanders there: following the drawn line would have missed it.
-    let wander = run.weld.iter().filter(|s| s.arc).map(|s| s.wander.abs()).fold(0.0, f64::max);
+    let wander = run
+        .weld
+        .iter()
+        .filter(|s| s.arc)
+        .map(|s| s.wander.abs())
+        .fold(0.0, f64::max);
     assert!(wander > 0.0005, "{wander}");
 }
 
@@ -100,7 +105,9 @@ fn a_seam_out_of_the_arms_reach_stops_the_weld_with_its_reason() {
     let run = run_weld(&scene);
     let fault = run.fault.expect("the weld stopped");
     assert!(
-        fault.cause.starts_with("weld stopped: the arm cannot reach the seam at s = -0.0500 m"),
+        fault
+            .cause
+            .starts_with("weld stopped: the arm cannot reach the seam at s = -0.0500 m"),
         "{fault}"
     );
     assert!(run.weld.iter().all(|s| !s.arc));
@@ -109,15 +116,17 @@ fn a_seam_out_of_the_arms_reach_stops_the_weld_with_its_reason() {
 #[test]
 fn the_same_weld_twice_gives_the_same_numbers() {
     let scene = weld_scene("weld-twice", 5.5, None);
-    let bits = |r: &FinishedRun| {
-        ferroclimb::report::weld::weld_csv(&r.weld) + &ferroclimb::report::arm::arm_csv(&r.arm)
-    };
+    let bits =
+        |r: &FinishedRun| ferroclimb::report::weld::weld_csv(&r.weld) + &ferroclimb::report::arm::arm_csv(&r.arm);
     assert_eq!(bits(&run_weld(&scene)), bits(&run_weld(&scene)));
 }
 
 #[test]
 fn a_seam_camera_frame_fits_the_camera_topic() {
-    assert_eq!(ferroclimb::scene::CAMERA_FRAME_BYTES, ferroclimb::ipc::camera::FRAME_BYTES);
+    assert_eq!(
+        ferroclimb::scene::CAMERA_FRAME_BYTES,
+        ferroclimb::ipc::camera::FRAME_BYTES
+    );
 }
 
 #[test]
@@ -125,7 +134,10 @@ fn a_weld_naming_no_seam_of_the_world_is_refused_where_it_names_it() {
     let dir = scene_dir("weld-no-seam");
     let text = std::fs::read_to_string(root().join("scenes/weld_wall.ron"))
         .unwrap()
-        .replace("weights/cnn_init_seed0.ron", &root().join("scenes/weights/cnn_init_seed0.ron").display().to_string())
+        .replace(
+            "weights/cnn_init_seed0.ron",
+            &root().join("scenes/weights/cnn_init_seed0.ron").display().to_string(),
+        )
         .replacen("seam: \"butt\"", "seam: \"fillet\"", 1);
     let path = dir.join("weld.ron");
     std::fs::write(&path, &text).unwrap();

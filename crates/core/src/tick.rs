@@ -122,8 +122,16 @@ impl Plugin for TickPlugin {
                         .chain()
                         .in_set(TickSet::Estimate),
                 )
-                .configure_sets((SenseStage::Backend, SenseStage::Simulated).chain().in_set(TickSet::Sense))
-                .configure_sets((ControlStage::Plan, ControlStage::Track).chain().in_set(TickSet::Control));
+                .configure_sets(
+                    (SenseStage::Backend, SenseStage::Simulated)
+                        .chain()
+                        .in_set(TickSet::Sense),
+                )
+                .configure_sets(
+                    (ControlStage::Plan, ControlStage::Track)
+                        .chain()
+                        .in_set(TickSet::Control),
+                );
         });
         app.insert_resource(ControlClock::new(self.dt));
     }

@@ -145,9 +145,20 @@ pub fn write_outputs(
                     name: &r.name,
                     samples: &r.weld,
                 });
-                put(&format!("{}_arm.csv", r.name), arm::arm_csv(&r.arm).as_bytes(), &mut files)?;
-                put(&format!("{}_weld.csv", r.name), weld::weld_csv(&r.weld).as_bytes(), &mut files)?;
-                weld_metrics.insert(r.name.to_string(), weld::WeldMetrics::compute(&r.weld, dt, fault.clone()));
+                put(
+                    &format!("{}_arm.csv", r.name),
+                    arm::arm_csv(&r.arm).as_bytes(),
+                    &mut files,
+                )?;
+                put(
+                    &format!("{}_weld.csv", r.name),
+                    weld::weld_csv(&r.weld).as_bytes(),
+                    &mut files,
+                )?;
+                weld_metrics.insert(
+                    r.name.to_string(),
+                    weld::WeldMetrics::compute(&r.weld, dt, fault.clone()),
+                );
                 (
                     csv::platform_csv(s),
                     ControllerMetrics::Platform(PlatformMetrics::compute(s, dt, d_true, fault)),
@@ -236,10 +247,8 @@ pub fn write_outputs(
         }
     }
     if !welds.is_empty() {
-        let figures: [(&str, Figure<ferroclimb_core::WeldSample>); 2] = [
-            ("weld_path.png", weld::seam_path),
-            ("weld_errors.png", weld::errors),
-        ];
+        let figures: [(&str, Figure<ferroclimb_core::WeldSample>); 2] =
+            [("weld_path.png", weld::seam_path), ("weld_errors.png", weld::errors)];
         for (name, draw) in figures {
             draw(&dir.join(name), &welds)?;
             files.push(dir.join(name));

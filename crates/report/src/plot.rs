@@ -151,7 +151,11 @@ fn draw_runs<'a, DB: DrawingBackend + 'a, T>(
 ) -> Result<(), ReportError> {
     for (i, r) in runs.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
-        let points = r.samples.iter().map(&point).filter(|p| p.0.is_finite() && p.1.is_finite());
+        let points = r
+            .samples
+            .iter()
+            .map(&point)
+            .filter(|p| p.0.is_finite() && p.1.is_finite());
         chart
             .draw_series(LineSeries::new(points, color.stroke_width(2)))
             .map_err(|e| plot_err(path, e))?

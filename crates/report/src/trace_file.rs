@@ -266,7 +266,9 @@ fn parse(bytes: &[u8]) -> Option<FinishedRun> {
     let mut weld = Vec::new();
     if kind == RunKind::Weld {
         let n = r.u64()? as usize;
-        arm = (0..n).map(|_| r.row(18).map(|v| arm_sample(&v))).collect::<Option<_>>()?;
+        arm = (0..n)
+            .map(|_| r.row(18).map(|v| arm_sample(&v)))
+            .collect::<Option<_>>()?;
         let n = r.u64()? as usize;
         weld = (0..n)
             .map(|_| r.row(WELD_VALUES).map(|v| weld_sample(&v)))
@@ -391,8 +393,17 @@ mod tests {
         write(&dir.join("w.trace"), &trace).unwrap();
         let back = read(&dir.join("w.trace")).unwrap();
         // NaN never equals itself: compare the bits.
-        let bits = |t: &FinishedRun| t.weld.iter().flat_map(weld_values).map(f64::to_bits).collect::<Vec<_>>();
+        let bits = |t: &FinishedRun| {
+            t.weld
+                .iter()
+                .flat_map(weld_values)
+                .map(f64::to_bits)
+                .collect::<Vec<_>>()
+        };
         assert_eq!(bits(&back), bits(&trace));
-        assert_eq!((back.kind, back.weld.len(), back.name.as_str()), (RunKind::Weld, 2, "weld"));
+        assert_eq!(
+            (back.kind, back.weld.len(), back.name.as_str()),
+            (RunKind::Weld, 2, "weld")
+        );
     }
 }

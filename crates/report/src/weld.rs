@@ -141,7 +141,10 @@ impl WeldMetrics {
     pub fn compute(samples: &[WeldSample], dt: f64, fault: Option<String>) -> Self {
         let on: Vec<&WeldSample> = samples.iter().filter(|s| s.arc).collect();
         let welding: Vec<&WeldSample> = samples.iter().filter(|s| s.phase == 1).collect();
-        let span = match (welding.first(), samples.iter().rev().find(|s| s.phase == 1 || s.phase == 2)) {
+        let span = match (
+            welding.first(),
+            samples.iter().rev().find(|s| s.phase == 1 || s.phase == 2),
+        ) {
             (Some(a), Some(b)) => Some((a.s, b.s)),
             _ => None,
         };
@@ -223,7 +226,9 @@ fn travel(welding: &[&WeldSample], dt: f64) -> Option<TravelStats> {
     if speeds.is_empty() || set <= 0.0 {
         return None;
     }
-    let (min, max) = speeds.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+    let (min, max) = speeds
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
     Some(TravelStats {
         set,
         mean: speeds.iter().sum::<f64>() / speeds.len() as f64,
@@ -261,7 +266,10 @@ pub fn errors(path: &Path, runs: &[Series<'_, WeldSample>]) -> Result<(), Report
         path,
         "Torch errors against the real joint while the arc burns",
         ("position along the seam [m]", &|s: &WeldSample| s.seam_s),
-        &[("lateral error [mm]", &lateral, None), ("standoff error [mm]", &standoff, None)],
+        &[
+            ("lateral error [mm]", &lateral, None),
+            ("standoff error [mm]", &standoff, None),
+        ],
         runs,
     )
 }
@@ -278,7 +286,11 @@ pub fn speed(path: &Path, runs: &[Series<'_, WeldSample>], dt: f64) -> Result<()
                 .enumerate()
                 .map(|(i, s)| {
                     let before = &r.samples[i.saturating_sub(lag)];
-                    let v = if i >= lag { (s.seam_s - before.seam_s) / (s.t - before.t) * 60_000.0 } else { f64::NAN };
+                    let v = if i >= lag {
+                        (s.seam_s - before.seam_s) / (s.t - before.t) * 60_000.0
+                    } else {
+                        f64::NAN
+                    };
                     WeldSample { s: v, ..*s }
                 })
                 .collect()
@@ -287,7 +299,10 @@ pub fn speed(path: &Path, runs: &[Series<'_, WeldSample>], dt: f64) -> Result<()
     let series: Vec<Series<'_, WeldSample>> = runs
         .iter()
         .zip(&speeds)
-        .map(|(r, v)| Series { name: r.name, samples: v })
+        .map(|(r, v)| Series {
+            name: r.name,
+            samples: v,
+        })
         .collect();
     let v = |s: &WeldSample| s.s;
     let phase = |s: &WeldSample| f64::from(s.phase);
@@ -346,13 +361,16 @@ mod tests {
         assert!((m.welded_mm - 2000.0 * v).abs() < 0.1, "{}", m.welded_mm);
         assert!(m.overlap_mm < 1e-6);
         let travel = m.travel.unwrap();
-        assert!((travel.set - 1000.0).abs() < 1e-6 && travel.worst_pct < 1e-6, "{travel:?}");
+        assert!(
+            (travel.set - 1000.0).abs() < 1e-6 && travel.worst_pct < 1e-6,
+            "{travel:?}"
+        );
     }
 
     #[test]
     fn welding_back_over_the_joint_counts_as_overlap() {
-        let mut samples: Vec<WeldSample> = (0..=100).map(|k| sample(k, true, k as f64 * 1e-4, 0.0)).collect();
-        // Back 3 mm and on again.
+        let mut samples: Vec<WeldSample> = (0..=100).map(|k| sample(k, k < 100, k as f64 * 1e-4, 0.0)).collect();
+        // Arc off, back 3 mm, and on again.
         samples.extend((0..=60).map(|k| sample(101 + k, true, 0.01 - 0.003 + k as f64 * 1e-4, 0.0)));
         let m = WeldMetrics::compute(&samples, 0.001, None);
         assert!((m.overlap_mm - 3.0).abs() < 0.15, "{}", m.overlap_mm);
@@ -363,7 +381,10 @@ mod tests {
     fn the_csv_leaves_missing_values_empty() {
         let text = weld_csv(&[sample(0, false, 0.5, 0.001)]);
         let row = text.lines().nth(1).unwrap();
-        assert!(row.starts_with("0,approach,0,0.5,0,0,0,0.5,0.001,0,0,0,0,0.001,0.001,,,"), "{row}");
+        assert!(
+            row.starts_with("0,approach,0,0.5,0,0,0,0.5,0.001,0,0,0,0,0.001,0.001,,,"),
+            "{row}"
+        );
         assert_eq!(row.split(',').count(), WELD_HEADER.split(',').count());
     }
 }

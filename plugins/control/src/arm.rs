@@ -21,7 +21,9 @@ impl Plugin for ArmControlPlugin {
             (
                 check_joints.in_set(EstimateStage::Checks),
                 // Both read the path clock; only one of them advances it (a sinusoid's).
-                control_arm.in_set(ControlStage::Track).after(crate::platform::track_reference),
+                control_arm
+                    .in_set(ControlStage::Track)
+                    .after(crate::platform::track_reference),
                 command_joints.in_set(TickSet::Actuate),
             ),
         );
@@ -64,7 +66,9 @@ fn control_arm(
     mut path: Option<ResMut<ReferenceClock>>,
 ) {
     // Only a sinusoid runs on the reference's clock; a set-point's time is its writer's.
-    let clocked = controllers.iter().any(|(_, r, _, _)| matches!(r, ArmReference::Sinusoid(_)));
+    let clocked = controllers
+        .iter()
+        .any(|(_, r, _, _)| matches!(r, ArmReference::Sinusoid(_)));
     let t = match path.as_mut() {
         Some(p) if clocked => p.advance(clock.tick, clock.dt(), safety.is_faulted()),
         _ => clock.now(),

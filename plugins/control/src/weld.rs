@@ -8,8 +8,7 @@
 //! drawn; never the world's truth.
 
 use ferroclimb_control::weld::{
-    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch,
-    torch_goal,
+    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, torch_goal,
 };
 use ferroclimb_core::{
     ControlClock, ControlStage, FaultCause, Safety, Tick, TickSet,
@@ -54,7 +53,13 @@ fn drawn(seam: &Seam, s: f64) -> (Vector2<f64>, Vector2<f64>) {
 }
 
 /// The torch's pose in the world from a measured pose and joints.
-fn torch_in_world(c: &WeldController, arm: &ArmKinematics, mount: &ArmMount, pose: Pose, q: &Joints5) -> Isometry3<f64> {
+fn torch_in_world(
+    c: &WeldController,
+    arm: &ArmKinematics,
+    mount: &ArmMount,
+    pose: Pose,
+    q: &Joints5,
+) -> Isometry3<f64> {
     let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
     let tip = arm.0.tip(q);
     let r = nalgebra::UnitQuaternion::from_rotation_matrix(&arm.0.torch_rotation(q));
@@ -141,7 +146,11 @@ fn plan_weld(
         let mapped = state.map.at(s);
         let (at, tangent) = drawn(&c.drawn, s);
         let (lateral, height) = mapped.map_or((0.0, 0.0), |m| (m.lateral, m.height));
-        let lift = if state.machine.phase() == WeldPhase::Parked { c.park_lift } else { 0.0 };
+        let lift = if state.machine.phase() == WeldPhase::Parked {
+            c.park_lift
+        } else {
+            0.0
+        };
         let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
         let goal = torch_goal(
             c.shape,
@@ -182,9 +191,16 @@ fn plan_weld(
             dt,
         );
         if let (WeldPhase::Approach | WeldPhase::Welding, WeldPhase::Stopped(why)) = (before, state.machine.phase()) {
-            safety.report(FaultCause::Weld { reason: why.to_string() }, &clock);
+            safety.report(
+                FaultCause::Weld {
+                    reason: why.to_string(),
+                },
+                &clock,
+            );
         }
-        let prefilter = state.prefilter.get_or_insert_with(|| JointPrefilter::new(c.prefilter, q));
+        let prefilter = state
+            .prefilter
+            .get_or_insert_with(|| JointPrefilter::new(c.prefilter, q));
         let r = prefilter.step(&target, dt);
         for mut a in &mut arms {
             *a = ArmReference::Setpoint(Some(JointReferenceSample {

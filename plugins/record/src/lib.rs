@@ -10,8 +10,8 @@ use ferroclimb_core::{
     arm::ArmTelemetry,
     ecs::*,
     platform::{CrossingTelemetry, PlatformTelemetry},
-    weld::{ArcCommand, SeamWorld, WeldController, WeldTelemetry, WeldTruth},
     robot::{LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed},
+    weld::{ArcCommand, SeamWorld, WeldController, WeldTelemetry, WeldTruth},
 };
 
 /// Records one sample per tick in which a controller produced a step.

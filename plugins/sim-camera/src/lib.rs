@@ -261,7 +261,10 @@ mod tests {
         use ferroclimb_vision::{Exposure, Optics};
         let mut app = App::new();
         app.add_plugins(TickPlugin { dt: 0.001 });
-        app.add_plugins(SeamCameraSimPlugin { world: world(), seed: 1 });
+        app.add_plugins(SeamCameraSimPlugin {
+            world: world(),
+            seed: 1,
+        });
         let camera = SeamCamera {
             optics: Optics {
                 width: 64,
@@ -289,7 +292,13 @@ mod tests {
         }
         assert_eq!(
             arrivals,
-            vec![(15, 0, 1, 4096), (25, 10, 2, 4096), (35, 20, 3, 4096), (45, 30, 4, 4096), (55, 40, 5, 4096)]
+            vec![
+                (15, 0, 1, 4096),
+                (25, 10, 2, 4096),
+                (35, 20, 3, 4096),
+                (45, 30, 4, 4096),
+                (55, 40, 5, 4096)
+            ]
         );
     }
 }

@@ -15,12 +15,12 @@ use ferroclimb_core::{
     ControlClock, SenseStage, Tick, TickSet,
     arm::ArmMount,
     ecs::*,
-    weld::TorchTruth,
     robot::{
         ArmJoint, ArmJointCommand, Body, ImuMeasurement, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
         LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Robot,
         Sensor, SensorKind, Side, Wheel, WheelSpeed, WheelSpeedCommand,
     },
+    weld::TorchTruth,
 };
 use ferroclimb_model::{Pose, noise::NoiseSource};
 use physics::Physics;

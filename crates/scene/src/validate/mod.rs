@@ -446,7 +446,11 @@ fn seams(scene: &Scene) -> Result<(), (Vec<&'static str>, String)> {
             ));
         }
         let points: Vec<(f64, f64)> = seam.points.iter().map(|(x, y)| (x.get(), y.get())).collect();
-        if points.len() < 2 || points.windows(2).any(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1) < 1e-6) {
+        if points.len() < 2
+            || points
+                .windows(2)
+                .any(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1) < 1e-6)
+        {
             return Err((
                 vec!["world", "seams", "points"],
                 format!(
