@@ -52,15 +52,7 @@ impl ControllerPlugin for PlatformController {
     }
 
     fn build(&self, app: &mut App, scene: &Scene, _run: &RunPlan) -> Result<(), RunError> {
-        app.add_plugins(PlatformControlPlugin {
-            position_limit: self.position_limit.get(),
-        });
-        if let Surface::Cylinder { radius } = &scene.world.surface {
-            app.add_plugins(HullLegsPlugin { radius: radius.get() });
-        }
-        if let Some(c) = &self.crossing {
-            app.add_plugins(crossing_plugin(scene, c));
-        }
+        platform_plugins(app, scene, self);
         spawn::spawn_platform_controller(app.world_mut(), scene, self);
         Ok(())
     }
@@ -136,6 +128,20 @@ impl ControllerPlugin for ArmController {
         app.add_plugins(ArmControlPlugin);
         spawn::spawn_arm_controller(app.world_mut(), scene, self, &run.name, run.mass_scale)?;
         Ok(())
+    }
+}
+
+/// A platform controller's plugins: the SMC, on a hull the legs that follow its curvature, and
+/// the crossing it may have.
+pub(crate) fn platform_plugins(app: &mut App, scene: &Scene, p: &PlatformController) {
+    app.add_plugins(PlatformControlPlugin {
+        position_limit: p.position_limit.get(),
+    });
+    if let Surface::Cylinder { radius } = &scene.world.surface {
+        app.add_plugins(HullLegsPlugin { radius: radius.get() });
+    }
+    if let Some(c) = &p.crossing {
+        app.add_plugins(crossing_plugin(scene, c));
     }
 }
 

@@ -10,7 +10,7 @@ use ferroclimb_model::{
     arm5::Joints5,
     seam::{Seam, left},
 };
-use ferroclimb_plugin_control::{ArmControlPlugin, PlatformControlPlugin, SeamDetectorPlugin, WeldPlugin};
+use ferroclimb_plugin_control::{ArmControlPlugin, SeamDetectorPlugin, WeldPlugin};
 use ferroclimb_report::RunKind;
 use ferroclimb_scene::{
     Scene,
@@ -125,13 +125,8 @@ impl ControllerPlugin for WeldController {
         let speed = self.speed_mm_min.get() / 60_000.0;
         let path_start = pose_for_torch_at(scene, &seam, start - run_in)
             .ok_or_else(|| RunError::Plugin("the robot has no five-joint arm".into()))?;
-        app.add_plugins((
-            PlatformControlPlugin {
-                position_limit: p.position_limit.get(),
-            },
-            ArmControlPlugin,
-            WeldPlugin,
-        ));
+        crate::controllers::platform_plugins(app, scene, p);
+        app.add_plugins((ArmControlPlugin, WeldPlugin));
         let path = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
             path_start,
             Twist::new(speed, 0.0),

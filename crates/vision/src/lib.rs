@@ -144,6 +144,9 @@ impl SensorNoise {
     }
 }
 
+/// The stripe's reach across its rows, px: ±3σ, at most this (σ of 5 px).
+const MAX_REACH: isize = 15;
+
 /// Why a frame cannot be rendered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RenderError {
@@ -176,9 +179,10 @@ pub fn render(
         });
     }
     let (w, h) = (optics.width as usize, optics.height as usize);
-    let bg = exposure.background;
+    // In integers, so the megapixel loop vectorises.
+    let bg = exposure.background.round().clamp(0.0, 255.0) as i16;
     for (px, n) in frame.iter_mut().zip(noise.frame(needed)) {
-        *px = (bg + f64::from(*n)).clamp(0.0, 255.0) as u8;
+        *px = (bg + i16::from(*n)).clamp(0, 255) as u8;
     }
     let Some((u_left, _)) = optics.triangulate(0.0, f64::from(optics.height) / 2.0) else {
         return Ok(());
@@ -189,6 +193,8 @@ pub fn render(
     let reach = (3.0 * sigma).ceil() as isize;
     // Each sample carries a quarter of a column's light.
     let gain = exposure.stripe / 4.0;
+    let mut across = [0.0f64; 2 * MAX_REACH as usize + 1];
+    let reach = reach.min(MAX_REACH);
     for i in 0..samples {
         let u = u_left + (u_right - u_left) * (i as f64 + 0.5) / samples as f64;
         let Some(range) = lit(u) else { continue };
@@ -198,18 +204,22 @@ pub fn render(
         let c0 = (col - 0.5).floor();
         let frac = col - 0.5 - c0;
         let r0 = row.round() as isize;
+        // The stripe's profile across its rows, shared by the sample's two columns.
+        for (k, weight) in across.iter_mut().enumerate().take((2 * reach + 1) as usize) {
+            let d = ((r0 - reach + k as isize) as f64 + 0.5 - row) / sigma;
+            *weight = gain * (-0.5 * d * d).exp();
+        }
         for (c, share) in [(c0 as isize, 1.0 - frac), (c0 as isize + 1, frac)] {
             if c < 0 || c >= w as isize {
                 continue;
             }
-            for r in (r0 - reach)..=(r0 + reach) {
+            for (k, weight) in across.iter().enumerate().take((2 * reach + 1) as usize) {
+                let r = r0 - reach + k as isize;
                 if r < 0 || r >= h as isize {
                     continue;
                 }
-                let d = (r as f64 + 0.5 - row) / sigma;
-                let add = gain * share * (-0.5 * d * d).exp();
                 let px = &mut frame[r as usize * w + c as usize];
-                *px = (f64::from(*px) + add).round().min(255.0) as u8;
+                *px = (f64::from(*px) + share * weight + 0.5).min(255.0) as u8;
             }
         }
     }
