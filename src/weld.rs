@@ -3,7 +3,7 @@
 //! references, the weld sequence, the detector; on the simulator's side, the seam camera.
 
 use bevy_app::App;
-use ferroclimb_control::weld::{WeldMachine, WeldSettings, mount_in_chassis};
+use ferroclimb_control::weld::{Hop, WeldMachine, WeldSettings, mount_in_chassis};
 use ferroclimb_core::weld::{ArcCommand, SeamWorld, WeldController as WeldComponent, WeldState, WeldTelemetry};
 use ferroclimb_model::{
     ConstantTwistPath, Pose, ReferenceTrajectory, Twist,
@@ -146,32 +146,55 @@ impl ControllerPlugin for WeldController {
                 chassis_height: chassis_height(scene),
                 standoff: self.standoff.get(),
                 travel_angle: self.travel_angle_deg.get().to_radians(),
-                park_lift: self.park_lift.get(),
                 reach_tolerance: 1e-4,
                 hold_arm: self.hold_arm,
                 prefilter: self.prefilter.get(),
+                obstacle_depth: p
+                    .crossing
+                    .as_ref()
+                    .map_or(DEFAULT_OBSTACLE_DEPTH, |c| c.obstacle_depth.get()),
             },
             WeldState {
-                machine: WeldMachine::new(WeldSettings {
-                    start,
-                    run_in,
-                    end,
-                    speed,
-                    tolerance: self.tolerance.get(),
-                    out_of_tolerance_time: ms(self.out_of_tolerance_ms.get()),
-                    settle_time: ms(self.settle_ms.get()),
-                    seam_loss_time: ms(self.seam_loss_ms.get()),
-                }),
+                machine: WeldMachine::new(
+                    WeldSettings {
+                        start,
+                        run_in,
+                        end,
+                        speed,
+                        tolerance: self.tolerance.get(),
+                        out_of_tolerance_time: ms(self.out_of_tolerance_ms.get()),
+                        settle_time: ms(self.settle_ms.get()),
+                        seam_loss_time: ms(self.seam_loss_ms.get()),
+                        restart_overlap: self.restart_overlap.get(),
+                    },
+                    Hop {
+                        clearance: self.hop_clearance.get(),
+                        lift: self.hop_lift.get(),
+                        longest: self.longest_obstacle.get(),
+                    },
+                    self.park_lift.get(),
+                ),
                 map: ferroclimb_control::weld::SeamMap::with_room(SEAM_MAP_ROOM),
                 prefilter: None,
                 history: std::collections::VecDeque::with_capacity(ferroclimb_plugin_control::WELD_HISTORY),
                 target: None,
+                integral: ferroclimb_control::weld::JointIntegral::new(JOINT_INTEGRAL_GAIN, JOINT_INTEGRAL_LIMIT),
+                obstacle: None,
+                down_since: 0,
             },
             WeldTelemetry::default(),
         ));
         Ok(())
     }
 }
+
+/// The integral action on joints 1, 4 and 5: 10 /s, a twentieth of their position loops'
+/// bandwidth (2·10⁴ N·m/rad on links of about 1 kg·m²), up to 10 mrad.
+const JOINT_INTEGRAL_GAIN: f64 = 10.0;
+const JOINT_INTEGRAL_LIMIT: f64 = 0.01;
+
+/// An obstacle's depth along the seam without a crossing to say it, m (the paper's 90 mm).
+const DEFAULT_OBSTACLE_DEPTH: f64 = 0.09;
 
 /// Camera readings a weld keeps (at 25 frames a second, 160 s of them).
 const SEAM_MAP_ROOM: usize = 4096;
@@ -214,12 +237,6 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
         return Err(at(
             &["controllers", "platform", "reference"],
             format!("weld `{name}`: its platform follows the seam; expected reference: Seam"),
-        ));
-    }
-    if p.crossing.is_some() {
-        return Err(at(
-            &["controllers", "platform", "crossing"],
-            format!("weld `{name}`: a weld does not cross obstacles yet; expected no crossing"),
         ));
     }
     let Some(a) = arm(w) else {
@@ -313,6 +330,18 @@ pub(crate) fn camera_sim(scene: &Scene) -> Option<SeamCameraSimPlugin> {
         world: SeamWorld {
             shape: spawn::surface_shape(scene),
             seams: spawn::seams(scene),
+            bars: scene
+                .world
+                .obstacles
+                .iter()
+                .map(|o| match o {
+                    ferroclimb_scene::schema::Obstacle::Bar { centre, size, height } => (
+                        [centre.0.get(), centre.1.get()],
+                        [size.0.get(), size.1.get()],
+                        height.get(),
+                    ),
+                })
+                .collect(),
         },
         seed: scene.run.seed,
     })

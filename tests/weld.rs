@@ -20,8 +20,8 @@ fn weld_scene(test: &str, seconds: f64, edit: Option<(&str, &str)>) -> Scene {
     let weights = root().join("scenes/weights/cnn_init_seed0.ron");
     let mut text = std::fs::read_to_string(root().join("scenes/weld_wall.ron"))
         .unwrap()
-        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string())
-        .replace("duration: 180.0", &format!("duration: {seconds:?}"));
+        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string());
+    text = with_duration(&text, seconds);
     if let Some((from, to)) = edit {
         assert!(text.contains(from), "weld_wall.ron has no `{from}`");
         text = text.replacen(from, to, 1);
@@ -29,6 +29,13 @@ fn weld_scene(test: &str, seconds: f64, edit: Option<(&str, &str)>) -> Scene {
     let path = dir.join("weld.ron");
     std::fs::write(&path, text).unwrap();
     ferroclimb::load(&path).unwrap().scene
+}
+
+/// `text` with its run's duration set to `seconds` (the scene must give one).
+fn with_duration(text: &str, seconds: f64) -> String {
+    let at = text.find("duration: ").expect("a run duration") + "duration: ".len();
+    let end = at + text[at..].find(',').expect("a comma after the duration");
+    format!("{}{seconds:?}{}", &text[..at], &text[end..])
 }
 
 fn run_weld(scene: &Scene) -> FinishedRun {
@@ -145,4 +152,56 @@ fn a_weld_naming_no_seam_of_the_world_is_refused_where_it_names_it() {
     let (l, c) = common::position_of(&text, "seam: \"fillet\"");
     assert!(err.starts_with(&format!("{}:{l}:{c}: ", path.display())), "{err}");
     assert!(err.contains("no seam `fillet` in world.seams"), "{err}");
+}
+
+/// The bead across the seam at y = 1.55 m, the weld at 1200 mm/min: the platform crosses it
+/// with the Fig. 2 sequence (the arc pausing while pairs lift and lower), then the torch hops
+/// it and welds on beyond.
+#[test]
+fn the_weld_crosses_an_obstacle_hops_it_and_restarts_without_a_gap() {
+    let dir = scene_dir("weld-hop");
+    let weights = root().join("scenes/weights/cnn_init_seed0.ron");
+    let text = std::fs::read_to_string(root().join("scenes/weld_wall.ron"))
+        .unwrap()
+        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string())
+        .replace("centre: (1.0, 1.9)", "centre: (1.0, 1.55)")
+        .replace("speed_mm_min: 600.0", "speed_mm_min: 1200.0")
+        .replace(
+            "crossing: Crossing(creep_speed: 0.01)",
+            "crossing: Crossing(creep_speed: 0.02)",
+        );
+    let text = with_duration(&text, 102.0);
+    let path = dir.join("weld.ron");
+    std::fs::write(&path, text).unwrap();
+    let scene = ferroclimb::load(&path).unwrap().scene;
+    let run = run_weld(&scene);
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    // The bead covers s = 1.205..1.295 m of the joint: the arc never burns over it ...
+    assert!(
+        run.weld.iter().all(|s| !s.arc || !(1.2..1.3).contains(&s.seam_s)),
+        "the arc burnt over the bead"
+    );
+    // ... the only unwelded stretch beyond the strike's tick is the bead and its clearances ...
+    assert_eq!(m.obstacle_gaps.len(), 1, "{:?}", m.obstacle_gaps);
+    let (a, b) = m.obstacle_gaps[0];
+    assert!((1.19..1.205).contains(&a) && (1.295..1.31).contains(&b), "{a} {b}");
+    let unwelded: f64 = m.gaps.iter().map(|(a, b)| b - a).sum();
+    assert!(unwelded < 0.001, "restart gaps {:?}", m.gaps);
+    // ... each restart after a pause overlapping its crater by at most 5 mm ...
+    let restarts = run
+        .weld
+        .windows(2)
+        .filter(|w| w[0].phase == 5 && w[1].phase != 5)
+        .count();
+    assert!(restarts >= 3, "{restarts} pauses");
+    assert!(
+        m.overlap_mm <= 5.0 * restarts as f64,
+        "{} mm over {restarts} restarts",
+        m.overlap_mm
+    );
+    // ... and the weld goes on beyond it, on the joint.
+    assert!(run.weld.iter().any(|s| s.arc && s.seam_s > 1.31));
+    let lateral = m.lateral.unwrap();
+    assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
 }

@@ -88,6 +88,14 @@ impl SeamMap {
         self.points.last().copied()
     }
 
+    /// The seen point nearest `s` (the first or the last outside what was seen).
+    pub fn nearest(&self, s: f64) -> Option<SeamPoint> {
+        self.at(s).or_else(|| {
+            let (first, last) = (self.points.first()?, self.points.last()?);
+            Some(if s < first.s { *first } else { *last })
+        })
+    }
+
     /// Points held.
     pub fn len(&self) -> usize {
         self.points.len()
@@ -249,6 +257,36 @@ impl JointPrefilter {
     }
 }
 
+/// The integral part of a joint's position loop: the drive's proportional loop stands off its
+/// target under a steady load (gravity on joint 1 when it acts across the arm's plane), so the
+/// weld adds `gain · ∫(q_d − q) dt` to the target, clamped to ±`limit`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointIntegral {
+    /// Integral gain, 1/s.
+    pub gain: f64,
+    /// Largest correction, rad.
+    pub limit: f64,
+    sum: Joints5,
+}
+
+impl JointIntegral {
+    /// An integral at rest.
+    pub fn new(gain: f64, limit: f64) -> Self {
+        Self {
+            gain,
+            limit,
+            sum: Joints5::zeros(),
+        }
+    }
+
+    /// One tick: the corrected targets for `q_d` given the measured `q`.
+    pub fn step(&mut self, q_d: &Joints5, q: &Joints5, dt: f64) -> Joints5 {
+        let l = self.limit;
+        self.sum = Joints5::from_fn(|i, _| (self.sum[i] + self.gain * (q_d[i] - q[i]) * dt).clamp(-l, l));
+        q_d + self.sum
+    }
+}
+
 /// The weld's settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WeldSettings {
@@ -269,6 +307,10 @@ pub struct WeldSettings {
     pub settle_time: f64,
     /// How long the seam may stay unseen where the torch is before the weld stops, s.
     pub seam_loss_time: f64,
+    /// How far back over the weld an arc that paused strikes again, m: the chassis moves a
+    /// little while a pair lifts, and a restart on the crater leaves no gap. The torch goes
+    /// back by this and by the way the settle takes at the travel speed.
+    pub restart_overlap: f64,
 }
 
 /// Why a weld stopped before its end.
@@ -295,6 +337,11 @@ pub enum WeldStop {
         /// Where, m.
         s: f64,
     },
+    /// An obstacle across the seam from `from` did not end within the hop's longest reach.
+    NoFarSide {
+        /// Where the obstacle starts, m.
+        from: f64,
+    },
 }
 
 impl std::fmt::Display for WeldStop {
@@ -312,6 +359,10 @@ impl std::fmt::Display for WeldStop {
                 residual * 1e3
             ),
             WeldStop::SeamLost { s } => write!(f, "the camera lost the seam at s = {s:.4} m"),
+            WeldStop::NoFarSide { from } => write!(
+                f,
+                "the obstacle across the seam from s = {from:.4} m has no far side the camera found"
+            ),
         }
     }
 }
@@ -319,10 +370,27 @@ impl std::fmt::Display for WeldStop {
 /// Where the weld is.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum WeldPhase {
-    /// The torch runs in along the seam to the start point and settles there; arc off.
+    /// The torch runs in along the seam to the start point; arc off.
     Approach,
+    /// The torch goes onto the point where the arc is to strike, until it holds the tolerance
+    /// for the settle time; arc off. With `hold` (the first strike, after a hop) the platform
+    /// and the torch's target wait there; without (after a pause, from a restart's overlap
+    /// back) both go on.
+    Striking {
+        /// The platform waits.
+        hold: bool,
+    },
     /// The arc burns and the torch travels along the seam.
     Welding,
+    /// The platform stands (its crossing lifts or lowers a pair): arc off where the weld
+    /// stopped, the torch held there, to strike again when the platform moves.
+    Paused,
+    /// Over an obstacle across the seam: arc off at its near side, the torch lifted over it
+    /// while the platform travels on, lowered beyond its far side to strike there.
+    Hopping {
+        /// Where the obstacle starts along the seam, m.
+        from: f64,
+    },
     /// The end of the seam is welded: arc off, torch lifted, platform stopped.
     Parked,
     /// Stopped before the end: arc off, torch held, platform stopped.
@@ -332,24 +400,32 @@ pub enum WeldPhase {
 impl WeldPhase {
     /// A short name for the record.
     pub fn name(&self) -> &'static str {
-        match self {
-            WeldPhase::Approach => "approach",
-            WeldPhase::Welding => "welding",
-            WeldPhase::Parked => "parked",
-            WeldPhase::Stopped(_) => "stopped",
-        }
+        PHASE_NAMES[usize::from(self.code())]
     }
 
-    /// A number for the record (0 approach, 1 welding, 2 parked, 3 stopped).
+    /// A number for the record: the index of its name in [`PHASE_NAMES`].
     pub fn code(&self) -> u8 {
         match self {
             WeldPhase::Approach => 0,
             WeldPhase::Welding => 1,
             WeldPhase::Parked => 2,
             WeldPhase::Stopped(_) => 3,
+            WeldPhase::Hopping { .. } => 4,
+            WeldPhase::Paused => 5,
+            WeldPhase::Striking { .. } => 6,
         }
     }
+
+    /// Whether the weld can still go on (not parked, not stopped).
+    pub fn is_live(&self) -> bool {
+        !matches!(self, WeldPhase::Parked | WeldPhase::Stopped(_))
+    }
 }
+
+/// The phases' names by [`WeldPhase::code`].
+pub const PHASE_NAMES: [&str; 7] = [
+    "approach", "welding", "parked", "stopped", "hopping", "paused", "striking",
+];
 
 /// What the machine sees in one tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -359,8 +435,15 @@ pub struct WeldInputs {
     /// The torch's estimated errors against the seam (lateral, standoff), m: measured joints
     /// through the kinematics against the map's seam point; `None` where the map has none.
     pub error: Option<(f64, f64)>,
+    /// How far the torch is from its goal along the seam, m (the arc strikes only on it).
+    pub along: f64,
     /// The arm's inverse kinematics for the goal failed with this residual, m.
     pub unreachable: Option<f64>,
+    /// The platform's path moves (no crossing phase holds it).
+    pub platform_moving: bool,
+    /// An obstacle across the seam ahead that the camera saw: where it starts and, once the
+    /// camera has seen past it, where the seam resumes, m along the seam.
+    pub obstacle: Option<(f64, Option<f64>)>,
 }
 
 /// What the machine asks for in one tick.
@@ -372,28 +455,44 @@ pub struct WeldOutputs {
     pub s: f64,
     /// The platform's path may advance.
     pub travel: bool,
-    /// Lift the torch off the seam (parked).
-    pub lifted: bool,
+    /// Lift the torch off the seam by this, m (over an obstacle, parked).
+    pub lift: f64,
+}
+
+/// The obstacle hop's geometry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hop {
+    /// How far from an obstacle the arc goes out and strikes again (the torch's nozzle and a
+    /// margin), m.
+    pub clearance: f64,
+    /// How high the torch lifts over it, m.
+    pub lift: f64,
+    /// The longest obstacle the torch hops, m: beyond, the weld stops.
+    pub longest: f64,
 }
 
 /// The weld sequence as a state machine; [`WeldMachine::step`] once per tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WeldMachine {
     settings: WeldSettings,
+    hop: Hop,
+    park_lift: f64,
     phase: WeldPhase,
     /// Where the torch should be along the seam, m.
     s: f64,
-    /// Since when the torch has been in tolerance (approach) or out of it (welding), s.
+    /// Since when the torch has been in tolerance (striking) or out of it (welding), s.
     since: Option<f64>,
     /// Since when the seam has been unseen at the torch, s.
     unseen_since: Option<f64>,
 }
 
 impl WeldMachine {
-    /// A weld about to approach its start.
-    pub fn new(settings: WeldSettings) -> Self {
+    /// A weld about to approach its start, hopping obstacles by `hop`, parking `park_lift` up.
+    pub fn new(settings: WeldSettings, hop: Hop, park_lift: f64) -> Self {
         Self {
             settings,
+            hop,
+            park_lift,
             phase: WeldPhase::Approach,
             s: settings.start - settings.run_in,
             since: None,
@@ -411,21 +510,41 @@ impl WeldMachine {
         self.s
     }
 
-    /// Stops the weld from outside (a fault): arc off at once.
-    pub fn stop(&mut self, why: WeldStop) {
-        if matches!(self.phase, WeldPhase::Approach | WeldPhase::Welding) {
-            self.phase = WeldPhase::Stopped(why);
-        }
+    /// How far the torch is lifted off the seam now, m.
+    pub fn lift(&self) -> f64 {
+        self.outputs().lift
     }
 
     fn outputs(&self) -> WeldOutputs {
-        let running_in = self.phase == WeldPhase::Approach && self.s < self.settings.start;
+        let lift = match self.phase {
+            WeldPhase::Hopping { .. } => self.hop.lift,
+            WeldPhase::Parked => self.park_lift,
+            _ => 0.0,
+        };
+        let travel = matches!(
+            self.phase,
+            WeldPhase::Approach
+                | WeldPhase::Welding
+                | WeldPhase::Hopping { .. }
+                | WeldPhase::Paused
+                | WeldPhase::Striking { hold: false }
+        );
         WeldOutputs {
             arc: self.phase == WeldPhase::Welding,
             s: self.s,
-            travel: self.phase == WeldPhase::Welding || running_in,
-            lifted: self.phase == WeldPhase::Parked,
+            travel,
+            lift,
         }
+    }
+
+    /// Moves the torch's target on by one tick, not past `limit`.
+    fn advance(&mut self, dt: f64, limit: f64) {
+        self.s = (self.s + self.settings.speed * dt).min(limit);
+    }
+
+    fn stop(&mut self, why: WeldStop) -> WeldOutputs {
+        self.phase = WeldPhase::Stopped(why);
+        self.outputs()
     }
 
     /// One tick of `dt`.
@@ -435,19 +554,27 @@ impl WeldMachine {
             .error
             .map(|(l, h)| l.abs() <= c.tolerance && h.abs() <= c.tolerance);
         if let Some(residual) = input.unreachable
-            && matches!(self.phase, WeldPhase::Approach | WeldPhase::Welding)
+            && self.phase.is_live()
         {
-            self.phase = WeldPhase::Stopped(WeldStop::OutOfReach { residual, s: self.s });
-            return self.outputs();
+            return self.stop(WeldStop::OutOfReach { residual, s: self.s });
         }
         match self.phase {
-            WeldPhase::Approach if self.s < c.start => {
+            WeldPhase::Approach => {
                 let out = self.outputs();
-                self.s = (self.s + c.speed * dt).min(c.start);
+                if input.platform_moving {
+                    self.advance(dt, c.start);
+                }
+                if self.s >= c.start {
+                    self.phase = WeldPhase::Striking { hold: true };
+                }
                 return out;
             }
-            WeldPhase::Approach => {
-                if within == Some(true) {
+            WeldPhase::Striking { hold } => {
+                // Standing, the torch must be on its point; travelling (the platform's crossing
+                // drives on), it strikes on the seam wherever its lag along it puts it: the
+                // restart began a restart's overlap back.
+                let on = within == Some(true) && (!hold || input.along.abs() <= c.tolerance);
+                if on && input.platform_moving {
                     let since = *self.since.get_or_insert(input.t);
                     if input.t - since >= c.settle_time {
                         self.phase = WeldPhase::Welding;
@@ -456,14 +583,63 @@ impl WeldMachine {
                 } else {
                     self.since = None;
                 }
+                if !hold && input.platform_moving && self.phase != WeldPhase::Welding {
+                    let out = self.outputs();
+                    self.advance(dt, c.end);
+                    return out;
+                }
+            }
+            WeldPhase::Paused => {
+                if input.platform_moving {
+                    // Back onto the crater and strike there, travelling (a crossing that moves
+                    // the platform again does not wait for the weld): back by the overlap and
+                    // the way the settle takes, so the arc strikes the overlap short of where it
+                    // went out.
+                    self.s = (self.s - c.restart_overlap - c.speed * c.settle_time).max(c.start);
+                    self.phase = WeldPhase::Striking { hold: false };
+                }
+            }
+            WeldPhase::Hopping { from } => {
+                let out = self.outputs();
+                match input.obstacle {
+                    // The seam resumes: lower the torch there, beyond the clearance.
+                    Some((_, Some(resume))) if self.s >= resume + self.hop.clearance => {
+                        self.phase = WeldPhase::Striking { hold: true };
+                    }
+                    _ if self.s > from + self.hop.longest => {
+                        return self.stop(WeldStop::NoFarSide { from });
+                    }
+                    // The seam ends under it: done.
+                    _ if self.s >= c.end => self.phase = WeldPhase::Parked,
+                    _ => {
+                        if input.platform_moving {
+                            self.advance(dt, c.end);
+                        }
+                    }
+                }
+                return out;
             }
             WeldPhase::Welding => {
+                // An obstacle ahead (not one the torch is already past).
+                if let Some((from, end)) = input.obstacle
+                    && self.s >= from - self.hop.clearance
+                    && end.is_none_or(|e| self.s < e)
+                {
+                    self.phase = WeldPhase::Hopping { from };
+                    self.since = None;
+                    self.unseen_since = None;
+                    return self.outputs();
+                }
+                if !input.platform_moving {
+                    self.phase = WeldPhase::Paused;
+                    self.since = None;
+                    return self.outputs();
+                }
                 match within {
                     None => {
                         let since = *self.unseen_since.get_or_insert(input.t);
                         if input.t - since >= c.seam_loss_time {
-                            self.phase = WeldPhase::Stopped(WeldStop::SeamLost { s: self.s });
-                            return self.outputs();
+                            return self.stop(WeldStop::SeamLost { s: self.s });
                         }
                     }
                     Some(ok) => {
@@ -474,20 +650,18 @@ impl WeldMachine {
                             let since = *self.since.get_or_insert(input.t);
                             if input.t - since >= c.out_of_tolerance_time {
                                 let (lateral, standoff) = input.error.unwrap_or_default();
-                                self.phase = WeldPhase::Stopped(WeldStop::OutOfTolerance {
+                                return self.stop(WeldStop::OutOfTolerance {
                                     lateral,
                                     standoff,
                                     s: self.s,
                                 });
-                                return self.outputs();
                             }
                         }
                     }
                 }
                 let out = self.outputs();
-                self.s += c.speed * dt;
+                self.advance(dt, c.end);
                 if self.s >= c.end {
-                    self.s = c.end;
                     self.phase = WeldPhase::Parked;
                 }
                 return out;

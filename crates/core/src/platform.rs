@@ -53,6 +53,8 @@ pub struct ReferenceClock {
     pub running: bool,
     /// The operator paused the path.
     pub held: bool,
+    /// A weld holds it (the torch settles to strike).
+    pub paused: bool,
     /// The control tick it last advanced at.
     pub seen: u64,
 }
@@ -63,6 +65,7 @@ impl Default for ReferenceClock {
             ticks: 0,
             running: true,
             held: false,
+            paused: false,
             seen: 0,
         }
     }
@@ -74,7 +77,7 @@ impl ReferenceClock {
     /// `tick` (a wall-clock controller follows the newest state) count as run when the path
     /// was moving.
     pub fn advance(&mut self, tick: u64, dt: f64, faulted: bool) -> f64 {
-        let moving = self.running && !self.held && !faulted;
+        let moving = self.running && !self.held && !self.paused && !faulted;
         if moving && tick > self.seen + 1 {
             self.ticks += tick - self.seen - 1;
         }

@@ -4,7 +4,7 @@
 //! controller reads them.
 
 use bevy_ecs::prelude::*;
-use ferroclimb_control::weld::{JointPrefilter, SeamMap, TorchGoal, WeldMachine, WeldPhase};
+use ferroclimb_control::weld::{JointIntegral, JointPrefilter, SeamMap, TorchGoal, WeldMachine, WeldPhase};
 use ferroclimb_model::{arm5::Joints5, seam::Seam, surface::Shape};
 use ferroclimb_vision::{DetectError, Exposure, Optics, SeamReading};
 use nalgebra::Isometry3;
@@ -63,14 +63,16 @@ pub struct ArcCommand {
     pub on: bool,
 }
 
-/// The world's seams as they really are (fit-up wander included) on the steel's shape: the
-/// simulated camera's scene and the record's truth.
+/// The world's seams as they really are (fit-up wander included) on the steel's shape, and
+/// the bars standing on it: the simulated camera's scene and the record's truth.
 #[derive(Resource, Clone, Debug)]
 pub struct SeamWorld {
     /// The steel's shape.
     pub shape: Shape,
     /// Each seam with its name.
     pub seams: Vec<(String, Seam)>,
+    /// Boxes on a plane: centre (x, y), size (x, y) and height, m.
+    pub bars: Vec<([f64; 2], [f64; 2], f64)>,
 }
 
 /// The torch tip's true pose in the world (its z the torch axis), from a backend that
@@ -96,14 +98,15 @@ pub struct WeldController {
     pub standoff: f64,
     /// Lean along the travel from the plate's normal, rad (positive: push).
     pub travel_angle: f64,
-    /// How far the torch lifts off the seam when parked, m.
-    pub park_lift: f64,
     /// IK tolerance (task-space residual accepted), m.
     pub reach_tolerance: f64,
     /// Hold the arm in its starting posture (the platform-only baseline).
     pub hold_arm: bool,
     /// The joint prefilter's natural frequency, rad/s.
     pub prefilter: f64,
+    /// How deep an obstacle across the seam is along it, m (the crossing's): where the seam
+    /// resumes when the lifted camera cannot see past it.
+    pub obstacle_depth: f64,
 }
 
 /// The weld controller's state: the sequence, the seam map, the joint prefilter and the
@@ -120,6 +123,14 @@ pub struct WeldState {
     pub history: std::collections::VecDeque<(u64, [f64; 3], Joints5)>,
     /// The last joint targets solved.
     pub target: Option<Joints5>,
+    /// The integral parts of joints 1, 4 and 5's position loops.
+    pub integral: JointIntegral,
+    /// An obstacle across the seam the camera saw (its laser found no stripe there): where it
+    /// starts along the seam and, once seen past, where the seam resumes, m.
+    pub obstacle: Option<(f64, Option<f64>)>,
+    /// The tick from which the torch has been down on the seam (welding or running in): a frame
+    /// exposed before it (lifted, lowering) says nothing of obstacles.
+    pub down_since: u64,
 }
 
 /// What the weld controller did this tick, for the record.

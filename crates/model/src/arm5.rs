@@ -103,7 +103,10 @@ impl ArmGeometry {
     }
 
     /// Damped-least-squares inverse kinematics from `q0`: Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ (x* − x),
-    /// each iterate clamped into the joint limits. Converges when ‖x* − x‖ < `tolerance`.
+    /// each iterate clamped into the joint limits. λ starts at `damping` and adapts as
+    /// Levenberg–Marquardt's does (halved after a step that helped, doubled and the step undone
+    /// after one that did not), so the steps near a singular posture stay safe and the last ones
+    /// converge fast. Converges when ‖x* − x‖ < `tolerance`.
     pub fn inverse(
         &self,
         target: &TorchPose,
@@ -111,26 +114,37 @@ impl ArmGeometry {
         damping: f64,
         tolerance: f64,
     ) -> Result<Joints5, IkFailure> {
-        let mut q = self.clamp(q0);
-        let mut best = (q, f64::INFINITY);
-        for _ in 0..200 {
-            let mut err = target - self.forward(&q);
+        let error_at = |q: &Joints5| {
+            let mut err = target - self.forward(q);
             // Angles compare modulo 2π.
             for i in 3..5 {
                 err[i] = (err[i] + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
             }
-            let residual = err.norm();
-            if residual < best.1 {
-                best = (q, residual);
-            }
-            if residual < tolerance {
+            err
+        };
+        let mut q = self.clamp(q0);
+        let mut err = error_at(&q);
+        let mut lambda = damping;
+        for _ in 0..200 {
+            if err.norm() < tolerance {
                 return Ok(q);
             }
             let j = self.jacobian(&q);
-            let jjt = j * j.transpose() + Matrix5::identity() * (damping * damping);
+            let jjt = j * j.transpose() + Matrix5::identity() * (lambda * lambda);
             let Some(y) = jjt.lu().solve(&err) else { break };
-            q = self.clamp(&(q + j.transpose() * y));
+            let next = self.clamp(&(q + j.transpose() * y));
+            let next_err = error_at(&next);
+            if next_err.norm() < err.norm() {
+                (q, err) = (next, next_err);
+                lambda = (lambda * 0.5).max(1e-9);
+            } else {
+                lambda *= 2.0;
+                if lambda > 1e3 {
+                    break;
+                }
+            }
         }
+        let best = (q, err.norm());
         Err(IkFailure {
             best: best.0,
             residual: best.1,

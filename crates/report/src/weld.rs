@@ -7,6 +7,7 @@
 
 use std::{fmt::Write as _, path::Path};
 
+use ferroclimb_control::weld::PHASE_NAMES;
 use ferroclimb_core::WeldSample;
 use serde::Serialize;
 
@@ -28,11 +29,11 @@ travel_angle,work_angle,estimate_lateral,estimate_standoff,detected_s,detected_l
 
 /// The phase's name for the record.
 pub fn phase_name(code: u8) -> &'static str {
-    ["approach", "welding", "parked", "stopped"]
-        .get(usize::from(code))
-        .copied()
-        .unwrap_or("unknown")
+    PHASE_NAMES.get(usize::from(code)).copied().unwrap_or("unknown")
 }
+
+/// The code of the hopping phase: a gap while hopping is the obstacle's, not a restart's.
+const HOPPING: u8 = 4;
 
 /// The weld trace as CSV text.
 pub fn weld_csv(samples: &[WeldSample]) -> String {
@@ -116,8 +117,12 @@ pub struct WeldMetrics {
     pub span: Option<(f64, f64)>,
     /// Joint length covered by the arc within the span, mm.
     pub welded_mm: f64,
-    /// Unwelded stretches within the span, (from, to) in m along the joint.
+    /// Unwelded stretches within the span where the torch did not hop an obstacle (a
+    /// restart's gap, a stop), (from, to) in m along the joint.
     pub gaps: Vec<(f64, f64)>,
+    /// Unwelded stretches the torch hopped: the obstacles across the seam and their
+    /// clearances, (from, to) in m.
+    pub obstacle_gaps: Vec<(f64, f64)>,
     /// Length welded more than once, mm (a restart's overlap).
     pub overlap_mm: f64,
     /// Camera detections placed on the seam.
@@ -182,6 +187,14 @@ impl WeldMetrics {
                 gaps.push((at, end));
             }
         }
+        // A gap the torch hopped over (its tip passed through it while hopping) is the
+        // obstacle's.
+        let hopped = |(a, b): &(f64, f64)| {
+            samples
+                .iter()
+                .any(|s| s.phase == HOPPING && s.seam_s > *a && s.seam_s < *b)
+        };
+        let (obstacle_gaps, gaps): (Vec<_>, Vec<_>) = gaps.into_iter().partition(hopped);
         let detections: Vec<&WeldSample> = samples.iter().filter(|s| s.detected[0].is_finite()).collect();
         let angles = (!on.is_empty()).then(|| {
             let n = on.len() as f64;
@@ -196,6 +209,7 @@ impl WeldMetrics {
             span,
             welded_mm: welded * 1e3,
             gaps,
+            obstacle_gaps,
             overlap_mm: (travelled - covered).max(0.0) * 1e3,
             detections: detections.len(),
             detector: ErrorStats::of(detections.iter().map(|s| s.detector_error)),
@@ -209,12 +223,16 @@ impl WeldMetrics {
 /// The travel speed over 0.5 s windows of consecutive welding ticks.
 fn travel(welding: &[&WeldSample], dt: f64) -> Option<TravelStats> {
     let window = (0.5 / dt).round().max(1.0) as usize;
-    let (first, last) = (welding.first()?, welding.last()?);
-    let duration = last.t - first.t;
-    if duration <= 0.0 {
+    if welding.len() < 2 {
         return None;
     }
-    let set = (last.s - first.s) / duration * 60_000.0;
+    // The weld's own clock: its target's pace over consecutive welding ticks.
+    let paces: Vec<f64> = welding
+        .windows(2)
+        .filter(|w| ((w[1].t - w[0].t) / dt - 1.0).abs() < 0.5)
+        .map(|w| (w[1].s - w[0].s) / (w[1].t - w[0].t))
+        .collect();
+    let set = paces.iter().sum::<f64>() / paces.len().max(1) as f64 * 60_000.0;
     let speeds: Vec<f64> = welding
         .windows(window + 1)
         .step_by(window)
@@ -311,7 +329,11 @@ pub fn speed(path: &Path, runs: &[Series<'_, WeldSample>], dt: f64) -> Result<()
         "Travel along the seam",
         &[
             ("torch speed along the joint [mm/min]", &v, None),
-            ("phase (0 approach, 1 welding, 2 parked, 3 stopped)", &phase, None),
+            (
+                "phase (0 approach, 1 welding, 2 parked, 3 stopped, 4 hopping, 5 paused, 6 striking)",
+                &phase,
+                None,
+            ),
         ],
         &series,
     )

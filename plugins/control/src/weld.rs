@@ -24,6 +24,7 @@ use ferroclimb_model::{
     arm5::Joints5,
     seam::{Seam, left},
 };
+use ferroclimb_vision::DetectError;
 use nalgebra::{Isometry3, Point3, Translation3, Vector2, Vector3};
 
 /// Runs the weld: plan (Control, before the trackers) and command (Actuate).
@@ -41,6 +42,10 @@ impl Plugin for WeldPlugin {
         );
     }
 }
+
+/// The narrowest obstacle across a seam, m: a seam seen nearer than this beyond where one
+/// started is its near edge still.
+const MIN_OBSTACLE: f64 = 0.005;
 
 /// Measured poses kept for placing a frame's reading where it was exposed, ticks.
 pub const WELD_HISTORY: usize = 512;
@@ -77,6 +82,11 @@ fn place_reading(c: &WeldController, laser: &Isometry3<f64>, lateral: f64, range
         lateral: at.lateral,
         height: h,
     }
+}
+
+/// Whether a frame exposed at `tick` was taken with the torch down on the seam.
+fn down(state: &WeldState, tick: u64) -> bool {
+    matches!(state.machine.phase(), WeldPhase::Welding | WeldPhase::Approach) && tick >= state.down_since
 }
 
 type Robots<'w, 's> = Query<'w, 's, (&'static ArmKinematics, &'static ArmMount), With<Robot>>;
@@ -123,34 +133,57 @@ fn plan_weld(
             for mut r in &mut arms {
                 *r = ArmReference::Setpoint(None);
             }
-            path.running = false;
+            path.paused = true;
             continue;
         }
-        // The camera's newest reading, placed with the pose and joints of its exposure.
+        // The camera's newest reading, placed with the pose and joints of its exposure. A frame
+        // without the stripe (the steel out of the camera's range: something stands on the
+        // plate) marks an obstacle across the seam; the next seam seen beyond it ends it.
         let mut detected = None;
         for (camera, measurement) in &cameras {
             let Some(det) = measurement.0 else { continue };
-            let Ok(reading) = det.reading else { continue };
             let Some((_, p, qe)) = state.history.iter().rev().find(|(k, _, _)| *k == det.exposed) else {
                 continue;
             };
             let torch = torch_in_world(c, arm, mount, Pose::from(*p), qe);
             let laser = torch * Isometry3::translation(camera.lead, 0.0, -camera.rise);
-            let point = place_reading(c, &laser, reading.lateral, reading.range);
-            state.map.insert(point);
-            detected = Some((point.s, point.lateral));
+            match det.reading {
+                Ok(reading) => {
+                    let point = place_reading(c, &laser, reading.lateral, reading.range);
+                    // Seen past it with the torch still down (a short obstacle); lifted, the
+                    // camera sees the plate again only where the torch comes down.
+                    if let Some((from, None)) = state.obstacle
+                        && point.s > from + MIN_OBSTACLE
+                        && down(state, det.exposed)
+                    {
+                        state.obstacle = Some((from, Some(point.s)));
+                    }
+                    state.map.insert(point);
+                    detected = Some((point.s, point.lateral));
+                }
+                // Only while the torch is down on the seam: lifted or being lowered, the camera
+                // is out of range of the plate anyway.
+                Err(DetectError::NoStripe(_)) if down(state, det.exposed) => {
+                    let here = place_reading(c, &laser, 0.0, c.standoff + camera.rise).s;
+                    let seen_past = matches!(state.obstacle, Some((_, Some(end))) if here > end);
+                    if state.obstacle.is_none() || seen_past {
+                        // It starts where the seam was last seen before it.
+                        let from = state.map.last().map_or(here, |p| p.s.min(here));
+                        state.obstacle = Some((from, None));
+                    }
+                }
+                Err(_) => {}
+            }
         }
         // The goal: the mapped joint where the weld is (the drawn line before the camera has
         // seen it), the torch lifted when parked.
         let s = state.machine.s();
         let mapped = state.map.at(s);
         let (at, tangent) = drawn(&c.drawn, s);
-        let (lateral, height) = mapped.map_or((0.0, 0.0), |m| (m.lateral, m.height));
-        let lift = if state.machine.phase() == WeldPhase::Parked {
-            c.park_lift
-        } else {
-            0.0
-        };
+        // Before the camera has seen where the torch is (the run-in), the nearest it has seen:
+        // the plate's height there is in the same measured chassis frame as the torch.
+        let (lateral, height) = state.map.nearest(s).map_or((0.0, 0.0), |m| (m.lateral, m.height));
+        let lift = state.machine.lift();
         let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
         let goal = torch_goal(
             c.shape,
@@ -165,32 +198,44 @@ fn plan_weld(
         let (target, unreachable) = if c.hold_arm {
             (state.target.unwrap_or(q), None)
         } else {
+            // Out of reach is the tip's: a torch a few milliradians off its pitch (a joint at
+            // its limit) still welds.
             match solve_torch(&arm.0, &goal, &start, 1e-9) {
                 Ok(t) => (t, None),
-                Err(f) if f.residual <= c.reach_tolerance => (f.best, None),
-                Err(f) => (start, Some(f.residual)),
+                Err(f) => match (arm.0.tip(&f.best) - goal.tip).norm() {
+                    short if short <= c.reach_tolerance => (f.best, None),
+                    short => (start, Some(short)),
+                },
             }
         };
         // How far the torch (measured joints through the kinematics) is from the goal.
+        let frame = c.shape.frame(at.x, at.y);
+        let off_goal = (base * Point3::from(arm.0.tip(&q))) - (base * Point3::from(goal.tip));
+        let along3: Vector3<f64> = frame.column(0) * tangent.x + frame.column(1) * tangent.y;
         let estimate = mapped.map(|_| {
-            let tip_now = base * Point3::from(arm.0.tip(&q));
-            let tip_goal = base * Point3::from(goal.tip);
-            let frame = c.shape.frame(at.x, at.y);
             let l = left(tangent);
             let left3: Vector3<f64> = frame.column(0) * l.x + frame.column(1) * l.y;
-            let d = tip_now - tip_goal;
-            (d.dot(&left3), d.dot(&frame.column(2)))
+            (off_goal.dot(&left3), off_goal.dot(&frame.column(2)))
         });
         let before = state.machine.phase();
+        let was_down = matches!(before, WeldPhase::Welding | WeldPhase::Approach);
         let out = state.machine.step(
             &WeldInputs {
                 t: clock.now(),
                 error: estimate,
+                along: off_goal.dot(&along3),
                 unreachable,
+                // The crossing's say, not the weld's own pause.
+                platform_moving: path.running && !path.held,
+                // Lifted over it, the camera is out of range of the plate beyond: the seam
+                // resumes where the obstacle's known depth ends it, unless it was seen sooner.
+                obstacle: state
+                    .obstacle
+                    .map(|(from, end)| (from, Some(end.unwrap_or(from + c.obstacle_depth)))),
             },
             dt,
         );
-        if let (WeldPhase::Approach | WeldPhase::Welding, WeldPhase::Stopped(why)) = (before, state.machine.phase()) {
+        if let (true, WeldPhase::Stopped(why)) = (before.is_live(), state.machine.phase()) {
             safety.report(
                 FaultCause::Weld {
                     reason: why.to_string(),
@@ -209,7 +254,14 @@ fn plan_weld(
                 ddq: nalgebra::Vector2::new(r.ddq[1], r.ddq[2]),
             }));
         }
-        path.running = out.travel;
+        path.paused = !out.travel;
+        if !was_down && matches!(state.machine.phase(), WeldPhase::Welding | WeldPhase::Approach) {
+            state.down_since = clock.tick;
+        }
+        // Hopped: that obstacle is behind the torch.
+        if matches!(before, WeldPhase::Hopping { .. }) && !matches!(state.machine.phase(), WeldPhase::Hopping { .. }) {
+            state.obstacle = None;
+        }
         state.target = Some(target);
         telemetry.0 = Some(WeldTelemetrySample {
             phase: state.machine.phase(),
@@ -223,19 +275,27 @@ fn plan_weld(
     }
 }
 
-/// Joints 1, 4 and 5 to their drives' position loops at the prefilter's q_d (joints 2 and 3
-/// are the arm controller's), and the arc.
+/// Joints 1, 4 and 5 to their drives' position loops at the prefilter's q_d with the weld's
+/// integral action (joints 2 and 3 are the arm controller's), and the arc.
 fn command_weld(
-    welds: Query<(&WeldState, &WeldTelemetry)>,
-    mut joints: Query<(&ArmJoint, &mut ArmJointCommand)>,
+    mut welds: Query<(&mut WeldState, &WeldTelemetry)>,
+    mut joints: Query<(&ArmJoint, &JointState, &mut ArmJointCommand)>,
+    clock: Res<ControlClock>,
     mut arcs: Query<&mut ArcCommand>,
 ) {
-    for (state, telemetry) in &welds {
+    for (mut state, telemetry) in &mut welds {
         let Some(prefilter) = state.prefilter else { continue };
         let q_d = prefilter.position();
-        for (joint, mut cmd) in &mut joints {
+        let mut q = q_d;
+        for (joint, measured, _) in &joints {
+            if let Some(i) = usize::from(joint.index).checked_sub(1).filter(|i| *i < 5) {
+                q[i] = measured.q;
+            }
+        }
+        let target = state.integral.step(&q_d, &q, clock.dt());
+        for (joint, _, mut cmd) in &mut joints {
             if matches!(joint.index, 1 | 4 | 5) {
-                *cmd = ArmJointCommand::Hold(q_d[usize::from(joint.index) - 1]);
+                *cmd = ArmJointCommand::Hold(target[usize::from(joint.index) - 1]);
             }
         }
         for mut arc in &mut arcs {

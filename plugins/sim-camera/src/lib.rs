@@ -157,8 +157,18 @@ fn lit_profile(world: &SeamWorld, laser: &Isometry3<f64>) -> Option<impl Fn(f64)
     let normal = frame.column(2).into_owned();
     let groove = seam.groove;
     let (lateral0, cos) = (at.lateral, -along.dot(&normal));
+    let bars = world.bars.clone();
     Some(move |u: f64| {
         let start = origin + across * u;
+        // A bar's top face, if the ray meets it (bars stand on planes only).
+        let on_bar = bars.iter().find_map(|([cx, cy], [sx, sy], height)| {
+            let t = (height - start.z) / along.z.min(-1e-9);
+            let p = start + along * t;
+            ((p.x - cx).abs() <= sx / 2.0 && (p.y - cy).abs() <= sy / 2.0 && t > 0.0).then_some(t)
+        });
+        if on_bar.is_some() {
+            return on_bar;
+        }
         let t = to_plate(shape, &start, &along)?;
         let hit = start + along * t;
         let lateral = lateral0 + (hit - centre).dot(&left3);
@@ -231,6 +241,7 @@ mod tests {
         SeamWorld {
             shape: Shape::Plane,
             seams: vec![("butt".into(), seam)],
+            bars: vec![([1.0, 2.0], [2.0, 0.09], 0.09)],
         }
     }
 
@@ -253,6 +264,13 @@ mod tests {
         // On the flank 1.5 mm from the joint: 4 mm × (4 − 1.5)/(4 − 0.5) deep.
         let flank = lit(-0.0035).unwrap();
         assert!((flank - (0.1 + 0.004 * 2.5 / 3.5)).abs() < 1e-12, "{flank}");
+        // Over the bar across the seam at y = 2 m its 90 mm top is nearer.
+        let over = lit_profile(
+            &w,
+            &Isometry3::from_parts(nalgebra::Translation3::new(1.0, 2.0, 0.1), laser(1.0).rotation),
+        )
+        .unwrap();
+        assert!((over(0.01).unwrap() - 0.01).abs() < 1e-12);
     }
 
     #[test]

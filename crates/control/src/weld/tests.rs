@@ -143,6 +143,14 @@ fn the_prefilter_settles_on_a_step_without_overshoot() {
     assert!(peak <= 0.01 + 1e-12, "overshoot to {peak}");
 }
 
+fn hop() -> Hop {
+    Hop {
+        clearance: 0.01,
+        lift: 0.12,
+        longest: 0.3,
+    }
+}
+
 fn settings() -> WeldSettings {
     WeldSettings {
         start: 0.1,
@@ -153,22 +161,44 @@ fn settings() -> WeldSettings {
         out_of_tolerance_time: 0.1,
         settle_time: 0.2,
         seam_loss_time: 0.3,
+        restart_overlap: 0.003,
     }
+}
+
+/// The torch on the seam, the platform moving, nothing ahead.
+fn on_seam(t: f64) -> WeldInputs {
+    WeldInputs {
+        t,
+        error: Some((0.0001, -0.0001)),
+        along: 0.0,
+        unreachable: None,
+        platform_moving: true,
+        obstacle: None,
+    }
+}
+
+/// Steps `m` from `t` while `go` holds, returning the time reached.
+fn run_while(
+    m: &mut WeldMachine,
+    mut t: f64,
+    input: impl Fn(f64) -> WeldInputs,
+    go: impl Fn(&WeldMachine) -> bool,
+) -> f64 {
+    while go(m) && t < 100.0 {
+        m.step(&input(t), 1e-3);
+        t += 1e-3;
+    }
+    t
 }
 
 #[test]
 fn a_weld_approaches_strikes_travels_and_parks_at_the_end() {
-    let mut m = WeldMachine::new(settings());
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
     let dt = 1e-3;
-    let good = |t| WeldInputs {
-        t,
-        error: Some((0.0001, -0.0001)),
-        unreachable: None,
-    };
     let mut arc_on_at = None;
     for k in 0..20_000 {
         let t = k as f64 * dt;
-        let out = m.step(&good(t), dt);
+        let out = m.step(&on_seam(t), dt);
         if out.arc && arc_on_at.is_none() {
             arc_on_at = Some(t);
         }
@@ -176,71 +206,28 @@ fn a_weld_approaches_strikes_travels_and_parks_at_the_end() {
     // Struck after 10 mm of run-in at 10 mm/s and the settle time; 0.1 m took 10 s more.
     assert!((arc_on_at.unwrap() - 1.2).abs() < 3e-3, "{arc_on_at:?}");
     assert_eq!(m.phase(), WeldPhase::Parked);
-    let out = m.step(&good(30.0), dt);
-    assert!(!out.arc && out.lifted && !out.travel && out.s == 0.2);
+    let out = m.step(&on_seam(30.0), dt);
+    assert!(!out.arc && out.lift == 0.05 && !out.travel && out.s == 0.2);
 }
 
 #[test]
 fn the_arc_goes_out_when_the_torch_stays_out_of_tolerance() {
-    let mut m = WeldMachine::new(settings());
-    let dt = 1e-3;
-    let mut t = 0.0;
-    while m.phase() == WeldPhase::Approach {
-        m.step(
-            &WeldInputs {
-                t,
-                error: Some((0.0, 0.0)),
-                unreachable: None,
-            },
-            dt,
-        );
-        t += dt;
-    }
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
+    let off = |l: f64, h: f64| {
+        move |t| WeldInputs {
+            error: Some((l, h)),
+            ..on_seam(t)
+        }
+    };
+    let mut t = run_while(&mut m, 0.0, on_seam, |m| m.phase() != WeldPhase::Welding);
     // A short excursion is ridden out; a long one stops the weld.
     for k in 0..50 {
-        assert!(
-            m.step(
-                &WeldInputs {
-                    t: t + k as f64 * dt,
-                    error: Some((0.001, 0.0)),
-                    unreachable: None
-                },
-                dt
-            )
-            .arc
-        );
+        assert!(m.step(&off(0.001, 0.0)(t + k as f64 * 1e-3), 1e-3).arc);
     }
     t += 0.05;
-    assert!(
-        m.step(
-            &WeldInputs {
-                t,
-                error: Some((0.0, 0.0)),
-                unreachable: None
-            },
-            dt
-        )
-        .arc
-    );
-    let mut off_at = None;
-    for k in 1..500 {
-        let tk = t + k as f64 * dt;
-        if !m
-            .step(
-                &WeldInputs {
-                    t: tk,
-                    error: Some((0.0, 0.0008)),
-                    unreachable: None,
-                },
-                dt,
-            )
-            .arc
-        {
-            off_at = Some(tk - t);
-            break;
-        }
-    }
-    assert!((off_at.unwrap() - 0.1).abs() < 2e-3, "{off_at:?}");
+    assert!(m.step(&on_seam(t), 1e-3).arc);
+    let stopped_at = run_while(&mut m, t, off(0.0, 0.0008), |m| m.phase() == WeldPhase::Welding);
+    assert!((stopped_at - t - 0.1).abs() < 2e-3, "{}", stopped_at - t);
     let WeldPhase::Stopped(why) = m.phase() else {
         panic!("{:?}", m.phase())
     };
@@ -249,17 +236,16 @@ fn the_arc_goes_out_when_the_torch_stays_out_of_tolerance() {
 
 #[test]
 fn an_unreachable_seam_stops_the_weld_with_its_reason() {
-    let mut m = WeldMachine::new(settings());
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
     let out = m.step(
         &WeldInputs {
-            t: 0.0,
-            error: None,
             unreachable: Some(0.0123),
+            ..on_seam(0.0)
         },
         1e-3,
     );
     assert!(!out.arc && !out.travel);
-    assert_eq!(m.phase().to_owned().name(), "stopped");
+    assert_eq!(m.phase().name(), "stopped");
     let WeldPhase::Stopped(why) = m.phase() else {
         unreachable!()
     };
@@ -269,34 +255,144 @@ fn an_unreachable_seam_stops_the_weld_with_its_reason() {
     );
 }
 
+#[test]
+fn a_standing_platform_pauses_the_arc_and_it_strikes_again_where_it_stopped() {
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
+    let t = run_while(&mut m, 0.0, on_seam, |m| m.s() < 0.12);
+    let stopped = m.s();
+    let standing = |t| WeldInputs {
+        platform_moving: false,
+        ..on_seam(t)
+    };
+    let out = m.step(&standing(t), 1e-3);
+    assert!(
+        !out.arc && m.phase() == WeldPhase::Paused && out.travel,
+        "the platform's crossing holds it, not the weld"
+    );
+    let mut t = t;
+    for _ in 0..2000 {
+        m.step(&standing(t), 1e-3);
+        t += 1e-3;
+    }
+    assert_eq!((m.phase(), m.s()), (WeldPhase::Paused, stopped));
+    // Moving again: the torch goes back onto the crater and strikes there as it travels on,
+    // whatever its lag along the seam.
+    let out = m.step(
+        &WeldInputs {
+            along: 0.001,
+            ..on_seam(t)
+        },
+        1e-3,
+    );
+    assert!(!out.arc && out.travel && m.phase() == WeldPhase::Striking { hold: false });
+    // Back 3 mm of overlap and the 2 mm the 0.2 s settle travels at 10 mm/s.
+    assert!((out.s - (stopped - 0.005)).abs() < 1e-12, "{}", out.s);
+    let struck = run_while(
+        &mut m,
+        t,
+        |t| WeldInputs {
+            along: 0.001,
+            ..on_seam(t)
+        },
+        |m| matches!(m.phase(), WeldPhase::Striking { .. }),
+    );
+    assert_eq!(m.phase(), WeldPhase::Welding);
+    // After the settle time, 2 mm on: the overlap's 3 mm short of where the arc went out.
+    assert!((struck - t - 0.2).abs() < 3e-3, "{}", struck - t);
+    assert!((m.s() - (stopped - 0.003)).abs() < 2e-5, "{} {stopped}", m.s());
+}
+
+#[test]
+fn the_torch_hops_an_obstacle_across_the_seam_and_strikes_beyond_it() {
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
+    // The camera saw an obstacle from 0.15 m; past it, from 0.16 m on.
+    let near = |t| WeldInputs {
+        obstacle: Some((0.15, None)),
+        ..on_seam(t)
+    };
+    let both = |t| WeldInputs {
+        obstacle: Some((0.15, Some(0.16))),
+        ..on_seam(t)
+    };
+    let t = run_while(&mut m, 0.0, near, |m| m.phase() != WeldPhase::Hopping { from: 0.15 });
+    // The arc went out a clearance before it, and the torch lifts.
+    assert!((m.s() - 0.14).abs() < 2e-5, "{}", m.s());
+    let out = m.step(&near(t), 1e-3);
+    assert!(!out.arc && out.lift == 0.12 && out.travel);
+    let t = run_while(&mut m, t, both, |m| matches!(m.phase(), WeldPhase::Hopping { .. }));
+    assert!(
+        (m.s() - 0.17).abs() < 2e-5 && m.phase() == WeldPhase::Striking { hold: true },
+        "{} {:?}",
+        m.s(),
+        m.phase()
+    );
+    assert_eq!(m.step(&both(t), 1e-3).lift, 0.0);
+    let t = run_while(&mut m, t, both, |m| matches!(m.phase(), WeldPhase::Striking { .. }));
+    assert_eq!(m.phase(), WeldPhase::Welding);
+    // Past it, it stays behind: the weld goes on to the end.
+    run_while(&mut m, t, both, |m| m.phase().is_live());
+    assert_eq!((m.phase(), m.s()), (WeldPhase::Parked, 0.2));
+}
+
+#[test]
+fn an_obstacle_without_a_far_side_stops_the_weld() {
+    let mut m = WeldMachine::new(settings(), Hop { longest: 0.05, ..hop() }, 0.05);
+    let near = |t| WeldInputs {
+        obstacle: Some((0.12, None)),
+        ..on_seam(t)
+    };
+    run_while(&mut m, 0.0, near, |m| m.phase().is_live() && m.s() < 0.2);
+    let WeldPhase::Stopped(why) = m.phase() else {
+        panic!("{:?}", m.phase())
+    };
+    assert!(why.to_string().contains("from s = 0.1200 m has no far side"), "{why}");
+    // One that reaches past the end of the seam ends the weld there.
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
+    run_while(&mut m, 0.0, near, |m| m.phase().is_live());
+    assert_eq!((m.phase(), m.s()), (WeldPhase::Parked, 0.2));
+}
+
 proptest! {
-    /// Whatever the errors do: the arc burns only while welding, the torch's s only moves on
-    /// and stays on the seam, a stopped or parked weld stays so, and the arc never burns
-    /// through more than the allowed time of out-of-tolerance or unseen seam.
+    /// Whatever the errors, the platform and the obstacles do: the arc burns only while
+    /// welding, and then the torch is not lifted; the torch's s only moves on (but for a
+    /// restart's step back onto its crater) and stays on the seam; a stopped or parked weld stays so; and the arc never burns through more than the
+    /// allowed time of out-of-tolerance or unseen seam.
     #[test]
     fn the_weld_machine_keeps_its_invariants(
-        steps in proptest::collection::vec((0u8..6, -0.002..0.002f64, -0.002..0.002f64), 1..400),
+        steps in proptest::collection::vec((0u8..6, -0.002..0.002f64, -0.002..0.002f64, any::<bool>(), 0u8..4), 1..600),
     ) {
         let c = settings();
-        let mut m = WeldMachine::new(c);
+        let mut m = WeldMachine::new(c, hop(), 0.05);
         let dt = 0.01;
         let (mut last_s, mut bad_run, mut terminal) = (c.start - c.run_in, 0.0f64, None);
-        for (k, (kind, l, h)) in steps.iter().enumerate() {
+        let mut paused = false;
+        for (k, (kind, l, h, standing, obstacle)) in steps.iter().enumerate() {
             let t = k as f64 * dt;
             let input = WeldInputs {
                 t,
                 error: if *kind == 0 { None } else if *kind < 4 { Some((l / 10.0, h / 10.0)) } else { Some((*l, *h)) },
+                along: *l,
                 unreachable: None,
+                platform_moving: !*standing || k % 3 != 0,
+                obstacle: match obstacle {
+                    0 | 1 => None,
+                    2 => Some((0.13, None)),
+                    _ => Some((0.13, Some(0.15))),
+                },
             };
             let out = m.step(&input, dt);
-            prop_assert!(!out.arc || matches!(m.phase(), WeldPhase::Welding | WeldPhase::Parked | WeldPhase::Stopped(_)));
-            prop_assert!(out.s >= last_s && out.s <= c.end);
+            prop_assert!(!out.arc || m.phase() != WeldPhase::Approach);
+            prop_assert!(!out.arc || out.lift == 0.0);
+            // On, but for a restart's step back onto the crater.
+            let back = if paused && !matches!(m.phase(), WeldPhase::Paused) { c.restart_overlap + 1e-12 } else { 0.0 };
+            prop_assert!(out.s >= last_s - back && out.s <= c.end, "{} after {}", out.s, last_s);
+            paused = matches!(m.phase(), WeldPhase::Paused);
             last_s = out.s;
             if let Some(p) = terminal {
                 prop_assert_eq!(m.phase(), p);
                 prop_assert!(!out.arc);
             }
-            if matches!(m.phase(), WeldPhase::Parked | WeldPhase::Stopped(_)) {
+            if !m.phase().is_live() {
                 terminal = Some(m.phase());
             }
             let in_tol = input.error.is_some_and(|(l, h)| l.abs() <= c.tolerance && h.abs() <= c.tolerance);
@@ -306,3 +402,40 @@ proptest! {
     }
 }
 
+#[test]
+fn the_joint_integral_removes_a_steady_offset_and_stays_bounded() {
+    let mut i = JointIntegral::new(10.0, 0.01);
+    let q_d = Joints5::repeat(0.5);
+    // A loop that stands 1 mrad short of whatever it is asked for.
+    let mut cmd = q_d;
+    for _ in 0..5000 {
+        let q = cmd - Joints5::repeat(0.001);
+        cmd = i.step(&q_d, &q, 1e-3);
+    }
+    assert!((cmd - q_d - Joints5::repeat(0.001)).norm() < 1e-9, "{cmd}");
+    // A joint that cannot move: the correction stops at its limit.
+    let mut i = JointIntegral::new(10.0, 0.01);
+    for _ in 0..100_000 {
+        cmd = i.step(&q_d, &Joints5::zeros(), 1e-3);
+    }
+    assert!((cmd - q_d - Joints5::repeat(0.01)).norm() < 1e-12);
+}
+
+#[test]
+fn the_nearest_seen_point_stands_in_outside_what_was_seen() {
+    let mut m = SeamMap::with_room(8);
+    assert!(m.nearest(0.0).is_none());
+    m.insert(SeamPoint {
+        s: 0.1,
+        lateral: 0.001,
+        height: 0.002,
+    });
+    m.insert(SeamPoint {
+        s: 0.2,
+        lateral: 0.003,
+        height: 0.004,
+    });
+    assert_eq!(m.nearest(0.0).unwrap().lateral, 0.001);
+    assert_eq!(m.nearest(0.5).unwrap().height, 0.004);
+    assert!((m.nearest(0.15).unwrap().lateral - 0.002).abs() < 1e-15);
+}

@@ -462,6 +462,20 @@ pub struct WeldController {
     /// How far the torch lifts when parked at the end, m.
     #[serde(default = "default_park_lift")]
     pub park_lift: Positive,
+    /// Over an obstacle across the seam: how far from it the arc goes out and strikes again
+    /// (the nozzle's radius and a margin), m.
+    #[serde(default = "default_hop_clearance")]
+    pub hop_clearance: Positive,
+    /// How high the torch lifts over it, m (above the obstacle's height).
+    #[serde(default = "default_hop_lift")]
+    pub hop_lift: Positive,
+    /// The longest obstacle the torch hops, m; longer, the weld stops.
+    #[serde(default = "default_longest_obstacle")]
+    pub longest_obstacle: Positive,
+    /// How far back over the weld an arc that paused (the platform's crossing stood still)
+    /// strikes again, m (the torch goes back by this and the way the settle takes).
+    #[serde(default = "default_restart_overlap")]
+    pub restart_overlap: Positive,
     /// The joint prefilter's natural frequency, rad/s.
     #[serde(default = "default_prefilter")]
     pub prefilter: Positive,
@@ -502,6 +516,22 @@ fn default_seam_loss_ms() -> Positive {
 
 fn default_park_lift() -> Positive {
     Positive::new(0.05).expect("positive")
+}
+
+fn default_hop_clearance() -> Positive {
+    Positive::new(0.01).expect("positive")
+}
+
+fn default_hop_lift() -> Positive {
+    Positive::new(0.10).expect("positive")
+}
+
+fn default_restart_overlap() -> Positive {
+    Positive::new(0.003).expect("positive")
+}
+
+fn default_longest_obstacle() -> Positive {
+    Positive::new(0.3).expect("positive")
 }
 
 fn default_prefilter() -> Positive {
