@@ -7,7 +7,7 @@ use ferroclimb::{
     Simulation, bare,
     scene::{
         self,
-        schema::{ArmController, Compensator, PlatformController},
+        schema::{ArmController, Compensator, PlatformController, WeldController},
     },
 };
 
@@ -59,8 +59,11 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         s.name, plan.name
     );
     let arm = plan.controller.get::<ArmController>();
-    if let Some(plugin) = ferroclimb::backend::rapier::plugin(s, arm.is_some()) {
-        return physics(s, &plan, plugin, ticks.min(20_000), runs);
+    // A weld simulates the arm too.
+    let simulate_arm = arm.is_some() || plan.controller.get::<WeldController>().is_some();
+    if let Some(plugin) = ferroclimb::backend::rapier::plugin(s, simulate_arm) {
+        physics(s, &plan, plugin, ticks.min(20_000), runs)?;
+        return camera(s, runs);
     }
     // The baseline is the bare loop of ferroclimb's own controllers on the model backend.
     if let Some(spec) = arm.filter(|_| bare::arm_from_scene(s, &plan).is_some()) {
@@ -303,6 +306,53 @@ fn physics(
         "step with {:?} legs / with {other:?} legs (medians): {:.2}×",
         plugin.settings.legs,
         step.median / baseline.median
+    );
+    Ok(())
+}
+
+/// The seam camera's frame: rendering it (the simulator's side) and detecting the seam in it
+/// (the controller's), at the scene's optics, against the control period its rate allows.
+fn camera(s: &scene::Scene, runs: usize) -> Result<(), String> {
+    use ferroclimb_vision::{DetectScratch, Detection, SensorNoise, detect, render};
+    let dt = s.run.dt.get();
+    let Some(c) = s.robot.sensors.iter().find_map(|x| scene::spawn::seam_camera(x, dt)) else {
+        return Ok(());
+    };
+    let o = c.optics;
+    let mut frame = vec![0u8; o.pixels()];
+    let mut noise = SensorNoise::new(o.pixels(), c.exposure.noise_std, s.run.seed);
+    // A V groove 2 mm off centre in plates at the nominal range, as the camera sees a seam.
+    let range = o.nominal_range;
+    let lit = |u: f64| {
+        let a = (u - 0.002).abs();
+        match a {
+            a if a < 0.0005 => None,
+            a if a < 0.004 => Some(range + 0.004 * (0.004 - a) / 0.0035),
+            _ => Some(range),
+        }
+    };
+    let (mut drawn, mut found) = (Vec::new(), Vec::new());
+    let mut scratch = DetectScratch::default();
+    for _ in 0..(runs * 10).max(20) {
+        let t0 = Instant::now();
+        render(&o, &c.exposure, lit, &mut noise, &mut frame).map_err(|e| format!("{e:?}"))?;
+        drawn.push(t0.elapsed().as_nanos() as f64);
+        let t0 = Instant::now();
+        black_box(detect(&o, &Detection::default(), &frame, &mut scratch).map_err(|e| e.to_string())?);
+        found.push(t0.elapsed().as_nanos() as f64);
+    }
+    let (drawn, found) = (stats(drawn), stats(found));
+    println!(
+        "\nseam camera, {} × {} mono8 every {} ticks:",
+        o.width, o.height, c.divider
+    );
+    show("  render a frame (simulator)", "ms", 1e6, &drawn);
+    show("  detect the seam in it (controller)", "ms", 1e6, &found);
+    let per_tick = (drawn.median + found.median) / f64::from(c.divider.max(1));
+    println!(
+        "  per control tick on average: {:.1} µs; the detector alone sustains {:.0} frames/s",
+        per_tick / 1e3,
+        1e9 / found.median
     );
     Ok(())
 }
