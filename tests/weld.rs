@@ -205,3 +205,73 @@ fn the_weld_crosses_an_obstacle_hops_it_and_restarts_without_a_gap() {
     let lateral = m.lateral.unwrap();
     assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
 }
+
+/// The weld scene with `from` replaced by `to` must be refused where `at` is, saying `says`.
+fn refused(test: &str, from: &str, to: &str, at: &str, says: &str) {
+    let dir = scene_dir(test);
+    let weights = root().join("scenes/weights/cnn_init_seed0.ron").display().to_string();
+    let original = std::fs::read_to_string(root().join("scenes/weld_wall.ron")).unwrap();
+    assert!(original.contains(from), "weld_wall.ron has no `{from}`");
+    let text = original
+        .replace("weights/cnn_init_seed0.ron", &weights)
+        .replacen(from, to, 1);
+    let path = dir.join("weld.ron");
+    std::fs::write(&path, &text).unwrap();
+    let err = ferroclimb::load(&path).unwrap_err().to_string();
+    let (l, c) = common::position_of(&text, at);
+    assert!(err.starts_with(&format!("{}:{l}:{c}: ", path.display())), "{err}");
+    assert!(err.contains(says), "{err}");
+}
+
+#[test]
+fn bad_weld_scenes_are_refused_where_they_are_wrong() {
+    refused(
+        "weld-bent",
+        "points: [(1.0, 0.3), (1.0, 2.0)]",
+        "points: [(1.0, 0.3), (1.0, 1.0), (1.1, 2.0)]",
+        "seam: \"butt\"",
+        "has 3 points; the platform follows straight seams only (two points) so far",
+    );
+    refused(
+        "weld-one-point",
+        "points: [(1.0, 0.3), (1.0, 2.0)]",
+        "points: [(1.0, 0.3)]",
+        "points: [(1.0, 0.3)]",
+        "world.seams `butt`: 1 point(s); expected at least two",
+    );
+    refused(
+        "weld-gap",
+        "gap: 0.001",
+        "gap: 0.009",
+        "groove: Groove(",
+        "root gap 0.009 m is not narrower than the groove's width 0.008 m",
+    );
+    refused(
+        "weld-path",
+        "reference: Seam,",
+        "reference: Literal(v_d: 0.01, omega_d: 0.0),",
+        "reference: Literal",
+        "its platform follows the seam; expected reference: Seam",
+    );
+    refused(
+        "weld-torch",
+        "reference: Torch,",
+        "reference: Paper,",
+        "reference: Paper",
+        "its arm follows the torch; expected reference: Torch",
+    );
+    refused(
+        "weld-detector",
+        "sensors: [SeamDetector()],",
+        "sensors: [],",
+        "sensors: []",
+        "needs a seam detector; expected one in sensors, e.g. SeamDetector()",
+    );
+    refused(
+        "weld-end",
+        "speed_mm_min: 600.0,",
+        "speed_mm_min: 600.0, end: 2.5,",
+        "end: 2.5",
+        "expected start < end ≤ the seam's length",
+    );
+}
