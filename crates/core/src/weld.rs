@@ -4,7 +4,7 @@
 //! controller reads them.
 
 use bevy_ecs::prelude::*;
-use ferroclimb_control::weld::{JointIntegral, JointPrefilter, SeamMap, TorchGoal, WeldMachine, WeldPhase};
+use ferroclimb_control::weld::{JointIntegral, JointPrefilter, SeamMap, WeldMachine, WeldPhase};
 use ferroclimb_model::{arm5::Joints5, seam::Seam, surface::Shape};
 use ferroclimb_vision::{DetectError, Exposure, Optics, SeamReading};
 use nalgebra::Isometry3;
@@ -146,12 +146,8 @@ pub struct WeldTelemetrySample {
     pub s: f64,
     /// Arc on.
     pub arc: bool,
-    /// The torch goal, in the arm's base frame.
-    pub goal: Option<TorchGoal>,
     /// The controller's estimate of the torch's (lateral, standoff) errors, m.
     pub estimate: Option<(f64, f64)>,
-    /// The seam map's lateral offset where the torch should be, m.
-    pub seam_lateral: Option<f64>,
     /// The latest detection placed on the surface: (s, lateral), m.
     pub detected: Option<(f64, f64)>,
 }

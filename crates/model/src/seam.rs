@@ -147,11 +147,6 @@ impl Seam {
         *self.at.last().expect("two points")
     }
 
-    /// The drawn points.
-    pub fn points(&self) -> &[Vector2<f64>] {
-        &self.points
-    }
-
     fn segment(&self, s: f64) -> usize {
         self.at[1..].partition_point(|end| *end < s).min(self.points.len() - 2)
     }

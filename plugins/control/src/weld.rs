@@ -125,9 +125,7 @@ fn plan_weld(
                 phase: state.machine.phase(),
                 s: state.machine.s(),
                 arc: false,
-                goal: None,
                 estimate: None,
-                seam_lateral: None,
                 detected: None,
             });
             for mut r in &mut arms {
@@ -267,9 +265,7 @@ fn plan_weld(
             phase: state.machine.phase(),
             s: out.s,
             arc: out.arc,
-            goal: Some(goal),
             estimate,
-            seam_lateral: mapped.map(|m| m.lateral),
             detected,
         });
     }

@@ -142,7 +142,7 @@ fn to_plate(shape: Shape, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f
 /// The range along the laser's ray at each point u of its sheet to the steel, grooves cut in:
 /// the sheet meets the joint nearest its centre; over the few millimetres of a frame the joint
 /// is straight (its wander bends it by less than a micrometre there).
-fn lit_profile(world: &SeamWorld, laser: &Isometry3<f64>) -> Option<impl Fn(f64) -> Option<f64> + use<>> {
+fn lit_profile<'a>(world: &'a SeamWorld, laser: &Isometry3<f64>) -> Option<impl Fn(f64) -> Option<f64> + use<'a>> {
     let shape = world.shape;
     let origin = laser.translation.vector;
     let (across, along) = (laser.rotation * Vector3::y(), laser.rotation * Vector3::z());
@@ -157,7 +157,7 @@ fn lit_profile(world: &SeamWorld, laser: &Isometry3<f64>) -> Option<impl Fn(f64)
     let normal = frame.column(2).into_owned();
     let groove = seam.groove;
     let (lateral0, cos) = (at.lateral, -along.dot(&normal));
-    let bars = world.bars.clone();
+    let bars = &world.bars;
     Some(move |u: f64| {
         let start = origin + across * u;
         // A bar's top face, if the ray meets it (bars stand on planes only).
