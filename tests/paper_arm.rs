@@ -27,7 +27,8 @@ fn metrics(r: &ferroclimb::FinishedRun) -> report::arm::ArmMetrics {
 }
 
 /// A copy of scenes/paper_arm.ron (with its weights folder) in a temp dir, edited.
-fn edited_arm_scene(test: &str, from: &str, to: &str) -> std::path::PathBuf {
+/// Returns the folder (removed when the test passes) and the scene in it.
+fn edited_arm_scene(test: &str, from: &str, to: &str) -> (common::Scratch, std::path::PathBuf) {
     let dir = scene_dir(test);
     std::fs::create_dir_all(dir.join("weights")).unwrap();
     std::fs::copy(
@@ -39,7 +40,7 @@ fn edited_arm_scene(test: &str, from: &str, to: &str) -> std::path::PathBuf {
     assert!(text.contains(from), "no `{from}`");
     let path = dir.join("scene.ron");
     std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
-    path
+    (dir, path)
 }
 
 #[test]
@@ -88,7 +89,7 @@ fn warm_start_from_saved_weights_shrinks_the_first_half_second() {
     let s = paper_arm();
     let learned = run(&s.scene, "cnn").learned.expect("the CNN learned");
     let from = "compensator: Cnn(init: File(\"weights/cnn_init_seed0.ron\"), update: PerTime, layers: All)";
-    let path = edited_arm_scene("warm", from, "compensator: Cnn(init: File(\"weights/learned.ron\"))");
+    let (_dir, path) = edited_arm_scene("warm", from, "compensator: Cnn(init: File(\"weights/learned.ron\"))");
     let dir = path.parent().unwrap();
     std::fs::write(
         dir.join("weights/learned.ron"),
@@ -115,7 +116,7 @@ fn warm_start_from_saved_weights_shrinks_the_first_half_second() {
 
 #[test]
 fn nominal_mass_sweep_plans_one_run_per_scale() {
-    let path = edited_arm_scene(
+    let (_dir, path) = edited_arm_scene(
         "sweep",
         "seed: 0,",
         "seed: 0, nominal_mass_sweep: [0.5, 0.8, 1.0, 1.5],",
@@ -137,7 +138,7 @@ fn nominal(sim: &Simulation) -> ferroclimb::model::arm::TwoLinkArm {
 
 #[test]
 fn the_sweep_scale_and_the_controller_scale_reach_the_run() {
-    let path = edited_arm_scene(
+    let (_dir, path) = edited_arm_scene(
         "sweep-reaches",
         "Arm(name: \"smc\"),",
         "Arm(name: \"smc\", nominal_mass_scale: 1.2),",
@@ -165,7 +166,7 @@ fn the_sweep_scale_and_the_controller_scale_reach_the_run() {
 
 #[test]
 fn weights_of_the_wrong_shape_are_refused_at_check() {
-    let path = edited_arm_scene(
+    let (_dir, path) = edited_arm_scene(
         "bad-shape",
         "Cnn(init: File(\"weights/cnn_init_seed0.ron\"), update: PerTime",
         "Cnn(shape: (delays: 6, conv1_kernels: 5, conv1_width: 2, conv2_kernels: 5), init: File(\"weights/cnn_init_seed0.ron\"), update: PerTime",
@@ -184,7 +185,7 @@ fn weights_of_the_wrong_shape_are_refused_at_check() {
 
 #[test]
 fn non_finite_weights_are_refused_with_their_position() {
-    let path = edited_arm_scene(
+    let (_dir, path) = edited_arm_scene(
         "nan-weights",
         "File(\"weights/cnn_init_seed0.ron\"), update: PerTime",
         "File(\"weights/nan.ron\"), update: PerTime",
@@ -202,7 +203,7 @@ fn non_finite_weights_are_refused_with_their_position() {
 
 #[test]
 fn a_diverging_learning_rate_faults_and_the_arm_holds() {
-    let path = edited_arm_scene(
+    let (_dir, path) = edited_arm_scene(
         "diverge",
         "update: PerSample, layers: OutputOnly",
         "update: PerSample, layers: All, rate_weights: 500.0, rate_biases: 500.0",
@@ -271,12 +272,11 @@ fn a_weights_file_that_cannot_be_read_is_refused_where_the_scene_names_it() {
     std::fs::write(&path, &text).unwrap();
     let err = ferroclimb::load(&path).unwrap_err().to_string();
     let (l, c) = common::position_of(&text, "\"weights/missing.ron\"");
+    // The path it tried is quoted (shortened in the middle when long, so a deep temp dir
+    // still shows the file).
     assert!(
-        err.starts_with(&format!(
-            "{}:{l}:{c}: cannot read weights file `{}`: ",
-            path.display(),
-            dir.join("weights/missing.ron").display()
-        )),
+        err.starts_with(&format!("{}:{l}:{c}: cannot read weights file `", path.display()))
+            && err.contains("/weights/missing.ron`: "),
         "{err}"
     );
 }

@@ -4,6 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
+mod scratch;
+pub use scratch::Scratch;
+
 /// The repository root.
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -15,8 +18,8 @@ pub fn paper_platform_text() -> String {
 }
 
 /// A fresh folder under the system temp dir, unique per test and process, holding a copy of
-/// `scenes/parts`.
-pub fn scene_dir(test: &str) -> PathBuf {
+/// `scenes/parts`; removed when the test passes.
+pub fn scene_dir(test: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("ferroclimb-{test}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("parts")).expect("temp dir");
@@ -24,7 +27,7 @@ pub fn scene_dir(test: &str) -> PathBuf {
         let entry = entry.expect("entry");
         std::fs::copy(entry.path(), dir.join("parts").join(entry.file_name())).expect("copy part");
     }
-    dir
+    Scratch::new(dir)
 }
 
 /// Writes the paper scene with `from` replaced by `to` (which must occur) as `name` in `dir`.

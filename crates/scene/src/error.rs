@@ -51,12 +51,14 @@ impl std::error::Error for SceneError {}
 
 /// The longest quoted piece of input a message repeats, characters.
 const QUOTED: usize = 60;
+/// Characters kept at each end of a longer quoted piece.
+const QUOTED_END: usize = 28;
 /// The longest message, characters.
 const MESSAGE: usize = 1000;
 
 /// A message that quotes hostile input, shortened so it still says what was wrong: a quoted
-/// piece (between backticks or double quotes) over 60 characters keeps its first 40 and says how
-/// long it was, and a message over 1000 characters is cut. Messages of the framework quote what
+/// piece (between backticks or double quotes) over 60 characters keeps its first and last 28
+/// and says how long it was, and a message over 1000 characters is cut. Messages of the framework quote what
 /// they found; a file, a client or a drive can make that a megabyte.
 pub fn elide(message: &str) -> std::borrow::Cow<'_, str> {
     let long_quote = message
@@ -78,8 +80,10 @@ pub fn elide(message: &str) -> std::borrow::Cow<'_, str> {
         out.push_str(&rest[..=open]);
         let n = inner.chars().count();
         if n > QUOTED {
-            out.extend(inner.chars().take(40));
-            out.push_str(&format!("… ({n} characters)"));
+            // Both ends: a path says most at its end (the file), a token at its start.
+            out.extend(inner.chars().take(QUOTED_END));
+            out.push_str(&format!("…({n} characters)…"));
+            out.extend(inner.chars().skip(n - QUOTED_END));
         } else {
             out.push_str(inner);
         }
@@ -107,8 +111,8 @@ mod tests {
         assert_eq!(
             e,
             format!(
-                "found invalid identifier \"{}… (5000 characters)\" at the start; expected `Robot`",
-                "x".repeat(40)
+                "found invalid identifier \"{x}…(5000 characters)…{x}\" at the start; expected `Robot`",
+                x = "x".repeat(28)
             )
         );
         // An unclosed quote, and a message long without quotes.

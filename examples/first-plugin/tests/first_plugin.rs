@@ -22,6 +22,11 @@ fn temp(name: &str) -> PathBuf {
     dir
 }
 
+/// Removes a passed test's folder (a failed one keeps it: it never gets here).
+fn done(dir: &Path) {
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 fn ok(o: &Output) -> String {
     assert!(
         o.status.success(),
@@ -98,6 +103,7 @@ fn kanayama_beside_the_papers_smc_in_one_claims_table() {
         .as_f64()
         .unwrap();
     assert!(worst < 0.01, "Kanayama's |y_e| after 2 s reaches {worst}\n{table}");
+    done(&out);
 }
 
 #[test]
@@ -123,6 +129,8 @@ fn a_lockstep_launch_of_the_users_kinds_is_bit_identical_to_one_process() {
     // The logger recorded every tick of the user's controller.
     let info = ok(&cli(&["log", "info", many.join("kanayama.mcap").to_str().unwrap()]));
     assert!(info.contains("command") && info.contains("10000"), "{info}");
+    done(&one);
+    done(&many);
 }
 
 #[test]
@@ -155,6 +163,7 @@ fn the_users_kinds_run_on_the_wall_clock() {
         );
         assert!(times.windows(2).all(|w| w[1] > w[0]), "{run}: time goes forward");
     }
+    done(&out);
 }
 
 #[test]
@@ -221,6 +230,7 @@ fn scene_expand_prints_the_users_kinds_with_their_defaults_and_reads_back() {
     ok(&cli(&["check", path.to_str().unwrap()]));
     let again = ok(&cli(&["scene", "expand", path.to_str().unwrap()]));
     assert_eq!(again, text);
+    done(&dir);
 }
 
 #[test]

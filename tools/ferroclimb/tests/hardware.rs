@@ -8,7 +8,7 @@ use std::{
     process::{Command, Stdio},
 };
 
-use common::{ferroclimb, root, temp};
+use common::{Scratch, ferroclimb, root, temp};
 
 /// The emulator of the hardware scene on a free port; returns it and its address.
 fn emulator() -> (std::process::Child, String) {
@@ -39,8 +39,9 @@ fn emulator() -> (std::process::Child, String) {
 }
 
 /// The hardware scene in a temp folder `name`, served at `addr`, `duration` s, with a
-/// `watchdog` of that many ticks (a debug build on two cores beside other tests needs room).
-fn scene_file(name: &str, addr: &str, duration: f64, watchdog: u32) -> std::path::PathBuf {
+/// `watchdog` of that many ticks (a debug build on two cores beside other tests needs room);
+/// the folder (removed when the test passes) and the scene in it.
+fn scene_file(name: &str, addr: &str, duration: f64, watchdog: u32) -> (Scratch, std::path::PathBuf) {
     let dir = temp(name);
     let parts = dir.join("parts");
     std::fs::create_dir_all(&parts).unwrap();
@@ -65,13 +66,13 @@ fn scene_file(name: &str, addr: &str, duration: f64, watchdog: u32) -> std::path
         );
     let scene = dir.join("hw.ron");
     std::fs::write(&scene, text).unwrap();
-    scene
+    (dir, scene)
 }
 
 #[test]
 fn launch_runs_the_controller_against_the_emulated_drives() {
     let (mut emu, addr) = emulator();
-    let scene = scene_file("hw-launch", &addr, 1.5, 200);
+    let (_dir, scene) = scene_file("hw-launch", &addr, 1.5, 200);
     let dir = scene.parent().unwrap().to_path_buf();
     let out = dir.join("out");
     let o = ferroclimb(&["launch", scene.to_str().unwrap(), "--out", out.to_str().unwrap()]);
@@ -100,7 +101,7 @@ fn a_run_whose_adapter_held_the_robot_is_not_a_success() {
     // to the end, while the controller, which sees only stale states, finishes its run. The
     // launch must say so and exit non-zero, not report the controller's run as a success.
     let (mut emu, addr) = emulator();
-    let scene = scene_file("hw-held", &addr, 2.0, 200);
+    let (_dir, scene) = scene_file("hw-held", &addr, 2.0, 200);
     // One run only, so nothing but the held robot can make the launch fail.
     let text = std::fs::read_to_string(&scene).unwrap();
     let second = text
@@ -190,7 +191,7 @@ fn wheel_speed(addr: &str) -> f64 {
 #[test]
 fn a_killed_controller_trips_the_adapters_watchdog_and_the_wheels_stop() {
     let (mut emu, addr) = emulator();
-    let scene = scene_file("hw-watchdog", &addr, 4.0, 50);
+    let (_dir, scene) = scene_file("hw-watchdog", &addr, 4.0, 50);
     let dir = scene.parent().unwrap().to_path_buf();
     let prefix = format!("test/{}/hw-watchdog", std::process::id());
     let start = |role: &str| {

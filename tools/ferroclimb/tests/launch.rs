@@ -8,7 +8,7 @@ use std::{
 
 mod common;
 
-use common::{ferroclimb, root, temp};
+use common::{Scratch, ferroclimb, root, temp};
 
 /// `process ROLE` of run `new` of the paper platform scene under `prefix`.
 fn process_args<'a>(role: &'a str, prefix: &'a str, timeout_ms: &'a str) -> Vec<&'a str> {
@@ -149,7 +149,7 @@ fn a_controller_fault_stops_the_deployment_and_is_reported() {
 /// Run `new` of the paper platform as its three processes, started by hand as `launch` would
 /// (logger first); returns once the log holds `bytes`: the output folder, logger, controller
 /// and simulator.
-fn logged_run(label: &str, bytes: u64) -> (std::path::PathBuf, Child, Child, Child) {
+fn logged_run(label: &str, bytes: u64) -> (Scratch, Child, Child, Child) {
     use std::io::BufRead;
     let (prefix, out) = (format!("test/{}/{label}", std::process::id()), temp(label));
     std::fs::create_dir_all(&out).unwrap();
@@ -819,7 +819,10 @@ fn a_controller_that_dies_is_restarted_and_drives_again_after_a_reset() {
         .unwrap();
     let ctrl = format!("process ctrl {scene} --run new --prefix {base}/new");
     let first = within(20, "the controller starts", || pids_of(&ctrl).pop());
-    std::thread::sleep(std::time::Duration::from_millis(500));
+    // Killed while it drives, not while the deployment starts (a loaded machine may take
+    // longer than any fixed pause to start it; a kill then restarts it before the run begins).
+    first_command(&format!("{base}/new"));
+    std::thread::sleep(std::time::Duration::from_millis(300));
     assert!(Command::new("kill").args(["-KILL", &first]).status().unwrap().success());
     let second = within(20, "the controller is restarted", || {
         pids_of(&ctrl).into_iter().find(|p| *p != first)
@@ -848,11 +851,12 @@ fn a_controller_that_dies_is_restarted_and_drives_again_after_a_reset() {
     // controller's last commands, after the reset, turn the wheels again.
     let log = out.join("new.mcap");
     assert!(!rows(&log, "reset").is_empty(), "the reset is in the log");
-    let holds = rows(&log, "status")
-        .into_iter()
+    let statuses = rows(&log, "status");
+    let holds = statuses
+        .iter()
         .filter(|r| r["process"] == "sim" && r["mode"] == "1")
         .count();
-    assert!(holds > 0, "the backend held the robot");
+    assert!(holds > 0, "the backend held the robot: {statuses:?}\n{said}");
     let commands = rows(&log, "command");
     let last = &commands[commands.len().saturating_sub(50)..];
     assert!(

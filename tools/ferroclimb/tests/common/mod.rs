@@ -11,6 +11,11 @@ use std::{
 
 use serde_json::Value;
 
+// The workspace tests' own, shared rather than copied.
+#[path = "../../../../tests/common/scratch.rs"]
+mod scratch;
+pub use scratch::Scratch;
+
 /// The repository root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -25,11 +30,12 @@ pub fn ferroclimb(args: &[&str]) -> Output {
         .expect("run ferroclimb")
 }
 
-/// A fresh path under the temp dir, unique per test and process (not created).
-pub fn temp(name: &str) -> PathBuf {
+/// A fresh path under the temp dir, unique per test and process (not created); removed when
+/// the test passes.
+pub fn temp(name: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("ferroclimb-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    dir
+    Scratch::new(dir)
 }
 
 /// A console on free ports; its page and Foxglove addresses. Killed on drop.
@@ -39,7 +45,7 @@ pub struct Console {
     pub foxglove: String,
     /// The token it printed, which every API request carries.
     pub token: String,
-    pub out: PathBuf,
+    pub out: Scratch,
     /// Its scene, written for the test (removed when it is dropped).
     pub scene: PathBuf,
 }
@@ -79,7 +85,7 @@ pub fn console(name: &str) -> Console {
     std::fs::write(root().join(&scene), edited).expect("write the scene");
     let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
         .args(["console", &scene, "--port", "0", "--foxglove-port", "0", "--out"])
-        .arg(&out)
+        .arg(out.as_os_str())
         .current_dir(root())
         .stdout(Stdio::piped())
         .spawn()
