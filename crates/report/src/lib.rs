@@ -13,6 +13,7 @@ pub mod csv;
 pub mod metrics;
 pub mod plot;
 pub mod run;
+pub mod sweep;
 pub mod trace_file;
 pub mod weld;
 
@@ -82,6 +83,18 @@ pub struct Outputs {
     pub files: Vec<PathBuf>,
 }
 
+/// A finished run's metrics (a weld's are its platform's; its weld metrics are
+/// [`weld::WeldMetrics`]), its trace taken every `dt` s, with true centroid offset `d_true`.
+pub fn metrics_of(r: &FinishedRun, dt: f64, d_true: f64) -> ControllerMetrics {
+    let fault = r.fault.as_ref().map(RunFault::to_string);
+    match r.kind {
+        RunKind::Platform | RunKind::Weld => {
+            ControllerMetrics::Platform(PlatformMetrics::compute(&r.platform, dt, d_true, fault))
+        }
+        RunKind::Arm => ControllerMetrics::Arm(arm::ArmMetrics::compute(&r.arm, dt, fault)),
+    }
+}
+
 /// Writes `<name>.csv` per run (and a weld's `<name>_arm.csv` and `<name>_weld.csv`),
 /// `metrics.json`, the paper's figures for each kind of run (7–10 for the platform and a
 /// weld's platform, 12–14 for the arm), the weld's plots and `scene.ron` (the expanded scene)
@@ -111,28 +124,21 @@ pub fn write_outputs(
     let mut weld_metrics = BTreeMap::new();
     for r in runs {
         let fault = r.fault.as_ref().map(RunFault::to_string);
-        let (text, metrics) = match r.kind {
+        let metrics = metrics_of(r, dt, d_true);
+        let text = match r.kind {
             RunKind::Platform => {
-                let s = &r.platform;
                 platform.push(plot::Series {
                     name: &r.name,
-                    samples: s,
+                    samples: &r.platform,
                 });
-                (
-                    csv::platform_csv(s),
-                    ControllerMetrics::Platform(PlatformMetrics::compute(s, dt, d_true, fault)),
-                )
+                csv::platform_csv(&r.platform)
             }
             RunKind::Arm => {
-                let s = &r.arm;
                 arms.push(plot::Series {
                     name: &r.name,
-                    samples: s,
+                    samples: &r.arm,
                 });
-                (
-                    arm::arm_csv(s),
-                    ControllerMetrics::Arm(arm::ArmMetrics::compute(s, dt, fault)),
-                )
+                arm::arm_csv(&r.arm)
             }
             // The platform's record under the run's name, the arm's and the weld's beside it.
             RunKind::Weld => {
@@ -155,14 +161,8 @@ pub fn write_outputs(
                     weld::weld_csv(&r.weld).as_bytes(),
                     &mut files,
                 )?;
-                weld_metrics.insert(
-                    r.name.to_string(),
-                    weld::WeldMetrics::compute(&r.weld, dt, fault.clone()),
-                );
-                (
-                    csv::platform_csv(s),
-                    ControllerMetrics::Platform(PlatformMetrics::compute(s, dt, d_true, fault)),
-                )
+                weld_metrics.insert(r.name.to_string(), weld::WeldMetrics::compute(&r.weld, dt, fault));
+                csv::platform_csv(s)
             }
         };
         put(&format!("{}.csv", r.name), text.as_bytes(), &mut files)?;

@@ -49,7 +49,7 @@ impl Timed for ArmSample {
     }
 }
 
-fn register_font() {
+pub(crate) fn register_font() {
     REGISTER.call_once(|| {
         // The font is compiled in; failing to parse it would be a build defect, and plots
         // would only lose their text.
@@ -57,7 +57,7 @@ fn register_font() {
     });
 }
 
-fn plot_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
+pub(crate) fn plot_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
     ReportError::Plot {
         path: path.display().to_string(),
         message: e.to_string(),

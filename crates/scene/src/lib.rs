@@ -11,6 +11,7 @@ pub mod error;
 pub mod kind;
 pub mod load;
 pub mod locate;
+pub mod path;
 pub mod schema;
 pub mod spawn;
 pub mod text;

@@ -176,6 +176,39 @@ pub(crate) enum Command {
         #[command(subcommand)]
         command: LogCommand,
     },
+    /// Run the scene again and again with values drawn from ranges (or on a grid), every
+    /// sample a full run on every core: sweep.csv, summary.json, the worst sample as a scene
+    /// (worst.ron) and a scatter plot per value. Ctrl-C stops it, keeping what finished.
+    Sweep {
+        /// The scene file.
+        scene: PathBuf,
+        /// What to vary: `NAME=LO..HI` (uniform), `NAME*=LO..HI` (a factor on the scene's
+        /// value) or `NAME=a|b|c`; several comma-separated, or the option repeated. NAME is a
+        /// path in the expanded scene (`ferroclimb scene expand`: `world.friction`,
+        /// `controllers[new].law_v.k1`, `robot.wheel_pairs[*].magnet.pull.f0`) or one of `d`
+        /// (the true centroid offset), `masses` (a factor on the body's, payload's and arm
+        /// links' masses), `friction`, `pose_noise`. Units: mm, deg, %.
+        #[arg(long, required = true)]
+        vary: Vec<String>,
+        /// Samples (with --grid: levels per range).
+        #[arg(long, default_value_t = 100)]
+        samples: usize,
+        /// Seed of the draws (sample i draws from its own stream of it).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// A full grid instead of random draws: --samples levels per range, every choice.
+        #[arg(long)]
+        grid: bool,
+        /// Only this run of the scene (default: all its runs, per sample).
+        #[arg(long)]
+        run: Option<String>,
+        /// Threads (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output folder.
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+    },
     /// Run a wall-clock deployment for minutes and report deadline misses, watchdog trips,
     /// log messages published and recorded, and each process's memory growth (build with
     /// --release; not a test: it takes the time it runs).

@@ -11,4 +11,5 @@ pub(crate) mod log;
 pub(crate) mod reset;
 pub(crate) mod run;
 pub(crate) mod soak;
+pub(crate) mod sweep;
 pub(crate) mod top;

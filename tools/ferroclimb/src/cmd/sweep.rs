@@ -1,0 +1,627 @@
+//! `ferroclimb sweep`: the scene run again and again with values drawn from ranges (Monte
+//! Carlo) or on a grid, every sample a full run, in parallel on every core; a CSV of every
+//! run, the success rate and distributions, the worst sample as a scene that reruns it, and a
+//! scatter plot per varied value.
+//!
+//! A sample is the *expanded* scene's text with numbers replaced at their paths
+//! (`ferroclimb_scene::path`), read back through the loader: a drawn value the scene does not
+//! allow is refused with its reason and counts as a failed sample, never as silent garbage.
+//! Sample `i` draws from its own seeded stream (`NoiseSource::new(seed, i)`), so the numbers
+//! do not depend on the number of threads or on which thread ran it.
+
+use std::{
+    io::{IsTerminal, Write},
+    path::{Path, PathBuf},
+    sync::{
+        Arc,
+        atomic::{AtomicBool, AtomicUsize, Ordering},
+        mpsc,
+    },
+    time::{Duration, Instant},
+};
+
+use ferroclimb::{
+    model::noise::NoiseSource,
+    report::{
+        self,
+        sweep::{SampleRow, Summary},
+    },
+    scene::{
+        self,
+        path::{Change, ScenePath},
+    },
+};
+
+/// Names that stand for paths of the expanded scene.
+const ALIASES: [(&str, &[&str], bool); 4] = [
+    // The true centroid offset d that the platform's controller estimates (eq. 1–4).
+    ("d", &["robot.body.centroid_offset"], false),
+    // A factor on every mass of the robot: body, payload and arm links.
+    (
+        "masses",
+        &["robot.body.mass", "robot.body.payload", "robot.arm.joints[*].link_mass"],
+        true,
+    ),
+    ("friction", &["world.friction"], false),
+    ("pose_noise", &["robot.sensors[Pose].noise_std"], false),
+];
+
+/// What one varied value draws from.
+#[derive(Clone, Debug, PartialEq)]
+enum Domain {
+    /// Uniform on [lo, hi]; a grid's levels are evenly spaced, both ends included.
+    Range(f64, f64),
+    /// One of these; a grid takes each.
+    Choice(Vec<f64>),
+}
+
+/// One varied value: its name as written, the numbers it sets, how, and from what.
+#[derive(Clone, Debug)]
+struct Dim {
+    name: String,
+    paths: Vec<ScenePath>,
+    factor: bool,
+    domain: Domain,
+}
+
+/// `0.5`, `2mm`, `15deg`, `10%` in SI units (a percentage as a fraction).
+fn number(s: &str) -> Result<f64, String> {
+    let s = s.trim();
+    let (digits, scale) = if let Some(d) = s.strip_suffix("mm") {
+        (d, 1e-3)
+    } else if let Some(d) = s.strip_suffix("deg") {
+        (d, std::f64::consts::PI / 180.0)
+    } else if let Some(d) = s.strip_suffix('%') {
+        (d, 0.01)
+    } else {
+        (s, 1.0)
+    };
+    match digits.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x * scale),
+        _ => Err(format!("`{s}` is not a number (units: mm, deg, %)")),
+    }
+}
+
+/// The unit written after a range's upper end applies to its lower end too: `0..2mm`.
+fn unit_of(s: &str) -> &str {
+    ["mm", "deg", "%"]
+        .into_iter()
+        .find(|u| s.trim().ends_with(u))
+        .unwrap_or("")
+}
+
+/// Parses `NAME=LO..HI`, `NAME*=LO..HI` (a factor on the scene's value) or `NAME=a|b|c`.
+fn dim(item: &str, base: &str) -> Result<Dim, String> {
+    let bad = |why: String| format!("--vary `{item}`: {why}");
+    let Some((lhs, rhs)) = item.split_once('=') else {
+        return Err(bad("expected NAME=LO..HI, NAME*=LO..HI or NAME=a|b|c".into()));
+    };
+    let (name, times) = match lhs.trim().strip_suffix('*') {
+        Some(n) => (n.trim(), true),
+        None => (lhs.trim(), false),
+    };
+    let domain = if let Some((lo, hi)) = rhs.split_once("..") {
+        let unit = unit_of(hi);
+        let lo = if unit_of(lo).is_empty() {
+            format!("{}{unit}", lo.trim())
+        } else {
+            lo.to_string()
+        };
+        let (lo, hi) = (number(&lo).map_err(bad)?, number(hi).map_err(bad)?);
+        if lo > hi {
+            return Err(bad(format!("the range's low end {lo} is above its high end {hi}")));
+        }
+        Domain::Range(lo, hi)
+    } else {
+        let values: Vec<f64> = rhs.split('|').map(number).collect::<Result<_, _>>().map_err(bad)?;
+        Domain::Choice(values)
+    };
+    let (paths, factor) = match ALIASES.iter().find(|(a, _, _)| *a == name) {
+        Some((_, paths, factor)) => {
+            // An alias sets the paths of it that this scene has (a robot without an arm has
+            // no link masses), at least one.
+            let found: Vec<ScenePath> = paths
+                .iter()
+                .map(|p| ScenePath::parse(p).expect("the aliases are valid paths"))
+                .filter(|p| scene::path::numbers(base, p).is_ok())
+                .collect();
+            if found.is_empty() {
+                return Err(bad(format!("this scene has none of {}", paths.join(", "))));
+            }
+            (found, *factor || times)
+        }
+        None => {
+            let p = ScenePath::parse(name).map_err(bad)?;
+            scene::path::numbers(base, &p).map_err(bad)?;
+            (vec![p], times)
+        }
+    };
+    Ok(Dim {
+        name: name.to_string(),
+        paths,
+        factor,
+        domain,
+    })
+}
+
+/// Every `--vary` item (each argument may hold several, comma-separated).
+fn dims(vary: &[String], base: &str) -> Result<Vec<Dim>, String> {
+    let dims: Vec<Dim> = vary
+        .iter()
+        .flat_map(|v| v.split(','))
+        .filter(|s| !s.trim().is_empty())
+        .map(|item| dim(item.trim(), base))
+        .collect::<Result<_, _>>()?;
+    if dims.is_empty() {
+        return Err("--vary: nothing to vary".into());
+    }
+    for (i, d) in dims.iter().enumerate() {
+        if dims[..i].iter().any(|e| e.name == d.name) {
+            return Err(format!("--vary: `{}` is varied twice", d.name));
+        }
+    }
+    Ok(dims)
+}
+
+/// The values of sample `i`: drawn from its own stream, or its point of the grid (the first
+/// value varies slowest).
+fn values(dims: &[Dim], i: usize, seed: u64, grid: Option<usize>) -> Vec<f64> {
+    match grid {
+        None => {
+            let mut rng = NoiseSource::new(seed, i as u64);
+            dims.iter()
+                .map(|d| match &d.domain {
+                    Domain::Range(lo, hi) => rng.uniform(*lo, *hi),
+                    Domain::Choice(v) => v[(rng.next_u64() % v.len() as u64) as usize],
+                })
+                .collect()
+        }
+        Some(levels) => {
+            let mut rest = i;
+            let mut out = vec![0.0; dims.len()];
+            for (k, d) in dims.iter().enumerate().rev() {
+                let n = level_count(d, levels);
+                let level = rest % n;
+                rest /= n;
+                out[k] = match &d.domain {
+                    Domain::Range(lo, hi) if n > 1 => lo + (hi - lo) * level as f64 / (n - 1) as f64,
+                    Domain::Range(lo, _) => *lo,
+                    Domain::Choice(v) => v[level],
+                };
+            }
+            out
+        }
+    }
+}
+
+fn level_count(d: &Dim, levels: usize) -> usize {
+    match &d.domain {
+        Domain::Choice(v) => v.len(),
+        Domain::Range(lo, hi) if lo == hi => 1,
+        Domain::Range(..) => levels,
+    }
+}
+
+/// The text of sample `values`.
+fn sample_text(base: &str, dims: &[Dim], values: &[f64]) -> Result<String, String> {
+    let changes: Vec<(ScenePath, Change)> = dims
+        .iter()
+        .zip(values)
+        .flat_map(|(d, &v)| {
+            d.paths
+                .iter()
+                .map(move |p| (p.clone(), if d.factor { Change::Times(v) } else { Change::To(v) }))
+        })
+        .collect();
+    scene::path::set(base, &changes)
+}
+
+/// Runs sample `i`: one row per selected run. A scene the loader refuses is one failed row
+/// per run, with the loader's reason.
+fn run_sample(job: &Job, i: usize) -> Vec<SampleRow> {
+    let values = values(&job.dims, i, job.seed, job.grid);
+    let refused = |why: String| -> Vec<SampleRow> {
+        job.runs
+            .iter()
+            .map(|run| SampleRow {
+                sample: i,
+                values: values.clone(),
+                run: run.clone(),
+                fault: Some(why.clone()),
+                metrics: Vec::new(),
+            })
+            .collect()
+    };
+    let loaded = match sample_text(&job.base, &job.dims, &values)
+        .and_then(|text| crate::registry().load_str(&job.scene, &text).map_err(|e| e.to_string()))
+    {
+        Ok(l) => l,
+        Err(e) => return refused(format!("the sampled scene is refused: {e}")),
+    };
+    let s = &loaded.scene;
+    let (dt, d_true) = (s.run.dt.get(), s.robot.body.centroid_offset.get());
+    ferroclimb::plan(s)
+        .iter()
+        .filter(|p| job.runs.contains(&p.name))
+        .map(|p| match ferroclimb::Simulation::planned(s, p) {
+            Ok(sim) => {
+                let r = sim.run();
+                let m = report::metrics_of(&r, dt, d_true);
+                SampleRow {
+                    sample: i,
+                    values: values.clone(),
+                    run: p.name.clone(),
+                    fault: r.fault.as_ref().map(ToString::to_string),
+                    metrics: report::sweep::row_metrics(&m),
+                }
+            }
+            Err(e) => SampleRow {
+                sample: i,
+                values: values.clone(),
+                run: p.name.clone(),
+                fault: Some(format!("cannot build the run: {e}")),
+                metrics: Vec::new(),
+            },
+        })
+        .collect()
+}
+
+/// What every worker shares.
+struct Job {
+    scene: PathBuf,
+    base: String,
+    dims: Vec<Dim>,
+    runs: Vec<String>,
+    seed: u64,
+    grid: Option<usize>,
+}
+
+/// The sweep's options.
+pub(crate) struct Sweep {
+    pub(crate) scene: PathBuf,
+    pub(crate) vary: Vec<String>,
+    pub(crate) samples: usize,
+    pub(crate) seed: u64,
+    pub(crate) grid: bool,
+    pub(crate) run: Option<String>,
+    pub(crate) jobs: Option<usize>,
+    pub(crate) out: PathBuf,
+}
+
+/// Progress on stderr: one line rewritten on a terminal; otherwise a plain line every 10 %
+/// and every 2 s.
+struct Progress {
+    total: usize,
+    started: Instant,
+    terminal: bool,
+    last: Instant,
+    last_tenth: usize,
+}
+
+impl Progress {
+    fn new(total: usize) -> Self {
+        Self {
+            total,
+            started: Instant::now(),
+            terminal: std::io::stderr().is_terminal(),
+            last: Instant::now(),
+            last_tenth: 0,
+        }
+    }
+
+    fn line(&self, done: usize) -> String {
+        let secs = self.started.elapsed().as_secs_f64();
+        let rate = done as f64 / secs.max(1e-9);
+        let left = (self.total - done) as f64 / rate.max(1e-9);
+        format!(
+            "sweep: {done}/{} samples, {rate:.1}/s, {:.0} s elapsed, {} left",
+            self.total,
+            secs,
+            if done == 0 { "?".into() } else { format!("{left:.0} s") }
+        )
+    }
+
+    fn update(&mut self, done: usize) {
+        let mut err = std::io::stderr().lock();
+        if self.terminal {
+            if self.last.elapsed() > Duration::from_millis(100) || done == self.total {
+                let width = 30;
+                let filled = width * done / self.total.max(1);
+                let _ = write!(
+                    err,
+                    "\r[{}{}] {}   ",
+                    "#".repeat(filled),
+                    " ".repeat(width - filled),
+                    self.line(done)
+                );
+                self.last = Instant::now();
+            }
+        } else {
+            // A line per 10 %, and one every few seconds between (a long sweep in a log).
+            let tenth = 10 * done / self.total.max(1);
+            if tenth > self.last_tenth || self.last.elapsed() > Duration::from_secs(2) {
+                let _ = writeln!(err, "{}", self.line(done));
+                self.last_tenth = tenth;
+                self.last = Instant::now();
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if self.terminal {
+            let _ = writeln!(std::io::stderr());
+        }
+    }
+}
+
+/// `File("x")` references made absolute, so a scene written elsewhere reads the same files.
+fn absolute_files(text: &str, scene: &Path) -> String {
+    let dir = scene.parent().unwrap_or(Path::new("."));
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(at) = rest.find("File(\"") {
+        let (head, tail) = rest.split_at(at + 6);
+        out += head;
+        let end = tail.find('"').unwrap_or(tail.len());
+        let name = &tail[..end];
+        let abs = std::fs::canonicalize(dir.join(name)).map_or(name.to_string(), |p| p.display().to_string());
+        out += &abs;
+        rest = &tail[end..];
+    }
+    out + rest
+}
+
+/// `ferroclimb sweep`.
+pub(crate) fn sweep(o: Sweep) -> Result<(), String> {
+    let loaded = crate::registry().load(&o.scene).map_err(|e| e.to_string())?;
+    let base = scene::expand(&loaded.scene);
+    let dims = dims(&o.vary, &base)?;
+    let all: Vec<String> = ferroclimb::plan(&loaded.scene).into_iter().map(|p| p.name).collect();
+    let runs = match &o.run {
+        Some(r) if all.contains(r) => vec![r.clone()],
+        Some(r) => return Err(format!("--run `{r}`: the scene's runs are {}", all.join(", "))),
+        None => all,
+    };
+    if o.samples == 0 {
+        return Err("--samples: at least 1".into());
+    }
+    let grid = o.grid.then_some(o.samples);
+    let planned = match grid {
+        Some(levels) => dims
+            .iter()
+            .try_fold(1usize, |n, d| n.checked_mul(level_count(d, levels)))
+            .filter(|&n| n <= 10_000_000)
+            .ok_or("--grid: more than 10 000 000 samples")?,
+        None => o.samples,
+    };
+    let threads = o
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from))
+        .clamp(1, planned);
+    let job = Arc::new(Job {
+        scene: o.scene.clone(),
+        base,
+        dims,
+        runs,
+        seed: o.seed,
+        grid,
+    });
+    std::fs::create_dir_all(&o.out).map_err(|e| format!("cannot create {}: {e}", o.out.display()))?;
+
+    // Ctrl-C stops handing out samples; those running finish and everything finished is kept.
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    let next = Arc::new(AtomicUsize::new(0));
+    let (tx, rx) = mpsc::channel::<Vec<SampleRow>>();
+    let started = Instant::now();
+    let mut progress = Progress::new(planned);
+    let mut finished: Vec<Vec<SampleRow>> = Vec::with_capacity(planned);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            let (job, next, stop, tx) = (job.clone(), next.clone(), stop.clone(), tx.clone());
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= planned || stop.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    if tx.send(run_sample(&job, i)).is_err() {
+                        return;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for rows in rx {
+            finished.push(rows);
+            progress.update(finished.len());
+        }
+    });
+    progress.finish();
+    let elapsed = started.elapsed().as_secs_f64();
+    // In sample order, whatever thread finished first.
+    finished.sort_by_key(|rows| rows.first().map_or(usize::MAX, |r| r.sample));
+    let rows: Vec<SampleRow> = finished.into_iter().flatten().collect();
+    let summary = Summary::of(&rows, planned);
+    let names: Vec<String> = job.dims.iter().map(|d| d.name.clone()).collect();
+
+    let write =
+        |name: &str, bytes: &[u8]| report::csv::write_atomic(&o.out.join(name), bytes).map_err(|e| e.to_string());
+    write("sweep.csv", report::sweep::sweep_csv(&names, &rows).as_bytes())?;
+    let json = serde_json::json!({
+        "scene": loaded.scene.name,
+        "varied": job.dims.iter().map(|d| serde_json::json!({
+            "name": d.name,
+            "paths": d.paths.iter().map(ScenePath::as_str).collect::<Vec<_>>(),
+            "factor": d.factor,
+            "domain": match &d.domain {
+                Domain::Range(lo, hi) => serde_json::json!({"range": [lo, hi]}),
+                Domain::Choice(v) => serde_json::json!({"choice": v}),
+            },
+        })).collect::<Vec<_>>(),
+        "seed": o.seed,
+        "grid": grid,
+        "threads": threads,
+        "seconds": elapsed,
+        "summary": summary,
+    });
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&json)
+            .map_err(|e| e.to_string())?
+            .as_bytes(),
+    )?;
+    let mut worst_file = None;
+    if let Some((sample, _, _)) = &summary.worst {
+        let values = values(&job.dims, *sample, job.seed, job.grid);
+        let text = sample_text(&job.base, &job.dims, &values)?;
+        let header = format!(
+            "// The worst sample ({sample}) of `ferroclimb sweep {}`: {}\n",
+            o.scene.display(),
+            names
+                .iter()
+                .zip(&values)
+                .map(|(n, v)| format!("{n} = {v:?}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        write("worst.ron", (header + &absolute_files(&text, &o.scene)).as_bytes())?;
+        worst_file = Some(o.out.join("worst.ron"));
+    }
+    for (k, name) in names.iter().enumerate() {
+        let file = format!("sweep_{}.png", name.replace(|c: char| !c.is_ascii_alphanumeric(), "_"));
+        report::sweep::scatter(&o.out.join(file), name, k, &rows).map_err(|e| e.to_string())?;
+    }
+
+    println!(
+        "sweep of `{}` ({}): {} threads, {:.1} s, {:.1} runs/s; output in {}",
+        loaded.scene.name,
+        names.join(", "),
+        threads,
+        elapsed,
+        rows.len() as f64 / elapsed.max(1e-9),
+        o.out.display()
+    );
+    if summary.finished < planned {
+        println!("stopped after {} of {planned} samples (interrupted)", summary.finished);
+    }
+    print!("{}", summary.table());
+    if let (Some((sample, run, score)), Some(file)) = (&summary.worst, worst_file) {
+        let what = score.map_or("failed".to_string(), |s| format!("slowest settling {s:.3} s"));
+        println!(
+            "worst: sample {sample}, run `{run}` ({what}); rerun: ferroclimb run {}",
+            file.display()
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = "Scene(robot: Inline(body: Body(mass: 80.0, centroid_offset: 0.025, payload: 200.0), sensors: [Pose(noise_std: 0.0)]), world: World(friction: 0.6))";
+
+    #[test]
+    fn values_parse_with_units_and_aliases() {
+        let d = dim("pose_noise=0..2mm", BASE).unwrap();
+        assert_eq!(d.domain, Domain::Range(0.0, 0.002));
+        assert_eq!(d.paths[0].as_str(), "robot.sensors[Pose].noise_std");
+        let m = dim("masses=0.5..1.5", BASE).unwrap();
+        // No arm in this scene: the body's masses only, as a factor.
+        assert!(m.factor);
+        assert_eq!(
+            m.paths.iter().map(ScenePath::as_str).collect::<Vec<_>>(),
+            ["robot.body.mass", "robot.body.payload"]
+        );
+        let c = dim("world.friction=0.4|0.6|0.8", BASE).unwrap();
+        assert_eq!(c.domain, Domain::Choice(vec![0.4, 0.6, 0.8]));
+        assert!(dim("robot.body.mass*=0.9..1.1", BASE).unwrap().factor);
+        assert_eq!(number("15deg").unwrap(), 15.0f64.to_radians());
+        assert_eq!(number("10%").unwrap(), 0.1);
+        for (bad, says) in [
+            ("friction", "expected NAME=LO..HI"),
+            ("friction=0.8..0.4", "low end 0.8 is above its high end 0.4"),
+            ("friction=a..b", "`a` is not a number"),
+            ("robot.body.mas=1..2", "`robot.body` has no field `mas`"),
+            ("robot.body=1..2", "not a number"),
+        ] {
+            let e = dim(bad, BASE).unwrap_err();
+            assert!(e.starts_with(&format!("--vary `{bad}`: ")) && e.contains(says), "{e}");
+        }
+        assert!(
+            dims(&["d=0..0.05, d=0..0.1".into()], BASE)
+                .unwrap_err()
+                .contains("varied twice")
+        );
+    }
+
+    #[test]
+    fn samples_are_seeded_per_index_and_a_grid_covers_every_level() {
+        let ds = dims(&["d=0..0.05, friction=0.4|0.8".into()], BASE).unwrap();
+        let a = values(&ds, 7, 3, None);
+        assert_eq!(a, values(&ds, 7, 3, None));
+        assert_ne!(a, values(&ds, 8, 3, None));
+        assert_ne!(a, values(&ds, 7, 4, None));
+        assert!((0.0..=0.05).contains(&a[0]) && [0.4, 0.8].contains(&a[1]));
+        let grid: Vec<Vec<f64>> = (0..6).map(|i| values(&ds, i, 0, Some(3))).collect();
+        assert_eq!(
+            grid,
+            [
+                [0.0, 0.4],
+                [0.0, 0.8],
+                [0.025, 0.4],
+                [0.025, 0.8],
+                [0.05, 0.4],
+                [0.05, 0.8]
+            ]
+        );
+        let text = sample_text(BASE, &ds, &[0.01, 0.8]).unwrap();
+        assert_eq!(
+            text,
+            BASE.replace("centroid_offset: 0.025", "centroid_offset: 0.01")
+                .replace("friction: 0.6", "friction: 0.8")
+        );
+    }
+
+    #[test]
+    fn every_shipped_scene_expands_to_text_whose_paths_resolve() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            if name.starts_with('.') || !name.ends_with(".ron") {
+                continue;
+            }
+            let loaded = crate::registry().load(&path).unwrap();
+            let text = scene::expand(&loaded.scene);
+            let dt = scene::path::numbers(&text, &ScenePath::parse("run.dt").unwrap());
+            assert_eq!(dt, Ok(vec![loaded.scene.run.dt.get()]), "{name}");
+            let d = scene::path::numbers(&text, &ScenePath::parse("robot.body.centroid_offset").unwrap());
+            assert_eq!(d, Ok(vec![loaded.scene.robot.body.centroid_offset.get()]), "{name}");
+            // Unchanged, the text reads back as the same scene.
+            let again = crate::registry().load_str(&path, &text).unwrap();
+            assert_eq!(scene::expand(&again.scene), text, "{name}");
+            seen += 1;
+        }
+        assert!(seen > 10, "{seen} scenes");
+    }
+
+    #[test]
+    fn file_references_become_absolute() {
+        let here = std::env::current_dir().unwrap();
+        let text = absolute_files(
+            "init: File(\"Cargo.toml\"), b: File(\"missing.ron\")",
+            &here.join("x.ron"),
+        );
+        assert_eq!(
+            text,
+            format!(
+                "init: File(\"{}\"), b: File(\"missing.ron\")",
+                std::fs::canonicalize("Cargo.toml").unwrap().display()
+            )
+        );
+    }
+}
