@@ -18,7 +18,7 @@ fn root() -> PathBuf {
 const LAYERS: &[&[&str]] = &[
     // Pure math, the message types, thread scheduling: nothing of ours below them.
     &["ferroclimb-model", "ferroclimb-ipc", "ferroclimb-realtime"],
-    &["ferroclimb-control", "ferroclimb-vision"],
+    &["ferroclimb-control", "ferroclimb-vision", "ferroclimb-optimize"],
     // The ECS vocabulary.
     &["ferroclimb-core"],
     // The scene format, and the files written after a run.

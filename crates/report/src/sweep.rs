@@ -18,7 +18,15 @@ use crate::{ControllerMetrics, ReportError, metrics::Settling};
 pub type RowMetrics = Vec<(&'static str, Option<f64>)>;
 
 /// Columns that are settling times: success needs all of them, the worst case is their max.
-const SETTLING: [&str; 4] = ["settle_x_e", "settle_y_e", "settle_theta_e", "settle_e"];
+pub const SETTLING: [&str; 4] = ["settle_x_e", "settle_y_e", "settle_theta_e", "settle_e"];
+
+/// Columns that measure chattering (RMS of the commands above 50 Hz, after the transient).
+pub const CHATTER: [&str; 4] = [
+    "hf_rms_v_after_2s",
+    "hf_rms_omega_after_2s",
+    "hf_rms_tau2_1_10s",
+    "hf_rms_tau3_1_10s",
+];
 
 /// The columns of one run's metrics.
 pub fn row_metrics(m: &ControllerMetrics) -> RowMetrics {
@@ -45,12 +53,17 @@ pub fn row_metrics(m: &ControllerMetrics) -> RowMetrics {
             }
             row
         }
-        ControllerMetrics::Arm(a) => vec![
-            ("settle_e", a.settling_at("e", 0.01)),
-            ("max_e_until_0_5s", a.max_error_until_0_5s),
-            ("max_e_after_0_5s", a.max_error_after_0_5s),
-            ("max_e_after_1s", a.max_error_after_1s),
-        ],
+        ControllerMetrics::Arm(a) => {
+            let hf = |k: &str| a.hf_rms_tau_above_50hz_1_10s.get(k).copied().flatten();
+            vec![
+                ("settle_e", a.settling_at("e", 0.01)),
+                ("max_e_until_0_5s", a.max_error_until_0_5s),
+                ("max_e_after_0_5s", a.max_error_after_0_5s),
+                ("max_e_after_1s", a.max_error_after_1s),
+                ("hf_rms_tau2_1_10s", hf("tau2")),
+                ("hf_rms_tau3_1_10s", hf("tau3")),
+            ]
+        }
     }
 }
 
@@ -92,7 +105,8 @@ impl SampleRow {
             .fold(0.0, f64::max)
     }
 
-    fn get(&self, column: &str) -> Option<f64> {
+    /// The value of `column`, if the run has one.
+    pub fn get(&self, column: &str) -> Option<f64> {
         self.metrics.iter().find(|(k, _)| *k == column).and_then(|(_, v)| *v)
     }
 }

@@ -209,6 +209,49 @@ pub(crate) enum Command {
         #[arg(long, default_value = "out/sweep")]
         out: PathBuf,
     },
+    /// Search a controller's gains with CMA-ES for the fastest settling (|e| < 0.01) that
+    /// chatters no more than the scene's own gains, on every core; writes tuned.ron, tune.csv,
+    /// the outputs of both scenes and prints the claims of both. Ctrl-C stops it after the
+    /// generation running; --resume continues it.
+    Tune {
+        /// The scene file.
+        scene: PathBuf,
+        /// The gains and their ranges, `PATH=LO..HI` as for `sweep --vary`
+        /// (`controllers[new].law_v.k1=0.1..10`); several comma-separated, or repeated.
+        #[arg(long, required = true)]
+        params: Vec<String>,
+        /// The run to tune (needed when the scene has several).
+        #[arg(long)]
+        run: Option<String>,
+        /// Each chattering measure (HFrms of v and ω on t ≥ 2 s; of τ₂, τ₃ on [1, 10] s) may be
+        /// at most this times the scene's own gains' value.
+        #[arg(long, default_value_t = 1.0)]
+        max_chatter: f64,
+        /// A robustness set every candidate must also pass, `NAME=LO..HI` as for `sweep`.
+        #[arg(long)]
+        robust: Vec<String>,
+        /// Samples of the robustness set (drawn once, from --seed).
+        #[arg(long, default_value_t = 0)]
+        robust_samples: usize,
+        /// Candidates to evaluate, at most.
+        #[arg(long, default_value_t = 1500)]
+        budget: usize,
+        /// CMA-ES population per generation (default 4 + 3 ln n).
+        #[arg(long)]
+        population: Option<usize>,
+        /// Seed of the search.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Threads (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output folder.
+        #[arg(long, default_value = "out/tune")]
+        out: PathBuf,
+        /// Continue the search saved in the output folder (tune_state.json).
+        #[arg(long)]
+        resume: bool,
+    },
     /// Run a wall-clock deployment for minutes and report deadline misses, watchdog trips,
     /// log messages published and recorded, and each process's memory growth (build with
     /// --release; not a test: it takes the time it runs).

@@ -29,6 +29,13 @@ pub(crate) struct Executed {
     dir: PathBuf,
 }
 
+impl Executed {
+    /// The paper's claims the run's outputs judged.
+    pub(crate) fn claims(&self) -> &[ferroclimb::report::Claim] {
+        &self.outputs.claims
+    }
+}
+
 /// Loads the scene, runs every controller in this process and writes the outputs.
 pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Executed, String> {
     let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;

@@ -10,16 +10,16 @@
 //! do not depend on the number of threads or on which thread ran it.
 
 use std::{
-    io::{IsTerminal, Write},
     path::{Path, PathBuf},
     sync::{
         Arc,
         atomic::{AtomicBool, AtomicUsize, Ordering},
         mpsc,
     },
-    time::{Duration, Instant},
+    time::Instant,
 };
 
+use super::progress::Progress;
 use ferroclimb::{
     model::noise::NoiseSource,
     report::{
@@ -48,7 +48,7 @@ const ALIASES: [(&str, &[&str], bool); 4] = [
 
 /// What one varied value draws from.
 #[derive(Clone, Debug, PartialEq)]
-enum Domain {
+pub(crate) enum Domain {
     /// Uniform on [lo, hi]; a grid's levels are evenly spaced, both ends included.
     Range(f64, f64),
     /// One of these; a grid takes each.
@@ -57,11 +57,11 @@ enum Domain {
 
 /// One varied value: its name as written, the numbers it sets, how, and from what.
 #[derive(Clone, Debug)]
-struct Dim {
-    name: String,
-    paths: Vec<ScenePath>,
-    factor: bool,
-    domain: Domain,
+pub(crate) struct Dim {
+    pub(crate) name: String,
+    pub(crate) paths: Vec<ScenePath>,
+    pub(crate) factor: bool,
+    pub(crate) domain: Domain,
 }
 
 /// `0.5`, `2mm`, `15deg`, `10%` in SI units (a percentage as a fraction).
@@ -145,7 +145,7 @@ fn dim(item: &str, base: &str) -> Result<Dim, String> {
 }
 
 /// Every `--vary` item (each argument may hold several, comma-separated).
-fn dims(vary: &[String], base: &str) -> Result<Vec<Dim>, String> {
+pub(crate) fn dims(vary: &[String], base: &str) -> Result<Vec<Dim>, String> {
     let dims: Vec<Dim> = vary
         .iter()
         .flat_map(|v| v.split(','))
@@ -165,7 +165,7 @@ fn dims(vary: &[String], base: &str) -> Result<Vec<Dim>, String> {
 
 /// The values of sample `i`: drawn from its own stream, or its point of the grid (the first
 /// value varies slowest).
-fn values(dims: &[Dim], i: usize, seed: u64, grid: Option<usize>) -> Vec<f64> {
+pub(crate) fn values(dims: &[Dim], i: usize, seed: u64, grid: Option<usize>) -> Vec<f64> {
     match grid {
         None => {
             let mut rng = NoiseSource::new(seed, i as u64);
@@ -203,7 +203,7 @@ fn level_count(d: &Dim, levels: usize) -> usize {
 }
 
 /// The text of sample `values`.
-fn sample_text(base: &str, dims: &[Dim], values: &[f64]) -> Result<String, String> {
+pub(crate) fn sample_text(base: &str, dims: &[Dim], values: &[f64]) -> Result<String, String> {
     let changes: Vec<(ScenePath, Change)> = dims
         .iter()
         .zip(values)
@@ -216,52 +216,53 @@ fn sample_text(base: &str, dims: &[Dim], values: &[f64]) -> Result<String, Strin
     scene::path::set(base, &changes)
 }
 
-/// Runs sample `i`: one row per selected run. A scene the loader refuses is one failed row
-/// per run, with the loader's reason.
+/// Runs sample `i`: one row per selected run.
 fn run_sample(job: &Job, i: usize) -> Vec<SampleRow> {
     let values = values(&job.dims, i, job.seed, job.grid);
-    let refused = |why: String| -> Vec<SampleRow> {
-        job.runs
-            .iter()
-            .map(|run| SampleRow {
-                sample: i,
-                values: values.clone(),
-                run: run.clone(),
-                fault: Some(why.clone()),
-                metrics: Vec::new(),
-            })
-            .collect()
+    let text = sample_text(&job.base, &job.dims, &values);
+    run_text(&job.scene, text, &job.runs, i, &values)
+}
+
+/// Runs the scene `text` (read as if it were the file `scene`): one row per run of `runs`,
+/// labelled `sample` and `values`. A text the loader refuses is one failed row per run, with
+/// the loader's reason.
+pub(crate) fn run_text(
+    scene: &Path,
+    text: Result<String, String>,
+    runs: &[String],
+    sample: usize,
+    values: &[f64],
+) -> Vec<SampleRow> {
+    let row = |run: &str, fault: Option<String>, metrics| SampleRow {
+        sample,
+        values: values.to_vec(),
+        run: run.to_string(),
+        fault,
+        metrics,
     };
-    let loaded = match sample_text(&job.base, &job.dims, &values)
-        .and_then(|text| crate::registry().load_str(&job.scene, &text).map_err(|e| e.to_string()))
-    {
+    let loaded = match text.and_then(|text| crate::registry().load_str(scene, &text).map_err(|e| e.to_string())) {
         Ok(l) => l,
-        Err(e) => return refused(format!("the sampled scene is refused: {e}")),
+        Err(e) => {
+            let why = format!("the sampled scene is refused: {e}");
+            return runs.iter().map(|r| row(r, Some(why.clone()), Vec::new())).collect();
+        }
     };
     let s = &loaded.scene;
     let (dt, d_true) = (s.run.dt.get(), s.robot.body.centroid_offset.get());
     ferroclimb::plan(s)
         .iter()
-        .filter(|p| job.runs.contains(&p.name))
+        .filter(|p| runs.contains(&p.name))
         .map(|p| match ferroclimb::Simulation::planned(s, p) {
             Ok(sim) => {
                 let r = sim.run();
                 let m = report::metrics_of(&r, dt, d_true);
-                SampleRow {
-                    sample: i,
-                    values: values.clone(),
-                    run: p.name.clone(),
-                    fault: r.fault.as_ref().map(ToString::to_string),
-                    metrics: report::sweep::row_metrics(&m),
-                }
+                row(
+                    &p.name,
+                    r.fault.as_ref().map(ToString::to_string),
+                    report::sweep::row_metrics(&m),
+                )
             }
-            Err(e) => SampleRow {
-                sample: i,
-                values: values.clone(),
-                run: p.name.clone(),
-                fault: Some(format!("cannot build the run: {e}")),
-                metrics: Vec::new(),
-            },
+            Err(e) => row(&p.name, Some(format!("cannot build the run: {e}")), Vec::new()),
         })
         .collect()
 }
@@ -288,74 +289,8 @@ pub(crate) struct Sweep {
     pub(crate) out: PathBuf,
 }
 
-/// Progress on stderr: one line rewritten on a terminal; otherwise a plain line every 10 %
-/// and every 2 s.
-struct Progress {
-    total: usize,
-    started: Instant,
-    terminal: bool,
-    last: Instant,
-    last_tenth: usize,
-}
-
-impl Progress {
-    fn new(total: usize) -> Self {
-        Self {
-            total,
-            started: Instant::now(),
-            terminal: std::io::stderr().is_terminal(),
-            last: Instant::now(),
-            last_tenth: 0,
-        }
-    }
-
-    fn line(&self, done: usize) -> String {
-        let secs = self.started.elapsed().as_secs_f64();
-        let rate = done as f64 / secs.max(1e-9);
-        let left = (self.total - done) as f64 / rate.max(1e-9);
-        format!(
-            "sweep: {done}/{} samples, {rate:.1}/s, {:.0} s elapsed, {} left",
-            self.total,
-            secs,
-            if done == 0 { "?".into() } else { format!("{left:.0} s") }
-        )
-    }
-
-    fn update(&mut self, done: usize) {
-        let mut err = std::io::stderr().lock();
-        if self.terminal {
-            if self.last.elapsed() > Duration::from_millis(100) || done == self.total {
-                let width = 30;
-                let filled = width * done / self.total.max(1);
-                let _ = write!(
-                    err,
-                    "\r[{}{}] {}   ",
-                    "#".repeat(filled),
-                    " ".repeat(width - filled),
-                    self.line(done)
-                );
-                self.last = Instant::now();
-            }
-        } else {
-            // A line per 10 %, and one every few seconds between (a long sweep in a log).
-            let tenth = 10 * done / self.total.max(1);
-            if tenth > self.last_tenth || self.last.elapsed() > Duration::from_secs(2) {
-                let _ = writeln!(err, "{}", self.line(done));
-                self.last_tenth = tenth;
-                self.last = Instant::now();
-            }
-        }
-    }
-
-    fn finish(&self) {
-        if self.terminal {
-            let _ = writeln!(std::io::stderr());
-        }
-    }
-}
-
 /// `File("x")` references made absolute, so a scene written elsewhere reads the same files.
-fn absolute_files(text: &str, scene: &Path) -> String {
+pub(crate) fn absolute_files(text: &str, scene: &Path) -> String {
     let dir = scene.parent().unwrap_or(Path::new("."));
     let mut out = String::new();
     let mut rest = text;
@@ -415,7 +350,7 @@ pub(crate) fn sweep(o: Sweep) -> Result<(), String> {
     let next = Arc::new(AtomicUsize::new(0));
     let (tx, rx) = mpsc::channel::<Vec<SampleRow>>();
     let started = Instant::now();
-    let mut progress = Progress::new(planned);
+    let mut progress = Progress::new("sweep", "samples", planned);
     let mut finished: Vec<Vec<SampleRow>> = Vec::with_capacity(planned);
     std::thread::scope(|scope| {
         for _ in 0..threads {
