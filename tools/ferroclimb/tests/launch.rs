@@ -740,10 +740,11 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
     let sim_out = sim.wait_with_output().unwrap();
     let _ = std::fs::remove_file(&scene);
     let err = String::from_utf8_lossy(&sim_out.stderr);
-    // The backend held the robot, and said for how long it had waited, in ms and in ticks.
+    // The backend held the robot, and said for how long it had waited, in ms and in ticks
+    // (at least the 30 ms; more when a loaded machine wakes the backend late: 40 ms seen).
     let fault = std::fs::read_to_string(out.join(".runs/new.sim.fault")).unwrap_or_default();
     assert!(
-        fault.contains("watchdog: no fresh command for 3") && fault.contains(" ms ("),
+        fault.contains("watchdog: no fresh command for ") && fault.contains(" ms ("),
         "fault `{fault}`; stderr: {err}"
     );
     let waited: u64 = fault
