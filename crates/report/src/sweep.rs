@@ -20,10 +20,14 @@ pub type RowMetrics = Vec<(&'static str, Option<f64>)>;
 /// Columns that are settling times: success needs all of them, the worst case is their max.
 pub const SETTLING: [&str; 4] = ["settle_x_e", "settle_y_e", "settle_theta_e", "settle_e"];
 
-/// Columns that measure chattering (RMS of the commands above 50 Hz, after the transient).
-pub const CHATTER: [&str; 4] = [
+/// Columns that measure chattering: RMS of the commands above 50 Hz after the transient, and
+/// over the whole run (so that a faster start cannot buy its speed with a violent first
+/// second).
+pub const CHATTER: [&str; 6] = [
     "hf_rms_v_after_2s",
     "hf_rms_omega_after_2s",
+    "hf_rms_v",
+    "hf_rms_omega",
     "hf_rms_tau2_1_10s",
     "hf_rms_tau3_1_10s",
 ];
@@ -46,6 +50,8 @@ pub fn row_metrics(m: &ControllerMetrics) -> RowMetrics {
                     "hf_rms_omega_after_2s",
                     p.hf_rms_above_50hz_after_2s.get("omega").copied(),
                 ),
+                ("hf_rms_v", p.hf_rms_above_50hz.get("v").copied()),
+                ("hf_rms_omega", p.hf_rms_above_50hz.get("omega").copied()),
                 ("d_hat_end", p.d_hat_final),
             ];
             if let Some(e) = p.path_end_error_m {

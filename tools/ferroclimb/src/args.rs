@@ -70,6 +70,11 @@ pub(crate) enum Command {
         #[arg(long)]
         prefix: String,
     },
+    /// Print the scene's robot as URDF (chassis, legs, wheels, magnets, the arm, the torch).
+    Urdf {
+        /// The scene file.
+        scene: PathBuf,
+    },
     /// Check a scene: parse, resolve includes, validate.
     Check {
         /// The scene file.
@@ -223,10 +228,15 @@ pub(crate) enum Command {
         /// The run to tune (needed when the scene has several).
         #[arg(long)]
         run: Option<String>,
-        /// Each chattering measure (HFrms of v and ω on t ≥ 2 s; of τ₂, τ₃ on [1, 10] s) may be
+        /// Each chattering measure (HFrms of v and ω on t ≥ 2 s and over the whole run; of τ₂, τ₃
+        /// on [1, 10] s) may be
         /// at most this times the scene's own gains' value.
         #[arg(long, default_value_t = 1.0)]
         max_chatter: f64,
+        /// Bound the chattering after the transient only (t ≥ 2 s), as the paper measures it,
+        /// not over the whole run: a tune may then buy speed with a violent first second.
+        #[arg(long)]
+        ignore_transient: bool,
         /// A robustness set every candidate must also pass, `NAME=LO..HI` as for `sweep`.
         #[arg(long)]
         robust: Vec<String>,

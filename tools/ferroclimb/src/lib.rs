@@ -173,6 +173,7 @@ fn dispatch(command: Command) -> Result<(), String> {
         } => cmd::launch::launch(&scene, out, timeout_ms, prefix.as_deref()),
         Command::Process { .. } => unreachable!("handled by Cli::run_from"),
         Command::Kinds => kinds(),
+        Command::Urdf { scene } => cmd::urdf::run(&scene),
         Command::Reset { prefix } => cmd::reset::run(&prefix),
         Command::Sweep {
             scene,
@@ -198,6 +199,7 @@ fn dispatch(command: Command) -> Result<(), String> {
             params,
             run,
             max_chatter,
+            ignore_transient,
             robust,
             robust_samples,
             budget,
@@ -211,6 +213,7 @@ fn dispatch(command: Command) -> Result<(), String> {
             params,
             run,
             max_chatter,
+            ignore_transient,
             robust,
             robust_samples,
             budget,

@@ -34,9 +34,11 @@ use crate::{
 /// A lift leg with its servo and magnets, and a wheel, kg (part of the robot's mass). Lighter
 /// parts (1 kg and 0.5 kg were tried) make rapier's solver diverge when a pair lands and its
 /// magnets pull 800 N each: rapier's solver copes badly with large mass ratios across a joint.
-const LEG_MASS: f32 = 5.0;
-const WHEEL_MASS: f32 = 1.5;
-const WHEEL_HALF_WIDTH: f32 = 0.02;
+pub const LEG_MASS: f32 = 5.0;
+/// A wheel, kg.
+pub const WHEEL_MASS: f32 = 1.5;
+/// Half a wheel's width, m.
+pub const WHEEL_HALF_WIDTH: f32 = 0.02;
 /// Rays from magnets and the lidar see only the environment.
 const ROBOT: Group = Group::GROUP_1;
 const ENVIRONMENT: Group = Group::GROUP_2;

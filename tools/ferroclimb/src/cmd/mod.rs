@@ -15,3 +15,4 @@ pub(crate) mod soak;
 pub(crate) mod sweep;
 pub(crate) mod top;
 pub(crate) mod tune;
+pub(crate) mod urdf;

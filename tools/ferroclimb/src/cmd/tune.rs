@@ -9,7 +9,8 @@
 //! * otherwise the slowest settling time to 0.01 of the errors the run is judged on
 //!   (`report::sweep::SETTLING`; one that never settles counts 1.5 T),
 //! * plus T × Σ max(0, chatter / bound − 1) over the chattering measures
-//!   (`report::sweep::CHATTER`), each bound `--max-chatter` × the scene's own gains' value,
+//!   (`report::sweep::CHATTER`: after the transient and over the whole run), each bound
+//!   `--max-chatter` × the scene's own gains' value,
 //!
 //! plus a penalty for leaving the parameters' box (the search runs in the unit cube, clamped
 //! for the run). The scene's own gains are evaluated first and are the best until beaten.
@@ -43,6 +44,7 @@ pub(crate) struct Tune {
     pub(crate) params: Vec<String>,
     pub(crate) run: Option<String>,
     pub(crate) max_chatter: f64,
+    pub(crate) ignore_transient: bool,
     pub(crate) robust: Vec<String>,
     pub(crate) robust_samples: usize,
     pub(crate) budget: usize,
@@ -60,6 +62,7 @@ struct Spec {
     params: Vec<String>,
     run: String,
     max_chatter: f64,
+    ignore_transient: bool,
     robust: Vec<String>,
     robust_samples: usize,
     seed: u64,
@@ -242,6 +245,7 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
         params: o.params.clone(),
         run: run.clone(),
         max_chatter: o.max_chatter,
+        ignore_transient: o.ignore_transient,
         robust: o.robust.clone(),
         robust_samples: if robust.is_empty() { 0 } else { o.robust_samples },
         seed: o.seed,
@@ -297,8 +301,11 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
     } else {
         // The scene's own gains: the chattering bounds, and the best until beaten.
         let row = problem.evaluate(&problem.physical(&own), 0);
+        // The whole run's measures bound the transient too, unless told otherwise.
+        let transient = ["hf_rms_v", "hf_rms_omega"];
         problem.bounds = CHATTER
             .iter()
+            .filter(|k| !(o.ignore_transient && transient.contains(k)))
             .filter_map(|k| {
                 row.get(k)
                     .filter(|v| *v > 0.0)
