@@ -184,84 +184,12 @@ pub(crate) enum Command {
     /// Run the scene again and again with values drawn from ranges (or on a grid), every
     /// sample a full run on every core: sweep.csv, summary.json, the worst sample as a scene
     /// (worst.ron) and a scatter plot per value. Ctrl-C stops it, keeping what finished.
-    Sweep {
-        /// The scene file.
-        scene: PathBuf,
-        /// What to vary: `NAME=LO..HI` (uniform), `NAME*=LO..HI` (a factor on the scene's
-        /// value) or `NAME=a|b|c`; several comma-separated, or the option repeated. NAME is a
-        /// path in the expanded scene (`ferroclimb scene expand`: `world.friction`,
-        /// `controllers[new].law_v.k1`, `robot.wheel_pairs[*].magnet.pull.f0`) or one of `d`
-        /// (the true centroid offset), `masses` (a factor on the body's, payload's and arm
-        /// links' masses), `friction`, `pose_noise`. Units: mm, deg, %.
-        #[arg(long, required = true)]
-        vary: Vec<String>,
-        /// Samples (with --grid: levels per range).
-        #[arg(long, default_value_t = 100)]
-        samples: usize,
-        /// Seed of the draws (sample i draws from its own stream of it).
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// A full grid instead of random draws: --samples levels per range, every choice.
-        #[arg(long)]
-        grid: bool,
-        /// Only this run of the scene (default: all its runs, per sample).
-        #[arg(long)]
-        run: Option<String>,
-        /// Threads (default: one per core).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Output folder.
-        #[arg(long, default_value = "out/sweep")]
-        out: PathBuf,
-    },
+    Sweep(crate::cmd::sweep::Sweep),
     /// Search a controller's gains with CMA-ES for the fastest settling (|e| < 0.01) that
     /// chatters no more than the scene's own gains, on every core; writes tuned.ron, tune.csv,
     /// the outputs of both scenes and prints the claims of both. Ctrl-C stops it after the
     /// generation running; --resume continues it.
-    Tune {
-        /// The scene file.
-        scene: PathBuf,
-        /// The gains and their ranges, `PATH=LO..HI` as for `sweep --vary`
-        /// (`controllers[new].law_v.k1=0.1..10`); several comma-separated, or repeated.
-        #[arg(long, required = true)]
-        params: Vec<String>,
-        /// The run to tune (needed when the scene has several).
-        #[arg(long)]
-        run: Option<String>,
-        /// Each chattering measure (HFrms of v and ω on t ≥ 2 s and over the whole run; of τ₂, τ₃
-        /// on [1, 10] s) may be
-        /// at most this times the scene's own gains' value.
-        #[arg(long, default_value_t = 1.0)]
-        max_chatter: f64,
-        /// Bound the chattering after the transient only (t ≥ 2 s), as the paper measures it,
-        /// not over the whole run: a tune may then buy speed with a violent first second.
-        #[arg(long)]
-        ignore_transient: bool,
-        /// A robustness set every candidate must also pass, `NAME=LO..HI` as for `sweep`.
-        #[arg(long)]
-        robust: Vec<String>,
-        /// Samples of the robustness set (drawn once, from --seed).
-        #[arg(long, default_value_t = 0)]
-        robust_samples: usize,
-        /// Candidates to evaluate, at most.
-        #[arg(long, default_value_t = 1500)]
-        budget: usize,
-        /// CMA-ES population per generation (default 4 + 3 ln n).
-        #[arg(long)]
-        population: Option<usize>,
-        /// Seed of the search.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Threads (default: one per core).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Output folder.
-        #[arg(long, default_value = "out/tune")]
-        out: PathBuf,
-        /// Continue the search saved in the output folder (tune_state.json).
-        #[arg(long)]
-        resume: bool,
-    },
+    Tune(crate::cmd::tune::Tune),
     /// Run a wall-clock deployment for minutes and report deadline misses, watchdog trips,
     /// log messages published and recorded, and each process's memory growth (build with
     /// --release; not a test: it takes the time it runs).

@@ -10,17 +10,7 @@ use std::{
     time::{Duration, Instant},
 };
 
-use common::{ferroclimb, temp};
-
-fn ok(o: &std::process::Output) -> String {
-    assert!(
-        o.status.success(),
-        "stdout:\n{}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+use common::{ferroclimb, ok, temp};
 
 fn sweep(out: &std::path::Path, seed: &str, extra: &[&str]) -> String {
     let mut args = vec![

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{ferroclimb, temp};
+use common::{ferroclimb, ok, temp};
 
 const PARAMS: &str = "controllers[new].law_v.k1=0.1..5, controllers[new].law_omega.k1=0.1..5";
 
@@ -24,14 +24,7 @@ fn tune(out: &std::path::Path, budget: &str, extra: &[&str]) -> String {
         out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    let o = ferroclimb(&args);
-    assert!(
-        o.status.success(),
-        "stdout:\n{}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
+    ok(&ferroclimb(&args))
 }
 
 fn costs(said: &str) -> (f64, f64) {

@@ -278,14 +278,35 @@ struct Job {
 }
 
 /// The sweep's options.
+#[derive(clap::Args)]
 pub(crate) struct Sweep {
+    /// The scene file.
     pub(crate) scene: PathBuf,
+    /// What to vary: `NAME=LO..HI` (uniform), `NAME*=LO..HI` (a factor on the scene's
+    /// value) or `NAME=a|b|c`; several comma-separated, or the option repeated. NAME is a
+    /// path in the expanded scene (`ferroclimb scene expand`: `world.friction`,
+    /// `controllers[new].law_v.k1`, `robot.wheel_pairs[*].magnet.pull.f0`) or one of `d`
+    /// (the true centroid offset), `masses` (a factor on the body's, payload's and arm
+    /// links' masses), `friction`, `pose_noise`. Units: mm, deg, %.
+    #[arg(long, required = true)]
     pub(crate) vary: Vec<String>,
+    /// Samples (with --grid: levels per range).
+    #[arg(long, default_value_t = 100)]
     pub(crate) samples: usize,
+    /// Seed of the draws (sample i draws from its own stream of it).
+    #[arg(long, default_value_t = 1)]
     pub(crate) seed: u64,
+    /// A full grid instead of random draws: --samples levels per range, every choice.
+    #[arg(long)]
     pub(crate) grid: bool,
+    /// Only this run of the scene (default: all its runs, per sample).
+    #[arg(long)]
     pub(crate) run: Option<String>,
+    /// Threads (default: one per core).
+    #[arg(long)]
     pub(crate) jobs: Option<usize>,
+    /// Output folder.
+    #[arg(long, default_value = "out/sweep")]
     pub(crate) out: PathBuf,
 }
 

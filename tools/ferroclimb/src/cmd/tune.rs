@@ -39,19 +39,49 @@ use super::{
 };
 
 /// The tune's options.
+#[derive(clap::Args)]
 pub(crate) struct Tune {
+    /// The scene file.
     pub(crate) scene: PathBuf,
+    /// The gains and their ranges, `PATH=LO..HI` as for `sweep --vary`
+    /// (`controllers[new].law_v.k1=0.1..10`); several comma-separated, or repeated.
+    #[arg(long, required = true)]
     pub(crate) params: Vec<String>,
+    /// The run to tune (needed when the scene has several).
+    #[arg(long)]
     pub(crate) run: Option<String>,
+    /// Each chattering measure (HFrms of v and ω on t ≥ 2 s and over the whole run; of τ₂, τ₃
+    /// on [1, 10] s) may be
+    /// at most this times the scene's own gains' value.
+    #[arg(long, default_value_t = 1.0)]
     pub(crate) max_chatter: f64,
+    /// Bound the chattering after the transient only (t ≥ 2 s), as the paper measures it,
+    /// not over the whole run: a tune may then buy speed with a violent first second.
+    #[arg(long)]
     pub(crate) ignore_transient: bool,
+    /// A robustness set every candidate must also pass, `NAME=LO..HI` as for `sweep`.
+    #[arg(long)]
     pub(crate) robust: Vec<String>,
+    /// Samples of the robustness set (drawn once, from --seed).
+    #[arg(long, default_value_t = 0)]
     pub(crate) robust_samples: usize,
+    /// Candidates to evaluate, at most.
+    #[arg(long, default_value_t = 1500)]
     pub(crate) budget: usize,
+    /// CMA-ES population per generation (default 4 + 3 ln n).
+    #[arg(long)]
     pub(crate) population: Option<usize>,
+    /// Seed of the search.
+    #[arg(long, default_value_t = 1)]
     pub(crate) seed: u64,
+    /// Threads (default: one per core).
+    #[arg(long)]
     pub(crate) jobs: Option<usize>,
+    /// Output folder.
+    #[arg(long, default_value = "out/tune")]
     pub(crate) out: PathBuf,
+    /// Continue the search saved in the output folder (tune_state.json).
+    #[arg(long)]
     pub(crate) resume: bool,
 }
 

@@ -30,6 +30,17 @@ pub fn ferroclimb(args: &[&str]) -> Output {
         .expect("run ferroclimb")
 }
 
+/// The stdout of a command that must succeed (else both its outputs, in the panic).
+pub fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 /// A fresh path under the temp dir, unique per test and process (not created); removed when
 /// the test passes.
 pub fn temp(name: &str) -> Scratch {
