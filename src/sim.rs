@@ -2,7 +2,7 @@
 
 use bevy_app::App;
 
-use ferroclimb_bridge::{CtrlBridgePlugin, LinkClock, LinkError, LinkSettings, SimBridgePlugin};
+use ferroclimb_bridge::{CtrlBridgePlugin, LinkClock, LinkError, LinkSettings, ReplayBridgePlugin, SimBridgePlugin};
 use ferroclimb_core::{
     ArmTrace, ControlClock, CrossingTrace, FaultCause, PlatformTrace, Safety, SafetyPlugin, TickPlugin, TickRunner,
     arm::ArmCompensator,
@@ -35,6 +35,15 @@ pub enum Role {
         topics: TopicSet,
         /// Timeout, clock and name on the link.
         link: LinkSettings,
+    },
+    /// A controller fed from a log (`ferroclimb replay`): the logged states in the order it
+    /// took them; its commands are kept in `ferroclimb_bridge::ReplayFeed`.
+    Replay {
+        /// The states.
+        states: Vec<ferroclimb_ipc::RobotState>,
+        /// True for a log of a wall-clock deployment: as there, a fault does not stop the
+        /// controller (it holds the robot and goes on answering states).
+        wall_clock: bool,
     },
 }
 
@@ -107,6 +116,15 @@ impl Simulation {
                     settings: link.clone(),
                 });
                 let stop = if wall(link) {
+                    FaultStop::LinkLost
+                } else {
+                    FaultStop::Always
+                };
+                (false, true, stop)
+            }
+            Role::Replay { states, wall_clock } => {
+                app.add_plugins(ReplayBridgePlugin { states: states.clone() });
+                let stop = if *wall_clock {
                     FaultStop::LinkLost
                 } else {
                     FaultStop::Always
@@ -194,16 +212,22 @@ impl Simulation {
                 break;
             }
             self.step();
-            let stops = match (self.stop, self.app.world().resource::<Safety>().fault()) {
-                (FaultStop::Always, Some(_)) => true,
-                (FaultStop::LinkLost, Some(f)) => {
-                    matches!(f.cause, FaultCause::StaleInput { .. } | FaultCause::Link { .. })
-                }
-                _ => false,
-            };
-            if stops {
+            if self.stopped() {
                 break;
             }
+        }
+    }
+
+    /// True once a latched fault ends the run by its process's rule: any fault in one process
+    /// or in lockstep; on the wall clock, a lost link stops the controller and nothing stops
+    /// the backend.
+    pub fn stopped(&self) -> bool {
+        match (self.stop, self.app.world().resource::<Safety>().fault()) {
+            (FaultStop::Always, Some(_)) => true,
+            (FaultStop::LinkLost, Some(f)) => {
+                matches!(f.cause, FaultCause::StaleInput { .. } | FaultCause::Link { .. })
+            }
+            _ => false,
         }
     }
 

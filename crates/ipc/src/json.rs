@@ -155,3 +155,139 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
 pub fn operator_json(c: &crate::OperatorCommand) -> Value {
     json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "action": c.action, "by": c.by.as_str()})
 }
+
+/// A field of a logged message: a missing or mistyped one is named.
+fn field<'a>(v: &'a Value, name: &str, what: &str) -> Result<&'a Value, String> {
+    v.get(name)
+        .ok_or_else(|| format!("a `{what}` message without `{name}`"))
+}
+
+fn uint(v: &Value, name: &str, what: &str) -> Result<u64, String> {
+    field(v, name, what)?
+        .as_u64()
+        .ok_or_else(|| format!("`{what}.{name}` is not an unsigned integer"))
+}
+
+/// A logged number: JSON has no NaN nor infinity, so the log writes them as `null`; read back
+/// as NaN (a non-finite reading is what the safe state reacts to, whichever it was).
+fn number(v: &Value, name: &str, what: &str) -> Result<f64, String> {
+    match v {
+        Value::Null => Ok(f64::NAN),
+        v => v.as_f64().ok_or_else(|| format!("`{what}.{name}` is not a number")),
+    }
+}
+
+fn array<const N: usize>(v: &Value, name: &str, what: &str) -> Result<[f64; N], String> {
+    let a = field(v, name, what)?
+        .as_array()
+        .filter(|a| a.len() == N)
+        .ok_or_else(|| format!("`{what}.{name}` is not an array of {N} numbers (another message layout?)"))?;
+    let mut out = [0.0; N];
+    for (o, x) in out.iter_mut().zip(a) {
+        *o = number(x, name, what)?;
+    }
+    Ok(out)
+}
+
+/// The state a log holds, read back from [`state_json`] (bit for bit: the log writes the
+/// shortest decimal that reads back to the same `f64`).
+pub fn state_from_json(v: &Value) -> Result<RobotState, String> {
+    let w = "state";
+    let applied = field(v, "applied", w)?;
+    Ok(RobotState {
+        seq: uint(v, "seq", w)?,
+        stamp_ns: uint(v, "stamp_ns", w)?,
+        pose: array(v, "pose", w)?,
+        wheel_speed: array(v, "wheel_speed", w)?,
+        lift_leg_extension: array(v, "lift_leg_extension", w)?,
+        magnet_gap: array(v, "magnet_gap", w)?,
+        joint_q: array(v, "joint_q", w)?,
+        joint_dq: array(v, "joint_dq", w)?,
+        imu: array(v, "imu", w)?,
+        imu_valid: uint(v, "imu_valid", w)? as u32,
+        magnet_pull: array(v, "magnet_pull", w)?,
+        lidar_range: number(field(v, "lidar_range", w)?, "lidar_range", w)?,
+        lidar_valid: uint(v, "lidar_valid", w)? as u32,
+        applied: match applied.as_i64() {
+            Some(-1) => crate::messages::NONE_APPLIED,
+            _ => uint(v, "applied", w)?,
+        },
+    })
+}
+
+/// The command a log holds, read back from [`command_json`].
+pub fn command_from_json(v: &Value) -> Result<ActuatorCommand, String> {
+    let w = "command";
+    Ok(ActuatorCommand {
+        seq: uint(v, "seq", w)?,
+        stamp_ns: uint(v, "stamp_ns", w)?,
+        wheel_speed: array(v, "wheel_speed", w)?,
+        lift_leg_target: array(v, "lift_leg_target", w)?,
+        joint_torque: array(v, "joint_torque", w)?,
+        joint_hold_q: array(v, "joint_hold_q", w)?,
+        joint_hold_mask: uint(v, "joint_hold_mask", w)? as u32,
+        magnets_released: uint(v, "magnets_released", w)? as u32,
+        sent: uint(v, "sent", w)?,
+    })
+}
+
+#[cfg(test)]
+mod decode_tests {
+    use super::*;
+
+    fn bits<const N: usize>(a: [f64; N]) -> [u64; N] {
+        a.map(f64::to_bits)
+    }
+
+    proptest::proptest! {
+        /// What the log writes reads back bit for bit, through the text.
+        #[test]
+        fn a_logged_state_and_command_read_back_exactly(
+            xs in proptest::collection::vec(proptest::num::f64::NORMAL | proptest::num::f64::SUBNORMAL | proptest::num::f64::ZERO, 50),
+            seq in 0u64..u64::MAX / 2,
+        ) {
+            let mut s = RobotState::zeroed(seq, seq.wrapping_mul(3));
+            s.pose.copy_from_slice(&xs[0..3]);
+            s.wheel_speed.copy_from_slice(&xs[3..9]);
+            s.joint_q.copy_from_slice(&xs[9..14]);
+            s.imu.copy_from_slice(&xs[14..20]);
+            s.magnet_pull.copy_from_slice(&xs[20..26]);
+            s.lidar_range = xs[26];
+            s.applied = if seq % 2 == 0 { crate::messages::NONE_APPLIED } else { seq - 1 };
+            let text = serde_json::to_string(&state_json(&s)).unwrap();
+            let back = state_from_json(&serde_json::from_str(&text).unwrap()).unwrap();
+            proptest::prop_assert_eq!(bits(back.pose), bits(s.pose));
+            proptest::prop_assert_eq!(bits(back.wheel_speed), bits(s.wheel_speed));
+            proptest::prop_assert_eq!(bits(back.joint_q), bits(s.joint_q));
+            proptest::prop_assert_eq!(bits(back.imu), bits(s.imu));
+            proptest::prop_assert_eq!(bits(back.magnet_pull), bits(s.magnet_pull));
+            proptest::prop_assert_eq!(back.lidar_range.to_bits(), s.lidar_range.to_bits());
+            proptest::prop_assert_eq!((back.seq, back.stamp_ns, back.applied), (s.seq, s.stamp_ns, s.applied));
+            let mut c = ActuatorCommand::zeroed(seq, 7);
+            c.wheel_speed.copy_from_slice(&xs[30..36]);
+            c.joint_torque.copy_from_slice(&xs[36..41]);
+            c.joint_hold_q.copy_from_slice(&xs[41..46]);
+            c.lift_leg_target.copy_from_slice(&xs[46..49]);
+            c.joint_hold_mask = 0b10101;
+            c.sent = seq;
+            let text = serde_json::to_string(&command_json(&c)).unwrap();
+            let back = command_from_json(&serde_json::from_str(&text).unwrap()).unwrap();
+            proptest::prop_assert_eq!(back, c);
+        }
+    }
+
+    #[test]
+    fn another_layout_is_refused_by_name() {
+        let mut v = state_json(&RobotState::zeroed(1, 2));
+        v["pose"] = serde_json::json!([1.0, 2.0]);
+        assert_eq!(
+            state_from_json(&v).unwrap_err(),
+            "`state.pose` is not an array of 3 numbers (another message layout?)"
+        );
+        v.as_object_mut().unwrap().remove("seq");
+        assert_eq!(state_from_json(&v).unwrap_err(), "a `state` message without `seq`");
+        let mut nan = state_json(&RobotState::zeroed(1, 2));
+        nan["lidar_range"] = Value::Null;
+        assert!(state_from_json(&nan).unwrap().lidar_range.is_nan());
+    }
+}

@@ -92,7 +92,7 @@ pub(crate) fn ctrl_status(
     link.status.update(&safety, &clock, &timing);
 }
 
-type MeasuredQueries<'w, 's> = (
+pub(crate) type MeasuredQueries<'w, 's> = (
     Query<'w, 's, &'static mut PoseMeasurement>,
     Query<'w, 's, (&'static Wheel, &'static mut WheelSpeed)>,
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
@@ -162,31 +162,60 @@ pub(crate) fn apply_state(
     };
     timing.start();
     clock.tick = s.seq;
-    for mut p in &mut poses {
+    write_state(
+        &s,
+        (
+            &mut poses,
+            &mut wheels,
+            &mut legs,
+            &mut magnets,
+            &mut joints,
+            &mut lidars,
+            &mut imus,
+        ),
+    );
+}
+
+/// Writes state `s` into the measurement components (the controller's Sense, from the link
+/// or from a log).
+#[allow(clippy::type_complexity)]
+pub(crate) fn write_state(
+    s: &RobotState,
+    (poses, wheels, legs, magnets, joints, lidars, imus): (
+        &mut Query<&mut PoseMeasurement>,
+        &mut Query<(&Wheel, &mut WheelSpeed)>,
+        &mut Query<(&LiftLeg, &mut LiftLegExtension)>,
+        &mut Query<(&Magnet, &mut MagnetGap, Option<&mut MagnetPull>)>,
+        &mut Query<(&ArmJoint, &mut JointState)>,
+        &mut Query<&mut LidarRange>,
+        &mut Query<&mut ImuMeasurement>,
+    ),
+) {
+    for mut p in poses.iter_mut() {
         p.0 = s.pose.into();
     }
-    for (w, mut speed) in &mut wheels {
+    for (w, mut speed) in wheels.iter_mut() {
         speed.0 = s.wheel_speed[w.pair.wheel_slot(w.side)];
     }
-    for (l, mut ext) in &mut legs {
+    for (l, mut ext) in legs.iter_mut() {
         ext.0 = s.lift_leg_extension[l.pair.slot()];
     }
-    for (m, mut gap, pull) in &mut magnets {
+    for (m, mut gap, pull) in magnets.iter_mut() {
         gap.0 = s.magnet_gap[m.pair.wheel_slot(m.side)];
         if let Some(mut pull) = pull {
             pull.0 = s.magnet_pull[m.pair.wheel_slot(m.side)];
         }
     }
-    for mut range in &mut lidars {
+    for mut range in lidars.iter_mut() {
         range.0 = (s.lidar_valid == 1).then_some(s.lidar_range);
     }
     if s.imu_valid == 1 {
-        for mut imu in &mut imus {
+        for mut imu in imus.iter_mut() {
             imu.gyro.copy_from_slice(&s.imu[..3]);
             imu.accel.copy_from_slice(&s.imu[3..]);
         }
     }
-    for (j, mut state) in &mut joints {
+    for (j, mut state) in joints.iter_mut() {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
             *state = JointState {
                 q: s.joint_q[i],
@@ -196,7 +225,7 @@ pub(crate) fn apply_state(
     }
 }
 
-type SetPointQueries<'w, 's> = (
+pub(crate) type SetPointQueries<'w, 's> = (
     Query<'w, 's, (&'static Wheel, &'static WheelSpeedCommand)>,
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegTarget)>,
     Query<'w, 's, (&'static ArmJoint, &'static ArmJointCommand)>,
@@ -253,30 +282,8 @@ pub(crate) fn publish_command(
             tracing::debug!("telemetry not published: {e:?}");
         }
     }
-    let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(&clock));
+    let mut c = command_of((&wheels, &legs, &joints, &magnets), &clock);
     c.sent = link.sent;
-    for (w, cmd) in &wheels {
-        c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;
-    }
-    for (l, target) in &legs {
-        c.lift_leg_target[l.pair.slot()] = target.0;
-    }
-    for (m, cmd) in &magnets {
-        if !cmd.engaged {
-            c.magnets_released |= 1 << m.pair.wheel_slot(m.side);
-        }
-    }
-    for (j, cmd) in &joints {
-        if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
-            match *cmd {
-                ArmJointCommand::Torque(t) => c.joint_torque[i] = t,
-                ArmJointCommand::Hold(q) => {
-                    c.joint_hold_q[i] = q;
-                    c.joint_hold_mask |= 1 << i;
-                }
-            }
-        }
-    }
     if let Err(e) = link.command.send_copy(c) {
         safety.report(
             FaultCause::Link {
@@ -291,4 +298,41 @@ pub(crate) fn publish_command(
         }
     }
     timing.end(clock.dt);
+}
+
+/// This tick's set-points as command k (`sent` left 0 for the caller).
+#[allow(clippy::type_complexity)]
+pub(crate) fn command_of(
+    (wheels, legs, joints, magnets): (
+        &Query<(&Wheel, &WheelSpeedCommand)>,
+        &Query<(&LiftLeg, &LiftLegTarget)>,
+        &Query<(&ArmJoint, &ArmJointCommand)>,
+        &Query<(&Magnet, &MagnetCommand)>,
+    ),
+    clock: &ControlClock,
+) -> ActuatorCommand {
+    let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(clock));
+    for (w, cmd) in wheels.iter() {
+        c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;
+    }
+    for (l, target) in legs.iter() {
+        c.lift_leg_target[l.pair.slot()] = target.0;
+    }
+    for (m, cmd) in magnets.iter() {
+        if !cmd.engaged {
+            c.magnets_released |= 1 << m.pair.wheel_slot(m.side);
+        }
+    }
+    for (j, cmd) in joints.iter() {
+        if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
+            match *cmd {
+                ArmJointCommand::Torque(t) => c.joint_torque[i] = t,
+                ArmJointCommand::Hold(q) => {
+                    c.joint_hold_q[i] = q;
+                    c.joint_hold_mask |= 1 << i;
+                }
+            }
+        }
+    }
+    c
 }

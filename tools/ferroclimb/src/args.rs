@@ -185,6 +185,10 @@ pub(crate) enum Command {
     /// sample a full run on every core: sweep.csv, summary.json, the worst sample as a scene
     /// (worst.ron) and a scatter plot per value. Ctrl-C stops it, keeping what finished.
     Sweep(crate::cmd::sweep::Sweep),
+    /// Feed a log's states to a scene's controller (open loop) and compare its commands with
+    /// the logged ones: bit-identical with the scene that made the log; per channel the
+    /// difference a changed scene makes.
+    Replay(crate::cmd::replay::Replay),
     /// Search a controller's gains with CMA-ES for the fastest settling (|e| < 0.01) that
     /// chatters no more than the scene's own gains, on every core; writes tuned.ron, tune.csv,
     /// the outputs of both scenes and prints the claims of both. Ctrl-C stops it after the

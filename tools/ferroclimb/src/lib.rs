@@ -177,6 +177,7 @@ fn dispatch(command: Command) -> Result<(), String> {
         Command::Reset { prefix } => cmd::reset::run(&prefix),
         Command::Sweep(o) => cmd::sweep::sweep(o),
         Command::Tune(o) => cmd::tune::tune(o),
+        Command::Replay(o) => cmd::replay::replay(o),
         Command::Soak {
             scene,
             minutes,

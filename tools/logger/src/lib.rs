@@ -449,11 +449,12 @@ pub fn csv(path: &Path, topic: &str) -> Result<String, LogError> {
     csv_of(path, &bytes, topic)
 }
 
-/// [`csv`] of a log's bytes (`path` names it in errors).
-pub fn csv_of(path: &Path, bytes: &[u8], topic: &str) -> Result<String, LogError> {
+/// Every message of `topic` in a log's bytes, as JSON, in the log's order, and whether the log
+/// is truncated (its logger did not finish it).
+pub fn messages(path: &Path, bytes: &[u8], topic: &str) -> Result<(Vec<Value>, bool), LogError> {
     let mut rows: Vec<Value> = Vec::new();
     let mut parse_error = None;
-    messages_of(path, bytes, |m| {
+    let truncated = messages_of(path, bytes, |m| {
         if m.channel.topic == topic {
             match serde_json::from_slice::<Value>(&m.data) {
                 Ok(v) => rows.push(v),
@@ -464,6 +465,12 @@ pub fn csv_of(path: &Path, bytes: &[u8], topic: &str) -> Result<String, LogError
     if let Some(e) = parse_error {
         return Err(file_err(path, format!("a `{topic}` message is not JSON: {e}")));
     }
+    Ok((rows, truncated))
+}
+
+/// [`csv`] of a log's bytes (`path` names it in errors).
+pub fn csv_of(path: &Path, bytes: &[u8], topic: &str) -> Result<String, LogError> {
+    let (rows, _) = messages(path, bytes, topic)?;
     let Some(Value::Object(first)) = rows.first() else {
         return Err(file_err(path, format!("no messages on topic `{topic}`")));
     };

@@ -9,6 +9,7 @@ pub(crate) mod emulate;
 pub(crate) mod launch;
 pub(crate) mod log;
 pub(crate) mod progress;
+pub(crate) mod replay;
 pub(crate) mod reset;
 pub(crate) mod run;
 pub(crate) mod soak;

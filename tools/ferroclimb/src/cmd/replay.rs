@@ -1,0 +1,303 @@
+//! `ferroclimb replay LOG.mcap`: the logged states fed to a scene's controller, open loop, and
+//! its commands compared with the logged ones.
+//!
+//! The controller takes the states in the order the logged controller took them: the state
+//! of each logged command's tick (in lockstep every tick; on the wall clock the newest state
+//! when it looked, so tick skips and its clock come from the log). With the scene that made
+//! the log the commands are bit-identical; with a changed scene (other gains, another law,
+//! another CNN) the difference per command channel says what the change would have done on
+//! the same inputs.
+//!
+//! Not replayed yet: resets, operator commands and a peer's safe hold from the log (a log
+//! that has them is replayed with a note that the commands after them may differ).
+
+use std::path::{Path, PathBuf};
+
+use ferroclimb::{
+    bridge::ReplayFeed,
+    ipc::{
+        ActuatorCommand, RobotState,
+        json::{command_from_json, state_from_json},
+    },
+    scene::schema::ClockName,
+};
+
+/// The replay's options.
+#[derive(clap::Args)]
+pub(crate) struct Replay {
+    /// The log (`<run>.mcap`, as `launch` writes it).
+    pub(crate) log: PathBuf,
+    /// The scene whose controller to feed (default: the `scene.ron` beside the log, the scene
+    /// that made it).
+    #[arg(long)]
+    pub(crate) scene: Option<PathBuf>,
+    /// The run (controller) to feed (default: the log's file name, `new` for `new.mcap`).
+    #[arg(long)]
+    pub(crate) run: Option<String>,
+    /// Where to write the replayed commands and the comparison (default:
+    /// `<log's folder>/replay-<run>`).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+}
+
+/// One command channel's difference between the log and the replay.
+#[derive(Clone, Debug, serde::Serialize)]
+struct Channel {
+    name: String,
+    /// The first command (by its tick) where it differs, if any.
+    first_tick: Option<u64>,
+    max_abs: f64,
+    rms: f64,
+}
+
+fn channels(c: &ActuatorCommand) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    let mut put = |name: &str, xs: &[f64]| {
+        for (i, x) in xs.iter().enumerate() {
+            out.push((format!("{name}[{i}]"), *x));
+        }
+    };
+    put("wheel_speed", &c.wheel_speed);
+    put("lift_leg_target", &c.lift_leg_target);
+    put("joint_torque", &c.joint_torque);
+    put("joint_hold_q", &c.joint_hold_q);
+    out.push(("joint_hold_mask".into(), f64::from(c.joint_hold_mask)));
+    out.push(("magnets_released".into(), f64::from(c.magnets_released)));
+    out
+}
+
+/// The same, bit for bit, in every field a controller sets (the stamps and `sent` included).
+fn identical(a: &ActuatorCommand, b: &ActuatorCommand) -> bool {
+    let bits = |c: &ActuatorCommand| {
+        let mut v: Vec<u64> = channels(c).iter().map(|(_, x)| x.to_bits()).collect();
+        v.extend([c.seq, c.stamp_ns, c.sent]);
+        v
+    };
+    bits(a) == bits(b)
+}
+
+fn compare(logged: &[ActuatorCommand], replayed: &[ActuatorCommand]) -> Vec<Channel> {
+    let names: Vec<String> = logged
+        .first()
+        .map(|c| channels(c).into_iter().map(|(n, _)| n).collect())
+        .unwrap_or_default();
+    let mut out: Vec<Channel> = names
+        .into_iter()
+        .map(|name| Channel {
+            name,
+            first_tick: None,
+            max_abs: 0.0,
+            rms: 0.0,
+        })
+        .collect();
+    let n = logged.len().min(replayed.len());
+    for (a, b) in logged.iter().zip(replayed) {
+        for (ch, ((_, x), (_, y))) in out.iter_mut().zip(channels(a).into_iter().zip(channels(b))) {
+            if x.to_bits() != y.to_bits() {
+                ch.first_tick.get_or_insert(a.seq);
+            }
+            let d = if x.is_nan() && y.is_nan() { 0.0 } else { (x - y).abs() };
+            ch.max_abs = ch.max_abs.max(d);
+            ch.rms += d * d;
+        }
+    }
+    for ch in &mut out {
+        ch.rms = (ch.rms / n.max(1) as f64).sqrt();
+    }
+    out
+}
+
+fn commands_csv(logged: &[ActuatorCommand], replayed: &[ActuatorCommand]) -> String {
+    let names: Vec<String> = logged
+        .first()
+        .map(|c| channels(c).into_iter().map(|(n, _)| n).collect())
+        .unwrap_or_default();
+    let mut out = String::from("tick");
+    for n in &names {
+        out += &format!(",logged {n},replayed {n}");
+    }
+    out.push('\n');
+    for (a, b) in logged.iter().zip(replayed) {
+        out += &a.seq.to_string();
+        for ((_, x), (_, y)) in channels(a).into_iter().zip(channels(b)) {
+            out += &format!(",{x:?},{y:?}");
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// The states the logged controller took, in its order: the state of each logged command's
+/// tick. A command whose state is not in the log is refused by its tick.
+fn states_taken(log: &Path, states: &[RobotState], commands: &[ActuatorCommand]) -> Result<Vec<RobotState>, String> {
+    let by_tick: std::collections::HashMap<u64, &RobotState> = states.iter().map(|s| (s.seq, s)).collect();
+    commands
+        .iter()
+        .map(|c| {
+            by_tick.get(&c.seq).map(|s| **s).ok_or_else(|| {
+                format!(
+                    "{}: command {} answered the state of tick {}, which the log does not hold (the logger lost it?)",
+                    log.display(),
+                    c.sent,
+                    c.seq
+                )
+            })
+        })
+        .collect()
+}
+
+/// `ferroclimb replay`.
+pub(crate) fn replay(o: Replay) -> Result<(), String> {
+    let log = &o.log;
+    let bytes = std::fs::read(log).map_err(|e| format!("cannot read {}: {e}", log.display()))?;
+    let read = |topic: &str| ferroclimb_logger::messages(log, &bytes, topic).map_err(|e| e.to_string());
+    let (state_rows, truncated) = read("state")?;
+    if truncated {
+        return Err(format!(
+            "{}: the log is truncated (its logger did not finish it); a replay needs a whole log",
+            log.display()
+        ));
+    }
+    let (command_rows, _) = read("command")?;
+    let decode = |what: &str, e: String| format!("{}: {what}: {e}", log.display());
+    let states: Vec<RobotState> = state_rows
+        .iter()
+        .map(state_from_json)
+        .collect::<Result<_, _>>()
+        .map_err(|e| decode("state", e))?;
+    let logged: Vec<ActuatorCommand> = command_rows
+        .iter()
+        .map(command_from_json)
+        .collect::<Result<_, _>>()
+        .map_err(|e| decode("command", e))?;
+    if logged.is_empty() {
+        return Err(format!("{}: the log holds no command to compare with", log.display()));
+    }
+    let dir = log.parent().unwrap_or(Path::new("."));
+    let scene_path = o.scene.clone().unwrap_or_else(|| dir.join("scene.ron"));
+    let loaded = crate::registry()
+        .load(&scene_path)
+        .map_err(|e| format!("{e} (pass the scene that made the log with --scene)"))?;
+    let run = match &o.run {
+        Some(r) => r.clone(),
+        None => log
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .ok_or("--run: which run does the log hold?")?,
+    };
+    let plans = ferroclimb::plan(&loaded.scene);
+    let Some(plan) = plans.iter().find(|p| p.name == run) else {
+        return Err(format!(
+            "run `{run}` is not a run of scene `{}` (its runs: {}); --run names it",
+            loaded.scene.name,
+            plans.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ")
+        ));
+    };
+    let taken = states_taken(log, &states, &logged)?;
+    let mut notes = Vec::new();
+    for (topic, what) in [("reset", "resets"), ("operator", "operator commands")] {
+        let n = read(topic)?.0.len();
+        if n > 0 {
+            notes.push(format!(
+                "the log has {n} {what}, which a replay does not feed yet: commands after them may differ"
+            ));
+        }
+    }
+    let holds = read("status")?
+        .0
+        .iter()
+        .filter(|s| s["mode"] == 1 && s["process"] != "ctrl")
+        .count();
+    if holds > 0 {
+        notes.push(format!(
+            "a peer held the robot {holds} time(s), which a replay does not feed yet"
+        ));
+    }
+
+    let wall_clock = loaded.scene.clock() == ClockName::WallClock;
+    let started = std::time::Instant::now();
+    let mut sim = ferroclimb::Simulation::with_role(
+        &loaded.scene,
+        plan,
+        &ferroclimb::Role::Replay {
+            states: taken,
+            wall_clock,
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    while sim.world().resource::<ReplayFeed>().remaining() > 0 {
+        sim.step();
+        if sim.stopped() {
+            break;
+        }
+    }
+    let replayed = sim.world().resource::<ReplayFeed>().commands.clone();
+    let seconds = started.elapsed().as_secs_f64();
+    let run_time = logged.last().map_or(0.0, |c| c.stamp_ns as f64 * 1e-9) + loaded.scene.run.dt.get();
+    let finished = sim.finish();
+
+    let same = logged.len() == replayed.len() && logged.iter().zip(&replayed).all(|(a, b)| identical(a, b));
+    let diff = compare(&logged, &replayed);
+    let out = o.out.clone().unwrap_or_else(|| dir.join(format!("replay-{run}")));
+    std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let write = |name: &str, bytes: &[u8]| {
+        ferroclimb::report::csv::write_atomic(&out.join(name), bytes).map_err(|e| e.to_string())
+    };
+    write("commands.csv", commands_csv(&logged, &replayed).as_bytes())?;
+    let json = serde_json::json!({
+        "log": log.display().to_string(),
+        "scene": scene_path.display().to_string(),
+        "run": run,
+        "logged": logged.len(),
+        "replayed": replayed.len(),
+        "bit_identical": same,
+        "channels": diff,
+        "replayed_fault": finished.fault.as_ref().map(ToString::to_string),
+        "seconds": seconds,
+        "notes": notes,
+    });
+    write(
+        "replay.json",
+        serde_json::to_string_pretty(&json)
+            .map_err(|e| e.to_string())?
+            .as_bytes(),
+    )?;
+
+    println!(
+        "replay of {} through scene `{}`, run `{run}`: {} logged commands, {} replayed, in {seconds:.3} s ({:.0}× the logged run's {run_time:.2} s)",
+        log.display(),
+        loaded.scene.name,
+        logged.len(),
+        replayed.len(),
+        run_time / seconds.max(1e-9)
+    );
+    if same {
+        println!("bit-identical: every command equals the logged one, bit for bit");
+    } else {
+        println!("| channel | first tick that differs | max |Δ| | RMS Δ |\n|---|---|---|---|");
+        for ch in diff.iter().filter(|c| c.first_tick.is_some()) {
+            println!(
+                "| {} | {} | {:.4e} | {:.4e} |",
+                ch.name,
+                ch.first_tick.map_or("-".into(), |t| t.to_string()),
+                ch.max_abs,
+                ch.rms
+            );
+        }
+        if logged.len() != replayed.len() {
+            println!(
+                "the replay made {} commands, the log has {}",
+                replayed.len(),
+                logged.len()
+            );
+        }
+    }
+    if let Some(f) = &finished.fault {
+        println!("the replayed controller faulted: {f}");
+    }
+    for n in &notes {
+        println!("note: {n}");
+    }
+    println!("output in {}", out.display());
+    Ok(())
+}
