@@ -452,17 +452,23 @@ pub fn csv(path: &Path, topic: &str) -> Result<String, LogError> {
 /// Every message of `topic` in a log's bytes, as JSON, in the log's order, and whether the log
 /// is truncated (its logger did not finish it).
 pub fn messages(path: &Path, bytes: &[u8], topic: &str) -> Result<(Vec<Value>, bool), LogError> {
-    let mut rows: Vec<Value> = Vec::new();
+    let (mut by_topic, truncated) = messages_on(path, bytes, &[topic])?;
+    Ok((by_topic.pop().unwrap_or_default(), truncated))
+}
+
+/// [`messages`] of several topics in one pass over the log: one list per topic, in order.
+pub fn messages_on(path: &Path, bytes: &[u8], topics: &[&str]) -> Result<(Vec<Vec<Value>>, bool), LogError> {
+    let mut rows: Vec<Vec<Value>> = vec![Vec::new(); topics.len()];
     let mut parse_error = None;
     let truncated = messages_of(path, bytes, |m| {
-        if m.channel.topic == topic {
+        if let Some(i) = topics.iter().position(|t| *t == m.channel.topic) {
             match serde_json::from_slice::<Value>(&m.data) {
-                Ok(v) => rows.push(v),
-                Err(e) => parse_error = Some(e.to_string()),
+                Ok(v) => rows[i].push(v),
+                Err(e) => parse_error = Some((topics[i], e.to_string())),
             }
         }
     })?;
-    if let Some(e) = parse_error {
+    if let Some((topic, e)) = parse_error {
         return Err(file_err(path, format!("a `{topic}` message is not JSON: {e}")));
     }
     Ok((rows, truncated))

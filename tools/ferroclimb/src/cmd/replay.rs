@@ -11,7 +11,10 @@
 //! Not replayed yet: resets, operator commands and a peer's safe hold from the log (a log
 //! that has them is replayed with a note that the commands after them may differ).
 
-use std::path::{Path, PathBuf};
+use std::{
+    fmt::Write,
+    path::{Path, PathBuf},
+};
 
 use ferroclimb::{
     bridge::ReplayFeed,
@@ -50,26 +53,43 @@ struct Channel {
     rms: f64,
 }
 
-fn channels(c: &ActuatorCommand) -> Vec<(String, f64)> {
-    let mut out = Vec::new();
-    let mut put = |name: &str, xs: &[f64]| {
-        for (i, x) in xs.iter().enumerate() {
-            out.push((format!("{name}[{i}]"), *x));
-        }
-    };
-    put("wheel_speed", &c.wheel_speed);
-    put("lift_leg_target", &c.lift_leg_target);
-    put("joint_torque", &c.joint_torque);
-    put("joint_hold_q", &c.joint_hold_q);
-    out.push(("joint_hold_mask".into(), f64::from(c.joint_hold_mask)));
-    out.push(("magnets_released".into(), f64::from(c.magnets_released)));
+/// Command channels: 6 wheel speeds, 3 leg targets, 5 torques, 5 hold positions, 2 masks.
+const CHANNELS: usize = 21;
+
+/// The channels' names, in [`channels`]' order.
+fn channel_names() -> Vec<String> {
+    let mut out = Vec::with_capacity(CHANNELS);
+    for (name, n) in [
+        ("wheel_speed", 6),
+        ("lift_leg_target", 3),
+        ("joint_torque", 5),
+        ("joint_hold_q", 5),
+    ] {
+        out.extend((0..n).map(|i| format!("{name}[{i}]")));
+    }
+    out.push("joint_hold_mask".into());
+    out.push("magnets_released".into());
+    out
+}
+
+/// A command's channels (the masks as numbers).
+fn channels(c: &ActuatorCommand) -> [f64; CHANNELS] {
+    let mut out = [0.0; CHANNELS];
+    let parts: [&[f64]; 4] = [&c.wheel_speed, &c.lift_leg_target, &c.joint_torque, &c.joint_hold_q];
+    let mut i = 0;
+    for part in parts {
+        out[i..i + part.len()].copy_from_slice(part);
+        i += part.len();
+    }
+    out[i] = f64::from(c.joint_hold_mask);
+    out[i + 1] = f64::from(c.magnets_released);
     out
 }
 
 /// The same, bit for bit, in every field a controller sets (the stamps and `sent` included).
 fn identical(a: &ActuatorCommand, b: &ActuatorCommand) -> bool {
     let bits = |c: &ActuatorCommand| {
-        let mut v: Vec<u64> = channels(c).iter().map(|(_, x)| x.to_bits()).collect();
+        let mut v: Vec<u64> = channels(c).iter().map(|x| x.to_bits()).collect();
         v.extend([c.seq, c.stamp_ns, c.sent]);
         v
     };
@@ -77,11 +97,7 @@ fn identical(a: &ActuatorCommand, b: &ActuatorCommand) -> bool {
 }
 
 fn compare(logged: &[ActuatorCommand], replayed: &[ActuatorCommand]) -> Vec<Channel> {
-    let names: Vec<String> = logged
-        .first()
-        .map(|c| channels(c).into_iter().map(|(n, _)| n).collect())
-        .unwrap_or_default();
-    let mut out: Vec<Channel> = names
+    let mut out: Vec<Channel> = channel_names()
         .into_iter()
         .map(|name| Channel {
             name,
@@ -92,7 +108,7 @@ fn compare(logged: &[ActuatorCommand], replayed: &[ActuatorCommand]) -> Vec<Chan
         .collect();
     let n = logged.len().min(replayed.len());
     for (a, b) in logged.iter().zip(replayed) {
-        for (ch, ((_, x), (_, y))) in out.iter_mut().zip(channels(a).into_iter().zip(channels(b))) {
+        for (ch, (x, y)) in out.iter_mut().zip(channels(a).into_iter().zip(channels(b))) {
             if x.to_bits() != y.to_bits() {
                 ch.first_tick.get_or_insert(a.seq);
             }
@@ -108,10 +124,7 @@ fn compare(logged: &[ActuatorCommand], replayed: &[ActuatorCommand]) -> Vec<Chan
 }
 
 fn commands_csv(logged: &[ActuatorCommand], replayed: &[ActuatorCommand]) -> String {
-    let names: Vec<String> = logged
-        .first()
-        .map(|c| channels(c).into_iter().map(|(n, _)| n).collect())
-        .unwrap_or_default();
+    let names = channel_names();
     let mut out = String::from("tick");
     for n in &names {
         out += &format!(",logged {n},replayed {n}");
@@ -119,7 +132,7 @@ fn commands_csv(logged: &[ActuatorCommand], replayed: &[ActuatorCommand]) -> Str
     out.push('\n');
     for (a, b) in logged.iter().zip(replayed) {
         out += &a.seq.to_string();
-        for ((_, x), (_, y)) in channels(a).into_iter().zip(channels(b)) {
+        for (x, y) in channels(a).into_iter().zip(channels(b)) {
             out += &format!(",{x:?},{y:?}");
         }
         out.push('\n');
@@ -150,15 +163,21 @@ fn states_taken(log: &Path, states: &[RobotState], commands: &[ActuatorCommand])
 pub(crate) fn replay(o: Replay) -> Result<(), String> {
     let log = &o.log;
     let bytes = std::fs::read(log).map_err(|e| format!("cannot read {}: {e}", log.display()))?;
-    let read = |topic: &str| ferroclimb_logger::messages(log, &bytes, topic).map_err(|e| e.to_string());
-    let (state_rows, truncated) = read("state")?;
+    // One pass over the log for every topic the replay reads.
+    let (mut topics, truncated) =
+        ferroclimb_logger::messages_on(log, &bytes, &["state", "command", "reset", "operator", "status"])
+            .map_err(|e| e.to_string())?;
+    let status_rows = topics.pop().unwrap_or_default();
+    let operator_rows = topics.pop().unwrap_or_default();
+    let reset_rows = topics.pop().unwrap_or_default();
+    let command_rows = topics.pop().unwrap_or_default();
+    let state_rows = topics.pop().unwrap_or_default();
     if truncated {
         return Err(format!(
             "{}: the log is truncated (its logger did not finish it); a replay needs a whole log",
             log.display()
         ));
     }
-    let (command_rows, _) = read("command")?;
     let decode = |what: &str, e: String| format!("{}: {what}: {e}", log.display());
     let states: Vec<RobotState> = state_rows
         .iter()
@@ -195,16 +214,14 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
     };
     let taken = states_taken(log, &states, &logged)?;
     let mut notes = Vec::new();
-    for (topic, what) in [("reset", "resets"), ("operator", "operator commands")] {
-        let n = read(topic)?.0.len();
+    for (n, what) in [(reset_rows.len(), "resets"), (operator_rows.len(), "operator commands")] {
         if n > 0 {
             notes.push(format!(
                 "the log has {n} {what}, which a replay does not feed yet: commands after them may differ"
             ));
         }
     }
-    let holds = read("status")?
-        .0
+    let holds = status_rows
         .iter()
         .filter(|s| s["mode"] == 1 && s["process"] != "ctrl")
         .count();
@@ -263,7 +280,9 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
             .as_bytes(),
     )?;
 
-    println!(
+    let mut said = String::new();
+    let _ = writeln!(
+        said,
         "replay of {} through scene `{}`, run `{run}`: {} logged commands, {} replayed, in {seconds:.3} s ({:.0}× the logged run's {run_time:.2} s)",
         log.display(),
         loaded.scene.name,
@@ -272,11 +291,15 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
         run_time / seconds.max(1e-9)
     );
     if same {
-        println!("bit-identical: every command equals the logged one, bit for bit");
+        let _ = writeln!(said, "bit-identical: every command equals the logged one, bit for bit");
     } else {
-        println!("| channel | first tick that differs | max |Δ| | RMS Δ |\n|---|---|---|---|");
+        let _ = writeln!(
+            said,
+            "| channel | first tick that differs | max |Δ| | RMS Δ |\n|---|---|---|---|"
+        );
         for ch in diff.iter().filter(|c| c.first_tick.is_some()) {
-            println!(
+            let _ = writeln!(
+                said,
                 "| {} | {} | {:.4e} | {:.4e} |",
                 ch.name,
                 ch.first_tick.map_or("-".into(), |t| t.to_string()),
@@ -285,7 +308,8 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
             );
         }
         if logged.len() != replayed.len() {
-            println!(
+            let _ = writeln!(
+                said,
                 "the replay made {} commands, the log has {}",
                 replayed.len(),
                 logged.len()
@@ -293,11 +317,11 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
         }
     }
     if let Some(f) = &finished.fault {
-        println!("the replayed controller faulted: {f}");
+        let _ = writeln!(said, "the replayed controller faulted: {f}");
     }
     for n in &notes {
-        println!("note: {n}");
+        let _ = writeln!(said, "note: {n}");
     }
-    println!("output in {}", out.display());
-    Ok(())
+    let _ = writeln!(said, "output in {}", out.display());
+    crate::print_out(&said)
 }
