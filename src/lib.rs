@@ -26,7 +26,7 @@ pub use ferroclimb_register_map as register_map;
 pub use ferroclimb_report as report;
 pub use ferroclimb_report::{FinishedRun, RunFault, RunKind};
 pub use ferroclimb_scene as scene;
-pub use plan::{RunError, RunPlan, plan};
+pub use plan::{RunError, RunPlan, plan, ticks};
 pub use registry::{BackendContext, BackendPlugin, ControllerPlugin, PLUGIN_API, Registry, SensorPlugin, load};
 pub use sim::{Role, Simulation, run_scene};
 

@@ -206,10 +206,19 @@ impl Simulation {
     /// [`Simulation::run`] without finishing: the world stays open for inspection (a
     /// deployment's process reads its link's timing) before [`Simulation::finish`].
     pub fn run_to_end(&mut self) {
+        self.run_to_end_with(u64::MAX, |_, _| {});
+    }
+
+    /// [`Simulation::run_to_end`], calling `each(tick, ticks)` every `every` ticks (a
+    /// command's progress).
+    pub fn run_to_end_with(&mut self, every: u64, mut each: impl FnMut(u64, u64)) {
         loop {
-            let world = self.app.world();
-            if world.resource::<ControlClock>().tick >= self.ticks {
+            let tick = self.app.world().resource::<ControlClock>().tick;
+            if tick >= self.ticks {
                 break;
+            }
+            if tick > 0 && tick.is_multiple_of(every) {
+                each(tick, self.ticks);
             }
             self.step();
             if self.stopped() {

@@ -3,7 +3,8 @@
 //! sample, and a scatter plot per varied value.
 //!
 //! A run *succeeds* when it ends without a latched fault and every tracking error it is
-//! judged on settles to 0.01 before its end (platform: x_e, y_e, θ_e; arm: the joint error).
+//! judged on settles to 0.01 before its end (platform: x_e, y_e, θ_e; arm: the joint error);
+//! a run on a path that ends (§4.2) when it ends within 10 mm of the path's end.
 //! The worst sample is the first that failed, else the one whose slowest error settled last.
 
 use std::{collections::BTreeMap, path::Path};
@@ -16,6 +17,9 @@ use crate::{ControllerMetrics, ReportError, metrics::Settling};
 /// The metrics a sweep keeps of one run, by column name (`None`: never settled, or not
 /// defined for the run).
 pub type RowMetrics = Vec<(&'static str, Option<f64>)>;
+
+/// How close to its end a path must end, m (the 10 mm of §4.2's evaluation).
+pub const PATH_END_TOLERANCE: f64 = 0.01;
 
 /// Columns that are settling times: success needs all of them, the worst case is their max.
 pub const SETTLING: [&str; 4] = ["settle_x_e", "settle_y_e", "settle_theta_e", "settle_e"];
@@ -89,20 +93,29 @@ pub struct SampleRow {
 }
 
 impl SampleRow {
-    /// No fault, and every settling time it has is finite.
+    /// No fault, and every settling time it has is finite; for a path that ends (§4.2's
+    /// presets), no fault and its end reached within 10 mm.
     pub fn succeeded(&self) -> bool {
-        self.fault.is_none()
-            && self
-                .metrics
-                .iter()
-                .filter(|(k, _)| SETTLING.contains(k))
-                .all(|(_, v)| v.is_some())
+        if self.fault.is_some() {
+            return false;
+        }
+        if let Some(end) = self.get("path_end_error_m") {
+            return end <= PATH_END_TOLERANCE;
+        }
+        self.metrics
+            .iter()
+            .filter(|(k, _)| SETTLING.contains(k))
+            .all(|(_, v)| v.is_some())
     }
 
-    /// Its slowest settling time; infinite for a failure.
+    /// Its slowest settling time (for a path that ends, its distance from the end); infinite
+    /// for a failure.
     pub fn score(&self) -> f64 {
         if !self.succeeded() {
             return f64::INFINITY;
+        }
+        if let Some(end) = self.get("path_end_error_m") {
+            return end;
         }
         self.metrics
             .iter()
@@ -273,11 +286,17 @@ impl Summary {
     }
 }
 
-/// A scatter of each run's slowest settling time against one varied value: successes in
-/// blue, failures in red at the top.
+/// A scatter of each run's slowest settling time (a path's: its distance from the end)
+/// against one varied value: successes in blue, failures in red at the top.
 pub fn scatter(path: &Path, name: &str, index: usize, rows: &[SampleRow]) -> Result<(), ReportError> {
     crate::plot::register_font();
     let err = |e: &dyn std::fmt::Display| crate::plot::plot_err(path, e);
+    let paths = rows.iter().any(|r| r.get("path_end_error_m").is_some());
+    let (what, unit) = if paths {
+        ("distance from the path's end", "m")
+    } else {
+        ("slowest settling (|e| < 0.01)", "s")
+    };
     let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let xs: Vec<f64> = rows.iter().map(|r| r.values[index]).collect();
@@ -292,10 +311,7 @@ pub fn scatter(path: &Path, name: &str, index: usize, rows: &[SampleRow]) -> Res
     let top = (ok_hi * 1.15).max(1e-3);
     let pad = ((x_hi - x_lo) * 0.05).max(1e-9);
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("slowest settling (|e| < 0.01) against {name}"),
-            ("sans-serif", 18),
-        )
+        .caption(format!("{what} against {name}"), ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(60)
@@ -304,7 +320,7 @@ pub fn scatter(path: &Path, name: &str, index: usize, rows: &[SampleRow]) -> Res
     chart
         .configure_mesh()
         .x_desc(name)
-        .y_desc("s")
+        .y_desc(unit)
         .draw()
         .map_err(|e| err(&e))?;
     let blue = RGBColor(31, 119, 180);
@@ -380,6 +396,17 @@ mod tests {
         let s = Summary::of(&failing, 5);
         assert_eq!(s.worst, Some((3, "new".into(), None)));
         assert_eq!(s.success_rate, 0.6);
+    }
+
+    #[test]
+    fn a_path_succeeds_when_it_ends_within_10_mm() {
+        let mut r = row(0, [None, None, None], None);
+        r.metrics.push(("path_end_error_m", Some(0.008)));
+        assert!(r.succeeded());
+        assert_eq!(r.score(), 0.008);
+        r.metrics.pop();
+        r.metrics.push(("path_end_error_m", Some(0.357)));
+        assert!(!r.succeeded());
     }
 
     #[test]

@@ -41,12 +41,37 @@ pub(crate) fn execute(path: &std::path::Path, out: Option<PathBuf>) -> Result<Ex
     let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let dir = output_dir(&loaded, out);
     tracing::info!(scene = %loaded.scene.name, out = %dir.display(), "running");
-    let runs = ferroclimb::run_scene(&loaded.scene).map_err(|e| e.to_string())?;
+    let runs = run_with_progress(&loaded.scene)?;
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     for r in &runs {
         save_weights(&dir, r)?;
     }
     write(loaded, dir, runs)
+}
+
+/// Every planned run of the scene, one after another, with a progress line on stderr when
+/// they are long (100 000 ticks or more in all).
+fn run_with_progress(scene: &ferroclimb::scene::Scene) -> Result<Vec<FinishedRun>, String> {
+    let plans = ferroclimb::plan(scene);
+    let per_run = ferroclimb::ticks(scene);
+    let total = per_run * plans.len() as u64;
+    let mut progress = (total >= 100_000).then(|| super::progress::Progress::new("run", "ticks", total as usize));
+    let mut runs = Vec::with_capacity(plans.len());
+    for (k, p) in plans.iter().enumerate() {
+        let mut sim = ferroclimb::Simulation::planned(scene, p).map_err(|e| e.to_string())?;
+        let before = k as u64 * per_run;
+        sim.run_to_end_with(1000, |tick, _| {
+            if let Some(p) = progress.as_mut() {
+                p.update((before + tick) as usize);
+            }
+        });
+        runs.push(sim.finish());
+    }
+    if let Some(p) = progress.as_mut() {
+        p.update(total as usize);
+        p.finish();
+    }
+    Ok(runs)
 }
 
 /// Learned CNN weights, so a later scene can start from them (`init: File(...)`).
