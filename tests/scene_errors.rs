@@ -578,3 +578,40 @@ fn a_restart_policy_is_for_a_wall_clock_controller_only() {
         "{err}"
     );
 }
+
+#[test]
+fn a_welds_references_outside_a_weld_are_refused_where_they_are() {
+    let (err, text) = scene_error_of(
+        "paper_platform.ron",
+        "seam-outside",
+        "reference: Consistent(start: Pose(x: 1.0, y: 0.0, theta: 0.0), v_d: 1.5, omega_d: 1.0, d: 0.025),",
+        "reference: Seam,",
+    );
+    let (l, c) = position_of(&text, "reference: Seam");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: controller `new`: reference Seam is a weld's path; expected it inside Weld(platform: ...)"
+        )
+    );
+    let dir = scene_dir("torch-outside");
+    let weights = common::root().join("scenes/weights/cnn_init_seed0.ron");
+    let text = std::fs::read_to_string(common::root().join("scenes/paper_arm.ron"))
+        .unwrap()
+        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string())
+        .replacen(
+            "            name: \"cnn\",\n",
+            "            name: \"cnn\",\n            reference: Torch,\n",
+            1,
+        );
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, &text).unwrap();
+    let err = ferroclimb::load(&path).unwrap_err().to_string();
+    let (l, c) = position_of(&text, "reference: Torch");
+    assert!(
+        err.ends_with(&format!(
+            ":{l}:{c}: controller `cnn`: reference Torch is a weld's; expected it inside Weld(arm: ...)"
+        )),
+        "{err}"
+    );
+}
