@@ -52,7 +52,13 @@ pub fn high_frequency_rms(u: &[f64], dt: f64, cutoff_hz: f64) -> f64 {
     }
     let mean = u.iter().sum::<f64>() / n as f64;
     let mut buf: Vec<Complex<f64>> = u.iter().map(|&x| Complex::new(x - mean, 0.0)).collect();
-    FftPlanner::new().plan_fft_forward(n).process(&mut buf);
+    // One planner per thread, so a sweep's thousands of runs plan each length once (planning
+    // was most of a run's metrics); the plan for a length is the same either way.
+    thread_local! {
+        static PLANNER: std::cell::RefCell<FftPlanner<f64>> = std::cell::RefCell::new(FftPlanner::new());
+    }
+    let fft = PLANNER.with(|p| p.borrow_mut().plan_fft_forward(n));
+    fft.process(&mut buf);
     let df = 1.0 / (n as f64 * dt);
     let power: f64 = buf
         .iter()
