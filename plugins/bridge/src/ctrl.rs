@@ -107,7 +107,7 @@ pub(crate) type MeasuredQueries<'w, 's> = (
 /// that state's tick.
 pub(crate) fn apply_state(
     link: NonSend<CtrlLink>,
-    (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
+    mut measured: MeasuredQueries,
     mut clock: ResMut<ControlClock>,
     safety: Res<Safety>,
     (operator, mut path, mut timing): (
@@ -162,35 +162,13 @@ pub(crate) fn apply_state(
     };
     timing.start();
     clock.tick = s.seq;
-    write_state(
-        &s,
-        (
-            &mut poses,
-            &mut wheels,
-            &mut legs,
-            &mut magnets,
-            &mut joints,
-            &mut lidars,
-            &mut imus,
-        ),
-    );
+    write_state(&s, &mut measured);
 }
 
 /// Writes state `s` into the measurement components (the controller's Sense, from the link
 /// or from a log).
-#[allow(clippy::type_complexity)]
-pub(crate) fn write_state(
-    s: &RobotState,
-    (poses, wheels, legs, magnets, joints, lidars, imus): (
-        &mut Query<&mut PoseMeasurement>,
-        &mut Query<(&Wheel, &mut WheelSpeed)>,
-        &mut Query<(&LiftLeg, &mut LiftLegExtension)>,
-        &mut Query<(&Magnet, &mut MagnetGap, Option<&mut MagnetPull>)>,
-        &mut Query<(&ArmJoint, &mut JointState)>,
-        &mut Query<&mut LidarRange>,
-        &mut Query<&mut ImuMeasurement>,
-    ),
-) {
+pub(crate) fn write_state(s: &RobotState, measured: &mut MeasuredQueries) {
+    let (poses, wheels, legs, magnets, joints, lidars, imus) = measured;
     for mut p in poses.iter_mut() {
         p.0 = s.pose.into();
     }
@@ -242,7 +220,7 @@ type TelemetryInputs<'w, 's> = (
 /// the platform controller's telemetry.
 pub(crate) fn publish_command(
     mut link: NonSendMut<CtrlLink>,
-    (wheels, legs, joints, magnets): SetPointQueries,
+    set_points: SetPointQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     (platform, crossing, path): TelemetryInputs,
@@ -282,7 +260,7 @@ pub(crate) fn publish_command(
             tracing::debug!("telemetry not published: {e:?}");
         }
     }
-    let mut c = command_of((&wheels, &legs, &joints, &magnets), &clock);
+    let mut c = command_of(&set_points, &clock);
     c.sent = link.sent;
     if let Err(e) = link.command.send_copy(c) {
         safety.report(
@@ -301,16 +279,8 @@ pub(crate) fn publish_command(
 }
 
 /// This tick's set-points as command k (`sent` left 0 for the caller).
-#[allow(clippy::type_complexity)]
-pub(crate) fn command_of(
-    (wheels, legs, joints, magnets): (
-        &Query<(&Wheel, &WheelSpeedCommand)>,
-        &Query<(&LiftLeg, &LiftLegTarget)>,
-        &Query<(&ArmJoint, &ArmJointCommand)>,
-        &Query<(&Magnet, &MagnetCommand)>,
-    ),
-    clock: &ControlClock,
-) -> ActuatorCommand {
+pub(crate) fn command_of(set_points: &SetPointQueries, clock: &ControlClock) -> ActuatorCommand {
+    let (wheels, legs, joints, magnets) = set_points;
     let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(clock));
     for (w, cmd) in wheels.iter() {
         c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;

@@ -50,38 +50,19 @@ impl ferroclimb_core::ecs::Plugin for ReplayBridgePlugin {
 }
 
 /// Sense: the next state, and the controller's clock at its tick.
-fn take_state(
-    mut feed: ResMut<ReplayFeed>,
-    (mut poses, mut wheels, mut legs, mut magnets, mut joints, mut lidars, mut imus): MeasuredQueries,
-    mut clock: ResMut<ControlClock>,
-) {
+fn take_state(mut feed: ResMut<ReplayFeed>, mut measured: MeasuredQueries, mut clock: ResMut<ControlClock>) {
     let Some(s) = feed.states.get(feed.next).copied() else {
         return;
     };
     feed.next += 1;
     clock.tick = s.seq;
-    write_state(
-        &s,
-        (
-            &mut poses,
-            &mut wheels,
-            &mut legs,
-            &mut magnets,
-            &mut joints,
-            &mut lidars,
-            &mut imus,
-        ),
-    );
+    write_state(&s, &mut measured);
 }
 
 /// World: this tick's set-points, after the safe-state guard, as the command the link would
 /// have sent.
-fn keep_command(
-    mut feed: ResMut<ReplayFeed>,
-    (wheels, legs, joints, magnets): SetPointQueries,
-    clock: Res<ControlClock>,
-) {
-    let mut c = command_of((&wheels, &legs, &joints, &magnets), &clock);
+fn keep_command(mut feed: ResMut<ReplayFeed>, set_points: SetPointQueries, clock: Res<ControlClock>) {
+    let mut c = command_of(&set_points, &clock);
     c.sent = feed.commands.len() as u64;
     feed.commands.push(c);
 }
