@@ -130,10 +130,17 @@ fn dim(item: &str, base: &str) -> Result<Dim, String> {
             }
             (found, *factor || times)
         }
+        // `a&b`: one value set at several paths (the front and rear pairs' pull, say).
         None => {
-            let p = ScenePath::parse(name).map_err(bad)?;
-            scene::path::numbers(base, &p).map_err(bad)?;
-            (vec![p], times)
+            let paths: Vec<ScenePath> = name
+                .split('&')
+                .map(|p| {
+                    let p = ScenePath::parse(p.trim()).map_err(bad)?;
+                    scene::path::numbers(base, &p).map_err(bad)?;
+                    Ok(p)
+                })
+                .collect::<Result<_, String>>()?;
+            (paths, times)
         }
     };
     Ok(Dim {
@@ -184,7 +191,11 @@ pub(crate) fn values(dims: &[Dim], i: usize, seed: u64, grid: Option<usize>) -> 
                 let level = rest % n;
                 rest /= n;
                 out[k] = match &d.domain {
-                    Domain::Range(lo, hi) if n > 1 => lo + (hi - lo) * level as f64 / (n - 1) as f64,
+                    Domain::Range(lo, hi) if n > 1 => {
+                        // Weighted ends, so the middle of 0.2..1.0 is 0.6, not 0.6000000000000001.
+                        let f = level as f64 / (n - 1) as f64;
+                        lo * (1.0 - f) + hi * f
+                    }
                     Domain::Range(lo, _) => *lo,
                     Domain::Choice(v) => v[level],
                 };
@@ -256,11 +267,15 @@ pub(crate) fn run_text(
             Ok(sim) => {
                 let r = sim.run();
                 let m = report::metrics_of(&r, dt, d_true);
-                row(
-                    &p.name,
-                    r.fault.as_ref().map(ToString::to_string),
-                    report::sweep::row_metrics(&m),
-                )
+                let mut metrics = report::sweep::row_metrics(&m);
+                // A physics run's hold on the wall: its lowest adhesion margin and its slip.
+                if !r.crossing.is_empty() {
+                    let g = scene::spawn::surface_gravity(s);
+                    let c = report::crossing::CrossingMetrics::compute(&r.crossing, [g.x, g.y, g.z]);
+                    metrics.push(("min_adhesion_margin", c.min_adhesion_margin));
+                    metrics.push(("max_slip_down_m", Some(c.max_slip_down_m)));
+                }
+                row(&p.name, r.fault.as_ref().map(ToString::to_string), metrics)
             }
             Err(e) => row(&p.name, Some(format!("cannot build the run: {e}")), Vec::new()),
         })
@@ -287,7 +302,8 @@ pub(crate) struct Sweep {
     /// path in the expanded scene (`ferroclimb scene expand`: `world.friction`,
     /// `controllers[new].law_v.k1`, `robot.wheel_pairs[*].magnet.pull.f0`) or one of `d`
     /// (the true centroid offset), `masses` (a factor on the body's, payload's and arm
-    /// links' masses), `friction`, `pose_noise`. Units: mm, deg, %.
+    /// links' masses), `friction`, `pose_noise`; `PATH&PATH` sets one value at both. Units: mm,
+    /// deg, %.
     #[arg(long, required = true)]
     pub(crate) vary: Vec<String>,
     /// Samples (with --grid: levels per range).
@@ -484,6 +500,9 @@ mod tests {
         let d = dim("pose_noise=0..2mm", BASE).unwrap();
         assert_eq!(d.domain, Domain::Range(0.0, 0.002));
         assert_eq!(d.paths[0].as_str(), "robot.sensors[Pose].noise_std");
+        let tied = dim("robot.body.mass&robot.body.payload*=0.5..2", BASE).unwrap();
+        assert_eq!(tied.paths.len(), 2);
+        assert!(tied.factor);
         let m = dim("masses=0.5..1.5", BASE).unwrap();
         // No arm in this scene: the body's masses only, as a factor.
         assert!(m.factor);
