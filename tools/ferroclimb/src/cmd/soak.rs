@@ -150,10 +150,13 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     let mut last: BTreeMap<String, u64> = BTreeMap::new();
     let started = Instant::now();
     let mut child = Some(child);
+    let total = (minutes * 60.0).ceil() as usize;
+    let mut progress = super::progress::Progress::new("soak", "s", total);
     while let Some(c) = child.as_mut() {
         if matches!(c.try_wait(), Ok(Some(_))) {
             break;
         }
+        progress.update((started.elapsed().as_secs() as usize).min(total));
         if started.elapsed() > Duration::from_secs_f64(minutes * 60.0 + 120.0) {
             break;
         }
@@ -167,6 +170,7 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         }
         std::thread::sleep(Duration::from_secs(1));
     }
+    progress.finish();
     let (code, said) = finish(child.take().ok_or("no launch")?, Duration::from_secs(60));
     let _ = std::fs::remove_file(&file);
     let run = plan(&loaded.scene).first().map(|p| p.name.clone()).unwrap_or_default();
@@ -245,7 +249,9 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
     let mut rng = ferroclimb::model::noise::NoiseSource::new(seed, 11);
     let watch = node::open_node(&format!("ferroclimb-chaos-{}", std::process::id())).map_err(|e| e.to_string())?;
     let mut kills_seen = Vec::new();
+    let mut progress = super::progress::Progress::new("chaos", "kills", kills as usize);
     for i in 0..kills {
+        progress.update(i as usize);
         let spec = &processes[(rng.next_u64() % processes.len() as u64) as usize];
         let at = Duration::from_secs_f64(rng.uniform(0.8, 2.4));
         let prefix = format!("chaos/{}/{i}", std::process::id());
@@ -357,6 +363,8 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
             exit,
         });
     }
+    progress.update(kills as usize);
+    progress.finish();
     drop(watch);
     let _ = std::fs::remove_file(&file);
     let mut table = format!(
