@@ -144,6 +144,17 @@ fn bad_sweeps_are_refused_with_what_is_wrong() {
         out.to_str().unwrap(),
     ]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("--run `smc`: the scene's runs are new, traditional"));
+    let o = ferroclimb(&[
+        "sweep",
+        "scenes/paper_platform.ron",
+        "--vary",
+        "d=0..0.05",
+        "--samples",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--samples: at least 1"));
 }
 
 #[test]

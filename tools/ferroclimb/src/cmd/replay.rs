@@ -325,3 +325,47 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
     let _ = writeln!(said, "output in {}", out.display());
     crate::print_out(&said)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_command_whose_state_the_log_lost_is_refused_by_its_tick() {
+        let states = [RobotState::zeroed(0, 0), RobotState::zeroed(1, 1_000_000)];
+        let mut commands = [ActuatorCommand::zeroed(0, 0), ActuatorCommand::zeroed(2, 2_000_000)];
+        commands[1].sent = 1;
+        let e = states_taken(Path::new("new.mcap"), &states, &commands).unwrap_err();
+        assert_eq!(
+            e,
+            "new.mcap: command 1 answered the state of tick 2, which the log does not hold (the logger lost it?)"
+        );
+        // A controller that skipped tick 1 took states 0 and 2, in that order.
+        let states = [
+            RobotState::zeroed(0, 0),
+            RobotState::zeroed(1, 1),
+            RobotState::zeroed(2, 2),
+        ];
+        let taken = states_taken(Path::new("new.mcap"), &states, &commands).unwrap();
+        assert_eq!(taken.iter().map(|s| s.seq).collect::<Vec<_>>(), [0, 2]);
+    }
+
+    #[test]
+    fn the_comparison_names_the_first_tick_and_the_size_of_a_difference() {
+        let a: Vec<ActuatorCommand> = (0..4).map(|k| ActuatorCommand::zeroed(k, k)).collect();
+        let mut b = a.clone();
+        b[2].wheel_speed[3] = 0.5;
+        assert!(a.iter().zip(&a).all(|(x, y)| identical(x, y)));
+        assert!(!identical(&a[2], &b[2]));
+        let diff = compare(&a, &b);
+        let w3 = diff.iter().find(|c| c.name == "wheel_speed[3]").unwrap();
+        assert_eq!((w3.first_tick, w3.max_abs), (Some(2), 0.5));
+        assert!((w3.rms - 0.25).abs() < 1e-15);
+        assert!(
+            diff.iter()
+                .filter(|c| c.name != "wheel_speed[3]")
+                .all(|c| c.first_tick.is_none())
+        );
+        assert_eq!(channel_names().len(), CHANNELS);
+    }
+}
