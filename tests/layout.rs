@@ -42,6 +42,7 @@ const LAYERS: &[&[&str]] = &[
         "ferroclimb-logger",
         "ferroclimb-console",
         "ferroclimb-emulator",
+        "ferroclimb-link",
     ],
     // The CLI.
     &["ferroclimb-cli", "ferroclimb-fuzz"],

@@ -286,6 +286,50 @@ fn a_deployment_names_each_process_once_and_its_watchdog_waits_a_tick_or_more() 
 }
 
 #[test]
+fn a_zenoh_link_is_set_with_its_process_on_tcp_and_beyond_loopback_only_with_auth() {
+    let procs = "processes: [Process(name: \"ctrl\", plugins: [Controller]), Process(name: \"sim\", plugins: [Backend]), Process(name: \"link\", plugins: [Zenoh])]";
+    let (err, text) = deployment_error_of("zenoh-missing", &format!("Deployment({procs})"));
+    let (l, c) = position_of(&text, "processes");
+    assert!(
+        err.starts_with(&format!(
+            "scene.ron:{l}:{c}: deployment.processes run Zenoh but the deployment has no `zenoh: Zenoh(...)` section"
+        )),
+        "{err}"
+    );
+    let (err, text) = deployment_error_of(
+        "zenoh-open",
+        &format!("Deployment({procs}, zenoh: Zenoh(listen: [\"tcp/0.0.0.0:7447\"]))"),
+    );
+    let (l, c) = position_of(&text, "listen");
+    assert!(err.starts_with(&format!("scene.ron:{l}:{c}: ")), "{err}");
+    assert!(err.contains("beyond loopback, without `auth`"), "{err}");
+    let (err, _) = deployment_error_of(
+        "zenoh-udp",
+        &format!("Deployment({procs}, zenoh: Zenoh(connect: [\"udp/10.0.0.2:7447\"]))"),
+    );
+    assert!(
+        err.contains("zenoh connect endpoint `udp/10.0.0.2:7447`; expected `tcp/<address>:<port>`"),
+        "{err}"
+    );
+    let (err, _) = deployment_error_of(
+        "zenoh-alone",
+        "Deployment(processes: [Process(name: \"ctrl\", plugins: [Controller, Zenoh]), Process(name: \"sim\", plugins: [Backend])], zenoh: Zenoh())",
+    );
+    assert!(
+        err.contains("runs Zenoh with [Controller, Zenoh]; expected the Zenoh link alone"),
+        "{err}"
+    );
+    let (err, text) = deployment_error_of("zenoh-unused", "Deployment(zenoh: Zenoh())");
+    let (l, c) = position_of(&text, "zenoh");
+    assert!(
+        err.starts_with(&format!(
+            "scene.ron:{l}:{c}: deployment.zenoh is set but no process runs it"
+        )),
+        "{err}"
+    );
+}
+
+#[test]
 fn every_scene_in_the_repository_checks() {
     let mut checked = 0;
     for entry in std::fs::read_dir(common::root().join("scenes")).unwrap() {

@@ -16,6 +16,7 @@ pub mod json;
 pub mod messages;
 pub mod node;
 pub mod topics;
+pub mod wire;
 
 pub use messages::{
     ActuatorCommand, Heartbeat, LogProgress, OperatorCommand, Reset, RobotState, Status, Telemetry, Text,

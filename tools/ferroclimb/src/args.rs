@@ -130,6 +130,14 @@ pub(crate) enum Command {
         #[arg(long, default_value_t = 20_000)]
         rounds: u64,
     },
+    /// Benchmark the zenoh link: a state's latency from the robot's shared memory to the
+    /// station's through the link and its mirror, against a raw zenoh put of the same bytes
+    /// (build with --release).
+    BenchLink {
+        /// Seconds of 1 kHz states per measurement.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
     /// Benchmark the hardware adapter's Modbus TCP over loopback against the emulated drives:
     /// a raw tokio-modbus round trip, one tick's I/O for every unit (shared connection and
     /// one per unit), and the highest control rate held (build with --release).
@@ -194,6 +202,10 @@ pub(crate) enum Command {
     /// the outputs of both scenes and prints the claims of both. Ctrl-C stops it after the
     /// generation running; --resume continues it.
     Tune(crate::cmd::tune::Tune),
+    /// Be the operator station of a robot on another machine: mirror its deployment into this
+    /// host's services over zenoh (authenticated) and send this host's operator commands and
+    /// resets back, with the heartbeat whose loss makes the robot hold safe.
+    Station(crate::cmd::station::Station),
     /// Run a wall-clock deployment for minutes and report deadline misses, watchdog trips,
     /// log messages published and recorded, and each process's memory growth (build with
     /// --release; not a test: it takes the time it runs).

@@ -177,6 +177,7 @@ fn dispatch(command: Command) -> Result<(), String> {
         Command::Reset { prefix } => cmd::reset::run(&prefix),
         Command::Sweep(o) => cmd::sweep::sweep(o),
         Command::Tune(o) => cmd::tune::tune(o),
+        Command::Station(o) => cmd::station::run(o),
         Command::Replay(o) => cmd::replay::replay(o),
         Command::Soak {
             scene,
@@ -218,6 +219,7 @@ fn dispatch(command: Command) -> Result<(), String> {
         }),
         Command::Bench { scene, runs } => cmd::bench::run(&scene, runs),
         Command::BenchIpc { scene, rounds } => cmd::bench_ipc::run(&scene, rounds),
+        Command::BenchLink { seconds } => cmd::bench_link::run(seconds),
         Command::BenchModbus { scene, rounds } => cmd::bench_modbus::run(&scene, rounds),
         Command::Echo {
             kind,

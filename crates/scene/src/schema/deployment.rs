@@ -28,6 +28,69 @@ pub struct Deployment {
     /// and the controller's wait for state on the wall clock. `--timeout-ms` overrides it.
     #[serde(default = "default_link_timeout_ms")]
     pub link_timeout_ms: u64,
+    /// The link to an operator station on another machine, for the process that runs
+    /// [`PluginName::Zenoh`]; unset, the deployment stays on its host.
+    #[serde(default)]
+    pub zenoh: Option<ZenohLink>,
+}
+
+/// The robot's side of the zenoh link to an operator station: what it forwards, how often,
+/// who may connect, and how long the station may be silent before the robot holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename = "Zenoh")]
+pub struct ZenohLink {
+    /// zenoh endpoints the robot listens on (default `["tcp/127.0.0.1:7447"]`: loopback only;
+    /// name the robot's address on the station's network to let it in).
+    #[serde(default = "default_zenoh_listen")]
+    pub listen: Vec<String>,
+    /// zenoh endpoints the robot connects to itself (a router, or a station that listens).
+    #[serde(default)]
+    pub connect: Vec<String>,
+    /// How long the station's heartbeat may be missing, ms, before the robot stops and holds
+    /// its safe state (armed by the first heartbeat; default 500).
+    #[serde(default = "default_station_timeout_ms")]
+    pub station_timeout_ms: u64,
+    /// How old (by the sender's wall clock) an operator command or reset may arrive and still
+    /// be applied, ms (default 1000; the two hosts' clocks must agree to well within it).
+    #[serde(default = "default_freshness_ms")]
+    pub freshness_ms: u64,
+    /// Every how many ticks a state goes to the station (default 10: 100 Hz at 1 ms).
+    #[serde(default = "default_every")]
+    pub state_every: u32,
+    /// Every how many ticks the controller's telemetry goes to the station (default 10).
+    #[serde(default = "default_every")]
+    pub telemetry_every: u32,
+    /// Who may connect. Unset: anyone who reaches an endpoint, so only with loopback endpoints.
+    #[serde(default)]
+    pub auth: Option<LinkAuth>,
+}
+
+/// How the link authenticates stations.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum LinkAuth {
+    /// zenoh's user and password check: `users` names a file (relative to the scene) of
+    /// `user:password` lines, one per station allowed in. The file must be readable by its
+    /// owner only and is never part of a scene.
+    UserPassword {
+        /// The file of allowed stations.
+        users: String,
+    },
+}
+
+fn default_zenoh_listen() -> Vec<String> {
+    vec!["tcp/127.0.0.1:7447".into()]
+}
+
+fn default_station_timeout_ms() -> u64 {
+    500
+}
+
+fn default_freshness_ms() -> u64 {
+    1000
+}
+
+fn default_every() -> u32 {
+    10
 }
 
 impl Deployment {
@@ -63,6 +126,7 @@ impl Default for Deployment {
             watchdog: None,
             watchdog_ticks: None,
             link_timeout_ms: default_link_timeout_ms(),
+            zenoh: None,
         }
     }
 }
@@ -186,6 +250,8 @@ pub enum PluginName {
     Controller,
     /// The MCAP logger of every topic.
     Logger,
+    /// The link to an operator station over zenoh (`deployment.zenoh`), alone in its process.
+    Zenoh,
 }
 
 /// How the backend keeps time.

@@ -365,7 +365,7 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
             return Err((
                 at("processes"),
                 format!(
-                    "processes: `{}` runs no plugin; expected Backend, Controller or Logger",
+                    "processes: `{}` runs no plugin; expected Backend, Controller, Logger or Zenoh",
                     p.name
                 ),
             ));
@@ -375,6 +375,15 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
                 at("processes"),
                 format!(
                     "processes: `{}` runs the Logger with {:?}; expected the Logger alone in its process",
+                    p.name, p.plugins
+                ),
+            ));
+        }
+        if p.plugins.contains(&PluginName::Zenoh) && p.plugins.len() > 1 {
+            return Err((
+                at("processes"),
+                format!(
+                    "processes: `{}` runs Zenoh with {:?}; expected the Zenoh link alone in its process (it must never sit in the control path)",
                     p.name, p.plugins
                 ),
             ));
@@ -393,6 +402,7 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
         (PluginName::Backend, 1),
         (PluginName::Controller, 1),
         (PluginName::Logger, 1),
+        (PluginName::Zenoh, 1),
     ] {
         let n = d
             .processes
@@ -400,7 +410,7 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
             .flat_map(|p| &p.plugins)
             .filter(|q| **q == plugin)
             .count();
-        let least = usize::from(plugin != PluginName::Logger);
+        let least = usize::from(matches!(plugin, PluginName::Backend | PluginName::Controller));
         if n < least || n > most {
             return Err((
                 at("processes"),
@@ -409,6 +419,75 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
                     if least == 1 { "once" } else { "at most once" }
                 ),
             ));
+        }
+    }
+    zenoh(d)
+}
+
+/// The zenoh link: set exactly when a process runs it; TCP endpoints only (the transport built
+/// in); beyond loopback only with authentication.
+fn zenoh(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
+    let runs = d.processes.iter().any(|p| p.plugins.contains(&PluginName::Zenoh));
+    let z = match (&d.zenoh, runs) {
+        (None, false) => return Ok(()),
+        (None, true) => {
+            return Err((
+                vec!["deployment", "processes"],
+                "processes run Zenoh but the deployment has no `zenoh: Zenoh(...)` section; expected one (the endpoints, limits and auth of the link)".into(),
+            ));
+        }
+        (Some(_), false) => {
+            return Err((
+                vec!["deployment", "zenoh"],
+                "zenoh is set but no process runs it; expected a `Process(name: \"link\", plugins: [Zenoh])`".into(),
+            ));
+        }
+        (Some(z), true) => z,
+    };
+    let at = |key: &'static str| vec!["deployment", "zenoh", key];
+    if z.listen.is_empty() && z.connect.is_empty() {
+        return Err((
+            at("listen"),
+            "zenoh has no `listen` and no `connect` endpoint; expected at least one (e.g. \"tcp/127.0.0.1:7447\")"
+                .into(),
+        ));
+    }
+    for (key, e) in z
+        .listen
+        .iter()
+        .map(|e| ("listen", e))
+        .chain(z.connect.iter().map(|e| ("connect", e)))
+    {
+        let Some(addr) = e.strip_prefix("tcp/") else {
+            return Err((
+                at(key),
+                format!(
+                    "zenoh {key} endpoint `{}`; expected `tcp/<address>:<port>` (the transport built into ferroclimb)",
+                    crate::error::elide(e)
+                ),
+            ));
+        };
+        let loopback = addr.starts_with("127.") || addr.starts_with("[::1]") || addr.starts_with("localhost:");
+        if key == "listen" && !loopback && z.auth.is_none() {
+            return Err((
+                at(key),
+                format!(
+                    "zenoh listens on `{e}`, beyond loopback, without `auth`; expected `auth: UserPassword(users: \"...\")` so that only known stations get in, or a 127.0.0.1 endpoint"
+                ),
+            ));
+        }
+    }
+    for (key, v) in [
+        ("station_timeout_ms", z.station_timeout_ms),
+        ("freshness_ms", z.freshness_ms),
+    ] {
+        if v == 0 {
+            return Err((at(key), format!("{key} is 0; expected 1 ms or more")));
+        }
+    }
+    for (key, v) in [("state_every", z.state_every), ("telemetry_every", z.telemetry_every)] {
+        if v == 0 {
+            return Err((at(key), format!("{key} is 0; expected 1 (every tick) or more")));
         }
     }
     Ok(())

@@ -38,6 +38,7 @@ fn role_of(plugin: PluginName) -> &'static str {
         PluginName::Backend => "sim",
         PluginName::Controller => "ctrl",
         PluginName::Logger => "log",
+        PluginName::Zenoh => "link",
     }
 }
 
@@ -106,6 +107,9 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
     let mut link = link(s, &name, args.timeout_ms);
     apply_realtime(s, &name, args.role, args.out.as_deref(), run)?;
     tracing::info!(process = %name, role = args.role, run, prefix = args.prefix, "started");
+    if args.role == "link" {
+        return zenoh_link(args.path, s, &topics, &name, args.out.as_deref(), run);
+    }
     if args.role == "log" {
         let dir = args.out.ok_or("the logger needs --out")?;
         let stop = ferroclimb_logger::StopRule {
@@ -135,7 +139,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
             Role::Sim { topics, link }
         }
         "ctrl" => Role::Ctrl { topics, link },
-        other => return Err(format!("unknown role `{other}`; expected sim, ctrl or log")),
+        other => return Err(format!("unknown role `{other}`; expected sim, ctrl, log or link")),
     };
     let is_ctrl = matches!(role, Role::Ctrl { .. });
     let mut sim = Simulation::with_role(s, &plan, &role).map_err(|e| e.to_string())?;
@@ -162,6 +166,53 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         std::fs::write(fault_path(dir, run, &name), fault.to_string()).map_err(|e| e.to_string())?;
     }
     Ok(faulted)
+}
+
+/// The deployment's zenoh link to the operator station, until the launcher's SIGTERM; what it
+/// forwarded and refused goes to the launcher for the run's notes.
+fn zenoh_link(
+    path: &Path,
+    s: &Scene,
+    topics: &TopicSet,
+    name: &str,
+    out: Option<&Path>,
+    run: &str,
+) -> Result<bool, String> {
+    let spec = s
+        .deployment
+        .zenoh
+        .clone()
+        .ok_or("the deployment has no `zenoh` section")?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let users = spec.auth.as_ref().map(|a| match a {
+        ferroclimb::scene::schema::LinkAuth::UserPassword { users } => base.join(users),
+    });
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .map_err(|e| format!("cannot handle SIGTERM: {e}"))?;
+    let link = ferroclimb_link::robot::RobotLink {
+        spec,
+        users,
+        process: name.to_string(),
+    };
+    let report = ferroclimb_link::robot::run(topics, &link, &stop, || {
+        use std::io::Write;
+        // The launcher starts the other processes once the link listens.
+        let mut out = std::io::stdout();
+        let _ = writeln!(out, "ready");
+        let _ = out.flush();
+    })
+    .map_err(|e| e.to_string())?;
+    if let Some(dir) = out {
+        std::fs::create_dir_all(runs_dir(dir)).map_err(|e| e.to_string())?;
+        let json = serde_json::json!({
+            "forwarded": report.forwarded, "admitted": report.admitted,
+            "refused": report.refused, "refusals": report.refusals, "holds": report.holds,
+        });
+        std::fs::write(link_counts_path(dir, run), json.to_string()).map_err(|e| e.to_string())?;
+    }
+    Ok(false)
 }
 
 /// The real-time settings of process `name` (the scene's, or on the wall clock the default of
@@ -264,6 +315,10 @@ fn add_log_counts(path: &Path, logs: serde_json::Map<String, serde_json::Value>)
 /// What the logger of a run recorded and lost (JSON), for the launcher.
 fn log_counts_path(out: &Path, run: &str) -> PathBuf {
     runs_dir(out).join(format!("{run}.log.json"))
+}
+
+fn link_counts_path(out: &Path, run: &str) -> PathBuf {
+    runs_dir(out).join(format!("{run}.link.json"))
 }
 
 fn runs_dir(out: &Path) -> PathBuf {
@@ -387,7 +442,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
                 c.args(["--timeout-ms", &ms.to_string()]);
             }
             c.arg("--out").arg(&dir);
-            if plugin == PluginName::Logger {
+            if matches!(plugin, PluginName::Logger | PluginName::Zenoh) {
                 c.stdout(std::process::Stdio::piped());
             }
             c.envs(&spec.env);
@@ -410,7 +465,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
                 restart: spec.restart,
                 restarts: Vec::new(),
             };
-            if plugin == PluginName::Logger
+            if matches!(plugin, PluginName::Logger | PluginName::Zenoh)
                 && let Err(e) = wait_ready(&mut m.child)
             {
                 kill_all(&mut members);
@@ -458,6 +513,11 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
                 }
             }
         }
+        if let Ok(text) = std::fs::read_to_string(link_counts_path(&dir, &p.name))
+            && let Ok(counts) = serde_json::from_str::<serde_json::Value>(&text)
+        {
+            notes.extend(link_notes(&p.name, &counts));
+        }
         if let Ok(text) = std::fs::read_to_string(log_counts_path(&dir, &p.name))
             && let Ok(counts) = serde_json::from_str::<serde_json::Value>(&text)
         {
@@ -491,7 +551,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
             .any(|m| m.plugin == PluginName::Controller && m.status.and_then(|s| s.code()) == Some(i32::from(FAULTED)));
         for m in &members {
             let failed = match m.plugin {
-                PluginName::Logger => !m.status.is_some_and(|s| s.success()),
+                PluginName::Logger | PluginName::Zenoh => !m.status.is_some_and(|s| s.success()),
                 PluginName::Controller => !ok(&m.status),
                 // In lockstep a controller fault stops the deployment, so the launcher stops the
                 // backend rather than its own end.
@@ -530,6 +590,38 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
         (Ok(()), false) => Err(problems.join("; ")),
         (Err(e), false) => Err(format!("{e}; {}", problems.join("; "))),
     }
+}
+
+/// What a run's zenoh link did, for the launch's notes.
+fn link_notes(run: &str, counts: &serde_json::Value) -> Vec<String> {
+    let list = |v: &serde_json::Value| {
+        v.as_object()
+            .into_iter()
+            .flatten()
+            .map(|(t, n)| format!("{t} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut notes = vec![format!(
+        "run `{run}`: the zenoh link forwarded {}; admitted from the station: {}",
+        list(&counts["forwarded"]),
+        match list(&counts["admitted"]) {
+            l if l.is_empty() => "nothing".to_string(),
+            l => l,
+        }
+    )];
+    if let Some(n) = counts["refused"].as_u64().filter(|n| *n > 0) {
+        let first = counts["refusals"][0].as_str().unwrap_or("");
+        notes.push(format!(
+            "run `{run}`: the zenoh link refused {n} message(s); the first: {first}"
+        ));
+    }
+    if let Some(n) = counts["holds"].as_u64().filter(|n| *n > 0) {
+        notes.push(format!(
+            "run `{run}`: the zenoh link held the robot {n} time(s): the station's heartbeat stopped"
+        ));
+    }
+    notes
 }
 
 /// Waits for the logger's `ready` line.
@@ -628,6 +720,7 @@ fn supervise(
             _ => std::thread::sleep(Duration::from_millis(5)),
         }
     }
+    stop_link(members);
     if let Some(l) = find(members, PluginName::Logger) {
         let log = &mut members[l];
         let start = Instant::now();
@@ -638,6 +731,28 @@ fn supervise(
         if log.status.is_none() {
             let _ = log.child.kill();
             log.status = log.child.wait().ok();
+        }
+    }
+}
+
+/// The run is over: the zenoh link gets SIGTERM and 3 s to close its session and report.
+fn stop_link(members: &mut [Member]) {
+    for m in members.iter_mut().filter(|m| m.plugin == PluginName::Zenoh) {
+        if m.status.is_some() {
+            continue;
+        }
+        // SAFETY: kill(2) on a child we spawned and have not reaped.
+        unsafe {
+            libc::kill(m.child.id() as i32, libc::SIGTERM);
+        }
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(3) && m.status.is_none() {
+            m.status = m.child.try_wait().ok().flatten();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if m.status.is_none() {
+            let _ = m.child.kill();
+            m.status = m.child.wait().ok();
         }
     }
 }

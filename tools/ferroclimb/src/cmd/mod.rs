@@ -2,6 +2,7 @@
 
 pub(crate) mod bench;
 pub(crate) mod bench_ipc;
+pub(crate) mod bench_link;
 pub(crate) mod bench_modbus;
 pub(crate) mod check;
 pub(crate) mod console;
@@ -13,6 +14,7 @@ pub(crate) mod replay;
 pub(crate) mod reset;
 pub(crate) mod run;
 pub(crate) mod soak;
+pub(crate) mod station;
 pub(crate) mod sweep;
 pub(crate) mod top;
 pub(crate) mod tune;

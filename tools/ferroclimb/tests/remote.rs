@@ -1,0 +1,209 @@
+//! A robot and its operator station as two process sets on one machine, joined only by zenoh
+//! over TCP on loopback: the station pauses and resumes the robot through its own host's
+//! services, its silence holds the robot, and only its reset, once it is back, releases it.
+
+mod common;
+
+use std::{
+    io::{BufRead, BufReader},
+    path::Path,
+    process::{Child, Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use common::*;
+use ferroclimb::ipc::{
+    OperatorCommand, Reset, Status, Telemetry, Text, TopicSet,
+    messages::{mode, operator, telemetry},
+    node::{open_node, publisher, subscriber},
+    topics::{OPERATOR, RESET, STATUS, TELEMETRY},
+};
+
+fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+fn secret(path: &Path, text: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::write(path, text).unwrap();
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).unwrap();
+}
+
+/// Starts `ferroclimb station` and waits for its "mirrored" line (the process itself gives up
+/// within seconds if it cannot reach the robot).
+fn station(endpoint: &str, credentials: &Path, robot: &str, local: &str) -> Child {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .args(["station", "--connect", endpoint, "--prefix", robot, "--as", local])
+        .arg("--credentials")
+        .arg(credentials)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.contains("mirrored here as"), "{line}");
+    child
+}
+
+/// Polls `f` every 10 ms for up to 15 s (a loaded machine may be slow; it is never this slow).
+fn eventually<T>(what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(15) {
+        if let Some(v) = f() {
+            return v;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    panic!("{what}: not within 15 s");
+}
+
+#[test]
+fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset_releases_it() {
+    let out = temp("remote");
+    std::fs::create_dir_all(out.join("parts")).unwrap();
+    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), out.join("parts").join(e.file_name())).unwrap();
+    }
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    secret(&out.join("users"), "station:a-long-test-password\n");
+    let credentials = out.join("station.credentials");
+    secret(&credentials, "station:a-long-test-password\n");
+    // A slow path (after a hold the reference has run on; this test is about the link) and a
+    // run long enough for every step on a loaded machine.
+    let text = std::fs::read_to_string(root().join("scenes/remote_platform.ron")).unwrap();
+    let scene = text
+        .replace("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05")
+        .replace("duration: 60.0", "duration: 30.0")
+        .replace("tcp/127.0.0.1:7447", &endpoint)
+        .replace("station_timeout_ms: 500", "station_timeout_ms: 300")
+        .replace("secrets/remote_users", "users");
+    let scene_path = out.join("remote.ron");
+    std::fs::write(&scene_path, scene).unwrap();
+    let base = format!("test/{}/remote", std::process::id());
+    let robot = format!("{base}/new");
+    let local = format!("test/{}/station", std::process::id());
+    let launch = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .arg("launch")
+        .arg(&scene_path)
+        .args(["--prefix", &base, "--out"])
+        .arg(out.join("out"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The robot's link listens once the launch has started it; until then the station cannot
+    // connect and says so.
+    let mut first = None;
+    eventually("the station connects", || {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+            .current_dir(root())
+            .args(["station", "--connect", &endpoint, "--prefix", &robot, "--as", &local])
+            .arg("--credentials")
+            .arg(&credentials)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(c.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        if line.contains("mirrored here as") {
+            first = Some(c);
+            Some(())
+        } else {
+            let _ = c.wait();
+            None
+        }
+    });
+    let mut first = first.unwrap();
+
+    // The station's host: the mirror, and the operator's commands into it.
+    let node = open_node("remote-test").unwrap();
+    let here = TopicSet::new(&local);
+    let tele = subscriber::<Telemetry>(&node, &here, &TELEMETRY).unwrap();
+    let op = publisher::<OperatorCommand>(&node, &here, &OPERATOR).unwrap();
+    let command = |action| OperatorCommand {
+        seq: 0,
+        stamp_ns: unix_ns(),
+        action,
+        reserved: 0,
+        by: Text::new("remote test"),
+    };
+    let paused = |want: bool| {
+        let mut sent = false;
+        eventually(if want { "paused" } else { "resumed" }, || {
+            if !sent {
+                op.send_copy(command(if want { operator::PAUSE } else { operator::RESUME }))
+                    .unwrap();
+                sent = true;
+            }
+            let mut seen = None;
+            while let Ok(Some(t)) = tele.receive() {
+                seen = Some(t.flags & telemetry::PAUSED != 0);
+            }
+            (seen == Some(want)).then_some(())
+        })
+    };
+    paused(true);
+    paused(false);
+
+    // The robot's host: its processes' statuses.
+    let there = TopicSet::new(&robot);
+    let status = subscriber::<Status>(&node, &there, &STATUS).unwrap();
+    let mut latest = std::collections::BTreeMap::<String, Status>::new();
+    let ctrl_mode = |latest: &mut std::collections::BTreeMap<String, Status>| {
+        while let Ok(Some(s)) = status.receive() {
+            latest.insert(s.process.as_str().to_string(), *s);
+        }
+        latest.get("ctrl").map(|s| (s.mode, s.fault.as_str().to_string()))
+    };
+    first.kill().unwrap(); // SIGKILL: the station vanishes without a word
+    first.wait().unwrap();
+    let (_, cause) = eventually("the robot holds", || {
+        ctrl_mode(&mut latest).filter(|(m, _)| *m == mode::SAFE_HOLD)
+    });
+    assert!(
+        cause.contains("process `link` holds the robot: link: no heartbeat from the operator station"),
+        "{cause}"
+    );
+
+    // Back, the station resets through its own host; the controller runs again.
+    let mut second = station(&endpoint, &credentials, &robot, &local);
+    let reset = publisher::<Reset>(&node, &here, &RESET).unwrap();
+    let mut last_reset = Instant::now() - Duration::from_secs(1);
+    eventually("the station's reset releases the robot", || {
+        if last_reset.elapsed() > Duration::from_millis(500) {
+            last_reset = Instant::now();
+            reset
+                .send_copy(Reset {
+                    seq: 0,
+                    stamp_ns: unix_ns(),
+                    by: Text::new("remote test"),
+                })
+                .unwrap();
+        }
+        ctrl_mode(&mut latest).filter(|(m, _)| *m == mode::RUNNING)
+    });
+
+    // The run ends on its own; its notes say what the link did.
+    let done = launch.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&done.stdout);
+    assert!(said.contains("the zenoh link forwarded heartbeat"), "{said}");
+    assert!(said.contains("admitted from the station: operator 2, reset"), "{said}");
+    assert!(said.contains("the zenoh link held the robot 1 time(s)"), "{said}");
+    let _ = second.kill();
+    let _ = second.wait();
+}
