@@ -39,6 +39,9 @@ use tokio::sync::broadcast;
 
 use crate::{guard::Guard, live::Watcher, path::PathPlan};
 
+/// The operator's page (one file: HTML, CSS and script).
+pub const PAGE: &str = include_str!("../assets/index.html");
+
 /// How the console is served.
 #[derive(Clone, Debug)]
 pub struct ConsoleOptions {
@@ -197,14 +200,14 @@ fn guarded(router: Router, guard: Guard) -> Router {
 
 fn router(console: Arc<Console>) -> Router {
     Router::new()
-        .route("/", get(|| async { Html(include_str!("../assets/index.html")) }))
+        .route("/", get(|| async { Html(PAGE) }))
         .route("/api/scene", get(scene_info))
         .route("/api/live", get(live))
         .route("/api/path", post(check_path))
         .route("/api/start", post(start))
-        .route("/api/pause", post(|s| command(s, operator::PAUSE)))
-        .route("/api/resume", post(|s| command(s, operator::RESUME)))
-        .route("/api/stop", post(|s| command(s, operator::STOP)))
+        .route("/api/pause", post(|s, b| command(s, operator::PAUSE, b)))
+        .route("/api/resume", post(|s, b| command(s, operator::RESUME, b)))
+        .route("/api/stop", post(|s, b| command(s, operator::STOP, b)))
         .route("/api/reset", post(reset))
         .with_state(console)
 }
@@ -385,11 +388,23 @@ async fn live(State(c): State<Arc<Console>>) -> Json<Value> {
     Json(json!({"run": run, "live": view}))
 }
 
-async fn command(State(c): State<Arc<Console>>, action: u32) -> Response {
+/// Who sent a command, for the fault it may latch: `console`, or `console: <why>` when the body
+/// says why (`{"why": "..."}`, at most 80 characters kept).
+fn sender(body: &[u8]) -> String {
+    let why = serde_json::from_slice::<Value>(body)
+        .ok()
+        .and_then(|v| v["why"].as_str().map(|w| w.chars().take(80).collect::<String>()));
+    match why {
+        Some(w) if !w.is_empty() => format!("console: {w}"),
+        _ => "console".into(),
+    }
+}
+
+async fn command(State(c): State<Arc<Console>>, action: u32, body: Bytes) -> Response {
     if lock(&c.run).is_none() {
         return refuse(StatusCode::CONFLICT, "no run is going; start one first");
     }
-    match c.watcher.operator(action, "console") {
+    match c.watcher.operator(action, &sender(&body)) {
         Ok(()) => Json(json!({"ok": true})).into_response(),
         Err(e) => refuse(StatusCode::INTERNAL_SERVER_ERROR, e),
     }

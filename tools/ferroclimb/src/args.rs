@@ -114,6 +114,25 @@ pub(crate) enum Command {
         /// Also accept requests from this origin (e.g. https://app.foxglove.dev); repeatable.
         #[arg(long)]
         allow_origin: Vec<String>,
+        /// Also answer operator stations on other machines over zenoh on this endpoint
+        /// (e.g. tcp/0.0.0.0:7448); repeatable. Beyond loopback only with --station-users.
+        #[arg(long)]
+        station: Vec<String>,
+        /// The file (mode 600) of `user:password` lines of the stations allowed in.
+        #[arg(long)]
+        station_users: Option<PathBuf>,
+        /// The station's silence that stops the run, ms (the run then holds until the station,
+        /// back, resets it).
+        #[arg(long, default_value_t = 500)]
+        station_timeout_ms: u64,
+        /// Be the operator station of the robot whose console answers on this zenoh endpoint
+        /// (`--station` there): the page is served here, every request goes to the robot's
+        /// console; the scene is the robot's. Repeatable.
+        #[arg(long, conflicts_with = "station")]
+        robot: Vec<String>,
+        /// The file (mode 600) holding this station's `user:password`.
+        #[arg(long, requires = "robot")]
+        credentials: Option<PathBuf>,
     },
     /// Stand in for hardware on this machine.
     Emulate {

@@ -339,7 +339,7 @@ fn log_tools_say_what_is_wrong_with_their_input() {
         "x",
     ]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown role `pilot`; expected sim, ctrl or log"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown role `pilot`; expected sim, ctrl, log or link"));
 }
 
 /// A process of `scene`'s run `new` under `prefix`, with its name; the logger's stdout piped.

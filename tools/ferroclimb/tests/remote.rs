@@ -5,11 +5,12 @@
 mod common;
 
 use std::{
-    io::{BufRead, BufReader},
-    path::Path,
-    process::{Child, Command, Stdio},
+    process::{Command, Stdio},
     time::{Duration, Instant},
 };
+
+/// Every wait's bound: a loaded machine may be slow; it is never this slow.
+const LIMIT: Duration = Duration::from_secs(15);
 
 use common::*;
 use ferroclimb::ipc::{
@@ -24,44 +25,6 @@ fn unix_ns() -> u64 {
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap()
         .as_nanos() as u64
-}
-
-fn secret(path: &Path, text: &str) {
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::write(path, text).unwrap();
-    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).unwrap();
-}
-
-/// Starts `ferroclimb station` and waits for its "mirrored" line (the process itself gives up
-/// within seconds if it cannot reach the robot).
-fn station(endpoint: &str, credentials: &Path, robot: &str, local: &str) -> Child {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-        .current_dir(root())
-        .args(["station", "--connect", endpoint, "--prefix", robot, "--as", local])
-        .arg("--credentials")
-        .arg(credentials)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert!(line.contains("mirrored here as"), "{line}");
-    child
-}
-
-/// Polls `f` every 10 ms for up to 15 s (a loaded machine may be slow; it is never this slow).
-fn eventually<T>(what: &str, mut f: impl FnMut() -> Option<T>) -> T {
-    let start = Instant::now();
-    while start.elapsed() < Duration::from_secs(15) {
-        if let Some(v) = f() {
-            return v;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    panic!("{what}: not within 15 s");
 }
 
 #[test]
@@ -107,28 +70,9 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
         .unwrap();
     // The robot's link listens once the launch has started it; until then the station cannot
     // connect and says so.
-    let mut first = None;
-    eventually("the station connects", || {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-            .current_dir(root())
-            .args(["station", "--connect", &endpoint, "--prefix", &robot, "--as", &local])
-            .arg("--credentials")
-            .arg(&credentials)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(c.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        if line.contains("mirrored here as") {
-            first = Some(c);
-            Some(())
-        } else {
-            let _ = c.wait();
-            None
-        }
+    let mut first = eventually("the station connects", LIMIT, || {
+        station(&[], &endpoint, &credentials, &robot, &local)
     });
-    let mut first = first.unwrap();
 
     // The station's host: the mirror, and the operator's commands into it.
     let node = open_node("remote-test").unwrap();
@@ -144,7 +88,7 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
     };
     let paused = |want: bool| {
         let mut sent = false;
-        eventually(if want { "paused" } else { "resumed" }, || {
+        eventually(if want { "paused" } else { "resumed" }, LIMIT, || {
             if !sent {
                 op.send_copy(command(if want { operator::PAUSE } else { operator::RESUME }))
                     .unwrap();
@@ -172,7 +116,7 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
     };
     first.kill().unwrap(); // SIGKILL: the station vanishes without a word
     first.wait().unwrap();
-    let (_, cause) = eventually("the robot holds", || {
+    let (_, cause) = eventually("the robot holds", LIMIT, || {
         ctrl_mode(&mut latest).filter(|(m, _)| *m == mode::SAFE_HOLD)
     });
     assert!(
@@ -181,10 +125,10 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
     );
 
     // Back, the station resets through its own host; the controller runs again.
-    let mut second = station(&endpoint, &credentials, &robot, &local);
+    let mut second = station(&[], &endpoint, &credentials, &robot, &local).expect("the station is back");
     let reset = publisher::<Reset>(&node, &here, &RESET).unwrap();
     let mut last_reset = Instant::now() - Duration::from_secs(1);
-    eventually("the station's reset releases the robot", || {
+    eventually("the station's reset releases the robot", LIMIT, || {
         if last_reset.elapsed() > Duration::from_millis(500) {
             last_reset = Instant::now();
             reset

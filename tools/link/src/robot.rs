@@ -11,7 +11,7 @@ use std::{
 use ferroclimb_ipc::{
     Heartbeat, OperatorCommand, Reset, RobotState, Status, Telemetry, Text, TopicSet,
     messages::mode,
-    node::{open_node, publisher, subscriber},
+    node::{listener, open_node, publisher, subscriber},
     topics::{HEARTBEAT, OPERATOR, RESET, STATE, STATUS, TELEMETRY},
     wire::{self, Wire},
 };
@@ -68,6 +68,9 @@ pub fn run(
     let ipc_err = |e: ferroclimb_ipc::IpcError| LinkError::Ipc(e.to_string());
     let node = open_node(&format!("ferroclimb-link-{}", std::process::id())).map_err(ipc_err)?;
     let state_in = subscriber::<RobotState>(&node, topics, &STATE).map_err(ipc_err)?;
+    // The backend rings this after each state: the link forwards a state as it comes rather
+    // than on its next look.
+    let state_wake = listener(&node, topics, &STATE).map_err(ipc_err)?;
     let telemetry_in = subscriber::<Telemetry>(&node, topics, &TELEMETRY).map_err(ipc_err)?;
     let status_in = subscriber::<Status>(&node, topics, &STATUS).map_err(ipc_err)?;
     let heartbeat_in = subscriber::<Heartbeat>(&node, topics, &HEARTBEAT).map_err(ipc_err)?;
@@ -253,7 +256,8 @@ pub fn run(
             // Hands the status's history to subscribers that joined since.
             let _ = status_out.update_connections();
         }
-        std::thread::sleep(Duration::from_millis(1));
+        // At most a millisecond, less when a state comes (a lost wake-up costs that ms only).
+        let _ = state_wake.timed_wait(|_| {}, Duration::from_millis(1));
     }
     let _ = session.close().wait();
     Ok(report)

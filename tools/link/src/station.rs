@@ -154,6 +154,10 @@ pub fn run(station: &Station, stop: &AtomicBool, ready: impl FnOnce(&str, &str))
     let mut statuses: BTreeMap<String, Status> = BTreeMap::new();
     let mut last_statuses = Instant::now();
     while !stop.load(Ordering::Relaxed) {
+        // Wait for the next state (at most a millisecond, then look at everything else).
+        if let Ok(Some(sample)) = z_state.recv_timeout(Duration::from_millis(1)) {
+            mirror_one::<RobotState>(&sample, &mirror.state, "state", &mut report);
+        }
         mirror_in::<RobotState>(&z_state, &mirror.state, "state", &mut report);
         mirror_in::<Telemetry>(&z_telemetry, &mirror.telemetry, "telemetry", &mut report);
         while let Ok(Some(sample)) = z_status.try_recv() {
@@ -219,7 +223,6 @@ pub fn run(station: &Station, stop: &AtomicBool, ready: impl FnOnce(&str, &str))
                 .attachment(att.into_bytes())
                 .wait();
         }
-        std::thread::sleep(Duration::from_millis(1));
     }
     let _ = session.close().wait();
     Ok(report)
@@ -233,13 +236,23 @@ fn mirror_in<T: Wire + std::fmt::Debug + ZeroCopySend>(
     report: &mut LinkReport,
 ) {
     while let Ok(Some(sample)) = from.try_recv() {
-        match keys::decode::<T>(attachment(&sample).as_deref(), &sample.payload().to_bytes()) {
-            Ok(m) => {
-                if to.send_copy(m).is_ok() {
-                    *report.forwarded.entry(what).or_default() += 1;
-                }
+        mirror_one(&sample, to, what, report);
+    }
+}
+
+/// Republishes one sample from the robot to the mirror's `to`.
+fn mirror_one<T: Wire + std::fmt::Debug + ZeroCopySend>(
+    sample: &zenoh::sample::Sample,
+    to: &Publisher<ipc::Service, T, ()>,
+    what: &'static str,
+    report: &mut LinkReport,
+) {
+    match keys::decode::<T>(attachment(sample).as_deref(), &sample.payload().to_bytes()) {
+        Ok(m) => {
+            if to.send_copy(m).is_ok() {
+                *report.forwarded.entry(what).or_default() += 1;
             }
-            Err(e) => report.refuse(format!("{what} {e}")),
         }
+        Err(e) => report.refuse(format!("{what} {e}")),
     }
 }

@@ -13,7 +13,7 @@ use std::{
 
 use ferroclimb::ipc::{
     RobotState, TopicSet,
-    node::{open_node, publisher, subscriber},
+    node::{notifier, open_node, publisher, subscriber},
     topics::STATE,
     wire,
 };
@@ -126,6 +126,8 @@ fn through_link(
         .map_err(|_| "the station did not come up")?;
     let node = open_node("ferroclimb-bench-link").map_err(|e| e.to_string())?;
     let out = publisher::<RobotState>(&node, &robot_topics, &STATE).map_err(|e| e.to_string())?;
+    // As a backend does: ring the state's subscribers after each.
+    let ring = notifier(&node, &robot_topics, &STATE).map_err(|e| e.to_string())?;
     let back = subscriber::<RobotState>(&node, &local, &STATE).map_err(|e| e.to_string())?;
     // Routes form in the first moments after the sessions meet.
     std::thread::sleep(Duration::from_millis(500));
@@ -133,6 +135,7 @@ fn through_link(
         seconds,
         |k, stamp| {
             let _ = out.send_copy(RobotState::zeroed(k, stamp));
+            let _ = ring.notify();
         },
         |lat, now| {
             while let Ok(Some(s)) = back.receive() {

@@ -10,6 +10,10 @@ pub(crate) struct Serve {
     pub out: PathBuf,
     pub token_file: Option<PathBuf>,
     pub allow_origins: Vec<String>,
+    /// Answer stations on other machines over zenoh.
+    pub station: Option<super::console_remote::RobotSide>,
+    /// Be a station: forward the page's requests to the robot at these endpoints.
+    pub robot: Option<(Vec<String>, Option<PathBuf>)>,
 }
 
 /// Serves the console until Ctrl-C or SIGTERM.
@@ -21,6 +25,8 @@ pub(crate) fn serve(
         out,
         token_file,
         allow_origins,
+        station,
+        robot,
     }: Serve,
 ) -> Result<(), String> {
     let token = match token_file {
@@ -43,6 +49,18 @@ pub(crate) fn serve(
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| e.to_string())?;
+    if let Some((endpoints, credentials)) = robot {
+        return super::console_remote::serve_station(
+            super::console_remote::StationSide {
+                robot: endpoints,
+                credentials,
+                bind,
+                token,
+                allow_origins,
+            },
+            stop,
+        );
+    }
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let options = ferroclimb_console::ConsoleOptions {
         scene,
@@ -54,13 +72,29 @@ pub(crate) fn serve(
         token: token.clone(),
         allow_origins,
     };
-    ferroclimb_console::serve(options, stop, |page, fox| {
+    let failed = std::sync::Mutex::new(None);
+    let for_station = stop.clone();
+    let served = ferroclimb_console::serve(options, stop, |page, fox| {
         // The token is the operator's: anyone who reads it can drive the robot.
         println!("console on http://{page}/?token={token}");
         if let Some(f) = fox {
             println!("foxglove on ws://{f}/?token={token}");
         }
+        if let Some(side) = station {
+            let endpoints = side.listen.join(", ");
+            match super::console_remote::serve_robot_side(side, page, token.clone(), for_station.clone()) {
+                Ok(_) => println!("stations on {endpoints}"),
+                Err(e) => {
+                    *failed.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                    for_station.store(true, Ordering::SeqCst);
+                }
+            }
+        }
         use std::io::Write as _;
         let _ = std::io::stdout().flush();
-    })
+    });
+    match failed.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        Some(e) => Err(e),
+        None => served,
+    }
 }

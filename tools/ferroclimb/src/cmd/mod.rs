@@ -6,6 +6,7 @@ pub(crate) mod bench_link;
 pub(crate) mod bench_modbus;
 pub(crate) mod check;
 pub(crate) mod console;
+pub(crate) mod console_remote;
 pub(crate) mod emulate;
 pub(crate) mod launch;
 pub(crate) mod log;

@@ -180,3 +180,55 @@ pub fn http_with(addr: &str, method: &str, path: &str, body: &str, extra: &[(&st
     let text = String::from_utf8_lossy(&bytes).into_owned();
     (status, serde_json::from_str(&text).unwrap_or(Value::String(text)))
 }
+
+/// Writes a secret file readable by its owner only (the link refuses others).
+pub fn secret(path: &Path, text: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::write(path, text).unwrap();
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).unwrap();
+}
+
+/// Polls `f` every 10 ms until it gives a value, for up to `limit` (then panics naming `what`).
+pub fn eventually<T>(what: &str, limit: std::time::Duration, mut f: impl FnMut() -> Option<T>) -> T {
+    let start = std::time::Instant::now();
+    while start.elapsed() < limit {
+        if let Some(v) = f() {
+            return v;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    panic!("{what}: not within {limit:?}");
+}
+
+/// Starts `ferroclimb station` (through `wrap`, e.g. `ip netns exec NS`, if given) and waits
+/// for its "mirrored" line; `None` (and the child reaped) if it could not reach the robot.
+pub fn station(wrap: &[&str], endpoint: &str, credentials: &Path, robot: &str, local: &str) -> Option<Child> {
+    let exe = env!("CARGO_BIN_EXE_ferroclimb");
+    let mut c = match wrap.split_first() {
+        Some((first, rest)) => {
+            let mut c = Command::new(first);
+            c.args(rest).arg(exe);
+            c
+        }
+        None => Command::new(exe),
+    };
+    let mut child = c
+        .current_dir(root())
+        .args(["station", "--connect", endpoint, "--prefix", robot, "--as", local])
+        .arg("--credentials")
+        .arg(credentials)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    if line.contains("mirrored here as") {
+        Some(child)
+    } else {
+        let _ = child.wait();
+        None
+    }
+}
