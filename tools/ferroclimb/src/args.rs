@@ -304,6 +304,24 @@ pub(crate) enum LogCommand {
         /// The topic (state, command, status, heartbeat, reset).
         topic: String,
     },
+    /// Record a running deployment's topics to MCAP until it falls silent: on a station, the
+    /// mirror of a remote robot (`ferroclimb station`). It joins a running deployment, so a
+    /// publisher's first message is where its log starts.
+    Record {
+        /// The deployment's prefix (on a station, the mirror's).
+        #[arg(long)]
+        prefix: String,
+        /// The MCAP file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// States come every N ticks (the robot link's `state_every`): gaps are counted in
+        /// those steps.
+        #[arg(long, default_value_t = 1)]
+        state_every: u64,
+        /// Stop after this long without a message, ms.
+        #[arg(long, default_value_t = 3000)]
+        idle_ms: u64,
+    },
 }
 
 #[derive(Subcommand)]

@@ -248,6 +248,15 @@ fn dispatch(command: Command) -> Result<(), String> {
         Command::Log {
             command: LogCommand::Csv { file, topic },
         } => cmd::log::csv(&file, &topic),
+        Command::Log {
+            command:
+                LogCommand::Record {
+                    prefix,
+                    out,
+                    state_every,
+                    idle_ms,
+                },
+        } => cmd::log::record(&prefix, &out, state_every, idle_ms),
         Command::Topic {
             command:
                 TopicCommand::Echo {

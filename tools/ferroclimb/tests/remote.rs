@@ -151,3 +151,96 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
     let _ = second.kill();
     let _ = second.wait();
 }
+
+/// The `seq` column of a log's topic.
+fn seqs(log: &std::path::Path, topic: &str) -> Vec<u64> {
+    let o = ferroclimb(&["log", "csv", log.to_str().unwrap(), topic]);
+    let text = ok(&o);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "seq").unwrap();
+    lines.map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect()
+}
+
+#[test]
+fn a_station_log_holds_every_state_the_link_forwarded_after_it_joined() {
+    let out = temp("remote-log");
+    std::fs::create_dir_all(out.join("parts")).unwrap();
+    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), out.join("parts").join(e.file_name())).unwrap();
+    }
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    secret(&out.join("users"), "station:another-test-password\n");
+    let credentials = out.join("station.credentials");
+    secret(&credentials, "station:another-test-password\n");
+    let text = std::fs::read_to_string(root().join("scenes/remote_platform.ron")).unwrap();
+    let scene = text
+        .replace("duration: 60.0", "duration: 8.0")
+        .replace("tcp/127.0.0.1:7447", &endpoint)
+        .replace("secrets/remote_users", "users");
+    let scene_path = out.join("remote.ron");
+    std::fs::write(&scene_path, scene).unwrap();
+    let base = format!("test/{}/remote-log", std::process::id());
+    let robot = format!("{base}/new");
+    let local = format!("test/{}/remote-log-station", std::process::id());
+    let launch = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .arg("launch")
+        .arg(&scene_path)
+        .args(["--prefix", &base, "--out"])
+        .arg(out.join("out"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut mirror = eventually("the station connects", LIMIT, || {
+        station(&[], &endpoint, &credentials, &robot, &local)
+    });
+    let station_log = out.join("station.mcap");
+    let mut logger = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .args([
+            "log",
+            "record",
+            "--prefix",
+            &local,
+            "--state-every",
+            "10",
+            "--idle-ms",
+            "3000",
+            "--out",
+        ])
+        .arg(&station_log)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut said = std::io::BufReader::new(logger.stdout.take().unwrap());
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut said, &mut first).unwrap();
+    assert!(first.starts_with("recording"), "{first}");
+    let done = launch.wait_with_output().unwrap();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let mut summary = String::new();
+    std::io::Read::read_to_string(&mut said, &mut summary).unwrap();
+    assert!(logger.wait().unwrap().success());
+    let _ = mirror.kill();
+    let _ = mirror.wait();
+    assert!(summary.contains("lost nothing"), "{summary}");
+    // Every 10th tick, none missing from the first the station logged to its last, each one
+    // the robot's own.
+    let remote = seqs(&station_log, "state");
+    let here = seqs(&out.join("out").join("new.mcap"), "state");
+    assert!(remote.len() > 100, "{} states", remote.len());
+    assert!(remote.windows(2).all(|w| w[1] == w[0] + 10), "{remote:?}");
+    let here: std::collections::BTreeSet<u64> = here.into_iter().collect();
+    assert!(remote.iter().all(|k| here.contains(k)));
+    // The robot's last forwarded state is in the station's log.
+    let last_forwarded = here.iter().rev().find(|k| *k % 10 == 0).unwrap();
+    assert_eq!(remote.last(), Some(last_forwarded));
+}

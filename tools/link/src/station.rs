@@ -83,7 +83,9 @@ fn discover(session: &zenoh::Session) -> Result<String, LinkError> {
 struct Mirror {
     state: Publisher<ipc::Service, RobotState, ()>,
     telemetry: Publisher<ipc::Service, Telemetry, ()>,
-    status: Publisher<ipc::Service, Status, ()>,
+    /// One publisher per robot process, as on the robot: each keeps its process's newest
+    /// status as history for subscribers that join later (`top`, `reset`, a console).
+    status: BTreeMap<String, (Publisher<ipc::Service, Status, ()>, u64)>,
     heartbeat: Publisher<ipc::Service, Heartbeat, ()>,
 }
 
@@ -112,10 +114,10 @@ pub fn run(station: &Station, stop: &AtomicBool, ready: impl FnOnce(&str, &str))
             "{e}; if the robot runs on this host under `{local}`, mirror it under another prefix (`--as`)"
         ))
     };
-    let mirror = Mirror {
+    let mut mirror = Mirror {
         state: publisher(&node, &topics, &STATE).map_err(taken)?,
         telemetry: publisher(&node, &topics, &TELEMETRY).map_err(ipc_err)?,
-        status: publisher(&node, &topics, &STATUS).map_err(ipc_err)?,
+        status: BTreeMap::new(),
         heartbeat: publisher(&node, &topics, &HEARTBEAT).map_err(ipc_err)?,
     };
     let operator_in = subscriber::<OperatorCommand>(&node, &topics, &OPERATOR).map_err(ipc_err)?;
@@ -149,10 +151,6 @@ pub fn run(station: &Station, stop: &AtomicBool, ready: impl FnOnce(&str, &str))
     let (mut seq, mut beats) = (0u64, 0u64);
     let mut last_beat: Option<Instant> = None;
     let started = Instant::now();
-    // The newest status of each robot process, said again every second: the mirror is one
-    // publisher for all of them, and its history keeps only the last.
-    let mut statuses: BTreeMap<String, Status> = BTreeMap::new();
-    let mut last_statuses = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         // Wait for the next state (at most a millisecond, then look at everything else).
         if let Ok(Some(sample)) = z_state.recv_timeout(Duration::from_millis(1)) {
@@ -163,18 +161,29 @@ pub fn run(station: &Station, stop: &AtomicBool, ready: impl FnOnce(&str, &str))
         while let Ok(Some(sample)) = z_status.try_recv() {
             match keys::decode::<Status>(attachment(&sample).as_deref(), &sample.payload().to_bytes()) {
                 Ok(s) => {
-                    statuses.insert(s.process.as_str().to_string(), s);
-                    if mirror.status.send_copy(s).is_ok() {
+                    let process = s.process.as_str().to_string();
+                    if !mirror.status.contains_key(&process) {
+                        match publisher::<Status>(&node, &topics, &STATUS) {
+                            Ok(p) => {
+                                mirror.status.insert(process.clone(), (p, u64::MAX));
+                            }
+                            Err(e) => {
+                                report.refuse(format!("status of `{process}` not mirrored: {e}"));
+                                continue;
+                            }
+                        }
+                    }
+                    let Some((p, last)) = mirror.status.get_mut(&process) else {
+                        continue;
+                    };
+                    // The robot says each status again every second for stations that join
+                    // later; the mirror passes each one on once.
+                    if *last != s.seq && p.send_copy(s).is_ok() {
+                        *last = s.seq;
                         *report.forwarded.entry("status").or_default() += 1;
                     }
                 }
                 Err(e) => report.refuse(format!("status {e}")),
-            }
-        }
-        if last_statuses.elapsed() >= Duration::from_secs(1) {
-            last_statuses = Instant::now();
-            for s in statuses.values() {
-                let _ = mirror.status.send_copy(*s);
             }
         }
         mirror_in::<Heartbeat>(&z_heartbeat, &mirror.heartbeat, "heartbeat", &mut report);

@@ -312,6 +312,12 @@ fn a_silent_station_holds_the_robot_until_it_is_back_and_resets() {
     })
     .expect("the link held the robot");
     let after = gone.elapsed();
+    // What docs/remote.md quotes: the hold's delay after the station's last word.
+    eprintln!(
+        "held {} ms after the station stopped: {}",
+        after.as_millis(),
+        held.fault.as_str()
+    );
     assert!(
         after >= Duration::from_millis(250),
         "held after {after:?}, before the limit"

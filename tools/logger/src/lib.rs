@@ -80,16 +80,40 @@ struct Gaps {
 }
 
 impl Gaps {
-    /// The messages lost before number `n` of `publisher` on `topic`.
-    fn see(&mut self, topic: &'static str, publisher: &str, n: u64) -> u64 {
+    /// The messages lost before number `n` of `publisher` on `topic`, whose numbers step by
+    /// `stride` (a downsampled state); with `numbering.joined_late` a publisher's first number
+    /// is where the log starts, not a loss.
+    fn see(&mut self, topic: &'static str, publisher: &str, n: u64, stride: u64, joined_late: bool) -> u64 {
         let key = (topic, publisher.to_string());
+        let stride = stride.max(1);
         let lost = match self.last.get(&key) {
-            None => n,
-            Some(&last) if n > last => n - last - 1,
+            None if joined_late => 0,
+            None => n / stride,
+            Some(&last) if n > last => ((n - last) / stride).saturating_sub(1),
             Some(_) => 0,
         };
         self.last.insert(key, n);
         lost
+    }
+}
+
+/// How a log reads its publishers' numbers to count what it lost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Numbering {
+    /// States come every this many ticks (a station's mirror of a link that forwards every
+    /// N-th state); 1 on the robot.
+    pub state_every: u64,
+    /// The log starts on a deployment already running (a station's): a publisher's first
+    /// number is where the log starts, not messages lost.
+    pub joined_late: bool,
+}
+
+impl Default for Numbering {
+    fn default() -> Self {
+        Self {
+            state_every: 1,
+            joined_late: false,
+        }
     }
 }
 
@@ -198,6 +222,17 @@ pub fn echo(
 
 /// Subscribes to every topic of `topics`, calls `ready`, and records to `path` until `stop`.
 pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce()) -> Result<Recorded, LogError> {
+    record_numbered(topics, path, stop, Numbering::default(), ready)
+}
+
+/// [`record`], reading the publishers' numbers as `numbering` says.
+pub fn record_numbered(
+    topics: &TopicSet,
+    path: &Path,
+    stop: StopRule,
+    numbering: Numbering,
+    ready: impl FnOnce(),
+) -> Result<Recorded, LogError> {
     let node = open_node("ferroclimb-log")?;
     let state = subscriber::<RobotState>(&node, topics, &STATE)?;
     let command = subscriber::<ActuatorCommand>(&node, topics, &COMMAND)?;
@@ -244,7 +279,8 @@ pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce
     let mut lost = Counts::new();
     // A gap: counted, and written to the log where it happened.
     let mut gap = |topic: &'static str, publisher: &str, n: u64| {
-        let missing = gaps.see(topic, publisher, n);
+        let stride = if topic == STATE.name { numbering.state_every } else { 1 };
+        let missing = gaps.see(topic, publisher, n, stride, numbering.joined_late);
         (missing > 0).then(|| {
             *lost.entry(topic.to_string()).or_default() += missing;
             serde_json::json!({"topic": topic, "publisher": publisher, "lost": missing, "before": n})
@@ -508,6 +544,27 @@ pub fn csv_of(path: &Path, bytes: &[u8], topic: &str) -> Result<String, LogError
 mod tests {
     use super::*;
     use ferroclimb_ipc::node::publisher;
+
+    #[test]
+    fn gaps_follow_the_stride_and_a_late_start_is_no_loss() {
+        let mut g = Gaps::default();
+        // From the start: a first number above 0 is what was missed.
+        assert_eq!(g.see("state", "", 3, 1, false), 3);
+        assert_eq!(g.see("state", "", 4, 1, false), 0);
+        // Every 10th state: 20 after 10 loses nothing, 50 after 20 loses two.
+        let mut g = Gaps::default();
+        assert_eq!(g.see("state", "", 10, 10, false), 1);
+        assert_eq!(g.see("state", "", 20, 10, false), 0);
+        assert_eq!(g.see("state", "", 50, 10, false), 2);
+        // A station joining a running robot: its first state and each process's first status
+        // are where it starts.
+        let mut g = Gaps::default();
+        assert_eq!(g.see("state", "", 5000, 10, true), 0);
+        assert_eq!(g.see("status", "ctrl", 7, 1, true), 0);
+        assert_eq!(g.see("status", "ctrl", 9, 1, true), 1);
+        // A repeated number (a status said again) loses nothing.
+        assert_eq!(g.see("status", "ctrl", 9, 1, true), 0);
+    }
 
     fn state(seq: u64) -> RobotState {
         RobotState {

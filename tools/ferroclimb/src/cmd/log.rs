@@ -20,6 +20,40 @@ fn printable(name: &str) -> String {
     name.chars().map(|c| if c.is_control() { '?' } else { c }).collect()
 }
 
+/// Records the deployment `prefix` to `out` until it is silent for `idle_ms`; prints what it
+/// recorded and lost per topic.
+pub(crate) fn record(prefix: &str, out: &Path, state_every: u64, idle_ms: u64) -> Result<(), String> {
+    if state_every == 0 {
+        return Err("--state-every 0; expected 1 or more".into());
+    }
+    let stop = ferroclimb_logger::StopRule {
+        last_tick: u64::MAX,
+        idle: std::time::Duration::from_millis(idle_ms),
+    };
+    let numbering = ferroclimb_logger::Numbering {
+        state_every,
+        joined_late: true,
+    };
+    let topics = ferroclimb::ipc::TopicSet::new(prefix);
+    let recorded = ferroclimb_logger::record_numbered(&topics, out, stop, numbering, || {
+        println!("recording `{prefix}` to {}", out.display());
+        use std::io::Write as _;
+        let _ = std::io::stdout().flush();
+    })
+    .map_err(|e| e.to_string())?;
+    let list = |m: &ferroclimb_logger::Counts| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ");
+    print_out(&format!(
+        "recorded {}
+lost {}
+",
+        list(&recorded.counts),
+        match list(&recorded.lost) {
+            l if l.is_empty() => "nothing".to_string(),
+            l => l,
+        }
+    ))
+}
+
 /// Topics, message counts, rates and duration of a log.
 pub(crate) fn info(path: &Path) -> Result<(), String> {
     let info = quietly(|| ferroclimb_logger::info(path)).map_err(|e| e.to_string())?;
