@@ -183,7 +183,7 @@ pub fn serve(
 }
 
 /// `router` behind `guard`: every request is checked before it is routed.
-fn guarded(router: Router, guard: Guard) -> Router {
+pub fn guarded(router: Router, guard: Guard) -> Router {
     let guard = Arc::new(guard);
     router.layer(axum::middleware::from_fn(
         move |req: axum::extract::Request, next: axum::middleware::Next| {

@@ -53,13 +53,7 @@ impl StationConsole {
     }
 
     fn api(&self, method: &str, path: &str, body: &str) -> (u16, Value) {
-        http_with(
-            &self.page,
-            method,
-            path,
-            body,
-            &[("Authorization", &format!("Bearer {}", self.token))],
-        )
+        api(&self.page, &self.token, method, path, body)
     }
 }
 
@@ -124,16 +118,7 @@ fn a_station_console_drives_a_robot_on_another_host_and_its_silence_stops_the_ru
     secret(&dir.join("good"), "station:console-remote-password\n");
     secret(&dir.join("bad"), "station:wrong\n");
     let (mut robot, endpoint, robot_page, robot_token, scene) = robot_console("console-remote", &dir.join("users"));
-    let on_robot = |path: &str| {
-        http_with(
-            &robot_page,
-            "GET",
-            path,
-            "",
-            &[("Authorization", &format!("Bearer {robot_token}"))],
-        )
-        .1
-    };
+    let on_robot = |path: &str| api(&robot_page, &robot_token, "GET", path, "").1;
 
     // A station without the password never gets in.
     let e = StationConsole::start(&endpoint, &dir.join("bad"))

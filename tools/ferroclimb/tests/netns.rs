@@ -5,10 +5,7 @@
 
 mod common;
 
-use std::{
-    process::{Command, Stdio},
-    time::Duration,
-};
+use std::{process::Command, time::Duration};
 
 use common::*;
 use ferroclimb::ipc::{
@@ -87,44 +84,20 @@ impl Drop for TwoHosts {
 #[ignore = "needs root for ip netns; .ci/run runs it"]
 fn across_two_network_namespaces_a_pulled_cable_holds_the_robot_until_it_is_back_and_reset() {
     let hosts = TwoHosts::new();
-    let out = temp("netns");
-    std::fs::create_dir_all(out.join("parts")).unwrap();
-    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
-        let e = e.unwrap();
-        std::fs::copy(e.path(), out.join("parts").join(e.file_name())).unwrap();
-    }
-    secret(&out.join("users"), "station:netns-test-password\n");
-    let credentials = out.join("station.credentials");
-    secret(&credentials, "station:netns-test-password\n");
-    let endpoint = format!("tcp/{}:7447", hosts.robot_addr);
-    let text = std::fs::read_to_string(root().join("scenes/remote_platform.ron")).unwrap();
-    let scene = text
-        .replace("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05")
-        .replace("duration: 60.0", "duration: 40.0")
-        .replace("tcp/127.0.0.1:7447", &endpoint)
-        .replace("station_timeout_ms: 500", "station_timeout_ms: 300")
-        .replace("secrets/remote_users", "users");
-    let scene_path = out.join("remote.ron");
-    std::fs::write(&scene_path, scene).unwrap();
+    let r = remote_robot(
+        "netns",
+        Some(&hosts.robot_addr),
+        &[
+            ("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05"),
+            ("duration: 60.0", "duration: 40.0"),
+            ("station_timeout_ms: 500", "station_timeout_ms: 300"),
+        ],
+    );
+    let (endpoint, credentials) = (r.endpoint.clone(), r.credentials.clone());
     let base = format!("test/{}/netns", std::process::id());
     let robot = format!("{base}/new");
     let local = format!("test/{}/netns-station", std::process::id());
-    let mut launch = Command::new("ip")
-        .args([
-            "netns",
-            "exec",
-            &hosts.robot,
-            env!("CARGO_BIN_EXE_ferroclimb"),
-            "launch",
-        ])
-        .arg(&scene_path)
-        .args(["--prefix", &base, "--out"])
-        .arg(out.join("out"))
-        .current_dir(root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut launch = r.launch(&["ip", "netns", "exec", &hosts.robot], &base);
     let wrap = ["ip", "netns", "exec", hosts.station.as_str()];
     let mut station_child = eventually("the station reaches the robot", LIMIT, || {
         station(&wrap, &endpoint, &credentials, &robot, &local)

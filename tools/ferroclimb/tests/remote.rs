@@ -29,45 +29,22 @@ fn unix_ns() -> u64 {
 
 #[test]
 fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset_releases_it() {
-    let out = temp("remote");
-    std::fs::create_dir_all(out.join("parts")).unwrap();
-    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
-        let e = e.unwrap();
-        std::fs::copy(e.path(), out.join("parts").join(e.file_name())).unwrap();
-    }
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    secret(&out.join("users"), "station:a-long-test-password\n");
-    let credentials = out.join("station.credentials");
-    secret(&credentials, "station:a-long-test-password\n");
     // A slow path (after a hold the reference has run on; this test is about the link) and a
     // run long enough for every step on a loaded machine.
-    let text = std::fs::read_to_string(root().join("scenes/remote_platform.ron")).unwrap();
-    let scene = text
-        .replace("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05")
-        .replace("duration: 60.0", "duration: 30.0")
-        .replace("tcp/127.0.0.1:7447", &endpoint)
-        .replace("station_timeout_ms: 500", "station_timeout_ms: 300")
-        .replace("secrets/remote_users", "users");
-    let scene_path = out.join("remote.ron");
-    std::fs::write(&scene_path, scene).unwrap();
+    let r = remote_robot(
+        "remote",
+        None,
+        &[
+            ("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05"),
+            ("duration: 60.0", "duration: 30.0"),
+            ("station_timeout_ms: 500", "station_timeout_ms: 300"),
+        ],
+    );
+    let (endpoint, credentials) = (r.endpoint.clone(), r.credentials.clone());
     let base = format!("test/{}/remote", std::process::id());
     let robot = format!("{base}/new");
     let local = format!("test/{}/station", std::process::id());
-    let launch = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-        .current_dir(root())
-        .arg("launch")
-        .arg(&scene_path)
-        .args(["--prefix", &base, "--out"])
-        .arg(out.join("out"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let launch = r.launch(&[], &base);
     // The robot's link listens once the launch has started it; until then the station cannot
     // connect and says so.
     let mut first = eventually("the station connects", LIMIT, || {
@@ -164,41 +141,12 @@ fn seqs(log: &std::path::Path, topic: &str) -> Vec<u64> {
 
 #[test]
 fn a_station_log_holds_every_state_the_link_forwarded_after_it_joined() {
-    let out = temp("remote-log");
-    std::fs::create_dir_all(out.join("parts")).unwrap();
-    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
-        let e = e.unwrap();
-        std::fs::copy(e.path(), out.join("parts").join(e.file_name())).unwrap();
-    }
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    secret(&out.join("users"), "station:another-test-password\n");
-    let credentials = out.join("station.credentials");
-    secret(&credentials, "station:another-test-password\n");
-    let text = std::fs::read_to_string(root().join("scenes/remote_platform.ron")).unwrap();
-    let scene = text
-        .replace("duration: 60.0", "duration: 8.0")
-        .replace("tcp/127.0.0.1:7447", &endpoint)
-        .replace("secrets/remote_users", "users");
-    let scene_path = out.join("remote.ron");
-    std::fs::write(&scene_path, scene).unwrap();
+    let r = remote_robot("remote-log", None, &[("duration: 60.0", "duration: 8.0")]);
+    let (out, endpoint, credentials) = (&r.out, r.endpoint.clone(), r.credentials.clone());
     let base = format!("test/{}/remote-log", std::process::id());
     let robot = format!("{base}/new");
     let local = format!("test/{}/remote-log-station", std::process::id());
-    let launch = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
-        .current_dir(root())
-        .arg("launch")
-        .arg(&scene_path)
-        .args(["--prefix", &base, "--out"])
-        .arg(out.join("out"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let launch = r.launch(&[], &base);
     let mut mirror = eventually("the station connects", LIMIT, || {
         station(&[], &endpoint, &credentials, &robot, &local)
     });

@@ -285,22 +285,10 @@ pub(crate) fn serve_station(side: StationSide, stop: Arc<AtomicBool>) -> Result<
                 axum::routing::get(|| async { axum::response::Html(ferroclimb_console::PAGE) }),
             )
             .route("/api/{*rest}", axum::routing::any(forward));
-        let guard = Arc::new(ferroclimb_console::guard::Guard::new(
-            addr,
-            &side.token,
-            &side.allow_origins,
-        ));
-        let app = app.layer(axum::middleware::from_fn(
-            move |req: axum::extract::Request, next: axum::middleware::Next| {
-                let guard = guard.clone();
-                async move {
-                    match guard.check(req.method(), req.uri(), req.headers()) {
-                        Ok(()) => next.run(req).await,
-                        Err(refusal) => refusal,
-                    }
-                }
-            },
-        ));
+        let app = ferroclimb_console::guarded(
+            app,
+            ferroclimb_console::guard::Guard::new(addr, &side.token, &side.allow_origins),
+        );
         println!("console on http://{addr}/?token={} (the robot at {robot})", side.token);
         let _ = std::io::stdout().flush();
         let stopping = stop.clone();

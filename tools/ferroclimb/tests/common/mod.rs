@@ -64,14 +64,19 @@ pub struct Console {
 impl Console {
     /// One API request as the operator's page makes it: the token, JSON.
     pub fn api(&self, method: &str, path: &str, body: &str) -> (u16, Value) {
-        http_with(
-            &self.page,
-            method,
-            path,
-            body,
-            &[("Authorization", &format!("Bearer {}", self.token))],
-        )
+        api(&self.page, &self.token, method, path, body)
     }
+}
+
+/// One API request to the console page at `page` with its `token`, as the page makes it.
+pub fn api(page: &str, token: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
+    http_with(
+        page,
+        method,
+        path,
+        body,
+        &[("Authorization", &format!("Bearer {token}"))],
+    )
 }
 
 impl Drop for Console {
@@ -230,5 +235,83 @@ pub fn station(wrap: &[&str], endpoint: &str, credentials: &Path, robot: &str, l
     } else {
         let _ = child.wait();
         None
+    }
+}
+
+/// `scenes/remote_platform.ron` made runnable in a scratch folder: its parts beside it, a users
+/// file and the station's credentials (mode 600), the link on `address:7447` or, without one, a
+/// free loopback port, and `edits` (from, to) applied to its text.
+pub struct RemoteRobot {
+    /// The scratch folder (removed when the test passes).
+    pub out: Scratch,
+    /// The scene file.
+    pub scene: PathBuf,
+    /// The link's zenoh endpoint.
+    pub endpoint: String,
+    /// The station's credentials file.
+    pub credentials: PathBuf,
+}
+
+pub fn remote_robot(name: &str, address: Option<&str>, edits: &[(&str, &str)]) -> RemoteRobot {
+    let out = temp(name);
+    std::fs::create_dir_all(out.join("parts")).unwrap();
+    for e in std::fs::read_dir(root().join("scenes/parts")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), out.join("parts").join(e.file_name())).unwrap();
+    }
+    let endpoint = match address {
+        Some(a) => format!("tcp/{a}:7447"),
+        None => {
+            let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+            format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+        }
+    };
+    let password = format!("station:{name}-test-password\n");
+    secret(&out.join("users"), &password);
+    let credentials = out.join("station.credentials");
+    secret(&credentials, &password);
+    let mut text = std::fs::read_to_string(root().join("scenes/remote_platform.ron")).unwrap();
+    for (from, to) in [
+        ("tcp/127.0.0.1:7447", endpoint.as_str()),
+        ("secrets/remote_users", "users"),
+    ]
+    .into_iter()
+    .chain(edits.iter().copied())
+    {
+        assert!(text.contains(from), "the scene has `{from}`");
+        text = text.replace(from, to);
+    }
+    let scene = out.join("remote.ron");
+    std::fs::write(&scene, text).unwrap();
+    RemoteRobot {
+        out,
+        scene,
+        endpoint,
+        credentials,
+    }
+}
+
+impl RemoteRobot {
+    /// `ferroclimb launch` of the scene under `base` (through `wrap`, e.g. `ip netns exec NS`),
+    /// its outputs in `<out>/out`, stdout and stderr piped.
+    pub fn launch(&self, wrap: &[&str], base: &str) -> Child {
+        let exe = env!("CARGO_BIN_EXE_ferroclimb");
+        let mut c = match wrap.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(exe);
+                c
+            }
+            None => Command::new(exe),
+        };
+        c.current_dir(root())
+            .arg("launch")
+            .arg(&self.scene)
+            .args(["--prefix", base, "--out"])
+            .arg(self.out.join("out"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
     }
 }
