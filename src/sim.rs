@@ -44,6 +44,8 @@ pub enum Role {
         /// True for a log of a wall-clock deployment: as there, a fault does not stop the
         /// controller (it holds the robot and goes on answering states).
         wall_clock: bool,
+        /// Pauses, outside faults and resets, by tick (`ferroclimb_bridge::ReplayEvent`).
+        events: Vec<(u64, ferroclimb_bridge::ReplayEvent)>,
     },
 }
 
@@ -122,8 +124,15 @@ impl Simulation {
                 };
                 (false, true, stop)
             }
-            Role::Replay { states, wall_clock } => {
-                app.add_plugins(ReplayBridgePlugin { states: states.clone() });
+            Role::Replay {
+                states,
+                wall_clock,
+                events,
+            } => {
+                app.add_plugins(ReplayBridgePlugin {
+                    states: states.clone(),
+                    events: events.clone(),
+                });
                 let stop = if *wall_clock {
                     FaultStop::LinkLost
                 } else {

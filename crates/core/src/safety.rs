@@ -68,6 +68,12 @@ pub enum FaultCause {
         /// Why, in words.
         reason: String,
     },
+    /// A replay: a fault from outside the controller, as its log has it (an operator's stop, a
+    /// peer's hold, a lost input), fed at the tick it latched.
+    Logged {
+        /// The cause, as logged.
+        cause: String,
+    },
     /// Another process of the deployment holds the robot in its safe state (its status says
     /// so): the controller freezes with it rather than integrate against a robot that does
     /// not move.
@@ -96,6 +102,7 @@ impl fmt::Display for FaultCause {
             Self::Drive { unit, device, problem } => write!(f, "drive unit {unit} ({device}): {problem}"),
             Self::PeerHold { process, cause } => write!(f, "process `{process}` holds the robot: {cause}"),
             Self::Weld { reason } => write!(f, "weld stopped: {reason}"),
+            Self::Logged { cause } => write!(f, "{cause} (as logged)"),
             Self::Watchdog {
                 ticks,
                 waited_ms,

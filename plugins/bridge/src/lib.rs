@@ -37,7 +37,7 @@ use std::time::Instant;
 
 use ferroclimb_ipc::{IpcError, TopicSet};
 use ferroclimb_realtime::timing::Histogram;
-pub use replay::{ReplayBridgePlugin, ReplayFeed};
+pub use replay::{ReplayBridgePlugin, ReplayEvent, ReplayFeed};
 pub use wait::{await_newest, await_seq};
 
 /// How the two ends of a link keep time.

@@ -116,3 +116,85 @@ fn bad_logs_and_wrong_runs_are_refused_with_what_is_wrong() {
     ));
     assert!(!said.contains("bit-identical"), "{said}");
 }
+
+/// A wall-clock run that the operator pauses, resumes, stops and resets: the replay feeds each
+/// where the controller's own telemetry and status say it took effect, and its commands are
+/// the logged ones bit for bit, the safe state's and those after the reset included.
+#[test]
+fn operator_commands_and_a_reset_are_fed_where_they_took_effect() {
+    use ferroclimb::ipc::{
+        OperatorCommand, Text, TopicSet,
+        messages::operator,
+        node::{open_node, publisher},
+        topics::OPERATOR,
+    };
+    let text = std::fs::read_to_string(root().join("scenes/paper_platform_wallclock.ron")).unwrap();
+    // A slow path (after the hold the reference has stood; this test is about the replay) and a
+    // watchdog that rides out a loaded machine.
+    let edited = text
+        .replacen("duration: 4.0", "duration: 6.0", 1)
+        .replacen("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05", 1)
+        .replacen("watchdog_ticks: 50", "watchdog: Millis(500)", 1);
+    let scene = root().join(format!("scenes/.replay-ops-{}.ron", std::process::id()));
+    std::fs::write(&scene, edited).unwrap();
+    let out = temp("replay-ops");
+    let base = format!("test/{}/replay-ops", std::process::id());
+    let prefix = format!("{base}/new");
+    let mut launch = std::process::Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .args([
+            "launch",
+            scene.to_str().unwrap(),
+            "--prefix",
+            &base,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Once the run commands (bounded: `topic echo` gives up after 20 s).
+    let first = ferroclimb(&[
+        "topic",
+        "echo",
+        "command",
+        "--prefix",
+        &prefix,
+        "--count",
+        "1",
+        "--idle-ms",
+        "20000",
+    ]);
+    assert!(!first.stdout.is_empty(), "{}", String::from_utf8_lossy(&first.stderr));
+    let node = open_node("replay-ops-test").unwrap();
+    let op = publisher::<OperatorCommand>(&node, &TopicSet::new(&prefix), &OPERATOR).unwrap();
+    let send = |action| {
+        op.send_copy(OperatorCommand {
+            seq: 0,
+            stamp_ns: 0,
+            action,
+            reserved: 0,
+            by: Text::new("replay test"),
+        })
+        .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    };
+    send(operator::PAUSE);
+    send(operator::RESUME);
+    send(operator::STOP);
+    ok(&ferroclimb(&["reset", "--prefix", &prefix]));
+    let _ = launch.wait();
+    let _ = std::fs::remove_file(&scene);
+    let said = ok(&replay(&out.join("new.mcap"), &[]));
+    eprintln!("{said}");
+    assert!(said.contains("bit-identical"), "{said}");
+    for event in [
+        "pause at tick",
+        "resume at tick",
+        "fault `stopped by the operator (replay test)` at tick",
+        "reset at tick",
+    ] {
+        assert!(said.contains(event), "{event}: {said}");
+    }
+}

@@ -8,8 +8,10 @@
 //! another CNN) the difference per command channel says what the change would have done on
 //! the same inputs.
 //!
-//! Not replayed yet: resets, operator commands and a peer's safe hold from the log (a log
-//! that has them is replayed with a note that the commands after them may differ).
+//! What reached the controller from outside besides the states is fed where its own outputs
+//! say it took effect: pauses and resumes where its telemetry's pause flag changed, an
+//! operator's stop, a peer's hold or a lost input at its status's fault tick, a reset where
+//! its status went back to running.
 
 use std::{
     fmt::Write,
@@ -159,17 +161,77 @@ fn states_taken(log: &Path, states: &[RobotState], commands: &[ActuatorCommand])
         .collect()
 }
 
+/// Faults a controller latches of its own accord (its law, its sensors' checks): a replay's
+/// controller meets them itself. The others came from outside and are fed.
+fn from_outside(cause: &str) -> bool {
+    ["stopped by the operator", "process `", "no `", "link: "]
+        .iter()
+        .any(|p| cause.starts_with(p))
+}
+
+/// What reached the logged controller besides its states, at the ticks its own outputs pin:
+/// a pause or resume where its telemetry's pause flag changed, an outside fault at its
+/// status's fault tick, a reset where its status went back to running.
+fn events_of(
+    telemetry: &[serde_json::Value],
+    status: &[serde_json::Value],
+    controller: &str,
+    dt: f64,
+) -> Vec<(u64, ferroclimb::bridge::ReplayEvent)> {
+    use ferroclimb::{bridge::ReplayEvent, ipc::messages::telemetry::PAUSED};
+    let num = |v: &serde_json::Value| v.as_u64().or_else(|| v.as_str().and_then(|s| s.parse().ok()));
+    let mut events = Vec::new();
+    let mut paused = false;
+    for t in telemetry {
+        let (Some(k), Some(flags)) = (num(&t["seq"]), num(&t["flags"])) else {
+            continue;
+        };
+        let now = flags & u64::from(PAUSED) != 0;
+        if now != paused {
+            events.push((k, ReplayEvent::Pause(now)));
+            paused = now;
+        }
+    }
+    let mut held = false;
+    for st in status.iter().filter(|s| s["process"] == controller) {
+        let hold = num(&st["mode"]) == Some(u64::from(ferroclimb::ipc::messages::mode::SAFE_HOLD));
+        let cause = st["fault"].as_str().unwrap_or("");
+        if hold && !held && from_outside(cause) {
+            events.push((
+                num(&st["fault_tick"]).unwrap_or(0),
+                ReplayEvent::Fault(cause.to_string()),
+            ));
+        } else if !hold && held {
+            let tick = (num(&st["stamp_ns"]).unwrap_or(0) as f64 * 1e-9 / dt).round() as u64;
+            events.push((tick, ReplayEvent::Reset));
+        }
+        held = hold;
+    }
+    // By tick; at one tick a reset before a new fault, as the live link takes them.
+    events.sort_by_key(|(k, e)| (*k, !matches!(e, ReplayEvent::Reset)));
+    events
+}
+
+fn event_name(e: &ferroclimb::bridge::ReplayEvent) -> String {
+    use ferroclimb::bridge::ReplayEvent;
+    match e {
+        ReplayEvent::Pause(true) => "pause".into(),
+        ReplayEvent::Pause(false) => "resume".into(),
+        ReplayEvent::Fault(cause) => format!("fault `{cause}`"),
+        ReplayEvent::Reset => "reset".into(),
+    }
+}
+
 /// `ferroclimb replay`.
 pub(crate) fn replay(o: Replay) -> Result<(), String> {
     let log = &o.log;
     let bytes = std::fs::read(log).map_err(|e| format!("cannot read {}: {e}", log.display()))?;
     // One pass over the log for every topic the replay reads.
     let (mut topics, truncated) =
-        ferroclimb_logger::messages_on(log, &bytes, &["state", "command", "reset", "operator", "status"])
+        ferroclimb_logger::messages_on(log, &bytes, &["state", "command", "status", "telemetry"])
             .map_err(|e| e.to_string())?;
+    let telemetry_rows = topics.pop().unwrap_or_default();
     let status_rows = topics.pop().unwrap_or_default();
-    let operator_rows = topics.pop().unwrap_or_default();
-    let reset_rows = topics.pop().unwrap_or_default();
     let command_rows = topics.pop().unwrap_or_default();
     let state_rows = topics.pop().unwrap_or_default();
     if truncated {
@@ -214,20 +276,23 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
     };
     let taken = states_taken(log, &states, &logged)?;
     let mut notes = Vec::new();
-    for (n, what) in [(reset_rows.len(), "resets"), (operator_rows.len(), "operator commands")] {
-        if n > 0 {
-            notes.push(format!(
-                "the log has {n} {what}, which a replay does not feed yet: commands after them may differ"
-            ));
-        }
-    }
-    let holds = status_rows
+    let controller = loaded
+        .scene
+        .deployment
+        .processes
         .iter()
-        .filter(|s| s["mode"] == 1 && s["process"] != "ctrl")
-        .count();
-    if holds > 0 {
+        .find(|p| p.plugins.contains(&ferroclimb::scene::schema::PluginName::Controller))
+        .map_or("ctrl", |p| p.name.as_str());
+    let events = events_of(&telemetry_rows, &status_rows, controller, loaded.scene.run.dt.get());
+    if !events.is_empty() {
         notes.push(format!(
-            "a peer held the robot {holds} time(s), which a replay does not feed yet"
+            "fed {} event(s) from the controller's own status and telemetry: {}",
+            events.len(),
+            events
+                .iter()
+                .map(|(k, e)| format!("{} at tick {k}", event_name(e)))
+                .collect::<Vec<_>>()
+                .join(", ")
         ));
     }
 
@@ -237,6 +302,7 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
         &loaded.scene,
         plan,
         &ferroclimb::Role::Replay {
+            events,
             states: taken,
             wall_clock,
         },
