@@ -120,11 +120,13 @@ pub fn run(
     // Each process's newest status: a process says its status only when it changes, so a
     // station that connects later learns it from these, said again every second.
     let mut statuses: BTreeMap<String, Status> = BTreeMap::new();
-    let (mut status_seq, mut beats, mut last_tick, mut last_beat) = (0u64, 0u64, 0u64, Instant::now());
-    let mut publish_status = |held: &Option<String>, tick: u64| {
+    // The deployment's clock, as every stamp: the newest state's tick and time.
+    let (mut status_seq, mut beats, mut last_tick, mut last_stamp, mut last_beat) =
+        (0u64, 0u64, 0u64, 0u64, Instant::now());
+    let mut publish_status = |held: &Option<String>, tick: u64, stamp_ns: u64| {
         let s = Status {
             seq: status_seq,
-            stamp_ns: 0,
+            stamp_ns,
             mode: if held.is_some() { mode::SAFE_HOLD } else { mode::RUNNING },
             reserved: 0,
             fault_tick: if held.is_some() { tick } else { 0 },
@@ -134,7 +136,7 @@ pub fn run(
         status_seq += 1;
         let _ = status_out.send_copy(s);
     };
-    publish_status(&held, 0);
+    publish_status(&held, 0, 0);
     let put = |p: &zenoh::pubsub::Publisher<'_>, bytes: &[u8], tag: &str| {
         p.put(bytes.to_vec()).attachment(tag.as_bytes().to_vec()).wait()
     };
@@ -149,6 +151,7 @@ pub fn run(
         // Robot → station.
         while let Ok(Some(s)) = state_in.receive() {
             last_tick = s.seq;
+            last_stamp = s.stamp_ns;
             if s.seq.is_multiple_of(u64::from(spec.state_every))
                 && put(&z_state, wire::to_bytes(&*s), &tag_state).is_ok()
             {
@@ -195,7 +198,7 @@ pub fn run(
             tracing::error!("{why}: holding the robot in its safe state until a reset");
             held = Some(why);
             report.holds += 1;
-            publish_status(&held, last_tick);
+            publish_status(&held, last_tick, last_stamp);
         }
         // Station → robot: once, in order, fresh, of this version.
         let now = keys::unix_ns();
@@ -231,14 +234,14 @@ pub fn run(
                 } else if let Some(seen) = station {
                     held = Some(silence(seen.elapsed().as_millis(), spec.station_timeout_ms));
                 }
-                publish_status(&held, last_tick);
+                publish_status(&held, last_tick, last_stamp);
             }
         }
         if last_beat.elapsed() >= Duration::from_millis(100) {
             last_beat = Instant::now();
             let beat = Heartbeat {
                 seq: beats,
-                stamp_ns: 0,
+                stamp_ns: last_stamp,
                 uptime_ns: started.elapsed().as_nanos() as u64,
                 timed_ticks: 0,
                 exec_ns: [0; 4],

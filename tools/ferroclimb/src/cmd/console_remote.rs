@@ -337,3 +337,18 @@ async fn forward(session: &zenoh::Session, request: Value) -> axum::response::Re
     let body = v["body"].as_str().unwrap_or("").to_string();
     (status, [(axum::http::header::CONTENT_TYPE, "application/json")], body).into_response()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_station_endpoint_is_tcp_and_beyond_loopback_only_with_users() {
+        assert!(check_station(&["tcp/127.0.0.1:7448".into()], false).is_ok());
+        assert!(check_station(&["tcp/0.0.0.0:7448".into()], true).is_ok());
+        let e = check_station(&["tcp/0.0.0.0:7448".into()], false).unwrap_err();
+        assert!(e.contains("beyond loopback without --station-users"), "{e}");
+        let e = check_station(&["udp/127.0.0.1:7448".into()], true).unwrap_err();
+        assert!(e.contains("expected `tcp/<address>:<port>`"), "{e}");
+    }
+}

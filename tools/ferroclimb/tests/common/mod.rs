@@ -208,16 +208,7 @@ pub fn eventually<T>(what: &str, limit: std::time::Duration, mut f: impl FnMut()
 /// Starts `ferroclimb station` (through `wrap`, e.g. `ip netns exec NS`, if given) and waits
 /// for its "mirrored" line; `None` (and the child reaped) if it could not reach the robot.
 pub fn station(wrap: &[&str], endpoint: &str, credentials: &Path, robot: &str, local: &str) -> Option<Child> {
-    let exe = env!("CARGO_BIN_EXE_ferroclimb");
-    let mut c = match wrap.split_first() {
-        Some((first, rest)) => {
-            let mut c = Command::new(first);
-            c.args(rest).arg(exe);
-            c
-        }
-        None => Command::new(exe),
-    };
-    let mut child = c
+    let mut child = wrapped(wrap)
         .current_dir(root())
         .args(["station", "--connect", endpoint, "--prefix", robot, "--as", local])
         .arg("--credentials")
@@ -295,16 +286,8 @@ impl RemoteRobot {
     /// `ferroclimb launch` of the scene under `base` (through `wrap`, e.g. `ip netns exec NS`),
     /// its outputs in `<out>/out`, stdout and stderr piped.
     pub fn launch(&self, wrap: &[&str], base: &str) -> Child {
-        let exe = env!("CARGO_BIN_EXE_ferroclimb");
-        let mut c = match wrap.split_first() {
-            Some((first, rest)) => {
-                let mut c = Command::new(first);
-                c.args(rest).arg(exe);
-                c
-            }
-            None => Command::new(exe),
-        };
-        c.current_dir(root())
+        wrapped(wrap)
+            .current_dir(root())
             .arg("launch")
             .arg(&self.scene)
             .args(["--prefix", base, "--out"])
@@ -313,5 +296,18 @@ impl RemoteRobot {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap()
+    }
+}
+
+/// The `ferroclimb` binary as a command, run through `wrap` (e.g. `ip netns exec NS`) if given.
+fn wrapped(wrap: &[&str]) -> Command {
+    let exe = env!("CARGO_BIN_EXE_ferroclimb");
+    match wrap.split_first() {
+        Some((first, rest)) => {
+            let mut c = Command::new(first);
+            c.args(rest).arg(exe);
+            c
+        }
+        None => Command::new(exe),
     }
 }
