@@ -154,7 +154,17 @@ fn operator_commands_and_a_reset_are_fed_where_they_took_effect() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    // Once the run commands (bounded: `topic echo` gives up after 20 s).
+    // Nothing may open the run's services before the launcher has checked that nobody holds
+    // them: wait until its processes have made them (bounded), then until the run commands
+    // (`topic echo` gives up after 20 s).
+    let started = std::time::Instant::now();
+    while ferroclimb::ipc::node::services_under(&prefix).unwrap().is_empty() {
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(20),
+            "the run did not start"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
     let first = ferroclimb(&[
         "topic",
         "echo",

@@ -11,7 +11,7 @@ use std::{
 use ferroclimb_ipc::{
     Heartbeat, OperatorCommand, Reset, RobotState, Status, Telemetry, Text, TopicSet,
     messages::mode,
-    node::{listener, open_node, publisher, subscriber},
+    node::{open_node, publisher, subscriber},
     topics::{HEARTBEAT, OPERATOR, RESET, STATE, STATUS, TELEMETRY},
     wire::{self, Wire},
 };
@@ -35,6 +35,9 @@ pub struct RobotLink {
     /// The process's name in its status and heartbeat.
     pub process: String,
 }
+
+/// How often the link looks at its inputs.
+const POLL: Duration = Duration::from_millis(1);
 
 /// Why the link holds the robot.
 fn silence(ms: u128, limit: u64) -> String {
@@ -68,9 +71,6 @@ pub fn run(
     let ipc_err = |e: ferroclimb_ipc::IpcError| LinkError::Ipc(e.to_string());
     let node = open_node(&format!("ferroclimb-link-{}", std::process::id())).map_err(ipc_err)?;
     let state_in = subscriber::<RobotState>(&node, topics, &STATE).map_err(ipc_err)?;
-    // The backend rings this after each state: the link forwards a state as it comes rather
-    // than on its next look.
-    let state_wake = listener(&node, topics, &STATE).map_err(ipc_err)?;
     let telemetry_in = subscriber::<Telemetry>(&node, topics, &TELEMETRY).map_err(ipc_err)?;
     let status_in = subscriber::<Status>(&node, topics, &STATUS).map_err(ipc_err)?;
     let heartbeat_in = subscriber::<Heartbeat>(&node, topics, &HEARTBEAT).map_err(ipc_err)?;
@@ -259,8 +259,10 @@ pub fn run(
             // Hands the status's history to subscribers that joined since.
             let _ = status_out.update_connections();
         }
-        // At most a millisecond, less when a state comes (a lost wake-up costs that ms only).
-        let _ = state_wake.timed_wait(|_| {}, Duration::from_millis(1));
+        // The link polls, once a millisecond, rather than listen to the backend's wake-up
+        // after each state (+18 µs of the backend's work per tick at p50 on two cores) or
+        // poll faster (+8 to +16 µs at 250 µs): the control path comes first (docs/remote.md).
+        std::thread::sleep(POLL);
     }
     let _ = session.close().wait();
     Ok(report)
