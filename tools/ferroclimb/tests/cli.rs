@@ -126,3 +126,19 @@ fn launch_refuses_a_scene_with_a_seam_camera_and_says_why() {
     );
     assert!(!out.exists(), "nothing was written");
 }
+
+#[test]
+fn log_record_refuses_a_state_step_of_zero() {
+    let o = ferroclimb(&[
+        "log",
+        "record",
+        "--prefix",
+        "nobody/here",
+        "--out",
+        "/dev/null",
+        "--state-every",
+        "0",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--state-every 0; expected 1 or more"));
+}

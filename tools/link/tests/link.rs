@@ -363,3 +363,49 @@ fn a_silent_station_holds_the_robot_until_it_is_back_and_resets() {
     assert_eq!(report.holds, 1);
     assert!(report.admitted["reset"] >= 1);
 }
+
+/// A second link on a taken port, and a station that finds no deployment, say so.
+#[test]
+fn a_taken_port_and_a_silent_peer_are_clear_errors() {
+    let robot = Robot::start("taken", 500);
+    let link = RobotLink {
+        spec: ZenohLink {
+            listen: vec![robot.endpoint.clone()],
+            connect: vec![],
+            station_timeout_ms: 500,
+            freshness_ms: 1000,
+            state_every: 1,
+            telemetry_every: 1,
+            auth: None,
+        },
+        users: None,
+        process: "link2".into(),
+    };
+    let stop = AtomicBool::new(false);
+    let e = robot::run(&TopicSet::unique("taken2"), &link, &stop, || panic!("must not come up"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with(&format!("zenoh: cannot listen on {}", robot.endpoint)),
+        "{e}"
+    );
+    robot.stop();
+    // A zenoh peer that is no robot: the station, told no prefix, finds no deployment.
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let config = zenoh::Config::from_json5(&format!(
+        r#"{{mode:"peer",listen:{{endpoints:["{endpoint}"]}},scouting:{{multicast:{{enabled:false}}}}}}"#
+    ))
+    .unwrap();
+    let _peer = zenoh::open(config).wait().unwrap();
+    let s = Station {
+        connect: vec![endpoint],
+        credentials: None,
+        prefix: None,
+        local_prefix: None,
+        name: "station".into(),
+    };
+    let e = station::run(&s, &stop, |_, _| panic!("must not come up"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("the robot forwarded no heartbeat within 5 s"), "{e}");
+}
