@@ -2,7 +2,10 @@
 
 use bevy_app::App;
 
-use ferroclimb_bridge::{CtrlBridgePlugin, LinkClock, LinkError, LinkSettings, ReplayBridgePlugin, SimBridgePlugin};
+use ferroclimb_bridge::{
+    CameraBridgePlugin, CameraEnd, CtrlBridgePlugin, LinkClock, LinkError, LinkSettings, ReplayBridgePlugin,
+    SimBridgePlugin,
+};
 use ferroclimb_core::{
     ArmTrace, ControlClock, CrossingTrace, FaultCause, PlatformTrace, ReferenceClock, Safety, SafetyPlugin, TickPlugin,
     TickRunner, arm::ArmCompensator,
@@ -141,6 +144,27 @@ impl Simulation {
                 (false, true, stop)
             }
         };
+        // The seam camera's frames cross from the simulator's process to the controller's.
+        let camera = crate::weld::camera_sim(scene).filter(|_| crate::backend::physics(scene));
+        match (role, &camera) {
+            (Role::Sim { topics, link }, Some(_)) => {
+                app.add_plugins(CameraBridgePlugin {
+                    topics: topics.clone(),
+                    end: CameraEnd::Simulator,
+                    process: link.process.clone(),
+                });
+            }
+            (Role::Ctrl { topics, link }, Some(c)) => {
+                app.add_plugins(CameraBridgePlugin {
+                    topics: topics.clone(),
+                    end: CameraEnd::Controller {
+                        world: Some(c.world.clone()),
+                    },
+                    process: link.process.clone(),
+                });
+            }
+            _ => {}
+        }
         if let Some(e) = app.world().get_resource::<LinkError>() {
             return Err(RunError::Link(e.0.clone()));
         }
@@ -164,9 +188,7 @@ impl Simulation {
             let pace = !matches!(role, Role::Sim { link, .. } if wall(link));
             crate::backend::add(&mut app, scene, BackendContext { arm, pace })?;
             // The seam camera stands beside the backend, where a hardware camera would.
-            if let Some(camera) = crate::weld::camera_sim(scene)
-                && crate::backend::physics(scene)
-            {
+            if let Some(camera) = camera {
                 app.add_plugins(camera);
             }
         }

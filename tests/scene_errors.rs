@@ -206,6 +206,22 @@ fn sensor_rate_that_is_not_a_tick_divider() {
 }
 
 #[test]
+fn a_robot_with_two_seam_cameras_is_refused_at_its_sensors() {
+    let (err, robot) = robot_error_of(
+        "two-cameras",
+        "Lidar(rate_hz: 50.0",
+        "SeamCamera(rate_hz: 25.0), SeamCamera(rate_hz: 25.0), Lidar(rate_hz: 50.0",
+    );
+    let (l, c) = position_of(&robot, "sensors");
+    assert_eq!(
+        err,
+        format!(
+            "parts/paper_robot.ron:{l}:{c}: robot.sensors: 2 SeamCameras; expected at most one (the weld reads one camera, and the camera topic carries one)"
+        )
+    );
+}
+
+#[test]
 fn missing_scene_file() {
     let err = ferroclimb::load("no/such/scene.ron").unwrap_err().to_string();
     assert!(err.starts_with("no/such/scene.ron: cannot read the scene: "), "{err}");

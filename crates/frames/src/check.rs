@@ -1,6 +1,6 @@
 //! A message checked against its JSON Schema: the part of JSON Schema that Foxglove's
-//! well-known schemas use (`type`, `properties`, `required`, `items`, `oneOf` of `const`s,
-//! `minimum`, `maximum`). Stricter than a viewer: a field the schema does not name is an error,
+//! well-known schemas use (`type`, `properties`, `required`, `items`, `minItems`, `maxItems`,
+//! `oneOf` of `const`s, `minimum`, `maximum`, a string's base64 `contentEncoding`). Stricter than a viewer: a field the schema does not name is an error,
 //! so a misspelt field is caught rather than ignored.
 
 use serde_json::Value;
@@ -42,6 +42,17 @@ fn at(schema: &Value, value: &Value, path: &str) -> Result<(), String> {
             let a = value
                 .as_array()
                 .ok_or_else(|| format!("{path}: expected an array, got {value}"))?;
+            let len = a.len() as u64;
+            if let Some(min) = schema.get("minItems").and_then(Value::as_u64)
+                && len < min
+            {
+                return Err(format!("{path}: {len} items, fewer than {min}"));
+            }
+            if let Some(max) = schema.get("maxItems").and_then(Value::as_u64)
+                && len > max
+            {
+                return Err(format!("{path}: {len} items, more than {max}"));
+            }
             match schema.get("items") {
                 Some(items) => a
                     .iter()
@@ -58,10 +69,18 @@ fn at(schema: &Value, value: &Value, path: &str) -> Result<(), String> {
                 .or_else(|| value.as_u64().map(|n| n as f64));
             bounded(schema, value, path, n, "an integer")
         }
-        Some("string") => value
-            .is_string()
-            .then_some(())
-            .ok_or_else(|| format!("{path}: expected a string, got {value}")),
+        Some("string") => {
+            let text = value
+                .as_str()
+                .ok_or_else(|| format!("{path}: expected a string, got {value}"))?;
+            if schema.get("contentEncoding").and_then(Value::as_str) == Some("base64") {
+                use base64::Engine;
+                base64::engine::general_purpose::STANDARD
+                    .decode(text)
+                    .map_err(|e| format!("{path}: not base64 ({e})"))?;
+            }
+            Ok(())
+        }
         Some("boolean") => value
             .is_boolean()
             .then_some(())
@@ -140,5 +159,17 @@ mod tests {
             validate(&log, &entry),
             Err("$.level: 7 is none of 0, 1, 2, 3, 4, 5".into())
         );
+        let calibration = crate::schemas::camera_calibration();
+        let mut c = json!({"timestamp": {"sec": 0, "nsec": 0}, "frame_id": "camera", "width": 4, "height": 4,
+            "distortion_model": "", "D": [], "K": vec![1.0; 9], "R": vec![1.0; 9], "P": vec![1.0; 12]});
+        assert_eq!(validate(&calibration, &c), Ok(()));
+        c["K"] = json!(vec![1.0; 8]);
+        assert_eq!(validate(&calibration, &c), Err("$.K: 8 items, fewer than 9".into()));
+        let image = crate::schemas::raw_image();
+        let mut i = json!({"timestamp": {"sec": 0, "nsec": 0}, "frame_id": "camera", "width": 2, "height": 1,
+            "encoding": "mono8", "step": 2, "data": "AAE="});
+        assert_eq!(validate(&image, &i), Ok(()));
+        i["data"] = json!("AA*=");
+        assert!(validate(&image, &i).unwrap_err().starts_with("$.data: not base64"));
     }
 }

@@ -38,6 +38,10 @@ pub const JOINTS: &str = "/joints";
 pub const SCENE: &str = "/scene";
 /// Faults, resets, pauses and the crossing's phases: `foxglove.Log`.
 pub const LOG: &str = "/log";
+/// The seam camera's frames, in frame `camera`: `foxglove.RawImage` (mono8).
+pub const CAMERA: &str = "/camera";
+/// The seam camera's intrinsics, beside each frame: `foxglove.CameraCalibration`.
+pub const CAMERA_INFO: &str = "/camera_info";
 
 /// Each channel this module fills: topic, schema name, JSON Schema.
 pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
@@ -50,6 +54,8 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
         (JOINTS, "foxglove.JointStates", s::joint_states()),
         (SCENE, "foxglove.SceneUpdate", s::scene_update()),
         (LOG, "foxglove.Log", s::log()),
+        (CAMERA, "foxglove.RawImage", s::raw_image()),
+        (CAMERA_INFO, "foxglove.CameraCalibration", s::camera_calibration()),
     ]
 }
 
@@ -114,6 +120,9 @@ pub struct Rates {
     pub period_ns: u64,
     /// The scene (with the travelled path): once per this much, ns.
     pub scene_period_ns: u64,
+    /// Camera frames: at most one per this much of exposure time, ns (a 1 MiB frame is 1.4 MB
+    /// of base64 in JSON, so every frame of a 25 Hz camera would be most of a log).
+    pub camera_period_ns: u64,
 }
 
 impl Default for Rates {
@@ -121,8 +130,17 @@ impl Default for Rates {
         Self {
             period_ns: 20_000_000,
             scene_period_ns: 1_000_000_000,
+            camera_period_ns: 1_000_000_000,
         }
     }
+}
+
+/// The seam camera as the view draws it.
+#[derive(Clone, Copy, Debug)]
+struct CameraIntrinsics {
+    width: u32,
+    height: u32,
+    focal_px: f64,
 }
 
 /// One run's view: what it has seen, to make the next messages from.
@@ -144,6 +162,8 @@ pub struct View {
     phase: u32,
     flags: u32,
     bad_state_said: bool,
+    camera: Option<CameraIntrinsics>,
+    next_frame: u64,
 }
 
 /// Points of a path nearer than this are one, m (the paths are drawn, not measured from).
@@ -177,7 +197,56 @@ impl View {
             phase: 0,
             flags: 0,
             bad_state_said: false,
+            camera: scene
+                .robot
+                .sensors
+                .iter()
+                .find_map(|s| ferroclimb_scene::spawn::seam_camera(s, scene.run.dt.get()))
+                .map(|c| CameraIntrinsics {
+                    width: c.optics.width,
+                    height: c.optics.height,
+                    focal_px: c.optics.focal_px,
+                }),
+            next_frame: 0,
         }
+    }
+
+    /// True if the scene's robot has a seam camera (the log then records its frames).
+    pub fn has_camera(&self) -> bool {
+        self.camera.is_some()
+    }
+
+    /// A camera frame exposed at `stamp_ns` (mono8, `stride` bytes a row): the image and the
+    /// camera's calibration, at most once per `rates.camera_period_ns`; nothing for a robot
+    /// without a seam camera or a frame of another size than the scene's camera.
+    pub fn camera(
+        &mut self,
+        stamp_ns: u64,
+        width: u32,
+        height: u32,
+        stride: u32,
+        pixels: &[u8],
+    ) -> Vec<(&'static str, Value)> {
+        use base64::Engine;
+        let Some(c) = self.camera else { return Vec::new() };
+        let whole = (stride as usize).checked_mul(height as usize) == Some(pixels.len()) && stride >= width;
+        if stamp_ns < self.next_frame || (width, height) != (c.width, c.height) || !whole {
+            return Vec::new();
+        }
+        self.next_frame = stamp_ns + self.rates.camera_period_ns;
+        let t = time(stamp_ns);
+        let (f, cx, cy) = (c.focal_px, f64::from(width) / 2.0, f64::from(height) / 2.0);
+        let image = json!({"timestamp": t, "frame_id": "camera", "width": width, "height": height,
+            "encoding": "mono8", "step": stride,
+            "data": base64::engine::general_purpose::STANDARD.encode(pixels)});
+        // The renderer's pinhole (`ferroclimb_vision::Optics::project`): no distortion, the
+        // principal point at the image's centre.
+        let calibration = json!({"timestamp": t, "frame_id": "camera", "width": width, "height": height,
+            "distortion_model": "plumb_bob", "D": [0.0, 0.0, 0.0, 0.0, 0.0],
+            "K": [f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+            "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            "P": [f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0]});
+        vec![(CAMERA, image), (CAMERA_INFO, calibration)]
     }
 
     /// A state: the messages it makes now (none between two periods), as (topic, message).

@@ -7,7 +7,9 @@
 //! wheels on the steel), `wheel_<pair>_left|right` (continuous about y) and `magnet_<pair>`
 //! (fixed at its rest gap above the steel, moving with its leg); `arm_base` (the scene's mount),
 //! `arm_link1..n` (rotary joints about z, pitch joints about y, each at the end of the link
-//! before) and `torch` (the tip, its z the torch axis).
+//! before), `torch` (the tip, its z the torch axis) and, with a seam camera, `camera` (its
+//! optical frame, fixed to the torch: z along the optical axis, x along the image's rows, y
+//! down its columns, as camera images are drawn).
 
 use ferroclimb_scene::schema::{self, JointKindName, Part};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -75,6 +77,9 @@ pub enum LinkRole {
     },
     /// The torch's tip (no body).
     Torch,
+    /// The seam camera's optical frame (z along its axis, x along the image's rows, y down
+    /// them), with a small box for its body.
+    Camera,
 }
 
 /// A link's shape, in the link's frame.
@@ -197,6 +202,25 @@ fn arm_axis(kind: &JointKindName) -> [f64; 3] {
         JointKindName::Rotary => [0.0, 0.0, 1.0],
         JointKindName::Pitch => [0.0, 1.0, 0.0],
     }
+}
+
+/// The seam camera's optical frame in the torch's (origin, roll-pitch-yaw). The laser sits
+/// `lead` ahead along the torch's x and `rise` up its axis (−z); the camera sits `baseline`
+/// beside the laser along the torch's x (the sensor frame's −v) and looks back at the sheet,
+/// its axis crossing the laser's ray at `nominal_range` (`ferroclimb_vision::Optics`).
+pub fn camera_on_torch(camera: &ferroclimb_core::weld::SeamCamera) -> ([f64; 3], [f64; 3]) {
+    let (b, r) = (camera.optics.baseline, camera.optics.nominal_range);
+    let n = b.hypot(r);
+    let (a, b_) = (r / n, b / n);
+    // Columns: the image's x (the laser line, the torch's y), its y, the optical axis.
+    let m = nalgebra::Matrix3::from_columns(&[
+        Vector3::new(0.0, 1.0, 0.0),
+        Vector3::new(-a, 0.0, -b_),
+        Vector3::new(-b_, 0.0, a),
+    ]);
+    let q = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m));
+    let (roll, pitch, yaw) = q.euler_angles();
+    ([camera.lead + b, 0.0, -camera.rise], [roll, pitch, yaw])
 }
 
 impl RobotFrames {
@@ -378,6 +402,35 @@ impl RobotFrames {
                 },
                 &mut joints,
             );
+            if let Some(camera) = r
+                .sensors
+                .iter()
+                .find_map(|s| ferroclimb_scene::spawn::seam_camera(s, scene.run.dt.get()))
+            {
+                let (xyz, rpy) = camera_on_torch(&camera);
+                add(
+                    Joint {
+                        name: "torch_camera".into(),
+                        parent: "torch".into(),
+                        child: "camera".into(),
+                        xyz,
+                        rpy,
+                        axis: [0.0, 0.0, 1.0],
+                        kind: JointKind::Fixed,
+                        motion: Motion::Fixed,
+                    },
+                    Link {
+                        name: "camera".into(),
+                        role: LinkRole::Camera,
+                        visual: Some(Visual {
+                            xyz: [0.0, 0.0, -0.02],
+                            rpy: [0.0; 3],
+                            shape: Shape::Box([0.03, 0.03, 0.04]),
+                        }),
+                    },
+                    &mut joints,
+                );
+            }
         }
         Self {
             links,
@@ -447,6 +500,38 @@ mod tests {
     }
 
     proptest! {
+        /// A lit point of the laser's sheet, seen through a pinhole camera at the `camera`
+        /// frame, lands on the pixel the renderer draws it at: the frame is where the optics
+        /// put the camera.
+        #[test]
+        fn the_camera_frame_sees_the_sheet_where_the_optics_draw_it(
+            u in -0.02..0.02f64,
+            w in 0.07..0.13f64,
+            baseline in 0.03..0.08f64,
+            range in 0.08..0.12f64,
+        ) {
+            let camera = ferroclimb_core::weld::SeamCamera {
+                optics: ferroclimb_vision::Optics { width: 1024, height: 1024, focal_px: 2400.0, baseline, nominal_range: range },
+                exposure: ferroclimb_vision::Exposure::default(),
+                lead: 0.03,
+                rise: 0.097,
+                divider: 40,
+                latency: 20,
+            };
+            let (xyz, rpy) = camera_on_torch(&camera);
+            let on_torch = Isometry3::from_parts(
+                Translation3::new(xyz[0], xyz[1], xyz[2]),
+                UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+            );
+            // The sheet's point in the torch's frame: from the laser, u along y, w along z.
+            let point = nalgebra::Point3::new(camera.lead, u, w - camera.rise);
+            let p = on_torch.inverse_transform_point(&point);
+            let f = camera.optics.focal_px;
+            let pinhole = (512.0 + f * p.x / p.z, 512.0 + f * p.y / p.z);
+            let (col, row) = camera.optics.project(u, w).unwrap();
+            prop_assert!((pinhole.0 - col).abs() < 1e-6 && (pinhole.1 - row).abs() < 1e-6, "{pinhole:?} vs {:?}", (col, row));
+        }
+
         /// The value moves the child along or about the axis in the child's own frame, after
         /// the origin: a prismatic joint's child keeps its orientation, a revolute one its place.
         #[test]

@@ -137,6 +137,49 @@ pub fn joint_states() -> Value {
     )
 }
 
+/// An array of exactly `n` numbers.
+fn numbers(n: usize) -> Value {
+    json!({"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n})
+}
+
+fn count() -> Value {
+    json!({"type": "integer", "minimum": 0})
+}
+
+/// `foxglove.RawImage`: `data` is the pixels, base64 in JSON.
+pub fn raw_image() -> Value {
+    object(
+        "foxglove.RawImage",
+        &[
+            ("timestamp", time()),
+            ("frame_id", string()),
+            ("width", count()),
+            ("height", count()),
+            ("encoding", string()),
+            ("step", count()),
+            ("data", json!({"type": "string", "contentEncoding": "base64"})),
+        ],
+    )
+}
+
+/// `foxglove.CameraCalibration`: how the 3-D panel projects a camera's image.
+pub fn camera_calibration() -> Value {
+    object(
+        "foxglove.CameraCalibration",
+        &[
+            ("timestamp", time()),
+            ("frame_id", string()),
+            ("width", count()),
+            ("height", count()),
+            ("distortion_model", string()),
+            ("D", array(number())),
+            ("K", numbers(9)),
+            ("R", numbers(9)),
+            ("P", numbers(12)),
+        ],
+    )
+}
+
 /// `foxglove.Log`.
 pub fn log() -> Value {
     object(

@@ -33,6 +33,10 @@ pub struct CameraHeader {
     pub seq: u64,
     /// Exposure time stamp, ns.
     pub stamp_ns: u64,
+    /// The control tick it was exposed at.
+    pub exposed: u64,
+    /// The control tick it was delivered at (after the camera's latency).
+    pub delivered: u64,
     /// Pixels per row.
     pub width: u32,
     /// Rows.
@@ -66,7 +70,7 @@ fn service(node: &Node<ipc::Service>, topics: &TopicSet) -> Result<Factory, IpcE
         .map_err(|e| err(&e))
 }
 
-/// A publisher of frames of [`FRAME_BYTES`].
+/// A publisher of frames of up to [`FRAME_BYTES`].
 pub fn publisher(
     node: &Node<ipc::Service>,
     topics: &TopicSet,
@@ -97,8 +101,8 @@ pub fn subscriber(
         })
 }
 
-/// Loans a frame in shared memory, lets `pixel(i)` write byte i in place, and sends it;
-/// returns how many subscribers got it.
+/// Loans a frame of [`FRAME_BYTES`] in shared memory, lets `pixel(i)` write byte i in place,
+/// and sends it; returns how many subscribers got it.
 pub fn send_frame(
     publisher: &Publisher<ipc::Service, [u8], CameraHeader>,
     header: CameraHeader,
@@ -107,6 +111,27 @@ pub fn send_frame(
     let mut sample = publisher.loan_slice_uninit(FRAME_BYTES).map_err(|e| format!("{e:?}"))?;
     *sample.user_header_mut() = header;
     let sample = sample.write_from_fn(pixel);
+    sample.send().map_err(|e| format!("{e:?}"))
+}
+
+/// Sends `pixels` (a frame of `header.height` rows of `header.stride` bytes, at most
+/// [`FRAME_BYTES`]) as one sample: one copy, from the camera's buffer into shared memory.
+pub fn send_pixels(
+    publisher: &Publisher<ipc::Service, [u8], CameraHeader>,
+    header: CameraHeader,
+    pixels: &[u8],
+) -> Result<usize, String> {
+    if pixels.len() > FRAME_BYTES {
+        return Err(format!(
+            "a frame of {} bytes does not fit the camera topic's {FRAME_BYTES}",
+            pixels.len()
+        ));
+    }
+    let mut sample = publisher
+        .loan_slice_uninit(pixels.len())
+        .map_err(|e| format!("{e:?}"))?;
+    *sample.user_header_mut() = header;
+    let sample = sample.write_from_slice(pixels);
     sample.send().map_err(|e| format!("{e:?}"))
 }
 
@@ -124,6 +149,8 @@ mod tests {
         let header = CameraHeader {
             seq: 7,
             stamp_ns: 70,
+            exposed: 70,
+            delivered: 90,
             width: 1024,
             height: 1024,
             stride: 1024,

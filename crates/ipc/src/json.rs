@@ -23,7 +23,7 @@ pub fn state_json(s: &RobotState) -> Value {
 pub fn command_json(c: &ActuatorCommand) -> Value {
     json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "wheel_speed": c.wheel_speed, "lift_leg_target": c.lift_leg_target,
            "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_mask": c.joint_hold_mask,
-           "magnets_released": c.magnets_released, "sent": c.sent})
+           "magnets_released": c.magnets_released, "arc": c.arc, "sent": c.sent})
 }
 
 /// The message as JSON, as the log writes it.
@@ -51,6 +51,12 @@ pub fn telemetry_json(t: &crate::Telemetry) -> Value {
            "flags": t.flags})
 }
 
+/// The message as JSON, as the log writes it.
+pub fn weld_truth_json(t: &crate::WeldTruth) -> Value {
+    json!({"seq": t.seq, "stamp_ns": t.stamp_ns, "valid": t.valid, "tip": t.tip,
+           "s_lateral_wander": t.s_lateral_wander, "angles": t.angles})
+}
+
 /// A JSON schema with these numeric-array and scalar fields.
 pub fn schema(title: &str, arrays: &[&str], numbers: &[&str], strings: &[&str]) -> Vec<u8> {
     let mut props = serde_json::Map::new();
@@ -69,7 +75,7 @@ pub fn schema(title: &str, arrays: &[&str], numbers: &[&str], strings: &[&str]) 
 }
 
 /// Each topic's message type, topic name and JSON schema, as the log and Foxglove see them.
-pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
+pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 8] {
     [
         (
             "ferroclimb::RobotState",
@@ -96,7 +102,7 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
             schema(
                 "ActuatorCommand",
                 &["wheel_speed", "lift_leg_target", "joint_torque", "joint_hold_q"],
-                &["seq", "stamp_ns", "joint_hold_mask", "magnets_released", "sent"],
+                &["seq", "stamp_ns", "joint_hold_mask", "magnets_released", "arc", "sent"],
                 &[],
             ),
         ),
@@ -147,6 +153,16 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 7] {
             "ferroclimb::OperatorCommand",
             crate::topics::OPERATOR.name,
             schema("OperatorCommand", &[], &["seq", "stamp_ns", "action"], &["by"]),
+        ),
+        (
+            "ferroclimb::WeldTruth",
+            crate::topics::WELD_TRUTH.name,
+            schema(
+                "WeldTruth",
+                &["tip", "s_lateral_wander", "angles"],
+                &["seq", "stamp_ns", "valid"],
+                &[],
+            ),
         ),
     ]
 }
@@ -227,6 +243,8 @@ pub fn command_from_json(v: &Value) -> Result<ActuatorCommand, String> {
         joint_hold_q: array(v, "joint_hold_q", w)?,
         joint_hold_mask: uint(v, "joint_hold_mask", w)? as u32,
         magnets_released: uint(v, "magnets_released", w)? as u32,
+        arc: uint(v, "arc", w)? as u32,
+        reserved: 0,
         sent: uint(v, "sent", w)?,
     })
 }
@@ -275,6 +293,7 @@ struct CommandRow {
     joint_hold_q: [Logged; 5],
     joint_hold_mask: u32,
     magnets_released: u32,
+    arc: u32,
     sent: u64,
 }
 
@@ -317,6 +336,8 @@ pub fn command_from_slice(bytes: &[u8]) -> Result<ActuatorCommand, String> {
             joint_hold_q: floats(r.joint_hold_q),
             joint_hold_mask: r.joint_hold_mask,
             magnets_released: r.magnets_released,
+            arc: r.arc,
+            reserved: 0,
             sent: r.sent,
         }),
         Err(_) => command_from_json(&serde_json::from_slice(bytes).map_err(|e| format!("not JSON: {e}"))?),

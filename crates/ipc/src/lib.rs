@@ -19,7 +19,7 @@ pub mod topics;
 pub mod wire;
 
 pub use messages::{
-    ActuatorCommand, Heartbeat, LogProgress, OperatorCommand, Reset, RobotState, Status, Telemetry, Text,
+    ActuatorCommand, Heartbeat, LogProgress, OperatorCommand, Reset, RobotState, Status, Telemetry, Text, WeldTruth,
 };
 pub use node::{IpcError, open_node};
 pub use topics::{Topic, TopicSet};

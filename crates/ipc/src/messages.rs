@@ -124,6 +124,10 @@ pub struct ActuatorCommand {
     /// Bit i set: magnet i (FL, FR, ML, MR, RL, RR) is released; clear: engaged (the zero
     /// command engages every magnet).
     pub magnets_released: u32,
+    /// 1: the welding arc is on; 0: off (the zero command, and the safe state, put it out).
+    pub arc: u32,
+    /// Always 0: keeps `sent` on its 8-byte boundary with no padding bytes between.
+    pub reserved: u32,
     /// Commands its publisher sent before this one. `seq` skips when a controller on the wall
     /// clock skips a state; this does not, so a gap in a log is a command the log lost.
     pub sent: u64,
@@ -141,9 +145,33 @@ impl ActuatorCommand {
             joint_hold_q: [0.0; 5],
             joint_hold_mask: 0,
             magnets_released: 0,
+            arc: 0,
+            reserved: 0,
             sent: 0,
         }
     }
+}
+
+/// Where the torch tip really is against the joint at tick k: published by a simulator that
+/// renders a seam camera, for the record only (the weld's truth columns, as in one process). A
+/// hardware deployment has no such topic, and no controller reads it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("ferroclimb::WeldTruth")]
+pub struct WeldTruth {
+    /// k.
+    pub seq: u64,
+    /// Time stamp, ns.
+    pub stamp_ns: u64,
+    /// 1 if the fields below hold the tick's truth; 0 when the torch is on no seam.
+    pub valid: u64,
+    /// The tip in surface coordinates and its height above the plate, m.
+    pub tip: [f64; 3],
+    /// The nearest real joint point's s, the tip's distance left of the joint and the joint's
+    /// wander from its drawn line there, m.
+    pub s_lateral_wander: [f64; 3],
+    /// The torch's travel and work angles from the plate's normal, rad.
+    pub angles: [f64; 2],
 }
 
 /// Mode of a process.
@@ -318,7 +346,11 @@ mod tests {
             std::mem::size_of::<RobotState>(),
             8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6 + 6 + 1) + 8 + 8
         );
-        assert_eq!(std::mem::size_of::<ActuatorCommand>(), 8 * (2 + 6 + 3 + 5 + 5) + 8 + 8);
+        assert_eq!(
+            std::mem::size_of::<ActuatorCommand>(),
+            8 * (2 + 6 + 3 + 5 + 5) + 8 + 8 + 8
+        );
+        assert_eq!(std::mem::size_of::<WeldTruth>(), 8 * (2 + 1 + 3 + 3 + 2));
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);
         assert_eq!(std::mem::size_of::<Heartbeat>(), 8 * (3 + 1 + 4 + 4 + 1) + 128);
         assert_eq!(std::mem::size_of::<Reset>(), 8 + 8 + 128);

@@ -68,6 +68,15 @@ pub const TELEMETRY: Topic = Topic {
     buffer: 256,
 };
 
+/// The weld's truth (`WeldTruth`), simulator → controller's recorder, logger: simulation only.
+pub const WELD_TRUTH: Topic = Topic {
+    name: "weld_truth",
+    max_publishers: 1,
+    max_subscribers: 8,
+    history: 1,
+    buffer: 256,
+};
+
 /// Operator commands (pause, resume, stop), console → controller. No history, as `RESET`.
 pub const OPERATOR: Topic = Topic {
     name: "operator",
@@ -92,7 +101,9 @@ pub const LOG_PROGRESS: Topic = Topic {
 pub const LOG_WINDOW: u64 = (STATE.buffer / 2) as u64;
 
 /// All topics, for the logger and introspection.
-pub const ALL: [Topic; 7] = [STATE, COMMAND, STATUS, HEARTBEAT, RESET, TELEMETRY, OPERATOR];
+pub const ALL: [Topic; 8] = [
+    STATE, COMMAND, STATUS, HEARTBEAT, RESET, TELEMETRY, OPERATOR, WELD_TRUTH,
+];
 
 /// The service names of one deployment: `ferroclimb/<prefix>/<topic>`. Tests use a unique
 /// prefix so parallel runs never see each other's samples.
@@ -151,7 +162,7 @@ mod tests {
         assert!(ALL.iter().all(|t| t.max_publishers >= 1 && t.max_subscribers >= 2));
         // The window leaves room in every per-tick topic the logger records.
         assert!(
-            [STATE, COMMAND, TELEMETRY]
+            [STATE, COMMAND, TELEMETRY, WELD_TRUTH]
                 .iter()
                 .all(|t| LOG_WINDOW * 2 <= t.buffer as u64)
         );

@@ -11,6 +11,7 @@ use ferroclimb_core::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
         Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
     },
+    weld::ArcCommand,
 };
 use ferroclimb_ipc::{
     ActuatorCommand, IpcError, OperatorCommand, Reset, RobotState, Status, Telemetry, TopicSet,
@@ -208,6 +209,7 @@ pub(crate) type SetPointQueries<'w, 's> = (
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegTarget)>,
     Query<'w, 's, (&'static ArmJoint, &'static ArmJointCommand)>,
     Query<'w, 's, (&'static Magnet, &'static MagnetCommand)>,
+    Query<'w, 's, &'static ArcCommand>,
 );
 
 type TelemetryInputs<'w, 's> = (
@@ -280,7 +282,7 @@ pub(crate) fn publish_command(
 
 /// This tick's set-points as command k (`sent` left 0 for the caller).
 pub(crate) fn command_of(set_points: &SetPointQueries, clock: &ControlClock) -> ActuatorCommand {
-    let (wheels, legs, joints, magnets) = set_points;
+    let (wheels, legs, joints, magnets, arcs) = set_points;
     let mut c = ActuatorCommand::zeroed(clock.tick, stamp_ns(clock));
     for (w, cmd) in wheels.iter() {
         c.wheel_speed[w.pair.wheel_slot(w.side)] = cmd.0;
@@ -293,6 +295,7 @@ pub(crate) fn command_of(set_points: &SetPointQueries, clock: &ControlClock) -> 
             c.magnets_released |= 1 << m.pair.wheel_slot(m.side);
         }
     }
+    c.arc = u32::from(arcs.iter().any(|a| a.on));
     for (j, cmd) in joints.iter() {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
             match *cmd {

@@ -17,8 +17,10 @@
 //!
 //! Owns only the conversion between components and `ferroclimb_ipc` messages; every service
 //! name and QoS comes from `ferroclimb_ipc::topics`. `sim` is the simulator's end, `ctrl` the
-//! controller's, `wait` the bounded waits both use, `status` the status and heartbeat.
+//! controller's, `wait` the bounded waits both use, `status` the status and heartbeat,
+//! `camera` the seam camera's frames and the weld's truth.
 
+mod camera;
 mod ctrl;
 mod log_gate;
 mod replay;
@@ -35,6 +37,7 @@ use ferroclimb_core::{
 };
 use std::time::Instant;
 
+pub use camera::{CameraBridgePlugin, CameraEnd};
 use ferroclimb_ipc::{IpcError, TopicSet};
 use ferroclimb_realtime::timing::Histogram;
 pub use replay::{ReplayBridgePlugin, ReplayEvent, ReplayFeed};

@@ -113,21 +113,6 @@ fn a_faulted_run_exits_non_zero_and_keeps_what_it_recorded() {
 /// A scene with a seam camera is refused by `launch` with the reason (its frames do not cross
 /// between processes yet), before any process starts.
 #[test]
-fn launch_refuses_a_scene_with_a_seam_camera_and_says_why() {
-    let out = temp("launch-camera");
-    let o = ferroclimb(&["launch", "scenes/weld_wall.ron", "--out", out.to_str().unwrap()]);
-    assert!(!o.status.success());
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        stderr.contains(
-            "scenes/weld_wall.ron: the robot has a SeamCamera, whose frames do not cross between processes yet; run it in one process with `ferroclimb run`"
-        ),
-        "{stderr}"
-    );
-    assert!(!out.exists(), "nothing was written");
-}
-
-#[test]
 fn log_record_refuses_a_state_step_of_zero() {
     let o = ferroclimb(&[
         "log",

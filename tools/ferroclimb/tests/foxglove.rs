@@ -159,7 +159,7 @@ fn a_platform_log_shows_the_robot_on_its_wall_where_the_state_says() {
     // The reference pose comes from the controller's telemetry.
     assert_eq!(log.schemas["/reference"].0, "foxglove.PoseInFrame");
     assert_eq!(log.messages["/reference"].len(), 100);
-    layout_reads(&log);
+    layout_reads(&log, false);
 }
 
 /// The value at a Foxglove message path (`/topic.a.b[2]`, or `"topic".a[0]` for a topic
@@ -187,8 +187,8 @@ fn at_path<'a>(log: &'a Log, path: &str) -> Option<&'a Value> {
 }
 
 /// The shipped layout names only panels it lays out, and only topics, fields and frames a
-/// launch's log holds.
-fn layout_reads(log: &Log) {
+/// launch's log holds; its camera's topics where the robot has a camera.
+fn layout_reads(log: &Log, camera: bool) {
     let text = std::fs::read_to_string(root().join("docs/foxglove/ferroclimb-layout.json")).unwrap();
     let layout: Value = serde_json::from_str(&text).unwrap();
     let panels = layout["configById"].as_object().unwrap();
@@ -219,6 +219,15 @@ fn layout_reads(log: &Log) {
         }
         for topic in config["topics"].as_object().into_iter().flatten().map(|(t, _)| t) {
             assert!(log.messages.contains_key(topic), "{id}: no topic {topic}");
+        }
+        if let Some(image) = config.get("imageMode").filter(|_| camera) {
+            for (key, schema) in [
+                ("imageTopic", "foxglove.RawImage"),
+                ("calibrationTopic", "foxglove.CameraCalibration"),
+            ] {
+                let topic = image[key].as_str().unwrap();
+                assert_eq!(log.schemas[topic].0, schema, "{id}: {key}");
+            }
         }
         if let Some(t) = config.get("topicToRender") {
             assert_eq!(log.schemas[t.as_str().unwrap()].0, "foxglove.Log", "{id}");
@@ -254,4 +263,96 @@ fn an_arm_log_moves_the_arm_links_by_the_logged_joint_angles() {
         }
     }
     assert_eq!(checked, 50 * 5);
+}
+
+/// `scenes/weld_wall.ron` shortened to its approach, the strike and a second of welding, with
+/// only its `weld` run, written beside it (its parts are relative).
+fn short_weld(label: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(root().join("scenes/weld_wall.ron")).unwrap();
+    let (from, to) = (
+        text.find("        Weld(\n            name: \"platform_only\"").unwrap(),
+        text.find("    ],\n    run:").unwrap(),
+    );
+    let text = format!("{}{}", &text[..from], &text[to..]).replacen("duration: 240.0", "duration: 6.5", 1);
+    assert!(text.contains("duration: 6.5") && !text.contains("platform_only\""));
+    let scene = root().join(format!("scenes/.{label}-{}.ron", std::process::id()));
+    std::fs::write(&scene, text).unwrap();
+    scene
+}
+
+/// The weld as separate processes — the camera rendered beside the simulator, its frames over
+/// the zero-copy camera topic to the detector in the controller's process, the arc in the
+/// command — gives the same bytes as in one process; its log shows the camera's frames in
+/// Foxglove's RawImage, in a frame of the tree, and they are frames the detector reads.
+#[test]
+fn a_launched_weld_is_the_one_process_weld_and_its_log_shows_the_camera() {
+    let scene = short_weld("weld-launch");
+    let (single, launched) = (common::temp("weld-run"), common::temp("weld-launch"));
+    ok(&ferroclimb(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        single.to_str().unwrap(),
+    ]));
+    let o = ferroclimb(&["launch", scene.to_str().unwrap(), "--out", launched.to_str().unwrap()]);
+    let loaded = ferroclimb::load(&scene).unwrap();
+    ok(&o);
+    for file in ["weld.csv", "weld_arm.csv", "weld_weld.csv", "metrics.json"] {
+        let (a, b) = (
+            std::fs::read(single.join(file)).unwrap(),
+            std::fs::read(launched.join(file)).unwrap(),
+        );
+        assert!(a == b, "{file} differs between run and launch");
+    }
+    // It welded, on what the controller's detector saw.
+    let weld = std::fs::read_to_string(launched.join("weld_weld.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = weld.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert!(
+        rows.iter().filter(|r| r[2] == "1").count() > 500,
+        "the arc burnt under 0.5 s"
+    );
+    assert!(
+        rows.iter().filter(|r| !r[15].is_empty()).count() > 100,
+        "the detector placed few frames"
+    );
+    let log = check_foxglove(&launched.join("weld.mcap"), scene.to_str().unwrap());
+    let _ = std::fs::remove_file(&scene);
+    layout_reads(&log, true);
+    let arcs = log.messages["command"].iter().filter(|(_, c)| c["arc"] == 1).count();
+    assert!(arcs > 500, "{arcs} commands with the arc on in the log");
+    for (topic, name) in [
+        ("/camera", "foxglove.RawImage"),
+        ("/camera_info", "foxglove.CameraCalibration"),
+    ] {
+        let (schema_name, schema) = &log.schemas[topic];
+        assert_eq!(schema_name, name);
+        for (_, m) in &log.messages[topic] {
+            validate(schema, m).unwrap_or_else(|e| panic!("{topic}: {e}"));
+            assert_eq!(m["frame_id"], "camera");
+        }
+    }
+    let camera = loaded
+        .scene
+        .robot
+        .sensors
+        .iter()
+        .find_map(|s| ferroclimb::scene::spawn::seam_camera(s, 0.001))
+        .unwrap();
+    let images = &log.messages["/camera"];
+    assert_eq!(images.len(), 7, "a frame a second of 6.5 s");
+    let mut found = 0;
+    for (_, m) in images {
+        use base64::Engine;
+        let pixels = base64::engine::general_purpose::STANDARD
+            .decode(m["data"].as_str().unwrap())
+            .unwrap();
+        assert_eq!(pixels.len(), (camera.optics.width * camera.optics.height) as usize);
+        let mut scratch = ferroclimb_vision::DetectScratch::default();
+        found +=
+            usize::from(ferroclimb_vision::detect(&camera.optics, &Default::default(), &pixels, &mut scratch).is_ok());
+    }
+    assert!(
+        found >= 6,
+        "the detector finds the groove in {found} of the logged frames"
+    );
 }

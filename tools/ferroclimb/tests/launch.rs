@@ -267,10 +267,9 @@ fn topic_echo_prints_a_live_topic() {
         "{text}"
     );
     let bad = ferroclimb(&["topic", "echo", "odometry", "--prefix", &prefix, "--idle-ms", "10"]);
-    assert!(
-        String::from_utf8_lossy(&bad.stderr)
-            .contains("no such topic; expected state, command, status, heartbeat, reset, telemetry or operator")
-    );
+    assert!(String::from_utf8_lossy(&bad.stderr).contains(
+        "no such topic; expected state, command, status, heartbeat, reset, telemetry, operator or weld_truth"
+    ));
 }
 
 #[test]

@@ -17,7 +17,10 @@ use std::{
 pub use ferroclimb_frames::foxglove::View;
 use ferroclimb_ipc::{
     ActuatorCommand, Heartbeat, IpcError, LogProgress, Reset, RobotState, Status, TopicSet,
-    json::{command_json, heartbeat_json, operator_json, reset_json, schemas, state_json, status_json, telemetry_json},
+    json::{
+        command_json, heartbeat_json, operator_json, reset_json, schemas, state_json, status_json, telemetry_json,
+        weld_truth_json,
+    },
     node::{open_node, publisher, subscriber},
     topics::{COMMAND, HEARTBEAT, LOG_PROGRESS, RESET, STATE, STATUS},
 };
@@ -131,6 +134,7 @@ struct Channels {
     reset: u16,
     telemetry: u16,
     operator: u16,
+    weld_truth: u16,
 }
 
 fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Channels, LogError> {
@@ -161,6 +165,7 @@ fn add_channels(w: &mut mcap::Writer<BufWriter<File>>, path: &Path) -> Result<Ch
         reset: ids[4],
         telemetry: ids[5],
         operator: ids[6],
+        weld_truth: ids[7],
     })
 }
 
@@ -218,9 +223,16 @@ pub fn echo(
             ferroclimb_ipc::topics::OPERATOR,
             operator_json
         ),
+        "weld_truth" => pump!(
+            ferroclimb_ipc::WeldTruth,
+            ferroclimb_ipc::topics::WELD_TRUTH,
+            weld_truth_json
+        ),
         other => Err(LogError::File {
             path: other.to_string(),
-            message: "no such topic; expected state, command, status, heartbeat, reset, telemetry or operator".into(),
+            message:
+                "no such topic; expected state, command, status, heartbeat, reset, telemetry, operator or weld_truth"
+                    .into(),
         }),
     }
 }
@@ -264,6 +276,13 @@ pub fn record_with(
     let reset = subscriber::<Reset>(&node, topics, &RESET)?;
     let telemetry = subscriber::<ferroclimb_ipc::Telemetry>(&node, topics, &ferroclimb_ipc::topics::TELEMETRY)?;
     let operator = subscriber::<ferroclimb_ipc::OperatorCommand>(&node, topics, &ferroclimb_ipc::topics::OPERATOR)?;
+    let weld_truth = subscriber::<ferroclimb_ipc::WeldTruth>(&node, topics, &ferroclimb_ipc::topics::WELD_TRUTH)?;
+    // The camera's frames go to the log as the view's decimated images, so only a view of a
+    // robot with a camera subscribes (each subscriber costs the publisher frames of memory).
+    let camera = match &foxglove {
+        Some(view) if view.has_camera() => Some(ferroclimb_ipc::camera::subscriber(&node, topics)?),
+        _ => None,
+    };
     // How far the log has got: a lockstep simulator waits for it rather than overrun the
     // subscribers' buffers.
     let progress = publisher::<LogProgress>(&node, topics, &LOG_PROGRESS)?;
@@ -401,6 +420,20 @@ pub fn record_with(
             put(&mut w, ch.operator, last_stamp, operator_json(&c))?;
             got = true;
         }
+        while let Some(t) = weld_truth.receive().map_err(|e| recv(&e))? {
+            put(&mut w, ch.weld_truth, t.stamp_ns, weld_truth_json(&t))?;
+            got = true;
+        }
+        if let (Some(camera), Some(view)) = (&camera, &mut foxglove) {
+            while let Some(frame) = camera.receive().map_err(|e| recv(&e))? {
+                let h = *frame.user_header();
+                for (topic, v) in view.camera(h.stamp_ns, h.width, h.height, h.stride, frame.payload()) {
+                    put(&mut w, fox[topic], h.stamp_ns, v)?;
+                    *derived.entry(topic.to_string()).or_default() += 1;
+                }
+                got = true;
+            }
+        }
         if got {
             recorded.seq += 1;
             // Losing a progress sample only delays the simulator until the next one.
@@ -431,6 +464,7 @@ pub fn record_with(
         (ch.reset, RESET.name),
         (ch.telemetry, ferroclimb_ipc::topics::TELEMETRY.name),
         (ch.operator, ferroclimb_ipc::topics::OPERATOR.name),
+        (ch.weld_truth, ferroclimb_ipc::topics::WELD_TRUTH.name),
     ];
     let counts = names
         .iter()
@@ -756,7 +790,11 @@ mod tests {
         assert_eq!(summary.topics["state"].count, 100);
         assert_eq!(summary.topics["command"].span_ns, (0, 99_000_000));
         let table = csv(&path, "command").unwrap();
-        assert!(table.starts_with("joint_hold_mask,joint_hold_q[0]"), "{}", &table[..80]);
+        assert!(
+            table.starts_with("arc,joint_hold_mask,joint_hold_q[0]"),
+            "{}",
+            &table[..80]
+        );
         assert_eq!(table.lines().count(), 101);
         // A file cut mid-way still reads up to its last complete chunk.
         let bytes = std::fs::read(&path).unwrap();

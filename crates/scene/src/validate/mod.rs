@@ -128,6 +128,19 @@ pub fn scene(
         }
     }
 
+    let cameras = robot
+        .sensors
+        .iter()
+        .filter(|s| matches!(s, SensorSpec::SeamCamera { .. }))
+        .count();
+    if cameras > 1 {
+        return Err(err(
+            &["robot", "sensors"],
+            format!(
+                "robot.sensors: {cameras} SeamCameras; expected at most one (the weld reads one camera, and the camera topic carries one)"
+            ),
+        ));
+    }
     for s in &robot.sensors {
         if let SensorSpec::SeamCamera {
             latency_ms,

@@ -327,6 +327,8 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
         let header = camera::CameraHeader {
             seq: k,
             stamp_ns: 0,
+            exposed: k,
+            delivered: k,
             width: 1024,
             height: 1024,
             stride: 1024,

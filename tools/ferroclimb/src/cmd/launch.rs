@@ -382,19 +382,6 @@ fn refuse_squatters(prefix: &str) -> Result<(), String> {
 /// writes the outputs (and leaves each run's `<run>.mcap` when the deployment logs).
 pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix: Option<&str>) -> Result<(), String> {
     let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
-    // The camera topic is not bridged yet: a controller process would never see a frame.
-    if loaded
-        .scene
-        .robot
-        .sensors
-        .iter()
-        .any(|s| matches!(s, ferroclimb::scene::schema::SensorSpec::SeamCamera { .. }))
-    {
-        return Err(format!(
-            "{}: the robot has a SeamCamera, whose frames do not cross between processes yet; run it in one process with `ferroclimb run`",
-            path.display()
-        ));
-    }
     // The launcher's own node cleans up what dead processes left, so a service still listed
     // under the prefix belongs to a live process.
     let _node =

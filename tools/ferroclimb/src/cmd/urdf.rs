@@ -118,7 +118,7 @@ pub(crate) fn urdf(scene: &schema::Scene) -> String {
                 let sphere = 0.4 * mass * 0.02 * 0.02;
                 (mass.max(1e-6), [0.0, 0.0, length], [sphere.max(1e-9); 3])
             }
-            LinkRole::Magnet | LinkRole::ArmBase | LinkRole::Torch => {
+            LinkRole::Magnet | LinkRole::ArmBase | LinkRole::Torch | LinkRole::Camera => {
                 let _ = writeln!(out, "  <link name=\"{}\"/>", link.name);
                 return;
             }
