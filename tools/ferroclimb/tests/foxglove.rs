@@ -220,7 +220,8 @@ fn layout_reads(log: &Log, camera: bool) {
         for topic in config["topics"].as_object().into_iter().flatten().map(|(t, _)| t) {
             assert!(log.messages.contains_key(topic), "{id}: no topic {topic}");
         }
-        if let Some(image) = config.get("imageMode").filter(|_| camera) {
+        // An Image panel shows the camera (a 3-D panel's own `imageMode` is empty).
+        if let Some(image) = config.get("imageMode").filter(|_| camera && id.starts_with("Image!")) {
             for (key, schema) in [
                 ("imageTopic", "foxglove.RawImage"),
                 ("calibrationTopic", "foxglove.CameraCalibration"),
