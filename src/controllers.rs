@@ -3,7 +3,7 @@
 
 use bevy_app::App;
 use ferroclimb_plugin_control::{
-    ArmControlPlugin, CrossingPlugin, CrossingSettings, HullLegsPlugin, PlatformControlPlugin,
+    ArmControlPlugin, CrossingPlugin, CrossingSettings, HullLegsPlugin, PlatformControlPlugin, TurnLegsPlugin,
 };
 use ferroclimb_report::RunKind;
 use ferroclimb_scene::{
@@ -143,6 +143,12 @@ pub(crate) fn platform_plugins(app: &mut App, scene: &Scene, p: &PlatformControl
     if let Some(c) = &p.crossing {
         app.add_plugins(crossing_plugin(scene, c));
     }
+    if let ferroclimb_scene::schema::Turning::LiftEnds { mm } = p.turning {
+        app.add_plugins(TurnLegsPlugin {
+            lift: [true, false, true],
+            height: mm.get() / 1000.0,
+        });
+    }
 }
 
 /// The cross-value checks of a `Platform` controller: its d̂ interval, its preset path, its
@@ -203,6 +209,38 @@ pub(crate) fn check_platform_in(p: &PlatformController, scene: &Scene, in_weld: 
                     "controller `{name}`: speed {} mm/min; expected at most the robot's 1800 mm/min",
                     speed_mm_min.get()
                 ),
+            ));
+        }
+    }
+    if let ferroclimb_scene::schema::Turning::LiftEnds { mm } = p.turning {
+        let why = if !physics {
+            Some(format!(
+                "expected a backend with legs and wheels on the steel, e.g. Rapier(...) (the {} backend has none)",
+                scene.backend.kind_name()
+            ))
+        } else if p.crossing.is_some() {
+            Some("the crossing sequence moves the legs too; expected one of turning and crossing".to_string())
+        } else if matches!(scene.world.surface, Surface::Cylinder { .. }) {
+            Some("on a Cylinder hull the legs follow its curvature; expected a Plane surface".to_string())
+        } else {
+            let stroke = robot
+                .lift_legs
+                .iter()
+                .filter_map(validate::inline)
+                .map(|l| l.stroke.get())
+                .fold(f64::INFINITY, f64::min);
+            (mm.get() / 1000.0 > stroke).then(|| {
+                format!(
+                    "{} mm is more than the legs' stroke of {} mm",
+                    mm.get(),
+                    stroke * 1000.0
+                )
+            })
+        };
+        if let Some(why) = why {
+            return Err(Problem::at(
+                &["controllers", "turning"],
+                format!("controller `{name}`: turning LiftEnds: {why}"),
             ));
         }
     }

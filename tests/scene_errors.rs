@@ -70,7 +70,7 @@ fn unknown_key() {
         format!(
             "scene.ron:{l}:{c}: Unexpected field named `dhat_typo` in `Platform`, expected one of `name`, `reference`, \
              `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, `d_hat_range`, `position_limit`, \
-             or `crossing` instead"
+             `crossing`, or `turning` instead"
         )
     );
 }

@@ -1,5 +1,5 @@
 //! ECS systems around `ferroclimb-control`: the platform's adaptive sliding-mode controller,
-//! the obstacle-crossing sequence, the legs that follow a hull, the arm's sliding-mode controller with its
+//! the obstacle-crossing sequence, the legs that follow a hull or lighten the end pairs in a turn, the arm's sliding-mode controller with its
 //! online-learning CNN, the seam detector and the welding job.
 //!
 //! Owns the systems that check measurements (Estimate), run the controllers (Control) and
@@ -11,6 +11,7 @@ pub mod crossing;
 mod hull;
 mod platform;
 mod seam;
+mod turn;
 mod weld;
 
 pub use arm::ArmControlPlugin;
@@ -18,4 +19,5 @@ pub use crossing::{Crossing, CrossingPlugin, CrossingSettings};
 pub use hull::HullLegsPlugin;
 pub use platform::{PlatformControlPlugin, WheelCommands};
 pub use seam::SeamDetectorPlugin;
+pub use turn::{LEFT_THE_WALL, TurnLegs, TurnLegsPlugin};
 pub use weld::{WELD_HISTORY, WeldPlugin};

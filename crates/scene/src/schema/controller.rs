@@ -188,6 +188,26 @@ pub struct PlatformController {
     /// The obstacle-crossing sequence of Fig. 2 (needs a Lidar sensor and the Rapier backend).
     #[serde(default)]
     pub crossing: Option<CrossingSpec>,
+    /// What the lift legs do while the reference turns: `Skid` (nothing: the default) or
+    /// `LiftEnds(mm: 2.5)` (an experiment, docs/physics.md: the front and rear legs raise their
+    /// pairs by `mm` while ω_d ≠ 0).
+    #[serde(default)]
+    pub turning: Turning,
+}
+
+/// How the platform turns on a wall.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Turning {
+    /// Skid-steering with all six wheels down.
+    #[default]
+    Skid,
+    /// The front and rear legs raise their pairs by `mm` while the reference turns, lowering
+    /// them on its straights.
+    LiftEnds {
+        /// How far, mm.
+        mm: Positive,
+    },
 }
 
 /// Reference trajectories.

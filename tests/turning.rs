@@ -1,0 +1,161 @@
+//! Turning on a wall (§4.2's turn): skid-steering with all six wheels down slides the rapier
+//! robot down the wall; `turning: LiftEnds(mm)` raises the front and rear pairs while the
+//! reference turns and lowers them on its straights. Bad settings are refused at their key.
+
+mod common;
+
+use common::{position_of, root, scene_dir};
+use ferroclimb::{
+    Simulation,
+    core::robot::{LiftLeg, LiftLegExtension},
+    plan,
+    scene::Scene,
+};
+
+/// `scenes/paper_paths.ron` with only its `new_turn` run, `seconds` long, `turning` added to it.
+fn turn_scene(test: &str, turning: Option<&str>, seconds: f64) -> Scene {
+    let dir = scene_dir(test);
+    let text = std::fs::read_to_string(root().join("scenes/paper_paths.ron")).unwrap();
+    let start = text.find("        Platform(\n            name: \"new_turn\"").unwrap();
+    let end = start + text[start..].find("        ),\n").unwrap() + "        ),\n".len();
+    let first = text.find("        Platform(\n").unwrap();
+    let last = text.find("    ],\n    run:").unwrap();
+    let mut turn = text[start..end].to_string();
+    if let Some(t) = turning {
+        turn = turn.replacen(
+            "adaptive_law: Derived,",
+            &format!("adaptive_law: Derived, turning: {t},"),
+            1,
+        );
+    }
+    let scene = format!("{}{turn}{}", &text[..first], &text[last..]).replacen(
+        "duration: 130.0",
+        &format!("duration: {seconds:?}"),
+        1,
+    );
+    let path = dir.join("turn.ron");
+    std::fs::write(&path, scene).unwrap();
+    ferroclimb::load(&path).unwrap().scene
+}
+
+/// Runs the scene's one run: per tick the front, middle and rear legs' extension; and the
+/// distance of the controlled point from the reference's end at the end, m.
+fn run(scene: &Scene) -> (Vec<[f64; 3]>, f64) {
+    let p = plan(scene).into_iter().next().unwrap();
+    let mut sim = Simulation::planned(scene, &p).unwrap();
+    let ticks = (scene.run.duration.get() / scene.run.dt.get()).round() as u64;
+    let mut out = Vec::new();
+    for _ in 0..ticks {
+        sim.step();
+        let w = sim.world_mut();
+        let mut legs = [0.0; 3];
+        for (leg, ext) in w.query::<(&LiftLeg, &LiftLegExtension)>().iter(w) {
+            legs[leg.pair.slot()] = ext.0;
+        }
+        out.push(legs);
+    }
+    let finished = sim.finish();
+    let last = finished.platform.last().unwrap();
+    let off = (last.pose[0] - last.pose_d[0]).hypot(last.pose[1] - last.pose_d[1]);
+    (out, off)
+}
+
+#[test]
+fn lifting_the_end_pairs_while_turning_ends_the_turn_on_its_end_where_skidding_slides_off_it() {
+    // The arc takes 26.9 s at 700 mm/min; 4 s more for the robot to settle on its end.
+    let (lifted, lifted_off) = run(&turn_scene("turn-lifted", Some("LiftEnds(mm: 2.5)"), 31.0));
+    let (_, skid_off) = run(&turn_scene("turn-skid", None, 31.0));
+    // Within the 10 mm (3.3 mm measured); skidding ends some 0.3 m off (357 mm at 130 s).
+    assert!(lifted_off < 0.01, "lifting: {lifted_off} m from the end");
+    assert!(skid_off > 0.2, "skidding: {skid_off} m from the end");
+    // Raised while turning (from 1 s into the arc to 1 s before its end), the middle pair
+    // down; all down again once the reference stands at its end.
+    for (k, legs) in lifted.iter().enumerate() {
+        let t = k as f64 * 0.001;
+        if (1.0..25.5).contains(&t) {
+            assert!(
+                (legs[0] - 0.0025).abs() < 2e-4 && (legs[2] - 0.0025).abs() < 2e-4,
+                "at {t} s: {legs:?}"
+            );
+        }
+        assert!(legs[1].abs() < 1e-4, "the middle pair rose at {t} s: {legs:?}");
+        if t > 29.0 {
+            assert!(
+                legs[0].abs() < 2e-4 && legs[2].abs() < 2e-4,
+                "still raised at {t} s: {legs:?}"
+            );
+        }
+    }
+}
+
+/// The turn scene with `turning` set, refused: the error with the temp folder stripped and
+/// where it points.
+fn refused(test: &str, text_edit: (&str, &str), turning: &str) -> (String, (usize, usize)) {
+    let dir = scene_dir(test);
+    let text = std::fs::read_to_string(root().join("scenes/paper_paths.ron"))
+        .unwrap()
+        .replacen(text_edit.0, text_edit.1, 1)
+        .replacen(
+            "adaptive_law: Derived,",
+            &format!("adaptive_law: Derived, turning: {turning},"),
+            1,
+        );
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, &text).unwrap();
+    let err = ferroclimb::load(&path).expect_err("refused").to_string();
+    (
+        err.replace(&format!("{}/", dir.display()), ""),
+        // The first controller's, not the scene's comment that names the key.
+        position_of(&text, "turning: LiftEnds(mm"),
+    )
+}
+
+#[test]
+fn turning_settings_the_robot_cannot_do_are_refused_at_their_key() {
+    let (err, (l, c)) = refused(
+        "turning-model",
+        ("backend: Rapier(),", "backend: Model(),"),
+        "LiftEnds(mm: 2.5)",
+    );
+    assert!(
+        err.starts_with(&format!(
+            "scene.ron:{l}:{c}: controller `new_path1`: turning LiftEnds: expected a backend with legs"
+        )),
+        "{err}"
+    );
+    let (err, (l, c)) = refused("turning-stroke", ("", ""), "LiftEnds(mm: 500.0)");
+    assert!(
+        err.starts_with(&format!(
+            "scene.ron:{l}:{c}: controller `new_path1`: turning LiftEnds: 500 mm is more than the legs' stroke"
+        )),
+        "{err}"
+    );
+}
+
+/// Raised too far (10 mm) the front pair leaves the wall (the robot would stand on a line and
+/// tip off): both end pairs are put down at once, for the rest of the turn.
+#[test]
+fn a_raised_pair_that_leaves_the_wall_is_put_down_for_the_rest_of_the_turn() {
+    let scene = turn_scene("turn-too-high", Some("LiftEnds(mm: 10.0)"), 8.0);
+    let p = plan(&scene).into_iter().next().unwrap();
+    let mut sim = Simulation::planned(&scene, &p).unwrap();
+    let mut highest = 0.0f64;
+    let mut last = [0.0; 3];
+    for _ in 0..8000 {
+        sim.step();
+        let w = sim.world_mut();
+        for (leg, ext) in w.query::<(&LiftLeg, &LiftLegExtension)>().iter(w) {
+            let i = leg.pair.slot();
+            last[i] = ext.0;
+            highest = highest.max(ext.0);
+        }
+    }
+    let state = *sim.world().resource::<ferroclimb_plugin_control::TurnLegs>();
+    assert_eq!(state.put_down_turns, 1, "{state:?}");
+    assert!(state.put_down);
+    assert!(
+        highest > 0.002 && highest < 0.010,
+        "raised to {highest} m before it was put down"
+    );
+    assert!(last.iter().all(|e| e.abs() < 1e-4), "not down at the end: {last:?}");
+}
