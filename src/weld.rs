@@ -149,6 +149,7 @@ impl ControllerPlugin for WeldController {
                 reach_tolerance: 1e-4,
                 hold_arm: self.hold_arm,
                 prefilter: self.prefilter.get(),
+                joint_limits: (self.joint_speed_limit.get(), self.joint_accel_limit.get()),
                 obstacle_depth: p
                     .crossing
                     .as_ref()

@@ -16,13 +16,18 @@ use ferroclimb::{
 
 /// The weld scene for `seconds`, its `weld` run only, with `edit` (from, to) applied.
 fn weld_scene(test: &str, seconds: f64, edit: Option<(&str, &str)>) -> Scene {
+    weld_scene_edited(test, seconds, edit.as_slice())
+}
+
+/// [`weld_scene`] with several edits, in order.
+fn weld_scene_edited(test: &str, seconds: f64, edits: &[(&str, &str)]) -> Scene {
     let dir = scene_dir(test);
     let weights = root().join("scenes/weights/cnn_init_seed0.ron");
     let mut text = std::fs::read_to_string(root().join("scenes/weld_wall.ron"))
         .unwrap()
         .replace("weights/cnn_init_seed0.ron", &weights.display().to_string());
     text = with_duration(&text, seconds);
-    if let Some((from, to)) = edit {
+    for (from, to) in edits {
         assert!(text.contains(from), "weld_wall.ron has no `{from}`");
         text = text.replacen(from, to, 1);
     }
@@ -274,4 +279,41 @@ fn bad_weld_scenes_are_refused_where_they_are_wrong() {
         "end: 2.5",
         "expected start < end ≤ the seam's length",
     );
+}
+
+/// Set down 0.3 m up the seam from where its torch would be on the start, the weld's first
+/// goal is far behind the torch: the prefilter brings the arm there within its joint speed and
+/// acceleration bounds (1 rad/s, 10 rad/s² by default), then welds; without them the same move
+/// swings joint 3 at over 10 rad/s and its torque to hundreds of N·m.
+#[test]
+fn a_far_first_goal_is_reached_within_the_joint_bounds() {
+    let far = |test: &str, limits: &str| {
+        let hop = format!("hop_lift: 0.095, {limits}");
+        let scene = weld_scene_edited(
+            test,
+            SHORT,
+            &[
+                ("start: Pose(x: 1.0, y: 0.72,", "start: Pose(x: 1.0, y: 1.02,"),
+                ("hop_lift: 0.095,", &hop),
+            ],
+        );
+        run_weld(&scene)
+    };
+    let peaks = |run: &FinishedRun| {
+        run.arm.iter().fold([0.0f64; 2], |[dq, tau], s| {
+            [
+                dq.max(s.dq[0].abs()).max(s.dq[1].abs()),
+                tau.max(s.tau[0].abs()).max(s.tau[1].abs()),
+            ]
+        })
+    };
+    let bounded = far("weld-far-bounded", "");
+    assert!(bounded.fault.is_none(), "{:?}", bounded.fault);
+    let m = WeldMetrics::compute(&bounded.weld, 0.001, None);
+    assert!(m.arc_seconds > 3.5, "{m:?}");
+    let [dq, tau] = peaks(&bounded);
+    assert!(dq < 2.0 && tau < 100.0, "joints at {dq} rad/s, {tau} N·m");
+    let free = far("weld-far-free", "joint_speed_limit: 1e9, joint_accel_limit: 1e9,");
+    let [dq, _] = peaks(&free);
+    assert!(dq > 5.0, "unbounded, the joints peaked at only {dq} rad/s");
 }

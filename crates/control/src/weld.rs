@@ -208,11 +208,18 @@ pub fn solve_torch(arm: &ArmGeometry, goal: &TorchGoal, q_now: &Joints5, toleran
 }
 
 /// A critically damped second-order filter per joint: smooth references (q_d, q̇_d, q̈_d) for
-/// the joint controllers from joint targets that move in steps (each camera frame).
+/// the joint controllers from joint targets that move in steps (each camera frame), with each
+/// joint's speed and acceleration bounded: a far goal (the robot set down beside the seam)
+/// makes a long, bounded move instead of a 30 rad/s swing that the joint controllers and the
+/// CNN's online learning cannot follow.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointPrefilter {
     /// Natural frequency ω, rad/s.
     pub omega: f64,
+    /// Largest |q̇_d| of a joint, rad/s.
+    pub speed_limit: f64,
+    /// Largest |q̈_d| of a joint, rad/s².
+    pub accel_limit: f64,
     q: Joints5,
     dq: Joints5,
 }
@@ -229,20 +236,45 @@ pub struct JointReference5 {
 }
 
 impl JointPrefilter {
-    /// A filter at rest at `q`.
-    pub fn new(omega: f64, q: Joints5) -> Self {
+    /// A filter at rest at `q`, its joints' speed and acceleration bounded by `speed_limit`
+    /// (rad/s) and `accel_limit` (rad/s²); `f64::INFINITY` for none.
+    pub fn new(omega: f64, speed_limit: f64, accel_limit: f64, q: Joints5) -> Self {
         Self {
             omega,
+            speed_limit,
+            accel_limit,
             q,
             dq: Joints5::zeros(),
         }
     }
 
-    /// One tick toward `target`: q̈ = ω²(target − q) − 2ω q̇, semi-implicit Euler.
+    /// One tick toward `target`: q̈ = ω²(target − q) − 2ω q̇, bounded, semi-implicit Euler;
+    /// q̇ bounded by the speed limit and by the speed it can brake from before the target (q̈
+    /// is then what the bounds left of it, so q̈, q̇ and q stay consistent and q_d never passes
+    /// the target). A small step, within the bounds, is the plain critically damped filter.
     pub fn step(&mut self, target: &Joints5, dt: f64) -> JointReference5 {
         let w = self.omega;
-        let ddq = (target - self.q) * (w * w) - self.dq * (2.0 * w);
-        self.dq += ddq * dt;
+        let (v, a) = (self.speed_limit, self.accel_limit);
+        let mut ddq = (target - self.q) * (w * w) - self.dq * (2.0 * w);
+        for i in 0..5 {
+            // max/min rather than clamp: a NaN limit must not panic. Within the bounds the
+            // arithmetic is the plain filter's, bit for bit.
+            let wanted = ddq[i].max(-a).min(a);
+            let free = self.dq[i] + wanted * dt;
+            // The speed from which braking at `a` stops at the target, after this tick's move
+            // (the semi-implicit step): with the acceleration bounded, the filter would
+            // otherwise overshoot a far target.
+            let to_go = (target[i] - self.q[i]).abs();
+            let braking = (a * dt).mul_add(a * dt, 2.0 * a * to_go).sqrt() - a * dt;
+            let cap = v.min(braking);
+            let dq = free
+                .max(-cap)
+                .min(cap)
+                .max(self.dq[i] - a * dt)
+                .min(self.dq[i] + a * dt);
+            ddq[i] = if dq == free { wanted } else { (dq - self.dq[i]) / dt };
+            self.dq[i] = dq;
+        }
         self.q += self.dq * dt;
         JointReference5 {
             q: self.q,

@@ -104,6 +104,8 @@ pub struct WeldController {
     pub hold_arm: bool,
     /// The joint prefilter's natural frequency, rad/s.
     pub prefilter: f64,
+    /// Its bounds on each joint reference's speed (rad/s) and acceleration (rad/s²).
+    pub joint_limits: (f64, f64),
     /// How deep an obstacle across the seam is along it, m (the crossing's): where the seam
     /// resumes when the lifted camera cannot see past it.
     pub obstacle_depth: f64,

@@ -243,7 +243,7 @@ fn plan_weld(
         }
         let prefilter = state
             .prefilter
-            .get_or_insert_with(|| JointPrefilter::new(c.prefilter, q));
+            .get_or_insert_with(|| JointPrefilter::new(c.prefilter, c.joint_limits.0, c.joint_limits.1, q));
         let r = prefilter.step(&target, dt);
         for mut a in &mut arms {
             *a = ArmReference::Setpoint(Some(JointReferenceSample {

@@ -131,7 +131,7 @@ fn a_seam_point_out_of_reach_fails_with_its_residual() {
 
 #[test]
 fn the_prefilter_settles_on_a_step_without_overshoot() {
-    let mut f = JointPrefilter::new(30.0, Joints5::zeros());
+    let mut f = JointPrefilter::new(30.0, f64::INFINITY, f64::INFINITY, Joints5::zeros());
     let target = Joints5::repeat(0.01);
     let mut peak = 0.0f64;
     let mut last = f.step(&target, 1e-3);
@@ -141,6 +141,55 @@ fn the_prefilter_settles_on_a_step_without_overshoot() {
     }
     assert!((last.q - target).norm() < 1e-9 && last.dq.norm() < 1e-9);
     assert!(peak <= 0.01 + 1e-12, "overshoot to {peak}");
+}
+
+proptest! {
+    /// From rest to any target: q̇_d and q̈_d never exceed their bounds, q_d never passes the
+    /// target, and it arrives; q̇_d is the running sum of q̈_d (the joint controllers get one
+    /// consistent reference).
+    #[test]
+    fn the_bounded_prefilter_keeps_its_bounds_and_arrives(
+        step in prop::array::uniform5(-2.0..2.0f64),
+        speed in 0.1..2.0f64,
+        accel in 0.5..20.0f64,
+    ) {
+        let mut f = JointPrefilter::new(30.0, speed, accel, Joints5::zeros());
+        let target = Joints5::from(step);
+        let dt = 1e-3;
+        let mut dq = Joints5::zeros();
+        // Long enough for the longest move at the lowest bounds.
+        let ticks = ((4.0 / speed + 2.0 * speed / accel + 1.0) / dt) as usize;
+        let mut last = f.step(&target, dt);
+        for k in 0..ticks {
+            if k > 0 {
+                last = f.step(&target, dt);
+            }
+            dq += last.ddq * dt;
+            for i in 0..5 {
+                prop_assert!(last.dq[i].abs() <= speed + 1e-12, "q̇ {}", last.dq[i]);
+                prop_assert!(last.ddq[i].abs() <= accel * (1.0 + 1e-9), "q̈ {}", last.ddq[i]);
+                prop_assert!(last.q[i] * step[i].signum() <= step[i].abs() + 1e-9, "past the target: {}", last.q[i]);
+                prop_assert!((dq[i] - last.dq[i]).abs() < 1e-9);
+            }
+        }
+        prop_assert!((last.q - target).norm() < 1e-6, "{:?} short of {:?}", last.q, target);
+    }
+}
+
+#[test]
+fn a_far_target_moves_at_the_speed_limit_and_a_near_one_as_the_plain_filter() {
+    let far = Joints5::repeat(1.0);
+    let mut bounded = JointPrefilter::new(30.0, 0.5, 5.0, Joints5::zeros());
+    let peak = (0..4000).map(|_| bounded.step(&far, 1e-3).dq[0]).fold(0.0f64, f64::max);
+    assert!((peak - 0.5).abs() < 1e-12, "cruises at {peak} rad/s");
+    let near = Joints5::repeat(0.001);
+    let (mut a, mut b) = (
+        JointPrefilter::new(30.0, 0.5, 5.0, Joints5::zeros()),
+        JointPrefilter::new(30.0, f64::INFINITY, f64::INFINITY, Joints5::zeros()),
+    );
+    for _ in 0..500 {
+        assert_eq!(a.step(&near, 1e-3), b.step(&near, 1e-3));
+    }
 }
 
 fn hop() -> Hop {

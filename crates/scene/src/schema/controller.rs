@@ -499,6 +499,12 @@ pub struct WeldController {
     /// The joint prefilter's natural frequency, rad/s.
     #[serde(default = "default_prefilter")]
     pub prefilter: Positive,
+    /// The fastest the prefilter moves a joint's reference, rad/s.
+    #[serde(default = "default_joint_speed_limit")]
+    pub joint_speed_limit: Positive,
+    /// The largest acceleration of a joint's reference, rad/s².
+    #[serde(default = "default_joint_accel_limit")]
+    pub joint_accel_limit: Positive,
     /// Hold the arm in its starting posture: the platform alone puts the torch on the seam
     /// (the baseline that shows what the arm buys).
     #[serde(default)]
@@ -556,6 +562,14 @@ fn default_longest_obstacle() -> Positive {
 
 fn default_prefilter() -> Positive {
     Positive::new(30.0).expect("positive")
+}
+
+fn default_joint_speed_limit() -> Positive {
+    Positive::new(1.0).expect("positive")
+}
+
+fn default_joint_accel_limit() -> Positive {
+    Positive::new(10.0).expect("positive")
 }
 
 /// The seam detector of `ferroclimb_vision::detect` (a sensor kind: `sensors:
