@@ -151,6 +151,17 @@ pub(crate) fn platform_plugins(app: &mut App, scene: &Scene, p: &PlatformControl
     }
 }
 
+/// The shortest stroke of the robot's lift legs, m (∞ without legs).
+fn shortest_stroke(scene: &Scene) -> f64 {
+    scene
+        .robot
+        .lift_legs
+        .iter()
+        .filter_map(validate::inline)
+        .map(|l| l.stroke.get())
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// The cross-value checks of a `Platform` controller: its d̂ interval, its preset path, its
 /// crossing (a physics backend, a lidar, the legs' stroke) and the pose sensor it needs; the
 /// seam's path only as a weld's platform (`in_weld`).
@@ -223,12 +234,7 @@ pub(crate) fn check_platform_in(p: &PlatformController, scene: &Scene, in_weld: 
         } else if matches!(scene.world.surface, Surface::Cylinder { .. }) {
             Some("on a Cylinder hull the legs follow its curvature; expected a Plane surface".to_string())
         } else {
-            let stroke = robot
-                .lift_legs
-                .iter()
-                .filter_map(validate::inline)
-                .map(|l| l.stroke.get())
-                .fold(f64::INFINITY, f64::min);
+            let stroke = shortest_stroke(scene);
             (mm.get() / 1000.0 > stroke).then(|| {
                 format!(
                     "{} mm is more than the legs' stroke of {} mm",
@@ -260,12 +266,7 @@ pub(crate) fn check_platform_in(p: &PlatformController, scene: &Scene, in_weld: 
                 format!("controller `{name}` crosses obstacles; expected a Lidar sensor in robot.sensors"),
             ));
         }
-        let stroke = robot
-            .lift_legs
-            .iter()
-            .filter_map(validate::inline)
-            .map(|l| l.stroke.get())
-            .fold(f64::INFINITY, f64::min);
+        let stroke = shortest_stroke(scene);
         if c.lift_height.get() > stroke {
             return Err(Problem::at(
                 &["controllers", "lift_height"],
