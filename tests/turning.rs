@@ -123,6 +123,20 @@ fn turning_settings_the_robot_cannot_do_are_refused_at_their_key() {
         )),
         "{err}"
     );
+    let (err, (l, c)) = refused(
+        "turning-crossing",
+        (
+            "gamma: 0.1, d_hat0: 0.06,",
+            "gamma: 0.1, d_hat0: 0.06, crossing: Crossing(),",
+        ),
+        "LiftEnds(mm: 2.5)",
+    );
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: controller `new_path1`: turning LiftEnds: the crossing sequence moves the legs too; expected one of turning and crossing"
+        )
+    );
     let (err, (l, c)) = refused("turning-stroke", ("", ""), "LiftEnds(mm: 500.0)");
     assert!(
         err.starts_with(&format!(
