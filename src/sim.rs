@@ -157,9 +157,7 @@ impl Simulation {
             (Role::Ctrl { topics, link }, Some(c)) => {
                 app.add_plugins(CameraBridgePlugin {
                     topics: topics.clone(),
-                    end: CameraEnd::Controller {
-                        world: Some(c.world.clone()),
-                    },
+                    end: CameraEnd::Controller { world: c.world.clone() },
                     process: link.process.clone(),
                 });
             }

@@ -161,5 +161,17 @@ mod tests {
         assert_eq!(*frame.user_header(), header);
         assert_eq!(frame.payload().len(), FRAME_BYTES);
         assert!(frame.payload().iter().enumerate().all(|(i, b)| *b == (i % 251) as u8));
+        // A frame the topic cannot carry is refused, not cut.
+        let big = vec![0u8; FRAME_BYTES + 1];
+        assert_eq!(
+            send_pixels(&publisher, header, &big),
+            Err(format!(
+                "a frame of {} bytes does not fit the camera topic's {FRAME_BYTES}",
+                FRAME_BYTES + 1
+            ))
+        );
+        assert!(sub.receive().unwrap().is_none());
+        assert_eq!(send_pixels(&publisher, header, &big[..64]), Ok(1));
+        assert_eq!(sub.receive().unwrap().expect("a small frame").payload().len(), 64);
     }
 }

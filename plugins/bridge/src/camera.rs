@@ -35,7 +35,7 @@ pub enum CameraEnd {
     /// detector error (truth, as in one process).
     Controller {
         /// The world's seams as they are.
-        world: Option<SeamWorld>,
+        world: SeamWorld,
     },
 }
 
@@ -90,10 +90,7 @@ impl Plugin for CameraBridgePlugin {
                     .before(crate::sim::publish_state),
             ),
             CameraEnd::Controller { world } => {
-                app.init_resource::<WeldTruth>();
-                if let Some(world) = world {
-                    app.insert_resource(world.clone());
-                }
+                app.init_resource::<WeldTruth>().insert_resource(world.clone());
                 crate::install(
                     app,
                     ctrl_link(&self.topics, &self.process),

@@ -33,10 +33,10 @@ pub struct TurnLegsPlugin {
 }
 
 /// Where the turning legs are: whether this turn gave up lifting (a pair left the wall).
-#[derive(Resource, Clone, Copy, Debug, Default)]
+#[derive(Resource, Clone, Copy, Debug)]
 pub struct TurnLegs {
     /// The plugin's settings.
-    pub settings: Option<TurnLegsPlugin>,
+    pub settings: TurnLegsPlugin,
     /// The pairs were put down in this turn because one left the wall.
     pub put_down: bool,
     /// Turns in which that happened.
@@ -46,8 +46,9 @@ pub struct TurnLegs {
 impl Plugin for TurnLegsPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(TurnLegs {
-            settings: Some(*self),
-            ..Default::default()
+            settings: *self,
+            put_down: false,
+            put_down_turns: 0,
         })
         .add_systems(Tick, lift_while_turning.in_set(TickSet::Actuate).after(WheelCommands));
     }
@@ -67,7 +68,7 @@ fn lift_while_turning(
     magnets: Query<(&Magnet, &MagnetGap)>,
     mut legs: Query<(&LiftLeg, &mut LiftLegTarget)>,
 ) {
-    let Some(settings) = state.settings else { return };
+    let settings = state.settings;
     let turning = telemetry
         .iter()
         .filter_map(|t| t.0)
