@@ -176,6 +176,7 @@ impl ControllerPlugin for WeldController {
                     self.park_lift.get(),
                 ),
                 map: ferroclimb_control::weld::SeamMap::with_room(SEAM_MAP_ROOM),
+                live: ferroclimb_control::weld::LiveHeight::new(ms(self.height_window_ms.get())),
                 prefilter: None,
                 history: std::collections::VecDeque::with_capacity(ferroclimb_plugin_control::WELD_HISTORY),
                 target: None,

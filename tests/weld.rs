@@ -209,6 +209,11 @@ fn the_weld_crosses_an_obstacle_hops_it_and_restarts_without_a_gap() {
     assert!(run.weld.iter().any(|s| s.arc && s.seam_s > 1.31));
     let lateral = m.lateral.unwrap();
     assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
+    // The chassis tilts while a pair is lifted; the standoff follows the camera's newest
+    // readings (with the map's height alone, 3 s old — `height_window_ms: 0` — this run's
+    // RMS is 0.58 mm, max 3.6 mm).
+    let standoff = m.standoff.unwrap();
+    assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
 }
 
 /// The weld scene with `from` replaced by `to` must be refused where `at` is, saying `says`.

@@ -7,6 +7,7 @@
 //! - [`chassis_in_world`], [`torch_goal`], [`solve_torch`]: from the measured platform pose
 //!   and a seam point to the arm's joint targets — the tip `standoff` off the plate, the torch
 //!   pointing into the steel leaning by the travel angle, the camera's line across the seam.
+//! - [`LiveHeight`]: the plate's height from the newest readings, for the standoff.
 //! - [`JointPrefilter`]: smooth joint references (q, q̇, q̈) for the joint controllers.
 //! - [`WeldMachine`]: approach → arc on → welding → end of seam → park, and the stops (out of
 //!   tolerance, out of reach, seam lost) that put the arc out with their reason.
@@ -104,6 +105,62 @@ impl SeamMap {
     /// Whether nothing has been seen.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
+    }
+}
+
+/// The plate's height as the camera sees it now: the mean of the readings placed within the
+/// last `window` seconds.
+///
+/// The map's height at the torch was placed with the chassis frame of 3 s ago (the camera's
+/// lead at the travel speed); when the chassis tilts meanwhile (a lift leg raises a pair, the
+/// chassis rocks on a hull) the torch, carried by the tilted chassis, stands off by the
+/// change. The newest readings are placed with nearly today's frame, 30 mm ahead on a plate
+/// whose height changes slowly along the seam, so the standoff follows the newest readings
+/// and the lateral the map (a joint wanders within the lead; a plate's height hardly does).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LiveHeight {
+    /// The averaging window, s; 0: the map's height only.
+    pub window: f64,
+    readings: std::collections::VecDeque<(f64, f64)>,
+}
+
+/// Readings a [`LiveHeight`] keeps (a second of a 25 Hz camera and more).
+const LIVE_HEIGHT_ROOM: usize = 64;
+
+impl LiveHeight {
+    /// Nothing seen yet; averaging over `window` s.
+    pub fn new(window: f64) -> Self {
+        Self {
+            window,
+            readings: std::collections::VecDeque::with_capacity(LIVE_HEIGHT_ROOM),
+        }
+    }
+
+    /// A reading exposed at time `t` (s), the plate's height there (m). Non-finite readings
+    /// are dropped.
+    pub fn push(&mut self, t: f64, height: f64) {
+        if !(t.is_finite() && height.is_finite()) {
+            return;
+        }
+        if self.readings.len() == LIVE_HEIGHT_ROOM {
+            self.readings.pop_front();
+        }
+        self.readings.push_back((t, height));
+    }
+
+    /// The mean height of the readings exposed within the window before `now`; `None` when
+    /// there are none (or the window is 0).
+    pub fn at(&self, now: f64) -> Option<f64> {
+        if self.window <= 0.0 {
+            return None;
+        }
+        let (n, sum) = self
+            .readings
+            .iter()
+            .rev()
+            .take_while(|(t, _)| now - t <= self.window)
+            .fold((0usize, 0.0), |(n, sum), (_, h)| (n + 1, sum + h));
+        (n > 0).then(|| sum / n as f64)
     }
 }
 

@@ -4,7 +4,7 @@
 //! controller reads them.
 
 use bevy_ecs::prelude::*;
-use ferroclimb_control::weld::{JointIntegral, JointPrefilter, SeamMap, WeldMachine, WeldPhase};
+use ferroclimb_control::weld::{JointIntegral, JointPrefilter, LiveHeight, SeamMap, WeldMachine, WeldPhase};
 use ferroclimb_model::{arm5::Joints5, seam::Seam, surface::Shape};
 use ferroclimb_vision::{DetectError, Exposure, Optics, SeamReading};
 use nalgebra::Isometry3;
@@ -119,6 +119,8 @@ pub struct WeldState {
     pub machine: WeldMachine,
     /// What the camera found.
     pub map: SeamMap,
+    /// The plate's height from the newest readings, for the standoff.
+    pub live: LiveHeight,
     /// Smooth joint references.
     pub prefilter: Option<JointPrefilter>,
     /// (tick, pose x, y, θ, joints) of the last ticks, newest last, fixed room.

@@ -157,6 +157,7 @@ fn plan_weld(
                         state.obstacle = Some((from, Some(point.s)));
                     }
                     state.map.insert(point);
+                    state.live.push(det.exposed as f64 * dt, point.height);
                     detected = Some((point.s, point.lateral));
                 }
                 // Only while the torch is down on the seam: lifted or being lowered, the camera
@@ -179,8 +180,11 @@ fn plan_weld(
         let mapped = state.map.at(s);
         let (at, tangent) = drawn(&c.drawn, s);
         // Before the camera has seen where the torch is (the run-in), the nearest it has seen:
-        // the plate's height there is in the same measured chassis frame as the torch.
-        let (lateral, height) = state.map.nearest(s).map_or((0.0, 0.0), |m| (m.lateral, m.height));
+        // the plate's height there is in the same measured chassis frame as the torch. The
+        // height from the newest readings when there are any (`LiveHeight`: the chassis may
+        // have tilted since the map's point was placed).
+        let (lateral, mapped_height) = state.map.nearest(s).map_or((0.0, 0.0), |m| (m.lateral, m.height));
+        let height = state.live.at(clock.now()).unwrap_or(mapped_height);
         let lift = state.machine.lift();
         let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
         let goal = torch_goal(

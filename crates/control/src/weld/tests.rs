@@ -488,3 +488,47 @@ fn the_nearest_seen_point_stands_in_outside_what_was_seen() {
     assert_eq!(m.nearest(0.5).unwrap().height, 0.004);
     assert!((m.nearest(0.15).unwrap().lateral - 0.002).abs() < 1e-15);
 }
+
+#[test]
+fn the_live_height_is_the_mean_of_the_window_and_none_without_readings() {
+    let mut h = LiveHeight::new(0.2);
+    assert_eq!(h.at(1.0), None);
+    h.push(0.70, 0.004); // older than the window at t = 1.0
+    h.push(0.84, 0.001);
+    h.push(0.88, f64::NAN); // dropped
+    h.push(0.92, 0.002);
+    h.push(0.96, 0.003);
+    assert!((h.at(1.0).unwrap() - 0.002).abs() < 1e-15);
+    // Nothing within the window: the caller falls back on the map.
+    assert_eq!(h.at(2.0), None);
+    // A window of 0 is the map's height only.
+    let mut off = LiveHeight::new(0.0);
+    off.push(1.0, 0.001);
+    assert_eq!(off.at(1.0), None);
+}
+
+proptest! {
+    /// Whatever was seen, the live height lies within the readings of its window, and a
+    /// reading older than the window never moves it.
+    #[test]
+    fn the_live_height_stays_within_its_window(
+        heights in proptest::collection::vec(-0.01f64..0.01, 1..200),
+        old in -1.0f64..1.0,
+    ) {
+        let mut h = LiveHeight::new(0.2);
+        h.push(-10.0, old);
+        for (i, z) in heights.iter().enumerate() {
+            h.push(i as f64 * 0.04, *z);
+        }
+        let now = (heights.len() - 1) as f64 * 0.04;
+        let within: Vec<f64> = heights
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| now - *i as f64 * 0.04 <= 0.2)
+            .map(|(_, z)| *z)
+            .collect();
+        let got = h.at(now).unwrap();
+        let (lo, hi) = within.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| (a.min(*z), b.max(*z)));
+        prop_assert!(got >= lo - 1e-15 && got <= hi + 1e-15, "{got} not in [{lo}, {hi}]");
+    }
+}

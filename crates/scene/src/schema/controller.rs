@@ -496,6 +496,11 @@ pub struct WeldController {
     /// strikes again, m (the torch goes back by this and the way the settle takes).
     #[serde(default = "default_restart_overlap")]
     pub restart_overlap: Positive,
+    /// The standoff follows the plate's height as the camera's newest readings place it,
+    /// averaged over this long, ms (the chassis tilts while a leg lifts; the map's height at
+    /// the torch was placed with the frame of 3 s before). 0: the map's height only.
+    #[serde(default = "default_height_window_ms")]
+    pub height_window_ms: NonNegative,
     /// The joint prefilter's natural frequency, rad/s.
     #[serde(default = "default_prefilter")]
     pub prefilter: Positive,
@@ -558,6 +563,10 @@ fn default_restart_overlap() -> Positive {
 
 fn default_longest_obstacle() -> Positive {
     Positive::new(0.3).expect("positive")
+}
+
+fn default_height_window_ms() -> NonNegative {
+    NonNegative::new(200.0).expect("non-negative")
 }
 
 fn default_prefilter() -> Positive {
