@@ -137,6 +137,20 @@ fn turning_settings_the_robot_cannot_do_are_refused_at_their_key() {
             "scene.ron:{l}:{c}: controller `new_path1`: turning LiftEnds: the crossing sequence moves the legs too; expected one of turning and crossing"
         )
     );
+    let (err, (l, c)) = refused(
+        "turning-hull",
+        (
+            "gravity: (0.0, -9.81, 0.0), surface: Plane(normal: (0.0, 0.0, 1.0))",
+            "gravity: (0.0, 0.0, -9.81), surface: Cylinder(radius: 3.0)",
+        ),
+        "LiftEnds(mm: 2.5)",
+    );
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: controller `new_path1`: turning LiftEnds: on a Cylinder hull the legs follow its curvature; expected a Plane surface"
+        )
+    );
     let (err, (l, c)) = refused("turning-stroke", ("", ""), "LiftEnds(mm: 500.0)");
     assert!(
         err.starts_with(&format!(
