@@ -145,9 +145,13 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         node::nonce().map_err(|e| e.to_string())?
     );
     let child = launch(&file, &prefix, out)?;
-    // Memory after a warm-up, then at the end (the last sample before the processes exit).
+    // Memory after a warm-up, then at the end of the run (the last sample before its last two
+    // seconds: what a long run grows by), and the peak of every sample, the shutdown's too (a
+    // logger writes the MCAP summary as it exits).
     let mut first: BTreeMap<String, u64> = BTreeMap::new();
     let mut last: BTreeMap<String, u64> = BTreeMap::new();
+    let mut peak: BTreeMap<String, u64> = BTreeMap::new();
+    let run_ends = Duration::from_secs_f64((minutes * 60.0 - 2.0).max(10.0));
     let started = Instant::now();
     let mut child = Some(child);
     let total = (minutes * 60.0).ceil() as usize;
@@ -164,7 +168,11 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
             for (name, pid) in members(&prefix) {
                 if let Some(kib) = rss_kib(pid) {
                     first.entry(name.clone()).or_insert(kib);
-                    last.insert(name, kib);
+                    let top = peak.entry(name.clone()).or_insert(kib);
+                    *top = (*top).max(kib);
+                    if started.elapsed() < run_ends {
+                        last.insert(name, kib);
+                    }
                 }
             }
         }
@@ -179,7 +187,7 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     // A trip latches the backend's fault until a reset, which a soak never sends.
     let trips = usize::from(said.contains("watchdog: no fresh command"));
     let mut table = format!(
-        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS after 10 s → end KiB | growth KiB |\n|---|---|---|---|---|---|---|\n",
+        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS after 10 s → end of run KiB | growth KiB | peak KiB (with the exit) |\n|---|---|---|---|---|---|---|---|\n",
         loaded.scene.name,
         code.map_or("none (killed)".to_string(), |c| c.to_string())
     );
@@ -194,7 +202,7 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         let misses = late["deadline_misses"].as_u64().unwrap_or(0) + exec["deadline_misses"].as_u64().unwrap_or(0);
         let (a, b) = (first.get(name), last.get(name));
         table += &format!(
-            "| {name} | {} | {misses} | {} / {} | {} / {} | {} → {} | {} |\n",
+            "| {name} | {} | {misses} | {} / {} | {} / {} | {} → {} | {} | {} |\n",
             exec["ticks"].as_u64().unwrap_or(0),
             num(&late["p99_us"]),
             num(&late["max_us"]),
@@ -205,7 +213,8 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
             match (a, b) {
                 (Some(a), Some(b)) => (*b as i64 - *a as i64).to_string(),
                 _ => "—".into(),
-            }
+            },
+            peak.get(name).map_or("—".into(), u64::to_string)
         );
     }
     let log = &metrics["log"][&run];
