@@ -145,13 +145,16 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         node::nonce().map_err(|e| e.to_string())?
     );
     let child = launch(&file, &prefix, out)?;
-    // Memory after a warm-up, then at the end of the run (the last sample before its last two
-    // seconds: what a long run grows by), and the peak of every sample, the shutdown's too (a
-    // logger writes the MCAP summary as it exits).
+    // Memory sampled each second: its floor over the first minute after a warm-up and over the
+    // run's last minute (a leak raises the floor; working memory that comes and goes — the
+    // logger's swings by 2 MiB between samples — does not), and the peak of every sample, the
+    // shutdown's too (a logger writes the MCAP summary as it exits).
     let mut first: BTreeMap<String, u64> = BTreeMap::new();
     let mut last: BTreeMap<String, u64> = BTreeMap::new();
     let mut peak: BTreeMap<String, u64> = BTreeMap::new();
     let run_ends = Duration::from_secs_f64((minutes * 60.0 - 2.0).max(10.0));
+    let (warm, first_ends) = (Duration::from_secs(10), Duration::from_secs(70));
+    let last_starts = run_ends.saturating_sub(Duration::from_secs(60)).max(warm);
     let started = Instant::now();
     let mut child = Some(child);
     let total = (minutes * 60.0).ceil() as usize;
@@ -164,15 +167,22 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         if started.elapsed() > Duration::from_secs_f64(minutes * 60.0 + 120.0) {
             break;
         }
-        if started.elapsed() > Duration::from_secs(10) {
+        if started.elapsed() > warm {
             for (name, pid) in members(&prefix) {
                 if let Some(kib) = rss_kib(pid) {
-                    first.entry(name.clone()).or_insert(kib);
+                    let at = started.elapsed();
+                    let floor = |m: &mut BTreeMap<String, u64>| {
+                        let f = m.entry(name.clone()).or_insert(kib);
+                        *f = (*f).min(kib);
+                    };
+                    if at < first_ends {
+                        floor(&mut first);
+                    }
+                    if (last_starts..run_ends).contains(&at) {
+                        floor(&mut last);
+                    }
                     let top = peak.entry(name.clone()).or_insert(kib);
                     *top = (*top).max(kib);
-                    if started.elapsed() < run_ends {
-                        last.insert(name, kib);
-                    }
                 }
             }
         }
@@ -187,7 +197,7 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     // A trip latches the backend's fault until a reset, which a soak never sends.
     let trips = usize::from(said.contains("watchdog: no fresh command"));
     let mut table = format!(
-        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS after 10 s → end of run KiB | growth KiB | peak KiB (with the exit) |\n|---|---|---|---|---|---|---|---|\n",
+        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS floor, first → last minute KiB | growth KiB | peak KiB (with the exit) |\n|---|---|---|---|---|---|---|---|\n",
         loaded.scene.name,
         code.map_or("none (killed)".to_string(), |c| c.to_string())
     );
