@@ -28,9 +28,9 @@ use ferroclimb_ipc::{
 use serde_json::Value;
 
 /// The longest a chunk stays open, so the most a killed logger loses. Closed by time rather
-/// than by size: the MCAP writer keeps one chunk index per chunk in memory for the summary
-/// (about 175 B each), so 64 KiB chunks grew the logger by 2.5 MiB in a 10-minute 1 kHz soak
-/// (1.6 MB/s of JSON); by time the index grows by four entries a second whatever the rate.
+/// than by size alone: 64 KiB chunks of a slow log (a hardware scene's 100 Hz state) held
+/// seconds, and at 1 kHz (1.6 MB/s of JSON) made 25 chunks a second, each an index entry the
+/// writer keeps in memory for the summary; by time it is four a second whatever the rate.
 pub const CHUNK_PERIOD: Duration = Duration::from_millis(250);
 
 /// The largest chunk: a lockstep run (7 MB/s of JSON) or a burst (camera frames) closes it by
