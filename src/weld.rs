@@ -46,9 +46,10 @@ fn arm(w: &WeldController) -> Option<&ArmController> {
     w.arm.get::<ArmController>()
 }
 
-fn camera_lead(scene: &Scene) -> Option<f64> {
+/// The robot's seam camera: its lead ahead of the tip (m) and its frame rate (Hz).
+fn seam_camera(scene: &Scene) -> Option<(f64, f64)> {
     scene.robot.sensors.iter().find_map(|s| match s {
-        SensorSpec::SeamCamera { lead, .. } => Some(lead.get()),
+        SensorSpec::SeamCamera { lead, rate_hz, .. } => Some((lead.get(), rate_hz.get())),
         _ => None,
     })
 }
@@ -118,7 +119,7 @@ impl ControllerPlugin for WeldController {
         let (Some(p), Some(a), Some(seam)) = (platform(self), arm(self), drawn_seam(scene, &self.seam)) else {
             return Err(RunError::Plugin(format!("weld `{}` is not checked", self.name)));
         };
-        let lead = camera_lead(scene).unwrap_or(0.0);
+        let (lead, frame_rate) = seam_camera(scene).unwrap_or((0.0, 0.0));
         let run_in = lead + RUN_IN_MARGIN;
         let start = self.start.get();
         let end = self.end.map_or(seam.length(), |e| e.get());
@@ -176,7 +177,7 @@ impl ControllerPlugin for WeldController {
                     self.park_lift.get(),
                 ),
                 map: ferroclimb_control::weld::SeamMap::with_room(SEAM_MAP_ROOM),
-                live: ferroclimb_control::weld::LiveHeight::new(ms(self.height_window_ms.get())),
+                live: ferroclimb_control::weld::LiveHeight::new(ms(self.height_window_ms.get()), frame_rate),
                 prefilter: None,
                 history: std::collections::VecDeque::with_capacity(ferroclimb_plugin_control::WELD_HISTORY),
                 target: None,
@@ -258,7 +259,7 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
     }
     crate::controllers::check_platform_in(p, scene, true)?;
     crate::controllers::check_arm(a, scene)?;
-    if camera_lead(scene).is_none() {
+    if seam_camera(scene).is_none() {
         return Err(at(
             &["robot", "sensors"],
             format!("weld `{name}` sees the seam with a camera; expected a SeamCamera in robot.sensors"),

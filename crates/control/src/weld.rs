@@ -122,17 +122,18 @@ pub struct LiveHeight {
     /// The averaging window, s; 0: the map's height only.
     pub window: f64,
     readings: std::collections::VecDeque<(f64, f64)>,
+    room: usize,
 }
 
-/// Readings a [`LiveHeight`] keeps (a second of a 25 Hz camera and more).
-const LIVE_HEIGHT_ROOM: usize = 64;
-
 impl LiveHeight {
-    /// Nothing seen yet; averaging over `window` s.
-    pub fn new(window: f64) -> Self {
+    /// Nothing seen yet; averaging over `window` s of a camera of `frame_rate` Hz (room for
+    /// every frame of the window, fixed here: nothing is allocated per tick).
+    pub fn new(window: f64, frame_rate: f64) -> Self {
+        let room = ((window * frame_rate).max(0.0).ceil() as usize).saturating_add(2);
         Self {
             window,
-            readings: std::collections::VecDeque::with_capacity(LIVE_HEIGHT_ROOM),
+            readings: std::collections::VecDeque::with_capacity(room),
+            room,
         }
     }
 
@@ -142,7 +143,7 @@ impl LiveHeight {
         if !(t.is_finite() && height.is_finite()) {
             return;
         }
-        if self.readings.len() == LIVE_HEIGHT_ROOM {
+        if self.readings.len() == self.room {
             self.readings.pop_front();
         }
         self.readings.push_back((t, height));

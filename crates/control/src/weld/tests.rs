@@ -491,7 +491,7 @@ fn the_nearest_seen_point_stands_in_outside_what_was_seen() {
 
 #[test]
 fn the_live_height_is_the_mean_of_the_window_and_none_without_readings() {
-    let mut h = LiveHeight::new(0.2);
+    let mut h = LiveHeight::new(0.2, 25.0);
     assert_eq!(h.at(1.0), None);
     h.push(0.70, 0.004); // older than the window at t = 1.0
     h.push(0.84, 0.001);
@@ -502,9 +502,15 @@ fn the_live_height_is_the_mean_of_the_window_and_none_without_readings() {
     // Nothing within the window: the caller falls back on the map.
     assert_eq!(h.at(2.0), None);
     // A window of 0 is the map's height only.
-    let mut off = LiveHeight::new(0.0);
+    let mut off = LiveHeight::new(0.0, 25.0);
     off.push(1.0, 0.001);
     assert_eq!(off.at(1.0), None);
+    // A long window keeps every frame of it: 4 s of a 25 Hz camera, 0 mm to 99 mm.
+    let mut long = LiveHeight::new(4.0, 25.0);
+    for k in 0..100 {
+        long.push(k as f64 * 0.04, k as f64 * 1e-3);
+    }
+    assert!((long.at(3.96).unwrap() - 0.0495).abs() < 1e-12, "{:?}", long.at(3.96));
 }
 
 proptest! {
@@ -515,7 +521,7 @@ proptest! {
         heights in proptest::collection::vec(-0.01f64..0.01, 1..200),
         old in -1.0f64..1.0,
     ) {
-        let mut h = LiveHeight::new(0.2);
+        let mut h = LiveHeight::new(0.2, 25.0);
         h.push(-10.0, old);
         for (i, z) in heights.iter().enumerate() {
             h.push(i as f64 * 0.04, *z);
