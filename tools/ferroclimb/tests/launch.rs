@@ -179,9 +179,8 @@ fn logged_run(label: &str, bytes: u64) -> (Scratch, Child, Child, Child) {
 
 #[test]
 fn a_killed_logger_leaves_a_readable_log_and_the_run_goes_on() {
-    // Kill it once a few chunks are on disk (a full log is about 6 MB; in lockstep a chunk
-    // closes at its size), well before the end.
-    let (out, mut log, mut ctrl, mut sim) = logged_run("kill-log", 3 * ferroclimb_logger::CHUNK_BYTES);
+    // Kill it once a few chunks are on disk (a full log is about 6 MB), well before the end.
+    let (out, mut log, mut ctrl, mut sim) = logged_run("kill-log", 256 * 1024);
     log.kill().unwrap(); // SIGKILL
     log.wait().unwrap();
     assert!(

@@ -1,6 +1,5 @@
 //! What chunk compression would cost and save on a log: rewrites `LOG.mcap` message by message
-//! in 64 KiB chunks (the logger's until 2026-12-15, which the figures in the docs used; it now
-//! closes a chunk every 250 ms, larger at 1 kHz, which favours compression), without compression (the baseline, in the same process) and
+//! with the logger's chunk size, without compression (the baseline, in the same process) and
 //! with LZ4 and zstd, `--rounds N` times each, and prints the size and the writer's time per
 //! round (median, p90, max) and their ratios to the baseline.
 //!

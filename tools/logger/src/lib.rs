@@ -2,9 +2,8 @@
 //! schemas, so Foxglove and the standard MCAP tools read it), and reads such files back.
 //!
 //! Owns the MCAP layout (one channel per topic, named like the topic); the JSON form of each
-//! message is `ferroclimb_ipc::json`. A chunk closes [`CHUNK_PERIOD`] after it opened (or at
-//! [`CHUNK_BYTES`]), so a logger killed with SIGKILL leaves a file that reads up to its last
-//! complete chunk: at most a quarter of a second or a MiB short. With a run's `View` it also writes
+//! message is `ferroclimb_ipc::json`. Chunks are small, so a logger killed with SIGKILL leaves
+//! a file that reads up to its last complete chunk. With a run's `View` it also writes
 //! Foxglove's 3-D channels, made by `ferroclimb_frames` from what it records.
 
 use std::{
@@ -26,16 +25,6 @@ use ferroclimb_ipc::{
     topics::{COMMAND, HEARTBEAT, LOG_PROGRESS, RESET, STATE, STATUS},
 };
 use serde_json::Value;
-
-/// The longest a chunk stays open, so the most a killed logger loses. Closed by time rather
-/// than by size alone: 64 KiB chunks of a slow log (a hardware scene's 100 Hz state) held
-/// seconds, and at 1 kHz (1.6 MB/s of JSON) made 25 chunks a second, each an index entry the
-/// writer keeps in memory for the summary; by time it is four a second whatever the rate.
-pub const CHUNK_PERIOD: Duration = Duration::from_millis(250);
-
-/// The largest chunk: a lockstep run (7 MB/s of JSON) or a burst (camera frames) closes it by
-/// size; the writer's buffer for the open chunk stays within a few MiB.
-pub const CHUNK_BYTES: u64 = 1024 * 1024;
 
 /// A log could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -305,7 +294,7 @@ pub fn record_with(
     let file = File::create(path).map_err(|e| file_err(path, e))?;
     let mut w = mcap::WriteOptions::new()
         .compression(None)
-        .chunk_size(Some(CHUNK_BYTES))
+        .chunk_size(Some(64 * 1024))
         .create(BufWriter::new(file))
         .map_err(|e| file_err(path, e))?;
     let ch = add_channels(&mut w, path)?;
@@ -366,7 +355,6 @@ pub fn record_with(
     // After the last command, one more pass over every topic: a state published just before
     // it may have arrived after this pass read the state topic.
     let mut last_pass = false;
-    let (mut chunk_opened, mut unflushed) = (Instant::now(), false);
     loop {
         let mut got = false;
         let recv = |e: &dyn std::fmt::Debug| file_err(path, format!("receive: {e:?}"));
@@ -445,12 +433,6 @@ pub fn record_with(
                 }
                 got = true;
             }
-        }
-        unflushed |= got;
-        if unflushed && chunk_opened.elapsed() >= CHUNK_PERIOD {
-            // Closes the chunk and writes it out: on disk, it survives the logger.
-            w.flush().map_err(|e| file_err(path, e))?;
-            (chunk_opened, unflushed) = (Instant::now(), false);
         }
         if got {
             recorded.seq += 1;
