@@ -97,6 +97,10 @@ pub struct SeamLocation {
     pub s: f64,
     /// Signed distance from the joint, positive to its left, m.
     pub lateral: f64,
+    /// How far along the joint's tangent the point lies beyond the seam's end it is nearest,
+    /// m: negative before the start, positive past the end, 0 beside the seam (`s` is clamped
+    /// to the seam; `s + beyond` goes on along the end's tangent line).
+    pub beyond: f64,
 }
 
 /// Why a seam cannot be built.
@@ -188,9 +192,15 @@ impl Seam {
             s = (s + (p - c).dot(&t)).clamp(0.0, self.length());
         }
         let (c, t) = self.joint_at(s);
+        let along = (p - c).dot(&t);
         SeamLocation {
             s,
             lateral: (p - c).dot(&left(t)),
+            beyond: if (s <= 0.0 && along < 0.0) || (s >= self.length() && along > 0.0) {
+                along
+            } else {
+                0.0
+            },
         }
     }
 }
@@ -276,6 +286,20 @@ mod tests {
             let found = seam.locate(c + left(t) * off);
             prop_assert!((found.s - s).abs() < 1e-7, "{} vs {s}", found.s);
             prop_assert!((found.lateral - off).abs() < 1e-9, "{} vs {off}", found.lateral);
+            prop_assert_eq!(found.beyond, 0.0);
+        }
+
+        /// A point before the start or past the end lies on the end's tangent line: `s` stops
+        /// at the end, `beyond` says how far on (a torch that strikes short of the start).
+        #[test]
+        fn locate_goes_on_along_the_ends_tangent(e in 1e-4..0.05f64, off in -0.02..0.02f64, seed in 0..100u64, end in any::<bool>()) {
+            let seam = vertical(FitUp::new(0.004, 0.6, seed));
+            let (at, sign) = if end { (seam.length(), 1.0) } else { (0.0, -1.0) };
+            let (c, t) = seam.joint_at(at);
+            let found = seam.locate(c + t * (sign * e) + left(t) * off);
+            prop_assert_eq!(found.s, at);
+            prop_assert!((found.beyond - sign * e).abs() < 1e-12, "{} vs {}", found.beyond, sign * e);
+            prop_assert!((found.lateral - off).abs() < 1e-12);
         }
 
         /// The fit-up's slope is the derivative of its wander.

@@ -113,7 +113,9 @@ fn tell_truth(world: Res<SeamWorld>, torch: Res<TorchTruth>, mut truth: ResMut<W
         let (axis, inward) = (t.rotation * Vector3::z(), -frame.column(2).into_owned());
         Some(WeldTruthSample {
             tip: [x, y, h],
-            s: at.s,
+            // On along the end's tangent beyond the seam: a torch that strikes short of the
+            // start is short of it, not at it (its travel there is real).
+            s: at.s + at.beyond,
             lateral: at.lateral,
             wander: seam.fit_up.at(at.s).0,
             angles: [
