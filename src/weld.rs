@@ -150,6 +150,7 @@ impl ControllerPlugin for WeldController {
                 reach_tolerance: 1e-4,
                 hold_arm: self.hold_arm,
                 prefilter: self.prefilter.get(),
+                rate_feedforward: ms(self.rate_feedforward_ms.get()),
                 joint_limits: (self.joint_speed_limit.get(), self.joint_accel_limit.get()),
                 obstacle_depth: p
                     .crossing
@@ -181,6 +182,7 @@ impl ControllerPlugin for WeldController {
                 prefilter: None,
                 history: std::collections::VecDeque::with_capacity(ferroclimb_plugin_control::WELD_HISTORY),
                 target: None,
+                previous_goal: None,
                 integral: ferroclimb_control::weld::JointIntegral::new(JOINT_INTEGRAL_GAIN, JOINT_INTEGRAL_LIMIT),
                 obstacle: None,
                 down_since: 0,

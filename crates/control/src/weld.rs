@@ -278,8 +278,13 @@ pub struct JointPrefilter {
     pub speed_limit: f64,
     /// Largest |q̈_d| of a joint, rad/s².
     pub accel_limit: f64,
+    /// Time constant of the low-pass on the targets' rate that is fed forward, s; 0: none
+    /// ([`JointPrefilter::with_rate_feedforward`]).
+    pub rate_tau: f64,
     q: Joints5,
     dq: Joints5,
+    /// The targets' rate, low-passed (zero without feedforward or after a step).
+    rate: Joints5,
 }
 
 /// A prefilter's output for one tick.
@@ -301,19 +306,58 @@ impl JointPrefilter {
             omega,
             speed_limit,
             accel_limit,
+            rate_tau: 0.0,
             q,
             dq: Joints5::zeros(),
+            rate: Joints5::zeros(),
         }
     }
 
-    /// One tick toward `target`: q̈ = ω²(target − q) − 2ω q̇, bounded, semi-implicit Euler;
-    /// q̇ bounded by the speed limit and by the speed it can brake from before the target (q̈
-    /// is then what the bounds left of it, so q̈, q̇ and q stay consistent and q_d never passes
-    /// the target). A small step, within the bounds, is the plain critically damped filter.
+    /// Feeds the targets' rate forward, low-passed with time constant `tau` (s; 0 or less:
+    /// none): q̈ = ω²(target − q) + 2ω(ṫarget − q̇), with ṫarget given by the caller each tick
+    /// ([`JointPrefilter::step_with_rate`]). Without it a target moving at a steady rate (the
+    /// torch's goal at the travel speed, the chassis slipping under the arm) is followed
+    /// 2·rate/ω behind (67 ms at ω = 30 rad/s: 0.67 mm at 600 mm/min); with it the lag of a
+    /// ramp goes to zero. The rate must be the target's smooth motion only: a step fed forward
+    /// as a rate (a new camera reading moving the joint's lateral) would overshoot by a
+    /// quarter. A rate beyond the speed limit is a step and is dropped.
+    pub fn with_rate_feedforward(mut self, tau: f64) -> Self {
+        self.rate_tau = if tau > 0.0 { tau } else { 0.0 };
+        self
+    }
+
+    /// The targets' rate the filter feeds forward now.
+    pub fn target_rate(&self) -> Joints5 {
+        self.rate
+    }
+
+    /// One tick toward `target` with no rate to feed forward (the plain filter, or a fed
+    /// forward rate decaying).
     pub fn step(&mut self, target: &Joints5, dt: f64) -> JointReference5 {
+        self.step_with_rate(target, None, dt)
+    }
+
+    /// One tick toward `target`, which moves at `rate` (rad/s, when known): q̈ = ω²(target − q)
+    /// − 2ω q̇ (+ 2ω·rate low-passed, with feedforward), bounded, semi-implicit Euler; q̇
+    /// bounded by the speed limit and by the speed it can brake from before the target,
+    /// relative to the target's own rate (q̈ is then what the bounds left of it, so q̈, q̇ and
+    /// q stay consistent and q_d never passes a target that stands still). A small step,
+    /// within the bounds, is the plain critically damped filter.
+    pub fn step_with_rate(&mut self, target: &Joints5, rate: Option<&Joints5>, dt: f64) -> JointReference5 {
         let w = self.omega;
         let (v, a) = (self.speed_limit, self.accel_limit);
-        let mut ddq = (target - self.q) * (w * w) - self.dq * (2.0 * w);
+        let mut ddq = if self.rate_tau > 0.0 {
+            // `r.abs() <= v` is false for a NaN: dropped too.
+            let raw = rate
+                .filter(|r| r.iter().all(|r| r.abs() <= v))
+                .copied()
+                .unwrap_or_else(Joints5::zeros);
+            self.rate += (raw - self.rate) * (dt / (self.rate_tau + dt));
+            (target - self.q) * (w * w) + (self.rate - self.dq) * (2.0 * w)
+        } else {
+            (target - self.q) * (w * w) - self.dq * (2.0 * w)
+        };
+        let rate = self.rate;
         for i in 0..5 {
             // max/min rather than clamp: a NaN limit must not panic. Within the bounds the
             // arithmetic is the plain filter's, bit for bit.
@@ -324,10 +368,14 @@ impl JointPrefilter {
             // otherwise overshoot a far target.
             let to_go = (target[i] - self.q[i]).abs();
             let braking = (a * dt).mul_add(a * dt, 2.0 * a * to_go).sqrt() - a * dt;
+            // Relative to the target's own motion (none without feedforward: the bounds are
+            // then ±cap, bit for bit), and never beyond the speed limit.
             let cap = v.min(braking);
             let dq = free
-                .max(-cap)
-                .min(cap)
+                .max(rate[i] - cap)
+                .min(rate[i] + cap)
+                .max(-v)
+                .min(v)
                 .max(self.dq[i] - a * dt)
                 .min(self.dq[i] + a * dt);
             ddq[i] = if dq == free { wanted } else { (dq - self.dq[i]) / dt };

@@ -104,6 +104,9 @@ pub struct WeldController {
     pub hold_arm: bool,
     /// The joint prefilter's natural frequency, rad/s.
     pub prefilter: f64,
+    /// The low-pass time constant of the targets' rate the prefilter feeds forward, s; 0:
+    /// none.
+    pub rate_feedforward: f64,
     /// Its bounds on each joint reference's speed (rad/s) and acceleration (rad/s²).
     pub joint_limits: (f64, f64),
     /// How deep an obstacle across the seam is along it, m (the crossing's): where the seam
@@ -127,6 +130,9 @@ pub struct WeldState {
     pub history: std::collections::VecDeque<(u64, [f64; 3], Joints5)>,
     /// The last joint targets solved.
     pub target: Option<Joints5>,
+    /// The measured pose and the weld's s the last tick's torch goal was made from (the
+    /// targets' rate that the prefilter feeds forward is taken against them).
+    pub previous_goal: Option<(ferroclimb_model::Pose, f64)>,
     /// The integral parts of joints 1, 4 and 5's position loops.
     pub integral: JointIntegral,
     /// An obstacle across the seam the camera saw (its laser found no stripe there): where it
@@ -166,7 +172,8 @@ pub struct WeldTruth(pub Option<WeldTruthSample>);
 pub struct WeldTruthSample {
     /// The tip in surface coordinates (x, y) and its height above the plate, m.
     pub tip: [f64; 3],
-    /// The nearest joint point's arc length along the drawn line, m.
+    /// The nearest joint point's arc length along the drawn line, m; beyond an end, on along
+    /// its tangent (negative before the start).
     pub s: f64,
     /// The tip's distance to the left of the joint, m.
     pub lateral: f64,

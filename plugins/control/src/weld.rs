@@ -132,6 +132,7 @@ fn plan_weld(
                 *r = ArmReference::Setpoint(None);
             }
             path.paused = true;
+            state.previous_goal = None;
             continue;
         }
         // The camera's newest reading, placed with the pose and joints of its exposure. A frame
@@ -187,15 +188,19 @@ fn plan_weld(
         let height = state.live.at(clock.now()).unwrap_or(mapped_height);
         let lift = state.machine.lift();
         let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
-        let goal = torch_goal(
-            c.shape,
-            &base,
-            at + left(tangent) * lateral,
-            height,
-            tangent,
-            c.standoff + lift,
-            c.travel_angle,
-        );
+        let goal_at = |base: &Isometry3<f64>, s: f64| {
+            let (at, tangent) = drawn(&c.drawn, s);
+            torch_goal(
+                c.shape,
+                base,
+                at + left(tangent) * lateral,
+                height,
+                tangent,
+                c.standoff + lift,
+                c.travel_angle,
+            )
+        };
+        let goal = goal_at(&base, s);
         let start = state.target.unwrap_or(q);
         let (target, unreachable) = if c.hold_arm {
             (state.target.unwrap_or(q), None)
@@ -245,10 +250,25 @@ fn plan_weld(
                 &clock,
             );
         }
-        let prefilter = state
-            .prefilter
-            .get_or_insert_with(|| JointPrefilter::new(c.prefilter, c.joint_limits.0, c.joint_limits.1, q));
-        let r = prefilter.step(&target, dt);
+        // The targets' smooth rate: how far the travel and the chassis's motion since the last
+        // tick moved them, the seam's correction (lateral, height, lift) held — a new reading
+        // moves the target by a step, which the filter takes as a step.
+        let rate = match state.previous_goal {
+            Some((before, s_before)) if c.rate_feedforward > 0.0 && !c.hold_arm && unreachable.is_none() => {
+                let base_before =
+                    chassis_in_world(c.shape, before, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+                solve_torch(&arm.0, &goal_at(&base_before, s_before), &target, 1e-9)
+                    .ok()
+                    .map(|then| (target - then) / dt)
+            }
+            _ => None,
+        };
+        state.previous_goal = Some((pose, s));
+        let prefilter = state.prefilter.get_or_insert_with(|| {
+            JointPrefilter::new(c.prefilter, c.joint_limits.0, c.joint_limits.1, q)
+                .with_rate_feedforward(c.rate_feedforward)
+        });
+        let r = prefilter.step_with_rate(&target, rate.as_ref(), dt);
         for mut a in &mut arms {
             *a = ArmReference::Setpoint(Some(JointReferenceSample {
                 q: nalgebra::Vector2::new(r.q[1], r.q[2]),

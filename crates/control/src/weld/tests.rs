@@ -192,6 +192,99 @@ fn a_far_target_moves_at_the_speed_limit_and_a_near_one_as_the_plain_filter() {
     }
 }
 
+#[test]
+fn with_the_rate_fed_forward_a_ramp_is_followed_without_lag() {
+    // A joint target moving at 0.02 rad/s, as the torch's joints do at the travel speed.
+    let (dt, rate) = (1e-3, 0.02);
+    let mut plain = JointPrefilter::new(30.0, 1.0, 10.0, Joints5::zeros());
+    let mut fed = JointPrefilter::new(30.0, 1.0, 10.0, Joints5::zeros()).with_rate_feedforward(0.02);
+    let (mut lag_plain, mut lag_fed) = (0.0, 0.0);
+    for k in 1..=2000 {
+        let target = Joints5::repeat(rate * k as f64 * dt);
+        lag_plain = target[0] - plain.step(&target, dt).q[0];
+        lag_fed = target[0] - fed.step_with_rate(&target, Some(&Joints5::repeat(rate)), dt).q[0];
+    }
+    // The plain filter trails by 2·rate/ω less one tick of the ramp (the semi-implicit step);
+    // fed forward, that 2·rate/ω is gone.
+    assert!(
+        (lag_plain - (2.0 * rate / 30.0 - rate * dt)).abs() < 1e-9,
+        "plain lag {lag_plain}"
+    );
+    assert!((lag_fed + rate * dt).abs() < 1e-9, "fed-forward lag {lag_fed}");
+    assert!((fed.target_rate()[0] - rate).abs() < 1e-9);
+    // Without feedforward a rate given is ignored.
+    let mut ignoring = JointPrefilter::new(30.0, 1.0, 10.0, Joints5::zeros());
+    let mut plain = JointPrefilter::new(30.0, 1.0, 10.0, Joints5::zeros());
+    for k in 1..=100 {
+        let target = Joints5::repeat(rate * k as f64 * dt);
+        assert_eq!(
+            ignoring.step_with_rate(&target, Some(&Joints5::repeat(rate)), dt),
+            plain.step(&target, dt)
+        );
+    }
+}
+
+#[test]
+fn a_rate_beyond_the_speed_limit_is_not_fed_forward() {
+    let dt = 1e-3;
+    let mut fed = JointPrefilter::new(30.0, 1.0, 10.0, Joints5::zeros()).with_rate_feedforward(0.02);
+    for k in 1..=500 {
+        fed.step_with_rate(&Joints5::repeat(0.02 * k as f64 * dt), Some(&Joints5::repeat(0.02)), dt);
+    }
+    assert!(fed.target_rate()[0] > 0.019);
+    // A lift: the targets jump by 0.3 rad in one tick, 300 rad/s.
+    fed.step_with_rate(&Joints5::repeat(0.31), Some(&Joints5::repeat(300.0)), dt);
+    assert!(fed.target_rate()[0] < 0.02, "{}", fed.target_rate()[0]);
+    for _ in 0..200 {
+        fed.step_with_rate(&Joints5::repeat(0.31), Some(&Joints5::repeat(f64::NAN)), dt);
+    }
+    assert!(fed.target_rate().norm() < 1e-5 && fed.target_rate().iter().all(|r| r.is_finite()));
+}
+
+proptest! {
+    /// Fed forward or not, a filter given one target from rest and no rate does exactly the
+    /// same, so the bounds and the arrival of the test above hold for it too.
+    #[test]
+    fn a_constant_target_is_followed_as_without_feedforward(
+        step in prop::array::uniform5(-2.0..2.0f64),
+        speed in 0.1..2.0f64,
+        accel in 0.5..20.0f64,
+        tau in 0.001..0.2f64,
+    ) {
+        let target = Joints5::from(step);
+        let mut plain = JointPrefilter::new(30.0, speed, accel, Joints5::zeros());
+        let mut fed = JointPrefilter::new(30.0, speed, accel, Joints5::zeros()).with_rate_feedforward(tau);
+        for _ in 0..3000 {
+            prop_assert_eq!(plain.step(&target, 1e-3), fed.step_with_rate(&target, Some(&Joints5::zeros()), 1e-3));
+        }
+    }
+
+    /// A target ramping within the speed limit, its rate fed forward: q̇_d and q̈_d keep their
+    /// bounds and q_d ends on the moving target.
+    #[test]
+    fn a_fed_forward_ramp_keeps_the_bounds(
+        rate in prop::array::uniform5(-0.5..0.5f64),
+        speed in 0.6..2.0f64,
+        accel in 0.5..20.0f64,
+        tau in 0.001..0.1f64,
+    ) {
+        let dt = 1e-3;
+        let mut fed = JointPrefilter::new(30.0, speed, accel, Joints5::zeros()).with_rate_feedforward(tau);
+        let rate = Joints5::from(rate);
+        let mut last = fed.step(&Joints5::zeros(), dt);
+        for k in 1..6000 {
+            last = fed.step_with_rate(&(rate * (k as f64 * dt)), Some(&rate), dt);
+            for i in 0..5 {
+                prop_assert!(last.dq[i].abs() <= speed + 1e-12, "q̇ {}", last.dq[i]);
+                prop_assert!(last.ddq[i].abs() <= accel * (1.0 + 1e-9), "q̈ {}", last.ddq[i]);
+            }
+        }
+        // A tick ahead of it, as the semi-implicit step puts a fed-forward ramp.
+        let off = last.q - rate * (6000.0 * dt);
+        prop_assert!(off.norm() < 1e-6, "{:?} off the target", off);
+    }
+}
+
 fn hop() -> Hop {
     Hop {
         clearance: 0.01,

@@ -504,6 +504,11 @@ pub struct WeldController {
     /// The joint prefilter's natural frequency, rad/s.
     #[serde(default = "default_prefilter")]
     pub prefilter: Positive,
+    /// The prefilter feeds the joint targets' rate forward, low-passed over this long, ms, so
+    /// a target moving at a steady rate (the travel, the chassis slipping under the arm) is
+    /// followed without the plain filter's lag of 2·rate/ω. 0: no feedforward.
+    #[serde(default = "default_rate_feedforward_ms")]
+    pub rate_feedforward_ms: NonNegative,
     /// The fastest the prefilter moves a joint's reference, rad/s.
     #[serde(default = "default_joint_speed_limit")]
     pub joint_speed_limit: Positive,
@@ -571,6 +576,10 @@ fn default_height_window_ms() -> NonNegative {
 
 fn default_prefilter() -> Positive {
     Positive::new(30.0).expect("positive")
+}
+
+fn default_rate_feedforward_ms() -> NonNegative {
+    NonNegative::new(20.0).expect("non-negative")
 }
 
 fn default_joint_speed_limit() -> Positive {
