@@ -278,6 +278,13 @@ fn bad_weld_scenes_are_refused_where_they_are_wrong() {
         "needs a seam detector; expected one in sensors, e.g. SeamDetector()",
     );
     refused(
+        "weld-skew",
+        "seed: 7)",
+        "seed: 7, skew_deg: 40.0)",
+        "skew_deg: 40.0",
+        "world.seams `butt`: fit-up skew 40 degrees; expected less than 30 either way",
+    );
+    refused(
         "weld-end",
         "speed_mm_min: 600.0,",
         "speed_mm_min: 600.0, end: 2.5,",
@@ -321,4 +328,26 @@ fn a_far_first_goal_is_reached_within_the_joint_bounds() {
     let free = far("weld-far-free", "joint_speed_limit: 1e9, joint_accel_limit: 1e9,");
     let [dq, _] = peaks(&free);
     assert!(dq > 5.0, "unbounded, the joints peaked at only {dq} rad/s");
+}
+
+#[test]
+fn a_seam_set_off_its_drawing_is_welded_by_the_arm_reaching_for_it() {
+    // The real joint turned 5° off its drawn line (plates set down off their layout): 35 mm
+    // off it 0.4 m up the seam. The platform follows the drawn line; the arm takes the rest.
+    let run = run_weld(&weld_scene_edited(
+        "weld-skew",
+        24.0,
+        &[
+            ("seed: 7)", "seed: 7, skew_deg: 5.0)"),
+            ("speed_mm_min: 600.0", "speed_mm_min: 1200.0"),
+        ],
+    ));
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
+    assert!(m.arc_seconds > 15.0, "{m:?}");
+    assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
+    assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
+    let off = run.weld.iter().rev().find(|s| s.arc).unwrap().wander;
+    assert!(off > 0.025, "the joint is {off} m off its drawing where the weld ended");
 }

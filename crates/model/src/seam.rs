@@ -46,6 +46,9 @@ pub struct FitUp {
     pub amplitude: f64,
     /// Longest wavelength, m.
     pub wavelength: f64,
+    /// tan of the angle the real joint is turned off its drawn line about the seam's start
+    /// (plates set down off their layout): it departs by `skew · s` besides the wander.
+    pub skew: f64,
     /// Phases, rad, drawn from the seed.
     phases: [f64; 3],
 }
@@ -60,8 +63,16 @@ impl FitUp {
         Self {
             amplitude,
             wavelength,
+            skew: 0.0,
             phases,
         }
+    }
+
+    /// The same wander on a joint turned `angle` (rad, to the drawn line's left) off it about
+    /// the seam's start.
+    pub fn with_skew(mut self, angle: f64) -> Self {
+        self.skew = angle.tan();
+        self
     }
 
     /// A joint that runs exactly on its drawn line.
@@ -69,6 +80,7 @@ impl FitUp {
         Self {
             amplitude: 0.0,
             wavelength: 1.0,
+            skew: 0.0,
             phases: [0.0; 3],
         }
     }
@@ -86,7 +98,7 @@ impl FitUp {
             w += a * sin;
             dw += a * k * cos;
         }
-        (self.scale() * w, self.scale() * dw)
+        (self.scale() * w + self.skew * s, self.scale() * dw + self.skew)
     }
 }
 
@@ -304,8 +316,8 @@ mod tests {
 
         /// The fit-up's slope is the derivative of its wander.
         #[test]
-        fn fit_up_slope_is_its_derivative(s in 0.0..3.0f64, seed in 0..100u64) {
-            let f = FitUp::new(0.003, 0.5, seed);
+        fn fit_up_slope_is_its_derivative(s in 0.0..3.0f64, seed in 0..100u64, skew in -0.5..0.5f64) {
+            let f = FitUp::new(0.003, 0.5, seed).with_skew(skew);
             let h = 1e-6;
             let numeric = (f.at(s + h).0 - f.at(s - h).0) / (2.0 * h);
             prop_assert!((numeric - f.at(s).1).abs() < 1e-7);

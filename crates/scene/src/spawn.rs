@@ -360,7 +360,9 @@ pub fn seam(spec: &schema::SeamSpec, real: bool) -> Option<ferroclimb_model::sea
         gap: spec.groove.gap.get(),
     };
     let fit_up = match (&spec.fit_up, real) {
-        (Some(f), true) => FitUp::new(f.amplitude.get(), f.wavelength.get(), f.seed),
+        (Some(f), true) => {
+            FitUp::new(f.amplitude.get(), f.wavelength.get(), f.seed).with_skew(f.skew_deg.get().to_radians())
+        }
         _ => FitUp::none(),
     };
     Seam::new(points, groove, fit_up).ok()

@@ -69,6 +69,10 @@ pub struct FitUpSpec {
     /// Seed of the wander's phases.
     #[serde(default)]
     pub seed: u64,
+    /// The real joint turned off its drawn line about the seam's start, degrees (positive to
+    /// the line's left): plates set down off their layout. Less than 30 either way.
+    #[serde(default = "super::zero_real")]
+    pub skew_deg: Real,
 }
 
 fn zero_non_negative() -> NonNegative {

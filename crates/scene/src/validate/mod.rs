@@ -551,6 +551,16 @@ fn seams(scene: &Scene) -> Result<(), (Vec<&'static str>, String)> {
                 ),
             ));
         }
+        if let Some(skew) = seam.fit_up.as_ref().map(|f| f.skew_deg.get())
+            && skew.abs() >= MAX_SEAM_SKEW_DEG
+        {
+            return Err((
+                vec!["world", "seams", "fit_up", "skew_deg"],
+                format!(
+                    "world.seams `{name}`: fit-up skew {skew} degrees; expected less than {MAX_SEAM_SKEW_DEG} either way (a joint that far off its drawing is another seam)"
+                ),
+            ));
+        }
         if seam.groove.gap.get() >= seam.groove.width.get() {
             return Err((
                 vec!["world", "seams", "groove"],
@@ -564,6 +574,9 @@ fn seams(scene: &Scene) -> Result<(), (Vec<&'static str>, String)> {
     }
     Ok(())
 }
+
+/// The largest skew of a real joint off its drawn line, degrees.
+const MAX_SEAM_SKEW_DEG: f64 = 30.0;
 
 /// The rate of a sensor, Hz.
 pub fn sensor_rate(s: &SensorSpec) -> f64 {
