@@ -148,12 +148,16 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     // Memory sampled each second: its floor over the first minute after a warm-up and over the
     // run's last minute (a leak raises the floor; working memory that comes and goes — the
     // logger's swings by 2 MiB between samples — does not), and the peak of every sample, the
-    // shutdown's too (a logger writes the MCAP summary as it exits).
+    // shutdown's too (a logger writes the MCAP summary as it exits). The warm-up is 30 s: the
+    // logger's heap grows for its first 20 s or so (5.1 → 6.7 MiB, then flat; per-second
+    // samples of a 3-minute soak, 2026-12-22), and a floor taken from 10 s counted that growth
+    // as a leak. Every sample goes to `rss.csv` in the output folder.
     let mut first: BTreeMap<String, u64> = BTreeMap::new();
     let mut last: BTreeMap<String, u64> = BTreeMap::new();
     let mut peak: BTreeMap<String, u64> = BTreeMap::new();
     let run_ends = Duration::from_secs_f64((minutes * 60.0 - 2.0).max(10.0));
-    let (warm, first_ends) = (Duration::from_secs(10), Duration::from_secs(70));
+    let (warm, first_ends) = (Duration::from_secs(30), Duration::from_secs(90));
+    let mut samples = String::from("t_s,process,rss_kib\n");
     let last_starts = run_ends.saturating_sub(Duration::from_secs(60)).max(warm);
     let started = Instant::now();
     let mut child = Some(child);
@@ -167,15 +171,16 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         if started.elapsed() > Duration::from_secs_f64(minutes * 60.0 + 120.0) {
             break;
         }
-        if started.elapsed() > warm {
+        {
             for (name, pid) in members(&prefix) {
                 if let Some(kib) = rss_kib(pid) {
                     let at = started.elapsed();
+                    samples += &format!("{:.1},{name},{kib}\n", at.as_secs_f64());
                     let floor = |m: &mut BTreeMap<String, u64>| {
                         let f = m.entry(name.clone()).or_insert(kib);
                         *f = (*f).min(kib);
                     };
-                    if at < first_ends {
+                    if (warm..first_ends).contains(&at) {
                         floor(&mut first);
                     }
                     if (last_starts..run_ends).contains(&at) {
@@ -192,6 +197,8 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     let (code, said) = finish(child.take().ok_or("no launch")?, Duration::from_secs(60));
     let _ = std::fs::remove_file(&file);
     let run = plan(&loaded.scene).first().map(|p| p.name.clone()).unwrap_or_default();
+    let rss = out.join("rss.csv");
+    std::fs::write(&rss, samples).map_err(|e| format!("{}: {e}", rss.display()))?;
     let timing = json_file(&out.join("timing.json"));
     let metrics = json_file(&out.join("metrics.json"));
     // A trip latches the backend's fault until a reset, which a soak never sends.
