@@ -149,9 +149,10 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     // run's last minute (a leak raises the floor; working memory that comes and goes — the
     // logger's swings by 2 MiB between samples — does not), and the peak of every sample, the
     // shutdown's too (a logger writes the MCAP summary as it exits). The warm-up is 30 s: the
-    // logger's heap grows for its first 20 s or so (5.1 → 6.7 MiB, then flat; per-second
-    // samples of a 3-minute soak, 2026-12-22), and a floor taken from 10 s counted that growth
-    // as a leak. Every sample goes to `rss.csv` in the output folder.
+    // logger's heap grows over its first 20 s or so (5.1 → 6.7 MiB in per-second samples of a
+    // 3-minute soak, 2026-12-22), and a floor taken from 10 s counted that start-up as growth.
+    // After it the logger grows only in steps, as its MCAP chunk index fills the heap
+    // (docs/deployment.md). Every sample goes to `rss.csv` in the output folder.
     let mut first: BTreeMap<String, u64> = BTreeMap::new();
     let mut last: BTreeMap<String, u64> = BTreeMap::new();
     let mut peak: BTreeMap<String, u64> = BTreeMap::new();
@@ -171,24 +172,22 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         if started.elapsed() > Duration::from_secs_f64(minutes * 60.0 + 120.0) {
             break;
         }
-        {
-            for (name, pid) in members(&prefix) {
-                if let Some(kib) = rss_kib(pid) {
-                    let at = started.elapsed();
-                    samples += &format!("{:.1},{name},{kib}\n", at.as_secs_f64());
-                    let floor = |m: &mut BTreeMap<String, u64>| {
-                        let f = m.entry(name.clone()).or_insert(kib);
-                        *f = (*f).min(kib);
-                    };
-                    if (warm..first_ends).contains(&at) {
-                        floor(&mut first);
-                    }
-                    if (last_starts..run_ends).contains(&at) {
-                        floor(&mut last);
-                    }
-                    let top = peak.entry(name.clone()).or_insert(kib);
-                    *top = (*top).max(kib);
+        for (name, pid) in members(&prefix) {
+            if let Some(kib) = rss_kib(pid) {
+                let at = started.elapsed();
+                samples += &format!("{:.1},{name},{kib}\n", at.as_secs_f64());
+                let floor = |m: &mut BTreeMap<String, u64>| {
+                    let f = m.entry(name.clone()).or_insert(kib);
+                    *f = (*f).min(kib);
+                };
+                if (warm..first_ends).contains(&at) {
+                    floor(&mut first);
                 }
+                if (last_starts..run_ends).contains(&at) {
+                    floor(&mut last);
+                }
+                let top = peak.entry(name.clone()).or_insert(kib);
+                *top = (*top).max(kib);
             }
         }
         std::thread::sleep(Duration::from_secs(1));
