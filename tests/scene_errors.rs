@@ -603,6 +603,16 @@ fn a_watchdog_given_twice_or_a_priority_out_of_range_is_refused_at_its_key() {
 }
 
 #[test]
+fn a_log_split_of_zero_seconds_is_refused_at_its_key() {
+    let (err, text) = deployment_error_of("log-split", "Deployment(log: Log(split_every_s: 0))");
+    let (l, c) = position_of(&text, "split_every_s");
+    assert_eq!(
+        err,
+        format!("scene.ron:{l}:{c}: deployment.log.split_every_s is 0; expected 1 s or more, or unset for one file")
+    );
+}
+
+#[test]
 fn a_safe_state_budget_under_three_ticks_is_refused_in_the_drive_file() {
     let err = hardware_error_of("hw-budget", false, "safe_within_ms: 30,", "safe_within_ms: 2,");
     let text = std::fs::read_to_string(common::root().join("scenes/parts/paper_drives.ron")).unwrap();

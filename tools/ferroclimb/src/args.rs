@@ -327,6 +327,10 @@ pub(crate) enum LogCommand {
         /// The run of `--scene` (default: its first).
         #[arg(long, requires = "scene")]
         run: Option<String>,
+        /// Start a new file every N seconds of the deployment's clock (`out`, then
+        /// `STEM.1.mcap`, …), which bounds the logger's memory on a long recording.
+        #[arg(long)]
+        split_every_s: Option<u32>,
     },
 }
 

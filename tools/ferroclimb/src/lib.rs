@@ -257,8 +257,16 @@ fn dispatch(command: Command) -> Result<(), String> {
                     idle_ms,
                     scene,
                     run,
+                    split_every_s,
                 },
-        } => cmd::log::record(&prefix, &out, state_every, idle_ms, scene.as_deref(), run.as_deref()),
+        } => cmd::log::record(
+            &prefix,
+            &out,
+            (state_every, split_every_s),
+            idle_ms,
+            scene.as_deref(),
+            run.as_deref(),
+        ),
         Command::Topic {
             command:
                 TopicCommand::Echo {

@@ -15,6 +15,38 @@ fn replay(log: &Path, extra: &[&str]) -> std::process::Output {
 }
 
 #[test]
+fn a_log_split_into_files_reads_and_replays_as_one() {
+    let out = launched(
+        "paper_platform.ron",
+        "duration: 10.0, seed: 0, output: \"out/paper_platform\"),",
+        "duration: 2.0, seed: 0, output: \"out/paper_platform\"),\n    deployment: Deployment(log: Log(split_every_s: 1)),",
+        "replay-split",
+    );
+    // 2 s of run in files of 1 s: the first and one more, each a whole MCAP file.
+    assert!(out.join("new.1.mcap").is_file());
+    assert!(!out.join("new.2.mcap").exists());
+    let said = ok(&ferroclimb(&["log", "info", out.join("new.1.mcap").to_str().unwrap()]));
+    assert!(said.contains("state          1000 messages"), "{said}");
+    assert!(!said.contains("cut short"), "{said}");
+    // Named by its first file, the log is the whole run.
+    let said = ok(&ferroclimb(&["log", "info", out.join("new.mcap").to_str().unwrap()]));
+    assert!(said.contains("and 1 more files (the log was split)"), "{said}");
+    assert!(said.contains("state          2000 messages"), "{said}");
+    let csv = ok(&ferroclimb(&[
+        "log",
+        "csv",
+        out.join("new.mcap").to_str().unwrap(),
+        "command",
+    ]));
+    assert_eq!(csv.lines().count(), 1 + 2000);
+    let said = ok(&replay(&out.join("new.mcap"), &[]));
+    assert!(
+        said.contains("2000 logged commands, 2000 replayed") && said.contains("bit-identical"),
+        "{said}"
+    );
+}
+
+#[test]
 fn a_lockstep_log_replays_bit_for_bit_and_a_changed_gain_shows_where_it_differs() {
     let out = launched(
         "paper_platform.ron",

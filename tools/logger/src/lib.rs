@@ -10,7 +10,7 @@ use std::{
     collections::BTreeMap,
     fs::File,
     io::BufWriter,
-    path::Path,
+    path::{Path, PathBuf},
     time::{Duration, Instant},
 };
 
@@ -76,6 +76,8 @@ pub struct Recorded {
     /// Messages written to Foxglove's channels, per topic (made from the recorded ones, so
     /// never lost on their own).
     pub foxglove: Counts,
+    /// The log's files, in order ([`part_path`]): one unless it was split.
+    pub files: Vec<PathBuf>,
 }
 
 /// Finds lost messages: each publisher numbers what it sends one by one (a state's tick, a
@@ -248,6 +250,85 @@ pub struct RecordOptions {
     /// What made the log (scene, run, dt), written as the MCAP metadata record `ferroclimb`,
     /// so a reader can tell a log of another scene ([`metadata_of`]).
     pub metadata: BTreeMap<String, String>,
+    /// Start a new file ([`part_path`]) every this long on the run's clock, so the MCAP
+    /// writer's chunk index, kept in memory until a file's summary, stays bounded on a long
+    /// run. Unset: one file.
+    pub split_every: Option<Duration>,
+}
+
+/// The `k`-th file of a log that starts at `path`: `path` itself for 0, then `stem.k.mcap`
+/// beside it (`new.mcap`, `new.1.mcap`, `new.2.mcap`, …).
+pub fn part_path(path: &Path, k: u32) -> PathBuf {
+    if k == 0 {
+        return path.to_path_buf();
+    }
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!("{stem}.{k}.mcap"))
+}
+
+/// The files of the log that starts at `path`, in order: `path`, then each [`part_path`] that
+/// exists, up to the first missing one.
+pub fn parts(path: &Path) -> Vec<PathBuf> {
+    let mut files = vec![path.to_path_buf()];
+    for k in 1.. {
+        let next = part_path(path, k);
+        if !next.is_file() {
+            break;
+        }
+        files.push(next);
+    }
+    files
+}
+
+/// The bytes of each file of a log ([`parts`]), with its path.
+pub fn read_parts(path: &Path) -> Result<Vec<(PathBuf, Vec<u8>)>, LogError> {
+    parts(path)
+        .into_iter()
+        .map(|p| std::fs::read(&p).map(|b| (p.clone(), b)).map_err(|e| file_err(&p, e)))
+        .collect()
+}
+
+/// One MCAP file of a log, open for writing: the writer and the ids of its channels (the same
+/// in every file, as they are added in the same order).
+struct Part {
+    w: mcap::Writer<BufWriter<File>>,
+    ch: Channels,
+    fox: BTreeMap<&'static str, u16>,
+}
+
+/// Creates a log file with every channel, Foxglove's when `foxglove`, and `metadata`.
+fn open_part(path: &Path, foxglove: bool, metadata: &BTreeMap<String, String>) -> Result<Part, LogError> {
+    let file = File::create(path).map_err(|e| file_err(path, e))?;
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(64 * 1024))
+        .create(BufWriter::new(file))
+        .map_err(|e| file_err(path, e))?;
+    let ch = add_channels(&mut w, path)?;
+    let mut fox = BTreeMap::new();
+    if foxglove {
+        for (topic, name, schema) in ferroclimb_frames::foxglove::channels() {
+            let id = w
+                .add_schema(name, "jsonschema", schema.to_string().as_bytes())
+                .map_err(|e| file_err(path, e))?;
+            fox.insert(
+                topic,
+                w.add_channel(id, topic, "json", &BTreeMap::new())
+                    .map_err(|e| file_err(path, e))?,
+            );
+        }
+    }
+    if !metadata.is_empty() {
+        w.write_metadata(&mcap::records::Metadata {
+            name: METADATA.to_string(),
+            metadata: metadata.clone(),
+        })
+        .map_err(|e| file_err(path, e))?;
+    }
+    Ok(Part { w, ch, fox })
 }
 
 /// Subscribes to every topic of `topics`, calls `ready`, and records to `path` until `stop`.
@@ -267,6 +348,7 @@ pub fn record_with(
         numbering,
         mut foxglove,
         metadata,
+        split_every,
     } = options;
     let node = open_node("ferroclimb-log")?;
     let state = subscriber::<RobotState>(&node, topics, &STATE)?;
@@ -291,39 +373,27 @@ pub fn record_with(
         state_next: 0,
         command_next: 0,
     };
-    let file = File::create(path).map_err(|e| file_err(path, e))?;
-    let mut w = mcap::WriteOptions::new()
-        .compression(None)
-        .chunk_size(Some(64 * 1024))
-        .create(BufWriter::new(file))
-        .map_err(|e| file_err(path, e))?;
-    let ch = add_channels(&mut w, path)?;
-    // Foxglove's channels, by topic, when the log has a view.
-    let mut fox: BTreeMap<&'static str, u16> = BTreeMap::new();
-    if foxglove.is_some() {
-        for (topic, name, schema) in ferroclimb_frames::foxglove::channels() {
-            let id = w
-                .add_schema(name, "jsonschema", schema.to_string().as_bytes())
-                .map_err(|e| file_err(path, e))?;
-            fox.insert(
-                topic,
-                w.add_channel(id, topic, "json", &BTreeMap::new())
-                    .map_err(|e| file_err(path, e))?,
-            );
+    let part_metadata = |k: u32| {
+        let mut m = metadata.clone();
+        if split_every.is_some() && !m.is_empty() {
+            m.insert("part".into(), k.to_string());
         }
-    }
-    if !metadata.is_empty() {
-        w.write_metadata(&mcap::records::Metadata {
-            name: METADATA.to_string(),
-            metadata,
-        })
-        .map_err(|e| file_err(path, e))?;
-    }
+        m
+    };
+    let (mut part_no, mut file) = (0u32, path.to_path_buf());
+    let Part { mut w, mut ch, mut fox } = open_part(&file, foxglove.is_some(), &part_metadata(0))?;
+    // Where the next file starts, on the run's clock (set by the first state).
+    let mut next_part_ns: Option<u64> = None;
     let mut derived = Counts::new();
     ready();
     // Per channel: messages written, and the last log time.
     let mut counts: BTreeMap<u16, (u32, u64)> = BTreeMap::new();
-    let mut put = |w: &mut mcap::Writer<BufWriter<File>>, channel: u16, stamp: u64, v: Value| -> Result<(), LogError> {
+    let mut put = |w: &mut mcap::Writer<BufWriter<File>>,
+                   path: &Path,
+                   channel: u16,
+                   stamp: u64,
+                   v: Value|
+     -> Result<(), LogError> {
         let (n, last) = counts.entry(channel).or_insert((0, 0));
         // publish_time is the message's own stamp (the run's clock). log_time is when the log
         // took it, on the same clock: never earlier than the channel's previous message, as
@@ -359,15 +429,29 @@ pub fn record_with(
         let mut got = false;
         let recv = |e: &dyn std::fmt::Debug| file_err(path, format!("receive: {e:?}"));
         while let Some(s) = state.receive().map_err(|e| recv(&e))? {
+            if let Some(every) = split_every {
+                // Files are cut at states, by the run's clock: the same places in every run.
+                let every = u64::try_from(every.as_nanos()).unwrap_or(u64::MAX).max(1);
+                let next = *next_part_ns.get_or_insert(s.stamp_ns.saturating_add(every));
+                if s.stamp_ns >= next {
+                    // This file ends complete, with its summary; the next has every channel again.
+                    w.finish().map_err(|e| file_err(&file, e))?;
+                    part_no += 1;
+                    file = part_path(path, part_no);
+                    Part { w, ch, fox } = open_part(&file, foxglove.is_some(), &part_metadata(part_no))?;
+                    let skipped = (s.stamp_ns - next) / every;
+                    next_part_ns = Some(next.saturating_add(every.saturating_mul(skipped + 1)));
+                }
+            }
             last_stamp = s.stamp_ns;
             recorded.state_next = recorded.state_next.max(s.seq + 1);
             if let Some(v) = gap(STATE.name, "", s.seq) {
-                put(&mut w, ch.loss, s.stamp_ns, v)?;
+                put(&mut w, &file, ch.loss, s.stamp_ns, v)?;
             }
-            put(&mut w, ch.state, s.stamp_ns, state_json(&s))?;
+            put(&mut w, &file, ch.state, s.stamp_ns, state_json(&s))?;
             if let Some(view) = &mut foxglove {
                 for (topic, v) in view.state(&s) {
-                    put(&mut w, fox[topic], s.stamp_ns, v)?;
+                    put(&mut w, &file, fox[topic], s.stamp_ns, v)?;
                     *derived.entry(topic.to_string()).or_default() += 1;
                 }
             }
@@ -375,41 +459,41 @@ pub fn record_with(
         }
         while let Some(c) = command.receive().map_err(|e| recv(&e))? {
             if let Some(v) = gap(COMMAND.name, "", c.sent) {
-                put(&mut w, ch.loss, c.stamp_ns, v)?;
+                put(&mut w, &file, ch.loss, c.stamp_ns, v)?;
             }
-            put(&mut w, ch.command, c.stamp_ns, command_json(&c))?;
+            put(&mut w, &file, ch.command, c.stamp_ns, command_json(&c))?;
             recorded.command_next = recorded.command_next.max(c.seq + 1);
             done |= c.seq >= stop.last_tick;
             got = true;
         }
         while let Some(s) = status.receive().map_err(|e| recv(&e))? {
             if let Some(v) = gap(STATUS.name, s.process.as_str(), s.seq) {
-                put(&mut w, ch.loss, s.stamp_ns, v)?;
+                put(&mut w, &file, ch.loss, s.stamp_ns, v)?;
             }
-            put(&mut w, ch.status, s.stamp_ns, status_json(&s))?;
+            put(&mut w, &file, ch.status, s.stamp_ns, status_json(&s))?;
             if let Some((topic, v)) = foxglove.as_mut().and_then(|view| view.status(&s)) {
-                put(&mut w, fox[topic], s.stamp_ns, v)?;
+                put(&mut w, &file, fox[topic], s.stamp_ns, v)?;
                 *derived.entry(topic.to_string()).or_default() += 1;
             }
             got = true;
         }
         while let Some(h) = heartbeat.receive().map_err(|e| recv(&e))? {
             if let Some(v) = gap(HEARTBEAT.name, h.process.as_str(), h.seq) {
-                put(&mut w, ch.loss, h.stamp_ns, v)?;
+                put(&mut w, &file, ch.loss, h.stamp_ns, v)?;
             }
-            put(&mut w, ch.heartbeat, h.stamp_ns, heartbeat_json(&h))?;
+            put(&mut w, &file, ch.heartbeat, h.stamp_ns, heartbeat_json(&h))?;
             got = true;
         }
         while let Some(r) = reset.receive().map_err(|e| recv(&e))? {
             // Its stamp is the operator's wall clock; log it at the tick it arrived in.
-            put(&mut w, ch.reset, last_stamp, reset_json(&r))?;
+            put(&mut w, &file, ch.reset, last_stamp, reset_json(&r))?;
             got = true;
         }
         while let Some(t) = telemetry.receive().map_err(|e| recv(&e))? {
-            put(&mut w, ch.telemetry, t.stamp_ns, telemetry_json(&t))?;
+            put(&mut w, &file, ch.telemetry, t.stamp_ns, telemetry_json(&t))?;
             if let Some(view) = &mut foxglove {
                 for (topic, v) in view.telemetry(&t) {
-                    put(&mut w, fox[topic], t.stamp_ns, v)?;
+                    put(&mut w, &file, fox[topic], t.stamp_ns, v)?;
                     *derived.entry(topic.to_string()).or_default() += 1;
                 }
             }
@@ -417,18 +501,18 @@ pub fn record_with(
         }
         while let Some(c) = operator.receive().map_err(|e| recv(&e))? {
             // As a reset: the operator's wall clock, logged at the tick it arrived in.
-            put(&mut w, ch.operator, last_stamp, operator_json(&c))?;
+            put(&mut w, &file, ch.operator, last_stamp, operator_json(&c))?;
             got = true;
         }
         while let Some(t) = weld_truth.receive().map_err(|e| recv(&e))? {
-            put(&mut w, ch.weld_truth, t.stamp_ns, weld_truth_json(&t))?;
+            put(&mut w, &file, ch.weld_truth, t.stamp_ns, weld_truth_json(&t))?;
             got = true;
         }
         if let (Some(camera), Some(view)) = (&camera, &mut foxglove) {
             while let Some(frame) = camera.receive().map_err(|e| recv(&e))? {
                 let h = *frame.user_header();
                 for (topic, v) in view.camera(h.stamp_ns, h.width, h.height, h.stride, frame.payload()) {
-                    put(&mut w, fox[topic], h.stamp_ns, v)?;
+                    put(&mut w, &file, fox[topic], h.stamp_ns, v)?;
                     *derived.entry(topic.to_string()).or_default() += 1;
                 }
                 got = true;
@@ -455,7 +539,7 @@ pub fn record_with(
             std::thread::sleep(Duration::from_micros(200));
         }
     }
-    w.finish().map_err(|e| file_err(path, e))?;
+    w.finish().map_err(|e| file_err(&file, e))?;
     let names = [
         (ch.state, STATE.name),
         (ch.command, COMMAND.name),
@@ -474,6 +558,7 @@ pub fn record_with(
         counts,
         lost,
         foxglove: derived,
+        files: (0..=part_no).map(|k| part_path(path, k)).collect(),
     })
 }
 
@@ -519,6 +604,8 @@ pub struct LogInfo {
     pub truncated: bool,
     /// Messages the log says it lost, per topic (its `loss` channel).
     pub lost: Counts,
+    /// The files read ([`parts`]): 1 unless the log was split.
+    pub files: usize,
 }
 
 /// Reads every message that can be read from a log's bytes (`path` names it in errors); a file
@@ -561,46 +648,74 @@ fn messages_of<'a>(path: &Path, bytes: &'a [u8], mut each: impl FnMut(mcap::Mess
     }
 }
 
-/// Topics, counts and time spans of an MCAP log.
+/// Topics, counts and time spans of an MCAP log, over all its files ([`parts`]).
 pub fn info(path: &Path) -> Result<LogInfo, LogError> {
-    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
-    info_of(path, &bytes)
+    let mut acc = InfoAcc::default();
+    let files = parts(path);
+    for file in &files {
+        let bytes = std::fs::read(file).map_err(|e| file_err(file, e))?;
+        acc.truncated |= acc.read(file, &bytes)?;
+    }
+    Ok(acc.finish(files.len()))
 }
 
-/// [`info`] of a log's bytes (`path` names it in errors).
+/// [`info`] of one file's bytes (`path` names it in errors).
 pub fn info_of(path: &Path, bytes: &[u8]) -> Result<LogInfo, LogError> {
-    let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
-    let mut lost = Counts::new();
-    let truncated = messages_of(path, bytes, |m| {
-        if m.channel.topic == LOSS
-            && let Ok(v) = serde_json::from_slice::<Value>(&m.data)
-            && let (Some(topic), Some(n)) = (v["topic"].as_str(), v["lost"].as_u64())
-        {
-            *lost.entry(topic.to_string()).or_default() += n;
+    let mut acc = InfoAcc::default();
+    acc.truncated = acc.read(path, bytes)?;
+    Ok(acc.finish(1))
+}
+
+/// What [`info`] has counted so far, file by file.
+#[derive(Default)]
+struct InfoAcc {
+    topics: BTreeMap<String, TopicInfo>,
+    lost: Counts,
+    truncated: bool,
+}
+
+impl InfoAcc {
+    /// Counts one file's messages; returns whether it was cut short.
+    fn read(&mut self, path: &Path, bytes: &[u8]) -> Result<bool, LogError> {
+        let (topics, lost) = (&mut self.topics, &mut self.lost);
+        messages_of(path, bytes, |m| {
+            if m.channel.topic == LOSS
+                && let Ok(v) = serde_json::from_slice::<Value>(&m.data)
+                && let (Some(topic), Some(n)) = (v["topic"].as_str(), v["lost"].as_u64())
+            {
+                *lost.entry(topic.to_string()).or_default() += n;
+            }
+            let t = topics.entry(m.channel.topic.clone()).or_insert(TopicInfo {
+                count: 0,
+                span_ns: (m.log_time, m.log_time),
+                backwards: 0,
+                last_ns: m.log_time,
+            });
+            t.count += 1;
+            t.backwards += u64::from(m.log_time < t.last_ns);
+            t.last_ns = m.log_time;
+            t.span_ns = (t.span_ns.0.min(m.log_time), t.span_ns.1.max(m.log_time));
+        })
+    }
+
+    fn finish(self, files: usize) -> LogInfo {
+        LogInfo {
+            topics: self.topics,
+            truncated: self.truncated,
+            lost: self.lost,
+            files,
         }
-        let t = topics.entry(m.channel.topic.clone()).or_insert(TopicInfo {
-            count: 0,
-            span_ns: (m.log_time, m.log_time),
-            backwards: 0,
-            last_ns: m.log_time,
-        });
-        t.count += 1;
-        t.backwards += u64::from(m.log_time < t.last_ns);
-        t.last_ns = m.log_time;
-        t.span_ns = (t.span_ns.0.min(m.log_time), t.span_ns.1.max(m.log_time));
-    })?;
-    Ok(LogInfo {
-        topics,
-        truncated,
-        lost,
-    })
+    }
 }
 
 /// One topic of a log as CSV: a header of the message's fields (arrays flattened as
 /// `name[i]`) and a row per message.
 pub fn csv(path: &Path, topic: &str) -> Result<String, LogError> {
-    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
-    csv_of(path, &bytes, topic)
+    let mut rows = Vec::new();
+    for (file, bytes) in read_parts(path)? {
+        rows.extend(messages(&file, &bytes, topic)?.0);
+    }
+    csv_rows(path, &rows, topic)
 }
 
 /// Every message of `topic` in a log's bytes, as JSON, in the log's order, and whether the log
@@ -637,9 +752,45 @@ pub fn raw_on<'a>(path: &Path, bytes: &'a [u8], topics: &[&str]) -> Result<(Vec<
     Ok((rows, truncated))
 }
 
-/// [`csv`] of a log's bytes (`path` names it in errors).
+/// [`raw_on`] over every file of a log ([`read_parts`]), one list per topic across them; and
+/// whether a file was cut.
+pub fn raw_on_parts<'a>(
+    files: &'a [(PathBuf, Vec<u8>)],
+    topics: &[&str],
+) -> Result<(Vec<RawMessages<'a>>, bool), LogError> {
+    let mut rows: Vec<RawMessages<'a>> = vec![Vec::new(); topics.len()];
+    let mut truncated = false;
+    for (path, bytes) in files {
+        let (more, cut) = raw_on(path, bytes, topics)?;
+        for (all, more) in rows.iter_mut().zip(more) {
+            all.extend(more);
+        }
+        truncated |= cut;
+    }
+    Ok((rows, truncated))
+}
+
+/// [`messages_on`] over every file of a log ([`read_parts`]).
+pub fn messages_on_parts(files: &[(PathBuf, Vec<u8>)], topics: &[&str]) -> Result<(Vec<Vec<Value>>, bool), LogError> {
+    let mut rows: Vec<Vec<Value>> = vec![Vec::new(); topics.len()];
+    let mut truncated = false;
+    for (path, bytes) in files {
+        let (more, cut) = messages_on(path, bytes, topics)?;
+        for (all, more) in rows.iter_mut().zip(more) {
+            all.extend(more);
+        }
+        truncated |= cut;
+    }
+    Ok((rows, truncated))
+}
+
+/// [`csv`] of one file's bytes (`path` names it in errors).
 pub fn csv_of(path: &Path, bytes: &[u8], topic: &str) -> Result<String, LogError> {
-    let (rows, _) = messages(path, bytes, topic)?;
+    csv_rows(path, &messages(path, bytes, topic)?.0, topic)
+}
+
+/// A topic's messages as CSV.
+fn csv_rows(path: &Path, rows: &[Value], topic: &str) -> Result<String, LogError> {
     let Some(Value::Object(first)) = rows.first() else {
         return Err(file_err(path, format!("no messages on topic `{topic}`")));
     };
@@ -651,7 +802,7 @@ pub fn csv_of(path: &Path, bytes: &[u8], topic: &str) -> Result<String, LogError
         }
     }
     let mut out = header.join(",") + "\n";
-    for row in &rows {
+    for row in rows {
         let Value::Object(o) = row else { continue };
         let mut cells = Vec::new();
         for v in o.values() {
@@ -749,6 +900,74 @@ mod tests {
         assert_eq!(summary.topics[LOSS].count, 1);
         let loss = csv(&path, LOSS).unwrap();
         assert_eq!(loss, "before,lost,publisher,topic\n50,10,\"\",\"state\"\n");
+    }
+
+    #[test]
+    fn a_split_log_cuts_a_complete_file_at_each_interval_of_states_and_reads_as_one() {
+        let topics = TopicSet::unique("logger-split");
+        let dir = std::env::temp_dir().join(format!("ferroclimb-log-split-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("new.mcap");
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (t, p) = (topics.clone(), path.clone());
+        let logger = std::thread::spawn(move || {
+            let stop = StopRule {
+                last_tick: 99,
+                idle: Duration::from_secs(5),
+            };
+            let options = RecordOptions {
+                metadata: [("run".to_string(), "new".to_string())].into(),
+                split_every: Some(Duration::from_millis(20)),
+                ..Default::default()
+            };
+            record_with(&t, &p, stop, options, || tx.send(()).unwrap())
+        });
+        rx.recv().unwrap();
+        let node = open_node("ferroclimb-test").unwrap();
+        let (sp, cp) = (
+            publisher::<RobotState>(&node, &topics, &STATE).unwrap(),
+            publisher::<ActuatorCommand>(&node, &topics, &COMMAND).unwrap(),
+        );
+        for k in 0..100 {
+            sp.send_copy(state(k)).unwrap();
+            cp.send_copy(command(k)).unwrap();
+        }
+        let recorded = logger.join().unwrap().unwrap();
+        // States 1 ms apart from 0: files from 0, 20, 40, 60 and 80 ms.
+        let files: Vec<PathBuf> = ["new.mcap", "new.1.mcap", "new.2.mcap", "new.3.mcap", "new.4.mcap"]
+            .iter()
+            .map(|f| dir.join(f))
+            .collect();
+        assert_eq!(recorded.files, files);
+        assert_eq!(parts(&path), files);
+        for (k, file) in files.iter().enumerate() {
+            // Each file is whole: its own summary, its channels, its part number.
+            let bytes = std::fs::read(file).unwrap();
+            let one = info_of(file, &bytes).unwrap();
+            assert!(!one.truncated, "{}", file.display());
+            assert_eq!(one.topics["state"].count, 20, "{}", file.display());
+            let first = one.topics["state"].span_ns.0;
+            assert_eq!(first, k as u64 * 20_000_000);
+            let meta = metadata_of(file, &bytes).unwrap().unwrap();
+            assert_eq!(meta["part"], k.to_string());
+        }
+        // Read from its first file, the log is the whole run.
+        let whole = info(&path).unwrap();
+        assert_eq!(whole.files, 5);
+        assert_eq!(whole.topics["state"].count, 100);
+        assert_eq!(whole.topics["command"].count, 100);
+        assert_eq!(whole.topics["state"].backwards, 0);
+        assert!(whole.lost.is_empty());
+        assert_eq!(csv(&path, "state").unwrap().lines().count(), 101);
+        let read = read_parts(&path).unwrap();
+        let (raw, cut) = raw_on_parts(&read, &["state"]).unwrap();
+        assert!(!cut);
+        let seqs: Vec<u64> = raw[0]
+            .iter()
+            .map(|b| serde_json::from_slice::<Value>(b).unwrap()["seq"].as_u64().unwrap())
+            .collect();
+        assert_eq!(seqs, (0..100).collect::<Vec<_>>());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

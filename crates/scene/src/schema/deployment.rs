@@ -32,6 +32,22 @@ pub struct Deployment {
     /// [`PluginName::Zenoh`]; unset, the deployment stays on its host.
     #[serde(default)]
     pub zenoh: Option<ZenohLink>,
+    /// How the logger process writes its MCAP log.
+    #[serde(default)]
+    pub log: LogSpec,
+}
+
+/// How the logger writes a run's MCAP log.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename = "Log")]
+pub struct LogSpec {
+    /// Start a new file every this many seconds of the run's clock (`new.mcap`, then
+    /// `new.1.mcap`, `new.2.mcap`, …), each a complete MCAP file with its own summary. The
+    /// MCAP writer keeps each chunk's index until it writes the summary, so one file of a long
+    /// run grows the logger's memory (about 200 B per 64 KiB of log); files of a bounded
+    /// length bound it. Unset: one file for the whole run.
+    #[serde(default)]
+    pub split_every_s: Option<u32>,
 }
 
 /// The robot's side of the zenoh link to an operator station: what it forwards, how often,
@@ -127,6 +143,7 @@ impl Default for Deployment {
             watchdog_ticks: None,
             link_timeout_ms: default_link_timeout_ms(),
             zenoh: None,
+            log: LogSpec::default(),
         }
     }
 }

@@ -333,6 +333,12 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
             "link_timeout_ms is 0; expected 1 ms or more".into(),
         ));
     }
+    if d.log.split_every_s == Some(0) {
+        return Err((
+            vec!["deployment", "log", "split_every_s"],
+            "log.split_every_s is 0; expected 1 s or more, or unset for one file".into(),
+        ));
+    }
     let mut names = BTreeSet::new();
     for p in &d.processes {
         let safe = !p.name.is_empty()

@@ -127,6 +127,11 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
             .into_iter()
             .map(|(k, v)| (k.to_string(), v))
             .collect(),
+            split_every: s
+                .deployment
+                .log
+                .split_every_s
+                .map(|secs| Duration::from_secs(u64::from(secs))),
             ..Default::default()
         };
         let recorded = ferroclimb_logger::record_with(&topics, &path, stop, options, || {

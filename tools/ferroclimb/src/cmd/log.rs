@@ -36,13 +36,16 @@ pub(crate) fn foxglove_view(scene: &ferroclimb::scene::schema::Scene, run: &str)
 pub(crate) fn record(
     prefix: &str,
     out: &Path,
-    state_every: u64,
+    (state_every, split_every_s): (u64, Option<u32>),
     idle_ms: u64,
     scene: Option<&Path>,
     run: Option<&str>,
 ) -> Result<(), String> {
     if state_every == 0 {
         return Err("--state-every 0; expected 1 or more".into());
+    }
+    if split_every_s == Some(0) {
+        return Err("--split-every-s 0; expected 1 or more, or leave it out for one file".into());
     }
     let mut metadata = std::collections::BTreeMap::new();
     let foxglove = match scene {
@@ -77,6 +80,7 @@ pub(crate) fn record(
         numbering,
         foxglove,
         metadata,
+        split_every: split_every_s.map(|s| std::time::Duration::from_secs(u64::from(s))),
     };
     let recorded = ferroclimb_logger::record_with(&topics, out, stop, options, || {
         println!("recording `{prefix}` to {}", out.display());
@@ -101,8 +105,12 @@ lost {}
 pub(crate) fn info(path: &Path) -> Result<(), String> {
     let info = quietly(|| ferroclimb_logger::info(path)).map_err(|e| e.to_string())?;
     println!(
-        "{}{}",
+        "{}{}{}",
         path.display(),
+        match info.files {
+            1 => String::new(),
+            n => format!(" and {} more files (the log was split)", n - 1),
+        },
         if info.truncated {
             " (cut short: read up to its last complete chunk)"
         } else {

@@ -254,6 +254,14 @@ pub(crate) fn scene_and_run(
     Ok((loaded, run))
 }
 
+/// The bytes of each file of a log (one unless the logger split it), or why they cannot be read.
+pub(crate) fn read_log(log: &Path) -> Result<Vec<(std::path::PathBuf, Vec<u8>)>, String> {
+    ferroclimb_logger::read_parts(log).map_err(|e| match e {
+        ferroclimb_logger::LogError::File { path, message } => format!("cannot read {path}: {message}"),
+        other => other.to_string(),
+    })
+}
+
 /// Refuses a scene that is not the log's: another scene's name, or another control period. A
 /// changed copy of the log's scene (other gains, another law) keeps its name and dt. Logs
 /// without the metadata (cut short, or older) are not checked.
@@ -340,9 +348,9 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
     }
     let log = &o.log;
     let t0 = std::time::Instant::now();
-    let bytes = std::fs::read(log).map_err(|e| format!("cannot read {}: {e}", log.display()))?;
-    // One pass over the log for every topic the replay reads.
-    let (raw, truncated) = ferroclimb_logger::raw_on(log, &bytes, &["state", "command", "status", "telemetry"])
+    let files = read_log(log)?;
+    // One pass over the log (each of its files) for every topic the replay reads.
+    let (raw, truncated) = ferroclimb_logger::raw_on_parts(&files, &["state", "command", "status", "telemetry"])
         .map_err(|e| e.to_string())?;
     if truncated {
         return Err(format!(
@@ -388,7 +396,7 @@ pub(crate) fn replay(o: Replay) -> Result<(), String> {
     let dir = log.parent().unwrap_or(Path::new("."));
     let scene_path = o.scene.clone().unwrap_or_else(|| dir.join("scene.ron"));
     let (loaded, run) = scene_and_run(log, &scene_path, o.run.as_deref())?;
-    check_scene_is_the_logs(log, &bytes, &loaded, &scene_path)?;
+    check_scene_is_the_logs(log, &files[0].1, &loaded, &scene_path)?;
     let plans = ferroclimb::plan(&loaded.scene);
     let plan = plan_of(&plans, &run, &loaded.scene.name)?;
     let read_s = t0.elapsed().as_secs_f64();

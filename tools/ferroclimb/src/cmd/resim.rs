@@ -222,9 +222,9 @@ fn table<'a>(rows: impl Iterator<Item = &'a Compared>) -> String {
 
 pub(crate) fn resimulate(o: &Replay, k: u64) -> Result<(), String> {
     let log = &o.log;
-    let bytes = std::fs::read(log).map_err(|e| format!("cannot read {}: {e}", log.display()))?;
+    let files = crate::cmd::replay::read_log(log)?;
     let (mut topics, truncated) =
-        ferroclimb_logger::messages_on(log, &bytes, &["state", "telemetry"]).map_err(|e| e.to_string())?;
+        ferroclimb_logger::messages_on_parts(&files, &["state", "telemetry"]).map_err(|e| e.to_string())?;
     if truncated {
         return Err(format!(
             "{}: the log is truncated (its logger did not finish it); a resimulation needs a whole log",
@@ -258,7 +258,7 @@ pub(crate) fn resimulate(o: &Replay, k: u64) -> Result<(), String> {
     let changed = match &o.scene {
         Some(path) if path != &own_path => {
             let (changed, _) = scene_and_run(log, path, Some(&run))?;
-            check_scene_is_the_logs(log, &bytes, &changed, path)?;
+            check_scene_is_the_logs(log, &files[0].1, &changed, path)?;
             let plans = ferroclimb::plan(&changed.scene);
             let plan = plan_of(&plans, &run, &changed.scene.name)?;
             if let Some(why) = refusal(&changed, plan) {
