@@ -353,3 +353,106 @@ fn a_second_run_against_the_same_drives_starts_at_the_start_pose() {
         "the second run began at {seen:?}, not at the start {start:?}"
     );
 }
+
+/// The hardware scene with the welding power source on the bus as unit 11: its arc word at
+/// holding register 0 (1 on, 0 off), its fault bit 0 of input register 1.
+fn arc_scene(test: &str) -> (LoadedScene, Emulator) {
+    use ferroclimb::scene::schema::hardware::{ArcFault, ArcOutput, Table};
+    let arc = ArcOutput {
+        unit: 11,
+        address: 0,
+        on: 1,
+        off: 0,
+        fault: Some(ArcFault {
+            address: 1,
+            table: Table::Input,
+            bit: 0,
+        }),
+    };
+    ferroclimb_realtime::try_fifo_this_thread(test);
+    let (mut loaded, first) = hardware_scene(test, 3.0, "PerUnit");
+    drop(first);
+    let (mut drives, robot, _, framing) = ferroclimb_emulator::from_scene(&loaded.scene).unwrap();
+    drives.arc = Some(arc.clone());
+    let emulator = Emulator::start(&drives, robot, "127.0.0.1:0".parse().unwrap(), framing).unwrap();
+    let hw = loaded
+        .scene
+        .backend
+        .get_mut::<ferroclimb::scene::schema::hardware::Hardware>()
+        .unwrap();
+    if let ferroclimb::scene::schema::hardware::ModbusLink::Tcp { address, .. } = &mut hw.link {
+        *address = emulator.addr().to_string();
+    }
+    drives_mut(&mut loaded).arc = Some(arc);
+    (loaded, emulator)
+}
+
+/// Stands in for a weld controller: strikes (or puts out) the arc of this world.
+fn set_arc(sim: &mut Simulation, on: bool) {
+    let world = sim.world_mut();
+    for mut a in world.query::<&mut ferroclimb::core::weld::ArcCommand>().iter_mut(world) {
+        a.on = on;
+    }
+}
+
+#[test]
+fn the_arc_on_the_bus_burns_only_while_commanded_and_goes_out_in_the_safe_state() {
+    let (loaded, emulator) = arc_scene("hw-arc");
+    // A unit of the drive set that goes silent: the arc goes out with the wheels.
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 50);
+    assert_eq!(emulator.truth().arc, Some(false), "the arc stays out until commanded");
+    set_arc(&mut sim, true);
+    steps(&mut sim, 20);
+    assert_eq!(fault_text(&sim), None);
+    assert_eq!(emulator.truth().arc, Some(true), "commanded, the arc burns");
+    emulator.record_writes();
+    emulator.set_faults(EmulatorFaults {
+        silent: [3].into(),
+        ..Default::default()
+    });
+    steps(&mut sim, 200);
+    let fault = fault_text(&sim).unwrap_or_default();
+    assert!(fault.starts_with("drive unit 3 (Middle Left wheel): "), "{fault}");
+    assert_eq!(emulator.truth().arc, Some(false), "the safe state put the arc out");
+    let arc_words: Vec<_> = emulator.writes().into_iter().filter(|w| w.0 == 11).collect();
+    let first_off = arc_words.iter().position(|w| w.2 == [0]).expect("the arc was put out");
+    assert!(
+        arc_words[first_off..].iter().all(|w| w.2 == [0]),
+        "never struck again while held: {arc_words:?}"
+    );
+    drop(sim);
+
+    // The power source's own fault: named, and the robot holds with the arc out.
+    emulator.set_faults(EmulatorFaults::default());
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 50);
+    set_arc(&mut sim, true);
+    steps(&mut sim, 20);
+    assert_eq!(emulator.truth().arc, Some(true));
+    emulator.set_faults(EmulatorFaults {
+        drive_fault: [(11, 1)].into(),
+        ..Default::default()
+    });
+    steps(&mut sim, 5);
+    assert_eq!(
+        fault_text(&sim).as_deref(),
+        Some("drive unit 11 (arc): the power source reports a fault")
+    );
+    assert_eq!(emulator.truth().arc, Some(false));
+    let world = sim.world_mut();
+    assert!(world.query::<&WheelSpeedCommand>().iter(world).all(|c| c.0 == 0.0));
+    emulator.set_faults(EmulatorFaults::default());
+    set_arc(&mut sim, true);
+    steps(&mut sim, 5);
+    assert_eq!(emulator.truth().arc, Some(false), "a latched fault keeps it out");
+    // The end of a run puts it out too.
+    drop(sim);
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 20);
+    set_arc(&mut sim, true);
+    steps(&mut sim, 10);
+    assert_eq!(emulator.truth().arc, Some(true));
+    drop(sim);
+    assert_eq!(emulator.truth().arc, Some(false), "the run's end put the arc out");
+}

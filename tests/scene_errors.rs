@@ -491,6 +491,43 @@ fn a_drive_unit_used_twice_points_into_the_drive_file() {
 }
 
 #[test]
+fn an_arc_on_a_drives_unit_or_with_one_word_for_on_and_off_is_refused() {
+    let emulation = "    emulation: Emulation(";
+    let err = hardware_error_of(
+        "hw-arc-unit",
+        false,
+        emulation,
+        &format!("    arc: ArcOutput(unit: 3, address: 0, on: 1, off: 0),\n{emulation}"),
+    );
+    assert!(
+        err.contains("drives: unit 3 is used twice (the arc); expected one unit per device"),
+        "{err}"
+    );
+    let err = hardware_error_of(
+        "hw-arc-words",
+        false,
+        emulation,
+        &format!("    arc: ArcOutput(unit: 11, address: 0, on: 1, off: 1),\n{emulation}"),
+    );
+    assert!(
+        err.contains("drives: the arc's on and off words are both 0x0001; expected two different words"),
+        "{err}"
+    );
+    let err = hardware_error_of(
+        "hw-arc-fault",
+        false,
+        emulation,
+        &format!(
+            "    arc: ArcOutput(unit: 11, address: 0, on: 1, off: 0, fault: ArcFault(address: 0, bit: 0)),\n{emulation}"
+        ),
+    );
+    assert!(
+        err.contains("the arc's fault is read from holding register 0x0000"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_wheel_without_a_drive_is_refused() {
     let err = hardware_error_of(
         "hw-no-drive",

@@ -10,6 +10,7 @@ use ferroclimb_core::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
         Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
     },
+    weld::ArcCommand,
 };
 use ferroclimb_ipc::{
     ActuatorCommand, IpcError, Reset, RobotState, TopicSet,
@@ -208,6 +209,7 @@ type SetPoints<'w, 's> = (
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegTarget)>,
     Query<'w, 's, (&'static ArmJoint, &'static mut ArmJointCommand)>,
     Query<'w, 's, (&'static Magnet, &'static mut MagnetCommand)>,
+    Query<'w, 's, &'static mut ArcCommand>,
 );
 
 /// Actuate (simulator): takes a reset, then waits for command k and applies it to the
@@ -325,7 +327,11 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
 }
 
 /// Writes command `c` into the set-point components.
-fn apply(c: &ActuatorCommand, (mut wheels, mut legs, mut joints, mut magnets): SetPoints) {
+fn apply(c: &ActuatorCommand, (mut wheels, mut legs, mut joints, mut magnets, mut arcs): SetPoints) {
+    // A backend that drives an arc (the hardware's power source) has its set-point here.
+    for mut arc in &mut arcs {
+        arc.on = c.arc != 0;
+    }
     for (w, mut cmd) in &mut wheels {
         cmd.0 = c.wheel_speed[w.pair.wheel_slot(w.side)];
     }
@@ -342,6 +348,29 @@ fn apply(c: &ActuatorCommand, (mut wheels, mut legs, mut joints, mut magnets): S
             } else {
                 ArmJointCommand::Torque(c.joint_torque[i])
             };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use bevy_ecs::system::RunSystemOnce;
+
+    use super::*;
+
+    #[test]
+    fn a_commands_arc_reaches_the_backends_arc_set_point() {
+        let mut world = World::new();
+        let arc = world.spawn(ArcCommand::default()).id();
+        for (word, on) in [(1, true), (0, false)] {
+            let c = ActuatorCommand {
+                arc: word,
+                ..ActuatorCommand::zeroed(0, 0)
+            };
+            world
+                .run_system_once(move |set_points: SetPoints| apply(&c, set_points))
+                .unwrap();
+            assert_eq!(world.get::<ArcCommand>(arc).unwrap().on, on, "arc word {word}");
         }
     }
 }

@@ -1,5 +1,5 @@
-//! The hardware backend: the robot's six wheel drives, three lift-leg actuators and its
-//! localiser over Modbus TCP or RTU. (`ferroclimb-emulator`, a standalone process, serves the
+//! The hardware backend: the robot's six wheel drives, three lift-leg actuators, its
+//! localiser and, when the bus carries it, the welding arc over Modbus TCP or RTU. (`ferroclimb-emulator`, a standalone process, serves the
 //! same register map for tests and for running the whole stack on one machine.)
 //!
 //! Owns the bus and the drives' state (missed answers, enable, fault bits). It reads wheel
@@ -7,7 +7,7 @@
 //! extensions and the pose, like every backend; it does not touch controllers. A drive that
 //! stops answering, answers wrongly or reports a fault latches `FaultCause::Drive` naming its
 //! unit; the guard then commands the safe state, which this backend writes to every drive
-//! that still answers (wheels 0, legs hold). The register map is the scene's
+//! that still answers (wheels 0, legs hold, the arc out). The register map is the scene's
 //! (`ferroclimb_scene::schema::hardware`, encoded by `ferroclimb_register_map`): a user maps
 //! their own drives in data.
 
@@ -20,6 +20,7 @@ use ferroclimb_core::{
     ecs::*,
     robot::{LiftLeg, LiftLegExtension, LiftLegTarget, PoseMeasurement, Side, Wheel, WheelSpeed, WheelSpeedCommand},
     safety::{FaultCause, Safety},
+    weld::ArcCommand,
 };
 use ferroclimb_scene::schema::hardware::{DriveMap, DriveSet, Hardware, Localiser, SideName};
 
@@ -45,6 +46,11 @@ impl Plugin for HardwareBackendPlugin {
     fn build(&self, app: &mut App) {
         match Adapter::open(&self.hardware, self.pace) {
             Ok(adapter) => {
+                // The arc's set-point in this world: the controller's own in one process, the
+                // link's copy of the command's when the controller is another process.
+                if adapter.set.arc.is_some() {
+                    app.world_mut().spawn(ArcCommand::default());
+                }
                 app.insert_non_send(adapter).add_systems(
                     Tick,
                     (read_drives.in_set(TickSet::Sense), write_drives.in_set(TickSet::World)),
@@ -63,6 +69,7 @@ enum Role {
     Wheel { pair: WheelPair, side: Side, invert: bool },
     Leg { pair: WheelPair },
     Localiser,
+    Arc,
 }
 
 struct Device {
@@ -153,6 +160,14 @@ impl Adapter {
             "localiser".into(),
             map::localiser_reads(&set.localiser),
         );
+        if let Some(a) = &set.arc {
+            let reads = a.fault.iter().map(|f| Read {
+                table: f.table,
+                start: f.address,
+                count: 1,
+            });
+            device(a.unit, Role::Arc, "arc".into(), reads.collect());
+        }
         let silence = Duration::from_micros(u64::from(set.safe_within_ms) * 2000 / 3);
         // No single wait may outlast the silence a unit is allowed.
         let timeout = Duration::from_millis(u64::from(set.timeout_ms)).min(silence);
@@ -185,7 +200,7 @@ impl Adapter {
         match role {
             Role::Wheel { .. } => Some(&self.set.wheel_drive),
             Role::Leg { .. } => Some(&self.set.leg_drive),
-            Role::Localiser => None,
+            Role::Localiser | Role::Arc => None,
         }
     }
 
@@ -276,7 +291,11 @@ impl Adapter {
                     d.read_error = None;
                     if let Some(DriveReport { faulted, enabled, code }) = status {
                         if faulted {
-                            faults.push(drive_fault(d, format!("reports a fault (code {code:#06x})")));
+                            let problem = match role {
+                                Role::Arc => "the power source reports a fault".to_string(),
+                                _ => format!("reports a fault (code {code:#06x})"),
+                            };
+                            faults.push(drive_fault(d, problem));
                         }
                         d.not_enabled = if enabled { 0 } else { d.not_enabled + 1 };
                         if d.not_enabled >= self.set.max_missed {
@@ -291,14 +310,15 @@ impl Adapter {
         faults
     }
 
-    /// Writes every drive's target (and its enable word after a (re)connection); returns the
-    /// faults found. A unit that did not answer this tick's read is not written to: the time
+    /// Writes every drive's target (and its enable word after a (re)connection) and the arc's
+    /// word (`on` only while `arc` and not `held`); returns the faults found. A unit that did not answer this tick's read is not written to: the time
     /// goes to the units that answer. No connection is reopened here, so the enable word
     /// always goes out ahead of the first target on a new connection.
     fn write(
         &mut self,
         wheels: &[(WheelPair, Side, Option<f64>)],
         legs: &[(WheelPair, f64, f64)],
+        arc: bool,
         held: bool,
     ) -> Vec<FaultCause> {
         let mut faults = Vec::new();
@@ -317,6 +337,15 @@ impl Adapter {
             let ex = &mut self.exchanges[i];
             ex.reads.clear();
             ex.writes.clear();
+            if role == Role::Arc {
+                if let Some(a) = &self.set.arc
+                    && !self.devices[i].silent_now
+                {
+                    let word = if arc && !held { a.on } else { a.off };
+                    ex.writes.push((a.address, map::Words::raw(word)));
+                }
+                continue;
+            }
             let (map, value, safe, invert) = match role {
                 Role::Wheel { pair, side, invert } => {
                     // A wheel the controller does not command turns with its side.
@@ -331,7 +360,7 @@ impl Adapter {
                     let (target, measured) = legs.iter().find(|l| l.0 == pair).map_or((0.0, 0.0), |l| (l.1, l.2));
                     (&self.set.leg_drive, target, measured, false)
                 }
-                Role::Localiser => continue,
+                Role::Localiser | Role::Arc => continue,
             };
             let d = &mut self.devices[i];
             if d.silent_now {
@@ -391,7 +420,8 @@ impl Adapter {
         faults.len()
     }
 
-    /// Writes one set of zero set-points to every device: for benchmarks.
+    /// Writes one set of zero set-points to every device, the arc out: for benchmarks, and
+    /// at the end of a run.
     pub fn write_zero(&mut self) -> usize {
         let wheels: Vec<_> = self
             .devices
@@ -409,7 +439,7 @@ impl Adapter {
                 _ => None,
             })
             .collect();
-        self.write(&wheels, &legs, true).len()
+        self.write(&wheels, &legs, false, true).len()
     }
 
     /// The number of devices (drives and the localiser).
@@ -419,7 +449,7 @@ impl Adapter {
 }
 
 impl Drop for Adapter {
-    /// At the end of a run: wheels to 0, legs hold, then every drive disabled.
+    /// At the end of a run: wheels to 0, legs hold, the arc out, then every drive disabled.
     fn drop(&mut self) {
         let _ = self.write_zero();
         for (i, d) in self.devices.iter().enumerate() {
@@ -429,7 +459,7 @@ impl Drop for Adapter {
             let map = match d.role {
                 Role::Wheel { .. } => &self.set.wheel_drive,
                 Role::Leg { .. } => &self.set.leg_drive,
-                Role::Localiser => continue,
+                Role::Localiser | Role::Arc => continue,
             };
             if let Some(c) = &map.control {
                 ex.writes.push((c.address, map::Words::raw(c.disable)));
@@ -474,6 +504,10 @@ fn reading(role: Role, map: Option<&DriveMap>, set: &DriveSet, back: &ReadBack) 
             value: localiser_answer(&set.localiser, back)?,
             status: None,
         }),
+        (Role::Arc, _) => Ok(Reading {
+            value: [0.0; 3],
+            status: arc_answer(set, back)?,
+        }),
         (Role::Wheel { .. } | Role::Leg { .. }, Some(map)) => {
             let invert = matches!(role, Role::Wheel { invert: true, .. });
             let (v, status) = drive_answer(map, invert, back)?;
@@ -501,6 +535,23 @@ pub fn localiser_answer(l: &Localiser, back: &ReadBack) -> Result<[f64; 3], Stri
         return Err(format!("reports a pose ({}, {}) beyond ±{limit} m", value[0], value[1]));
     }
     Ok(value)
+}
+
+/// The arc unit's answer: its fault bit as a report (never "not enabled"), when the map reads
+/// one.
+fn arc_answer(set: &DriveSet, back: &ReadBack) -> Result<Option<DriveReport>, String> {
+    let Some(f) = set.arc.as_ref().and_then(|a| a.fault.as_ref()) else {
+        return Ok(None);
+    };
+    let word = *back
+        .word_at(f.table, f.address, 1)
+        .and_then(|w| w.first())
+        .ok_or_else(|| missing("fault"))?;
+    Ok(Some(DriveReport {
+        faulted: word & (1u16 << f.bit) != 0,
+        enabled: true,
+        code: 0,
+    }))
 }
 
 /// A drive's answer: its actual value in SI units (checked against the map's limit) and, when
@@ -560,17 +611,19 @@ fn read_drives(
                     p.0 = ferroclimb_model::Pose::new(d.value[0], d.value[1], d.value[2]);
                 }
             }
+            Role::Arc => {}
         }
     }
 }
 
-/// World (after the guard): write every drive's set-point.
+/// World (after the guard): write every drive's set-point and the arc's word.
 fn write_drives(
     mut adapter: NonSendMut<Adapter>,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     wheels: Query<(&Wheel, Option<&WheelSpeedCommand>)>,
     legs: Query<(&LiftLeg, &LiftLegTarget, &LiftLegExtension)>,
+    arcs: Query<&ArcCommand>,
 ) {
     let wheels: Vec<_> = wheels
         .iter()
@@ -578,7 +631,8 @@ fn write_drives(
         .collect();
     let legs: Vec<_> = legs.iter().map(|(l, t, e)| (l.pair, t.0, e.0)).collect();
     let held = safety.fault().is_some();
-    for f in adapter.write(&wheels, &legs, held) {
+    let arc = arcs.iter().any(|a| a.on);
+    for f in adapter.write(&wheels, &legs, arc, held) {
         safety.report(f, &clock);
     }
 }

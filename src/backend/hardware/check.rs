@@ -190,6 +190,35 @@ fn validate(hw: &Hardware, robot: &Robot) -> Result<(), (Vec<&'static str>, Stri
         "the localiser".into(),
         vec!["drives", "localiser", "unit"],
     )?;
+    if let Some(a) = &d.arc {
+        unit(a.unit, "the arc".into(), vec!["drives", "arc", "unit"])?;
+        if a.on == a.off {
+            return Err((
+                vec!["drives", "arc", "on"],
+                format!(
+                    "drives: the arc's on and off words are both {:#06x}; expected two different words",
+                    a.on
+                ),
+            ));
+        }
+        if let Some(f) = &a.fault {
+            if f.bit > 15 {
+                return Err((
+                    vec!["drives", "arc", "fault"],
+                    format!("drives: the arc's fault bit {}; expected 0 to 15", f.bit),
+                ));
+            }
+            if f.table == Table::Holding && f.address == a.address {
+                return Err((
+                    vec!["drives", "arc", "fault"],
+                    format!(
+                        "drives: the arc's fault is read from holding register {:#06x}, which its word is written to; expected another register",
+                        f.address
+                    ),
+                ));
+            }
+        }
+    }
     Ok(())
 }
 

@@ -177,6 +177,10 @@ pub struct Truth {
     /// The true pose when the localiser last answered a request (what a client saw, less the
     /// noise and the registers' resolution), if it has answered one.
     pub localised: Option<Pose>,
+    /// The arc burns (its word reads `on` and the client still writes to it, within the
+    /// communication timeout: the power source's own watchdog puts it out); `None` without
+    /// an arc on the bus.
+    pub arc: Option<bool>,
 }
 
 /// A running emulator; dropping it stops it.
@@ -219,6 +223,13 @@ impl Emulator {
         let loc = units.entry(set.localiser.unit).or_default();
         for f in [&set.localiser.x, &set.localiser.y, &set.localiser.theta] {
             loc.declare(f);
+        }
+        if let Some(a) = &set.arc {
+            let regs = units.entry(a.unit).or_default();
+            regs.holding.insert(a.address, a.off);
+            if let Some(f) = &a.fault {
+                regs.table(f.table).entry(f.address).or_insert(0);
+            }
         }
         let robot_start_pose = robot.start;
         let state = State {
@@ -388,6 +399,7 @@ impl Emulator {
             wheel_speeds: s.wheels.iter().map(|w| w.speed).collect(),
             leg_extensions: s.legs.iter().map(|l| l.ext).collect(),
             localised: s.answered,
+            arc: s.arc_burns(),
         }
     }
 }
@@ -405,6 +417,15 @@ impl Drop for Emulator {
 }
 
 impl State {
+    /// Whether the arc burns: its word is `on` and written to within the communication
+    /// timeout.
+    fn arc_burns(&self) -> Option<bool> {
+        let a = self.set.arc.as_ref()?;
+        let timeout = Duration::from_millis(u64::from(self.set.emulation.comm_timeout_ms));
+        let r = self.units.get(&a.unit)?;
+        Some(r.holding.get(&a.address) == Some(&a.on) && r.last_write.is_some_and(|t| t.elapsed() <= timeout))
+    }
+
     fn enabled(&mut self, unit: u8, map: &DriveMap) -> bool {
         let timeout = Duration::from_millis(u64::from(self.set.emulation.comm_timeout_ms));
         let Some(r) = self.units.get(&unit) else {
@@ -514,6 +535,16 @@ impl State {
                     }
                 }
             }
+        }
+        if let Some(a) = self.set.arc.clone()
+            && let Some(f) = &a.fault
+        {
+            let word = if faults.contains_key(&a.unit) { 1u16 << f.bit } else { 0 };
+            self.units
+                .entry(a.unit)
+                .or_default()
+                .table(f.table)
+                .insert(f.address, word);
         }
         let std = self.robot.pose_noise_std;
         let noisy = Pose::new(

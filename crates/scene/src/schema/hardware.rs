@@ -124,9 +124,48 @@ pub struct DriveSet {
     pub legs: Vec<LegDrive>,
     /// The localisation unit that reports the platform's pose.
     pub localiser: Localiser,
+    /// The welding power source's arc, when the bus carries it: a word written to its unit
+    /// every tick, `on` while the controller's arc is on and `off` otherwise, in the safe state
+    /// and at the end of a run. Unset: the robot has no arc on this bus.
+    #[serde(default)]
+    pub arc: Option<ArcOutput>,
     /// How `ferroclimb emulate drives` behaves.
     #[serde(default)]
     pub emulation: Emulation,
+}
+
+/// The arc's interface on the bus (a power source's robot interface or a digital-output
+/// module): one holding register that strikes and puts out the arc, and a status that reports
+/// the source's fault. A unit that stops answering is a fault like any drive's, and the robot
+/// holds with the arc out.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArcOutput {
+    /// Its unit.
+    pub unit: u8,
+    /// The holding register the arc's word is written to.
+    pub address: u16,
+    /// The word that strikes and holds the arc.
+    pub on: u16,
+    /// The word that puts it out.
+    pub off: u16,
+    /// The register and bit that read 1 while the power source is faulted (read each tick;
+    /// a fault holds the robot). Unset: none is read.
+    #[serde(default)]
+    pub fault: Option<ArcFault>,
+}
+
+/// Where the power source reports a fault.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArcFault {
+    /// Register address.
+    pub address: u16,
+    /// The register table.
+    #[serde(default)]
+    pub table: Table,
+    /// The bit that reads 1 while faulted.
+    pub bit: u8,
 }
 
 fn default_timeout_ms() -> u32 {
