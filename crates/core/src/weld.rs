@@ -160,6 +160,9 @@ pub struct WeldTelemetrySample {
     pub estimate: Option<(f64, f64)>,
     /// The latest detection placed on the surface: (s, lateral), m.
     pub detected: Option<(f64, f64)>,
+    /// The torch tip as the controller sees it (measured pose and joints through the
+    /// kinematics): surface coordinates (x, y) and height above the plate, m.
+    pub tip: [f64; 3],
 }
 
 /// Where the torch tip really is against the seam nearest it, each tick (the simulated

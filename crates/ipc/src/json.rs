@@ -48,7 +48,9 @@ pub fn reset_json(r: &Reset) -> Value {
 pub fn telemetry_json(t: &crate::Telemetry) -> Value {
     json!({"seq": t.seq, "stamp_ns": t.stamp_ns, "pose_d": t.pose_d, "error": t.error, "twist": t.twist,
            "d_hat": t.d_hat, "path_time": t.path_time, "margin": t.margin, "crossing_phase": t.crossing_phase,
-           "flags": t.flags})
+           "flags": t.flags,
+           "weld_phase": t.weld_phase, "weld_s": t.weld_s, "weld_error": t.weld_error, "torch": t.torch,
+           "detected": t.detected})
 }
 
 /// The message as JSON, as the log writes it.
@@ -136,7 +138,7 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 8] {
             crate::topics::TELEMETRY.name,
             schema(
                 "Telemetry",
-                &["pose_d", "error", "twist"],
+                &["pose_d", "error", "twist", "weld_error", "torch", "detected"],
                 &[
                     "seq",
                     "stamp_ns",
@@ -145,6 +147,8 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 8] {
                     "margin",
                     "crossing_phase",
                     "flags",
+                    "weld_phase",
+                    "weld_s",
                 ],
                 &[],
             ),

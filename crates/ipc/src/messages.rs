@@ -241,8 +241,26 @@ pub struct Telemetry {
     pub margin: f64,
     /// Crossing phase (`ferroclimb_core::trace::phase_code`; 0 without a crossing).
     pub crossing_phase: u32,
-    /// Bit 0: the controller computed a step this tick; bit 1: the operator paused the path.
+    /// Bit 0: the controller computed a step this tick; bit 1: the operator paused the path;
+    /// the rest in [`telemetry`].
     pub flags: u32,
+    /// The weld's phase (`ferroclimb_control::weld::WeldPhase::code`) plus one; 0 without a
+    /// weld controller.
+    pub weld_phase: u32,
+    /// Zero (keeps the f64s below aligned without padding).
+    pub reserved: u32,
+    /// Where along the seam the torch should be, m (the weld's s).
+    pub weld_s: f64,
+    /// The controller's estimate of the torch's (lateral, standoff) errors, m (valid with
+    /// [`telemetry::WELD_ESTIMATE`]).
+    pub weld_error: [f64; 2],
+    /// The torch tip as the controller sees it (measured pose and joints through the
+    /// kinematics), in surface coordinates (x, y) and height above the plate, m (valid with
+    /// [`telemetry::WELD_TORCH`]).
+    pub torch: [f64; 3],
+    /// The camera's newest seam point placed on the surface: (s, lateral), m (valid with
+    /// [`telemetry::WELD_DETECTED`]).
+    pub detected: [f64; 2],
 }
 
 /// Flags of [`Telemetry::flags`].
@@ -253,6 +271,14 @@ pub mod telemetry {
     pub const PAUSED: u32 = 2;
     /// d̂ is held at a bound of its interval (the projection of eq. 8 acted).
     pub const D_HAT_AT_BOUND: u32 = 4;
+    /// The weld controller has the arc on.
+    pub const ARC: u32 = 8;
+    /// `weld_error` holds this tick's estimate.
+    pub const WELD_ESTIMATE: u32 = 16;
+    /// `torch` holds this tick's tip.
+    pub const WELD_TORCH: u32 = 32;
+    /// `detected` holds a seam point the camera found this tick.
+    pub const WELD_DETECTED: u32 = 64;
 }
 
 /// An operator's command to the controller: pause or resume the path, or stop the robot.

@@ -8,7 +8,7 @@
 use crate::messages::{Heartbeat, OperatorCommand, Reset, RobotState, Status, Telemetry};
 
 /// The version of the messages' byte layout. Raise it whenever a message type changes.
-pub const WIRE_VERSION: u32 = 1;
+pub const WIRE_VERSION: u32 = 2;
 
 /// A message that can cross a link as its bytes.
 ///
@@ -72,7 +72,7 @@ pub enum WireError {
     },
 }
 
-/// `T`'s tag: `ferroclimb::RobotState;v1;288`.
+/// `T`'s tag: `ferroclimb::RobotState;v2;288`.
 pub fn tag<T: Wire>() -> String {
     format!("{};v{WIRE_VERSION};{}", T::TYPE_NAME, std::mem::size_of::<T>())
 }
@@ -121,7 +121,10 @@ mod tests {
     #[test]
     fn sizes_have_no_padding() {
         use std::mem::size_of;
-        assert_eq!(size_of::<Telemetry>(), 8 * (2 + 3 + 3 + 2 + 1 + 1 + 1) + 4 + 4);
+        assert_eq!(
+            size_of::<Telemetry>(),
+            8 * (2 + 3 + 3 + 2 + 1 + 1 + 1) + 4 + 4 + 4 + 4 + 8 * (1 + 2 + 3 + 2)
+        );
         assert_eq!(size_of::<OperatorCommand>(), 8 + 8 + 4 + 4 + 128);
         assert_eq!(size_of::<Reset>(), 8 + 8 + 128);
     }
@@ -136,8 +139,8 @@ mod tests {
         let bytes = to_bytes(&r).to_vec();
         assert_eq!(from_bytes::<Reset>(&tag::<Reset>(), &bytes), Ok(r));
         let e = from_bytes::<OperatorCommand>(&tag::<Reset>(), &bytes).unwrap_err();
-        assert!(e.to_string().contains("ferroclimb::Reset;v1;144"), "{e}");
-        assert!(e.to_string().contains("ferroclimb::OperatorCommand;v1;152"), "{e}");
+        assert!(e.to_string().contains("ferroclimb::Reset;v2;144"), "{e}");
+        assert!(e.to_string().contains("ferroclimb::OperatorCommand;v2;152"), "{e}");
         let old = "ferroclimb::Reset;v0;144";
         assert!(matches!(
             from_bytes::<Reset>(old, &bytes),

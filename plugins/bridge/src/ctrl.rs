@@ -11,7 +11,7 @@ use ferroclimb_core::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
         Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
     },
-    weld::ArcCommand,
+    weld::{ArcCommand, WeldTelemetry},
 };
 use ferroclimb_ipc::{
     ActuatorCommand, IpcError, OperatorCommand, Reset, RobotState, Status, Telemetry, TopicSet,
@@ -216,6 +216,7 @@ type TelemetryInputs<'w, 's> = (
     Query<'w, 's, &'static PlatformTelemetry>,
     Option<Res<'w, CrossingTelemetry>>,
     Option<Res<'w, ReferenceClock>>,
+    Query<'w, 's, &'static WeldTelemetry>,
 );
 
 /// World (controller): this tick's set-points, after the safe-state guard, as command k, and
@@ -225,7 +226,7 @@ pub(crate) fn publish_command(
     set_points: SetPointQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
-    (platform, crossing, path): TelemetryInputs,
+    (platform, crossing, path, weld): TelemetryInputs,
     mut timing: ResMut<LinkTiming>,
 ) {
     if let Ok(p) = platform.single() {
@@ -247,7 +248,30 @@ pub(crate) fn publish_command(
             } else {
                 0
             },
+            weld_phase: 0,
+            reserved: 0,
+            weld_s: 0.0,
+            weld_error: [0.0; 2],
+            torch: [0.0; 3],
+            detected: [0.0; 2],
         };
+        if let Some(w) = weld.iter().find_map(|w| w.0) {
+            t.weld_phase = u32::from(w.phase.code()) + 1;
+            t.weld_s = w.s;
+            t.torch = w.tip;
+            t.flags |= telemetry::WELD_TORCH;
+            if w.arc {
+                t.flags |= telemetry::ARC;
+            }
+            if let Some((lateral, standoff)) = w.estimate {
+                t.weld_error = [lateral, standoff];
+                t.flags |= telemetry::WELD_ESTIMATE;
+            }
+            if let Some((s, lateral)) = w.detected {
+                t.detected = [s, lateral];
+                t.flags |= telemetry::WELD_DETECTED;
+            }
+        }
         if let Some(s) = &p.0 {
             t.pose_d = s.reference.pose.into();
             t.error = s.step.error.into();

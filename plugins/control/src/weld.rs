@@ -120,6 +120,11 @@ fn plan_weld(
             state.history.pop_front();
         }
         state.history.push_back((clock.tick, pose.into(), q));
+        let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+        let tip = {
+            let (x, y, h) = c.shape.unroll(&(base * Point3::from(arm.0.tip(&q))).coords);
+            [x, y, h]
+        };
         if safety.is_faulted() {
             telemetry.0 = Some(WeldTelemetrySample {
                 phase: state.machine.phase(),
@@ -127,6 +132,7 @@ fn plan_weld(
                 arc: false,
                 estimate: None,
                 detected: None,
+                tip,
             });
             for mut r in &mut arms {
                 *r = ArmReference::Setpoint(None);
@@ -187,7 +193,6 @@ fn plan_weld(
         let (lateral, mapped_height) = state.map.nearest(s).map_or((0.0, 0.0), |m| (m.lateral, m.height));
         let height = state.live.at(clock.now()).unwrap_or(mapped_height);
         let lift = state.machine.lift();
-        let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
         let goal_at = |base: &Isometry3<f64>, s: f64| {
             let (at, tangent) = drawn(&c.drawn, s);
             torch_goal(
@@ -291,6 +296,7 @@ fn plan_weld(
             arc: out.arc,
             estimate,
             detected,
+            tip,
         });
     }
 }

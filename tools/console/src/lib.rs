@@ -12,6 +12,7 @@ pub mod foxglove;
 pub mod guard;
 pub mod live;
 pub mod path;
+pub mod weld;
 
 use std::{
     net::SocketAddr,
@@ -37,7 +38,7 @@ use ferroclimb_scene::{Scene, kind::Kinds, schema::PlatformController};
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
-use crate::{guard::Guard, live::Watcher, path::PathPlan};
+use crate::{guard::Guard, live::Watcher, path::PathPlan, weld::WeldJob};
 
 /// The operator's page (one file: HTML, CSS and script).
 pub const PAGE: &str = include_str!("../assets/index.html");
@@ -88,6 +89,9 @@ struct Ended {
 
 struct Console {
     base: Scene,
+    /// The scene's weld, when it welds (the operator sets its travel speed); else the operator
+    /// sets the platform's path.
+    weld: Option<WeldJob>,
     options: ConsoleOptions,
     watcher: Watcher,
     run: Mutex<Option<Run>>,
@@ -111,14 +115,16 @@ pub fn serve(
     ready: impl FnOnce(SocketAddr, Option<SocketAddr>),
 ) -> Result<(), String> {
     let loaded = ferroclimb_scene::load(&options.scene, &options.kinds).map_err(|e| e.to_string())?;
-    if !loaded
-        .scene
-        .controllers
-        .iter()
-        .any(|c| c.get::<PlatformController>().is_some())
+    let weld = weld::job_of(&loaded.scene);
+    if weld.is_none()
+        && !loaded
+            .scene
+            .controllers
+            .iter()
+            .any(|c| c.get::<PlatformController>().is_some())
     {
         return Err(format!(
-            "{}: the console needs a scene with a platform controller",
+            "{}: the console needs a scene with a platform or a weld controller",
             options.scene.display()
         ));
     }
@@ -129,6 +135,7 @@ pub fn serve(
     })?;
     let console = Arc::new(Console {
         base: loaded.scene,
+        weld,
         options: options.clone(),
         watcher,
         run: Mutex::new(None),
@@ -214,33 +221,86 @@ fn router(console: Arc<Console>) -> Router {
         .with_state(console)
 }
 
-/// The body as `{"path": "...", "speed_mm_min": ...}`, checked.
-fn path_request(console: &Console, body: &Bytes) -> Result<PathPlan, String> {
+/// What the operator asked to run.
+#[derive(Clone, Debug)]
+pub enum Plan {
+    /// The platform along this path.
+    Path(PathPlan),
+    /// The scene's weld at this travel speed, mm/min.
+    Weld(f64),
+}
+
+/// The body as `{"path": "...", "speed_mm_min": ...}` (a weld's needs no path), checked.
+fn plan_request(console: &Console, body: &Bytes) -> Result<Plan, String> {
     checked_request(&console.base, &console.options.scene, &console.options.kinds, body)
 }
 
-/// A path request's body checked as the console checks it before anything is launched: JSON,
-/// the path's text and speed, and the scene they make from `base` (read from `scene`).
-pub fn checked_request(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<PathPlan, String> {
+/// A request's body checked as the console checks it before anything is launched: JSON, the
+/// path's text (unless the scene welds) and the speed, and the scene they make from `base`
+/// (read from `scene`).
+pub fn checked_request(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Plan, String> {
     checked(base, scene, kinds, body).map_err(|e| ferroclimb_scene::error::elide(&e).into_owned())
 }
 
-fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<PathPlan, String> {
+fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Plan, String> {
     let v: Value = serde_json::from_slice(body).map_err(|e| format!("the request is not JSON: {e}"))?;
-    let text = v["path"]
-        .as_str()
-        .ok_or("the request has no `path` text (e.g. \"L 700\")")?;
-    let plan = path::parse(text, &v["speed_mm_min"])?;
+    let (plan, made) = match weld::job_of(base) {
+        Some(job) => {
+            let speed = weld::speed(&v["speed_mm_min"])?;
+            (Plan::Weld(speed), weld::scene_for(base, &job, speed)?)
+        }
+        None => {
+            let text = v["path"]
+                .as_str()
+                .ok_or("the request has no `path` text (e.g. \"L 700\")")?;
+            let plan = path::parse(text, &v["speed_mm_min"])?;
+            let made = path::scene_for(base, &plan, 2.0)?;
+            (Plan::Path(plan), made)
+        }
+    };
     // The scene's own checks too (the same as `ferroclimb check`).
-    let made = path::scene_for(base, &plan, 2.0)?;
     ferroclimb_scene::load_str(scene, &ferroclimb_scene::expand(&made), kinds).map_err(|e| e.to_string())?;
     Ok(plan)
 }
 
+/// The run's scene and what the page draws of it (as JSON, with `points`, `duration_s` and
+/// `length_mm` either way).
+fn planned(c: &Console, plan: &Plan) -> Result<(Scene, Value, Vec<[f64; 2]>), String> {
+    match (plan, &c.weld) {
+        (Plan::Weld(speed), Some(job)) => {
+            let scene = weld::scene_for(&c.base, job, *speed)?;
+            let preview = weld::preview(job, *speed);
+            let points = preview.points.clone();
+            Ok((scene, json!(preview), points))
+        }
+        (Plan::Path(plan), None) => {
+            let scene = path::scene_for(&c.base, plan, 2.0)?;
+            let preview = path::preview(&scene, plan)?;
+            let points = preview.points.clone();
+            Ok((scene, json!(preview), points))
+        }
+        _ => Err("the request does not match the console's scene".into()),
+    }
+}
+
 async fn scene_info(State(c): State<Arc<Console>>) -> Json<Value> {
     let start = path::start_of(&c.base);
+    if let Some(job) = &c.weld {
+        let speed = job.scene_speed.0;
+        return Json(json!({
+            "scene": c.base.name,
+            "job": "weld",
+            "start": [start.x, start.y, start.z],
+            "max_speed_mm_min": path::MAX_SPEED_MM_MIN,
+            "weld": weld::preview(job, speed),
+            "presets": [
+                {"name": format!("weld seam {} at {speed} mm/min", job.seam_name), "path": "", "speed_mm_min": speed},
+            ],
+        }));
+    }
     Json(json!({
         "scene": c.base.name,
+        "job": "path",
         "start": [start.x, start.y, start.z],
         "max_speed_mm_min": path::MAX_SPEED_MM_MIN,
         "presets": [
@@ -252,14 +312,14 @@ async fn scene_info(State(c): State<Arc<Console>>) -> Json<Value> {
 }
 
 async fn check_path(State(c): State<Arc<Console>>, body: Bytes) -> Response {
-    match path_request(&c, &body).and_then(|plan| path::preview(&c.base, &plan)) {
-        Ok(p) => Json(json!(p)).into_response(),
+    match plan_request(&c, &body).and_then(|plan| planned(&c, &plan)) {
+        Ok((_, preview, _)) => Json(preview).into_response(),
         Err(e) => refuse(StatusCode::UNPROCESSABLE_ENTITY, e),
     }
 }
 
 async fn start(State(c): State<Arc<Console>>, body: Bytes) -> Response {
-    let plan = match path_request(&c, &body) {
+    let plan = match plan_request(&c, &body) {
         Ok(p) => p,
         Err(e) => return refuse(StatusCode::UNPROCESSABLE_ENTITY, e),
     };
@@ -269,14 +329,14 @@ async fn start(State(c): State<Arc<Console>>, body: Bytes) -> Response {
     }
 }
 
-/// Stops a run still going, writes the run's scene and launches it on the wall clock.
-fn launch(c: &Console, plan: &PathPlan) -> Result<Value, String> {
+/// Stops a run still going, writes the run's scene and launches it (on the wall clock, as the
+/// console's scenes are).
+fn launch(c: &Console, plan: &Plan) -> Result<Value, String> {
     let mut guard = lock(&c.run);
     if let Some(mut old) = guard.take() {
         terminate(&mut old.child);
     }
-    let scene = path::scene_for(&c.base, plan, 2.0)?;
-    let preview = path::preview(&scene, plan)?;
+    let (scene, preview, points) = planned(c, plan)?;
     let id = c.next_id.fetch_add(1, Ordering::Relaxed);
     let dir = c.options.work_dir.join(format!("run{id}"));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -308,7 +368,8 @@ fn launch(c: &Console, plan: &PathPlan) -> Result<Value, String> {
     let controller = scene.controllers[0].name().to_string();
     let prefix = format!("{base}/{controller}");
     let view = ferroclimb_frames::foxglove::View::of(&scene, &controller, c.options.wheel_width, Default::default());
-    c.watcher.watch(&prefix, Some(view))?;
+    c.watcher
+        .watch(&prefix, Some(view), c.weld.as_ref().map(|j| j.seam.clone()))?;
     tracing::info!(%prefix, dir = %dir.display(), "run launched");
     *lock(&c.ended) = None;
     *guard = Some(Run {
@@ -318,7 +379,7 @@ fn launch(c: &Console, plan: &PathPlan) -> Result<Value, String> {
         out,
         started: Instant::now(),
         duration_s: scene.run.duration.get(),
-        path: preview.points.clone(),
+        path: points,
     });
     Ok(json!({"run": id, "prefix": prefix, "duration_s": scene.run.duration.get(), "path": preview}))
 }

@@ -20,6 +20,7 @@ use ferroclimb_ipc::{
     node::{open_node, publisher, services_under, subscriber},
     topics::{COMMAND, OPERATOR, RESET, STATE, STATUS, TELEMETRY},
 };
+use ferroclimb_model::seam::Seam;
 use iceoryx2::{
     port::{publisher::Publisher, subscriber::Subscriber, update_connections::UpdateConnections},
     prelude::*,
@@ -81,11 +82,44 @@ pub struct Live {
     pub trail: Vec<[f64; 2]>,
     /// (t, x_e, y_e, θ_e) every 50 ms.
     pub errors: Vec<[f64; 4]>,
+    /// The weld, when the run welds.
+    pub weld: Option<WeldView>,
+}
+
+/// What the page shows of a weld.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct WeldView {
+    /// The weld's phase in words (`approach`, `striking`, `welding`, `paused`, `hopping`,
+    /// `parked`, `stopped`).
+    pub phase: String,
+    /// Where along the seam the torch should be, m.
+    pub s: f64,
+    /// The controller has the arc on (the backend puts it out in the safe state whatever the
+    /// controller says).
+    pub arc: bool,
+    /// The controller's estimate of the torch's (lateral, standoff) errors, m.
+    pub error: Option<[f64; 2]>,
+    /// The torch tip as the controller sees it: surface (x, y) and height above the plate, m.
+    pub torch: [f64; 3],
+    /// The tip's (x, y) and the arc (1 on, 0 off) every 50 ms of the run's time.
+    pub trail: Vec<[f64; 3]>,
+    /// The seam the camera found, placed on the surface: (x, y) every 50 ms.
+    pub found: Vec<[f64; 2]>,
+    /// (t, lateral, standoff) errors every 50 ms while the controller has an estimate.
+    pub errors: Vec<[f64; 3]>,
+    /// The tip against the drawn seam, for the close view: (s, left of the drawn line, arc)
+    /// every 50 ms, m.
+    pub trail_on_seam: Vec<[f64; 3]>,
+    /// The camera's findings against the drawn seam: (s, left of the drawn line), m.
+    pub found_on_seam: Vec<[f64; 2]>,
+    /// The run's time of the last sample, s.
+    #[serde(skip)]
+    sampled: Option<f64>,
 }
 
 /// A request to the watcher thread.
 enum Request {
-    Watch(String, Option<Box<View>>),
+    Watch(String, Option<Box<View>>, Option<Box<Seam>>),
     Operator(u32, String),
     Reset(String),
 }
@@ -163,6 +197,8 @@ impl Watcher {
                 let mut pending: Option<String> = None;
                 // The watched run's 3-D view, whose Foxglove messages go out beside the topics.
                 let mut view: Option<Box<View>> = None;
+                // The welded seam as drawn, where the camera's findings are placed.
+                let mut seam: Option<Box<Seam>> = None;
                 let mut seq = 0u64;
                 while !thread_stop.load(Ordering::Relaxed) {
                     if let Some(prefix) = pending.take() {
@@ -177,9 +213,10 @@ impl Watcher {
                     }
                     while let Ok((req, reply)) = rx.try_recv() {
                         let result = match req {
-                            Request::Watch(prefix, next) => {
+                            Request::Watch(prefix, next, drawn) => {
                                 ports = None;
                                 view = next;
+                                seam = drawn;
                                 pending = Some(prefix.clone());
                                 *lock(&thread_live) = Live {
                                     prefix: Some(prefix),
@@ -226,7 +263,7 @@ impl Watcher {
                         let _ = reply.send(result);
                     }
                     if let Some(p) = &ports {
-                        drain(p, &thread_live, view.as_deref_mut(), &forward);
+                        drain(p, &thread_live, view.as_deref_mut(), seam.as_deref(), &forward);
                     }
                     std::thread::sleep(Duration::from_millis(5));
                 }
@@ -250,9 +287,14 @@ impl Watcher {
     }
 
     /// Watches the deployment with this topic prefix (and forgets the previous one).
-    /// With `view`, Foxglove's 3-D channels of the run go out too.
-    pub fn watch(&self, prefix: &str, view: Option<View>) -> Result<(), String> {
-        self.ask(Request::Watch(prefix.to_string(), view.map(Box::new)))
+    /// With `view`, Foxglove's 3-D channels of the run go out too; with `seam` (the welded
+    /// seam as drawn), the camera's findings are placed on the surface.
+    pub fn watch(&self, prefix: &str, view: Option<View>, seam: Option<Seam>) -> Result<(), String> {
+        self.ask(Request::Watch(
+            prefix.to_string(),
+            view.map(Box::new),
+            seam.map(Box::new),
+        ))
     }
 
     /// Sends an operator command (`ferroclimb_ipc::messages::operator`).
@@ -277,6 +319,47 @@ impl Drop for Watcher {
     }
 }
 
+/// A weld controller's telemetry into the weld's view: the newest values, every finding of the
+/// camera, and the tip and errors every 50 ms of the run's time.
+fn weld_telemetry(w: &mut WeldView, t: &Telemetry, seam: Option<&Seam>) {
+    let time = t.stamp_ns as f64 * 1e-9;
+    let sample = w.sampled.is_none_or(|last| time - last >= 0.05 - 1e-9);
+    if sample {
+        w.sampled = Some(time);
+    }
+    let phase = (t.weld_phase - 1) as usize;
+    w.phase = ferroclimb_control::weld::PHASE_NAMES
+        .get(phase)
+        .map_or_else(|| format!("phase {phase}"), |n| (*n).to_string());
+    w.s = t.weld_s;
+    w.arc = t.flags & telemetry::ARC != 0;
+    w.error = (t.flags & telemetry::WELD_ESTIMATE != 0).then_some(t.weld_error);
+    if t.flags & telemetry::WELD_TORCH != 0 {
+        w.torch = t.torch;
+    }
+    // A finding comes with the frame that made it (the camera's rate).
+    if let (Some(seam), true) = (seam, t.flags & telemetry::WELD_DETECTED != 0) {
+        push_thinned(
+            &mut w.found,
+            crate::weld::on_surface(seam, t.detected[0], t.detected[1]),
+        );
+        push_thinned(&mut w.found_on_seam, t.detected);
+    }
+    if sample {
+        if t.flags & telemetry::WELD_TORCH != 0 {
+            let arc = f64::from(u8::from(w.arc));
+            push_thinned(&mut w.trail, [t.torch[0], t.torch[1], arc]);
+            if let Some(seam) = seam {
+                let at = seam.locate(nalgebra::Vector2::new(t.torch[0], t.torch[1]));
+                push_thinned(&mut w.trail_on_seam, [at.s + at.beyond, at.lateral, arc]);
+            }
+        }
+        if let Some(e) = w.error {
+            push_thinned(&mut w.errors, [time, e[0], e[1]]);
+        }
+    }
+}
+
 /// Keeps every other point once the list is full, so a long run stays drawable.
 fn push_thinned<T>(v: &mut Vec<T>, x: T) {
     if v.len() >= MAX_POINTS {
@@ -289,7 +372,13 @@ fn push_thinned<T>(v: &mut Vec<T>, x: T) {
     v.push(x);
 }
 
-fn drain(p: &Ports, live: &Mutex<Live>, mut view: Option<&mut View>, forward: &impl Fn(Forwarded)) {
+fn drain(
+    p: &Ports,
+    live: &Mutex<Live>,
+    mut view: Option<&mut View>,
+    seam: Option<&Seam>,
+    forward: &impl Fn(Forwarded),
+) {
     let fox = |out: Vec<(&'static str, serde_json::Value)>, stamp: u64| {
         for (topic, v) in out {
             forward((topic, stamp, v.to_string()));
@@ -340,6 +429,9 @@ fn drain(p: &Ports, live: &Mutex<Live>, mut view: Option<&mut View>, forward: &i
         if sample && t.flags & telemetry::STEPPED != 0 {
             push_thinned(&mut l.errors, [time, t.error[0], t.error[1], t.error[2]]);
             forward(("/telemetry", t.stamp_ns, telemetry_json(&t).to_string()));
+        }
+        if t.weld_phase != 0 {
+            weld_telemetry(l.weld.get_or_insert_with(WeldView::default), &t, seam);
         }
         if let Some(v) = view.as_deref_mut() {
             fox(v.telemetry(&t), t.stamp_ns);

@@ -310,12 +310,102 @@ fn foxglove_clients_see_the_run_in_3d_in_foxglove_schemas() {
 }
 
 #[test]
-fn a_scene_without_a_platform_controller_is_refused() {
+fn a_scene_without_a_platform_or_weld_controller_is_refused() {
     let o = common::ferroclimb(&["console", "scenes/paper_arm.ron", "--port", "0", "--no-foxglove"]);
     assert!(!o.status.success());
     assert_eq!(
         String::from_utf8_lossy(&o.stderr).trim(),
-        "error: scenes/paper_arm.ron: the console needs a scene with a platform controller"
+        "error: scenes/paper_arm.ron: the console needs a scene with a platform or a weld controller"
+    );
+}
+
+/// The console's weld, shortened to its run-in, the strike and a few seconds of welding, in
+/// lockstep (a debug build does not keep the wall clock with the rapier arm and the camera):
+/// the operator sets the travel speed, sees the seam, the torch with its arc and the camera's
+/// findings, and a pause puts the arc out until the platform moves again.
+#[test]
+fn a_weld_is_started_from_the_console_which_shows_the_seam_the_torch_and_the_arc() {
+    let c = common::console_of(
+        "console-weld",
+        "scenes/console_weld.ron",
+        &[
+            ("clock: WallClock", "clock: Lockstep"),
+            ("duration: 240.0", "duration: 9.0"),
+        ],
+    );
+    let scene = c.api("GET", "/api/scene", "").1;
+    assert_eq!(scene["job"], "weld", "{scene}");
+    let seam = &scene["weld"]["points"];
+    assert!(seam.as_array().unwrap().len() > 100, "the drawn seam: {seam}");
+    assert_eq!(seam[0], json!([1.0, 0.3]));
+    // The speed is checked as a path's; a weld needs no path.
+    let (status, v) = c.api("POST", "/api/start", r#"{"speed_mm_min": 2500}"#);
+    assert_eq!(
+        (status, v["error"].as_str().unwrap_or_default()),
+        (
+            422,
+            "travel speed 2500 mm/min: expected more than 0 and at most the robot's 1800 mm/min"
+        )
+    );
+    let (status, preview) = c.api("POST", "/api/path", r#"{"speed_mm_min": 300}"#);
+    assert_eq!(status, 200, "{preview}");
+    assert_eq!(preview["duration_s"], json!(18.0), "half the speed, twice the time");
+    assert_eq!(live(&c)["run"]["state"], "idle", "nothing was launched");
+    let (status, started) = c.api("POST", "/api/start", r#"{"speed_mm_min": 600}"#);
+    assert_eq!(status, 200, "{started}");
+    assert_eq!(started["duration_s"], json!(9.0));
+    let welding = wait_for(&c, 300, "the arc strikes", |v| v["live"]["weld"]["arc"] == json!(true));
+    assert_eq!(welding["live"]["weld"]["phase"], "welding");
+    assert_eq!(c.api("POST", "/api/pause", "").0, 200);
+    let paused = wait_for(&c, 60, "the weld pauses", |v| v["live"]["weld"]["phase"] == "paused");
+    assert_eq!(
+        paused["live"]["weld"]["arc"],
+        json!(false),
+        "the arc is out while the platform stands"
+    );
+    assert_eq!(c.api("POST", "/api/resume", "").0, 200);
+    wait_for(&c, 60, "the weld goes on", |v| v["live"]["weld"]["phase"] != "paused");
+    let end = wait_for(&c, 300, "finished", |v| v["run"]["state"] != "running");
+    assert_eq!(end["run"]["state"], "finished", "{end:#}");
+    let w = &end["live"]["weld"];
+    // The torch's path: on the seam (drawn at x = 1 m, the real joint within 3 mm of it) where
+    // the arc burnt.
+    let trail = w["trail"].as_array().unwrap();
+    let burning: Vec<&Value> = trail.iter().filter(|p| p[2] == json!(1.0)).collect();
+    assert!(
+        burning.len() > 20,
+        "{} of {} trail points with the arc on",
+        burning.len(),
+        trail.len()
+    );
+    for p in &burning {
+        let x = p[0].as_f64().unwrap();
+        assert!((x - 1.0).abs() < 0.004, "the torch at x = {x} with the arc on");
+    }
+    // And against the drawn line, for the close view: within the fit-up's 3 mm wander.
+    let on_seam = w["trail_on_seam"].as_array().unwrap();
+    assert!(on_seam.len() == trail.len(), "{} of {}", on_seam.len(), trail.len());
+    for p in on_seam.iter().filter(|p| p[2] == json!(1.0)) {
+        let (s, lateral) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+        assert!((0.0..0.2).contains(&s) && lateral.abs() < 0.004, "{p:?}");
+    }
+    // The camera's findings, on the seam too.
+    let found = w["found"].as_array().unwrap();
+    assert!(found.len() > 50, "{} findings", found.len());
+    assert!(
+        found.iter().all(|p| (p[0].as_f64().unwrap() - 1.0).abs() < 0.004),
+        "{found:?}"
+    );
+    // The torch's errors as the controller estimates them, small at the end (welding again).
+    let errors = w["errors"].as_array().unwrap();
+    let last = errors.last().expect("errors");
+    assert!(
+        last[1].as_f64().unwrap().abs() < 0.001 && last[2].as_f64().unwrap().abs() < 0.001,
+        "{last:?}"
+    );
+    assert!(
+        end["run"]["metrics"]["weld"]["weld"]["arc_seconds"].as_f64().unwrap() > 1.0,
+        "{end:#}"
     );
 }
 

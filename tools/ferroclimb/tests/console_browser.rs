@@ -1,6 +1,7 @@
 //! End to end in headless Chromium (Debian's chromium and chromium-driver, driven over
 //! WebDriver): the page refuses a speed above the robot's limit, then sets a 700 mm path at
-//! 700 mm/min, starts a simulated run, sees the robot move and finish. With
+//! 700 mm/min, starts a simulated run, sees the robot move and finish; on a weld, it shows the
+//! weld's controls, the arc, the phase and the seam the camera found. With
 //! `FERROCLIMB_SCREENSHOT=<file.png>` it saves a screenshot of the page mid-run.
 
 mod common;
@@ -214,6 +215,75 @@ fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish()
         (end - (y0 + 0.7)).abs() < 0.02,
         "the robot ends 700 mm up the wall: {y0} → {end}"
     );
+    assert!(d.text("#clock").contains("the run finished"));
+}
+
+/// The page on a weld (the console's weld shortened, in lockstep): it becomes the weld's, refuses
+/// a travel speed above the robot's, starts the weld and shows the arc on, the phase, the torch
+/// and the camera's findings drawn. With `FERROCLIMB_WELD_SCREENSHOT=<file.png>` it saves a
+/// screenshot while the arc burns.
+#[test]
+#[ignore = "needs Debian's chromium and chromium-driver; .ci/run installs them and runs it"]
+fn the_page_runs_a_weld_and_shows_the_arc_the_phase_and_the_seam_found() {
+    let c = common::console_of(
+        "console-browser-weld",
+        "scenes/console_weld.ron",
+        &[
+            ("clock: WallClock", "clock: Lockstep"),
+            ("duration: 240.0", "duration: 9.0"),
+        ],
+    );
+    let profile = common::temp("chromium-profile-weld");
+    let d = Driver::start(&profile);
+    d.call(
+        "POST",
+        "/url",
+        json!({"url": format!("http://{}/?token={}", c.page, c.token)}),
+    );
+    wait("the page loads the scene", 10, || {
+        d.text("#scene") == "scene console_weld"
+    });
+    assert_eq!(d.text("#job-title").to_lowercase(), "weld");
+    wait("the seam checked", 5, || {
+        d.text("#message").starts_with("weld of 1700 mm along seam butt")
+    });
+    let shown = |css: &str| {
+        d.script(&format!(
+            // Laid out: no ancestor is hidden.
+            "return document.querySelector('{css}').offsetParent !== null"
+        ))
+        .as_bool()
+        .unwrap()
+    };
+    assert!(
+        !shown("#path") && shown("#weld-phase"),
+        "the weld's controls, not the path's"
+    );
+    d.type_into("#speed", "2500");
+    d.click("#start");
+    wait("the refusal", 5, || {
+        d.text("#message").contains("at most the robot's 1800 mm/min")
+    });
+    assert_eq!(d.text("#run-state"), "idle");
+    d.type_into("#speed", "600");
+    d.click("#start");
+    wait("the arc strikes", 240, || d.text("#weld-arc") == "ON");
+    assert_eq!(d.text("#weld-phase"), "welding");
+    let count = |js: &str| d.script(js).as_u64().unwrap_or(0);
+    wait("the camera's findings", 30, || {
+        count("return window.ferroclimb.live.weld.found.length") > 20
+    });
+    if let Ok(path) = std::env::var("FERROCLIMB_WELD_SCREENSHOT") {
+        wait("a second and a half of arc", 60, || {
+            count("return window.ferroclimb.live.weld.trail_on_seam.filter((p) => p[2]).length") > 30
+        });
+        let png = d.call("GET", "/screenshot", Value::Null);
+        std::fs::write(&path, decode_base64(png.as_str().unwrap())).unwrap();
+    }
+    wait("the run finishes", 240, || d.text("#run-state") == "finished");
+    let error = d.text("#weld-error");
+    let lateral: f64 = error.split(',').next().unwrap().trim().parse().unwrap();
+    assert!(lateral.abs() < 1.0, "the lateral error estimate at the end: {error} mm");
     assert!(d.text("#clock").contains("the run finished"));
 }
 

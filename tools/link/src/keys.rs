@@ -147,9 +147,9 @@ mod tests {
         let a = station_attachment::<Reset>(0xdead_beef);
         assert_eq!(
             split_station_attachment(&a),
-            Ok(("ferroclimb::Reset;v1;144", 0xdead_beef))
+            Ok(("ferroclimb::Reset;v2;144", 0xdead_beef))
         );
-        assert!(split_station_attachment("ferroclimb::Reset;v1;144").is_err());
+        assert!(split_station_attachment("ferroclimb::Reset;v2;144").is_err());
         assert!(split_station_attachment("x;station=zz").is_err());
         // A command tagged as another type is refused by the wire check.
         let (tag, _) = split_station_attachment(&a).unwrap();

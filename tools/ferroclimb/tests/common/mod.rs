@@ -103,14 +103,25 @@ impl Drop for Console {
 }
 
 pub fn console(name: &str) -> Console {
-    let out = temp(name);
     // The console's scene with a 500 ms watchdog: these tests are about the console, and a
     // minute on the wall clock of a loaded CI machine has shown a stall of both real-time
-    // processes longer than the scene's 50 ticks (docs/deployment.md, the soak). Written
-    // beside the scene, so its relative paths resolve; `scenes/.gitignore` keeps it out.
-    let text = std::fs::read_to_string(root().join("scenes/console.ron")).expect("the console's scene");
-    let edited = text.replace("watchdog_ticks: 50", "watchdog: Millis(500)");
-    assert_ne!(edited, text, "the console's scene sets its watchdog");
+    // processes longer than the scene's 50 ticks (docs/deployment.md, the soak).
+    console_of(
+        name,
+        "scenes/console.ron",
+        &[("watchdog_ticks: 50", "watchdog: Millis(500)")],
+    )
+}
+
+/// A console on `scene` edited by `edits` (each must change it), written beside it so its
+/// relative paths resolve; `scenes/.gitignore` keeps it out.
+pub fn console_of(name: &str, scene: &str, edits: &[(&str, &str)]) -> Console {
+    let out = temp(name);
+    let mut edited = std::fs::read_to_string(root().join(scene)).expect("the console's scene");
+    for (from, to) in edits {
+        assert!(edited.contains(from), "{scene} has no `{from}`");
+        edited = edited.replacen(from, to, 1);
+    }
     let scene = format!("scenes/.{name}-{}.ron", std::process::id());
     std::fs::write(root().join(&scene), edited).expect("write the scene");
     let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
