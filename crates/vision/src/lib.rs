@@ -287,8 +287,46 @@ impl Default for Detection {
 #[derive(Clone, Debug, Default)]
 pub struct DetectScratch {
     points: Vec<Option<(f64, f64)>>,
-    best: Vec<(u8, u32)>,
+    best: Vec<u32>,
     sample: Vec<u8>,
+}
+
+/// The most rows [`detect`] takes (a row's number fits [`brightest_rows`]'s 17 bits).
+pub const MAX_ROWS: usize = 1 << 17;
+
+/// Each column's brightest row of a `w`-wide frame, the first of equals, packed as
+/// `value << 17 | (MAX_ROWS − 1 − row)`: the largest key is the brightest value at the
+/// smallest row, so a plain `max` per column, which the compiler vectorises, finds it in one
+/// pass in memory order (a compare-and-branch per pixel does not vectorise: 4× slower on a
+/// 1 MiB frame). Unpack with [`unpack_brightest`].
+pub fn brightest_rows(frame: &[u8], w: usize, best: &mut Vec<u32>) {
+    best.clear();
+    best.resize(w, 0);
+    for (row, pixels) in frame.chunks_exact(w).enumerate() {
+        let tag = (MAX_ROWS - 1 - row) as u32;
+        for (b, &v) in best.iter_mut().zip(pixels) {
+            *b = (*b).max(u32::from(v) << 17 | tag);
+        }
+    }
+}
+
+/// [`brightest_rows`] by a compare-and-branch per pixel, as (value, row): the reference its
+/// test and the camera's bench hold it against.
+pub fn brightest_rows_branching(frame: &[u8], w: usize, best: &mut Vec<(u8, usize)>) {
+    best.clear();
+    best.resize(w, (0, 0));
+    for (row, pixels) in frame.chunks_exact(w).enumerate() {
+        for (b, &v) in best.iter_mut().zip(pixels) {
+            if v > b.0 {
+                *b = (v, row);
+            }
+        }
+    }
+}
+
+/// A key of [`brightest_rows`] as (value, row).
+pub fn unpack_brightest(key: u32) -> (u8, usize) {
+    ((key >> 17) as u8, MAX_ROWS - 1 - (key as usize & (MAX_ROWS - 1)))
 }
 
 /// Finds the groove in `frame` and measures its centre and the plate's range there.
@@ -307,7 +345,7 @@ pub fn detect(
     scratch: &mut DetectScratch,
 ) -> Result<SeamReading, DetectError> {
     let (w, h) = (optics.width as usize, optics.height as usize);
-    if frame.len() != w * h || w < 8 || h < 8 {
+    if frame.len() != w * h || w < 8 || !(8..=MAX_ROWS).contains(&h) {
         return Err(DetectError::FrameSize);
     }
     // The background: the median of a sparse sample of the frame (the stripe covers little).
@@ -317,18 +355,9 @@ pub fn detect(
     let background = f64::from(*scratch.sample.select_nth_unstable(mid).1);
     scratch.points.clear();
     scratch.points.resize(w, None);
-    // Each column's brightest row, scanning the frame row by row (in memory order).
-    scratch.best.clear();
-    scratch.best.resize(w, (0, 0));
-    for (row, pixels) in frame.chunks_exact(w).enumerate() {
-        for (best, &v) in scratch.best.iter_mut().zip(pixels) {
-            if v > best.0 {
-                *best = (v, row as u32);
-            }
-        }
-    }
+    brightest_rows(frame, w, &mut scratch.best);
     for col in 0..w {
-        let (best, at) = (scratch.best[col].0, scratch.best[col].1 as usize);
+        let (best, at) = unpack_brightest(scratch.best[col]);
         let floor = background + settings.min_contrast / 2.0;
         if f64::from(best) < background + settings.min_contrast {
             continue;

@@ -133,3 +133,45 @@ fn steel_out_of_range_shows_no_stripe() {
         Err(DetectError::NoStripe(_))
     ));
 }
+
+proptest! {
+    /// The packed, vectorised scan finds what a compare-and-branch scan finds: each column's
+    /// brightest value and its first row.
+    #[test]
+    fn the_packed_scan_finds_each_columns_first_brightest_row(
+        w in 1usize..40,
+        h in 1usize..40,
+        seed in any::<u64>(),
+        levels in 1u16..=256,
+    ) {
+        // Few levels make ties, which the first row must win.
+        let mut x = seed | 1;
+        let frame: Vec<u8> = (0..w * h)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                (x % u64::from(levels)) as u8
+            })
+            .collect();
+        let (mut best, mut expect) = (Vec::new(), Vec::new());
+        brightest_rows(&frame, w, &mut best);
+        brightest_rows_branching(&frame, w, &mut expect);
+        for col in 0..w {
+            let first = (0..h).find(|r| frame[r * w + col] == expect[col].0).unwrap();
+            prop_assert_eq!(expect[col].1, first);
+            prop_assert_eq!(unpack_brightest(best[col]), expect[col]);
+        }
+    }
+}
+
+#[test]
+fn the_packed_scan_keeps_the_last_row_a_frame_may_have() {
+    let (w, h) = (2, MAX_ROWS);
+    let mut frame = vec![0u8; w * h];
+    frame[(h - 1) * w + 1] = 9;
+    let mut best = Vec::new();
+    brightest_rows(&frame, w, &mut best);
+    assert_eq!(unpack_brightest(best[0]), (0, 0));
+    assert_eq!(unpack_brightest(best[1]), (9, h - 1));
+}

@@ -341,13 +341,33 @@ fn camera(s: &scene::Scene, runs: usize) -> Result<(), String> {
         black_box(detect(&o, &Detection::default(), &frame, &mut scratch).map_err(|e| e.to_string())?);
         found.push(t0.elapsed().as_nanos() as f64);
     }
+    // The detector's per-column scan against the compare-and-branch one, on the last frame.
+    let (mut packed, mut branching) = (Vec::new(), Vec::new());
+    let (mut keys, mut pairs) = (Vec::new(), Vec::new());
+    let w = o.width as usize;
+    for _ in 0..(runs * 10).max(20) {
+        let t0 = Instant::now();
+        ferroclimb_vision::brightest_rows(black_box(&frame), w, &mut keys);
+        packed.push(t0.elapsed().as_nanos() as f64);
+        let t0 = Instant::now();
+        ferroclimb_vision::brightest_rows_branching(black_box(&frame), w, &mut pairs);
+        branching.push(t0.elapsed().as_nanos() as f64);
+        black_box((&keys, &pairs));
+    }
     let (drawn, found) = (stats(drawn), stats(found));
+    let (packed, branching) = (stats(packed), stats(branching));
     println!(
         "\nseam camera, {} × {} mono8 every {} ticks:",
         o.width, o.height, c.divider
     );
     show("  render a frame (simulator)", "ms", 1e6, &drawn);
     show("  detect the seam in it (controller)", "ms", 1e6, &found);
+    show("    its brightest row per column, packed max", "ms", 1e6, &packed);
+    show("    the same by compare and branch (baseline)", "ms", 1e6, &branching);
+    println!(
+        "    packed / compare and branch (medians): {:.2}×",
+        packed.median / branching.median
+    );
     let per_tick = (drawn.median + found.median) / f64::from(c.divider.max(1));
     println!(
         "  per control tick on average: {:.1} µs; the detector alone sustains {:.0} frames/s",
