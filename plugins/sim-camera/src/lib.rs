@@ -6,8 +6,17 @@
 //! It stands exactly where a hardware camera's driver would: it writes `CameraImage`, which is
 //! all a seam detector reads. It reads the backend's `TorchTruth` and the world's
 //! `SeamWorld`; it must not touch commands or controller state.
+//!
+//! A frame is rendered off the tick, on the camera's own thread, while it travels the camera's
+//! latency: the tick that exposes it sends the laser's pose, the tick it is due in takes it
+//! back. The bytes are those a render in the tick gives (the same noise, drawn in the same
+//! order), and a wall-clock tick no longer carries the render (0.76 ms of a 1 ms tick).
 
-use std::collections::VecDeque;
+use std::{
+    collections::VecDeque,
+    sync::{Arc, Mutex, mpsc},
+    time::Duration,
+};
 
 use ferroclimb_core::{
     ControlClock, SenseStage, Tick,
@@ -18,7 +27,7 @@ use ferroclimb_model::{
     seam::{Seam, left},
     surface::Shape,
 };
-use ferroclimb_vision::{SensorNoise, render};
+use ferroclimb_vision::{Exposure, Optics, SensorNoise, render};
 use nalgebra::{Isometry3, Vector2, Vector3};
 
 /// Renders the seam cameras' frames and writes the weld's truth.
@@ -30,14 +39,67 @@ pub struct SeamCameraSimPlugin {
     pub seed: u64,
 }
 
-/// One camera's renderer: its noise, the frames on their way and spare buffers.
+/// One camera's renderer: its darkroom, the frames on their way and spare buffers.
 struct Renderer {
     camera: Entity,
-    noise: SensorNoise,
-    /// (deliver at tick, exposed at tick, frame number, pixels), oldest first.
-    in_flight: VecDeque<(u64, u64, u64, Vec<u8>)>,
+    darkroom: Darkroom,
+    /// (deliver at tick, exposed at tick, frame number) of the frames in the darkroom, oldest
+    /// first (the darkroom gives them back in this order).
+    in_flight: VecDeque<(u64, u64, u64)>,
     spare: Vec<Vec<u8>>,
     seq: u64,
+}
+
+/// The longest a due frame is waited for (a render takes about a millisecond; a darkroom that
+/// has not answered in this long has failed).
+const DEVELOP_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// A camera's rendering thread: it owns the camera's noise and renders the frames it is sent,
+/// in order, into the buffers it is sent with them.
+struct Darkroom {
+    /// The laser's pose at exposure and the buffer to render into; dropped to stop the thread.
+    expose: Option<mpsc::Sender<(Isometry3<f64>, Vec<u8>)>>,
+    /// Each frame back, rendered (`true`) or not (the buffer does not fit the optics); in a
+    /// mutex only so the resource is `Sync` (one system takes it).
+    developed: Mutex<mpsc::Receiver<(Vec<u8>, bool)>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Darkroom {
+    fn open(world: Arc<SeamWorld>, optics: Optics, exposure: Exposure, mut noise: SensorNoise) -> Self {
+        let (expose, exposed) = mpsc::channel::<(Isometry3<f64>, Vec<u8>)>();
+        let (done, developed) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("seam-camera".into())
+            .spawn(move || {
+                for (laser, mut frame) in exposed {
+                    let drawn = match lit_profile(&world, &laser) {
+                        Some(lit) => render(&optics, &exposure, lit, &mut noise, &mut frame),
+                        // No steel under the laser at all: an unlit frame.
+                        None => render(&optics, &exposure, |_| None, &mut noise, &mut frame),
+                    };
+                    if done.send((frame, drawn.is_ok())).is_err() {
+                        break;
+                    }
+                }
+            })
+            .map_err(|e| tracing::error!("the seam camera's thread did not start: {e}"))
+            .ok();
+        Self {
+            expose: Some(expose),
+            developed: Mutex::new(developed),
+            thread,
+        }
+    }
+}
+
+impl Drop for Darkroom {
+    fn drop(&mut self) {
+        self.expose = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 #[derive(Resource, Default)]
@@ -58,6 +120,7 @@ impl Plugin for SeamCameraSimPlugin {
 /// Every camera gets its noise and as many frame buffers as can be in flight, so a tick never
 /// allocates.
 fn start(world: &mut World, seed: u64) {
+    let seams = Arc::new(world.resource::<SeamWorld>().clone());
     let cameras: Vec<(Entity, SeamCamera)> = world
         .query::<(Entity, &SeamCamera)>()
         .iter(world)
@@ -69,9 +132,10 @@ fn start(world: &mut World, seed: u64) {
         .map(|(i, (camera, c))| {
             let pixels = c.optics.pixels();
             let room = (c.latency / c.divider.max(1)) as usize + 2;
+            let noise = SensorNoise::new(pixels, c.exposure.noise_std, seed ^ (i as u64).wrapping_mul(0x9E37));
             Renderer {
                 camera,
-                noise: SensorNoise::new(pixels, c.exposure.noise_std, seed ^ (i as u64).wrapping_mul(0x9E37)),
+                darkroom: Darkroom::open(seams.clone(), c.optics, c.exposure, noise),
                 in_flight: VecDeque::with_capacity(room),
                 spare: (0..room).map(|_| vec![0; pixels]).collect(),
                 seq: 0,
@@ -179,10 +243,10 @@ fn lit_profile<'a>(world: &'a SeamWorld, laser: &Isometry3<f64>) -> Option<impl 
     })
 }
 
-/// Exposes a frame on every camera's tick and delivers those whose latency has passed.
+/// Exposes a frame on every camera's tick (sends it to its darkroom) and delivers those whose
+/// latency has passed.
 fn expose(
     clock: Res<ControlClock>,
-    world: Res<SeamWorld>,
     torch: Res<TorchTruth>,
     mut renderers: ResMut<Renderers>,
     mut cameras: Query<(&SeamCamera, &mut CameraImage)>,
@@ -195,30 +259,49 @@ fn expose(
         image.fresh = false;
         if k.is_multiple_of(u64::from(camera.divider.max(1)))
             && let Some(tip) = torch.0
-            && let Some(mut frame) = r.spare.pop()
+            && let Some(sender) = &r.darkroom.expose
+            && let Some(frame) = r.spare.pop()
         {
             let laser = tip * Isometry3::translation(camera.lead, 0.0, -camera.rise);
-            let drawn = match lit_profile(&world, &laser) {
-                Some(lit) => render(&camera.optics, &camera.exposure, lit, &mut r.noise, &mut frame),
-                // No steel under the laser at all: an unlit frame.
-                None => render(&camera.optics, &camera.exposure, |_| None, &mut r.noise, &mut frame),
-            };
-            if drawn.is_ok() {
+            if sender.send((laser, frame)).is_ok() {
                 r.seq += 1;
-                r.in_flight.push_back((k + u64::from(camera.latency), k, r.seq, frame));
+                r.in_flight.push_back((k + u64::from(camera.latency), k, r.seq));
             } else {
-                r.spare.push(frame);
+                tracing::error!("the seam camera's thread has ended; no more frames");
+                r.darkroom.expose = None;
             }
         }
         while r.in_flight.front().is_some_and(|f| f.0 <= k) {
-            let Some((_, exposed, seq, pixels)) = r.in_flight.pop_front() else {
+            let Some((_, exposed, seq)) = r.in_flight.pop_front() else {
                 break;
             };
-            let old = std::mem::replace(&mut image.pixels, pixels);
-            r.spare.push(old);
-            image.seq = seq;
-            image.exposed = exposed;
-            image.fresh = true;
+            let developed = r
+                .darkroom
+                .developed
+                .get_mut()
+                .unwrap_or_else(|e| e.into_inner())
+                .recv_timeout(DEVELOP_TIMEOUT);
+            match developed {
+                Ok((pixels, true)) => {
+                    let old = std::mem::replace(&mut image.pixels, pixels);
+                    r.spare.push(old);
+                    image.seq = seq;
+                    image.exposed = exposed;
+                    image.fresh = true;
+                }
+                // Buffers are made the optics' size, so this does not happen; were it to, the
+                // frame is lost, not shown.
+                Ok((pixels, false)) => {
+                    tracing::warn!(seq, "a seam camera frame could not be rendered");
+                    r.spare.push(pixels);
+                }
+                Err(e) => {
+                    tracing::error!(seq, "the seam camera's frame did not come back: {e}");
+                    r.darkroom.expose = None;
+                    r.in_flight.clear();
+                    break;
+                }
+            }
         }
     }
 }
@@ -303,13 +386,33 @@ mod tests {
         app.world_mut().insert_resource(TorchTruth(Some(laser(1.0))));
         let mut runner = TickRunner::new(&mut app).unwrap();
         let mut arrivals = Vec::new();
+        let mut frames = Vec::new();
         for k in 0..60u64 {
             runner.step(app.world_mut());
             let image = app.world().get::<CameraImage>(e).unwrap();
             if image.fresh {
                 arrivals.push((k, image.exposed, image.seq, image.pixels.len()));
+                frames.push(image.pixels.clone());
             }
         }
+        // The darkroom's frames are those rendered in the tick: the camera's noise (seed 1,
+        // camera 0), drawn frame after frame.
+        let mut noise = SensorNoise::new(4096, camera.exposure.noise_std, 1);
+        let at = laser(1.0) * Isometry3::translation(camera.lead, 0.0, -camera.rise);
+        let w = world();
+        for frame in &frames {
+            let mut expected = vec![0u8; 4096];
+            render(
+                &camera.optics,
+                &camera.exposure,
+                lit_profile(&w, &at).unwrap(),
+                &mut noise,
+                &mut expected,
+            )
+            .unwrap();
+            assert!(frame == &expected, "a frame differs from the one rendered in the tick");
+        }
+        assert!(frames[0] != frames[1], "each frame draws its own noise");
         assert_eq!(
             arrivals,
             vec![
