@@ -164,6 +164,12 @@ pub struct View {
     bad_state_said: bool,
     camera: Option<CameraIntrinsics>,
     next_frame: u64,
+    /// The weld's phase code plus one as the telemetry last said (0: no weld).
+    weld_phase: u32,
+    /// The weld bead: the torch tip's path while the arc burned, one line per stretch.
+    bead: Vec<Vec<Vector3<f64>>>,
+    /// The arc burned in the last telemetry (a new stretch starts where it strikes again).
+    arc: bool,
 }
 
 /// Points of a path nearer than this are one, m (the paths are drawn, not measured from).
@@ -172,6 +178,10 @@ const PATH_STEP: f64 = 0.02;
 const PATH_POINTS: usize = 1500;
 /// A seam is drawn a point per this much of its length, m: its wander is a few mm.
 const SEAM_STEP: f64 = 0.005;
+/// The bead is drawn a point per this much of the torch's travel, m.
+const BEAD_STEP: f64 = 0.002;
+/// The bead keeps at most this many points (then every other one of each stretch).
+const BEAD_POINTS: usize = 4000;
 
 impl View {
     /// The view of `scene`'s run `run`, its wheels `wheel_width` wide (the physics backend's).
@@ -208,6 +218,9 @@ impl View {
                     focal_px: c.optics.focal_px,
                 }),
             next_frame: 0,
+            weld_phase: 0,
+            bead: Vec::new(),
+            arc: false,
         }
     }
 
@@ -348,8 +361,9 @@ impl View {
         out
     }
 
-    /// A controller's telemetry: the reference pose, and a log entry where the crossing's
-    /// phase, the operator's pause or d̂'s bound changed.
+    /// A controller's telemetry: the reference pose, a log entry where the crossing's phase,
+    /// the operator's pause, d̂'s bound or the weld's phase changed, and the weld's bead (the
+    /// tip's path while the arc burns, drawn in the scene).
     pub fn telemetry(&mut self, m: &Telemetry) -> Vec<(&'static str, Value)> {
         let mut out = Vec::new();
         if m.crossing_phase != self.phase {
@@ -399,6 +413,50 @@ impl View {
             ));
         }
         self.flags = m.flags;
+        if m.weld_phase != self.weld_phase {
+            let name = |code: u32| {
+                code.checked_sub(1)
+                    .and_then(|c| ferroclimb_control::weld::PHASE_NAMES.get(c as usize))
+                    .map_or_else(|| "none".to_string(), |n| (*n).to_string())
+            };
+            out.push((
+                LOG,
+                log_entry(
+                    m.stamp_ns,
+                    2,
+                    "weld",
+                    &format!(
+                        "weld: {} → {} at s = {:.1} mm",
+                        name(self.weld_phase),
+                        name(m.weld_phase),
+                        m.weld_s * 1000.0
+                    ),
+                ),
+            ));
+            self.weld_phase = m.weld_phase;
+        }
+        let arc = m.flags & telemetry::ARC != 0 && m.flags & telemetry::WELD_TORCH != 0;
+        if arc && m.torch.iter().all(|v| v.is_finite()) {
+            let at = self.surface.point(m.torch[0], m.torch[1], 0.001);
+            if !self.arc {
+                self.bead.push(Vec::new());
+            }
+            if let Some(stretch) = self.bead.last_mut()
+                && stretch.last().is_none_or(|q| (q - at).norm() >= BEAD_STEP)
+            {
+                stretch.push(at);
+            }
+            if self.bead.iter().map(Vec::len).sum::<usize>() > BEAD_POINTS {
+                for stretch in &mut self.bead {
+                    let mut i = 0;
+                    stretch.retain(|_| {
+                        i += 1;
+                        i % 2 == 1
+                    });
+                }
+            }
+        }
+        self.arc = arc;
         if m.stamp_ns >= self.next_reference && m.pose_d.iter().all(|v| v.is_finite()) {
             self.next_reference = m.stamp_ns + self.rates.period_ns;
             let p = chassis_in_surface(self.surface, m.pose_d, self.frames.centre_height);
@@ -454,6 +512,17 @@ impl View {
             travelled["lines"] = json!([line(&self.travelled, 0.006, color(0.2, 0.5, 1.0, 1.0))]);
         }
         entities.push(travelled);
+        let bead: Vec<Value> = self
+            .bead
+            .iter()
+            .filter(|s| s.len() >= 2)
+            .map(|s| line(s, 0.005, color(1.0, 0.3, 0.05, 1.0)))
+            .collect();
+        if !bead.is_empty() {
+            let mut e = entity(stamp_ns, "surface", "weld/bead");
+            e["lines"] = json!(bead);
+            entities.push(e);
+        }
         for link in &self.frames.links {
             let Some(v) = link.visual else { continue };
             let mut e = entity(stamp_ns, &link.name, &format!("robot/{}", link.name));

@@ -356,4 +356,29 @@ fn a_launched_weld_is_the_one_process_weld_and_its_log_shows_the_camera() {
         found >= 6,
         "the detector finds the groove in {found} of the logged frames"
     );
+    // The weld's sequence in the log, and its bead in the 3-D scene: along the seam (drawn at
+    // x = 1 m on the wall, the real joint within 3 mm of it) where the arc burnt.
+    let entries: Vec<&str> = log.messages["/log"]
+        .iter()
+        .filter(|(_, m)| m["name"] == "weld")
+        .map(|(_, m)| m["message"].as_str().unwrap())
+        .collect();
+    assert!(
+        entries.first().is_some_and(|e| e.starts_with("weld: none → approach"))
+            && entries.iter().any(|e| e.starts_with("weld: striking → welding")),
+        "{entries:?}"
+    );
+    let (_, last) = log.messages["/scene"].last().unwrap();
+    let bead = last["entities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["id"] == "weld/bead")
+        .unwrap_or_else(|| panic!("no bead in the last scene"));
+    let points = bead["lines"][0]["points"].as_array().unwrap();
+    assert!(points.len() >= 3, "{} bead points", points.len());
+    for p in points {
+        let x = p["x"].as_f64().unwrap();
+        assert!((x - 1.0).abs() < 0.004, "a bead point at x = {x}");
+    }
 }
