@@ -12,7 +12,7 @@ use ferroclimb_fuzz::{campaign, targets};
     about = "Hostile-input campaigns against ferroclimb's parsers"
 )]
 struct Args {
-    /// Targets (default: all): scene, include-robot, include-drives, modbus, console, foxglove, mcap.
+    /// Targets (default: all): scene, include-robot, include-drives, modbus, console, console-weld, foxglove, mcap.
     targets: Vec<String>,
     /// Inputs per target.
     #[arg(long, default_value_t = 10_000)]

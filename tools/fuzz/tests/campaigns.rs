@@ -64,6 +64,7 @@ fn modbus_answers() {
 #[test]
 fn console_bodies() {
     short("console", 3000);
+    short("console-weld", 1000);
 }
 
 #[test]

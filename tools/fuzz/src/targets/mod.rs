@@ -17,6 +17,7 @@ pub const NAMES: &[&str] = &[
     "include-drives",
     "modbus",
     "console",
+    "console-weld",
     "foxglove",
     "mcap",
 ];
@@ -41,6 +42,7 @@ pub fn by_name(name: &str, root: &Path, work: &Path) -> Result<Box<dyn Target>, 
         )?),
         "modbus" => Box::new(ModbusAnswers::new(root)?),
         "console" => Box::new(ConsoleBody::new(root)?),
+        "console-weld" => Box::new(ConsoleBody::weld(root)?),
         "foxglove" => Box::new(FoxgloveMessages),
         "mcap" => Box::new(McapLog::new()?),
         other => {

@@ -208,18 +208,29 @@ impl Target for IncludedPart {
 
 /// The console's `POST /api/path` and `/api/start` bodies, checked as the console checks them.
 pub struct ConsoleBody {
+    name: &'static str,
     base: Scene,
     scene: PathBuf,
     kinds: ferroclimb::scene::kind::Kinds,
 }
 
 impl ConsoleBody {
-    /// With the console's default scene, `root/scenes/console.ron`.
+    /// With the console's default scene, `root/scenes/console.ron`: a path and a speed.
     pub fn new(root: &Path) -> Result<Self, String> {
+        Self::on(root, "console", "scenes/console.ron")
+    }
+
+    /// With the console's weld, `root/scenes/console_weld.ron`: a travel speed.
+    pub fn weld(root: &Path) -> Result<Self, String> {
+        Self::on(root, "console-weld", "scenes/console_weld.ron")
+    }
+
+    fn on(root: &Path, name: &'static str, scene: &str) -> Result<Self, String> {
         let registry = Registry::paper();
-        let scene = root.join("scenes/console.ron");
+        let scene = root.join(scene);
         let loaded = registry.load(&scene).map_err(|e| e.to_string())?;
         Ok(Self {
+            name,
             base: loaded.scene,
             scene,
             kinds: registry.kinds().clone(),
@@ -229,18 +240,24 @@ impl ConsoleBody {
 
 impl Target for ConsoleBody {
     fn name(&self) -> &'static str {
-        "console"
+        self.name
     }
     fn corpus(&self) -> Vec<Vec<u8>> {
-        [
-            r#"{"path": "L 700", "speed_mm_min": 600}"#,
-            r#"{"path": "L 500, A 300 90, L 200", "speed_mm_min": "900"}"#,
-            r#"{"path": "A 250 -45; L 100\nA 400 30", "speed_mm_min": 1200.5}"#,
-            r#"{"path": "L 1000, A 500 180, L 1000, A 500 180", "speed_mm_min": 1800}"#,
-        ]
-        .iter()
-        .map(|b| b.as_bytes().to_vec())
-        .collect()
+        let bodies: &[&str] = if self.name == "console-weld" {
+            &[
+                r#"{"speed_mm_min": 600}"#,
+                r#"{"speed_mm_min": "300.5"}"#,
+                r#"{"path": "L 700", "speed_mm_min": 1800}"#,
+            ]
+        } else {
+            &[
+                r#"{"path": "L 700", "speed_mm_min": 600}"#,
+                r#"{"path": "L 500, A 300 90, L 200", "speed_mm_min": "900"}"#,
+                r#"{"path": "A 250 -45; L 100\nA 400 30", "speed_mm_min": 1200.5}"#,
+                r#"{"path": "L 1000, A 500 180, L 1000, A 500 180", "speed_mm_min": 1800}"#,
+            ]
+        };
+        bodies.iter().map(|b| b.as_bytes().to_vec()).collect()
     }
     fn dictionary(&self) -> Vec<Vec<u8>> {
         with_json(&[
