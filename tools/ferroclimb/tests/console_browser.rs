@@ -21,6 +21,8 @@ struct Driver {
     child: Child,
     addr: String,
     session: String,
+    /// The browser's profile, removed after it (with `open`).
+    profile: Option<common::Scratch>,
 }
 
 impl Drop for Driver {
@@ -28,6 +30,7 @@ impl Drop for Driver {
         let _ = http(&self.addr, "DELETE", &format!("/session/{}", self.session), "");
         let _ = self.child.kill();
         let _ = self.child.wait();
+        self.profile = None;
     }
 }
 
@@ -74,7 +77,26 @@ impl Driver {
         let (status, v) = http(&addr, "POST", "/session", &caps.to_string());
         assert_eq!(status, 200, "{v}");
         let session = v["value"]["sessionId"].as_str().unwrap().to_string();
-        Self { child, addr, session }
+        Self {
+            child,
+            addr,
+            session,
+            profile: None,
+        }
+    }
+
+    /// A browser on the console's page as the operator opens it: the address the console
+    /// printed, with its token (a fresh profile under `label`).
+    fn open(c: &common::Console, label: &str) -> Self {
+        let profile = common::temp(label);
+        let mut d = Self::start(&profile);
+        d.profile = Some(profile);
+        d.call(
+            "POST",
+            "/url",
+            json!({"url": format!("http://{}/?token={}", c.page, c.token)}),
+        );
+        d
     }
 
     fn call(&self, method: &str, path: &str, body: Value) -> Value {
@@ -146,14 +168,7 @@ fn wait(what: &str, secs: u64, mut done: impl FnMut() -> bool) {
 #[ignore = "needs Debian's chromium and chromium-driver; .ci/run installs them and runs it"]
 fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish() {
     let c = console("console-browser");
-    let profile = common::temp("chromium-profile");
-    let d = Driver::start(&profile);
-    // As the operator opens it: the address the console printed, with its token.
-    d.call(
-        "POST",
-        "/url",
-        json!({"url": format!("http://{}/?token={}", c.page, c.token)}),
-    );
+    let d = Driver::open(&c, "chromium-profile");
     wait("the page loads the scene", 10, || d.text("#scene") == "scene console");
 
     // Drawing: a click ahead and to the right of a 100 mm line's end adds a right turn to it.
@@ -233,13 +248,7 @@ fn the_page_runs_a_weld_and_shows_the_arc_the_phase_and_the_seam_found() {
             ("duration: 240.0", "duration: 9.0"),
         ],
     );
-    let profile = common::temp("chromium-profile-weld");
-    let d = Driver::start(&profile);
-    d.call(
-        "POST",
-        "/url",
-        json!({"url": format!("http://{}/?token={}", c.page, c.token)}),
-    );
+    let d = Driver::open(&c, "chromium-profile-weld");
     wait("the page loads the scene", 10, || {
         d.text("#scene") == "scene console_weld"
     });

@@ -923,15 +923,7 @@ mod tests {
             record_with(&t, &p, stop, options, || tx.send(()).unwrap())
         });
         rx.recv().unwrap();
-        let node = open_node("ferroclimb-test").unwrap();
-        let (sp, cp) = (
-            publisher::<RobotState>(&node, &topics, &STATE).unwrap(),
-            publisher::<ActuatorCommand>(&node, &topics, &COMMAND).unwrap(),
-        );
-        for k in 0..100 {
-            sp.send_copy(state(k)).unwrap();
-            cp.send_copy(command(k)).unwrap();
-        }
+        publish_hundred(&topics);
         let recorded = logger.join().unwrap().unwrap();
         // States 1 ms apart from 0: files from 0, 20, 40, 60 and 80 ms.
         let files: Vec<PathBuf> = ["new.mcap", "new.1.mcap", "new.2.mcap", "new.3.mcap", "new.4.mcap"]
@@ -970,6 +962,19 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// States and commands 0 to 99 on `topics`, 1 ms apart.
+    fn publish_hundred(topics: &TopicSet) {
+        let node = open_node("ferroclimb-test").unwrap();
+        let (sp, cp) = (
+            publisher::<RobotState>(&node, topics, &STATE).unwrap(),
+            publisher::<ActuatorCommand>(&node, topics, &COMMAND).unwrap(),
+        );
+        for k in 0..100 {
+            sp.send_copy(state(k)).unwrap();
+            cp.send_copy(command(k)).unwrap();
+        }
+    }
+
     #[test]
     fn messages_logged_equal_messages_published() {
         let topics = TopicSet::unique("logger");
@@ -989,15 +994,7 @@ mod tests {
             )
         });
         rx.recv().unwrap();
-        let node = open_node("ferroclimb-test").unwrap();
-        let (sp, cp) = (
-            publisher::<RobotState>(&node, &topics, &STATE).unwrap(),
-            publisher::<ActuatorCommand>(&node, &topics, &COMMAND).unwrap(),
-        );
-        for k in 0..100 {
-            sp.send_copy(state(k)).unwrap();
-            cp.send_copy(command(k)).unwrap();
-        }
+        publish_hundred(&topics);
         let recorded = logger.join().unwrap().unwrap();
         let counts = &recorded.counts;
         assert_eq!(counts["state"], 100);
