@@ -758,24 +758,25 @@ pub fn raw_on_parts<'a>(
     files: &'a [(PathBuf, Vec<u8>)],
     topics: &[&str],
 ) -> Result<(Vec<RawMessages<'a>>, bool), LogError> {
-    let mut rows: Vec<RawMessages<'a>> = vec![Vec::new(); topics.len()];
-    let mut truncated = false;
-    for (path, bytes) in files {
-        let (more, cut) = raw_on(path, bytes, topics)?;
-        for (all, more) in rows.iter_mut().zip(more) {
-            all.extend(more);
-        }
-        truncated |= cut;
-    }
-    Ok((rows, truncated))
+    on_parts(files, topics, raw_on)
 }
 
 /// [`messages_on`] over every file of a log ([`read_parts`]).
 pub fn messages_on_parts(files: &[(PathBuf, Vec<u8>)], topics: &[&str]) -> Result<(Vec<Vec<Value>>, bool), LogError> {
-    let mut rows: Vec<Vec<Value>> = vec![Vec::new(); topics.len()];
+    on_parts(files, topics, messages_on)
+}
+
+/// `read` (one file's messages per topic, and whether it was cut) over every file, the lists
+/// joined in file order.
+fn on_parts<'a, T: Clone>(
+    files: &'a [(PathBuf, Vec<u8>)],
+    topics: &[&str],
+    read: impl Fn(&Path, &'a [u8], &[&str]) -> Result<(Vec<Vec<T>>, bool), LogError>,
+) -> Result<(Vec<Vec<T>>, bool), LogError> {
+    let mut rows: Vec<Vec<T>> = vec![Vec::new(); topics.len()];
     let mut truncated = false;
     for (path, bytes) in files {
-        let (more, cut) = messages_on(path, bytes, topics)?;
+        let (more, cut) = read(path, bytes, topics)?;
         for (all, more) in rows.iter_mut().zip(more) {
             all.extend(more);
         }
@@ -923,7 +924,7 @@ mod tests {
             record_with(&t, &p, stop, options, || tx.send(()).unwrap())
         });
         rx.recv().unwrap();
-        publish_hundred(&topics);
+        let _publishers = publish_hundred(&topics);
         let recorded = logger.join().unwrap().unwrap();
         // States 1 ms apart from 0: files from 0, 20, 40, 60 and 80 ms.
         let files: Vec<PathBuf> = ["new.mcap", "new.1.mcap", "new.2.mcap", "new.3.mcap", "new.4.mcap"]
@@ -962,8 +963,10 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
-    /// States and commands 0 to 99 on `topics`, 1 ms apart.
-    fn publish_hundred(topics: &TopicSet) {
+    /// States and commands 0 to 99 on `topics`, 1 ms apart; the node and its publishers are
+    /// returned to be kept until the logger has read them (a dropped publisher's samples not
+    /// yet received are gone).
+    fn publish_hundred(topics: &TopicSet) -> impl Sized {
         let node = open_node("ferroclimb-test").unwrap();
         let (sp, cp) = (
             publisher::<RobotState>(&node, topics, &STATE).unwrap(),
@@ -973,6 +976,7 @@ mod tests {
             sp.send_copy(state(k)).unwrap();
             cp.send_copy(command(k)).unwrap();
         }
+        (node, sp, cp)
     }
 
     #[test]
@@ -994,7 +998,7 @@ mod tests {
             )
         });
         rx.recv().unwrap();
-        publish_hundred(&topics);
+        let _publishers = publish_hundred(&topics);
         let recorded = logger.join().unwrap().unwrap();
         let counts = &recorded.counts;
         assert_eq!(counts["state"], 100);
