@@ -38,7 +38,7 @@ use ferroclimb_scene::{Scene, kind::Kinds, schema::PlatformController};
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
-use crate::{guard::Guard, live::Watcher, path::PathPlan, weld::WeldJob};
+use crate::{guard::Guard, live::Watcher, weld::WeldJob};
 
 /// The operator's page (one file: HTML, CSS and script).
 pub const PAGE: &str = include_str!("../assets/index.html");
@@ -221,33 +221,40 @@ fn router(console: Arc<Console>) -> Router {
         .with_state(console)
 }
 
-/// What the operator asked to run.
-#[derive(Clone, Debug)]
-pub enum Plan {
-    /// The platform along this path.
-    Path(PathPlan),
-    /// The scene's weld at this travel speed, mm/min.
-    Weld(f64),
+/// A request checked: the run's scene and what the page draws of it (a path's preview or a
+/// weld's, as JSON with `points`, `duration_s` and `length_mm` either way).
+pub struct Planned {
+    /// The scene the run launches.
+    pub scene: Scene,
+    /// The preview, as the page reads it.
+    pub preview: Value,
+    /// Its points, (x, y) m, kept with the run.
+    pub points: Vec<[f64; 2]>,
 }
 
 /// The body as `{"path": "...", "speed_mm_min": ...}` (a weld's needs no path), checked.
-fn plan_request(console: &Console, body: &Bytes) -> Result<Plan, String> {
+fn plan_request(console: &Console, body: &Bytes) -> Result<Planned, String> {
     checked_request(&console.base, &console.options.scene, &console.options.kinds, body)
 }
 
 /// A request's body checked as the console checks it before anything is launched: JSON, the
 /// path's text (unless the scene welds) and the speed, and the scene they make from `base`
 /// (read from `scene`).
-pub fn checked_request(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Plan, String> {
+pub fn checked_request(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Planned, String> {
     checked(base, scene, kinds, body).map_err(|e| ferroclimb_scene::error::elide(&e).into_owned())
 }
 
-fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Plan, String> {
+fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Planned, String> {
     let v: Value = serde_json::from_slice(body).map_err(|e| format!("the request is not JSON: {e}"))?;
-    let (plan, made) = match weld::job_of(base) {
+    let planned = match weld::job_of(base) {
         Some(job) => {
             let speed = weld::speed(&v["speed_mm_min"])?;
-            (Plan::Weld(speed), weld::scene_for(base, &job, speed)?)
+            let preview = weld::preview(&job, speed);
+            Planned {
+                scene: weld::scene_for(base, &job, speed)?,
+                points: preview.points.clone(),
+                preview: json!(preview),
+            }
         }
         None => {
             let text = v["path"]
@@ -255,32 +262,17 @@ fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Pla
                 .ok_or("the request has no `path` text (e.g. \"L 700\")")?;
             let plan = path::parse(text, &v["speed_mm_min"])?;
             let made = path::scene_for(base, &plan, 2.0)?;
-            (Plan::Path(plan), made)
+            let preview = path::preview(&made, &plan)?;
+            Planned {
+                scene: made,
+                points: preview.points.clone(),
+                preview: json!(preview),
+            }
         }
     };
     // The scene's own checks too (the same as `ferroclimb check`).
-    ferroclimb_scene::load_str(scene, &ferroclimb_scene::expand(&made), kinds).map_err(|e| e.to_string())?;
-    Ok(plan)
-}
-
-/// The run's scene and what the page draws of it (as JSON, with `points`, `duration_s` and
-/// `length_mm` either way).
-fn planned(c: &Console, plan: &Plan) -> Result<(Scene, Value, Vec<[f64; 2]>), String> {
-    match (plan, &c.weld) {
-        (Plan::Weld(speed), Some(job)) => {
-            let scene = weld::scene_for(&c.base, job, *speed)?;
-            let preview = weld::preview(job, *speed);
-            let points = preview.points.clone();
-            Ok((scene, json!(preview), points))
-        }
-        (Plan::Path(plan), None) => {
-            let scene = path::scene_for(&c.base, plan, 2.0)?;
-            let preview = path::preview(&scene, plan)?;
-            let points = preview.points.clone();
-            Ok((scene, json!(preview), points))
-        }
-        _ => Err("the request does not match the console's scene".into()),
-    }
+    ferroclimb_scene::load_str(scene, &ferroclimb_scene::expand(&planned.scene), kinds).map_err(|e| e.to_string())?;
+    Ok(planned)
 }
 
 async fn scene_info(State(c): State<Arc<Console>>) -> Json<Value> {
@@ -312,8 +304,8 @@ async fn scene_info(State(c): State<Arc<Console>>) -> Json<Value> {
 }
 
 async fn check_path(State(c): State<Arc<Console>>, body: Bytes) -> Response {
-    match plan_request(&c, &body).and_then(|plan| planned(&c, &plan)) {
-        Ok((_, preview, _)) => Json(preview).into_response(),
+    match plan_request(&c, &body) {
+        Ok(planned) => Json(planned.preview).into_response(),
         Err(e) => refuse(StatusCode::UNPROCESSABLE_ENTITY, e),
     }
 }
@@ -323,7 +315,7 @@ async fn start(State(c): State<Arc<Console>>, body: Bytes) -> Response {
         Ok(p) => p,
         Err(e) => return refuse(StatusCode::UNPROCESSABLE_ENTITY, e),
     };
-    match launch(&c, &plan) {
+    match launch(&c, plan) {
         Ok(v) => Json(v).into_response(),
         Err(e) => refuse(StatusCode::INTERNAL_SERVER_ERROR, e),
     }
@@ -331,12 +323,12 @@ async fn start(State(c): State<Arc<Console>>, body: Bytes) -> Response {
 
 /// Stops a run still going, writes the run's scene and launches it (on the wall clock, as the
 /// console's scenes are).
-fn launch(c: &Console, plan: &Plan) -> Result<Value, String> {
+fn launch(c: &Console, planned: Planned) -> Result<Value, String> {
     let mut guard = lock(&c.run);
     if let Some(mut old) = guard.take() {
         terminate(&mut old.child);
     }
-    let (scene, preview, points) = planned(c, plan)?;
+    let Planned { scene, preview, points } = planned;
     let id = c.next_id.fetch_add(1, Ordering::Relaxed);
     let dir = c.options.work_dir.join(format!("run{id}"));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
