@@ -3,7 +3,7 @@
 
 use std::{
     alloc::{GlobalAlloc, Layout, System},
-    sync::atomic::{AtomicUsize, Ordering},
+    cell::Cell,
 };
 
 use ferroclimb_control::{
@@ -14,11 +14,20 @@ use ferroclimb_model::arm::{JointSinusoid, Joints2, TwoLinkArm};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+// Per thread: libtest's own thread allocates for its bookkeeping while the test thread runs (a
+// global counter once saw 4 of those in CI); only the tick's own thread is measured.
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // `try_with`: the slot may be gone while a thread is being torn down.
+        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -32,7 +41,6 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-// One test only: the counter is global, and a second test running in parallel would allocate.
 #[test]
 fn control_ticks_do_not_allocate() {
     arm_tick_with_its_cnn();
@@ -67,7 +75,7 @@ fn crossing_tick_with_its_adhesion_margin() {
             })
         })
         .collect();
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     for k in 0..1000 {
         let load = AdhesionLoad {
             weight: weight_in_body(Vector3::new(0.0, -1.0, 0.0), Vector3::z(), 1.57, 984.8),
@@ -89,11 +97,7 @@ fn crossing_tick_with_its_adhesion_margin() {
         });
         std::hint::black_box(out);
     }
-    assert_eq!(
-        ALLOCATIONS.load(Ordering::Relaxed),
-        before,
-        "the crossing tick allocated"
-    );
+    assert_eq!(allocations(), before, "the crossing tick allocated");
 }
 
 fn arm_tick_with_its_cnn() {
@@ -122,18 +126,14 @@ fn arm_tick_with_its_cnn() {
         torque_limit: 1e3,
     };
     let reference = JointSinusoid::paper();
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     for k in 0..1000 {
         let t = k as f64 * 1e-3;
         let q = Joints2::new(t.cos() + 0.01, t.sin() - 0.01);
         let out = arm_smc::step(&gains, &q, &Joints2::zeros(), &reference.at(t), Some(&mut cnn), 1e-3).unwrap();
         std::hint::black_box(out);
     }
-    assert_eq!(
-        ALLOCATIONS.load(Ordering::Relaxed) - before,
-        0,
-        "allocations in 1000 ticks"
-    );
+    assert_eq!(allocations() - before, 0, "allocations in 1000 ticks");
 }
 
 fn platform_tick() {
@@ -153,15 +153,11 @@ fn platform_tick() {
         0.025,
     ));
     let (mut pose, mut d_hat) = (Pose::new(1.0, 1.0, 1.0), 0.06);
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     for k in 0..1000 {
         let out = platform_smc::step(&gains, &pose, &r.at(k as f64 * 1e-3), d_hat, 1e-3).unwrap();
         d_hat = out.d_hat;
         pose = kinematics_rk4_step(&pose, out.twist, 0.025, 1e-3);
     }
-    assert_eq!(
-        ALLOCATIONS.load(Ordering::Relaxed) - before,
-        0,
-        "allocations in 1000 ticks"
-    );
+    assert_eq!(allocations() - before, 0, "allocations in 1000 ticks");
 }
