@@ -171,6 +171,19 @@ pub fn render(
     noise: &mut SensorNoise,
     frame: &mut [u8],
 ) -> Result<(), RenderError> {
+    // Not generic below: the megapixel loops are compiled here, at this crate's optimisation,
+    // not monomorphised into each caller (compiled in the debug camera plugin, they made the weld
+    // test across the bead take 90 s rather than 48.5 s).
+    render_profile(optics, exposure, &lit, noise, frame)
+}
+
+fn render_profile(
+    optics: &Optics,
+    exposure: &Exposure,
+    lit: &dyn Fn(f64) -> Option<f64>,
+    noise: &mut SensorNoise,
+    frame: &mut [u8],
+) -> Result<(), RenderError> {
     let needed = optics.pixels();
     if frame.len() != needed {
         return Err(RenderError::FrameSize {

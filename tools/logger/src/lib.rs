@@ -11,6 +11,10 @@ use std::{
     fs::File,
     io::BufWriter,
     path::{Path, PathBuf},
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    },
     time::{Duration, Instant},
 };
 
@@ -254,6 +258,10 @@ pub struct RecordOptions {
     /// writer's chunk index, kept in memory until a file's summary, stays bounded on a long
     /// run. Unset: one file.
     pub split_every: Option<Duration>,
+    /// Set once the run's publishers have ended (the launcher's SIGTERM after a fault, before
+    /// the run's last tick): the log takes what is still queued and finishes at once, rather
+    /// than wait out `StopRule::idle`.
+    pub finish: Option<Arc<AtomicBool>>,
 }
 
 /// The `k`-th file of a log that starts at `path`: `path` itself for 0, then `stem.k.mcap`
@@ -349,6 +357,7 @@ pub fn record_with(
         mut foxglove,
         metadata,
         split_every,
+        finish,
     } = options;
     let node = open_node("ferroclimb-log")?;
     let state = subscriber::<RobotState>(&node, topics, &STATE)?;
@@ -426,6 +435,9 @@ pub fn record_with(
     // it may have arrived after this pass read the state topic.
     let mut last_pass = false;
     loop {
+        // Read before the pass: a pass that finds nothing after it was set has emptied every
+        // queue of publishers that have all ended.
+        let finishing = finish.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
         let mut got = false;
         let recv = |e: &dyn std::fmt::Debug| file_err(path, format!("receive: {e:?}"));
         while let Some(s) = state.receive().map_err(|e| recv(&e))? {
@@ -533,7 +545,7 @@ pub fn record_with(
         if got {
             last_message = Instant::now();
             seen_any = true;
-        } else if seen_any && last_message.elapsed() > stop.idle {
+        } else if finishing || (seen_any && last_message.elapsed() > stop.idle) {
             break;
         } else {
             std::thread::sleep(Duration::from_micros(200));
@@ -977,6 +989,52 @@ mod tests {
             cp.send_copy(command(k)).unwrap();
         }
         (node, sp, cp)
+    }
+
+    /// A run that ends before its last tick (a fault): told to finish, the log takes what is
+    /// queued and ends, complete, rather than wait out its idle time.
+    #[test]
+    fn a_log_told_to_finish_keeps_what_was_queued_and_ends_before_its_idle_time() {
+        let topics = TopicSet::unique("logger-finish");
+        let path = std::env::temp_dir().join(format!("ferroclimb-log-finish-{}.mcap", std::process::id()));
+        let finish = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        let (t, p, f) = (topics.clone(), path.clone(), Arc::clone(&finish));
+        std::thread::spawn(move || {
+            let stop = StopRule {
+                // Never reached: the run stops at its 50th tick.
+                last_tick: 999,
+                idle: Duration::from_secs(600),
+            };
+            let options = RecordOptions {
+                finish: Some(f),
+                ..Default::default()
+            };
+            let _ = done_tx.send(record_with(&t, &p, stop, options, || ready_tx.send(()).unwrap()));
+        });
+        ready_rx.recv_timeout(Duration::from_secs(30)).unwrap();
+        let node = open_node("ferroclimb-test").unwrap();
+        let (sp, cp) = (
+            publisher::<RobotState>(&node, &topics, &STATE).unwrap(),
+            publisher::<ActuatorCommand>(&node, &topics, &COMMAND).unwrap(),
+        );
+        for k in 0..50 {
+            sp.send_copy(state(k)).unwrap();
+            cp.send_copy(command(k)).unwrap();
+        }
+        // Set at once, before the logger can have read them all: what is queued still counts.
+        finish.store(true, Ordering::SeqCst);
+        let recorded = done_rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the log finished when told, not after its 600 s idle")
+            .unwrap();
+        assert_eq!(recorded.counts["state"], 50);
+        assert_eq!(recorded.counts["command"], 50);
+        assert!(recorded.lost.values().all(|n| *n == 0), "{:?}", recorded.lost);
+        let summary = info(&path).unwrap();
+        assert!(!summary.truncated);
+        assert_eq!(summary.topics["state"].count, 50);
     }
 
     #[test]

@@ -134,6 +134,11 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
                 .map(|secs| Duration::from_secs(u64::from(secs))),
             ..Default::default()
         };
+        // The launcher's SIGTERM (the run's other processes have ended) or Ctrl-C.
+        let options = ferroclimb_logger::RecordOptions {
+            finish: Some(crate::cmd::log::finish_on_signal()?),
+            ..options
+        };
         let recorded = ferroclimb_logger::record_with(&topics, &path, stop, options, || {
             use std::io::Write;
             // The launcher starts the other processes once the logger has subscribed.
@@ -645,17 +650,17 @@ fn wait_ready(log: &mut Child) -> Result<(), String> {
     }
 }
 
-/// Waits for the controller and the backend, then gives the logger `2 × grace` to record the
-/// last messages. In lockstep: once the controller has exited the backend gets `grace`, at
-/// once if the controller faulted; a failed backend stops the controller. On the wall clock the
-/// backend runs to its end whatever the controller does; once it has exited the controller gets
-/// `grace`. Returns early on Ctrl-C or SIGTERM.
 /// Whether a process that ended with `status` died (a crash or a kill) rather than ended its run
 /// (with success, or on a fault it reported).
 fn died(status: ExitStatus) -> bool {
     !status.success() && status.code() != Some(i32::from(FAULTED))
 }
 
+/// Waits for the controller and the backend, then tells the logger to finish (SIGTERM: it
+/// takes what is queued) and gives it `2 × grace`. In lockstep: once the controller has exited
+/// the backend gets `grace`, at once if the controller faulted; a failed backend stops the
+/// controller. On the wall clock the backend runs to its end whatever the controller does; once
+/// it has exited the controller gets `grace`. Returns early on Ctrl-C or SIGTERM.
 fn supervise(
     members: &mut [Member],
     clock: ClockName,
@@ -727,6 +732,14 @@ fn supervise(
     stop_link(members);
     if let Some(l) = find(members, PluginName::Logger) {
         let log = &mut members[l];
+        // Its publishers have ended: a logger still waiting (a run that faulted before its
+        // last tick) takes what is queued and finishes now, not after its idle timeout.
+        if log.status.is_none() {
+            // SAFETY: kill(2) on a child we spawned and have not reaped.
+            unsafe {
+                libc::kill(log.child.id() as i32, libc::SIGTERM);
+            }
+        }
         let start = Instant::now();
         while start.elapsed() < grace * 2 && log.status.is_none() {
             log.status = log.child.try_wait().ok().flatten();
