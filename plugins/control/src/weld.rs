@@ -121,8 +121,10 @@ fn plan_weld(
         }
         state.history.push_back((clock.tick, pose.into(), q));
         let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+        // The torch tip where the measured pose and joints put it (telemetry and the error).
+        let tip_in_world = base * Point3::from(arm.0.tip(&q));
         let tip = {
-            let (x, y, h) = c.shape.unroll(&(base * Point3::from(arm.0.tip(&q))).coords);
+            let (x, y, h) = c.shape.unroll(&tip_in_world.coords);
             [x, y, h]
         };
         if safety.is_faulted() {
@@ -222,7 +224,7 @@ fn plan_weld(
         };
         // How far the torch (measured joints through the kinematics) is from the goal.
         let frame = c.shape.frame(at.x, at.y);
-        let off_goal = (base * Point3::from(arm.0.tip(&q))) - (base * Point3::from(goal.tip));
+        let off_goal = tip_in_world - (base * Point3::from(goal.tip));
         let along3: Vector3<f64> = frame.column(0) * tangent.x + frame.column(1) * tangent.y;
         let estimate = mapped.map(|_| {
             let l = left(tangent);
