@@ -157,6 +157,18 @@ pub(crate) enum Command {
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
     },
+    /// Benchmark this machine's wake-up: how late a thread wakes for periodic deadlines with
+    /// `std::thread::sleep` at the normal policy, then with the wall-clock processes' own wait
+    /// and real-time settings; the ticks over 1 ms, whether the thread was preempted in them,
+    /// and the VM's steal time (build with --release; run as root for SCHED_FIFO).
+    BenchWake {
+        /// Seconds of each wait.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// The period, µs.
+        #[arg(long, default_value_t = 1000)]
+        period_us: u64,
+    },
     /// Benchmark the hardware adapter's Modbus TCP over loopback against the emulated drives:
     /// a raw tokio-modbus round trip, one tick's I/O for every unit (shared connection and
     /// one per unit), and the highest control rate held (build with --release).

@@ -241,15 +241,11 @@ fn zenoh_link(
 /// a backend or controller process), applied in this, the main thread, before any other
 /// starts. A refusal fails the process if the scene says `refused: Fail`; otherwise it is
 /// logged and left for the launcher, which lists it in the run's output.
-fn apply_realtime(s: &Scene, name: &str, role: &str, out: Option<&Path>, run: &str) -> Result<(), String> {
-    use ferroclimb::scene::schema::{OnRefusal, Realtime, SchedPolicy};
-    use ferroclimb_realtime::{Policy, Settings};
-    let spec = s.deployment.processes.iter().find(|p| p.name == name);
-    let wall_default = (s.clock() == ClockName::WallClock && role != "log").then(Realtime::wall_clock_default);
-    let Some(rt) = spec.and_then(|p| p.realtime.clone()).or(wall_default) else {
-        return Ok(());
-    };
-    let settings = Settings {
+/// A deployment's real-time section as the settings a process applies to itself.
+pub(crate) fn settings_of(rt: &ferroclimb::scene::schema::Realtime) -> ferroclimb_realtime::Settings {
+    use ferroclimb::scene::schema::SchedPolicy;
+    use ferroclimb_realtime::Policy;
+    ferroclimb_realtime::Settings {
         policy: rt.policy.map(|p| match p {
             SchedPolicy::Normal { nice } => Policy::Normal { nice: i32::from(nice) },
             SchedPolicy::Fifo { priority } => Policy::Fifo {
@@ -262,8 +258,17 @@ fn apply_realtime(s: &Scene, name: &str, role: &str, out: Option<&Path>, run: &s
         cpus: rt.cpus.iter().map(|&c| usize::from(c)).collect(),
         lock_memory: rt.lock_memory,
         prefault_stack_kib: rt.prefault_stack_kib as usize,
+    }
+}
+
+fn apply_realtime(s: &Scene, name: &str, role: &str, out: Option<&Path>, run: &str) -> Result<(), String> {
+    use ferroclimb::scene::schema::{OnRefusal, Realtime};
+    let spec = s.deployment.processes.iter().find(|p| p.name == name);
+    let wall_default = (s.clock() == ClockName::WallClock && role != "log").then(Realtime::wall_clock_default);
+    let Some(rt) = spec.and_then(|p| p.realtime.clone()).or(wall_default) else {
+        return Ok(());
     };
-    let applied = settings.apply();
+    let applied = settings_of(&rt).apply();
     tracing::info!(process = name, applied = ?applied.applied, "real-time settings");
     if applied.refused.is_empty() {
         return Ok(());

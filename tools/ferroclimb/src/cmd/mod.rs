@@ -4,6 +4,7 @@ pub(crate) mod bench;
 pub(crate) mod bench_ipc;
 pub(crate) mod bench_link;
 pub(crate) mod bench_modbus;
+pub(crate) mod bench_wake;
 pub(crate) mod check;
 pub(crate) mod console;
 pub(crate) mod console_remote;
