@@ -45,10 +45,8 @@ pub(crate) fn serve(
         }
         None => ferroclimb_console::guard::fresh_token()?,
     };
-    use std::sync::atomic::{AtomicBool, Ordering};
-    let stop = std::sync::Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| e.to_string())?;
+    use std::sync::atomic::Ordering;
+    let stop = super::stop_on_signal()?;
     if let Some((endpoints, credentials)) = robot {
         return super::console_remote::serve_station(
             super::console_remote::StationSide {

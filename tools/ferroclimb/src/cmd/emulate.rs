@@ -2,15 +2,13 @@
 
 /// Serves the scene's drives until Ctrl-C or SIGTERM.
 pub(crate) fn drives(path: &std::path::Path, bind: Option<std::net::SocketAddr>) -> Result<(), String> {
-    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::atomic::Ordering;
     let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let (drives, robot, address, framing) = ferroclimb_emulator::from_scene(&loaded.scene)?;
     let bind = bind.unwrap_or(address);
     let emulator = ferroclimb_emulator::Emulator::start(&drives, robot, bind, framing)
         .map_err(|e| format!("cannot serve on {bind}: {e}"))?;
-    let stop = std::sync::Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| e.to_string())?;
+    let stop = super::stop_on_signal()?;
     println!(
         "emulating {} wheel drives, {} lift-leg actuators and a localiser (unit {}) on {} ({framing:?}); Ctrl-C stops",
         drives.wheels.len(),

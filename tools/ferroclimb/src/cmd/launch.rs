@@ -12,10 +12,7 @@ use std::{
     time::{Duration, Instant},
 };
 
-use std::sync::{
-    Arc,
-    atomic::{AtomicBool, Ordering},
-};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use ferroclimb::{
     Role, Simulation,
@@ -136,7 +133,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         };
         // The launcher's SIGTERM (the run's other processes have ended) or Ctrl-C.
         let options = ferroclimb_logger::RecordOptions {
-            finish: Some(crate::cmd::log::finish_on_signal()?),
+            finish: Some(super::stop_on_signal()?),
             ..options
         };
         let recorded = ferroclimb_logger::record_with(&topics, &path, stop, options, || {
@@ -209,10 +206,7 @@ fn zenoh_link(
     let users = spec.auth.as_ref().map(|a| match a {
         ferroclimb::scene::schema::LinkAuth::UserPassword { users } => base.join(users),
     });
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .map_err(|e| format!("cannot handle SIGTERM: {e}"))?;
+    let stop = super::stop_on_signal()?;
     let link = ferroclimb_link::robot::RobotLink {
         spec,
         users,
@@ -407,10 +401,7 @@ pub fn launch(path: &Path, out: Option<PathBuf>, timeout_ms: Option<u64>, prefix
     let _ = std::fs::remove_dir_all(runs_dir(&dir));
     std::fs::create_dir_all(runs_dir(&dir)).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the ferroclimb executable: {e}"))?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .map_err(|e| format!("cannot handle Ctrl-C and SIGTERM: {e}"))?;
+    let stop = super::stop_on_signal()?;
     let deployment = &loaded.scene.deployment;
     let timeout = Duration::from_millis(timeout_ms.unwrap_or(deployment.link_timeout_ms));
     // Logger first, so it misses nothing; the backend last, so its first state finds a
@@ -740,10 +731,7 @@ fn supervise(
         // Its publishers have ended: a logger still waiting (a run that faulted before its
         // last tick) takes what is queued and finishes now, not after its idle timeout.
         if log.status.is_none() {
-            // SAFETY: kill(2) on a child we spawned and have not reaped.
-            unsafe {
-                libc::kill(log.child.id() as i32, libc::SIGTERM);
-            }
+            terminate(&log.child);
         }
         let start = Instant::now();
         while start.elapsed() < grace * 2 && log.status.is_none() {
@@ -757,16 +745,21 @@ fn supervise(
     }
 }
 
+/// SIGTERM to `child`: the process ends its run cleanly.
+fn terminate(child: &Child) {
+    // SAFETY: kill(2) on a child we spawned and have not reaped.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+}
+
 /// The run is over: the zenoh link gets SIGTERM and 3 s to close its session and report.
 fn stop_link(members: &mut [Member]) {
     for m in members.iter_mut().filter(|m| m.plugin == PluginName::Zenoh) {
         if m.status.is_some() {
             continue;
         }
-        // SAFETY: kill(2) on a child we spawned and have not reaped.
-        unsafe {
-            libc::kill(m.child.id() as i32, libc::SIGTERM);
-        }
+        terminate(&m.child);
         let start = Instant::now();
         while start.elapsed() < Duration::from_secs(3) && m.status.is_none() {
             m.status = m.child.try_wait().ok().flatten();

@@ -81,7 +81,8 @@ pub(crate) fn record(
         foxglove,
         metadata,
         split_every: split_every_s.map(|s| std::time::Duration::from_secs(u64::from(s))),
-        finish: Some(finish_on_signal()?),
+        // Ctrl-C or SIGTERM: take what is queued and finish the file (with its summary).
+        finish: Some(super::stop_on_signal()?),
     };
     let recorded = ferroclimb_logger::record_with(&topics, out, stop, options, || {
         println!("recording `{prefix}` to {}", out.display());
@@ -100,20 +101,6 @@ lost {}
             l => l,
         }
     ))
-}
-
-/// A flag set by Ctrl-C or SIGTERM: the recording takes what is queued and finishes its file
-/// (with its summary) rather than die mid-chunk.
-pub(crate) fn finish_on_signal() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>, String> {
-    use std::sync::{
-        Arc,
-        atomic::{AtomicBool, Ordering},
-    };
-    let finish = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&finish);
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .map_err(|e| format!("cannot handle Ctrl-C and SIGTERM: {e}"))?;
-    Ok(finish)
 }
 
 /// Topics, message counts, rates and duration of a log.

@@ -22,3 +22,17 @@ pub(crate) mod sweep;
 pub(crate) mod top;
 pub(crate) mod tune;
 pub(crate) mod urdf;
+
+/// A flag set by Ctrl-C or SIGTERM, for a command that stops cleanly (a process may have one
+/// handler: call this once).
+pub(crate) fn stop_on_signal() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>, String> {
+    use std::sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .map_err(|e| format!("cannot handle Ctrl-C and SIGTERM: {e}"))?;
+    Ok(stop)
+}

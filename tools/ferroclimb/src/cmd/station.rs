@@ -1,12 +1,6 @@
 //! `ferroclimb station`: this host as the operator station of a robot on another machine.
 
-use std::{
-    path::PathBuf,
-    sync::{
-        Arc,
-        atomic::{AtomicBool, Ordering},
-    },
-};
+use std::path::PathBuf;
 
 /// Mirror a remote robot's deployment into this host's services over zenoh, and send this
 /// host's operator commands and resets back, with the heartbeat the robot watches. The local
@@ -33,9 +27,7 @@ pub struct Station {
 
 /// Runs the mirror until Ctrl-C or SIGTERM, then prints what it forwarded.
 pub fn run(o: Station) -> Result<(), String> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).map_err(|e| e.to_string())?;
+    let stop = super::stop_on_signal()?;
     let station = ferroclimb_link::station::Station {
         connect: o.connect,
         credentials: o.credentials,
