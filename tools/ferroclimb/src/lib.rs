@@ -19,6 +19,18 @@
 //! stderr (`RUST_LOG`). The arguments are `args`, each command a module of `cmd`; this file
 //! only dispatches.
 
+/// `println!` for a command's results: a closed pipe (`ferroclimb log info … | head`) ends
+/// the output quietly instead of panicking as `println!` does (the process keeps SIGPIPE
+/// ignored, so a peer's closed socket is an error and not a kill).
+macro_rules! outln {
+    () => {
+        $crate::print_line(format_args!(""))
+    };
+    ($($arg:tt)*) => {
+        $crate::print_line(format_args!($($arg)*))
+    };
+}
+
 mod args;
 mod cmd;
 
@@ -277,6 +289,20 @@ fn dispatch(command: Command) -> Result<(), String> {
                     idle_ms,
                 },
         } => cmd::log::echo(&topic, prefix, count, idle_ms),
+    }
+}
+
+/// Writes one line to stdout for [`outln!`]: a closed pipe is not an error, and any other
+/// failure to write is said once on the log (the command's files are its results).
+fn print_line(line: std::fmt::Arguments) {
+    use std::io::Write;
+    static TOLD: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(line).and_then(|()| out.write_all(b"\n"))
+        && e.kind() != std::io::ErrorKind::BrokenPipe
+        && !TOLD.swap(true, std::sync::atomic::Ordering::Relaxed)
+    {
+        tracing::error!("cannot write to stdout: {e}");
     }
 }
 

@@ -146,3 +146,19 @@ fn log_record_refuses_a_run_its_scene_does_not_have() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("scenes/paper_platform.ron: no run `nope`"), "{err}");
 }
+
+#[test]
+fn output_into_a_closed_pipe_ends_quietly_instead_of_panicking() {
+    // `ferroclimb check … | head -0`: the reader is gone before the first line is written.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .args(["check", "scenes/paper_platform.ron"])
+        .current_dir(root())
+        .stdout(writer)
+        .output()
+        .expect("run ferroclimb");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{:?}: {stderr}", o.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -33,7 +33,7 @@ fn stats(mut ns: Vec<f64>) -> Stats {
 }
 
 fn show(label: &str, unit: &str, scale: f64, s: &Stats) {
-    println!(
+    outln!(
         "{label:<44} median {:>10.3} {unit}  p90 {:>10.3}  p99 {:>10.3}  min {:>10.3}  max {:>10.3}",
         s.median / scale,
         s.p90 / scale,
@@ -52,11 +52,12 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         .ok_or("the scene has no controller")?;
     let ticks = ferroclimb::plan::ticks(s) as usize;
     if cfg!(debug_assertions) {
-        println!("warning: debug build; build with --release for meaningful numbers");
+        outln!("warning: debug build; build with --release for meaningful numbers");
     }
-    println!(
+    outln!(
         "scene `{}`, run `{}`, {ticks} ticks per run, {runs} runs\n",
-        s.name, plan.name
+        s.name,
+        plan.name
     );
     let arm = plan.controller.get::<ArmController>();
     // A weld simulates the arm too.
@@ -93,7 +94,7 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
         e2e.push(t0.elapsed().as_nanos() as f64);
     }
     let _ = std::fs::remove_dir_all(&dir);
-    println!(
+    outln!(
         "end to end (load, {} run(s), CSVs + metrics.json + PNGs):",
         ferroclimb::plan(s).len()
     );
@@ -119,12 +120,12 @@ fn cnn_tick(spec: &scene::schema::CnnSpec, runs: usize) -> Result<(), String> {
         }
         ns.push(t0.elapsed().as_nanos() as f64 / BATCH as f64);
     }
-    println!(
+    outln!(
         "CNN forward + backward + update, {} parameters (mean of {BATCH}-tick batches):",
         cnn.shape().parameters()
     );
     show("  CnnCompensator", "ns", 1.0, &stats(ns));
-    println!();
+    outln!();
     Ok(())
 }
 
@@ -160,10 +161,10 @@ fn compare<B>(
         black_box(sim.finish());
     }
     let (bt, et) = (stats(bare_tick), stats(ecs_tick));
-    println!("one control tick (mean of {BATCH}-tick batches):");
+    outln!("one control tick (mean of {BATCH}-tick batches):");
     show("  bare functions", "ns", 1.0, &bt);
     show("  ECS Tick schedule (whole robot)", "ns", 1.0, &et);
-    println!(
+    outln!(
         "  schedule overhead per tick: {:.1} ns (ECS / bare = {:.2}x)\n",
         et.median - bt.median,
         et.median / bt.median
@@ -186,10 +187,10 @@ fn compare<B>(
         ecs_run.push(t0.elapsed().as_nanos() as f64);
     }
     let (br, er) = (stats(bare_run), stats(ecs_run));
-    println!("one whole run of {ticks} ticks, compute only:");
+    outln!("one whole run of {ticks} ticks, compute only:");
     show("  bare functions", "ms", 1e6, &br);
     show("  ECS (build app + run + trace)", "ms", 1e6, &er);
-    println!("  ECS / bare = {:.2}x\n", er.median / br.median);
+    outln!("  ECS / bare = {:.2}x\n", er.median / br.median);
     Ok(())
 }
 
@@ -213,14 +214,14 @@ fn side_by_side(s: &scene::Scene, ticks: usize, runs: usize) -> Result<(), Strin
         }
         rows.push((plan, stats(ns)));
     }
-    println!("one control tick of each run (mean of {BATCH}-tick batches), against the first:");
+    outln!("one control tick of each run (mean of {BATCH}-tick batches), against the first:");
     let first = rows[0].1.median;
     for (plan, st) in &rows {
         let label = format!("  {} ({})", plan.name, plan.controller.kind_name());
         show(&label, "ns", 1.0, st);
-        println!("{:<44} {:.2}x of `{}`", "", st.median / first, rows[0].0.name);
+        outln!("{:<44} {:.2}x of `{}`", "", st.median / first, rows[0].0.name);
     }
-    println!();
+    outln!();
     Ok(())
 }
 
@@ -282,9 +283,10 @@ fn physics(
         }
     }
     let (step, baseline, rays, tick) = (stats(step), stats(baseline), stats(rays), stats(tick));
-    println!(
+    outln!(
         "{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick), {:?} legs\n",
-        plugin.settings.substeps, plugin.settings.legs
+        plugin.settings.substeps,
+        plugin.settings.legs
     );
     show(&format!("rapier step, {other:?} legs (baseline)"), "µs", 1e3, &baseline);
     show("rapier step (solver + 6 magnet ray casts)", "µs", 1e3, &step);
@@ -295,14 +297,14 @@ fn physics(
         1e3,
         &tick,
     );
-    println!(
+    outln!(
         "\nreal-time factor (dt / median tick): {:.1}× (physics alone {:.1}×); ECS / physics = {:.2}×; rays {:.0} % of a step",
         dt * 1e9 / tick.median,
         dt * 1e9 / step.median,
         tick.median / step.median,
         100.0 * rays.median / step.median
     );
-    println!(
+    outln!(
         "step with {:?} legs / with {other:?} legs (medians): {:.2}×",
         plugin.settings.legs,
         step.median / baseline.median
@@ -356,20 +358,22 @@ fn camera(s: &scene::Scene, runs: usize) -> Result<(), String> {
     }
     let (drawn, found) = (stats(drawn), stats(found));
     let (packed, branching) = (stats(packed), stats(branching));
-    println!(
+    outln!(
         "\nseam camera, {} × {} mono8 every {} ticks:",
-        o.width, o.height, c.divider
+        o.width,
+        o.height,
+        c.divider
     );
     show("  render a frame (simulator)", "ms", 1e6, &drawn);
     show("  detect the seam in it (controller)", "ms", 1e6, &found);
     show("    its brightest row per column, packed max", "ms", 1e6, &packed);
     show("    the same by compare and branch (baseline)", "ms", 1e6, &branching);
-    println!(
+    outln!(
         "    packed / compare and branch (medians): {:.2}×",
         packed.median / branching.median
     );
     let per_tick = (drawn.median + found.median) / f64::from(c.divider.max(1));
-    println!(
+    outln!(
         "  per control tick on average: {:.1} µs; the detector alone sustains {:.0} frames/s",
         per_tick / 1e3,
         1e9 / found.median

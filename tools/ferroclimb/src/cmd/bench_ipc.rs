@@ -41,7 +41,7 @@ pub fn echo_iox(prefix: &str, rounds: u64) -> Result<(), String> {
     let node = open_node("ferroclimb-echo").map_err(|e| e.to_string())?;
     let state = subscriber::<RobotState>(&node, &topics, &STATE).map_err(|e| e.to_string())?;
     let command = publisher::<ActuatorCommand>(&node, &topics, &COMMAND).map_err(|e| e.to_string())?;
-    println!("ready");
+    outln!("ready");
     for k in 0..rounds {
         let got = ferroclimb_bridge::await_seq(&state, |s: &RobotState| s.seq, k, Duration::from_secs(10), || {})?;
         if got.is_none() {
@@ -61,7 +61,7 @@ pub fn echo_camera(prefix: &str, rounds: u64) -> Result<(), String> {
     let node = open_node("ferroclimb-echo").map_err(|e| e.to_string())?;
     let frames = camera::subscriber(&node, &topics).map_err(|e| e.to_string())?;
     let command = publisher::<ActuatorCommand>(&node, &topics, &COMMAND).map_err(|e| e.to_string())?;
-    println!("ready");
+    outln!("ready");
     let start = Instant::now();
     let mut k = 0;
     while k < rounds {
@@ -226,9 +226,9 @@ fn raw_iox(rounds: u64, pin: &impl Fn(usize)) -> Result<Vec<u64>, String> {
 
 pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
     if cfg!(debug_assertions) {
-        println!("warning: debug build; build with --release for meaningful numbers");
+        outln!("warning: debug build; build with --release for meaningful numbers");
     }
-    println!("{rounds} round trips each; state {STATE_BYTES} B, command {COMMAND_BYTES} B\n");
+    outln!("{rounds} round trips each; state {STATE_BYTES} B, command {COMMAND_BYTES} B\n");
 
     // Each side of every ping-pong on a core of its own, the same cores for each kind: the
     // pinger (and the framework's simulator) on CPU 0, the echo (and its controller) on CPU 1.
@@ -242,15 +242,15 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
         }
     };
     if cpus >= 2 {
-        println!("pinned: the pinging side (and the simulator) on CPU 0, the echo (and the controller) on CPU 1\n");
+        outln!("pinned: the pinging side (and the simulator) on CPU 0, the echo (and the controller) on CPU 1\n");
     }
     // Raw iceoryx2 before and after the framework, so a drift of the machine shows.
     let iox = raw_iox(rounds, &pin)?;
-    println!("raw iceoryx2 ping-pong, polling:   {}", stats(iox.clone()));
+    outln!("raw iceoryx2 ping-pong, polling:   {}", stats(iox.clone()));
 
     // Unix socket, blocking reads.
     let uds = uds_ping_pong(rounds, STATE_BYTES, &pin, |_, _| {})?;
-    println!("Unix socket ping-pong, blocking:   {}", stats(uds.clone()));
+    outln!("Unix socket ping-pong, blocking:   {}", stats(uds.clone()));
 
     // The framework: the simulator process of the scene's first run, in lockstep with its
     // controller process; each tick's round trip from state sent to command received.
@@ -289,25 +289,25 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
     let text = std::fs::read_to_string(&times).map_err(|e| e.to_string())?;
     let framework: Vec<u64> = text.lines().filter_map(|l| l.parse().ok()).collect();
     let _ = std::fs::remove_dir_all(&dir);
-    println!(
+    outln!(
         "framework tick sim ↔ ctrl (`{}`): {}",
         plan.name,
         stats(framework.clone())
     );
     let after = raw_iox(rounds, &pin)?;
-    println!("raw iceoryx2 again, after it:      {}", stats(after.clone()));
-    println!(
+    outln!("raw iceoryx2 again, after it:      {}", stats(after.clone()));
+    outln!(
         "  ratio of medians: framework / raw iceoryx2 = {:.2}× (before) and {:.2}× (after), Unix socket / raw iceoryx2 = {:.2}×",
         median(&framework) / median(&iox),
         median(&framework) / median(&after),
         median(&uds) / median(&iox)
     );
-    println!("  (the framework's round trip includes the controller's whole ECS tick; raw iceoryx2 does none)");
+    outln!("  (the framework's round trip includes the controller's whole ECS tick; raw iceoryx2 does none)");
 
     // A 1 MiB camera frame each way, the producer writing every pixel: zero-copy iceoryx2
     // (written in place in shared memory) against the same bytes through a Unix socket.
     let frames = (rounds / 10).max(100);
-    println!(
+    outln!(
         "\ncamera frame {} B, producer writes every pixel, {frames} round trips each",
         camera::FRAME_BYTES
     );
@@ -345,10 +345,10 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
         cam.push(t0.elapsed().as_nanos() as u64);
     }
     let _ = echo.wait();
-    println!("iceoryx2 zero-copy, polling:       {}", stats(cam.clone()));
+    outln!("iceoryx2 zero-copy, polling:       {}", stats(cam.clone()));
     let uds_cam = uds_ping_pong(frames, camera::FRAME_BYTES, &pin, |k, buf| buf.fill(pixel(k, 0)))?;
-    println!("Unix socket, blocking:             {}", stats(uds_cam.clone()));
-    println!(
+    outln!("Unix socket, blocking:             {}", stats(uds_cam.clone()));
+    outln!(
         "  ratio of medians: Unix socket / iceoryx2 = {:.1}×",
         median(&uds_cam) / median(&cam)
     );

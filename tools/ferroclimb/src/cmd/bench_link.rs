@@ -223,9 +223,9 @@ pub fn run(seconds: f64) -> Result<(), String> {
     let (raw_s, raw_m) = stats(raw);
     let (full_s, full_m) = stats(full);
     let (down_s, down_m) = stats(down);
-    println!("state latency, robot → station, {seconds} s at 1 kHz, TCP on loopback, user/password checked");
-    println!("  raw zenoh put → callback      {raw_s}");
-    println!("  link, every state             {full_s}  ({:.1}× raw)", full_m / raw_m);
-    println!("  link, every 10th state        {down_s}  ({:.1}× raw)", down_m / raw_m);
+    outln!("state latency, robot → station, {seconds} s at 1 kHz, TCP on loopback, user/password checked");
+    outln!("  raw zenoh put → callback      {raw_s}");
+    outln!("  link, every state             {full_s}  ({:.1}× raw)", full_m / raw_m);
+    outln!("  link, every 10th state        {down_s}  ({:.1}× raw)", down_m / raw_m);
     Ok(())
 }

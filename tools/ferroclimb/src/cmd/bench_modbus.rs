@@ -26,14 +26,14 @@ pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
         Emulator::start(&drives, robot, "127.0.0.1:0".parse().expect("address"), framing).map_err(|e| e.to_string())?;
     let addr = emulator.addr();
     let units = drives.wheels.len() + drives.legs.len() + 1;
-    println!(
+    outln!(
         "Modbus TCP over loopback, emulated drive set in this process: {units} units ({} wheel drives, {} leg actuators, a localiser); {rounds} rounds each",
         drives.wheels.len(),
         drives.legs.len()
     );
 
     let raw = raw_round_trips(addr, drives.wheels[0].unit, rounds)?;
-    println!("{:<52} {}", "raw tokio-modbus, read 1 register of 1 unit", stats(&raw));
+    outln!("{:<52} {}", "raw tokio-modbus, read 1 register of 1 unit", stats(&raw));
 
     let mut medians = Vec::new();
     let mut rates = Vec::new();
@@ -62,7 +62,7 @@ pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
             times.push(t0.elapsed().as_nanos() as u64);
         }
         let label = format!("tick I/O, {connections:?} connection(s), {transactions} transactions");
-        println!("{label:<52} {}", stats(&times));
+        outln!("{label:<52} {}", stats(&times));
         medians.push(median(&times));
         // The highest rate held: ticks paced at the rate, late if their I/O ends after the
         // next tick is due.
@@ -84,7 +84,7 @@ pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
                 }
             }
             let ok = late * 1000 <= n;
-            println!(
+            outln!(
                 "  {hz:>5} Hz: {late} of {n} ticks late{}",
                 if ok { "" } else { "  (not held)" }
             );
@@ -96,13 +96,13 @@ pub fn run(path: &Path, rounds: u64) -> Result<(), String> {
         rates.push(held);
     }
     let raw_median = median(&raw);
-    println!(
+    outln!(
         "ratio of medians: shared tick / raw round trip {:.1}× (19 transactions), per-unit tick / shared tick {:.2}×",
         medians[0] / raw_median,
         medians[1] / medians[0]
     );
     let show = |r: Option<u32>| r.map_or("none of the rates tried".into(), |hz| format!("{hz} Hz"));
-    println!(
+    outln!(
         "highest rate held for all {units} units: shared {}, per unit {}",
         show(rates[0]),
         show(rates[1])

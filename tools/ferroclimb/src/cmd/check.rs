@@ -10,7 +10,7 @@ use crate::print_out;
 pub(crate) fn run(path: &Path) -> Result<(), String> {
     let loaded = crate::registry().load(path).map_err(|e| e.to_string())?;
     let s = &loaded.scene;
-    println!(
+    outln!(
         "ok: {}: scene `{}`, {} controller(s), {} ticks of {} s",
         path.display(),
         s.name,

@@ -75,14 +75,14 @@ pub(crate) fn serve(
     let for_station = stop.clone();
     let served = ferroclimb_console::serve(options, stop, |page, fox| {
         // The token is the operator's: anyone who reads it can drive the robot.
-        println!("console on http://{page}/?token={token}");
+        outln!("console on http://{page}/?token={token}");
         if let Some(f) = fox {
-            println!("foxglove on ws://{f}/?token={token}");
+            outln!("foxglove on ws://{f}/?token={token}");
         }
         if let Some(side) = station {
             let endpoints = side.listen.join(", ");
             match super::console_remote::serve_robot_side(side, page, token.clone(), for_station.clone()) {
-                Ok(_) => println!("stations on {endpoints}"),
+                Ok(_) => outln!("stations on {endpoints}"),
                 Err(e) => {
                     *failed.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
                     for_station.store(true, Ordering::SeqCst);

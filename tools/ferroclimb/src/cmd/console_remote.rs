@@ -289,7 +289,7 @@ pub(crate) fn serve_station(side: StationSide, stop: Arc<AtomicBool>) -> Result<
             app,
             ferroclimb_console::guard::Guard::new(addr, &side.token, &side.allow_origins),
         );
-        println!("console on http://{addr}/?token={} (the robot at {robot})", side.token);
+        outln!("console on http://{addr}/?token={} (the robot at {robot})", side.token);
         let _ = std::io::stdout().flush();
         let stopping = stop.clone();
         axum::serve(listener, app)

@@ -9,7 +9,7 @@ pub(crate) fn drives(path: &std::path::Path, bind: Option<std::net::SocketAddr>)
     let emulator = ferroclimb_emulator::Emulator::start(&drives, robot, bind, framing)
         .map_err(|e| format!("cannot serve on {bind}: {e}"))?;
     let stop = super::stop_on_signal()?;
-    println!(
+    outln!(
         "emulating {} wheel drives, {} lift-leg actuators and a localiser (unit {}) on {} ({framing:?}); Ctrl-C stops",
         drives.wheels.len(),
         drives.legs.len(),

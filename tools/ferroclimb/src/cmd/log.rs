@@ -85,7 +85,7 @@ pub(crate) fn record(
         finish: Some(super::stop_on_signal()?),
     };
     let recorded = ferroclimb_logger::record_with(&topics, out, stop, options, || {
-        println!("recording `{prefix}` to {}", out.display());
+        outln!("recording `{prefix}` to {}", out.display());
         use std::io::Write as _;
         let _ = std::io::stdout().flush();
     })
@@ -106,7 +106,7 @@ lost {}
 /// Topics, message counts, rates and duration of a log.
 pub(crate) fn info(path: &Path) -> Result<(), String> {
     let info = quietly(|| ferroclimb_logger::info(path)).map_err(|e| e.to_string())?;
-    println!(
+    outln!(
         "{}{}{}",
         path.display(),
         match info.files {
@@ -132,16 +132,16 @@ pub(crate) fn info(path: &Path) -> Result<(), String> {
             n => format!("  (log time went backwards {n} times)"),
         };
         let topic = printable(topic);
-        println!("  {topic:<10} {:>8} messages  {rate:>10.1} Hz{backwards}", t.count);
+        outln!("  {topic:<10} {:>8} messages  {rate:>10.1} Hz{backwards}", t.count);
         first = first.min(t.span_ns.0);
         last = last.max(t.span_ns.1);
     }
     if first <= last {
-        println!("  duration {:.3} s", (last - first) as f64 * 1e-9);
+        outln!("  duration {:.3} s", (last - first) as f64 * 1e-9);
     }
     if !info.lost.is_empty() {
         let lost: Vec<String> = info.lost.iter().map(|(t, n)| format!("{} {n}", printable(t))).collect();
-        println!("  lost {} (the `loss` channel says where)", lost.join(", "));
+        outln!("  lost {} (the `loss` channel says where)", lost.join(", "));
     }
     Ok(())
 }
@@ -157,7 +157,7 @@ pub(crate) fn csv(path: &Path, topic: &str) -> Result<(), String> {
 pub(crate) fn echo(topic: &str, prefix: String, count: Option<u64>, idle_ms: u64) -> Result<(), String> {
     let topics = ferroclimb::ipc::TopicSet::new(prefix);
     let idle = std::time::Duration::from_millis(idle_ms);
-    ferroclimb_logger::echo(&topics, topic, count, idle, |line| println!("{line}"))
+    ferroclimb_logger::echo(&topics, topic, count, idle, |line| outln!("{line}"))
         .map(|_| ())
         .map_err(|e| e.to_string())
 }

@@ -51,16 +51,16 @@ pub(crate) fn run(prefix: &str) -> Result<(), String> {
             break;
         }
     }
-    println!(
+    outln!(
         "reset sent to {delivered} subscriber(s) of {}",
         topics.service_name(&RESET)
     );
     let mut held = Vec::new();
     for (name, s) in &latest {
         if s.mode == mode::RUNNING {
-            println!("  {name:<12} running");
+            outln!("  {name:<12} running");
         } else {
-            println!("  {name:<12} safe hold: {}", s.fault.as_str());
+            outln!("  {name:<12} safe hold: {}", s.fault.as_str());
             held.push(format!("`{name}` ({})", s.fault.as_str()));
         }
     }

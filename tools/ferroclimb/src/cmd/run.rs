@@ -120,14 +120,14 @@ pub(crate) fn print_summary(executed: Executed) -> Result<(), String> {
         dir,
     } = executed;
     let s = &loaded.scene;
-    println!("scene `{}`: {} run(s), output in {}", s.name, runs.len(), dir.display());
+    outln!("scene `{}`: {} run(s), output in {}", s.name, runs.len(), dir.display());
     let show = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{t:.3} s"));
     let num = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{v:.2e}"));
     for r in &runs {
         match &outputs.controllers[&r.name] {
             ControllerMetrics::Platform(m) => {
                 let st = |sig: &str| show(m.settling_at(sig, 0.01).and_then(report::Settling::time));
-                println!(
+                outln!(
                     "  {:<24} {} ticks, t(|e|<0.01): x_e {}, y_e {}, θ_e {}; d̂ end {:.5} m; HFrms>50Hz v {:.2e}, ω {:.2e}",
                     r.name,
                     m.ticks,
@@ -139,7 +139,7 @@ pub(crate) fn print_summary(executed: Executed) -> Result<(), String> {
                     m.hf_rms_above_50hz["omega"],
                 );
             }
-            ControllerMetrics::Arm(m) => println!(
+            ControllerMetrics::Arm(m) => outln!(
                 "  {:<24} {} ticks, t(max|e|<0.01) {}, t(max|e|<0.001) {}; max|e| on [0,0.5] s {}, after 0.5 s {}, after 1 s {}; \
                  RMS e [1,10] s {} / {}; TV τ [1,10] s {} / {}",
                 r.name,
@@ -156,9 +156,12 @@ pub(crate) fn print_summary(executed: Executed) -> Result<(), String> {
             ),
         }
         if let Some(f) = &r.fault {
-            println!(
+            outln!(
                 "  {:<24} FAULTED at t = {:.3} s (tick {}): {}",
-                "", f.t, f.tick, f.cause
+                "",
+                f.t,
+                f.tick,
+                f.cause
             );
         }
         if let Some(c) = outputs.crossing.get(&r.name) {
@@ -176,18 +179,19 @@ pub(crate) fn print_summary(executed: Executed) -> Result<(), String> {
                         }
                         _ => "no obstacle crossed".to_string(),
                     };
-                    println!(
+                    outln!(
                         "  {:<24} crossing: {crossed}; min adhesion margin {margin:.2}; {physics}; ends {}",
-                        "", c.final_phase
+                        "",
+                        c.final_phase
                     );
                 }
-                None => println!("  {:<24} physics: {physics}", ""),
+                None => outln!("  {:<24} physics: {physics}", ""),
             }
         }
     }
     if !outputs.claims.is_empty() {
-        println!();
-        print!("{}", report::table(&outputs.claims));
+        outln!();
+        crate::print_out(&report::table(&outputs.claims))?;
     }
     let faults: Vec<String> = runs
         .iter()

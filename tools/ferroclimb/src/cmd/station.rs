@@ -37,16 +37,16 @@ pub fn run(o: Station) -> Result<(), String> {
     };
     let report = ferroclimb_link::station::run(&station, &stop, |robot, local| {
         use std::io::Write as _;
-        println!("station: robot deployment `{robot}` mirrored here as `{local}`");
+        outln!("station: robot deployment `{robot}` mirrored here as `{local}`");
         let _ = std::io::stdout().flush();
     })
     .map_err(|e| e.to_string())?;
     let list = |m: &std::collections::BTreeMap<&str, u64>| {
         m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
     };
-    println!("station: received {}", list(&report.forwarded));
+    outln!("station: received {}", list(&report.forwarded));
     if report.refused > 0 {
-        println!(
+        outln!(
             "station: refused {} message(s); the first: {}",
             report.refused,
             report.refusals.first().map_or("", String::as_str)

@@ -466,7 +466,7 @@ pub(crate) fn sweep(o: Sweep) -> Result<(), String> {
         report::sweep::scatter(&o.out.join(file), name, k, &rows).map_err(|e| e.to_string())?;
     }
 
-    println!(
+    outln!(
         "sweep of `{}` ({}): {} threads, {:.1} s, {:.1} runs/s; output in {}",
         loaded.scene.name,
         names.join(", "),
@@ -476,12 +476,12 @@ pub(crate) fn sweep(o: Sweep) -> Result<(), String> {
         o.out.display()
     );
     if summary.finished < planned {
-        println!("stopped after {} of {planned} samples (interrupted)", summary.finished);
+        outln!("stopped after {} of {planned} samples (interrupted)", summary.finished);
     }
-    print!("{}", summary.table());
+    crate::print_out(&summary.table())?;
     if let (Some((sample, run, score)), Some(file)) = (&summary.worst, worst_file) {
         let what = score.map_or("failed".to_string(), |s| format!("slowest settling {s:.3} s"));
-        println!(
+        outln!(
             "worst: sample {sample}, run `{run}` ({what}); rerun: ferroclimb run {}",
             file.display()
         );

@@ -165,10 +165,10 @@ pub fn run(prefix: Option<String>, window: Duration, watch: bool) -> Result<(), 
             None => deployments().map_err(|e| e.to_string())?,
         };
         if prefixes.is_empty() {
-            println!("no running deployment");
+            outln!("no running deployment");
         }
         for p in &prefixes {
-            print!("{}", sample(p, window)?);
+            crate::print_out(&sample(p, window)?)?;
         }
         if !watch {
             return Ok(());
@@ -176,6 +176,6 @@ pub fn run(prefix: Option<String>, window: Duration, watch: bool) -> Result<(), 
         if prefixes.is_empty() {
             std::thread::sleep(window);
         }
-        println!();
+        outln!();
     }
 }

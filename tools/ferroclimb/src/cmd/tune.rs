@@ -434,7 +434,7 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
     let own_claims = whole(loaded, &o.out.join("scene"))?;
     let tuned_claims = whole(tuned, &o.out.join("tuned"))?;
 
-    println!(
+    outln!(
         "tune of `{}`, run `{run}`: {} parameters, population {}, {} evaluations ({} generations) in {elapsed:.1} s on {threads} threads{}",
         spec.scene,
         names.len(),
@@ -449,21 +449,21 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
             ""
         }
     );
-    println!("cost: the scene's gains {baseline:.4} s, tuned {:.4} s", best.1);
+    outln!("cost: the scene's gains {baseline:.4} s, tuned {:.4} s", best.1);
     for (k, v) in &problem.bounds {
-        println!("  bound: {k} ≤ {v:.4e}");
+        outln!("  bound: {k} ≤ {v:.4e}");
     }
-    println!("\n| parameter | scene | tuned | range |\n|---|---|---|---|");
+    outln!("\n| parameter | scene | tuned | range |\n|---|---|---|---|");
     let own_values = problem.physical(&own);
     for ((d, a), b) in problem.params.iter().zip(&own_values).zip(&tuned_values) {
         let (lo, hi) = range(d);
-        println!("| {} | {a:.5} | {b:.5} | {lo}..{hi} |", d.name);
+        outln!("| {} | {a:.5} | {b:.5} | {lo}..{hi} |", d.name);
     }
     if !tuned_claims.is_empty() {
-        println!("\nthe scene's gains:\n{}", ferroclimb::report::table(&own_claims));
-        println!("tuned:\n{}", ferroclimb::report::table(&tuned_claims));
+        outln!("\nthe scene's gains:\n{}", ferroclimb::report::table(&own_claims));
+        outln!("tuned:\n{}", ferroclimb::report::table(&tuned_claims));
     }
-    println!(
+    outln!(
         "tuned scene: {} (outputs of both in {})",
         tuned_file.display(),
         o.out.display()
