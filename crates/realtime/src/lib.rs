@@ -9,12 +9,14 @@
 //! (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % by default) keeps a runaway real-time thread
 //! from locking the machine; the threads this is meant for sleep between ticks.
 //!
-//! Also the per-tick timing histogram (`timing`). Owns only the system calls and that
+//! Also the per-tick timing histogram (`timing`) and the thread's preemptions and page faults
+//! (`usage`), which explain a late tick. Owns only the system calls and that
 //! histogram; it must not decide policy for a process (the scene's deployment section does,
 //! and each process applies its own settings at start).
 
 pub mod sleep;
 pub mod timing;
+pub mod usage;
 
 pub use sleep::sleep_until;
 

@@ -50,9 +50,48 @@ pub fn sleep_until(at: Instant) {
     }
 }
 
+/// Waits until `fd` is readable or `timeout` has passed, whichever comes first: `Some(true)` if
+/// readable, `Some(false)` at the timeout (or a signal), `None` if the fd cannot be polled.
+/// `ppoll`'s timeout is a high-resolution timer, kept to the microsecond for a real-time
+/// thread; a socket's receive timeout (`SO_RCVTIMEO`, what iceoryx2 0.10's `timed_wait` sets)
+/// is rounded up to whole scheduler ticks — up to 4 ms at this kernel's HZ = 250 — so a wait
+/// for a wake-up that never comes overran its deadline by that much.
+pub fn wait_readable(fd: std::os::fd::RawFd, timeout: Duration) -> Option<bool> {
+    let mut poll = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one pollfd we own, a valid timespec, no signal mask.
+    let rc = unsafe { libc::ppoll(&mut poll, 1, &ts, std::ptr::null()) };
+    match rc {
+        0 => Some(false),
+        1.. if poll.revents & libc::POLLNVAL != 0 => None,
+        1.. => Some(poll.revents & libc::POLLIN != 0),
+        _ if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) => Some(false),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use std::{io::Write, os::fd::AsRawFd};
+
     use super::*;
+
+    #[test]
+    fn a_readable_fd_is_seen_at_once_and_a_silent_one_waits_its_timeout() {
+        let (mut a, b) = std::os::unix::net::UnixStream::pair().unwrap();
+        let t = Instant::now();
+        assert_eq!(wait_readable(b.as_raw_fd(), Duration::from_millis(20)), Some(false));
+        assert!(t.elapsed() >= Duration::from_millis(20));
+        a.write_all(b"x").unwrap();
+        assert_eq!(wait_readable(b.as_raw_fd(), Duration::from_secs(10)), Some(true));
+    }
 
     #[test]
     fn it_wakes_at_the_deadline_not_before() {

@@ -41,7 +41,7 @@ pub use camera::{CameraBridgePlugin, CameraEnd};
 use ferroclimb_ipc::{IpcError, TopicSet};
 use ferroclimb_realtime::timing::Histogram;
 pub use replay::{ReplayBridgePlugin, ReplayEvent, ReplayFeed};
-pub use wait::{await_newest, await_seq};
+pub use wait::{LOST_WAKE, await_newest, await_seq};
 
 /// How the two ends of a link keep time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -111,6 +111,8 @@ pub struct LinkTiming {
     pub exec: Histogram,
     /// The simulator's lateness on the wall clock.
     pub late: Histogram,
+    /// Why the states that went out more than a period late were late.
+    pub late_causes: LateCauses,
     work_from: Option<Instant>,
 }
 
@@ -119,6 +121,7 @@ impl Default for LinkTiming {
         Self {
             exec: Histogram::new(u64::MAX),
             late: Histogram::new(u64::MAX),
+            late_causes: LateCauses::default(),
             work_from: None,
         }
     }
@@ -130,17 +133,102 @@ impl LinkTiming {
         self.work_from = Some(Instant::now());
     }
 
-    /// The process's work for this tick is done; a value above `dt` is a miss.
-    fn end(&mut self, dt: f64) {
-        if let Some(t) = self.work_from.take() {
-            self.exec.set_deadline((dt * 1e9) as u64);
-            self.exec.record(t.elapsed().as_nanos() as u64);
-        }
+    /// The process's work for this tick is done; a value above `dt` is a miss. Returns it.
+    fn end(&mut self, dt: f64) -> Option<std::time::Duration> {
+        let t = self.work_from.take()?;
+        let work = t.elapsed();
+        self.exec.set_deadline((dt * 1e9) as u64);
+        self.exec.record(work.as_nanos() as u64);
+        Some(work)
     }
 
     /// Ticks whose work or lateness exceeded a period.
     pub fn misses(&self) -> u64 {
         self.exec.summary().misses + self.late.summary().misses
+    }
+}
+
+/// Why a state went out more than a period after it was due, judged from what the thread went
+/// through since the previous state went out ([`ferroclimb_realtime::usage`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LateCause {
+    /// Another thread took the core meanwhile (an involuntary context switch).
+    Preempted,
+    /// The thread waited for pages (memory not locked, or newly mapped).
+    PageFaults,
+    /// The wait for the command came back after its deadline.
+    CommandWait,
+    /// The tick's own work (the world's step and the readings) ran past the deadline.
+    Work,
+    /// Ready in time, neither preempted nor faulting, but woken late from the sleep to the
+    /// deadline: the kernel's timer or the hypervisor (this machine's floor:
+    /// `ferroclimb bench-wake`).
+    WokenLate,
+}
+
+impl LateCause {
+    /// The cause of a late state: `during`, what the thread went through since the previous
+    /// state; `ready_after`, how long after the deadline the state was ready to go (zero if
+    /// before); `wait_overshoot`, how long after its deadline the command wait returned;
+    /// `work`, the tick's work.
+    pub fn of(
+        during: &ferroclimb_realtime::usage::ThreadUsage,
+        ready_after: std::time::Duration,
+        wait_overshoot: std::time::Duration,
+        work: std::time::Duration,
+    ) -> Self {
+        if during.involuntary_switches > 0 {
+            Self::Preempted
+        } else if during.faults() > 0 {
+            Self::PageFaults
+        } else if ready_after.is_zero() {
+            Self::WokenLate
+        } else if wait_overshoot >= work {
+            Self::CommandWait
+        } else {
+            Self::Work
+        }
+    }
+
+    /// The name in logs and `metrics.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Preempted => "preempted",
+            Self::PageFaults => "page_faults",
+            Self::CommandWait => "command_wait",
+            Self::Work => "work",
+            Self::WokenLate => "woken_late",
+        }
+    }
+}
+
+/// Late states counted by [`LateCause`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LateCauses {
+    /// Counts in the order of [`LateCauses::ALL`].
+    pub counts: [u64; 5],
+}
+
+impl LateCauses {
+    /// Every cause, in the order of `counts`.
+    pub const ALL: [LateCause; 5] = [
+        LateCause::Preempted,
+        LateCause::PageFaults,
+        LateCause::CommandWait,
+        LateCause::Work,
+        LateCause::WokenLate,
+    ];
+
+    /// Counts one late state.
+    pub fn count(&mut self, cause: LateCause) {
+        if let Some(i) = Self::ALL.iter().position(|c| *c == cause) {
+            self.counts[i] += 1;
+        }
+    }
+
+    /// Late states counted.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().sum()
     }
 }
 
@@ -192,4 +280,48 @@ impl Plugin for CtrlBridgePlugin {
 /// A message's stamp: the control clock's time, ns.
 pub(crate) fn stamp_ns(clock: &ControlClock) -> u64 {
     (clock.now() * 1e9).round() as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use ferroclimb_realtime::usage::ThreadUsage;
+
+    use super::*;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn a_late_state_is_put_down_to_what_the_thread_went_through() {
+        let quiet = ThreadUsage::default();
+        let preempted = ThreadUsage {
+            involuntary_switches: 1,
+            ..quiet
+        };
+        let faulted = ThreadUsage {
+            minor_faults: 3,
+            ..quiet
+        };
+        let zero = Duration::ZERO;
+        // A preemption explains it whatever else happened; then a fault.
+        assert_eq!(LateCause::of(&preempted, 2 * MS, 2 * MS, zero), LateCause::Preempted);
+        assert_eq!(LateCause::of(&faulted, 2 * MS, zero, MS), LateCause::PageFaults);
+        // Ready before the deadline and still late: woken late.
+        assert_eq!(LateCause::of(&quiet, zero, zero, MS / 10), LateCause::WokenLate);
+        // Ready after it: the larger of the command wait's overshoot and the work.
+        assert_eq!(LateCause::of(&quiet, 2 * MS, 2 * MS, MS / 10), LateCause::CommandWait);
+        assert_eq!(LateCause::of(&quiet, 2 * MS, MS / 10, 2 * MS), LateCause::Work);
+    }
+
+    #[test]
+    fn late_states_are_counted_under_their_cause() {
+        let mut c = LateCauses::default();
+        for cause in [LateCause::WokenLate, LateCause::WokenLate, LateCause::Work] {
+            c.count(cause);
+        }
+        assert_eq!(c.total(), 3);
+        assert_eq!(c.counts, [0, 0, 0, 1, 2]);
+        assert_eq!(LateCauses::ALL.map(LateCause::name)[4], "woken_late");
+    }
 }

@@ -22,13 +22,18 @@ use iceoryx2::{
     prelude::*,
 };
 
+use ferroclimb_realtime::usage::ThreadUsage;
+
 use crate::{
-    LinkClock, LinkSettings, LinkTiming, Watchdog,
+    LateCause, LinkClock, LinkSettings, LinkTiming, Watchdog,
     log_gate::LogGate,
     stamp_ns,
     status::StatusPort,
     wait::{Wakes, await_newest, await_seq, received, reset_requested, sleep_until},
 };
+
+/// How many late states a simulator tells one by one in its log (all are counted).
+const LATE_TOLD: u64 = 20;
 
 /// The simulator's end of the link.
 pub(crate) struct SimLink {
@@ -58,6 +63,10 @@ pub(crate) struct SimLink {
     wakes: Option<Wakes>,
     /// The command applied in the last tick (`RobotState::applied`).
     applied: u64,
+    /// Wall clock: the thread's counters when the last state went out, and how long after its
+    /// deadline the last command wait returned — what explains a late state.
+    usage: ThreadUsage,
+    wait_overshoot: Duration,
     // Kept last so the ports drop first.
     _node: Node<ipc::Service>,
 }
@@ -101,6 +110,8 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         log_gate,
         wakes,
         applied: ferroclimb_ipc::messages::NONE_APPLIED,
+        usage: ThreadUsage::now(),
+        wait_overshoot: Duration::ZERO,
         _node: node,
     })
 }
@@ -145,7 +156,7 @@ pub(crate) fn publish_state(
 ) {
     // The backend's work since the last command came: the world's step and this tick's
     // readings.
-    timing.end(clock.dt);
+    let work = timing.end(clock.dt).unwrap_or_default();
     let mut s = RobotState::zeroed(clock.tick, stamp_ns(&clock));
     s.applied = link.applied;
     if let Ok(p) = poses.single() {
@@ -178,9 +189,32 @@ pub(crate) fn publish_state(
     }
     if let (LinkClock::WallClock { .. }, Some(t0)) = (link.clock, link.t0) {
         let due = t0 + Duration::from_secs_f64(clock.tick as f64 * clock.dt);
+        let ready_after = Instant::now().saturating_duration_since(due);
         sleep_until(due);
+        let late = due.elapsed();
         timing.late.set_deadline((clock.dt * 1e9) as u64);
-        timing.late.record(due.elapsed().as_nanos() as u64);
+        timing.late.record(late.as_nanos() as u64);
+        let usage = ThreadUsage::now();
+        if late.as_secs_f64() > clock.dt {
+            let during = usage.since(&link.usage);
+            let cause = LateCause::of(&during, ready_after, link.wait_overshoot, work);
+            timing.late_causes.count(cause);
+            // The first few are told one by one; all are counted (`metrics.json`).
+            if timing.late_causes.total() <= LATE_TOLD {
+                tracing::warn!(
+                    tick = clock.tick,
+                    late_us = late.as_micros() as u64,
+                    cause = cause.name(),
+                    ready_after_us = ready_after.as_micros() as u64,
+                    command_wait_overshoot_us = link.wait_overshoot.as_micros() as u64,
+                    work_us = work.as_micros() as u64,
+                    preemptions = during.involuntary_switches,
+                    page_faults = during.faults(),
+                    "state published more than a period late"
+                );
+            }
+        }
+        link.usage = usage;
     }
     // A stalled logger is let go well before the controller's own wait for this state runs out.
     let stall = link.timeout / 4;
@@ -269,6 +303,7 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
                 .map_or(0, |s| s + 1);
             let wake = link.wakes.as_ref().map(|w| &w.wait);
             let got = await_newest(&link.command, |c: &ActuatorCommand| c.seq, (min, k), due, wake, also);
+            link.wait_overshoot = Instant::now().saturating_duration_since(due);
             if link.t0.is_none() {
                 // The clock starts with the first command (or when the controller is late).
                 link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));

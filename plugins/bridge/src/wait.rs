@@ -48,22 +48,27 @@ pub fn await_newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
         // `ferroclimb_realtime::sleep`). With a wake-up the sleep ends when the peer publishes;
         // a lost one (iceoryx2 0.10) costs at most LOST_WAKE.
         let left = deadline - now;
-        // Never a wait under a few µs on the listener: iceoryx2 0.10 sets the socket's receive
-        // timeout from it, and one that rounds to 0 µs blocks for ever (seen: a backend stuck
-        // in recvfrom once its controller was killed).
         if !sleep_on(wake, LOST_WAKE.min(left)) {
             std::thread::sleep(POLL.min(left));
         }
     }
 }
 
-/// The shortest wait on a wake-up (see `await_newest`).
-const MIN_WAKE_WAIT: Duration = Duration::from_micros(20);
-
-/// Sleeps on `wake` for `nap`; false if it did not (no wake-up, a nap too short to ask
-/// iceoryx2 for, an error), and the caller sleeps otherwise.
+/// Sleeps on `wake` for `nap` at most, and takes the wake-ups it finds; false if it did not
+/// sleep (no wake-up, an error), and the caller sleeps otherwise. The wait is a `ppoll` on the
+/// listener's socket, not iceoryx2's `timed_wait`: that sets the socket's receive timeout,
+/// which the kernel rounds up to whole scheduler ticks (4 ms at HZ = 250), so every lost or
+/// absent wake-up made a wall-clock simulator's state up to 4 ms late (a 10-minute soak: 104
+/// of 155 late states; `ferroclimb bench-wake` measures both waits).
 fn sleep_on(wake: Option<&iceoryx2::port::listener::Listener<ipc::Service>>, nap: Duration) -> bool {
-    nap >= MIN_WAKE_WAIT && wake.is_some_and(|w| w.timed_wait(|_| {}, nap).is_ok())
+    let Some(w) = wake else { return false };
+    // SAFETY: the descriptor is only polled, while the listener that owns it is borrowed.
+    let fd = unsafe { w.file_descriptor().native_handle() };
+    match ferroclimb_realtime::sleep::wait_readable(fd, nap) {
+        Some(true) => w.try_wait(|_| {}).is_ok(),
+        Some(false) => true,
+        None => false,
+    }
 }
 
 /// The poll interval of a wait without a wake-up.
@@ -163,9 +168,9 @@ mod tests {
             let node = open_node("ferroclimb-test").unwrap();
             let sub = subscriber::<RobotState>(&node, &topics, &STATE).unwrap();
             let wake = listener(&node, &topics, &STATE).unwrap();
-            // What once blocked for ever: a nap under 1 µs, which iceoryx2 turns into a
-            // socket timeout of 0, "no timeout".
-            assert!(!sleep_on(Some(&wake), Duration::from_nanos(500)));
+            // What once blocked for ever: a nap under 1 µs, which iceoryx2's timed wait turned
+            // into a socket timeout of 0, "no timeout".
+            assert!(sleep_on(Some(&wake), Duration::from_nanos(500)));
             for us in [0u64, 1, 5, 19, 21, 300, 2000] {
                 let deadline = Instant::now() + Duration::from_micros(us);
                 let got = await_newest(&sub, |s: &RobotState| s.seq, (0, 0), deadline, Some(&wake), || {});

@@ -8,13 +8,17 @@
 //! another thread took its core mid-spin) and the CPU time the hypervisor gave to someone else
 //! meanwhile (steal, from `/proc/stat`). A late tick without a preemption was woken late: for
 //! a normal thread, a busy core; for a `SCHED_FIFO` one, only a higher-priority thread, an
-//! interrupt or the VM's vCPU not running.
+//! interrupt or the VM's vCPU not running. Then, in the same thread, a backend's wait for a
+//! command that does not come, bounded by the next deadline: iceoryx2's `timed_wait` (the
+//! baseline: a socket receive timeout, rounded up to scheduler ticks) against the framework's
+//! `await_newest` (`ppoll` on the listener's socket).
 
 use std::time::{Duration, Instant};
 
 use ferroclimb_realtime::{
     sleep::sleep_until,
     timing::{Histogram, Summary},
+    usage::{ThreadUsage, steal_ms},
 };
 
 /// A tick later than this is counted.
@@ -38,26 +42,7 @@ struct Wake {
 
 /// Involuntary context switches of the calling thread so far.
 fn involuntary_switches() -> u64 {
-    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
-    // SAFETY: getrusage writes one rusage we own; RUSAGE_THREAD is the calling thread.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, usage.as_mut_ptr()) };
-    if rc != 0 {
-        return 0;
-    }
-    // SAFETY: written by the successful call above.
-    let usage = unsafe { usage.assume_init() };
-    u64::try_from(usage.ru_nivcsw).unwrap_or(0)
-}
-
-/// The machine's stolen CPU time so far, all CPUs, ms.
-fn steal_ms() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/stat").ok()?;
-    let line = stat.lines().find(|l| l.starts_with("cpu "))?;
-    // cpu user nice system idle iowait irq softirq steal ...
-    let ticks: f64 = line.split_whitespace().nth(8)?.parse().ok()?;
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    (hz > 0).then(|| ticks * 1000.0 / hz as f64)
+    ThreadUsage::now().involuntary_switches
 }
 
 /// `ticks` deadlines `period` apart, each waited for by `wait`, timed.
@@ -94,7 +79,43 @@ fn measure(ticks: u64, period: Duration, wait: impl Fn(Instant)) -> Wake {
     }
 }
 
-/// Runs both waits for `seconds` each at `period_us` and prints the table.
+/// A wall-clock backend's wait for a command that does not come (a late controller, a lost
+/// wake-up): each deadline waited for on an iceoryx2 listener nobody rings, first as the
+/// framework did until 2026-12-23 — iceoryx2's `timed_wait`, at most `LOST_WAKE` a time, a
+/// plain sleep under 20 µs — then with the framework's own `await_newest`.
+fn peer_waits(ticks: u64, period: Duration) -> Result<(Wake, Wake), String> {
+    use ferroclimb::{
+        bridge::{LOST_WAKE, await_newest},
+        ipc::{
+            ActuatorCommand, TopicSet,
+            node::{listener, open_node, subscriber},
+            topics::COMMAND,
+        },
+    };
+    let e = |e: ferroclimb::ipc::IpcError| e.to_string();
+    let topics = TopicSet::unique("bench-wake");
+    let node = open_node("ferroclimb-bench-wake").map_err(e)?;
+    let sub = subscriber::<ActuatorCommand>(&node, &topics, &COMMAND).map_err(e)?;
+    let wake = listener(&node, &topics, &COMMAND).map_err(e)?;
+    let timed = measure(ticks, period, |at| {
+        loop {
+            let left = at.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            let nap = LOST_WAKE.min(left);
+            if nap < Duration::from_micros(20) || wake.timed_wait(|_| {}, nap).is_err() {
+                std::thread::sleep(Duration::from_micros(50).min(left));
+            }
+        }
+    });
+    let polled = measure(ticks, period, |at| {
+        let _ = await_newest(&sub, |c: &ActuatorCommand| c.seq, (0, u64::MAX), at, Some(&wake), || {});
+    });
+    Ok((timed, polled))
+}
+
+/// Runs the waits for `seconds` each at `period_us` and prints the table.
 pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
     if !(seconds.is_finite() && seconds > 0.0) {
         return Err(format!("--seconds {seconds}: expected a positive number of seconds"));
@@ -105,7 +126,7 @@ pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
     let period = Duration::from_micros(period_us);
     let ticks = ((seconds * 1e6) / period_us as f64).round().max(1.0) as u64;
     let cpus = ferroclimb_realtime::online_cpus();
-    println!(
+    outln!(
         "bench-wake: {ticks} deadlines {period_us} µs apart per wait ({seconds} s), {cpus} CPU{}",
         if cpus == 1 { "" } else { "s" }
     );
@@ -117,32 +138,42 @@ pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
     })
     .join()
     .map_err(|_| "the baseline's thread panicked")?;
-    let (framework, applied) = std::thread::spawn(move || {
+    let (framework, peer, applied) = std::thread::spawn(move || {
         let rt = ferroclimb::scene::schema::Realtime::wall_clock_default();
         let applied = crate::cmd::launch::settings_of(&rt).apply();
-        (measure(ticks, period, sleep_until), applied)
+        let framework = measure(ticks, period, sleep_until);
+        (framework, peer_waits(ticks, period), applied)
     })
     .join()
     .map_err(|_| "the framework's thread panicked")?;
+    let (timed, polled) = peer?;
     let settings = if applied.applied.is_empty() {
         "nothing applied".to_string()
     } else {
         applied.applied.join(", ")
     };
     let us = |ns: u64| format!("{:.1}", ns as f64 / 1e3);
-    println!(
+    outln!(
         "| wait | late p50 µs | p99 | p99.9 | max | ticks over 1 ms | of them preempted | involuntary switches | steal ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    outln!("|---|---|---|---|---|---|---|---|---|");
     for (name, w) in [
         ("std::thread::sleep, normal policy (baseline)".to_string(), &baseline),
         (
             format!("sleep_until, {settings} (the wall-clock processes')"),
             &framework,
         ),
+        (
+            "a wait for a peer that does not come, iceoryx2's timed_wait (the socket's receive timeout; the framework's until 2026-12-23)".to_string(),
+            &timed,
+        ),
+        (
+            "the same, the framework's await_newest (ppoll on the listener)".to_string(),
+            &polled,
+        ),
     ] {
         let s = w.summary;
-        println!(
+        outln!(
             "| {name} | {} | {} | {} | {} | {} | {} | {} | {} |",
             us(s.p50),
             us(s.p99),
@@ -155,15 +186,26 @@ pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
         );
     }
     for r in &applied.refused {
-        println!("note: refused: {r}");
+        outln!("note: refused: {r}");
     }
     let ratio = |f: fn(&Summary) -> u64| f(&framework.summary) as f64 / f(&baseline.summary).max(1) as f64;
-    println!(
+    outln!(
         "framework / baseline: p99 {:.2}×, max {:.2}×",
         ratio(|s| s.p99),
         ratio(|s| s.max)
     );
-    for (name, w) in [("baseline", &baseline), ("framework", &framework)] {
+    let ratio = |f: fn(&Summary) -> u64| f(&polled.summary) as f64 / f(&timed.summary).max(1) as f64;
+    outln!(
+        "peer wait, ppoll / timed_wait: p99 {:.2}×, max {:.2}×",
+        ratio(|s| s.p99),
+        ratio(|s| s.max)
+    );
+    for (name, w) in [
+        ("baseline", &baseline),
+        ("framework", &framework),
+        ("timed_wait", &timed),
+        ("ppoll", &polled),
+    ] {
         let list: Vec<String> = w
             .worst
             .iter()
@@ -175,7 +217,7 @@ pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
                 )
             })
             .collect();
-        println!("latest ticks, {name}: {}", list.join(", "));
+        outln!("latest ticks, {name}: {}", list.join(", "));
     }
     Ok(())
 }

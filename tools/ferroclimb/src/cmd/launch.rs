@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use ferroclimb::{
     Role, Simulation,
-    bridge::{LinkClock, LinkSettings, LinkTiming, Watchdog},
+    bridge::{LateCauses, LinkClock, LinkSettings, LinkTiming, Watchdog},
     ipc::TopicSet,
     plan,
     report::trace_file,
@@ -296,17 +296,27 @@ fn timing_text(t: &LinkTiming) -> String {
             );
         }
     }
+    if t.late_causes.total() > 0 {
+        let counts: Vec<String> = t.late_causes.counts.iter().map(u64::to_string).collect();
+        text += &format!("late_causes {}\n", counts.join(" "));
+    }
     text
 }
 
-/// Reads [`timing_text`] back as JSON: `{"exec": {"ticks": .., "p50_us": .., ...}, ...}`.
+/// Reads [`timing_text`] back as JSON: `{"exec": {"ticks": .., "p50_us": .., ...}, ...}`, and
+/// the late states by cause, `"late_causes": {"preempted": .., ...}`, where there were any.
 fn timing_json(text: &str) -> serde_json::Value {
     let mut map = serde_json::Map::new();
     for line in text.lines() {
         let f: Vec<&str> = line.split_whitespace().collect();
         let n = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
         let us = |i: usize| n(i) as f64 / 1e3;
-        if let Some(name) = f.first() {
+        if f.first() == Some(&"late_causes") {
+            let causes = LateCauses::ALL.iter().enumerate();
+            let causes: serde_json::Map<String, serde_json::Value> =
+                causes.map(|(i, c)| (c.name().to_string(), n(i + 1).into())).collect();
+            map.insert("late_causes".into(), causes.into());
+        } else if let Some(name) = f.first() {
             map.insert(
                 (*name).to_string(),
                 serde_json::json!({"ticks": n(1), "p50_us": us(2), "p99_us": us(3), "p999_us": us(4),
@@ -779,5 +789,29 @@ fn describe(status: Option<ExitStatus>) -> String {
             None => format!("{s}"),
         },
         None => "no exit status".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use ferroclimb::bridge::LateCause;
+
+    use super::*;
+
+    #[test]
+    fn a_processs_timing_reads_back_with_its_late_states_by_cause() {
+        let mut t = LinkTiming::default();
+        t.late.set_deadline(1_000_000);
+        for ns in [10_000, 20_000, 2_600_000] {
+            t.late.record(ns);
+        }
+        t.late_causes.count(LateCause::WokenLate);
+        let json = timing_json(&timing_text(&t));
+        assert_eq!(json["late"]["ticks"], 3);
+        assert_eq!(json["late"]["deadline_misses"], 1);
+        assert_eq!(json["late_causes"]["woken_late"], 1);
+        assert_eq!(json["late_causes"]["preempted"], 0);
+        // Without a late state there is no such section.
+        assert!(timing_json(&timing_text(&LinkTiming::default()))["late_causes"].is_null());
     }
 }

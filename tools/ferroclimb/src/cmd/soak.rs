@@ -233,6 +233,13 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
             peak.get(name).map_or("—".into(), u64::to_string)
         );
     }
+    // Why the late states were late, per process that had any.
+    for (name, causes) in timing[&run].as_object().into_iter().flatten() {
+        if let Some(c) = causes["late_causes"].as_object() {
+            let listed: Vec<String> = c.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            table += &format!("\n{name}: states over a period late, by cause: {}", listed.join(", "));
+        }
+    }
     let log = &metrics["log"][&run];
     let sum = |v: &serde_json::Value| {
         v.as_object()
