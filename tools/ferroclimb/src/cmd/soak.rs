@@ -144,6 +144,9 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         std::process::id(),
         node::nonce().map_err(|e| e.to_string())?
     );
+    // The hypervisor's share of the soak: a real-time thread woken late without being preempted
+    // is often a vCPU that was not running.
+    let steal0 = ferroclimb_realtime::usage::steal_ms();
     let child = launch(&file, &prefix, out)?;
     // Memory sampled each second: its floor over the first minute after a warm-up and over the
     // run's last minute (a leak raises the floor; working memory that comes and goes — the
@@ -193,6 +196,7 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         std::thread::sleep(Duration::from_secs(1));
     }
     progress.finish();
+    let steal = steal0.zip(ferroclimb_realtime::usage::steal_ms()).map(|(a, b)| b - a);
     let (code, said) = finish(child.take().ok_or("no launch")?, Duration::from_secs(60));
     let _ = std::fs::remove_file(&file);
     let run = plan(&loaded.scene).first().map(|p| p.name.clone()).unwrap_or_default();
@@ -239,6 +243,9 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
             let listed: Vec<String> = c.iter().map(|(k, v)| format!("{k} {v}")).collect();
             table += &format!("\n{name}: states over a period late, by cause: {}", listed.join(", "));
         }
+    }
+    if let Some(ms) = steal {
+        table += &format!("\nCPU time stolen by the hypervisor over the soak: {ms:.0} ms");
     }
     let log = &metrics["log"][&run];
     let sum = |v: &serde_json::Value| {
