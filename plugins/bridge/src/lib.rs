@@ -158,6 +158,9 @@ pub enum LateCause {
     PageFaults,
     /// The wait for the command came back after its deadline.
     CommandWait,
+    /// The tick began after its deadline because an earlier one was late: the backend catches
+    /// up (every tick keeps its absolute deadline).
+    CatchUp,
     /// The tick's own work (the world's step and the readings) ran past the deadline.
     Work,
     /// Ready in time, neither preempted nor faulting, but woken late from the sleep to the
@@ -170,11 +173,11 @@ impl LateCause {
     /// The cause of a late state: `during`, what the thread went through since the previous
     /// state; `ready_after`, how long after the deadline the state was ready to go (zero if
     /// before); `wait_overshoot`, how long after its deadline the command wait returned;
-    /// `work`, the tick's work.
+    /// `work`, the tick's work; `caught_up`, whether the command wait began after its deadline.
     pub fn of(
         during: &ferroclimb_realtime::usage::ThreadUsage,
         ready_after: std::time::Duration,
-        wait_overshoot: std::time::Duration,
+        (wait_overshoot, caught_up): (std::time::Duration, bool),
         work: std::time::Duration,
     ) -> Self {
         if during.involuntary_switches > 0 {
@@ -183,6 +186,8 @@ impl LateCause {
             Self::PageFaults
         } else if ready_after.is_zero() {
             Self::WokenLate
+        } else if caught_up {
+            Self::CatchUp
         } else if wait_overshoot >= work {
             Self::CommandWait
         } else {
@@ -196,6 +201,7 @@ impl LateCause {
             Self::Preempted => "preempted",
             Self::PageFaults => "page_faults",
             Self::CommandWait => "command_wait",
+            Self::CatchUp => "catch_up",
             Self::Work => "work",
             Self::WokenLate => "woken_late",
         }
@@ -206,15 +212,16 @@ impl LateCause {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct LateCauses {
     /// Counts in the order of [`LateCauses::ALL`].
-    pub counts: [u64; 5],
+    pub counts: [u64; 6],
 }
 
 impl LateCauses {
     /// Every cause, in the order of `counts`.
-    pub const ALL: [LateCause; 5] = [
+    pub const ALL: [LateCause; 6] = [
         LateCause::Preempted,
         LateCause::PageFaults,
         LateCause::CommandWait,
+        LateCause::CatchUp,
         LateCause::Work,
         LateCause::WokenLate,
     ];
@@ -305,13 +312,27 @@ mod tests {
         };
         let zero = Duration::ZERO;
         // A preemption explains it whatever else happened; then a fault.
-        assert_eq!(LateCause::of(&preempted, 2 * MS, 2 * MS, zero), LateCause::Preempted);
-        assert_eq!(LateCause::of(&faulted, 2 * MS, zero, MS), LateCause::PageFaults);
+        assert_eq!(
+            LateCause::of(&preempted, 2 * MS, (2 * MS, false), zero),
+            LateCause::Preempted
+        );
+        assert_eq!(
+            LateCause::of(&faulted, 2 * MS, (zero, false), MS),
+            LateCause::PageFaults
+        );
         // Ready before the deadline and still late: woken late.
-        assert_eq!(LateCause::of(&quiet, zero, zero, MS / 10), LateCause::WokenLate);
+        assert_eq!(
+            LateCause::of(&quiet, zero, (zero, false), MS / 10),
+            LateCause::WokenLate
+        );
+        // A wait that began after its deadline: catching up after an earlier late tick.
+        assert_eq!(LateCause::of(&quiet, 2 * MS, (zero, true), MS / 10), LateCause::CatchUp);
         // Ready after it: the larger of the command wait's overshoot and the work.
-        assert_eq!(LateCause::of(&quiet, 2 * MS, 2 * MS, MS / 10), LateCause::CommandWait);
-        assert_eq!(LateCause::of(&quiet, 2 * MS, MS / 10, 2 * MS), LateCause::Work);
+        assert_eq!(
+            LateCause::of(&quiet, 2 * MS, (2 * MS, false), MS / 10),
+            LateCause::CommandWait
+        );
+        assert_eq!(LateCause::of(&quiet, 2 * MS, (MS / 10, false), 2 * MS), LateCause::Work);
     }
 
     #[test]
@@ -321,7 +342,7 @@ mod tests {
             c.count(cause);
         }
         assert_eq!(c.total(), 3);
-        assert_eq!(c.counts, [0, 0, 0, 1, 2]);
-        assert_eq!(LateCauses::ALL.map(LateCause::name)[4], "woken_late");
+        assert_eq!(c.counts, [0, 0, 0, 0, 1, 2]);
+        assert_eq!(LateCauses::ALL.map(LateCause::name)[5], "woken_late");
     }
 }

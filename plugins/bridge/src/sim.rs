@@ -67,6 +67,7 @@ pub(crate) struct SimLink {
     /// deadline the last command wait returned — what explains a late state.
     usage: ThreadUsage,
     wait_overshoot: Duration,
+    caught_up: bool,
     // Kept last so the ports drop first.
     _node: Node<ipc::Service>,
 }
@@ -112,6 +113,7 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         applied: ferroclimb_ipc::messages::NONE_APPLIED,
         usage: ThreadUsage::now(),
         wait_overshoot: Duration::ZERO,
+        caught_up: false,
         _node: node,
     })
 }
@@ -197,7 +199,7 @@ pub(crate) fn publish_state(
         let usage = ThreadUsage::now();
         if late.as_secs_f64() > clock.dt {
             let during = usage.since(&link.usage);
-            let cause = LateCause::of(&during, ready_after, link.wait_overshoot, work);
+            let cause = LateCause::of(&during, ready_after, (link.wait_overshoot, link.caught_up), work);
             timing.late_causes.count(cause);
             // The first few are told one by one; all are counted (`metrics.json`).
             if timing.late_causes.total() <= LATE_TOLD {
@@ -207,6 +209,7 @@ pub(crate) fn publish_state(
                     cause = cause.name(),
                     ready_after_us = ready_after.as_micros() as u64,
                     command_wait_overshoot_us = link.wait_overshoot.as_micros() as u64,
+                    caught_up = link.caught_up,
                     work_us = work.as_micros() as u64,
                     preemptions = during.involuntary_switches,
                     page_faults = during.faults(),
@@ -302,8 +305,12 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
                 .max()
                 .map_or(0, |s| s + 1);
             let wake = link.wakes.as_ref().map(|w| &w.wait);
+            let began = Instant::now();
             let got = await_newest(&link.command, |c: &ActuatorCommand| c.seq, (min, k), due, wake, also);
-            link.wait_overshoot = Instant::now().saturating_duration_since(due);
+            // Measured from when the wait could first end: a wait begun after its deadline (the
+            // backend catching up) did not overshoot.
+            link.wait_overshoot = Instant::now().saturating_duration_since(due.max(began));
+            link.caught_up = began >= due;
             if link.t0.is_none() {
                 // The clock starts with the first command (or when the controller is late).
                 link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));

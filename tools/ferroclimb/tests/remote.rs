@@ -141,7 +141,13 @@ fn seqs(log: &std::path::Path, topic: &str) -> Vec<u64> {
 
 #[test]
 fn a_station_log_holds_every_state_the_link_forwarded_after_it_joined() {
-    let r = remote_robot("remote-log", None, &[("duration: 60.0", "duration: 8.0")]);
+    // The watchdog is not this test's subject: at 50 ms a stall of the whole VM (100 ms seen
+    // in an idle run, 2026-12-23, with no preemption) tripped it and failed the launch.
+    let edits = [
+        ("duration: 60.0", "duration: 8.0"),
+        ("watchdog: Millis(50)", "watchdog: Millis(1000)"),
+    ];
+    let r = remote_robot("remote-log", None, &edits);
     let (out, endpoint, credentials) = (&r.out, r.endpoint.clone(), r.credentials.clone());
     let base = format!("test/{}/remote-log", std::process::id());
     let robot = format!("{base}/new");
