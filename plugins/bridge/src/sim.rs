@@ -201,7 +201,7 @@ pub(crate) fn publish_state(
             let during = usage.since(&link.usage);
             let cause = LateCause::of(&during, ready_after, (link.wait_overshoot, link.caught_up), work);
             timing.late_causes.count(cause);
-            // The first few are told one by one; all are counted (`metrics.json`).
+            // The first few are told one by one; all are counted (`timing.json`).
             if timing.late_causes.total() <= LATE_TOLD {
                 tracing::warn!(
                     tick = clock.tick,

@@ -58,7 +58,7 @@ pub fn await_newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
 /// sleep (no wake-up, an error), and the caller sleeps otherwise. The wait is a `ppoll` on the
 /// listener's socket, not iceoryx2's `timed_wait`: that sets the socket's receive timeout,
 /// which the kernel rounds up to whole scheduler ticks (4 ms at HZ = 250), so every lost or
-/// absent wake-up made a wall-clock simulator's state up to 4 ms late (a 10-minute soak: 104
+/// absent wake-up made a wall-clock simulator's state 4–8 ms late (a 10-minute soak: 104
 /// of 155 late states; `ferroclimb bench-wake` measures both waits).
 fn sleep_on(wake: Option<&iceoryx2::port::listener::Listener<ipc::Service>>, nap: Duration) -> bool {
     let Some(w) = wake else { return false };
