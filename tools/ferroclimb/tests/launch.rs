@@ -901,6 +901,14 @@ fn chaos_kills_a_process_and_reports_the_hold_the_restart_and_what_was_left() {
         ("0", "yes", "yes", "0"),
         "{row}"
     );
+    // The summary counts that kill against the backend's watchdog (its scene's 50 ticks).
+    assert!(
+        said.contains("; backend `sim`, its watchdog 50 ms)")
+            && said.contains(
+                "kills held by the backend's watchdog: 1, of them within the watchdog and two periods (52 ms): "
+            ),
+        "{said}"
+    );
 }
 
 #[test]

@@ -11,7 +11,9 @@
 //! interrupt or the VM's vCPU not running. Then, in the same thread, a backend's wait for a
 //! command that does not come, bounded by the next deadline: iceoryx2's `timed_wait` (the
 //! baseline: a socket receive timeout, rounded up to scheduler ticks) against the framework's
-//! `await_newest` (`ppoll` on the listener's socket).
+//! `await_newest` (`ppoll` on the listener's socket). Last, the floor of any wait: a thread
+//! spinning on the clock to each deadline, never asleep — a tick late there without a
+//! preemption was lost to an interrupt or the vCPU not running, which no wait can avoid.
 
 use std::time::{Duration, Instant};
 
@@ -76,6 +78,13 @@ fn measure(ticks: u64, period: Duration, wait: impl Fn(Instant)) -> Wake {
         preempted: involuntary_switches() - switches0,
         steal_ms: steal0.zip(steal_ms()).map(|(a, b)| b - a),
         worst,
+    }
+}
+
+/// Reads the clock until `at`: never asleep, so a late return is time the thread lost.
+fn spin_until(at: Instant) {
+    while Instant::now() < at {
+        std::hint::spin_loop();
     }
 }
 
@@ -147,6 +156,12 @@ pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
     .join()
     .map_err(|_| "the framework's thread panicked")?;
     let (timed, polled) = peer?;
+    // At the normal policy: a SCHED_FIFO thread that never sleeps is throttled for 50 ms of
+    // every second (`sched_rt_runtime_us`), measured. A late tick it was not preempted in is
+    // time the machine itself did not run it.
+    let spun = std::thread::spawn(move || measure(ticks, period, spin_until))
+        .join()
+        .map_err(|_| "the spinning thread panicked")?;
     let settings = if applied.applied.is_empty() {
         "nothing applied".to_string()
     } else {
@@ -170,6 +185,10 @@ pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
         (
             "the same, the framework's await_newest (ppoll on the listener)".to_string(),
             &polled,
+        ),
+        (
+            "spinning on the clock to each deadline, never asleep, normal policy (the floor of any wait: its late ticks not preempted)".to_string(),
+            &spun,
         ),
     ] {
         let s = w.summary;
@@ -205,6 +224,7 @@ pub fn run(seconds: f64, period_us: u64) -> Result<(), String> {
         ("framework", &framework),
         ("timed_wait", &timed),
         ("ppoll", &polled),
+        ("spinning", &spun),
     ] {
         let list: Vec<String> = w
             .worst
@@ -249,6 +269,16 @@ mod tests {
         });
         assert_eq!(w.summary.misses, 5);
         assert!(w.summary.p50 >= 2_000_000, "{:?}", w.summary);
+    }
+
+    #[test]
+    fn a_spinning_wait_ends_at_its_deadline_not_before() {
+        let period = Duration::from_micros(200);
+        let begun = Instant::now();
+        let w = measure(20, period, spin_until);
+        assert_eq!(w.summary.count, 20);
+        // The twentieth deadline is 20 periods after the start: never returned early.
+        assert!(begun.elapsed() >= period * 20);
     }
 
     #[test]

@@ -21,7 +21,7 @@ use ferroclimb::{
     plan,
     scene::{
         LoadedScene,
-        schema::{ClockName, Restart},
+        schema::{ClockName, Restart, WatchdogSpec},
         values::Positive,
     },
 };
@@ -333,9 +333,14 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
             while let Ok(Some(_)) = status.receive() {}
             std::thread::sleep(Duration::from_millis(2));
         }
+        // Signalled from here, not through kill(1): its fork and exec (2–5 ms) would count
+        // in the time to the safe state.
         let killed_at = Instant::now();
-        if let Some(pid) = victim_pid {
-            let _ = Command::new("kill").args(["-KILL", &pid.to_string()]).status();
+        if let Some(pid) = victim_pid.and_then(|p| libc::pid_t::try_from(p).ok()) {
+            // SAFETY: kill(2) takes plain integers and touches no memory of ours.
+            unsafe {
+                libc::kill(pid, libc::SIGKILL);
+            }
         }
         let before_kill = last_sent;
         // Watch until the launch ends: the first hold of another process, every state after it.
@@ -374,7 +379,8 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
             {
                 restarted = Some(true);
             }
-            std::thread::sleep(Duration::from_millis(1));
+            // Often enough that seeing the hold adds a fraction of a tick to its time.
+            std::thread::sleep(Duration::from_micros(100));
         }
         if restarts {
             restarted.get_or_insert(false);
@@ -406,8 +412,17 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
     progress.finish();
     drop(watch);
     let _ = std::fs::remove_file(&file);
+    // The backend's watchdog in wall time: a dead controller's robot must be held within it,
+    // give or take two periods — the watchdog counts from the first state the controller did
+    // not answer, up to a period after the kill, and the trip is decided when the wait for
+    // the last missed command ends, a period after that state.
+    let dt_ms = loaded.scene.run.dt.get() * 1e3;
+    let watchdog_ms = match loaded.scene.deployment.watchdog() {
+        WatchdogSpec::Millis(ms) => f64::from(ms),
+        WatchdogSpec::Ticks(n) => f64::from(n) * dt_ms,
+    };
     let mut table = format!(
-        "chaos on `{}` ({kills} kills, seed {seed}; backend `{backend}`)\n\n| # | killed | at s | safe state after ms | held by | stale commands applied | restarted | reconnected | services left | launch exit |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "chaos on `{}` ({kills} kills, seed {seed}; backend `{backend}`, its watchdog {watchdog_ms} ms)\n\n| # | killed | at s | safe state after ms | held by | stale commands applied | restarted | reconnected | services left | launch exit |\n|---|---|---|---|---|---|---|---|---|---|\n",
         loaded.scene.name
     );
     let yes = |b: Option<bool>| b.map_or("—", |b| if b { "yes" } else { "no" });
@@ -435,6 +450,19 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
             .filter_map(f)
             .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))))
     };
+    // A controller's death is what the backend's watchdog is for; others are held by
+    // whoever sees them first (the controller's link timeout for a dead backend).
+    let controllers: Vec<f64> = kills_seen
+        .iter()
+        .filter(|k| k.by.starts_with(&format!("{backend}: watchdog")))
+        .filter_map(|k| k.safe_ms)
+        .collect();
+    let bound = watchdog_ms + 2.0 * dt_ms;
+    let within = controllers.iter().filter(|m| **m <= bound).count();
+    table += &format!(
+        "\nkills held by the backend's watchdog: {}, of them within the watchdog and two periods ({bound} ms): {within}",
+        controllers.len(),
+    );
     table += &format!(
         "\nworst time to the safe state: {} ms; stale commands applied: {}; services left: {}\n",
         worst(&|k| k.safe_ms).map_or("—".into(), |m| format!("{m:.1}")),
