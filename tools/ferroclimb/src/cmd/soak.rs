@@ -149,20 +149,25 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     let steal0 = ferroclimb_realtime::usage::steal_ms();
     let child = launch(&file, &prefix, out)?;
     // Memory sampled each second: its floor over the first minute after a warm-up and over the
-    // run's last minute (a leak raises the floor; working memory that comes and goes — the
+    // run's second half (a leak raises the floor; working memory that comes and goes — the
     // logger's swings by 2 MiB between samples — does not), and the peak of every sample, the
     // shutdown's too (a logger writes the MCAP summary as it exits). The warm-up is 30 s: the
     // logger's heap grows over its first 20 s or so (5.1 → 6.7 MiB in per-second samples of a
     // 3-minute soak, 2026-12-22), and a floor taken from 10 s counted that start-up as growth.
     // After it the logger grows only in steps, as its MCAP chunk index fills the heap
-    // (docs/deployment.md). Every sample goes to `rss.csv` in the output folder.
+    // (docs/deployment.md). The later floor is over the second half, not the last minute: a
+    // logger splitting its file every minute swings between floors 2 MiB apart and may sit on
+    // the upper one for a whole minute (2026-12-23: last-minute floor +1828 KiB, the minutes
+    // before back on the first minute's floor). Every sample goes to `rss.csv`.
     let mut first: BTreeMap<String, u64> = BTreeMap::new();
     let mut last: BTreeMap<String, u64> = BTreeMap::new();
     let mut peak: BTreeMap<String, u64> = BTreeMap::new();
     let run_ends = Duration::from_secs_f64((minutes * 60.0 - 2.0).max(10.0));
     let (warm, first_ends) = (Duration::from_secs(30), Duration::from_secs(90));
     let mut samples = String::from("t_s,process,rss_kib\n");
-    let last_starts = run_ends.saturating_sub(Duration::from_secs(60)).max(warm);
+    let last_starts = (run_ends / 2)
+        .max(first_ends)
+        .min(run_ends.saturating_sub(Duration::from_secs(10)));
     let started = Instant::now();
     let mut child = Some(child);
     let total = (minutes * 60.0).ceil() as usize;
@@ -207,7 +212,7 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     // A trip latches the backend's fault until a reset, which a soak never sends.
     let trips = usize::from(said.contains("watchdog: no fresh command"));
     let mut table = format!(
-        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS floor, first → last minute KiB | growth KiB | peak KiB (with the exit) |\n|---|---|---|---|---|---|---|---|\n",
+        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS floor, first minute → second half KiB | growth KiB | peak KiB (with the exit) |\n|---|---|---|---|---|---|---|---|\n",
         loaded.scene.name,
         code.map_or("none (killed)".to_string(), |c| c.to_string())
     );
