@@ -117,7 +117,13 @@ fn a_drive_that_stops_answering_latches_a_fault_naming_it_and_the_rest_hold_safe
         fault.starts_with("drive unit 3 (Middle Left wheel): ") && fault.contains("no answer"),
         "{fault}"
     );
+    let asked = emulator.unanswered(3);
     steps(&mut sim, 300);
+    // Held, the silent unit is asked only every reconnect_ms (200 ms): its timeouts do not
+    // stretch the ticks in which the others get the safe state. Asked every tick, it was
+    // asked 300 times here.
+    let asked = emulator.unanswered(3) - asked;
+    assert!(asked <= 10, "the silent unit was asked {asked} times in 300 held ticks");
     // Every drive still answering was told to stop (wheels) or hold (legs), and nothing else
     // was written after the fault: the safe state, not a replay. A unit whose connection was
     // reopened (a timeout on a loaded machine drops it) is enabled again before any target,
@@ -142,6 +148,58 @@ fn a_drive_that_stops_answering_latches_a_fault_naming_it_and_the_rest_hold_safe
     );
     let world = sim.world_mut();
     assert!(world.query::<&WheelSpeedCommand>().iter(world).all(|c| c.0 == 0.0));
+}
+
+#[test]
+fn a_drive_slow_to_report_enabled_is_waited_for_and_one_that_never_does_is_a_fault() {
+    // 20 ms from the enable word to "enabled" (a drive stepping through its state machine) is
+    // many ticks, and no fault: the budget is enable_within_ms (100 ms), not max_missed ticks.
+    let (loaded, emulator) = hardware_scene("hw-slow-enable", 3.0, "PerUnit");
+    emulator.set_faults(EmulatorFaults {
+        slow_enable: [(2, Duration::from_millis(20))].into(),
+        ..Default::default()
+    });
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 300);
+    assert_eq!(fault_text(&sim), None);
+    assert!(emulator.truth().wheel_speeds[1].abs() > 1.0, "the slow drive turns");
+    drop(sim);
+    // One that never reports enabled: a fault naming it, once the budget has passed since its
+    // enable word, not before.
+    emulator.set_faults(EmulatorFaults {
+        slow_enable: [(2, Duration::MAX)].into(),
+        ..Default::default()
+    });
+    std::thread::sleep(Duration::from_millis(150));
+    emulator.record_writes();
+    let mut sim = simulation(&loaded);
+    let start = Instant::now();
+    let fault = loop {
+        sim.step();
+        if let Some(f) = fault_text(&sim) {
+            break f;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "no fault for a drive that never enabled"
+        );
+    };
+    let seen = Instant::now();
+    assert_eq!(
+        fault,
+        "drive unit 2 (Front Right wheel): did not report enabled within enable_within_ms 100 of its enable word"
+    );
+    let enabled_at = emulator
+        .timed_writes()
+        .iter()
+        .find(|w| w.unit == 2 && w.address == 0 && w.words == [15])
+        .expect("the enable word went out")
+        .at;
+    assert!(
+        seen - enabled_at >= Duration::from_millis(100),
+        "latched {} ms after the enable word",
+        (seen - enabled_at).as_millis()
+    );
 }
 
 /// The loaded scene's drive set, to edit.

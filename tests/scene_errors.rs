@@ -663,6 +663,24 @@ fn a_safe_state_budget_under_three_ticks_is_refused_in_the_drive_file() {
 }
 
 #[test]
+fn an_enable_budget_under_three_ticks_is_refused_in_the_drive_file() {
+    let err = hardware_error_of(
+        "hw-enable-budget",
+        false,
+        "enable_within_ms: 100,",
+        "enable_within_ms: 1,",
+    );
+    let text = std::fs::read_to_string(common::root().join("scenes/parts/paper_drives.ron")).unwrap();
+    let (l, c) = position_of(&text, "enable_within_ms:");
+    assert_eq!(
+        err,
+        format!(
+            "parts/paper_drives.ron:{l}:{c}: drives: enable_within_ms 1 is 1.0 ticks of dt = 0.001 s; expected at least 3 ticks"
+        )
+    );
+}
+
+#[test]
 fn a_restart_policy_is_for_a_wall_clock_controller_only() {
     let (err, _) = deployment_error_of(
         "restart-lockstep",

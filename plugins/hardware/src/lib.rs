@@ -83,8 +83,13 @@ struct Device {
     read_error: Option<String>,
     /// The connection generation the drive was last enabled on.
     enabled_on: u64,
-    /// Ticks in a row its status said "not enabled" after enabling.
+    /// Ticks in a row its status said "not enabled" after it had reported enabled.
     not_enabled: u32,
+    /// When the enable word last went out; `None` before the first.
+    enable_sent: Option<Instant>,
+    /// It has reported enabled since the last enable word: a clear bit from now on means it
+    /// disabled itself.
+    reported_enabled: bool,
     /// Last good reading, held while an answer is missing.
     value: [f64; 3],
     /// Since when it has not answered (the start of the tick of its first unanswered
@@ -92,6 +97,10 @@ struct Device {
     silent_since: Option<Instant>,
     /// It did not answer this tick's read: no write is sent to it this tick.
     silent_now: bool,
+    /// When it was last asked (a silent unit of a held robot is asked every `reconnect_ms`).
+    asked_at: Option<Instant>,
+    /// Not asked this tick.
+    skipped: bool,
 }
 
 /// The adapter: bus, devices, pacing.
@@ -125,9 +134,13 @@ impl Adapter {
                 read_error: None,
                 enabled_on: 0,
                 not_enabled: 0,
+                enable_sent: None,
+                reported_enabled: false,
                 value: [0.0; 3],
                 silent_since: None,
                 silent_now: false,
+                asked_at: None,
+                skipped: false,
             })
         };
         for w in &set.wheels {
@@ -263,9 +276,20 @@ impl Adapter {
         if self.pace {
             self.pace(clock);
         }
-        for (ex, d) in self.exchanges.iter_mut().zip(&self.devices) {
+        // Held, a silent unit is asked only every reconnect_ms, so that its timeouts do not
+        // stretch every tick (a dead bus made a held adapter's ticks 20 ms long, and a 2 s run
+        // took 35 s) while the units that answer get the safe state each period.
+        let now = Instant::now();
+        let every = Duration::from_millis(self.set.reconnect_ms.into());
+        for (ex, d) in self.exchanges.iter_mut().zip(&mut self.devices) {
             ex.writes.clear();
-            ex.reads.clone_from(&d.reads);
+            d.skipped = held && d.silent_since.is_some() && d.asked_at.is_some_and(|t| now - t < every);
+            if d.skipped {
+                ex.reads.clear();
+            } else {
+                ex.reads.clone_from(&d.reads);
+                d.asked_at = Some(now);
+            }
         }
         self.budget(held);
         let start = Instant::now();
@@ -275,6 +299,10 @@ impl Adapter {
             let role = self.devices[i].role;
             let map = self.map_of(role).cloned();
             let d = &mut self.devices[i];
+            if d.skipped {
+                d.silent_now = true;
+                continue;
+            }
             d.silent_now = matches!(
                 &result,
                 Err(UnitError::Timeout(_)
@@ -297,9 +325,8 @@ impl Adapter {
                             };
                             faults.push(drive_fault(d, problem));
                         }
-                        d.not_enabled = if enabled { 0 } else { d.not_enabled + 1 };
-                        if d.not_enabled >= self.set.max_missed {
-                            faults.push(drive_fault(d, format!("is not enabled for {} ticks", d.not_enabled)));
+                        if let Some(problem) = enable_check(d, enabled, &self.set) {
+                            faults.push(drive_fault(d, problem));
                         }
                     }
                 }
@@ -372,6 +399,8 @@ impl Adapter {
                 ex.writes.push((c.address, map::Words::raw(c.enable)));
                 d.enabled_on = generation;
                 d.not_enabled = 0;
+                d.enable_sent = Some(Instant::now());
+                d.reported_enabled = false;
             }
             // A set-point beyond the drive's limit or its register is never sent, not even
             // clamped: the safe value goes instead and the fault says why.
@@ -535,6 +564,33 @@ pub fn localiser_answer(l: &Localiser, back: &ReadBack) -> Result<[f64; 3], Stri
         return Err(format!("reports a pose ({}, {}) beyond ±{limit} m", value[0], value[1]));
     }
     Ok(value)
+}
+
+/// The drive's enabled bit this tick against what it was told: a problem to latch, if any.
+/// A drive has `enable_within_ms` from its enable word to report enabled (a CiA 402 drive
+/// steps through its state machine first, and an emulated one publishes its status on its
+/// own cycle); once it has, a clear bit for `max_missed` ticks in a row means it disabled
+/// itself (its own communication watchdog, an emergency stop).
+fn enable_check(d: &mut Device, enabled: bool, set: &DriveSet) -> Option<String> {
+    if enabled {
+        d.reported_enabled = true;
+        d.not_enabled = 0;
+        return None;
+    }
+    if d.reported_enabled {
+        d.not_enabled += 1;
+        return (d.not_enabled >= set.max_missed)
+            .then(|| format!("disabled itself: not enabled for {} ticks", d.not_enabled));
+    }
+    // Not enabled yet: before the first enable word (the first tick reads before it writes)
+    // there is nothing to wait for.
+    let waited = d.enable_sent?.elapsed();
+    (waited >= Duration::from_millis(set.enable_within_ms.into())).then(|| {
+        format!(
+            "did not report enabled within enable_within_ms {} of its enable word",
+            set.enable_within_ms
+        )
+    })
 }
 
 /// The arc unit's answer: its fault bit as a report (never "not enabled"), when the map reads

@@ -26,16 +26,23 @@ pub(super) fn hardware_backend(hw: &Hardware, scene: &Scene) -> Result<(), Probl
     if let Some(d) = hw.drives() {
         // The safe state goes out in a tick's write: the budget must hold a silent unit's wait
         // and the tick that follows it.
-        let ticks = f64::from(d.safe_within_ms) * 1e-3 / scene.run.dt.get();
-        if ticks < 3.0 {
-            let m = format!(
-                "drives: safe_within_ms {} is {ticks:.1} ticks of dt = {} s; expected at least 3 ticks",
-                d.safe_within_ms, scene.run.dt
-            );
-            return Err(match &hw.drives_source {
-                Some(source) => Problem::in_file(source, &["safe_within_ms"], m),
-                None => Problem::at(&["backend", "drives", "safe_within_ms"], format!("backend: {m}")),
-            });
+        // A drive gets at least a few ticks to answer its enable word (the first tick reads
+        // before it writes).
+        for (key, ms) in [
+            ("safe_within_ms", d.safe_within_ms),
+            ("enable_within_ms", d.enable_within_ms),
+        ] {
+            let ticks = f64::from(ms) * 1e-3 / scene.run.dt.get();
+            if ticks < 3.0 {
+                let m = format!(
+                    "drives: {key} {ms} is {ticks:.1} ticks of dt = {} s; expected at least 3 ticks",
+                    scene.run.dt
+                );
+                return Err(match &hw.drives_source {
+                    Some(source) => Problem::in_file(source, &[key], m),
+                    None => Problem::at(&["backend", "drives", key], format!("backend: {m}")),
+                });
+            }
         }
     }
     validate(hw, &scene.robot).map_err(|(keys, m)| match (keys.first(), &hw.drives_source) {

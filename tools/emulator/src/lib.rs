@@ -71,6 +71,9 @@ pub struct EmulatorFaults {
     /// Units that answer this late (on a shared connection the late answer arrives while the
     /// client waits for the next unit's).
     pub late: BTreeMap<u8, Duration>,
+    /// Units that report enabled only this long after they were enabled (a slow state
+    /// machine; `Duration::MAX`: never).
+    pub slow_enable: BTreeMap<u8, Duration>,
 }
 
 /// One write a drive took, as recorded after `Emulator::record_writes`.
@@ -102,6 +105,8 @@ struct Regs {
     holding: BTreeMap<u16, u16>,
     input: BTreeMap<u16, u16>,
     last_write: Option<Instant>,
+    /// Since when its control word has said enable, written to within the timeout.
+    enabled_since: Option<Instant>,
 }
 
 impl Regs {
@@ -163,6 +168,8 @@ struct State {
     /// The true pose behind the localiser's registers now, and behind its last answer.
     localised: Pose,
     answered: Option<Pose>,
+    /// Requests left unanswered, per unit.
+    unanswered: BTreeMap<u8, u64>,
 }
 
 /// The emulator's ground truth, for tests.
@@ -264,6 +271,7 @@ impl Emulator {
             writes: None,
             localised: robot_start_pose,
             answered: None,
+            unanswered: BTreeMap::new(),
         };
         let state = Arc::new(Mutex::new(state));
         lock(&state).publish();
@@ -373,6 +381,22 @@ impl Emulator {
         lock(&self.state).faults = faults;
     }
 
+    /// Every unit stops answering from now on, as on a cut bus.
+    pub fn fall_silent(&self) {
+        let mut s = lock(&self.state);
+        s.faults.silent = s.units.keys().copied().collect();
+    }
+
+    /// The requests to `unit` left unanswered so far (it was silent, or no such unit).
+    pub fn unanswered(&self, unit: u8) -> u64 {
+        lock(&self.state).unanswered.get(&unit).copied().unwrap_or(0)
+    }
+
+    /// A client has some drive enabled and keeps writing to it.
+    pub fn in_session(&self) -> bool {
+        lock(&self.state).session
+    }
+
     /// Starts recording every write (unit, address, words).
     pub fn record_writes(&self) {
         lock(&self.state).writes = Some(Vec::new());
@@ -428,14 +452,19 @@ impl State {
 
     fn enabled(&mut self, unit: u8, map: &DriveMap) -> bool {
         let timeout = Duration::from_millis(u64::from(self.set.emulation.comm_timeout_ms));
-        let Some(r) = self.units.get(&unit) else {
+        let delay = self.faults.slow_enable.get(&unit).copied().unwrap_or_default();
+        let Some(r) = self.units.get_mut(&unit) else {
             return false;
         };
         let on = map
             .control
             .as_ref()
             .is_none_or(|c| r.holding.get(&c.address) == Some(&c.enable));
-        on && r.last_write.is_some_and(|t| t.elapsed() <= timeout)
+        if !(on && r.last_write.is_some_and(|t| t.elapsed() <= timeout)) {
+            r.enabled_since = None;
+            return false;
+        }
+        r.enabled_since.get_or_insert_with(Instant::now).elapsed() >= delay
     }
 
     /// Some drive is enabled and its client still writes to it (within the communication
@@ -565,6 +594,7 @@ impl State {
     fn serve(&mut self, req: SlaveRequest<'_>, connection: u64) -> Result<Option<Response>, ExceptionCode> {
         let unit = req.slave;
         if self.faults.silent.contains(&unit) || !self.units.contains_key(&unit) {
+            *self.unanswered.entry(unit).or_default() += 1;
             return Ok(None);
         }
         if let Some(code) = self.faults.exception.get(&unit) {

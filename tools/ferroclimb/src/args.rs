@@ -356,6 +356,10 @@ pub(crate) enum EmulateCommand {
         /// Address to serve on (default: the scene's link address; port 0 picks a free one).
         #[arg(long)]
         bind: Option<std::net::SocketAddr>,
+        /// A drill: every unit stops answering this many ms after the first session began
+        /// (a client enabled a drive), as on a cut bus, and stays silent.
+        #[arg(long)]
+        silent_after_ms: Option<u64>,
     },
 }
 

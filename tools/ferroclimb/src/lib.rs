@@ -210,8 +210,13 @@ fn dispatch(command: Command) -> Result<(), String> {
             watch,
         } => cmd::top::run(prefix, std::time::Duration::from_millis(window_ms), watch),
         Command::Emulate {
-            command: EmulateCommand::Drives { scene, bind },
-        } => cmd::emulate::drives(&scene, bind),
+            command:
+                EmulateCommand::Drives {
+                    scene,
+                    bind,
+                    silent_after_ms,
+                },
+        } => cmd::emulate::drives(&scene, bind, silent_after_ms),
         Command::Console {
             scene,
             port,

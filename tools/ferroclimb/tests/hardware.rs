@@ -10,8 +10,37 @@ use std::{
 
 use common::{Scratch, ferroclimb, root, temp};
 
+/// An emulator process, killed when dropped: a failing test must not leave it behind holding
+/// the test harness's output open.
+struct Emulated(std::process::Child);
+
+impl std::ops::Deref for Emulated {
+    type Target = std::process::Child;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Emulated {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
+}
+
+impl Drop for Emulated {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// The emulator of the hardware scene on a free port; returns it and its address.
-fn emulator() -> (std::process::Child, String) {
+fn emulator() -> (Emulated, String) {
+    emulator_with(&[])
+}
+
+/// [`emulator`] with more arguments.
+fn emulator_with(more: &[&str]) -> (Emulated, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
         .args([
             "emulate",
@@ -20,6 +49,7 @@ fn emulator() -> (std::process::Child, String) {
             "--bind",
             "127.0.0.1:0",
         ])
+        .args(more)
         .current_dir(root())
         .stdout(Stdio::piped())
         .spawn()
@@ -35,7 +65,7 @@ fn emulator() -> (std::process::Child, String) {
         .and_then(|r| r.split(' ').next())
         .unwrap_or_else(|| panic!("no address in {line:?}"))
         .to_string();
-    (child, addr)
+    (Emulated(child), addr)
 }
 
 /// The hardware scene in a temp folder `name`, served at `addr`, `duration` s, with a
@@ -100,7 +130,9 @@ fn a_run_whose_adapter_held_the_robot_is_not_a_success() {
     // The drives go away mid-run: the adapter latches a drive fault and holds the robot safe
     // to the end, while the controller, which sees only stale states, finishes its run. The
     // launch must say so and exit non-zero, not report the controller's run as a success.
-    let (mut emu, addr) = emulator();
+    // The emulator cuts its own bus half a second into the session: a test thread waiting to
+    // do it can be starved for seconds by the deployment's real-time processes on two cores.
+    let (_emu, addr) = emulator_with(&["--silent-after-ms", "500"]);
     let (_dir, scene) = scene_file("hw-held", &addr, 2.0, 200);
     // One run only, so nothing but the held robot can make the launch fail.
     let text = std::fs::read_to_string(&scene).unwrap();
@@ -117,10 +149,6 @@ fn a_run_whose_adapter_held_the_robot_is_not_a_success() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // The drives answer for about the first half second of the first run, then stop for good.
-    std::thread::sleep(std::time::Duration::from_millis(800));
-    let _ = emu.kill();
-    let _ = emu.wait();
     let o = launch.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "a held run passed as a success:\n{stderr}");

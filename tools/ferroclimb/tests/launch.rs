@@ -8,7 +8,7 @@ use std::{
 
 mod common;
 
-use common::{Scratch, ferroclimb, root, temp};
+use common::{Scratch, ferroclimb, first_command, pids_of, root, temp, within};
 
 /// `process ROLE` of run `new` of the paper platform scene under `prefix`.
 fn process_args<'a>(role: &'a str, prefix: &'a str, timeout_ms: &'a str) -> Vec<&'a str> {
@@ -753,47 +753,6 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     assert!((30..200).contains(&waited), "{fault}");
-}
-
-/// Waits (at most 20 s) until the deployment under `prefix` publishes a command.
-fn first_command(prefix: &str) {
-    let first = ferroclimb(&[
-        "topic",
-        "echo",
-        "command",
-        "--prefix",
-        prefix,
-        "--count",
-        "1",
-        "--idle-ms",
-        "20000",
-    ]);
-    assert!(
-        first.status.success() && !first.stdout.is_empty(),
-        "no command: {}",
-        String::from_utf8_lossy(&first.stderr)
-    );
-}
-
-/// The pids of the processes whose command line contains `pattern`.
-fn pids_of(pattern: &str) -> Vec<String> {
-    let o = Command::new("pgrep").args(["-f", pattern]).output().unwrap();
-    String::from_utf8_lossy(&o.stdout)
-        .split_whitespace()
-        .map(String::from)
-        .collect()
-}
-
-/// Polls `what` every 20 ms until it gives `Some`, for at most `secs`.
-fn within<T>(secs: u64, what: &str, f: impl Fn() -> Option<T>) -> T {
-    let start = std::time::Instant::now();
-    loop {
-        if let Some(v) = f() {
-            return v;
-        }
-        assert!(start.elapsed().as_secs() < secs, "{what} within {secs} s");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
 }
 
 #[test]

@@ -113,6 +113,11 @@ pub struct DriveSet {
     /// 45 mm of travel at the wheels' full 1.5 m/s.
     #[serde(default = "default_safe_within_ms")]
     pub safe_within_ms: u32,
+    /// The longest wall time, ms, from the enable word to a drive's status reporting enabled
+    /// (at the start and after every reconnection or reset); past it the drive is a fault.
+    /// 100 ms covers a CiA 402 drive's walk through its state machine.
+    #[serde(default = "default_enable_within_ms")]
+    pub enable_within_ms: u32,
     /// The register map of a wheel drive (target and actual in rad/s of the wheel).
     pub wheel_drive: DriveMap,
     /// The register map of a lift-leg actuator (target and actual in m of extension).
@@ -180,6 +185,9 @@ fn default_reconnect_ms() -> u32 {
 fn default_safe_within_ms() -> u32 {
     30
 }
+fn default_enable_within_ms() -> u32 {
+    100
+}
 
 /// One register map, shared by the drives of one kind.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -194,8 +202,8 @@ pub struct DriveMap {
     /// Written once to enable the drive and once to disable it at the end of a run.
     #[serde(default)]
     pub control: Option<ControlWord>,
-    /// Read every tick: a set fault bit is a fault; a clear enabled bit for `max_missed` ticks
-    /// after enabling is one too.
+    /// Read every tick: a set fault bit is a fault; so is a clear enabled bit `enable_within_ms`
+    /// after the enable word, or for `max_missed` ticks once the drive has reported enabled.
     #[serde(default)]
     pub status: Option<StatusWord>,
     /// Read every tick and reported with a drive fault.

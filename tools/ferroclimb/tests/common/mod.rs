@@ -336,3 +336,51 @@ fn wrapped(wrap: &[&str]) -> Command {
         None => Command::new(exe),
     }
 }
+
+/// Waits (at most 20 s) until the deployment under `prefix` publishes a command.
+pub fn first_command(prefix: &str) {
+    first_message("command", prefix);
+}
+
+/// Waits (at most 20 s) until the deployment under `prefix` publishes on `topic`. Only once
+/// the deployment's processes are up: `launch` refuses a prefix whose services someone holds,
+/// and a subscriber holds them.
+pub fn first_message(topic: &str, prefix: &str) {
+    let first = ferroclimb(&[
+        "topic",
+        "echo",
+        topic,
+        "--prefix",
+        prefix,
+        "--count",
+        "1",
+        "--idle-ms",
+        "20000",
+    ]);
+    assert!(
+        first.status.success() && !first.stdout.is_empty(),
+        "nothing on `{topic}`: {}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+}
+
+/// The pids of the processes whose command line contains `pattern`.
+pub fn pids_of(pattern: &str) -> Vec<String> {
+    let o = Command::new("pgrep").args(["-f", pattern]).output().unwrap();
+    String::from_utf8_lossy(&o.stdout)
+        .split_whitespace()
+        .map(String::from)
+        .collect()
+}
+
+/// Polls `what` every 20 ms until it gives `Some`, for at most `secs`.
+pub fn within<T>(secs: u64, what: &str, f: impl Fn() -> Option<T>) -> T {
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(start.elapsed().as_secs() < secs, "{what} within {secs} s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
