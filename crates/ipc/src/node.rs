@@ -189,6 +189,46 @@ pub fn services_under(prefix: &str) -> Result<Vec<String>, IpcError> {
     Ok(found)
 }
 
+/// The node name of a tool that only listens to a deployment's topics (`topic echo`,
+/// `top`): it holds services but takes no publisher, so a deployment may start beside it.
+pub const LISTENER_NODES: [&str; 2] = ["ferroclimb-listen", "ferroclimb-top"];
+
+/// The services under `prefix` that some process other than a listening tool
+/// ([`LISTENER_NODES`]) holds, sorted: the ones a deployment must not start on. A service
+/// whose nodes cannot be read counts as held.
+pub fn services_held_under(prefix: &str) -> Result<Vec<String>, IpcError> {
+    use iceoryx2::node::{NodeState, NodeView};
+    let head = format!("ferroclimb/{prefix}/");
+    let mut found = Vec::new();
+    ipc::Service::list(Config::global_config(), |details| {
+        let name = details.static_details.name().as_str();
+        if name.starts_with(&head) {
+            let listener = |n: &NodeState<ipc::Service>| match n {
+                NodeState::Alive(v) => v
+                    .details()
+                    .as_ref()
+                    .is_some_and(|d| LISTENER_NODES.contains(&d.name().as_str())),
+                _ => false,
+            };
+            let only_listeners = details
+                .dynamic_details
+                .as_ref()
+                .is_some_and(|d| d.nodes.iter().all(listener));
+            if !only_listeners {
+                found.push(name.to_string());
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::Service {
+        service: format!("{head}*"),
+        message: format!("cannot list services: {e:?}"),
+    })?;
+    found.sort();
+    found.dedup();
+    Ok(found)
+}
+
 /// A prefix segment no other process can guess: 64 bits from the OS's random source, in hex.
 pub fn nonce() -> Result<String, IpcError> {
     use std::io::Read;

@@ -648,6 +648,42 @@ fn a_launch_refuses_a_prefix_whose_service_another_process_holds() {
     assert!(!out.join("new.csv").exists());
 }
 
+#[test]
+fn a_launch_starts_beside_a_topic_echo_started_first_and_the_echo_hears_it() {
+    // An operator watches the state topic before the robot comes up: the listener holds the
+    // service, takes no publisher, and the deployment starts beside it.
+    let base = format!("test/{}/listen-first", std::process::id());
+    let echo = Command::new(env!("CARGO_BIN_EXE_ferroclimb"))
+        .current_dir(root())
+        .args(["topic", "echo", "state", "--prefix", &format!("{base}/new")])
+        .args(["--count", "1", "--idle-ms", "60000"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    within(20, "the echo holds the state service", || {
+        let held = ferroclimb::ipc::node::services_under(&format!("{base}/new")).unwrap();
+        (!held.is_empty()).then_some(())
+    });
+    let out = temp("listen-first");
+    let o = ferroclimb(&[
+        "launch",
+        "scenes/paper_platform.ron",
+        "--prefix",
+        &base,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let heard = echo.wait_with_output().unwrap();
+    assert!(heard.status.success(), "{}", String::from_utf8_lossy(&heard.stderr));
+    assert!(
+        String::from_utf8_lossy(&heard.stdout).contains("\"seq\":"),
+        "{}",
+        String::from_utf8_lossy(&heard.stdout)
+    );
+}
+
 /// The wall-clock scene with `from` replaced by `to`, 1 s long, written into `out`.
 fn wall_clock_scene(out: &Path, from: &str, to: &str) -> String {
     let text = std::fs::read_to_string(root().join("scenes/paper_platform_wallclock.ron")).unwrap();

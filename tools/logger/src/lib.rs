@@ -184,7 +184,7 @@ pub fn echo(
     idle: Duration,
     mut out: impl FnMut(&str),
 ) -> Result<u64, LogError> {
-    let node = open_node("ferroclimb-echo")?;
+    let node = open_node(ferroclimb_ipc::node::LISTENER_NODES[0])?;
     let recv = |e: &dyn std::fmt::Debug| LogError::File {
         path: topic.to_string(),
         message: format!("receive: {e:?}"),

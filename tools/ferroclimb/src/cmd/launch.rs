@@ -382,11 +382,13 @@ impl Member {
     }
 }
 
-/// A deployment starts only on services nobody holds: a process that opened one of them first
-/// (a stray tool, another launch under the same `--prefix`) would take the one publisher a
-/// topic allows, or read what it should not, and the run would fail later with a stale input.
+/// A deployment starts only on services nobody but a listening tool holds: a process that
+/// opened one of them first (a stray tool, another launch under the same `--prefix`) would
+/// take the one publisher a topic allows, or feed it what it should not, and the run would fail
+/// later with a stale input. `topic echo` and `top` only listen: an operator may start them
+/// first, as one watches a topic before the robot comes up.
 fn refuse_squatters(prefix: &str) -> Result<(), String> {
-    let held = ferroclimb::ipc::node::services_under(prefix).map_err(|e| e.to_string())?;
+    let held = ferroclimb::ipc::node::services_held_under(prefix).map_err(|e| e.to_string())?;
     match held.as_slice() {
         [] => Ok(()),
         [first, ..] => Err(format!(

@@ -32,7 +32,7 @@ struct ProcessSeen {
 /// Samples the deployment under `prefix` for `window` and returns the report.
 fn sample(prefix: &str, window: Duration) -> Result<String, String> {
     let topics = TopicSet::new(prefix);
-    let n = node::open_node("ferroclimb-top").map_err(|e| e.to_string())?;
+    let n = node::open_node(node::LISTENER_NODES[1]).map_err(|e| e.to_string())?;
     let e = |e: ferroclimb::ipc::IpcError| e.to_string();
     let state = node::subscriber::<RobotState>(&n, &topics, &STATE).map_err(e)?;
     let command = node::subscriber::<ActuatorCommand>(&n, &topics, &COMMAND).map_err(e)?;
