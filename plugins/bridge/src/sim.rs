@@ -56,6 +56,8 @@ pub(crate) struct SimLink {
     /// backend that stalls between applying a command and publishing the next state does not
     /// blame the controller for its own delay.)
     unanswered_since: Option<Instant>,
+    /// Wall clock: up to when this process's own stalls have been left out of the silence.
+    discounted_to: Option<Instant>,
     round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
     /// Lockstep with a logger: the logger's progress, which state k waits for.
     log_gate: Option<LogGate>,
@@ -107,6 +109,7 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         reset_at: None,
         missed: 0,
         unanswered_since: None,
+        discounted_to: None,
         round_trips,
         log_gate,
         wakes,
@@ -194,6 +197,7 @@ pub(crate) fn publish_state(
         let ready_after = Instant::now().saturating_duration_since(due);
         sleep_until(due);
         let late = due.elapsed();
+        leave_out_own_stall(&mut link, due + Duration::from_secs_f64(clock.dt));
         timing.late.set_deadline((clock.dt * 1e9) as u64);
         timing.late.record(late.as_nanos() as u64);
         let usage = ThreadUsage::now();
@@ -239,6 +243,23 @@ pub(crate) fn publish_state(
         // A lost ring costs the controller one bounded wait, never the state.
         let _ = w.ring.notify();
     }
+}
+
+/// Leaves this process's own stall out of the time the controller has had to answer: a tick
+/// begun more than a period late (`from` is its due time plus a period) means this process did
+/// not run from `from` until now — the whole machine stalled, say, and the controller with it —
+/// so that span is not silence the watchdog may blame on the controller. Each span of wall time
+/// is left out once, however many late ticks follow it while the process catches up.
+fn leave_out_own_stall(link: &mut SimLink, from: Instant) {
+    let now = Instant::now();
+    let from = link.discounted_to.map_or(from, |d| d.max(from));
+    if now <= from {
+        return;
+    }
+    if let Some(since) = &mut link.unanswered_since {
+        *since = (*since + (now - from)).min(now);
+    }
+    link.discounted_to = Some(now);
 }
 
 type SetPoints<'w, 's> = (
@@ -311,6 +332,8 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
             // backend catching up) did not overshoot.
             link.wait_overshoot = Instant::now().saturating_duration_since(due.max(began));
             link.caught_up = began >= due;
+            // Woken more than a period after the wait's end: this process (the machine) stalled.
+            leave_out_own_stall(link, due + Duration::from_secs_f64(clock.dt));
             if link.t0.is_none() {
                 // The clock starts with the first command (or when the controller is late).
                 link.t0 = Some(Instant::now() - Duration::from_secs_f64(k as f64 * clock.dt));

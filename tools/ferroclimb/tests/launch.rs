@@ -792,6 +792,41 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
 }
 
 #[test]
+fn a_stall_of_the_whole_machine_is_not_blamed_on_the_controller() {
+    // The controller stops, then a few ms later (a state unanswered) the backend too, both for
+    // 300 ms, as when the hypervisor takes the machine away. The backend leaves its own stall
+    // out of the silence its 100 ms watchdog measures, so the run goes on once both are back.
+    // (Before, the backend woke, found no command and held the robot: "no fresh command for
+    // 304 ms".) A silence of the controller alone still trips it: the test above.
+    let out = temp("wd-stall");
+    let scene = wall_clock_scene(&out, "watchdog_ticks: 50", "watchdog: Millis(100)");
+    let prefix = format!("test/{}/wd-stall", std::process::id());
+    let mut ctrl = start(&scene, "ctrl", "ctrl", &prefix, &out);
+    let sim = start(&scene, "sim", "sim", &prefix, &out);
+    first_command(&prefix);
+    std::thread::sleep(std::time::Duration::from_millis(100));
+    let signal = |pid: u32, sig: libc::c_int| {
+        // SAFETY: a signal to a child of this test, which has not been reaped.
+        assert_eq!(unsafe { libc::kill(pid as libc::pid_t, sig) }, 0);
+    };
+    signal(ctrl.id(), libc::SIGSTOP);
+    std::thread::sleep(std::time::Duration::from_millis(5));
+    signal(sim.id(), libc::SIGSTOP);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    signal(ctrl.id(), libc::SIGCONT);
+    signal(sim.id(), libc::SIGCONT);
+    let sim_out = sim.wait_with_output().unwrap();
+    let _ = ctrl.wait();
+    let _ = std::fs::remove_file(&scene);
+    let fault = std::fs::read_to_string(out.join(".runs/new.sim.fault")).unwrap_or_default();
+    assert!(
+        fault.is_empty() && sim_out.status.success(),
+        "fault `{fault}`; stderr: {}",
+        String::from_utf8_lossy(&sim_out.stderr)
+    );
+}
+
+#[test]
 fn a_controller_that_dies_is_restarted_and_drives_again_after_a_reset() {
     let out = temp("restart");
     let scene = wall_clock_scene(
