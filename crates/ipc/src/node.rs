@@ -171,22 +171,7 @@ pub fn listener(
 /// The services in shared memory under `prefix` (`ferroclimb/<prefix>/...`), sorted: empty
 /// for a deployment that has not started.
 pub fn services_under(prefix: &str) -> Result<Vec<String>, IpcError> {
-    let head = format!("ferroclimb/{prefix}/");
-    let mut found = Vec::new();
-    ipc::Service::list(Config::global_config(), |details| {
-        let name = details.static_details.name().as_str();
-        if name.starts_with(&head) {
-            found.push(name.to_string());
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| IpcError::Service {
-        service: format!("{head}*"),
-        message: format!("cannot list services: {e:?}"),
-    })?;
-    found.sort();
-    found.dedup();
-    Ok(found)
+    services_where(prefix, |_| true)
 }
 
 /// The node name of a tool that only listens to a deployment's topics (`topic echo`,
@@ -198,25 +183,32 @@ pub const LISTENER_NODES: [&str; 2] = ["ferroclimb-listen", "ferroclimb-top"];
 /// whose nodes cannot be read counts as held.
 pub fn services_held_under(prefix: &str) -> Result<Vec<String>, IpcError> {
     use iceoryx2::node::{NodeState, NodeView};
+    let listener = |n: &NodeState<ipc::Service>| match n {
+        NodeState::Alive(v) => v
+            .details()
+            .as_ref()
+            .is_some_and(|d| LISTENER_NODES.contains(&d.name().as_str())),
+        _ => false,
+    };
+    services_where(prefix, |details| {
+        !details
+            .dynamic_details
+            .as_ref()
+            .is_some_and(|d| d.nodes.iter().all(listener))
+    })
+}
+
+/// The services under `prefix` whose details pass `keep`, sorted and without repeats.
+fn services_where(
+    prefix: &str,
+    keep: impl Fn(&iceoryx2::service::ServiceDetails<ipc::Service>) -> bool,
+) -> Result<Vec<String>, IpcError> {
     let head = format!("ferroclimb/{prefix}/");
     let mut found = Vec::new();
     ipc::Service::list(Config::global_config(), |details| {
         let name = details.static_details.name().as_str();
-        if name.starts_with(&head) {
-            let listener = |n: &NodeState<ipc::Service>| match n {
-                NodeState::Alive(v) => v
-                    .details()
-                    .as_ref()
-                    .is_some_and(|d| LISTENER_NODES.contains(&d.name().as_str())),
-                _ => false,
-            };
-            let only_listeners = details
-                .dynamic_details
-                .as_ref()
-                .is_some_and(|d| d.nodes.iter().all(listener));
-            if !only_listeners {
-                found.push(name.to_string());
-            }
+        if name.starts_with(&head) && keep(&details) {
+            found.push(name.to_string());
         }
         CallbackProgression::Continue
     })

@@ -759,17 +759,23 @@ fn a_refused_real_time_setting_is_reported_or_fails_its_process_by_name() {
     );
 }
 
-#[test]
-fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
-    let out = temp("wd-time");
-    let scene = wall_clock_scene(&out, "watchdog_ticks: 50", "watchdog: Millis(30)");
-    let prefix = format!("test/{}/wd-time", std::process::id());
-    let mut ctrl = start(&scene, "ctrl", "ctrl", &prefix, &out);
+/// A wall-clock controller and backend of run `new` with `watchdog`, started as processes
+/// under a prefix of their own, 100 ms after the first command (a loaded machine may take
+/// longer than any fixed pause to start them): its folder, the scene, controller, backend.
+fn commanding_pair(label: &str, watchdog: &str) -> (Scratch, String, std::process::Child, std::process::Child) {
+    let out = temp(label);
+    let scene = wall_clock_scene(&out, "watchdog_ticks: 50", watchdog);
+    let prefix = format!("test/{}/{label}", std::process::id());
+    let ctrl = start(&scene, "ctrl", "ctrl", &prefix, &out);
     let sim = start(&scene, "sim", "sim", &prefix, &out);
-    // Killed once it commands (a loaded machine may take longer than a fixed pause to start
-    // it, and then the backend's fault is the first command's absence, not the watchdog).
     first_command(&prefix);
     std::thread::sleep(std::time::Duration::from_millis(100));
+    (out, scene, ctrl, sim)
+}
+
+#[test]
+fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
+    let (out, scene, mut ctrl, sim) = commanding_pair("wd-time", "watchdog: Millis(30)");
     ctrl.kill().unwrap();
     ctrl.wait().unwrap();
     let sim_out = sim.wait_with_output().unwrap();
@@ -798,13 +804,7 @@ fn a_stall_of_the_whole_machine_is_not_blamed_on_the_controller() {
     // out of the silence its 100 ms watchdog measures, so the run goes on once both are back.
     // (Before, the backend woke, found no command and held the robot: "no fresh command for
     // 304 ms".) A silence of the controller alone still trips it: the test above.
-    let out = temp("wd-stall");
-    let scene = wall_clock_scene(&out, "watchdog_ticks: 50", "watchdog: Millis(100)");
-    let prefix = format!("test/{}/wd-stall", std::process::id());
-    let mut ctrl = start(&scene, "ctrl", "ctrl", &prefix, &out);
-    let sim = start(&scene, "sim", "sim", &prefix, &out);
-    first_command(&prefix);
-    std::thread::sleep(std::time::Duration::from_millis(100));
+    let (out, scene, mut ctrl, sim) = commanding_pair("wd-stall", "watchdog: Millis(100)");
     let signal = |pid: u32, sig: libc::c_int| {
         // SAFETY: a signal to a child of this test, which has not been reaped.
         assert_eq!(unsafe { libc::kill(pid as libc::pid_t, sig) }, 0);
