@@ -62,6 +62,10 @@ pub(crate) enum Command {
         /// Longest wait for a peer's message, ms (default: the deployment's link_timeout_ms).
         #[arg(long)]
         timeout_ms: Option<u64>,
+        /// The deployment's logger is not started (a benchmark of the link alone): the backend
+        /// does not wait for it.
+        #[arg(long)]
+        without_logger: bool,
     },
     /// Ask every process of a running deployment to leave its safe state. The backend then
     /// waits for a command produced after the reset before it moves again.

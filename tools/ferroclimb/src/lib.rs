@@ -125,6 +125,7 @@ impl Cli {
                 name,
                 out,
                 timeout_ms,
+                without_logger,
             } => {
                 return cmd::launch::process(cmd::launch::ProcessArgs {
                     role: &role,
@@ -134,6 +135,7 @@ impl Cli {
                     name,
                     out,
                     timeout_ms,
+                    without_logger,
                 });
             }
             command => dispatch(command),

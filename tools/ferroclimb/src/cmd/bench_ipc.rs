@@ -268,7 +268,7 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
         let mut c = Command::new(&exe);
         c.args(["process", role])
             .arg(scene)
-            .args(["--run", &plan.name, "--prefix", &prefix]);
+            .args(["--run", &plan.name, "--prefix", &prefix, "--without-logger"]);
         c.arg("--out").arg(&dir);
         c
     };

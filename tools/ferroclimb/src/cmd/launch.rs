@@ -55,6 +55,8 @@ pub struct ProcessArgs<'a> {
     pub out: Option<PathBuf>,
     /// Overrides the deployment's link timeout, ms.
     pub timeout_ms: Option<u64>,
+    /// The deployment's logger is not started: nothing waits for it.
+    pub without_logger: bool,
 }
 
 /// One process of a deployment: `sim`, `ctrl` or `log` of one run.
@@ -71,7 +73,7 @@ pub fn process(args: ProcessArgs<'_>) -> ExitCode {
 }
 
 /// The link settings of a deployment's process.
-fn link(s: &Scene, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
+fn link(s: &Scene, name: &str, timeout_ms: Option<u64>, without_logger: bool) -> LinkSettings {
     let d = &s.deployment;
     LinkSettings {
         timeout: Duration::from_millis(timeout_ms.unwrap_or(d.link_timeout_ms)),
@@ -86,7 +88,7 @@ fn link(s: &Scene, name: &str, timeout_ms: Option<u64>) -> LinkSettings {
         },
         process: name.to_string(),
         round_trips: None,
-        wait_for_logger: d.processes.iter().any(|p| p.plugins.contains(&PluginName::Logger)),
+        wait_for_logger: !without_logger && d.processes.iter().any(|p| p.plugins.contains(&PluginName::Logger)),
     }
 }
 
@@ -101,7 +103,7 @@ fn play(args: ProcessArgs<'_>) -> Result<bool, String> {
         .ok_or_else(|| format!("the scene has no run `{run}`"))?;
     let topics = TopicSet::new(args.prefix);
     let name = args.name.unwrap_or_else(|| args.role.to_string());
-    let mut link = link(s, &name, args.timeout_ms);
+    let mut link = link(s, &name, args.timeout_ms, args.without_logger);
     apply_realtime(s, &name, args.role, args.out.as_deref(), run)?;
     tracing::info!(process = %name, role = args.role, run, prefix = args.prefix, "started");
     if args.role == "link" {
