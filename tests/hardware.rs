@@ -202,6 +202,33 @@ fn a_drive_slow_to_report_enabled_is_waited_for_and_one_that_never_does_is_a_fau
     );
 }
 
+#[test]
+fn a_drive_that_disables_itself_mid_run_is_a_fault_naming_it() {
+    let (loaded, emulator) = hardware_scene("hw-disabled", 2.0, "PerUnit");
+    let mut sim = simulation(&loaded);
+    steps(&mut sim, 100);
+    assert_eq!(fault_text(&sim), None);
+    emulator.set_faults(EmulatorFaults {
+        disabled: [4].into(),
+        ..Default::default()
+    });
+    let start = Instant::now();
+    let fault = loop {
+        sim.step();
+        if let Some(f) = fault_text(&sim) {
+            break f;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "no fault for a drive that disabled itself"
+        );
+    };
+    assert_eq!(
+        fault,
+        "drive unit 4 (Middle Right wheel): disabled itself: not enabled for 3 ticks"
+    );
+}
+
 /// The loaded scene's drive set, to edit.
 fn drives_mut(loaded: &mut LoadedScene) -> &mut DriveSet {
     let hw = loaded

@@ -74,6 +74,9 @@ pub struct EmulatorFaults {
     /// Units that report enabled only this long after they were enabled (a slow state
     /// machine; `Duration::MAX`: never).
     pub slow_enable: BTreeMap<u8, Duration>,
+    /// Units that have disabled themselves (an emergency stop, their own watchdog): their
+    /// status reads not enabled whatever their control word says.
+    pub disabled: BTreeSet<u8>,
 }
 
 /// One write a drive took, as recorded after `Emulator::record_writes`.
@@ -453,6 +456,9 @@ impl State {
     fn enabled(&mut self, unit: u8, map: &DriveMap) -> bool {
         let timeout = Duration::from_millis(u64::from(self.set.emulation.comm_timeout_ms));
         let delay = self.faults.slow_enable.get(&unit).copied().unwrap_or_default();
+        if self.faults.disabled.contains(&unit) {
+            return false;
+        }
         let Some(r) = self.units.get_mut(&unit) else {
             return false;
         };
