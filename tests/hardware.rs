@@ -229,6 +229,31 @@ fn a_drive_that_disables_itself_mid_run_is_a_fault_naming_it() {
     );
 }
 
+/// Steps until `n` ticks in a row passed without a fault. This test's budget is the real 30 ms:
+/// on a loaded machine the emulated drives (which, unlike real ones, share two cores with the
+/// other tests' real-time processes) can miss it once before the fault under test is even set
+/// (`drive unit 2 …: no answer for 55 ms` in one loaded run of the whole suite). Such a fault
+/// is reset once the adapter could have reconnected (`reconnect_ms` 200 of the scene's drive
+/// set) and the healthy phase starts again, at most three times; the measured phase afterwards
+/// keeps the 30 ms bound.
+fn healthy_for(sim: &mut Simulation, n: usize, what: &str) {
+    let mut stalls = Vec::new();
+    for _ in 0..4 {
+        match (0..n).find_map(|_| {
+            sim.step();
+            fault_text(sim)
+        }) {
+            None => return,
+            Some(f) => stalls.push(f),
+        }
+        steps(sim, 300);
+        sim.world().resource::<Safety>().request_reset();
+        // The adapter re-enables the drives on the first fresh command after the reset.
+        steps(sim, 50);
+    }
+    panic!("{what}: no {n} healthy ticks in a row in four tries: {stalls:?}");
+}
+
 /// The loaded scene's drive set, to edit.
 fn drives_mut(loaded: &mut LoadedScene) -> &mut DriveSet {
     let hw = loaded
@@ -245,14 +270,13 @@ fn drives_mut(loaded: &mut LoadedScene) -> &mut DriveSet {
 #[test]
 fn a_silent_unit_stops_the_others_within_safe_within_ms_whatever_the_timeouts() {
     for connections in ["PerUnit", "Shared"] {
-        let (mut loaded, emulator) = hardware_scene(&format!("hw-bounded-{connections}"), 3.0, connections);
+        let (mut loaded, emulator) = hardware_scene(&format!("hw-bounded-{connections}"), 5.0, connections);
         // Per-transaction timeouts that alone would take 5 × 100 ms to give up on the unit.
         let d = drives_mut(&mut loaded);
         (d.timeout_ms, d.max_missed, d.safe_within_ms) = (100, 5, 30);
         let limit = Duration::from_millis(d.safe_within_ms.into());
         let mut sim = simulation(&loaded);
-        steps(&mut sim, 300);
-        assert_eq!(fault_text(&sim), None, "{connections}");
+        healthy_for(&mut sim, 300, connections);
         emulator.record_writes();
         let silent_at = Instant::now();
         emulator.set_faults(EmulatorFaults {
