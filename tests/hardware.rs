@@ -56,12 +56,20 @@ fn a_run_against_the_emulated_drives_tracks_the_reference() {
     assert_eq!(run.platform.len(), 4000);
     let (first, last) = (run.platform.first().unwrap(), run.platform.last().unwrap());
     // Converged from an error of about 1 to a few cm. On the wall clock a stalled machine
-    // shows in the end error (the drives integrate a late command for longer): 0.034 m in x
-    // once with two busy loops and a clippy build beside the whole suite; 0.02 held otherwise.
-    for (i, (e, e0)) in last.error.iter().zip(first.error).enumerate() {
+    // shows in the error (the drives integrate a late command for longer, and the controller
+    // takes it out again): the last tick's x error was 0.034 m once with two busy loops and a
+    // clippy build beside the whole suite, and 0.093 m once on an otherwise idle machine (the
+    // VM's own stall near the end). So the median over the last 0.5 s, which one stall does
+    // not move.
+    let tail = &run.platform[run.platform.len() - 500..];
+    for (i, e0) in first.error.iter().enumerate() {
+        let mut errors: Vec<f64> = tail.iter().map(|p| p.error[i].abs()).collect();
+        errors.sort_by(f64::total_cmp);
+        let median = errors[errors.len() / 2];
         assert!(
-            e.abs() < 0.05 && e.abs() < e0.abs() / 10.0,
-            "error {i}: {e0} at the start, {e} at the end"
+            median < 0.05 && median < e0.abs() / 10.0,
+            "error {i}: {e0} at the start, median |e| {median} over the last 0.5 s (last {})",
+            last.error[i]
         );
     }
     // The pose the controller saw is the emulator's true pose behind the localiser's answer
