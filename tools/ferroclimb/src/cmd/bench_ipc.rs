@@ -288,6 +288,11 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
     }
     let text = std::fs::read_to_string(&times).map_err(|e| e.to_string())?;
     let framework: Vec<u64> = text.lines().filter_map(|l| l.parse().ok()).collect();
+    // The controller's own work per tick (state k received → command k sent), which the raw
+    // ping-pong's echo does not do: its median, as the controller process measured it.
+    let ctrl_work_us = std::fs::read_to_string(super::launch::timing_path(&dir, &plan.name, "ctrl"))
+        .ok()
+        .and_then(|t| super::launch::timing_json(&t)["exec"]["p50_us"].as_f64());
     let _ = std::fs::remove_dir_all(&dir);
     outln!(
         "framework tick sim ↔ ctrl (`{}`): {}",
@@ -303,6 +308,15 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
         median(&uds) / median(&iox)
     );
     outln!("  (the framework's round trip includes the controller's whole ECS tick; raw iceoryx2 does none)");
+    if let Some(work) = ctrl_work_us {
+        // Medians do not subtract exactly; this is the transport's share to within the spread.
+        let transport = median(&framework) / 1e3 - work;
+        let raw = (median(&iox) + median(&after)) / 2e3;
+        outln!(
+            "  the controller's work per tick (its median, rounded up by at most 6 %): {work:.2} µs; the framework without it: {transport:.2} µs = {:.2}× raw iceoryx2 (mean of before and after, {raw:.2} µs)",
+            transport / raw
+        );
+    }
 
     // A 1 MiB camera frame each way, the producer writing every pixel: zero-copy iceoryx2
     // (written in place in shared memory) against the same bytes through a Unix socket.

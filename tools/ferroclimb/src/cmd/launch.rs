@@ -282,7 +282,7 @@ fn apply_realtime(s: &Scene, name: &str, role: &str, out: Option<&Path>, run: &s
 }
 
 /// Where a process leaves its tick timing.
-fn timing_path(out: &Path, run: &str, process: &str) -> PathBuf {
+pub(crate) fn timing_path(out: &Path, run: &str, process: &str) -> PathBuf {
     runs_dir(out).join(format!("{run}.{process}.timing"))
 }
 
@@ -307,7 +307,7 @@ fn timing_text(t: &LinkTiming) -> String {
 
 /// Reads [`timing_text`] back as JSON: `{"exec": {"ticks": .., "p50_us": .., ...}, ...}`, and
 /// the late states by cause, `"late_causes": {"preempted": .., ...}`, where there were any.
-fn timing_json(text: &str) -> serde_json::Value {
+pub(crate) fn timing_json(text: &str) -> serde_json::Value {
     let mut map = serde_json::Map::new();
     for line in text.lines() {
         let f: Vec<&str> = line.split_whitespace().collect();
