@@ -958,3 +958,25 @@ fn soak_and_chaos_refuse_a_lockstep_scene_and_say_why() {
         );
     }
 }
+
+/// `bench-ipc` is a benchmark (its numbers go in the docs, not here); this checks that it runs
+/// its ping-pongs and the framework's processes, and reads the controller's share back.
+#[test]
+fn bench_ipc_runs_every_round_trip_and_reads_the_controllers_work() {
+    let o = ferroclimb(&["bench-ipc", "--rounds", "300"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    for line in [
+        "raw iceoryx2 ping-pong, polling:",
+        "Unix socket ping-pong, blocking:",
+        "framework tick sim ↔ ctrl (`new`):",
+        "raw iceoryx2 again, after it:",
+        "the controller's work per tick",
+        "iceoryx2 zero-copy, polling:",
+        "Unix socket / iceoryx2",
+    ] {
+        assert!(stdout.contains(line), "`{line}` missing from:\n{stdout}");
+    }
+    // 10 000 ticks of the scene's run, each a round trip the simulator timed.
+    assert!(stdout.contains("(10000 round trips)"), "{stdout}");
+}
