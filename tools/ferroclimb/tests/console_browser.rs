@@ -166,7 +166,7 @@ fn wait(what: &str, secs: u64, mut done: impl FnMut() -> bool) {
 
 #[test]
 #[ignore = "needs Debian's chromium and chromium-driver; .ci/run installs them and runs it"]
-fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish() {
+fn the_page_sets_a_200_mm_path_starts_a_run_and_sees_the_robot_move_and_finish() {
     let c = console("console-browser");
     let d = Driver::open(&c, "chromium-profile");
     wait("the page loads the scene", 10, || d.text("#scene") == "scene console");
@@ -193,7 +193,8 @@ fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish()
     d.click("#draw");
 
     // Refused on the server, said on the page, nothing started.
-    d.type_into("#path", "L 700");
+    // 200 mm at 700 mm/min: the run is real time, 17 s of it (700 mm took a minute of CI).
+    d.type_into("#path", "L 200");
     d.type_into("#speed", "2500");
     d.click("#start");
     wait("the refusal", 5, || {
@@ -220,15 +221,15 @@ fn the_page_sets_a_700_mm_path_starts_a_run_and_sees_the_robot_move_and_finish()
     );
     wait("the robot moves", 20, || y() > y0 + 0.05);
     if let Ok(path) = std::env::var("FERROCLIMB_SCREENSHOT") {
-        wait("half the path", 60, || y() > y0 + 0.3);
+        wait("half the path", 60, || y() > y0 + 0.1);
         let png = d.call("GET", "/screenshot", Value::Null);
         std::fs::write(&path, decode_base64(png.as_str().unwrap())).unwrap();
     }
     wait("the run finishes", 120, || d.text("#run-state") == "finished");
     let end = y();
     assert!(
-        (end - (y0 + 0.7)).abs() < 0.02,
-        "the robot ends 700 mm up the wall: {y0} → {end}"
+        (end - (y0 + 0.2)).abs() < 0.02,
+        "the robot ends 200 mm up the wall: {y0} → {end}"
     );
     assert!(d.text("#clock").contains("the run finished"));
 }
