@@ -617,6 +617,24 @@ fn an_unknown_kind_lists_the_registered_ones_in_each_slot() {
 }
 
 #[test]
+fn a_watchdog_in_time_under_three_periods_is_refused_at_its_key() {
+    // dt 0.001 s: the backend checks once a period and keeps two for the safe state.
+    let (err, text) = deployment_error_of("watchdog-short", "Deployment(clock: WallClock, watchdog: Millis(2))");
+    let (l, c) = position_of(&text, "watchdog");
+    assert_eq!(
+        err,
+        format!(
+            "scene.ron:{l}:{c}: deployment.watchdog is Millis(2), under three control periods (3 ms at dt 0.001 s); expected at least that"
+        )
+    );
+    let (err, _) = deployment_error_of(
+        "watchdog-three",
+        "Deployment(clock: WallClock, watchdog: Millis(3), processes: [])",
+    );
+    assert!(!err.contains("watchdog"), "three periods are enough: {err}");
+}
+
+#[test]
 fn a_watchdog_given_twice_or_a_priority_out_of_range_is_refused_at_its_key() {
     let (err, text) = deployment_error_of(
         "watchdog-twice",

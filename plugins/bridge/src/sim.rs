@@ -51,11 +51,11 @@ pub(crate) struct SimLink {
     reset_at: Option<u64>,
     /// Ticks in a row without a fresh command (wall clock).
     missed: u32,
-    /// When the oldest state no fresh command has answered yet was published: the time the
-    /// controller has had to answer. (Counted from the state, not from the last command, so a
-    /// backend that stalls between applying a command and publishing the next state does not
-    /// blame the controller for its own delay.)
-    unanswered_since: Option<Instant>,
+    /// When the last fresh command came (or the reset, or, before any command, the first
+    /// state): the controller's silence is counted from it, this process's own stalls left
+    /// out (`leave_out_own_stall`), so a watchdog in time holds the robot within its time of
+    /// the controller's last word, wherever in a period the controller died.
+    fresh_at: Option<Instant>,
     /// Wall clock: up to when this process's own stalls have been left out of the silence.
     discounted_to: Option<Instant>,
     round_trips: Option<(std::path::PathBuf, Vec<u64>, Instant)>,
@@ -108,7 +108,7 @@ pub(crate) fn sim_link(topics: &TopicSet, settings: &LinkSettings) -> Result<Sim
         last_applied: None,
         reset_at: None,
         missed: 0,
-        unanswered_since: None,
+        fresh_at: None,
         discounted_to: None,
         round_trips,
         log_gate,
@@ -231,7 +231,7 @@ pub(crate) fn publish_state(
     if let Some((_, _, sent)) = &mut link.round_trips {
         *sent = Instant::now();
     }
-    link.unanswered_since.get_or_insert_with(Instant::now);
+    link.fresh_at.get_or_insert_with(Instant::now);
     if let Err(e) = link.state.send_copy(s) {
         safety.report(
             FaultCause::Link {
@@ -256,7 +256,7 @@ fn leave_out_own_stall(link: &mut SimLink, from: Instant) {
     if now <= from {
         return;
     }
-    if let Some(since) = &mut link.unanswered_since {
+    if let Some(since) = &mut link.fresh_at {
         *since = (*since + (now - from)).min(now);
     }
     link.discounted_to = Some(now);
@@ -302,7 +302,7 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
         safety.request_reset();
         link.reset_at = Some(k);
         link.missed = 0;
-        link.unanswered_since = None;
+        link.fresh_at = Some(Instant::now());
     }
     let publisher = &link.state;
     let also = || {
@@ -342,7 +342,7 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
                 Ok(Some(c)) => {
                     link.missed = 0;
                     link.last_applied = Some(c.seq);
-                    link.unanswered_since = None;
+                    link.fresh_at = Some(Instant::now());
                     if safety.is_faulted() {
                         return None;
                     }
@@ -361,12 +361,17 @@ fn take_command(link: &mut SimLink, clock: &ControlClock, safety: &Safety) -> Op
                             clock,
                         );
                     } else {
-                        let waited = link.unanswered_since.map(|t| t.elapsed());
+                        let waited = link.fresh_at.map(|t| t.elapsed());
+                        // Decided at the end of each period's wait, two periods ahead: the
+                        // safe state this tick writes, and the state that reports it a period
+                        // later, both come within the limit of the last command.
+                        let period = Duration::from_secs_f64(clock.dt);
                         let (trips, waited_ms) = match watchdog {
                             Watchdog::Ticks(n) => (link.missed >= n, None),
-                            Watchdog::Time(limit) => {
-                                (waited.is_some_and(|w| w >= limit), waited.map(|w| w.as_millis() as u64))
-                            }
+                            Watchdog::Time(limit) => (
+                                waited.is_some_and(|w| w + 2 * period >= limit),
+                                waited.map(|w| w.as_millis() as u64),
+                            ),
                         };
                         if trips {
                             safety.report(

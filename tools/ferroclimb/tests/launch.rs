@@ -781,8 +781,10 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
     let sim_out = sim.wait_with_output().unwrap();
     let _ = std::fs::remove_file(&scene);
     let err = String::from_utf8_lossy(&sim_out.stderr);
-    // The backend held the robot, and said for how long it had waited, in ms and in ticks
-    // (at least the 30 ms; more when a loaded machine wakes the backend late: 40 ms seen).
+    // The backend held the robot, and said for how long it had waited, in ms and in ticks:
+    // two 1 ms periods before the 30 ms would pass (the tick that writes the safe state and
+    // the state that reports it), so at least 28 ms; more when a loaded machine wakes the
+    // backend late (40 ms seen).
     let fault = std::fs::read_to_string(out.join(".runs/new.sim.fault")).unwrap_or_default();
     assert!(
         fault.contains("watchdog: no fresh command for ") && fault.contains(" ms ("),
@@ -794,7 +796,7 @@ fn a_watchdog_set_in_time_trips_on_wall_time_without_a_fresh_command() {
         .and_then(|r| r.split(" ms").next())
         .and_then(|n| n.parse().ok())
         .unwrap();
-    assert!((30..200).contains(&waited), "{fault}");
+    assert!((28..200).contains(&waited), "{fault}");
 }
 
 #[test]

@@ -17,7 +17,8 @@ pub struct Deployment {
     #[serde(default)]
     pub clock: Option<ClockName>,
     /// Wall clock: how long the backend goes without a fresh command before it enters the
-    /// safe state, in wall time (`Millis(20)`, the default) or in ticks (`Ticks(3)`).
+    /// safe state, in wall time (`Millis(20)`, the default: the safe state is written within
+    /// 20 ms of the last fresh command) or in ticks (`Ticks(3)`).
     #[serde(default)]
     pub watchdog: Option<WatchdogSpec>,
     /// The watchdog in ticks, as scenes before `watchdog` wrote it (`watchdog_ticks: 50` is
@@ -128,7 +129,10 @@ pub const DEFAULT_WATCHDOG: WatchdogSpec = WatchdogSpec::Millis(20);
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename = "Watchdog")]
 pub enum WatchdogSpec {
-    /// No fresh command for this many ms of wall time since the last fresh one.
+    /// No fresh command for this many ms of wall time since the last fresh one: the backend
+    /// checks once a period and trips two periods before the silence would reach it, so the
+    /// safe state is written, and reported in a state, within this time. At least three
+    /// periods.
     Millis(u32),
     /// No fresh command for this many ticks in a row.
     Ticks(u32),

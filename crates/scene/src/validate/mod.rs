@@ -239,7 +239,7 @@ pub fn scene(
             "run.nominal_mass_sweep is set but the scene has no arm controller to sweep".into(),
         ));
     }
-    deployment(&scene.deployment).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
+    deployment(&scene.deployment, scene.run.dt.get()).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
     restarts(scene).map_err(|(keys, m)| err(&keys, format!("deployment.{m}")))?;
     Ok(())
 }
@@ -304,7 +304,7 @@ fn restarts(scene: &crate::Scene) -> Result<(), (Vec<&'static str>, String)> {
 
 /// A deployment names each process once, runs the backend and the controller once each in
 /// different processes (one process with both is `ferroclimb run`), and the logger alone.
-fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
+fn deployment(d: &Deployment, dt: f64) -> Result<(), (Vec<&'static str>, String)> {
     let at = |key: &'static str| vec!["deployment", key];
     if d.watchdog.is_some() && d.watchdog_ticks.is_some() {
         return Err((
@@ -324,6 +324,17 @@ fn deployment(d: &Deployment) -> Result<(), (Vec<&'static str>, String)> {
         }
         WatchdogSpec::Millis(0) => {
             return Err((at("watchdog"), "watchdog is Millis(0); expected 1 ms or more".into()));
+        }
+        // The backend checks once a period and keeps two periods for the safe state to be
+        // written and reported: under three there is no silence left to allow.
+        WatchdogSpec::Millis(ms) if f64::from(ms) < 3.0 * dt * 1e3 => {
+            return Err((
+                at("watchdog"),
+                format!(
+                    "watchdog is Millis({ms}), under three control periods ({} ms at dt {dt} s); expected at least that",
+                    3.0 * dt * 1e3
+                ),
+            ));
         }
         _ => {}
     }

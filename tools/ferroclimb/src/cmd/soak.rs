@@ -417,14 +417,19 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
     progress.finish();
     drop(watch);
     let _ = std::fs::remove_file(&file);
-    // The backend's watchdog in wall time: a dead controller's robot must be held within it,
-    // give or take two periods — the watchdog counts from the first state the controller did
-    // not answer, up to a period after the kill, and the trip is decided when the wait for
-    // the last missed command ends, a period after that state.
+    // The backend's watchdog: a dead controller's robot must be held within it. In wall time
+    // it counts from the controller's last command and trips at the last check before the
+    // limit, so the hold comes within the limit itself; in ticks it counts missed ticks, from
+    // the first state the controller did not answer (up to a period after the kill) to the end
+    // of the wait for the last one (a period after that): give or take two periods.
     let dt_ms = loaded.scene.run.dt.get() * 1e3;
-    let watchdog_ms = match loaded.scene.deployment.watchdog() {
-        WatchdogSpec::Millis(ms) => f64::from(ms),
-        WatchdogSpec::Ticks(n) => f64::from(n) * dt_ms,
+    let (watchdog_ms, bound, within_what) = match loaded.scene.deployment.watchdog() {
+        WatchdogSpec::Millis(ms) => (f64::from(ms), f64::from(ms), "within the watchdog"),
+        WatchdogSpec::Ticks(n) => (
+            f64::from(n) * dt_ms,
+            f64::from(n + 2) * dt_ms,
+            "within the watchdog and two periods",
+        ),
     };
     let mut table = format!(
         "chaos on `{}` ({kills} kills, seed {seed}; backend `{backend}`, its watchdog {watchdog_ms} ms)\n\n| # | killed | at s | safe state after ms | held by | stale commands applied | restarted | reconnected | services left | launch exit |\n|---|---|---|---|---|---|---|---|---|---|\n",
@@ -462,10 +467,9 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
         .filter(|k| k.by.starts_with(&format!("{backend}: watchdog")))
         .filter_map(|k| k.safe_ms)
         .collect();
-    let bound = watchdog_ms + 2.0 * dt_ms;
     let within = controllers.iter().filter(|m| **m <= bound).count();
     table += &format!(
-        "\nkills held by the backend's watchdog: {}, of them within the watchdog and two periods ({bound} ms): {within}",
+        "\nkills held by the backend's watchdog: {}, of them {within_what} ({bound} ms): {within}",
         controllers.len(),
     );
     table += &format!(
