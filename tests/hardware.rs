@@ -96,6 +96,19 @@ fn a_shared_connection_runs_too() {
     assert_eq!(run.platform.len(), 1000);
 }
 
+/// Steps until a fault latches and returns its text; `what` is the failure if none has
+/// within 5 s of wall time.
+fn first_fault(sim: &mut Simulation, what: &str) -> String {
+    let start = Instant::now();
+    loop {
+        sim.step();
+        if let Some(f) = fault_text(sim) {
+            return f;
+        }
+        assert!(start.elapsed() < Duration::from_secs(5), "{what}");
+    }
+}
+
 /// Steps `n` ticks.
 fn steps(sim: &mut Simulation, n: usize) {
     for _ in 0..n {
@@ -181,17 +194,7 @@ fn a_drive_slow_to_report_enabled_is_waited_for_and_one_that_never_does_is_a_fau
     std::thread::sleep(Duration::from_millis(150));
     emulator.record_writes();
     let mut sim = simulation(&loaded);
-    let start = Instant::now();
-    let fault = loop {
-        sim.step();
-        if let Some(f) = fault_text(&sim) {
-            break f;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(5),
-            "no fault for a drive that never enabled"
-        );
-    };
+    let fault = first_fault(&mut sim, "no fault for a drive that never enabled");
     let seen = Instant::now();
     assert_eq!(
         fault,
@@ -220,17 +223,7 @@ fn a_drive_that_disables_itself_mid_run_is_a_fault_naming_it() {
         disabled: [4].into(),
         ..Default::default()
     });
-    let start = Instant::now();
-    let fault = loop {
-        sim.step();
-        if let Some(f) = fault_text(&sim) {
-            break f;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(5),
-            "no fault for a drive that disabled itself"
-        );
-    };
+    let fault = first_fault(&mut sim, "no fault for a drive that disabled itself");
     assert_eq!(
         fault,
         "drive unit 4 (Middle Right wheel): disabled itself: not enabled for 3 ticks"
