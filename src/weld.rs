@@ -180,6 +180,11 @@ impl ControllerPlugin for WeldController {
                 map: ferroclimb_control::weld::SeamMap::with_room(SEAM_MAP_ROOM),
                 live: ferroclimb_control::weld::LiveHeight::new(ms(self.height_window_ms.get()), frame_rate),
                 prefilter: None,
+                tilt: ferroclimb_control::weld::ChassisTilt::new(
+                    ms(self.tilt_highpass_ms.get()),
+                    ms(self.tilt_gravity_ms.get()),
+                    spawn::surface_gravity(scene),
+                ),
                 history: std::collections::VecDeque::with_capacity(ferroclimb_plugin_control::WELD_HISTORY),
                 target: None,
                 previous_goal: None,

@@ -21,14 +21,21 @@ fn weld_scene(test: &str, seconds: f64, edit: Option<(&str, &str)>) -> Scene {
 
 /// [`weld_scene`] with several edits, in order.
 fn weld_scene_edited(test: &str, seconds: f64, edits: &[(&str, &str)]) -> Scene {
+    scene_edited("weld_wall.ron", test, seconds, edits)
+}
+
+/// `scenes/<file>` for `seconds`, with `edits` (from, to) applied in order.
+fn scene_edited(file: &str, test: &str, seconds: f64, edits: &[(&str, &str)]) -> Scene {
     let dir = scene_dir(test);
     let weights = root().join("scenes/weights/cnn_init_seed0.ron");
-    let mut text = std::fs::read_to_string(root().join("scenes/weld_wall.ron"))
+    let parts = root().join("scenes/parts");
+    let mut text = std::fs::read_to_string(root().join("scenes").join(file))
         .unwrap()
-        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string());
+        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string())
+        .replace("file: \"parts/", &format!("file: \"{}/", parts.display()));
     text = with_duration(&text, seconds);
     for (from, to) in edits {
-        assert!(text.contains(from), "weld_wall.ron has no `{from}`");
+        assert!(text.contains(from), "{file} has no `{from}`");
         text = text.replacen(from, to, 1);
     }
     let path = dir.join("weld.ron");
@@ -157,6 +164,32 @@ fn a_weld_naming_no_seam_of_the_world_is_refused_where_it_names_it() {
     let (l, c) = common::position_of(&text, "seam: \"fillet\"");
     assert!(err.starts_with(&format!("{}:{l}:{c}: ", path.display())), "{err}");
     assert!(err.contains("no seam `fillet` in world.seams"), "{err}");
+}
+
+/// On the 3 m hull the chassis rocks on its wheels and sits rolled 2.5 mrad under the sideways
+/// pull of gravity: through a chassis frame parallel to the steel, the camera's readings were
+/// placed 0.73 mm off the joint (the torch 0.3 m below the chassis centre). The tilt from the
+/// IMU turns that frame; without it (`tilt_highpass_ms: 0`) the same run shows the bias again.
+#[test]
+fn on_the_hull_the_chassis_tilt_puts_the_camera_readings_on_the_joint() {
+    let weld = |test: &str, edits: &[(&str, &str)]| {
+        let run = run_weld(&scene_edited("weld_girth.ron", test, 12.0, edits));
+        assert!(run.fault.is_none(), "{:?}", run.fault);
+        WeldMetrics::compute(&run.weld, 0.001, None)
+    };
+    let tilted = weld("weld-hull-tilt", &[]);
+    let flat = weld(
+        "weld-hull-flat",
+        &[("speed_mm_min: 600.0,", "speed_mm_min: 600.0, tilt_highpass_ms: 0,")],
+    );
+    assert!(tilted.arc_seconds > 5.0, "{tilted:?}");
+    let (with, without) = (tilted.detector.unwrap(), flat.detector.unwrap());
+    assert!(
+        with.rms_mm <= 0.2 && without.rms_mm >= 0.5,
+        "{with:?} against {without:?}"
+    );
+    let lateral = tilted.lateral.unwrap();
+    assert!(lateral.rms_mm <= 0.3, "{lateral:?}");
 }
 
 /// The bead across the seam at y = 1.55 m, the weld at 1200 mm/min: the platform crosses it

@@ -8,6 +8,7 @@
 //!   and a seam point to the arm's joint targets — the tip `standoff` off the plate, the torch
 //!   pointing into the steel leaning by the travel angle, the camera's line across the seam.
 //! - [`LiveHeight`]: the plate's height from the newest readings, for the standoff.
+//! - [`ChassisTilt`] (`tilt`): the chassis's roll and pitch against that frame, from the IMU.
 //! - [`JointPrefilter`]: smooth joint references (q, q̇, q̈) for the joint controllers.
 //! - [`WeldMachine`]: approach → arc on → welding → end of seam → park, and the stops (out of
 //!   tolerance, out of reach, seam lost) that put the arc out with their reason.
@@ -19,6 +20,9 @@ use ferroclimb_model::{
     arm5::{ArmGeometry, IkFailure, Joints5, TorchPose},
     surface::Shape,
 };
+pub mod tilt;
+pub use tilt::ChassisTilt;
+
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
 
 /// One point the camera found: arc length along the drawn line, the joint's distance to the
@@ -622,6 +626,9 @@ pub struct WeldMachine {
     since: Option<f64>,
     /// Since when the seam has been unseen at the torch, s.
     unseen_since: Option<f64>,
+    /// Where the arc went out before a restart, m: a strike that has not come by then waits
+    /// (a tolerance short of it), so a restart never leaves a gap.
+    crater: Option<f64>,
 }
 
 impl WeldMachine {
@@ -635,6 +642,7 @@ impl WeldMachine {
             s: settings.start - settings.run_in,
             since: None,
             unseen_since: None,
+            crater: None,
         }
     }
 
@@ -721,9 +729,16 @@ impl WeldMachine {
                 } else {
                     self.since = None;
                 }
-                if !hold && input.platform_moving && self.phase != WeldPhase::Welding {
+                if self.phase == WeldPhase::Welding {
+                    self.crater = None;
+                } else if !hold && input.platform_moving {
+                    // The torch out of tolerance for longer than the settle (a jolt as a pair
+                    // lands): the target waits on the crater, the arm reaching back to it — a
+                    // tolerance short of it, as the tip runs ahead of a standing target while
+                    // the platform drives on.
                     let out = self.outputs();
-                    self.advance(dt, c.end);
+                    let wait = self.crater.map_or(c.end, |at| at - c.tolerance);
+                    self.advance(dt, wait.max(self.s).min(c.end));
                     return out;
                 }
             }
@@ -733,6 +748,7 @@ impl WeldMachine {
                     // the platform again does not wait for the weld): back by the overlap and
                     // the way the settle takes, so the arc strikes the overlap short of where it
                     // went out.
+                    self.crater = Some(self.s);
                     self.s = (self.s - c.restart_overlap - c.speed * c.settle_time).max(c.start);
                     self.phase = WeldPhase::Striking { hold: false };
                 }

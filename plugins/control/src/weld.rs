@@ -8,14 +8,15 @@
 //! drawn; never the world's truth.
 
 use ferroclimb_control::weld::{
-    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, torch_goal,
+    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, tilt::tilted,
+    torch_goal,
 };
 use ferroclimb_core::{
     ControlClock, ControlStage, FaultCause, Safety, Tick, TickSet,
     arm::{ArmKinematics, ArmMount, ArmReference},
     ecs::*,
     platform::ReferenceClock,
-    robot::{ArmJoint, ArmJointCommand, JointState, PoseMeasurement, Robot},
+    robot::{ArmJoint, ArmJointCommand, ImuMeasurement, JointState, PoseMeasurement, Robot},
     weld::{ArcCommand, SeamCamera, SeamMeasurement, WeldController, WeldState, WeldTelemetry, WeldTelemetrySample},
 };
 use ferroclimb_model::{
@@ -57,15 +58,23 @@ fn drawn(seam: &Seam, s: f64) -> (Vector2<f64>, Vector2<f64>) {
     (p + t * (s - clamped), t)
 }
 
-/// The torch's pose in the world from a measured pose and joints.
+/// The arm's base in the world: the chassis where the measured pose puts it, turned by its
+/// estimated tilt against the steel.
+fn arm_base(c: &WeldController, mount: &ArmMount, pose: Pose, tilt: [f64; 2]) -> Isometry3<f64> {
+    tilted(chassis_in_world(c.shape, pose, c.chassis_height), Vector2::from(tilt))
+        * mount_in_chassis(mount.position, mount.yaw)
+}
+
+/// The torch's pose in the world from a measured pose, tilt and joints.
 fn torch_in_world(
     c: &WeldController,
     arm: &ArmKinematics,
     mount: &ArmMount,
     pose: Pose,
+    tilt: [f64; 2],
     q: &Joints5,
 ) -> Isometry3<f64> {
-    let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+    let base = arm_base(c, mount, pose, tilt);
     let tip = arm.0.tip(q);
     let r = nalgebra::UnitQuaternion::from_rotation_matrix(&arm.0.torch_rotation(q));
     base * Isometry3::from_parts(Translation3::from(tip), r)
@@ -99,6 +108,7 @@ fn plan_weld(
     poses: Query<&PoseMeasurement>,
     joints: Query<(&ArmJoint, &JointState)>,
     cameras: Query<(&SeamCamera, &SeamMeasurement)>,
+    imus: Query<&ImuMeasurement>,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     mut path: ResMut<ReferenceClock>,
@@ -119,8 +129,16 @@ fn plan_weld(
         if state.history.len() == WELD_HISTORY {
             state.history.pop_front();
         }
-        state.history.push_back((clock.tick, pose.into(), q));
-        let base = chassis_in_world(c.shape, pose, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+        // The chassis's tilt from the IMU (none without one: the frame as the pose gives it).
+        if let Ok(imu) = imus.single() {
+            let nominal = chassis_in_world(c.shape, pose, c.chassis_height).rotation;
+            state
+                .tilt
+                .step(&nominal, &Vector3::from(imu.gyro), &Vector3::from(imu.accel), dt);
+        }
+        let tilt: [f64; 2] = state.tilt.tilt().into();
+        state.history.push_back((clock.tick, pose.into(), q, tilt));
+        let base = arm_base(c, mount, pose, tilt);
         // The torch tip where the measured pose and joints put it (telemetry and the error).
         let tip_in_world = base * Point3::from(arm.0.tip(&q));
         let tip = {
@@ -149,10 +167,10 @@ fn plan_weld(
         let mut detected = None;
         for (camera, measurement) in &cameras {
             let Some(det) = measurement.0 else { continue };
-            let Some((_, p, qe)) = state.history.iter().rev().find(|(k, _, _)| *k == det.exposed) else {
+            let Some((_, p, qe, te)) = state.history.iter().rev().find(|(k, ..)| *k == det.exposed) else {
                 continue;
             };
-            let torch = torch_in_world(c, arm, mount, Pose::from(*p), qe);
+            let torch = torch_in_world(c, arm, mount, Pose::from(*p), *te, qe);
             let laser = torch * Isometry3::translation(camera.lead, 0.0, -camera.rise);
             match det.reading {
                 Ok(reading) => {
@@ -261,16 +279,17 @@ fn plan_weld(
         // tick moved them, the seam's correction (lateral, height, lift) held — a new reading
         // moves the target by a step, which the filter takes as a step.
         let rate = match state.previous_goal {
-            Some((before, s_before)) if c.rate_feedforward > 0.0 && !c.hold_arm && unreachable.is_none() => {
-                let base_before =
-                    chassis_in_world(c.shape, before, c.chassis_height) * mount_in_chassis(mount.position, mount.yaw);
+            Some((before, tilt_before, s_before))
+                if c.rate_feedforward > 0.0 && !c.hold_arm && unreachable.is_none() =>
+            {
+                let base_before = arm_base(c, mount, before, tilt_before);
                 solve_torch(&arm.0, &goal_at(&base_before, s_before), &target, 1e-9)
                     .ok()
                     .map(|then| (target - then) / dt)
             }
             _ => None,
         };
-        state.previous_goal = Some((pose, s));
+        state.previous_goal = Some((pose, tilt, s));
         let prefilter = state.prefilter.get_or_insert_with(|| {
             JointPrefilter::new(c.prefilter, c.joint_limits.0, c.joint_limits.1, q)
                 .with_rate_feedforward(c.rate_feedforward)

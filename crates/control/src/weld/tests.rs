@@ -444,6 +444,49 @@ fn a_standing_platform_pauses_the_arc_and_it_strikes_again_where_it_stopped() {
     assert!((m.s() - (stopped - 0.003)).abs() < 2e-5, "{} {stopped}", m.s());
 }
 
+/// A restart whose torch stays out of tolerance longer than the settle (the chassis jolts as a
+/// pair lands) does not strike past the crater: its target waits there, and the arc strikes
+/// on the crater once the torch holds tolerance for the settle time.
+#[test]
+fn a_late_strike_waits_on_the_crater_and_leaves_no_gap() {
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
+    let t = run_while(&mut m, 0.0, on_seam, |m| m.s() < 0.12);
+    let crater = m.s();
+    let standing = |t| WeldInputs {
+        platform_moving: false,
+        ..on_seam(t)
+    };
+    m.step(&standing(t), 1e-3);
+    assert_eq!(m.phase(), WeldPhase::Paused);
+    // Moving again with the torch 0.8 mm off for 1 s: 10 mm of travel, the back-off is 5 mm.
+    let jolted = move |at: f64| {
+        move |now: f64| WeldInputs {
+            error: Some((0.0, if now < at + 1.0 { 0.0008 } else { 0.0001 })),
+            ..on_seam(now)
+        }
+    };
+    let restart = t + 1e-3;
+    let mut t = restart;
+    let mut furthest: f64 = 0.0;
+    while matches!(m.phase(), WeldPhase::Paused | WeldPhase::Striking { .. }) && t < restart + 10.0 {
+        let out = m.step(&jolted(restart)(t), 1e-3);
+        assert!(!out.arc || m.phase() == WeldPhase::Welding);
+        if !out.arc {
+            furthest = furthest.max(out.s);
+        }
+        t += 1e-3;
+    }
+    assert_eq!(m.phase(), WeldPhase::Welding);
+    assert!(
+        furthest <= crater + 1e-12,
+        "the target passed the crater unwelded: {furthest} > {crater}"
+    );
+    // Struck a tolerance short of the crater (the tip leads a standing target while the
+    // platform drives on), the settle after the torch came back into tolerance.
+    assert!((m.s() - (crater - 0.0005)).abs() < 1e-12, "{} {crater}", m.s());
+    assert!((t - restart - 1.2).abs() < 0.01, "{}", t - restart);
+}
+
 #[test]
 fn the_torch_hops_an_obstacle_across_the_seam_and_strikes_beyond_it() {
     let mut m = WeldMachine::new(settings(), hop(), 0.05);

@@ -509,6 +509,16 @@ pub struct WeldController {
     /// followed without the plain filter's lag of 2·rate/ω. 0: no feedforward.
     #[serde(default = "default_rate_feedforward_ms")]
     pub rate_feedforward_ms: NonNegative,
+    /// The chassis's roll and pitch against the steel from the IMU, turning the frame the
+    /// torch and the camera's readings are placed through (the chassis rocks on its wheels):
+    /// the gyro's high-pass time constant about an axis gravity does not show, ms. 0: no
+    /// estimate, the chassis taken as parallel to the steel.
+    #[serde(default = "default_tilt_highpass_ms")]
+    pub tilt_highpass_ms: NonNegative,
+    /// How slowly the accelerometer's gravity pulls the tilt toward what it shows, where it
+    /// shows it (the chassis's jolts are in it too), ms. 0: the gyro alone.
+    #[serde(default = "default_tilt_gravity_ms")]
+    pub tilt_gravity_ms: NonNegative,
     /// The fastest the prefilter moves a joint's reference, rad/s.
     #[serde(default = "default_joint_speed_limit")]
     pub joint_speed_limit: Positive,
@@ -580,6 +590,14 @@ fn default_prefilter() -> Positive {
 
 fn default_rate_feedforward_ms() -> NonNegative {
     NonNegative::new(20.0).expect("non-negative")
+}
+
+fn default_tilt_highpass_ms() -> NonNegative {
+    NonNegative::new(1000.0).expect("non-negative")
+}
+
+fn default_tilt_gravity_ms() -> NonNegative {
+    NonNegative::new(3000.0).expect("non-negative")
 }
 
 fn default_joint_speed_limit() -> Positive {
