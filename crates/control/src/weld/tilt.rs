@@ -41,11 +41,11 @@ pub struct ChassisTilt {
     force: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
-/// The accelerometer's low-pass time constant, s. A rigid chassis on rapier's contacts
-/// rattles: one 2 ms sample's acceleration is metres per second squared, its mean over 0.1 s
-/// the chassis's change of velocity over it (millimetres per second on a wall). Without it, a
-/// lift's jolts put 10 mrad into the estimate; gated on the raw samples' magnitude instead,
-/// the hull's roll was only half found (most samples gated out).
+/// The accelerometer's low-pass time constant, s. A chassis on its wheels' contacts rattles;
+/// over 0.1 s its mean acceleration is its change of velocity over that time, small for a
+/// robot crawling at centimetres a second. Measured (docs/welding.md): the wall's travel and
+/// standoff were worse without it, and gating the raw samples on their magnitude instead
+/// found only half the hull's roll.
 pub const FORCE_SMOOTHING: f64 = 0.1;
 
 impl ChassisTilt {
