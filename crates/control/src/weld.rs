@@ -629,7 +629,13 @@ pub struct WeldMachine {
     /// Where the arc went out before a restart, m: a strike that has not come by then waits
     /// (a tolerance short of it), so a restart never leaves a gap.
     crater: Option<f64>,
+    /// Since when the target has stood on the seam's end with the arc on, s.
+    ending: Option<f64>,
 }
+
+/// The longest the arc burns on at the seam's end for the tip, trailing its target, to get
+/// there (a crater fill), s.
+pub const END_FILL_MAX: f64 = 1.0;
 
 impl WeldMachine {
     /// A weld about to approach its start, hopping obstacles by `hop`, parking `park_lift` up.
@@ -643,6 +649,7 @@ impl WeldMachine {
             since: None,
             unseen_since: None,
             crater: None,
+            ending: None,
         }
     }
 
@@ -815,8 +822,14 @@ impl WeldMachine {
                 }
                 let out = self.outputs();
                 self.advance(dt, c.end);
+                // The end: the arc burns on while the tip, trailing its target along the seam
+                // (2.7 mm on the hull), gets there, for at most END_FILL_MAX.
                 if self.s >= c.end {
-                    self.phase = WeldPhase::Parked;
+                    let since = *self.ending.get_or_insert(input.t);
+                    if input.along >= 0.0 || input.t - since >= END_FILL_MAX {
+                        self.phase = WeldPhase::Parked;
+                        self.ending = None;
+                    }
                 }
                 return out;
             }

@@ -130,13 +130,15 @@ pub struct WeldState {
     pub prefilter: Option<JointPrefilter>,
     /// The chassis's tilt against the steel, from the IMU.
     pub tilt: ChassisTilt,
-    /// (tick, pose x, y, θ, joints, tilt) of the last ticks, newest last, fixed room.
-    pub history: std::collections::VecDeque<(u64, [f64; 3], Joints5, [f64; 2])>,
+    /// (tick, pose x, y, θ, joints, the chassis's roll, pitch and sink) of the last ticks,
+    /// newest last, fixed room.
+    pub history: std::collections::VecDeque<(u64, [f64; 3], Joints5, [f64; 3])>,
     /// The last joint targets solved.
     pub target: Option<Joints5>,
-    /// The measured pose, the tilt and the weld's s the last tick's torch goal was made from
-    /// (the targets' rate that the prefilter feeds forward is taken against them).
-    pub previous_goal: Option<(ferroclimb_model::Pose, [f64; 2], f64)>,
+    /// The measured pose, the chassis's roll, pitch and sink and the weld's s the last tick's
+    /// torch goal was made from (the targets' rate that the prefilter feeds forward is taken
+    /// against them).
+    pub previous_goal: Option<(ferroclimb_model::Pose, [f64; 3], f64)>,
     /// The integral parts of joints 1, 4 and 5's position loops.
     pub integral: JointIntegral,
     /// An obstacle across the seam the camera saw (its laser found no stripe there): where it

@@ -42,6 +42,16 @@ impl Shape {
         }
     }
 
+    /// The surface's normal curvature along the surface direction of `heading` (rad from +x):
+    /// how fast it curves away from its tangent plane that way, 1/m (a cylinder's around its
+    /// axis, x, is 1/radius; along it, y, none).
+    pub fn curvature_along(self, heading: f64) -> f64 {
+        match self {
+            Shape::Plane => 0.0,
+            Shape::Cylinder { radius } => heading.cos().powi(2) / radius,
+        }
+    }
+
     /// The surface coordinates (x, y) and height h of a 3-D point.
     pub fn unroll(self, p: &Vector3<f64>) -> (f64, f64, f64) {
         match self {
@@ -68,6 +78,25 @@ mod tests {
                 let (u, v, w) = shape.unroll(&shape.point(x, y, h));
                 prop_assert!((u - x).abs() < 1e-9 && (v - y).abs() < 1e-12 && (w - h).abs() < 1e-9);
             }
+        }
+
+        /// The curvature along a heading is how far the surface falls from its tangent plane:
+        /// κd²/2 for a small step d that way.
+        #[test]
+        fn the_curvature_is_the_surfaces_fall_from_its_tangent_plane(
+            x in -4.0..4.0f64,
+            heading in -3.1..3.1f64,
+            r in 1.0..5.0f64,
+        ) {
+            let shape = Shape::Cylinder { radius: r };
+            let (f, d) = (shape.frame(x, 0.0), 1e-3);
+            let p = shape.point(x, 0.0, 0.0);
+            let step = (f.column(0) * heading.cos() + f.column(1) * heading.sin()) * d;
+            // The tangent-plane point's height over the surface.
+            let (_, _, h) = shape.unroll(&(p + step));
+            let expected = shape.curvature_along(heading) * d * d / 2.0;
+            prop_assert!((h - expected).abs() < 1e-9, "{h} vs {expected}");
+            prop_assert_eq!(Shape::Plane.curvature_along(heading), 0.0);
         }
 
         /// The frame's columns are the point's derivatives: around, along and outward.

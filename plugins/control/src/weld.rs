@@ -8,7 +8,8 @@
 //! drawn; never the world's truth.
 
 use ferroclimb_control::weld::{
-    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, tilt::tilted,
+    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch,
+    tilt::{chassis_sink, tilted},
     torch_goal,
 };
 use ferroclimb_core::{
@@ -16,7 +17,9 @@ use ferroclimb_core::{
     arm::{ArmKinematics, ArmMount, ArmReference},
     ecs::*,
     platform::ReferenceClock,
-    robot::{ArmJoint, ArmJointCommand, ImuMeasurement, JointState, PoseMeasurement, Robot},
+    robot::{
+        ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LiftLeg, LiftLegExtension, PoseMeasurement, Robot, Wheel,
+    },
     weld::{ArcCommand, SeamCamera, SeamMeasurement, WeldController, WeldState, WeldTelemetry, WeldTelemetrySample},
 };
 use ferroclimb_model::{
@@ -58,11 +61,13 @@ fn drawn(seam: &Seam, s: f64) -> (Vector2<f64>, Vector2<f64>) {
     (p + t * (s - clamped), t)
 }
 
-/// The arm's base in the world: the chassis where the measured pose puts it, turned by its
-/// estimated tilt against the steel.
-fn arm_base(c: &WeldController, mount: &ArmMount, pose: Pose, tilt: [f64; 2]) -> Isometry3<f64> {
-    tilted(chassis_in_world(c.shape, pose, c.chassis_height), Vector2::from(tilt))
-        * mount_in_chassis(mount.position, mount.yaw)
+/// The arm's base in the world: the chassis where the measured pose puts it, sunk by what its
+/// legs say and turned by its estimated tilt against the steel (`frame`: roll, pitch, sink).
+fn arm_base(c: &WeldController, mount: &ArmMount, pose: Pose, frame: [f64; 3]) -> Isometry3<f64> {
+    tilted(
+        chassis_in_world(c.shape, pose, c.chassis_height - frame[2]),
+        Vector2::new(frame[0], frame[1]),
+    ) * mount_in_chassis(mount.position, mount.yaw)
 }
 
 /// The torch's pose in the world from a measured pose, tilt and joints.
@@ -71,10 +76,10 @@ fn torch_in_world(
     arm: &ArmKinematics,
     mount: &ArmMount,
     pose: Pose,
-    tilt: [f64; 2],
+    frame: [f64; 3],
     q: &Joints5,
 ) -> Isometry3<f64> {
-    let base = arm_base(c, mount, pose, tilt);
+    let base = arm_base(c, mount, pose, frame);
     let tip = arm.0.tip(q);
     let r = nalgebra::UnitQuaternion::from_rotation_matrix(&arm.0.torch_rotation(q));
     base * Isometry3::from_parts(Translation3::from(tip), r)
@@ -109,6 +114,8 @@ fn plan_weld(
     joints: Query<(&ArmJoint, &JointState)>,
     cameras: Query<(&SeamCamera, &SeamMeasurement)>,
     imus: Query<&ImuMeasurement>,
+    legs: Query<(&LiftLeg, &LiftLegExtension)>,
+    wheels: Query<&Wheel>,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     mut path: ResMut<ReferenceClock>,
@@ -136,9 +143,16 @@ fn plan_weld(
                 .tilt
                 .step(&nominal, &Vector3::from(imu.gyro), &Vector3::from(imu.accel), dt);
         }
-        let tilt: [f64; 2] = state.tilt.tilt().into();
-        state.history.push_back((clock.tick, pose.into(), q, tilt));
-        let base = arm_base(c, mount, pose, tilt);
+        // Where the wheel pairs stand: each leg's lift at its pair's axle.
+        let sink = chassis_sink(
+            c.shape.curvature_along(pose.z),
+            legs.iter()
+                .filter_map(|(leg, lift)| wheels.iter().find(|w| w.pair == leg.pair).map(|w| (w.axle_x, lift.0))),
+        );
+        let tilt = state.tilt.tilt();
+        let stance = [tilt.x, tilt.y, sink];
+        state.history.push_back((clock.tick, pose.into(), q, stance));
+        let base = arm_base(c, mount, pose, stance);
         // The torch tip where the measured pose and joints put it (telemetry and the error).
         let tip_in_world = base * Point3::from(arm.0.tip(&q));
         let tip = {
@@ -279,17 +293,17 @@ fn plan_weld(
         // tick moved them, the seam's correction (lateral, height, lift) held — a new reading
         // moves the target by a step, which the filter takes as a step.
         let rate = match state.previous_goal {
-            Some((before, tilt_before, s_before))
+            Some((before, stance_before, s_before))
                 if c.rate_feedforward > 0.0 && !c.hold_arm && unreachable.is_none() =>
             {
-                let base_before = arm_base(c, mount, before, tilt_before);
+                let base_before = arm_base(c, mount, before, stance_before);
                 solve_torch(&arm.0, &goal_at(&base_before, s_before), &target, 1e-9)
                     .ok()
                     .map(|then| (target - then) / dt)
             }
             _ => None,
         };
-        state.previous_goal = Some((pose, tilt, s));
+        state.previous_goal = Some((pose, stance, s));
         let prefilter = state.prefilter.get_or_insert_with(|| {
             JointPrefilter::new(c.prefilter, c.joint_limits.0, c.joint_limits.1, q)
                 .with_rate_feedforward(c.rate_feedforward)

@@ -352,6 +352,44 @@ fn a_weld_approaches_strikes_travels_and_parks_at_the_end() {
     assert!(!out.arc && out.lift == 0.05 && !out.travel && out.s == 0.2);
 }
 
+/// At the seam's end the arc burns on until the tip, trailing its target, gets there; a tip
+/// that never does is parked after END_FILL_MAX.
+#[test]
+fn the_arc_burns_on_at_the_end_until_the_tip_gets_there() {
+    let end = settings().end;
+    let ended = |trail_until: f64| {
+        let mut m = WeldMachine::new(settings(), hop(), 0.05);
+        let mut reached = None;
+        let mut t = 0.0;
+        while m.phase() != WeldPhase::Parked && t < 40.0 {
+            // Trailing by 2 mm over the last centimetre, until it gets there.
+            let trailing = m.s() > end - 0.01 && !reached.is_some_and(|r: f64| t - r >= trail_until);
+            let out = m.step(
+                &WeldInputs {
+                    along: if trailing { -0.002 } else { 0.0 },
+                    ..on_seam(t)
+                },
+                1e-3,
+            );
+            if out.s >= end && reached.is_none() {
+                reached = Some(t);
+            }
+            assert!(out.s <= end);
+            t += 1e-3;
+        }
+        assert_eq!(m.phase(), WeldPhase::Parked);
+        t - reached.unwrap()
+    };
+    // The tip 2 mm behind, there 0.2 s after the target: the arc burnt that long on the end.
+    assert!((ended(0.2) - 0.2).abs() < 3e-3, "{}", ended(0.2));
+    // Never there: parked after the longest fill.
+    assert!(
+        (ended(f64::INFINITY) - END_FILL_MAX).abs() < 3e-3,
+        "{}",
+        ended(f64::INFINITY)
+    );
+}
+
 #[test]
 fn the_arc_goes_out_when_the_torch_stays_out_of_tolerance() {
     let mut m = WeldMachine::new(settings(), hop(), 0.05);

@@ -1,4 +1,4 @@
-//! The chassis's tilt against the steel, from the IMU.
+//! The chassis against the steel: its tilt from the IMU, its sink from its legs.
 //!
 //! The weld places the torch and the camera's readings through the chassis frame that the
 //! measured pose gives: parallel to the steel under the chassis centre, at its nominal height
@@ -123,6 +123,22 @@ impl ChassisTilt {
     pub fn rotation(&self) -> UnitQuaternion<f64> {
         rotation(self.tilt)
     }
+}
+
+/// How far the chassis's centre sits below its nominal height over the steel, m, from where
+/// its wheel pairs stand: each at `axle_x` along the chassis with its leg raised by `lift` (the
+/// wheels nearer the chassis), on a surface falling away from the chassis's tangent plane by
+/// κx²/2 (`curvature`: its normal curvature along the chassis's forward axis). The chassis
+/// rests on the pairs that reach lowest, so a pair lifted over an obstacle does not hold it up:
+/// on the 3 m hull, the middle pair raised 15 mm to follow the curve and the end pairs 0.30 m
+/// out, 15 mm lower. 0 without pairs.
+pub fn chassis_sink(curvature: f64, pairs: impl IntoIterator<Item = (f64, f64)>) -> f64 {
+    let lowest = pairs
+        .into_iter()
+        .filter(|(x, lift)| x.is_finite() && lift.is_finite())
+        .map(|(x, lift)| lift + curvature * x * x / 2.0)
+        .fold(f64::INFINITY, f64::min);
+    if lowest.is_finite() { lowest } else { 0.0 }
 }
 
 /// A tilt (roll, pitch) as a rotation of the chassis frame.
@@ -253,6 +269,20 @@ mod tests {
         let mut off = ChassisTilt::new(0.0, 3.0, gravity);
         off.step(&nominal, &Vector3::new(1.0, 1.0, 0.0), &Vector3::zeros(), DT);
         assert_eq!(off.tilt(), Vector2::zeros());
+    }
+
+    /// Flat, standing: no sink; the middle pair raised 15 mm on a 3 m hull with the end pairs
+    /// on the curve: the chassis down by the curve's fall at the ends; one pair lifted over an
+    /// obstacle: the others hold it.
+    #[test]
+    fn the_chassis_sinks_by_the_lowest_pairs_reach() {
+        assert_eq!(chassis_sink(0.0, [(0.3, 0.0), (0.0, 0.0), (-0.3, 0.0)]), 0.0);
+        let hull = 1.0 / 3.0;
+        let sink = chassis_sink(hull, [(0.3, 0.0), (0.0, 0.0151), (-0.3, 0.0)]);
+        assert!((sink - 0.015).abs() < 1e-12, "{sink}");
+        assert_eq!(chassis_sink(0.0, [(0.3, 0.09), (0.0, 0.0), (-0.3, 0.0)]), 0.0);
+        assert_eq!(chassis_sink(hull, std::iter::empty()), 0.0);
+        assert_eq!(chassis_sink(0.0, [(0.3, f64::NAN)]), 0.0);
     }
 
     proptest! {
