@@ -435,15 +435,25 @@ fn an_unreachable_seam_stops_the_weld_with_its_reason() {
     );
 }
 
-#[test]
-fn a_standing_platform_pauses_the_arc_and_it_strikes_again_where_it_stopped() {
-    let mut m = WeldMachine::new(settings(), hop(), 0.05);
-    let t = run_while(&mut m, 0.0, on_seam, |m| m.s() < 0.12);
-    let stopped = m.s();
-    let standing = |t| WeldInputs {
+/// The platform standing (its crossing holds it), the torch on the seam.
+fn standing(t: f64) -> WeldInputs {
+    WeldInputs {
         platform_moving: false,
         ..on_seam(t)
-    };
+    }
+}
+
+/// A weld struck and travelled to s = 0.12 m: the machine, the time and its s.
+fn welded_to_0_12() -> (WeldMachine, f64, f64) {
+    let mut m = WeldMachine::new(settings(), hop(), 0.05);
+    let t = run_while(&mut m, 0.0, on_seam, |m| m.s() < 0.12);
+    let s = m.s();
+    (m, t, s)
+}
+
+#[test]
+fn a_standing_platform_pauses_the_arc_and_it_strikes_again_where_it_stopped() {
+    let (mut m, t, stopped) = welded_to_0_12();
     let out = m.step(&standing(t), 1e-3);
     assert!(
         !out.arc && m.phase() == WeldPhase::Paused && out.travel,
@@ -487,13 +497,7 @@ fn a_standing_platform_pauses_the_arc_and_it_strikes_again_where_it_stopped() {
 /// on the crater once the torch holds tolerance for the settle time.
 #[test]
 fn a_late_strike_waits_on_the_crater_and_leaves_no_gap() {
-    let mut m = WeldMachine::new(settings(), hop(), 0.05);
-    let t = run_while(&mut m, 0.0, on_seam, |m| m.s() < 0.12);
-    let crater = m.s();
-    let standing = |t| WeldInputs {
-        platform_moving: false,
-        ..on_seam(t)
-    };
+    let (mut m, t, crater) = welded_to_0_12();
     m.step(&standing(t), 1e-3);
     assert_eq!(m.phase(), WeldPhase::Paused);
     // Moving again with the torch 0.8 mm off for 1 s: 10 mm of travel, the back-off is 5 mm.
