@@ -62,24 +62,24 @@ fn drawn(seam: &Seam, s: f64) -> (Vector2<f64>, Vector2<f64>) {
 }
 
 /// The arm's base in the world: the chassis where the measured pose puts it, sunk by what its
-/// legs say and turned by its estimated tilt against the steel (`frame`: roll, pitch, sink).
-fn arm_base(c: &WeldController, mount: &ArmMount, pose: Pose, frame: [f64; 3]) -> Isometry3<f64> {
+/// legs say and turned by its estimated tilt against the steel (`stance`: roll, pitch, sink).
+fn arm_base(c: &WeldController, mount: &ArmMount, pose: Pose, stance: [f64; 3]) -> Isometry3<f64> {
     tilted(
-        chassis_in_world(c.shape, pose, c.chassis_height - frame[2]),
-        Vector2::new(frame[0], frame[1]),
+        chassis_in_world(c.shape, pose, c.chassis_height - stance[2]),
+        Vector2::new(stance[0], stance[1]),
     ) * mount_in_chassis(mount.position, mount.yaw)
 }
 
-/// The torch's pose in the world from a measured pose, tilt and joints.
+/// The torch's pose in the world from a measured pose, the chassis's stance and joints.
 fn torch_in_world(
     c: &WeldController,
     arm: &ArmKinematics,
     mount: &ArmMount,
     pose: Pose,
-    frame: [f64; 3],
+    stance: [f64; 3],
     q: &Joints5,
 ) -> Isometry3<f64> {
-    let base = arm_base(c, mount, pose, frame);
+    let base = arm_base(c, mount, pose, stance);
     let tip = arm.0.tip(q);
     let r = nalgebra::UnitQuaternion::from_rotation_matrix(&arm.0.torch_rotation(q));
     base * Isometry3::from_parts(Translation3::from(tip), r)
@@ -181,10 +181,10 @@ fn plan_weld(
         let mut detected = None;
         for (camera, measurement) in &cameras {
             let Some(det) = measurement.0 else { continue };
-            let Some((_, p, qe, te)) = state.history.iter().rev().find(|(k, ..)| *k == det.exposed) else {
+            let Some((_, p, qe, stance_e)) = state.history.iter().rev().find(|(k, ..)| *k == det.exposed) else {
                 continue;
             };
-            let torch = torch_in_world(c, arm, mount, Pose::from(*p), *te, qe);
+            let torch = torch_in_world(c, arm, mount, Pose::from(*p), *stance_e, qe);
             let laser = torch * Isometry3::translation(camera.lead, 0.0, -camera.rise);
             match det.reading {
                 Ok(reading) => {
