@@ -151,6 +151,7 @@ impl ControllerPlugin for WeldController {
                 hold_arm: self.hold_arm,
                 prefilter: self.prefilter.get(),
                 rate_feedforward: ms(self.rate_feedforward_ms.get()),
+                lateral_feedforward: ms(self.lateral_feedforward_ms.get()),
                 joint_limits: (self.joint_speed_limit.get(), self.joint_accel_limit.get()),
                 obstacle_depth: p
                     .crossing

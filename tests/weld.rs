@@ -329,7 +329,8 @@ fn bad_weld_scenes_are_refused_where_they_are_wrong() {
 /// Set down 0.3 m up the seam from where its torch would be on the start, the weld's first
 /// goal is far behind the torch: the prefilter brings the arm there within its joint speed and
 /// acceleration bounds (1 rad/s, 10 rad/s² by default), then welds; without them the same move
-/// swings joint 3 at over 10 rad/s and its torque to hundreds of N·m.
+/// swings joint 3 at over 10 rad/s and its torque to hundreds of N·m (ω = 30 rad/s), or faults
+/// on the arm's torque limit at once (ω = 60, the default).
 #[test]
 fn a_far_first_goal_is_reached_within_the_joint_bounds() {
     let far = |test: &str, limits: &str| {
@@ -358,9 +359,21 @@ fn a_far_first_goal_is_reached_within_the_joint_bounds() {
     assert!(m.arc_seconds > 3.5, "{m:?}");
     let [dq, tau] = peaks(&bounded);
     assert!(dq < 2.0 && tau < 100.0, "joints at {dq} rad/s, {tau} N·m");
-    let free = far("weld-far-free", "joint_speed_limit: 1e9, joint_accel_limit: 1e9,");
+    // Unbounded at ω = 30 rad/s the joints swing at over 5 rad/s; at ω = 60 the first tick
+    // already asks the arm controller for more torque than it may give, and the run faults.
+    let free = far(
+        "weld-far-free",
+        "prefilter: 30.0, joint_speed_limit: 1e9, joint_accel_limit: 1e9,",
+    );
     let [dq, _] = peaks(&free);
     assert!(dq > 5.0, "unbounded, the joints peaked at only {dq} rad/s");
+    let faster = far("weld-far-free-60", "joint_speed_limit: 1e9, joint_accel_limit: 1e9,");
+    let cause = faster.fault.as_ref().map(|f| f.cause.clone()).unwrap_or_default();
+    assert!(
+        cause.contains("N·m is beyond"),
+        "unbounded at ω = 60: {:?}",
+        faster.fault
+    );
 }
 
 #[test]

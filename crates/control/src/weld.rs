@@ -235,6 +235,21 @@ pub fn torch_goal(
     }
 }
 
+/// Splits a joint rate `dq` of the arm at `q` into `(rest, across)`: `across` moves the tip
+/// along the unit direction `across` (the arm base's frame) only, with the torch's pitch and
+/// roll still (J⁻¹ of the tip's velocity projected on it), and `rest` is what is left. At a
+/// singular posture all of it is `rest`.
+pub fn split_rate(arm: &ArmGeometry, q: &Joints5, dq: &Joints5, across: &Vector3<f64>) -> (Joints5, Joints5) {
+    let j = arm.jacobian(q);
+    let tip = j.fixed_rows::<3>(0) * dq;
+    let sideways = across * across.dot(&tip);
+    let task = nalgebra::Vector5::new(sideways.x, sideways.y, sideways.z, 0.0, 0.0);
+    match j.lu().solve(&task).filter(|l| l.iter().all(|l| l.is_finite())) {
+        Some(lateral) => (dq - lateral, lateral),
+        None => (*dq, Joints5::zeros()),
+    }
+}
+
 /// Joint positions that put the torch at `goal`, by damped least squares from `q_now`: the tip
 /// and the torch's pitch in the arm's plane toward the goal's axis (the arm's 5 DOF set the
 /// tip, the axis within the plane through the base's z and the tip, and the roll), the roll
@@ -285,10 +300,15 @@ pub struct JointPrefilter {
     /// Time constant of the low-pass on the targets' rate that is fed forward, s; 0: none
     /// ([`JointPrefilter::with_rate_feedforward`]).
     pub rate_tau: f64,
+    /// The same for the part of the rate that moves the tip across the seam, s
+    /// ([`JointPrefilter::with_lateral_feedforward`]; `rate_tau` unless set).
+    pub lateral_tau: f64,
     q: Joints5,
     dq: Joints5,
-    /// The targets' rate, low-passed (zero without feedforward or after a step).
+    /// The targets' rate, low-passed (zero without feedforward or after a step): the part
+    /// along the seam and off the plate, and the part across it.
     rate: Joints5,
+    lateral_rate: Joints5,
 }
 
 /// A prefilter's output for one tick.
@@ -311,9 +331,11 @@ impl JointPrefilter {
             speed_limit,
             accel_limit,
             rate_tau: 0.0,
+            lateral_tau: 0.0,
             q,
             dq: Joints5::zeros(),
             rate: Joints5::zeros(),
+            lateral_rate: Joints5::zeros(),
         }
     }
 
@@ -327,12 +349,25 @@ impl JointPrefilter {
     /// quarter. A rate beyond the speed limit is a step and is dropped.
     pub fn with_rate_feedforward(mut self, tau: f64) -> Self {
         self.rate_tau = if tau > 0.0 { tau } else { 0.0 };
+        self.lateral_tau = self.rate_tau;
+        self
+    }
+
+    /// Low-passes the part of the targets' rate that moves the tip across the seam over `tau`
+    /// (s) instead ([`JointPrefilter::step_with_rates`]; after `with_rate_feedforward`, and only
+    /// with it). The robot slipping sideways is the motion the torch must follow fastest (a
+    /// slip of 1 mm in 40 ms down the hull), while along the seam the chassis's jolts fed
+    /// forward fast make the travel speed uneven.
+    pub fn with_lateral_feedforward(mut self, tau: f64) -> Self {
+        if self.rate_tau > 0.0 {
+            self.lateral_tau = tau.max(0.0);
+        }
         self
     }
 
     /// The targets' rate the filter feeds forward now.
     pub fn target_rate(&self) -> Joints5 {
-        self.rate
+        self.rate + self.lateral_rate
     }
 
     /// One tick toward `target` with no rate to feed forward (the plain filter, or a fed
@@ -348,20 +383,34 @@ impl JointPrefilter {
     /// q stay consistent and q_d never passes a target that stands still). A small step,
     /// within the bounds, is the plain critically damped filter.
     pub fn step_with_rate(&mut self, target: &Joints5, rate: Option<&Joints5>, dt: f64) -> JointReference5 {
+        self.step_with_rates(target, rate.map(|r| (*r, Joints5::zeros())).as_ref(), dt)
+    }
+
+    /// [`JointPrefilter::step_with_rate`] with the targets' rate in two parts, `(rest,
+    /// lateral)`: `lateral` is low-passed over `lateral_tau`, `rest` over `rate_tau`. With
+    /// the two time constants equal it is `step_with_rate` of their sum (the low-pass is
+    /// linear). Both are dropped when their sum is beyond the speed limit.
+    pub fn step_with_rates(
+        &mut self,
+        target: &Joints5,
+        rates: Option<&(Joints5, Joints5)>,
+        dt: f64,
+    ) -> JointReference5 {
         let w = self.omega;
         let (v, a) = (self.speed_limit, self.accel_limit);
         let mut ddq = if self.rate_tau > 0.0 {
             // `r.abs() <= v` is false for a NaN: dropped too.
-            let raw = rate
-                .filter(|r| r.iter().all(|r| r.abs() <= v))
+            let (rest, lateral) = rates
+                .filter(|(r, l)| (r + l).iter().all(|r| r.abs() <= v))
                 .copied()
-                .unwrap_or_else(Joints5::zeros);
-            self.rate += (raw - self.rate) * (dt / (self.rate_tau + dt));
-            (target - self.q) * (w * w) + (self.rate - self.dq) * (2.0 * w)
+                .unwrap_or_else(|| (Joints5::zeros(), Joints5::zeros()));
+            self.rate += (rest - self.rate) * (dt / (self.rate_tau + dt));
+            self.lateral_rate += (lateral - self.lateral_rate) * (dt / (self.lateral_tau + dt));
+            (target - self.q) * (w * w) + (self.rate + self.lateral_rate - self.dq) * (2.0 * w)
         } else {
             (target - self.q) * (w * w) - self.dq * (2.0 * w)
         };
-        let rate = self.rate;
+        let rate = self.rate + self.lateral_rate;
         for i in 0..5 {
             // max/min rather than clamp: a NaN limit must not panic. Within the bounds the
             // arithmetic is the plain filter's, bit for bit.
@@ -396,6 +445,11 @@ impl JointPrefilter {
     /// The filter's present q_d.
     pub fn position(&self) -> Joints5 {
         self.q
+    }
+
+    /// The filter's present q̇_d.
+    pub fn velocity(&self) -> Joints5 {
+        self.dq
     }
 }
 

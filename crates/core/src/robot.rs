@@ -192,6 +192,15 @@ pub enum ArmJointCommand {
     Torque(f64),
     /// Hold position q (brake or position loop of the drive), rad.
     Hold(f64),
+    /// The drive's position loop following q, rad, as it moves at dq, rad/s: the velocity
+    /// feed-forward of a servo drive's cyclic position mode, so a moving target is followed
+    /// without the lag of a loop that damps toward standstill.
+    Track {
+        /// Position, rad.
+        q: f64,
+        /// Its rate, rad/s.
+        dq: f64,
+    },
 }
 
 impl Default for ArmJointCommand {

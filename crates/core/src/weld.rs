@@ -109,6 +109,8 @@ pub struct WeldController {
     /// The low-pass time constant of the targets' rate the prefilter feeds forward, s; 0:
     /// none.
     pub rate_feedforward: f64,
+    /// The same for the part of the rate that moves the tip across the seam, s.
+    pub lateral_feedforward: f64,
     /// Its bounds on each joint reference's speed (rad/s) and acceleration (rad/s²).
     pub joint_limits: (f64, f64),
     /// How deep an obstacle across the seam is along it, m (the crossing's): where the seam

@@ -22,7 +22,7 @@ pub fn state_json(s: &RobotState) -> Value {
 /// The message as JSON, as the log writes it.
 pub fn command_json(c: &ActuatorCommand) -> Value {
     json!({"seq": c.seq, "stamp_ns": c.stamp_ns, "wheel_speed": c.wheel_speed, "lift_leg_target": c.lift_leg_target,
-           "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_mask": c.joint_hold_mask,
+           "joint_torque": c.joint_torque, "joint_hold_q": c.joint_hold_q, "joint_hold_dq": c.joint_hold_dq, "joint_hold_mask": c.joint_hold_mask,
            "magnets_released": c.magnets_released, "arc": c.arc, "sent": c.sent})
 }
 
@@ -103,7 +103,13 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 8] {
             COMMAND.name,
             schema(
                 "ActuatorCommand",
-                &["wheel_speed", "lift_leg_target", "joint_torque", "joint_hold_q"],
+                &[
+                    "wheel_speed",
+                    "lift_leg_target",
+                    "joint_torque",
+                    "joint_hold_q",
+                    "joint_hold_dq",
+                ],
                 &["seq", "stamp_ns", "joint_hold_mask", "magnets_released", "arc", "sent"],
                 &[],
             ),
@@ -245,6 +251,11 @@ pub fn command_from_json(v: &Value) -> Result<ActuatorCommand, String> {
         lift_leg_target: array(v, "lift_leg_target", w)?,
         joint_torque: array(v, "joint_torque", w)?,
         joint_hold_q: array(v, "joint_hold_q", w)?,
+        // Logs from before the drives' velocity feed-forward hold still.
+        joint_hold_dq: match v.get("joint_hold_dq") {
+            None => [0.0; 5],
+            Some(_) => array(v, "joint_hold_dq", w)?,
+        },
         joint_hold_mask: uint(v, "joint_hold_mask", w)? as u32,
         magnets_released: uint(v, "magnets_released", w)? as u32,
         arc: uint(v, "arc", w)? as u32,
@@ -261,6 +272,11 @@ impl<'de> serde::Deserialize<'de> for Logged {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         Ok(Logged(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN)))
     }
+}
+
+/// A logged command from before the drives' velocity feed-forward: its held joints stand still.
+fn still() -> [Logged; 5] {
+    [Logged(0.0); 5]
 }
 
 fn floats<const N: usize>(a: [Logged; N]) -> [f64; N] {
@@ -295,6 +311,8 @@ struct CommandRow {
     lift_leg_target: [Logged; 3],
     joint_torque: [Logged; 5],
     joint_hold_q: [Logged; 5],
+    #[serde(default = "still")]
+    joint_hold_dq: [Logged; 5],
     joint_hold_mask: u32,
     magnets_released: u32,
     arc: u32,
@@ -338,6 +356,7 @@ pub fn command_from_slice(bytes: &[u8]) -> Result<ActuatorCommand, String> {
             lift_leg_target: floats(r.lift_leg_target),
             joint_torque: floats(r.joint_torque),
             joint_hold_q: floats(r.joint_hold_q),
+            joint_hold_dq: floats(r.joint_hold_dq),
             joint_hold_mask: r.joint_hold_mask,
             magnets_released: r.magnets_released,
             arc: r.arc,
@@ -388,6 +407,7 @@ mod decode_tests {
             c.joint_torque.copy_from_slice(&xs[36..41]);
             c.joint_hold_q.copy_from_slice(&xs[41..46]);
             c.lift_leg_target.copy_from_slice(&xs[46..49]);
+            c.joint_hold_dq.copy_from_slice(&xs[25..30]);
             c.joint_hold_mask = 0b10101;
             c.sent = seq;
             let text = serde_json::to_string(&command_json(&c)).unwrap();

@@ -119,6 +119,9 @@ pub struct ActuatorCommand {
     pub joint_torque: [f64; 5],
     /// Joint hold positions, rad (used where the hold bit is set).
     pub joint_hold_q: [f64; 5],
+    /// The rate each held position moves at, rad/s: the drive's velocity feed-forward (0: it
+    /// holds still).
+    pub joint_hold_dq: [f64; 5],
     /// Bit i set: joint i + 1 holds `joint_hold_q[i]`.
     pub joint_hold_mask: u32,
     /// Bit i set: magnet i (FL, FR, ML, MR, RL, RR) is released; clear: engaged (the zero
@@ -143,6 +146,7 @@ impl ActuatorCommand {
             lift_leg_target: [0.0; 3],
             joint_torque: [0.0; 5],
             joint_hold_q: [0.0; 5],
+            joint_hold_dq: [0.0; 5],
             joint_hold_mask: 0,
             magnets_released: 0,
             arc: 0,
@@ -374,7 +378,7 @@ mod tests {
         );
         assert_eq!(
             std::mem::size_of::<ActuatorCommand>(),
-            8 * (2 + 6 + 3 + 5 + 5) + 8 + 8 + 8
+            8 * (2 + 6 + 3 + 5 + 5 + 5) + 8 + 8 + 8
         );
         assert_eq!(std::mem::size_of::<WeldTruth>(), 8 * (2 + 1 + 3 + 3 + 2));
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);

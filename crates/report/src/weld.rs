@@ -123,8 +123,13 @@ pub struct WeldMetrics {
     /// Unwelded stretches the torch hopped: the obstacles across the seam and their
     /// clearances, (from, to) in m.
     pub obstacle_gaps: Vec<(f64, f64)>,
-    /// Length welded more than once, mm (a restart's overlap).
+    /// Length welded more than once, mm: what a bead (one stretch of the arc burning without
+    /// a break) lays over another, a restart's overlap on its crater. Within one bead the tip
+    /// going back and forth over its own pool is not counted here but in `backtrack_mm`.
     pub overlap_mm: f64,
+    /// The furthest the tip went back behind the furthest point its bead had reached while
+    /// the arc burned, mm: how much it dithers along the seam.
+    pub backtrack_mm: f64,
     /// Camera detections placed on the seam.
     pub detections: usize,
     /// The detections' lateral error against the real joint.
@@ -159,7 +164,21 @@ impl WeldMetrics {
             .filter(|w| w[0].arc && w[0].seam_s.is_finite() && w[1].seam_s.is_finite())
             .map(|w| (w[0].seam_s.min(w[1].seam_s), w[0].seam_s.max(w[1].seam_s)))
             .collect();
-        let travelled: f64 = stretches.iter().map(|(a, b)| b - a).sum();
+        // Each bead's reach along the joint (its tip moves continuously, so it covers all of
+        // it) and how far it went back within itself.
+        let (mut beads, mut backtrack) = (0.0, 0.0f64);
+        let mut bead: Option<(f64, f64)> = None;
+        for w in samples.windows(2) {
+            if w[0].arc && w[0].seam_s.is_finite() && w[1].seam_s.is_finite() {
+                let (low, high) = bead.get_or_insert((w[0].seam_s, w[0].seam_s));
+                *low = low.min(w[1].seam_s);
+                *high = high.max(w[1].seam_s);
+                backtrack = backtrack.max(*high - w[1].seam_s);
+            } else if let Some((low, high)) = bead.take() {
+                beads += high - low;
+            }
+        }
+        beads += bead.map_or(0.0, |(low, high)| high - low);
         stretches.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut merged: Vec<(f64, f64)> = Vec::new();
         for (a, b) in stretches {
@@ -210,7 +229,8 @@ impl WeldMetrics {
             welded_mm: welded * 1e3,
             gaps,
             obstacle_gaps,
-            overlap_mm: (travelled - covered).max(0.0) * 1e3,
+            overlap_mm: (beads - covered).max(0.0) * 1e3,
+            backtrack_mm: backtrack * 1e3,
             detections: detections.len(),
             detector: ErrorStats::of(detections.iter().map(|s| s.detector_error)),
             estimate_error: ErrorStats::of(on.iter().map(|s| s.estimate[0] - s.lateral)),
@@ -397,6 +417,22 @@ mod tests {
         let m = WeldMetrics::compute(&samples, 0.001, None);
         assert!((m.overlap_mm - 3.0).abs() < 0.15, "{}", m.overlap_mm);
         assert!(m.gaps.is_empty());
+        assert!(m.backtrack_mm < 1e-9, "{}", m.backtrack_mm);
+    }
+
+    #[test]
+    fn a_tip_dithering_along_its_own_bead_is_backtrack_not_overlap() {
+        // One bead of 0.1 mm steps, the tip 0.02 mm behind its furthest every tenth tick.
+        let samples: Vec<WeldSample> = (0..=200)
+            .map(|k| {
+                let back = if k % 10 == 5 { 1.2e-4 } else { 0.0 };
+                sample(k, k < 200, k as f64 * 1e-4 - back, 0.0)
+            })
+            .collect();
+        let m = WeldMetrics::compute(&samples, 0.001, None);
+        assert!(m.overlap_mm < 1e-9, "{}", m.overlap_mm);
+        assert!((m.backtrack_mm - 0.02).abs() < 1e-9, "{}", m.backtrack_mm);
+        assert!(m.gaps.is_empty(), "{:?}", m.gaps);
     }
 
     #[test]

@@ -328,6 +328,11 @@ pub(crate) fn command_of(set_points: &SetPointQueries, clock: &ControlClock) -> 
                     c.joint_hold_q[i] = q;
                     c.joint_hold_mask |= 1 << i;
                 }
+                ArmJointCommand::Track { q, dq } => {
+                    c.joint_hold_q[i] = q;
+                    c.joint_hold_dq[i] = dq;
+                    c.joint_hold_mask |= 1 << i;
+                }
             }
         }
     }

@@ -413,10 +413,16 @@ fn apply(c: &ActuatorCommand, (mut wheels, mut legs, mut joints, mut magnets, mu
     }
     for (j, mut cmd) in &mut joints {
         if let Some(i) = usize::from(j.index).checked_sub(1).filter(|i| *i < 5) {
-            *cmd = if c.joint_hold_mask & (1 << i) != 0 {
+            *cmd = if c.joint_hold_mask & (1 << i) == 0 {
+                ArmJointCommand::Torque(c.joint_torque[i])
+            } else if c.joint_hold_dq[i] == 0.0 {
+                // A position moving at no rate is a hold (the same loop either way).
                 ArmJointCommand::Hold(c.joint_hold_q[i])
             } else {
-                ArmJointCommand::Torque(c.joint_torque[i])
+                ArmJointCommand::Track {
+                    q: c.joint_hold_q[i],
+                    dq: c.joint_hold_dq[i],
+                }
             };
         }
     }
@@ -441,6 +447,51 @@ mod tests {
                 .run_system_once(move |set_points: SetPoints| apply(&c, set_points))
                 .unwrap();
             assert_eq!(world.get::<ArcCommand>(arc).unwrap().on, on, "arc word {word}");
+        }
+    }
+
+    /// What the controller tells each joint's drive — a torque, a held position, a position
+    /// moving at a rate — is what the simulator's drive is told.
+    #[test]
+    fn a_joints_drive_command_crosses_as_itself() {
+        use ferroclimb_core::robot::JointKind;
+        let sent = [
+            ArmJointCommand::Track { q: 0.5, dq: -0.2 },
+            ArmJointCommand::Hold(0.3),
+            ArmJointCommand::Torque(2.0),
+            ArmJointCommand::Track { q: -0.1, dq: 1e-3 },
+            ArmJointCommand::Hold(-0.7),
+        ];
+        let joints = |world: &mut World, commands: [ArmJointCommand; 5]| {
+            (1..=5u8)
+                .zip(commands)
+                .map(|(index, cmd)| {
+                    let joint = ArmJoint {
+                        index,
+                        kind: JointKind::Rotary,
+                        limits: [-3.0, 3.0],
+                        link_length: 0.1,
+                        link_mass: 1.0,
+                    };
+                    world.spawn((joint, cmd)).id()
+                })
+                .collect::<Vec<_>>()
+        };
+        let mut controller = World::new();
+        controller.insert_resource(ControlClock::new(1e-3));
+        joints(&mut controller, sent);
+        let c = controller
+            .run_system_once(|set_points: crate::ctrl::SetPointQueries, clock: Res<ControlClock>| {
+                crate::ctrl::command_of(&set_points, &clock)
+            })
+            .unwrap();
+        let mut simulator = World::new();
+        let ids = joints(&mut simulator, [ArmJointCommand::Torque(0.0); 5]);
+        simulator
+            .run_system_once(move |set_points: SetPoints| apply(&c, set_points))
+            .unwrap();
+        for (id, want) in ids.into_iter().zip(sent) {
+            assert_eq!(simulator.get::<ArmJointCommand>(id), Some(&want));
         }
     }
 }

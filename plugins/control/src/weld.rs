@@ -8,7 +8,7 @@
 //! drawn; never the world's truth.
 
 use ferroclimb_control::weld::{
-    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch,
+    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, split_rate,
     tilt::{chassis_sink, tilted},
     torch_goal,
 };
@@ -297,9 +297,12 @@ fn plan_weld(
                 if c.rate_feedforward > 0.0 && !c.hold_arm && unreachable.is_none() =>
             {
                 let base_before = arm_base(c, mount, before, stance_before);
+                // Across the seam in the arm base's frame.
+                let l = left(tangent);
+                let across = base.inverse_transform_vector(&(frame.column(0) * l.x + frame.column(1) * l.y));
                 solve_torch(&arm.0, &goal_at(&base_before, s_before), &target, 1e-9)
                     .ok()
-                    .map(|then| (target - then) / dt)
+                    .map(|then| split_rate(&arm.0, &target, &((target - then) / dt), &across))
             }
             _ => None,
         };
@@ -307,8 +310,9 @@ fn plan_weld(
         let prefilter = state.prefilter.get_or_insert_with(|| {
             JointPrefilter::new(c.prefilter, c.joint_limits.0, c.joint_limits.1, q)
                 .with_rate_feedforward(c.rate_feedforward)
+                .with_lateral_feedforward(c.lateral_feedforward)
         });
-        let r = prefilter.step_with_rate(&target, rate.as_ref(), dt);
+        let r = prefilter.step_with_rates(&target, rate.as_ref(), dt);
         for mut a in &mut arms {
             *a = ArmReference::Setpoint(Some(JointReferenceSample {
                 q: nalgebra::Vector2::new(r.q[1], r.q[2]),
@@ -356,7 +360,11 @@ fn command_weld(
         let target = state.integral.step(&q_d, &q, clock.dt());
         for (joint, _, mut cmd) in &mut joints {
             if matches!(joint.index, 1 | 4 | 5) {
-                *cmd = ArmJointCommand::Hold(target[usize::from(joint.index) - 1]);
+                let i = usize::from(joint.index) - 1;
+                *cmd = ArmJointCommand::Track {
+                    q: target[i],
+                    dq: prefilter.velocity()[i],
+                };
             }
         }
         for mut arc in &mut arcs {

@@ -50,6 +50,8 @@ pub enum JointDrive {
     Torque(f64),
     /// The drive's position loop holds this position, rad.
     Hold(f64),
+    /// The drive's position loop follows this position, rad, moving at this rate, rad/s.
+    Track(f64, f64),
 }
 
 /// A held joint's position loop: stiffness N·m/rad, damping N·m·s/rad, torque limit N·m.
@@ -168,6 +170,10 @@ impl ArmBodies {
             match *drive {
                 JointDrive::Hold(q) => {
                     data.set_motor_position(JointAxis::AngX, q as f32, HOLD[0], HOLD[1]);
+                    data.set_motor_max_force(JointAxis::AngX, HOLD[2]);
+                }
+                JointDrive::Track(q, dq) => {
+                    data.set_motor(JointAxis::AngX, q as f32, dq as f32, HOLD[0], HOLD[1]);
                     data.set_motor_max_force(JointAxis::AngX, HOLD[2]);
                 }
                 // The drive's current loop: a velocity motor asking for far more speed than the

@@ -319,6 +319,7 @@ fn step_world(
                 *drive = match *cmd {
                     ArmJointCommand::Torque(t) => JointDrive::Torque(t),
                     ArmJointCommand::Hold(q) => JointDrive::Hold(q),
+                    ArmJointCommand::Track { q, dq } => JointDrive::Track(q, dq),
                 };
             }
         }

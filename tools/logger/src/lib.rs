@@ -1069,7 +1069,7 @@ mod tests {
         assert_eq!(summary.topics["command"].span_ns, (0, 99_000_000));
         let table = csv(&path, "command").unwrap();
         assert!(
-            table.starts_with("arc,joint_hold_mask,joint_hold_q[0]"),
+            table.starts_with("arc,joint_hold_dq[0],joint_hold_dq[1]"),
             "{}",
             &table[..80]
         );

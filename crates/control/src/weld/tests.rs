@@ -241,7 +241,59 @@ fn a_rate_beyond_the_speed_limit_is_not_fed_forward() {
     assert!(fed.target_rate().norm() < 1e-5 && fed.target_rate().iter().all(|r| r.is_finite()));
 }
 
+#[test]
+fn the_rate_across_the_seam_is_taken_up_on_its_own_time() {
+    let dt = 1e-3;
+    let rest = Joints5::new(0.0, 0.01, -0.01, 0.0, 0.0);
+    let across = Joints5::new(0.05, 0.0, 0.0, 0.0, 0.0);
+    let filter = || JointPrefilter::new(30.0, 1.0, 10.0, Joints5::zeros()).with_rate_feedforward(0.02);
+    // One time constant for both: the filter of their sum (the low-pass is linear).
+    let (mut one, mut split) = (filter(), filter());
+    for k in 1..=300 {
+        let target = (rest + across) * (k as f64 * dt);
+        let a = one.step_with_rate(&target, Some(&(rest + across)), dt);
+        let b = split.step_with_rates(&target, Some(&(rest, across)), dt);
+        assert!((a.q - b.q).norm() < 1e-12 && (a.dq - b.dq).norm() < 1e-12, "tick {k}");
+    }
+    // A sideways slip starting: 5 ms later the fast part has taken up 1 − e^(−1) of it, the
+    // rest (20 ms) barely a fifth.
+    let mut fast = filter().with_lateral_feedforward(0.005);
+    for _ in 0..5 {
+        fast.step_with_rates(&Joints5::zeros(), Some(&(rest, across)), dt);
+    }
+    let taken = fast.target_rate();
+    assert!((taken[0] / across[0] - 0.6).abs() < 0.05, "{}", taken[0] / across[0]);
+    assert!((taken[1] / rest[1] - 0.21).abs() < 0.03, "{}", taken[1] / rest[1]);
+    // Without feedforward there is no lateral part either.
+    let plain = JointPrefilter::new(30.0, 1.0, 10.0, Joints5::zeros()).with_lateral_feedforward(0.005);
+    assert_eq!(plain.lateral_tau, 0.0);
+}
+
 proptest! {
+    /// A joint rate splits into a part that moves the tip across the seam only (the torch's
+    /// pitch and roll still) and a rest that moves it not at all across; the two add back up.
+    #[test]
+    fn a_rate_splits_into_across_and_the_rest(
+        dq in prop::array::uniform5(-0.5..0.5f64),
+        off in prop::array::uniform5(-0.2..0.2f64),
+        azimuth in -3.1..3.1f64,
+        elevation in -1.2..1.2f64,
+    ) {
+        let arm = arm();
+        let q = posture() + Joints5::from(off);
+        let dq = Joints5::from(dq);
+        let across = Vector3::new(azimuth.cos() * elevation.cos(), azimuth.sin() * elevation.cos(), elevation.sin());
+        let (rest, lateral) = split_rate(&arm, &q, &dq, &across);
+        prop_assert!((rest + lateral - dq).norm() < 1e-12);
+        let j = arm.jacobian(&q);
+        let moved = j * lateral;
+        let tip = Vector3::new(moved[0], moved[1], moved[2]);
+        prop_assert!((tip - across * across.dot(&tip)).norm() < 1e-9, "{:?} not along {:?}", tip, across);
+        prop_assert!(moved[3].abs() < 1e-9 && moved[4].abs() < 1e-9);
+        let rest_tip = j * rest;
+        prop_assert!(across.dot(&Vector3::new(rest_tip[0], rest_tip[1], rest_tip[2])).abs() < 1e-9);
+    }
+
     /// Fed forward or not, a filter given one target from rest and no rate does exactly the
     /// same, so the bounds and the arrival of the test above hold for it too.
     #[test]

@@ -509,6 +509,12 @@ pub struct WeldController {
     /// followed without the plain filter's lag of 2·rate/ω. 0: no feedforward.
     #[serde(default = "default_rate_feedforward_ms")]
     pub rate_feedforward_ms: NonNegative,
+    /// The part of that rate that moves the torch across the seam (the robot slipping
+    /// sideways: 1 mm in 40 ms down a hull) is low-passed over this long instead, ms: it must
+    /// be followed fast, while the chassis's jolts along the seam, fed forward as fast, make
+    /// the travel speed uneven. Used only with `rate_feedforward_ms` above 0.
+    #[serde(default = "default_lateral_feedforward_ms")]
+    pub lateral_feedforward_ms: NonNegative,
     /// The chassis's roll and pitch against the steel from the IMU, turning the frame the
     /// torch and the camera's readings are placed through (the chassis rocks on its wheels):
     /// the gyro's high-pass time constant about an axis gravity does not show, ms. 0: no
@@ -585,11 +591,15 @@ fn default_height_window_ms() -> NonNegative {
 }
 
 fn default_prefilter() -> Positive {
-    Positive::new(30.0).expect("positive")
+    Positive::new(60.0).expect("positive")
 }
 
 fn default_rate_feedforward_ms() -> NonNegative {
     NonNegative::new(20.0).expect("non-negative")
+}
+
+fn default_lateral_feedforward_ms() -> NonNegative {
+    NonNegative::new(5.0).expect("non-negative")
 }
 
 fn default_tilt_highpass_ms() -> NonNegative {

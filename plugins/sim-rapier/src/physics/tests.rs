@@ -320,6 +320,46 @@ fn the_arm_starts_where_the_scene_puts_it_and_holds_there() {
     assert!(p.readings().gaps.iter().all(|g| *g < 0.004), "{:?}", p.readings());
 }
 
+/// Joint 1 turning at a steady rate: a drive told the rate as well (`Track`) follows without
+/// the lag a position loop that damps toward standstill (`Hold`) has, damping/stiffness of
+/// the motion (10 ms).
+#[test]
+fn a_drive_given_the_rate_follows_a_moving_position_without_lag() {
+    let rate = 0.2;
+    let lag = |track: bool| {
+        let mut p = arm_on_the_wall(false, [1.0, 1.0]);
+        run(&mut p, 0.3, 0.0, [0.0; 3]);
+        let start = p.arm_joints().unwrap()[0].0;
+        let mut worst = 0.0f64;
+        for k in 1..=500 {
+            let q = start + rate * k as f64 * 1e-3;
+            let one = if track {
+                JointDrive::Track(q, rate)
+            } else {
+                JointDrive::Hold(q)
+            };
+            p.drive_arm([
+                one,
+                JointDrive::Hold(1.0),
+                JointDrive::Hold(1.0),
+                JointDrive::Hold(0.0),
+                JointDrive::Hold(0.0),
+            ]);
+            p.step([Some(0.0); 6], [0.0; 3], 1e-3);
+            if k > 300 {
+                worst = worst.max((q - p.arm_joints().unwrap()[0].0).abs());
+            }
+        }
+        worst
+    };
+    let (held, tracked) = (lag(false), lag(true));
+    assert!(
+        (held - rate * 0.01).abs() < 0.4 * rate * 0.01,
+        "held: {held} rad behind"
+    );
+    assert!(tracked < 0.2 * held, "tracked: {tracked} rad behind (held {held})");
+}
+
 #[test]
 fn with_light_outer_links_the_rapier_arm_swings_as_eq_10_says() {
     use ferroclimb_model::arm::{self as model, Joints2, TwoLinkArm};

@@ -67,7 +67,7 @@ struct Channel {
 }
 
 /// Command channels: 6 wheel speeds, 3 leg targets, 5 torques, 5 hold positions, 2 masks.
-const CHANNELS: usize = 21;
+const CHANNELS: usize = 26;
 
 /// The channels' names, in [`channels`]' order.
 fn channel_names() -> Vec<String> {
@@ -77,6 +77,7 @@ fn channel_names() -> Vec<String> {
         ("lift_leg_target", 3),
         ("joint_torque", 5),
         ("joint_hold_q", 5),
+        ("joint_hold_dq", 5),
     ] {
         out.extend((0..n).map(|i| format!("{name}[{i}]")));
     }
@@ -88,7 +89,13 @@ fn channel_names() -> Vec<String> {
 /// A command's channels (the masks as numbers).
 fn channels(c: &ActuatorCommand) -> [f64; CHANNELS] {
     let mut out = [0.0; CHANNELS];
-    let parts: [&[f64]; 4] = [&c.wheel_speed, &c.lift_leg_target, &c.joint_torque, &c.joint_hold_q];
+    let parts: [&[f64]; 5] = [
+        &c.wheel_speed,
+        &c.lift_leg_target,
+        &c.joint_torque,
+        &c.joint_hold_q,
+        &c.joint_hold_dq,
+    ];
     let mut i = 0;
     for part in parts {
         out[i..i + part.len()].copy_from_slice(part);
