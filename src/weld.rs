@@ -3,10 +3,10 @@
 //! references, the weld sequence, the detector; on the simulator's side, the seam camera.
 
 use bevy_app::App;
-use ferroclimb_control::weld::{Hop, WeldMachine, WeldSettings, mount_in_chassis};
+use ferroclimb_control::weld::{BEND_TANGENT_PER_TRAIL, Hop, WeldMachine, WeldSettings, mount_in_chassis, seam_path};
 use ferroclimb_core::weld::{ArcCommand, SeamWorld, WeldController as WeldComponent, WeldState, WeldTelemetry};
 use ferroclimb_model::{
-    ConstantTwistPath, Pose, ReferenceTrajectory, Twist,
+    ConstantTwistPath, PathPiece, Pose, PresetPath, ReferenceTrajectory, Twist,
     arm5::Joints5,
     seam::{Seam, left},
 };
@@ -96,6 +96,27 @@ pub fn pose_for_torch_at(scene: &Scene, seam: &Seam, s: f64) -> Option<Pose> {
     Some(Pose::new(centre.x, centre.y, heading))
 }
 
+/// The platform's path along a bent seam: its centre where the torch (at its starting posture)
+/// puts it, each bend turned through over `BEND_TANGENT_PER_TRAIL` times the torch's trail.
+fn seam_path_of(w: &WeldController, scene: &Scene, seam: &Seam) -> Result<Vec<PathPiece>, String> {
+    let torch = torch_on_chassis(scene).ok_or("the robot has no five-joint arm")?;
+    let run_in = seam_camera(scene).map_or(0.0, |(lead, _)| lead) + RUN_IN_MARGIN;
+    let start = pose_for_torch_at(scene, seam, w.start.get() - run_in).ok_or("the robot has no five-joint arm")?;
+    let trail = torch.x.abs();
+    seam_path(
+        seam.points(),
+        &start,
+        -torch.y,
+        BEND_TANGENT_PER_TRAIL * trail,
+        trail + PATH_BEYOND_END,
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// How far the platform's path along a bent seam goes on past where the torch ends it, m (the
+/// weld parks and stops it there).
+const PATH_BEYOND_END: f64 = 0.5;
+
 impl ControllerPlugin for WeldController {
     fn name(&self) -> &str {
         &self.name
@@ -128,11 +149,19 @@ impl ControllerPlugin for WeldController {
             .ok_or_else(|| RunError::Plugin("the robot has no five-joint arm".into()))?;
         crate::controllers::platform_plugins(app, scene, p);
         app.add_plugins((ArmControlPlugin, WeldPlugin));
-        let path = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
-            path_start,
-            Twist::new(speed, 0.0),
-            p.d_hat0.get(),
-        ));
+        let path = if seam.points().len() == 2 {
+            ReferenceTrajectory::Consistent(ConstantTwistPath::new(
+                path_start,
+                Twist::new(speed, 0.0),
+                p.d_hat0.get(),
+            ))
+        } else {
+            let pieces = seam_path_of(self, scene, &seam).map_err(|e| RunError::Plugin(e.to_string()))?;
+            ReferenceTrajectory::Preset(
+                PresetPath::new(path_start, &pieces, speed, p.d_hat0.get())
+                    .ok_or_else(|| RunError::Plugin(format!("weld `{}`: no path along its seam", self.name)))?,
+            )
+        };
         let world = app.world_mut();
         spawn::spawn_platform_controller_on(world, scene, p, path);
         spawn::spawn_arm_controller(world, scene, a, &a.name, 1.0)?;
@@ -215,23 +244,13 @@ const SEAM_MAP_ROOM: usize = 4096;
 fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
     let name = &w.name;
     let at = |keys: &[&str], m: String| Problem::at(keys, m);
-    let Some(spec) = scene.world.seams.iter().find(|s| s.name == w.seam) else {
+    if !scene.world.seams.iter().any(|s| s.name == w.seam) {
         let names: Vec<&str> = scene.world.seams.iter().map(|s| s.name.as_str()).collect();
         return Err(at(
             &["controllers", "seam"],
             format!(
                 "weld `{name}`: no seam `{}` in world.seams (there are: {names:?})",
                 w.seam
-            ),
-        ));
-    };
-    if spec.points.len() != 2 {
-        return Err(at(
-            &["controllers", "seam"],
-            format!(
-                "weld `{name}`: seam `{}` has {} points; the platform follows straight seams only (two points) so far",
-                w.seam,
-                spec.points.len()
             ),
         ));
     }
@@ -286,6 +305,12 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
                 "weld `{name}` needs the arm and the seams simulated; expected Rapier(...) (the {} backend has no camera)",
                 scene.backend.kind_name()
             ),
+        ));
+    }
+    if let Some(Err(e)) = drawn_seam(scene, &w.seam).map(|seam| seam_path_of(w, scene, &seam)) {
+        return Err(at(
+            &["controllers", "seam"],
+            format!("weld `{name}`: seam `{}`: {e}", w.seam),
         ));
     }
     let length = drawn_seam(scene, &w.seam).map_or(0.0, |s| s.length());

@@ -69,7 +69,8 @@ fn unknown_key() {
         err,
         format!(
             "scene.ron:{l}:{c}: Unexpected field named `dhat_typo` in `Platform`, expected one of `name`, `reference`, \
-             `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, `d_hat_range`, `position_limit`, \
+             `law_v`, `law_omega`, `gamma`, `d_hat0`, `adaptive_law`, `min_denominator`, `lateral_gain`, `d_hat_range`, \
+             `position_limit`, \
              `crossing`, or `turning` instead"
         )
     );

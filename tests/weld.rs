@@ -268,12 +268,21 @@ fn refused(test: &str, from: &str, to: &str, at: &str, says: &str) {
 
 #[test]
 fn bad_weld_scenes_are_refused_where_they_are_wrong() {
+    // The platform turns through a bend over 0.66 m either side of it, and starts 0.42 m up
+    // the seam (ahead of its trailing torch): a bend 0.7 m up comes too soon.
     refused(
-        "weld-bent",
+        "weld-bent-early",
         "points: [(1.0, 0.3), (1.0, 2.0)]",
         "points: [(1.0, 0.3), (1.0, 1.0), (1.1, 2.0)]",
         "seam: \"butt\"",
-        "has 3 points; the platform follows straight seams only (two points) so far",
+        "seam `butt`: the straight before point 1 is",
+    );
+    refused(
+        "weld-bent-sharp",
+        "points: [(1.0, 0.3), (1.0, 2.0)]",
+        "points: [(1.0, 0.3), (1.0, 1.5), (1.3, 2.0)]",
+        "seam: \"butt\"",
+        "the seam bends by 31.0° at point 1; the platform turns at most 20° at a bend",
     );
     refused(
         "weld-one-point",
@@ -374,6 +383,33 @@ fn a_far_first_goal_is_reached_within_the_joint_bounds() {
         "unbounded at ω = 60: {:?}",
         faster.fault
     );
+}
+
+/// A seam that bends by 8° 1.2 m up the wall (`weld_bend.ron`, at 1800 mm/min): the platform
+/// turns through the bend and the arm takes up the corner the trailing torch would cut (12 mm
+/// at 600 mm/min), the torch staying on the joint through it.
+#[test]
+fn a_bent_seam_is_welded_through_its_bend() {
+    let run = run_weld(&scene_edited(
+        "weld_bend.ron",
+        "weld-bend",
+        45.0,
+        &[("speed_mm_min: 600.0", "speed_mm_min: 1800.0")],
+    ));
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let (_, to) = m.span.expect("it welded");
+    assert!(to > 1.25, "welded only to s = {to} m: not through the bend at 1.2 m");
+    assert!(m.gaps.is_empty(), "{:?}", m.gaps);
+    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
+    assert!(lateral.rms_mm < 0.1 && lateral.max_mm < 0.3, "lateral {lateral:?}");
+    assert!(standoff.rms_mm < 0.1, "standoff {standoff:?}");
+    // The chassis turns with the seam, 8° to the right over 1.3 m: 7.4° by the run's end.
+    let turned = run
+        .platform
+        .last()
+        .map(|s| (s.pose[2] - std::f64::consts::FRAC_PI_2).to_degrees());
+    assert!(turned.is_some_and(|t| (-8.1..-6.5).contains(&t)), "turned {turned:?}°");
 }
 
 #[test]

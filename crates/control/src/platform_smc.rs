@@ -36,6 +36,10 @@ pub struct PlatformGains {
     /// [lower, upper] of d̂, m: the adaptive law (eq. 8) is projected onto this physical
     /// interval (a centroid lies within the body), so d̂ never winds up whatever the error.
     pub d_hat_range: [f64; 2],
+    /// k in A = arctan(k v_d y_e), s/m²: eq. 5 has k = 1. On s2 the lateral error weighs
+    /// k·v_d, so it comes back at about k·v_d² per second: at the paper's 1.5 m/s in 0.4 s,
+    /// at a weld's 10 mm/s in 3 h. A larger k brings it back at welding speeds.
+    pub lateral_gain: f64,
 }
 
 /// Switching functions of eq. (5) and the partial derivatives of A.
@@ -43,24 +47,25 @@ pub struct PlatformGains {
 pub struct SlidingSurface {
     /// s1 = x_e.
     pub s1: f64,
-    /// s2 = θ_e + A, A = arctan(v_d y_e).
+    /// s2 = θ_e + A, A = arctan(k v_d y_e) (k = 1 in eq. 5).
     pub s2: f64,
-    /// A_vd = ∂A/∂v_d = y_e / (1 + (v_d y_e)²).
+    /// A_vd = ∂A/∂v_d = k y_e / (1 + (k v_d y_e)²).
     pub a_vd: f64,
-    /// A_ye = ∂A/∂y_e = v_d / (1 + (v_d y_e)²).
+    /// A_ye = ∂A/∂y_e = k v_d / (1 + (k v_d y_e)²).
     pub a_ye: f64,
 }
 
 impl SlidingSurface {
-    /// Eq. (5) for error e and desired speed v_d.
-    pub fn new(e: &TrackingError, v_d: f64) -> Self {
-        let p = v_d * e.y;
+    /// Eq. (5) for error e, desired speed v_d and lateral gain k (1 in eq. 5; with 1 the
+    /// arithmetic is eq. 5's, bit for bit).
+    pub fn new(e: &TrackingError, v_d: f64, k: f64) -> Self {
+        let p = k * v_d * e.y;
         let q = 1.0 + p * p;
         Self {
             s1: e.x,
             s2: e.z + p.atan(),
-            a_vd: e.y / q,
-            a_ye: v_d / q,
+            a_vd: k * e.y / q,
+            a_ye: k * v_d / q,
         }
     }
 }
@@ -125,7 +130,7 @@ fn control_with(
     d_hat: f64,
 ) -> Result<(Twist, SlidingSurface), PlatformFault> {
     let (v_d, w_d) = (reference.twist.v, reference.twist.omega);
-    let sf = SlidingSurface::new(e, v_d);
+    let sf = SlidingSurface::new(e, v_d, gains.lateral_gain);
     let denominator = 1.0 + sf.a_ye * e.x + sf.a_ye * d_hat;
     if !denominator.is_finite() {
         return Err(PlatformFault::NonFinite {
@@ -213,8 +218,14 @@ pub fn step(
 
 /// ṡ along the true error dynamics (eq. 4 with the true d): ṡ1 = ẋ_e,
 /// ṡ2 = θ̇_e + A_vd v̇_d + A_ye ẏ_e. Used to check the design, not by the controller.
-pub fn surface_rate(e: &TrackingError, twist: Twist, reference: &ReferenceSample, d: f64) -> (f64, f64) {
-    let sf = SlidingSurface::new(e, reference.twist.v);
+pub fn surface_rate(
+    gains: &PlatformGains,
+    e: &TrackingError,
+    twist: Twist,
+    reference: &ReferenceSample,
+    d: f64,
+) -> (f64, f64) {
+    let sf = SlidingSurface::new(e, reference.twist.v, gains.lateral_gain);
     let e_dot = error_dynamics(e, twist, reference.twist, d);
     (e_dot.x, e_dot.z + sf.a_vd * reference.dv_d + sf.a_ye * e_dot.y)
 }
@@ -235,6 +246,7 @@ mod tests {
             adaptive,
             min_denominator: 1e-6,
             d_hat_range: [f64::NEG_INFINITY, f64::INFINITY],
+            lateral_gain: 1.0,
         }
     }
 
@@ -252,12 +264,13 @@ mod tests {
         fn known_offset_gives_the_reaching_law(
             xe in -1.0..1.0f64, ye in -1.0..1.0f64, the in -1.5..1.5f64,
             vd in 0.1..2.0f64, wd in -1.5..1.5f64, dvd in -0.5..0.5f64, d in 0.0..0.1f64,
+            k in prop::sample::select(vec![1.0, 0.3, 7.0, 40.0]),
         ) {
-            let g = paper_gains(AdaptiveLaw::Derived);
+            let g = PlatformGains { lateral_gain: k, ..paper_gains(AdaptiveLaw::Derived) };
             let e = TrackingError::new(xe, ye, the);
             let r = reference(vd, wd, dvd);
             let (u, sf) = control(&g, &e, &r, d).unwrap();
-            let (s1_dot, s2_dot) = surface_rate(&e, u, &r, d);
+            let (s1_dot, s2_dot) = surface_rate(&g, &e, u, &r, d);
             prop_assert!((s1_dot - g.law_v.rate(sf.s1)).abs() < 1e-9);
             prop_assert!((s2_dot - g.law_omega.rate(sf.s2)).abs() < 1e-9);
         }
@@ -267,12 +280,13 @@ mod tests {
         fn lyapunov_derivative_is_non_positive(
             xe in -1.0..1.0f64, ye in -1.0..1.0f64, the in -1.5..1.5f64,
             vd in 0.1..2.0f64, wd in -1.5..1.5f64, d in 0.0..0.1f64, d_hat in -0.1..0.2f64,
+            k in prop::sample::select(vec![1.0, 0.3, 7.0, 40.0]),
         ) {
-            let g = paper_gains(AdaptiveLaw::Derived);
+            let g = PlatformGains { lateral_gain: k, ..paper_gains(AdaptiveLaw::Derived) };
             let e = TrackingError::new(xe, ye, the);
             let r = reference(vd, wd, 0.0);
             let (u, sf) = control(&g, &e, &r, d_hat).unwrap();
-            let (s1_dot, s2_dot) = surface_rate(&e, u, &r, d);
+            let (s1_dot, s2_dot) = surface_rate(&g, &e, u, &r, d);
             let d_hat_dot = adaptive_rate(&g, &e, &sf, u, &r);
             let d_tilde = d - d_hat;
             let v_dot = sf.s1 * s1_dot + sf.s2 * s2_dot - d_tilde * d_hat_dot / g.gamma;
@@ -330,7 +344,7 @@ mod tests {
         let lyapunov = |t: f64, x: &Vector4<f64>| {
             let r = traj.at(t);
             let e = tracking_error(&Pose::new(x[0], x[1], x[2]), &r.pose);
-            let sf = SlidingSurface::new(&e, r.twist.v);
+            let sf = SlidingSurface::new(&e, r.twist.v, g.lateral_gain);
             0.5 * sf.s1 * sf.s1 + 0.5 * sf.s2 * sf.s2 + (d - x[3]).powi(2) / (2.0 * g.gamma)
         };
         let h = 1e-4;

@@ -16,8 +16,9 @@
 //! Nothing here reads ground truth: the inputs are measurements and the drawn seam.
 
 use ferroclimb_model::{
-    Pose,
+    PathPiece, Pose,
     arm5::{ArmGeometry, IkFailure, Joints5, TorchPose},
+    reference::MAX_SEGMENTS,
     surface::Shape,
 };
 pub mod tilt;
@@ -233,6 +234,121 @@ pub fn torch_goal(
         axis: (inv.rotation * axis).normalize(),
         travel: (inv.rotation * travel).normalize(),
     }
+}
+
+/// Why a seam's platform path cannot be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SeamPathError {
+    /// The seam bends at this point (its index) by more than [`MAX_BEND`], rad.
+    TooSharp(usize, f64),
+    /// The straight between two bends (or a bend and the path's start) is this long, m, and
+    /// the bends' arcs need this much of it.
+    TooShort(usize, f64, f64),
+    /// More bends than a preset path holds.
+    TooManyPoints(usize),
+}
+
+impl std::fmt::Display for SeamPathError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Self::TooSharp(i, a) => write!(
+                f,
+                "the seam bends by {:.1}° at point {i}; the platform turns at most {:.0}° at a bend",
+                a.to_degrees(),
+                MAX_BEND.to_degrees()
+            ),
+            Self::TooShort(i, have, need) => write!(
+                f,
+                "the straight before point {i} is {:.0} mm, and the platform's turns at its ends need {:.0} mm of it",
+                have * 1e3,
+                need * 1e3
+            ),
+            Self::TooManyPoints(n) => write!(
+                f,
+                "a seam of {n} points; the platform follows at most {} (its path holds {} pieces)",
+                (MAX_SEGMENTS + 3) / 2,
+                MAX_SEGMENTS
+            ),
+        }
+    }
+}
+
+/// The sharpest bend of a seam the platform turns through, rad: the trailing torch cuts a bend
+/// by about 1.5 mm per degree (with the torch 0.47 m behind the centre), and the arm takes that
+/// up sideways.
+pub const MAX_BEND: f64 = 20.0 * std::f64::consts::PI / 180.0;
+
+/// How much straight a bend's arc takes from either side, per metre the torch trails the
+/// chassis centre. The torch, a point of the chassis behind its wheels' axis, swings out of a
+/// turn; an arc that begins earlier cuts the corner instead. The two balance at 1.4 for every
+/// bend from 2° to 30° (the torch's largest distance from the drawn corner: 1.47 mm per degree
+/// at 0.47 m; at 1.0, 2.05 mm per degree), computed for the centre on the path exactly.
+pub const BEND_TANGENT_PER_TRAIL: f64 = 1.4;
+
+/// The platform's path along a seam drawn through `points`: from `start` (a pose on the first
+/// segment's line, heading along it, `offset` to its left, as the torch's offset on the chassis
+/// puts the centre) along each segment's line `offset` to its left, each bend rounded by the
+/// arc that takes `tangent` (m) of straight from either side, on past the last point by
+/// `beyond`. The centre, ahead of the trailing torch, turns before the torch gets to the bend;
+/// the arm takes up what the torch would miss. Pieces for [`ferroclimb_model::PresetPath`].
+pub fn seam_path(
+    points: &[Vector2<f64>],
+    start: &Pose,
+    offset: f64,
+    tangent: f64,
+    beyond: f64,
+) -> Result<Vec<PathPiece>, SeamPathError> {
+    let n = points.len();
+    // n − 1 lines and n − 2 arcs.
+    if n < 2 || 2 * n - 3 > MAX_SEGMENTS {
+        return Err(SeamPathError::TooManyPoints(n));
+    }
+    let dirs: Vec<Vector2<f64>> = points.windows(2).map(|w| (w[1] - w[0]).normalize()).collect();
+    let lateral = |t: &Vector2<f64>| Vector2::new(-t.y, t.x) * offset;
+    // Each bend: where the two offset lines meet, the turn (positive to the left) and the
+    // straight its arc takes from either side.
+    let mut bends = Vec::with_capacity(n.saturating_sub(2));
+    for i in 1..n - 1 {
+        let (a, b) = (dirs[i - 1], dirs[i]);
+        let turn = (a.x * b.y - a.y * b.x).atan2(a.dot(&b));
+        if turn.abs() > MAX_BEND {
+            return Err(SeamPathError::TooSharp(i, turn.abs()));
+        }
+        // The offset lines through P_i: P_i + l_a + λa and P_i + l_b + μb.
+        let (pa, pb) = (points[i] + lateral(&a), points[i] + lateral(&b));
+        let cross = a.x * b.y - a.y * b.x;
+        let corner = if cross.abs() < 1e-12 {
+            pa
+        } else {
+            let d = pb - pa;
+            pa + a * ((d.x * b.y - d.y * b.x) / cross)
+        };
+        // No arc for a bend too small to turn (its radius would be beyond any use).
+        let arc = (turn.abs() > 1e-6).then(|| tangent / (turn.abs() / 2.0).tan());
+        bends.push((corner, turn, arc.map_or(0.0, |_| tangent), arc));
+    }
+    let mut pieces = Vec::with_capacity(2 * n - 3);
+    let mut from = Vector2::new(start.x, start.y);
+    let mut taken = 0.0;
+    for (i, (corner, turn, tangent, arc)) in bends.iter().enumerate() {
+        let straight = (corner - from).dot(&dirs[i]);
+        if straight - taken - tangent <= 0.0 {
+            return Err(SeamPathError::TooShort(i + 1, straight, taken + tangent));
+        }
+        pieces.push(PathPiece::Line(straight - taken - tangent));
+        if let Some(radius) = arc {
+            pieces.push(PathPiece::Arc(*radius, *turn));
+        }
+        from = *corner;
+        taken = *tangent;
+    }
+    let last = points[n - 1] + lateral(&dirs[n - 2]);
+    let straight = (last - from).dot(&dirs[n - 2]) + beyond;
+    if straight - taken <= 0.0 {
+        return Err(SeamPathError::TooShort(n - 1, straight, taken));
+    }
+    pieces.push(PathPiece::Line(straight - taken));
+    Ok(pieces)
 }
 
 /// Splits a joint rate `dq` of the arm at `q` into `(rest, across)`: `across` moves the tip

@@ -146,6 +146,7 @@ fn platform_tick() {
         adaptive: AdaptiveLaw::Derived,
         min_denominator: 1e-3,
         d_hat_range: [f64::NEG_INFINITY, f64::INFINITY],
+        lateral_gain: 1.0,
     };
     let r = ReferenceTrajectory::Consistent(ConstantTwistPath::new(
         Pose::new(1.0, 0.0, 0.0),

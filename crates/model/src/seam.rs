@@ -158,6 +158,11 @@ impl Seam {
         })
     }
 
+    /// The drawn line's points (surface coordinates, m).
+    pub fn points(&self) -> &[Vector2<f64>] {
+        &self.points
+    }
+
     /// Length of the drawn line, m.
     pub fn length(&self) -> f64 {
         *self.at.last().expect("two points")

@@ -88,6 +88,7 @@ pub fn platform_gains(scene: &schema::Scene, spec: &schema::PlatformController) 
         },
         min_denominator: spec.min_denominator.get(),
         d_hat_range: d_hat_range(scene, spec),
+        lateral_gain: spec.lateral_gain.get(),
     }
 }
 

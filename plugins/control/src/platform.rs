@@ -159,6 +159,7 @@ mod tests {
                     adaptive: AdaptiveLaw::Derived,
                     min_denominator: 1e-3,
                     d_hat_range: [f64::NEG_INFINITY, f64::INFINITY],
+                    lateral_gain: 1.0,
                 },
             },
             PlatformReference(ReferenceTrajectory::Literal {

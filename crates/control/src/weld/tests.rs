@@ -269,7 +269,68 @@ fn the_rate_across_the_seam_is_taken_up_on_its_own_time() {
     assert_eq!(plain.lateral_tau, 0.0);
 }
 
+#[test]
+fn a_seam_path_refuses_what_the_platform_cannot_follow() {
+    let start = Pose::new(0.0, 0.0, 0.0);
+    let p = |x: f64, y: f64| Vector2::new(x, y);
+    // 30° at point 1.
+    let sharp = [p(0.0, 0.0), p(1.0, 0.0), p(1.866, 0.5)];
+    assert_eq!(
+        seam_path(&sharp, &start, 0.0, 0.3, 0.5).map_err(|e| matches!(e, SeamPathError::TooSharp(1, _))),
+        Err(true)
+    );
+    // Two bends of 10° whose turns take 0.3 m either side: the 0.5 m between them is short.
+    let tight = [p(0.0, 0.0), p(1.0, 0.0), p(1.492, 0.087), p(2.5, 0.087)];
+    let e = seam_path(&tight, &start, 0.0, 0.3, 0.5).unwrap_err();
+    assert!(matches!(e, SeamPathError::TooShort(2, ..)), "{e}");
+    assert!(e.to_string().contains("before point 2"), "{e}");
+    let many: Vec<_> = (0..7).map(|i| p(i as f64, 0.01 * (i % 2) as f64)).collect();
+    assert!(matches!(
+        seam_path(&many, &start, 0.0, 0.1, 0.5),
+        Err(SeamPathError::TooManyPoints(7))
+    ));
+    // A bend of nothing is no turn.
+    let flat = seam_path(&[p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)], &start, 0.0, 0.3, 0.5).unwrap();
+    assert_eq!(flat, vec![PathPiece::Line(1.0), PathPiece::Line(1.5)]);
+    // A straight seam is one line, on past its end.
+    let straight = seam_path(&[p(0.0, 0.0), p(2.0, 0.0)], &Pose::new(0.5, 0.0, 0.0), 0.0, 1.0, 0.25).unwrap();
+    assert_eq!(straight, vec![PathPiece::Line(1.75)]);
+}
+
 proptest! {
+    /// The path along a bent seam ends on its last segment's line, `offset` to its left and
+    /// `beyond` past its last point, heading along it, whatever the bends.
+    #[test]
+    fn a_seam_path_ends_on_the_last_segments_line(
+        lengths in prop::array::uniform3(0.8..2.0f64),
+        turns in prop::array::uniform2(-0.34..0.34f64),
+        heading in -3.1..3.1f64,
+        offset in -0.05..0.05f64,
+        tangent in 0.05..0.35f64,
+    ) {
+        let mut points = vec![Vector2::new(1.0, 2.0)];
+        let mut h = heading;
+        for (i, l) in lengths.iter().enumerate() {
+            let last = points[points.len() - 1];
+            points.push(last + Vector2::new(h.cos(), h.sin()) * *l);
+            if i < 2 {
+                h += turns[i];
+            }
+        }
+        let t0 = Vector2::new(heading.cos(), heading.sin());
+        let left0 = Vector2::new(-t0.y, t0.x);
+        let s0 = points[0] + t0 * 0.2 + left0 * offset;
+        let start = Pose::new(s0.x, s0.y, heading);
+        let pieces = seam_path(&points, &start, offset, tangent, 0.3).unwrap();
+        let path = ferroclimb_model::PresetPath::new(start, &pieces, 0.01, 0.0).unwrap();
+        let end = path.end();
+        let t = (points[3] - points[2]).normalize();
+        let want = points[3] + t * 0.3 + Vector2::new(-t.y, t.x) * offset;
+        prop_assert!((Vector2::new(end.x, end.y) - want).norm() < 1e-9, "{:?} against {:?}", end, want);
+        let dh = (end.z - t.y.atan2(t.x) + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+        prop_assert!(dh.abs() < 1e-9, "heading off by {}", dh);
+    }
+
     /// A joint rate splits into a part that moves the tip across the seam only (the torch's
     /// pitch and roll still) and a rest that moves it not at all across; the two add back up.
     #[test]

@@ -178,6 +178,10 @@ pub struct PlatformController {
     /// Smallest |denominator| of eq. 7 before the controller faults.
     #[serde(default = "default_min_denominator")]
     pub min_denominator: Positive,
+    /// k in s2's A = arctan(k v_d y_e), s/m² (eq. 5 is k = 1). The lateral error comes back at
+    /// about k·v_d² per second: at welding speeds (10 mm/s) k = 1 leaves it to the arm.
+    #[serde(default = "default_lateral_gain")]
+    pub lateral_gain: Positive,
     /// (lower, upper) bounds of d̂, m, onto which the adaptive law is projected. `None`: the
     /// body's half length either way (the centroid lies within the body).
     #[serde(default)]
@@ -596,6 +600,10 @@ fn default_prefilter() -> Positive {
 
 fn default_rate_feedforward_ms() -> NonNegative {
     NonNegative::new(20.0).expect("non-negative")
+}
+
+fn default_lateral_gain() -> Positive {
+    Positive::new(1.0).expect("positive")
 }
 
 fn default_lateral_feedforward_ms() -> NonNegative {
