@@ -297,6 +297,53 @@ fn a_seam_path_refuses_what_the_platform_cannot_follow() {
     assert_eq!(straight, vec![PathPiece::Line(1.75)]);
 }
 
+/// The torch's largest distance from a seam bent by `degrees` at (2, 0), the chassis centre
+/// exactly on the path `seam_path` gives with `tangent` per metre of a 0.47 m trail.
+fn torch_off_a_bend(degrees: f64, tangent: f64) -> f64 {
+    let trail = 0.47;
+    let turn = degrees.to_radians();
+    let points = [
+        Vector2::new(0.0, 0.0),
+        Vector2::new(2.0, 0.0),
+        Vector2::new(2.0 + 2.0 * turn.cos(), 2.0 * turn.sin()),
+    ];
+    let start = Pose::new(0.5, 0.0, 0.0);
+    let pieces = seam_path(&points, &start, 0.0, tangent * trail, 0.3).unwrap();
+    let path = ferroclimb_model::PresetPath::new(start, &pieces, 0.01, 0.0).unwrap();
+    let to_seam = |p: Vector2<f64>| {
+        points
+            .windows(2)
+            .map(|w| {
+                let d = w[1] - w[0];
+                let u = ((p - w[0]).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+                (p - (w[0] + d * u)).norm()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    (0..(path.duration() / 0.1) as usize)
+        .map(|k| {
+            let pose = path.at(k as f64 * 0.1).pose;
+            to_seam(Vector2::new(pose.x, pose.y) - Vector2::new(pose.z.cos(), pose.z.sin()) * trail)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Why a bend's arc takes 1.4 trails of straight either side: the trailing torch (a point of
+/// the chassis) swings out of a turn and an arc begun early cuts the corner, and 1.4 balances
+/// them better than 1.0 or 1.8, at about 1.47 mm per degree of bend.
+#[test]
+fn a_bend_turned_over_one_point_four_trails_keeps_the_torch_nearest_the_seam() {
+    for degrees in [5.0, 10.0, 20.0] {
+        let [short, kept, long] = [1.0, BEND_TANGENT_PER_TRAIL, 1.8].map(|k| torch_off_a_bend(degrees, k));
+        assert!(kept < short && kept < long, "{degrees}°: {short} {kept} {long} m");
+        let per_degree = kept / degrees * 1e3;
+        assert!(
+            (1.4..1.55).contains(&per_degree),
+            "{degrees}°: {per_degree} mm per degree"
+        );
+    }
+}
+
 proptest! {
     /// The path along a bent seam ends on its last segment's line, `offset` to its left and
     /// `beyond` past its last point, heading along it, whatever the bends.
