@@ -96,16 +96,20 @@ pub fn pose_for_torch_at(scene: &Scene, seam: &Seam, s: f64) -> Option<Pose> {
     Some(Pose::new(centre.x, centre.y, heading))
 }
 
-/// The platform's path along a bent seam: its centre where the torch (at its starting posture)
-/// puts it, each bend turned through over `BEND_TANGENT_PER_TRAIL` times the torch's trail.
-fn seam_path_of(w: &WeldController, scene: &Scene, seam: &Seam) -> Result<Vec<PathPiece>, String> {
+/// How far before the weld's start the torch sets off: the camera's lead and a margin.
+fn run_in(scene: &Scene) -> f64 {
+    seam_camera(scene).map_or(0.0, |(lead, _)| lead) + RUN_IN_MARGIN
+}
+
+/// The platform's path along a bent seam from `start` (where the torch, at its starting
+/// posture, puts the centre at the run-in), each bend turned through over
+/// `BEND_TANGENT_PER_TRAIL` times the torch's trail.
+fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose) -> Result<Vec<PathPiece>, String> {
     let torch = torch_on_chassis(scene).ok_or("the robot has no five-joint arm")?;
-    let run_in = seam_camera(scene).map_or(0.0, |(lead, _)| lead) + RUN_IN_MARGIN;
-    let start = pose_for_torch_at(scene, seam, w.start.get() - run_in).ok_or("the robot has no five-joint arm")?;
     let trail = torch.x.abs();
     seam_path(
         seam.points(),
-        &start,
+        start,
         -torch.y,
         BEND_TANGENT_PER_TRAIL * trail,
         trail + PATH_BEYOND_END,
@@ -140,8 +144,8 @@ impl ControllerPlugin for WeldController {
         let (Some(p), Some(a), Some(seam)) = (platform(self), arm(self), drawn_seam(scene, &self.seam)) else {
             return Err(RunError::Plugin(format!("weld `{}` is not checked", self.name)));
         };
-        let (lead, frame_rate) = seam_camera(scene).unwrap_or((0.0, 0.0));
-        let run_in = lead + RUN_IN_MARGIN;
+        let frame_rate = seam_camera(scene).map_or(0.0, |(_, rate)| rate);
+        let run_in = run_in(scene);
         let start = self.start.get();
         let end = self.end.map_or(seam.length(), |e| e.get());
         let speed = self.speed_mm_min.get() / 60_000.0;
@@ -156,7 +160,7 @@ impl ControllerPlugin for WeldController {
                 p.d_hat0.get(),
             ))
         } else {
-            let pieces = seam_path_of(self, scene, &seam).map_err(|e| RunError::Plugin(e.to_string()))?;
+            let pieces = seam_path_of(scene, &seam, &path_start).map_err(RunError::Plugin)?;
             ReferenceTrajectory::Preset(
                 PresetPath::new(path_start, &pieces, speed, p.d_hat0.get())
                     .ok_or_else(|| RunError::Plugin(format!("weld `{}`: no path along its seam", self.name)))?,
@@ -307,13 +311,17 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
             ),
         ));
     }
-    if let Some(Err(e)) = drawn_seam(scene, &w.seam).map(|seam| seam_path_of(w, scene, &seam)) {
+    let drawn = drawn_seam(scene, &w.seam);
+    if let Some(seam) = &drawn
+        && let Some(start) = pose_for_torch_at(scene, seam, w.start.get() - run_in(scene))
+        && let Err(e) = seam_path_of(scene, seam, &start)
+    {
         return Err(at(
             &["controllers", "seam"],
             format!("weld `{name}`: seam `{}`: {e}", w.seam),
         ));
     }
-    let length = drawn_seam(scene, &w.seam).map_or(0.0, |s| s.length());
+    let length = drawn.map_or(0.0, |s| s.length());
     let end = w.end.map_or(length, |e| e.get());
     if !(w.start.get() < end && end <= length + 1e-9) {
         return Err(at(

@@ -285,6 +285,13 @@ fn bad_weld_scenes_are_refused_where_they_are_wrong() {
         "the seam bends by 31.0° at point 1; the platform turns at most 20° at a bend",
     );
     refused(
+        "weld-bent-many",
+        "points: [(1.0, 0.3), (1.0, 2.0)]",
+        "points: [(1.0, 0.3), (1.0, 0.6), (1.0, 0.9), (1.0, 1.2), (1.0, 1.5), (1.0, 2.0)]",
+        "seam: \"butt\"",
+        "a seam of 6 points; the platform follows at most 5 (its path holds 8 pieces)",
+    );
+    refused(
         "weld-one-point",
         "points: [(1.0, 0.3), (1.0, 2.0)]",
         "points: [(1.0, 0.3)]",

@@ -258,11 +258,11 @@ fn plan_weld(
         let frame = c.shape.frame(at.x, at.y);
         let off_goal = tip_in_world - (base * Point3::from(goal.tip));
         let along3: Vector3<f64> = frame.column(0) * tangent.x + frame.column(1) * tangent.y;
-        let estimate = mapped.map(|_| {
+        let left3: Vector3<f64> = {
             let l = left(tangent);
-            let left3: Vector3<f64> = frame.column(0) * l.x + frame.column(1) * l.y;
-            (off_goal.dot(&left3), off_goal.dot(&frame.column(2)))
-        });
+            frame.column(0) * l.x + frame.column(1) * l.y
+        };
+        let estimate = mapped.map(|_| (off_goal.dot(&left3), off_goal.dot(&frame.column(2))));
         let before = state.machine.phase();
         let was_down = matches!(before, WeldPhase::Welding | WeldPhase::Approach);
         let out = state.machine.step(
@@ -298,8 +298,7 @@ fn plan_weld(
             {
                 let base_before = arm_base(c, mount, before, stance_before);
                 // Across the seam in the arm base's frame.
-                let l = left(tangent);
-                let across = base.inverse_transform_vector(&(frame.column(0) * l.x + frame.column(1) * l.y));
+                let across = base.inverse_transform_vector(&left3);
                 solve_torch(&arm.0, &goal_at(&base_before, s_before), &target, 1e-9)
                     .ok()
                     .map(|then| split_rate(&arm.0, &target, &((target - then) / dt), &across))
