@@ -3,7 +3,10 @@
 //! references, the weld sequence, the detector; on the simulator's side, the seam camera.
 
 use bevy_app::App;
-use ferroclimb_control::weld::{BEND_TANGENT_PER_TRAIL, Hop, WeldMachine, WeldSettings, mount_in_chassis, seam_path};
+use ferroclimb_control::weld::{
+    BEND_TANGENT_PER_TRAIL, Hop, MAX_ROUNDED_TURN, MAX_TORCH_SWING, SeamPathError, WeldMachine, WeldSettings,
+    corner_tangent, corner_turns, mount_in_chassis, seam_path,
+};
 use ferroclimb_core::weld::{ArcCommand, SeamWorld, WeldController as WeldComponent, WeldState, WeldTelemetry};
 use ferroclimb_model::{
     ConstantTwistPath, PathPiece, Pose, PresetPath, ReferenceTrajectory, Twist,
@@ -102,16 +105,32 @@ fn run_in(scene: &Scene) -> f64 {
 }
 
 /// The platform's path along a bent seam from `start` (where the torch, at its starting
-/// posture, puts the centre at the run-in), each bend turned through over
-/// `BEND_TANGENT_PER_TRAIL` times the torch's trail.
+/// posture, puts the centre at the run-in): each sharp bend turned through over
+/// `BEND_TANGENT_PER_TRAIL` times the torch's trail, each rounded corner on the arc that keeps
+/// the trailing torch nearest the seam (`corner_tangent`).
 fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose) -> Result<Vec<PathPiece>, String> {
     let torch = torch_on_chassis(scene).ok_or("the robot has no five-joint arm")?;
     let trail = torch.x.abs();
+    let offset = -torch.y;
+    let turns = corner_turns(seam.points());
+    let mut tangents = Vec::with_capacity(turns.len());
+    for (k, (turn, radius)) in turns.iter().zip(seam.radii()).enumerate() {
+        if *radius > 0.0 && turn.abs() <= MAX_ROUNDED_TURN {
+            let (tangent, swing) = corner_tangent(*radius, *turn, trail, offset);
+            if swing > MAX_TORCH_SWING {
+                return Err(SeamPathError::TooTight(k + 1, turn.abs(), swing).to_string());
+            }
+            tangents.push(tangent);
+        } else {
+            tangents.push(BEND_TANGENT_PER_TRAIL * trail);
+        }
+    }
     seam_path(
         seam.points(),
+        &tangents,
+        seam.radii(),
         start,
-        -torch.y,
-        BEND_TANGENT_PER_TRAIL * trail,
+        offset,
         trail + PATH_BEYOND_END,
     )
     .map_err(|e| e.to_string())

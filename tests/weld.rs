@@ -291,6 +291,30 @@ fn bad_weld_scenes_are_refused_where_they_are_wrong() {
         "seam: \"butt\"",
         "a seam of 6 points; the platform follows at most 5 (its path holds 8 pieces)",
     );
+    // A quarter turn at 1 m radius carries the trailing torch 78 mm off the seam on the
+    // platform's best arc; 30 mm is the most the arm is asked to take.
+    refused(
+        "weld-rounded-tight",
+        "points: [(1.0, 0.3), (1.0, 2.0)]",
+        "points: [(1.0, 0.3), (1.0, 2.2), (2.2, 2.2)], radii: [1.0]",
+        "seam: \"butt\"",
+        "the seam turns by 90.0° round point 1, leaving the trailing torch 78 mm off it",
+    );
+    // The arcs rounding a segment must fit it.
+    refused(
+        "weld-rounded-long",
+        "points: [(1.0, 0.3), (1.0, 2.0)]",
+        "points: [(1.0, 0.3), (1.0, 1.5), (1.3, 2.0)], radii: [5.0]",
+        "radii: [5.0]",
+        "world.seams `butt`: the arcs rounding segment 0 (points 0 to 1) take 1.3849 m of its 1.2000 m",
+    );
+    refused(
+        "weld-rounded-count",
+        "points: [(1.0, 0.3), (1.0, 2.0)]",
+        "points: [(1.0, 0.3), (1.0, 2.0)], radii: [1.0]",
+        "radii: [1.0]",
+        "world.seams `butt`: 1 radii for 0 corners; expected one per corner, or none",
+    );
     refused(
         "weld-one-point",
         "points: [(1.0, 0.3), (1.0, 2.0)]",
@@ -417,6 +441,45 @@ fn a_bent_seam_is_welded_through_its_bend() {
         .last()
         .map(|s| (s.pose[2] - std::f64::consts::FRAC_PI_2).to_degrees());
     assert!(turned.is_some_and(|t| (-8.1..-6.5).contains(&t)), "turned {turned:?}°");
+}
+
+#[test]
+fn a_curved_seam_is_welded_round_its_arc() {
+    // weld_arc.ron: 20° to the right on a 3 m arc from s = 0.92 m to 1.97 m.
+    let run = run_weld(&scene_edited(
+        "weld_arc.ron",
+        "weld-arc",
+        75.0,
+        &[("speed_mm_min: 600.0", "speed_mm_min: 1800.0")],
+    ));
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let (_, to) = m.span.expect("it welded");
+    assert!(to > 2.0, "welded only to s = {to} m: not round the arc");
+    assert!(m.gaps.is_empty(), "{:?}", m.gaps);
+    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
+    assert!(lateral.rms_mm < 0.1 && lateral.max_mm < 0.3, "lateral {lateral:?}");
+    assert!(standoff.rms_mm < 0.1, "standoff {standoff:?}");
+    // The torch went round the arc: its truth is on the arc's radius about its centre.
+    let centre = nalgebra::Vector2::new(4.0, 1.75 - 3.0 * 10f64.to_radians().tan());
+    let on_arc: Vec<f64> = run
+        .weld
+        .iter()
+        .filter(|s| s.arc && (1.0..1.9).contains(&s.seam_s))
+        .map(|s| (nalgebra::Vector2::new(s.tip[0], s.tip[1]) - centre).norm() - 3.0 - s.wander)
+        .collect();
+    assert!(on_arc.len() > 20_000, "{} samples on the arc", on_arc.len());
+    let worst = on_arc.iter().fold(0.0f64, |w, d| w.max(d.abs()));
+    assert!(worst < 5e-4, "the tip {worst} m off the arc");
+    // The chassis turns with the seam: 20° to the right by the run's end.
+    let turned = run
+        .platform
+        .last()
+        .map(|s| (s.pose[2] - std::f64::consts::FRAC_PI_2).to_degrees());
+    assert!(
+        turned.is_some_and(|t| (-21.0..-18.5).contains(&t)),
+        "turned {turned:?}°"
+    );
 }
 
 #[test]

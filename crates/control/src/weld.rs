@@ -246,6 +246,10 @@ pub enum SeamPathError {
     TooShort(usize, f64, f64),
     /// More bends than a preset path holds.
     TooManyPoints(usize),
+    /// A rounded corner (its point's index) turns by more than [`MAX_ROUNDED_TURN`], rad, or
+    /// its best arc leaves the trailing torch this far (m) off the seam, more than
+    /// [`MAX_TORCH_SWING`].
+    TooTight(usize, f64, f64),
 }
 
 impl std::fmt::Display for SeamPathError {
@@ -269,6 +273,14 @@ impl std::fmt::Display for SeamPathError {
                 (MAX_SEGMENTS + 3) / 2,
                 MAX_SEGMENTS
             ),
+            Self::TooTight(i, turn, swing) => write!(
+                f,
+                "the seam turns by {:.1}° round point {i}, leaving the trailing torch {:.0} mm off it on the platform's best arc; the platform turns at most {:.0}° round a corner, with the torch at most {:.0} mm off",
+                turn.to_degrees(),
+                swing * 1e3,
+                MAX_ROUNDED_TURN.to_degrees(),
+                MAX_TORCH_SWING * 1e3
+            ),
         }
     }
 }
@@ -285,17 +297,37 @@ pub const MAX_BEND: f64 = 20.0 * std::f64::consts::PI / 180.0;
 /// at 0.47 m; at 1.0, 2.05 mm per degree), computed for the centre on the path exactly.
 pub const BEND_TANGENT_PER_TRAIL: f64 = 1.4;
 
+/// The most a rounded corner of a seam turns, rad: the platform turns through a quarter turn on
+/// the wall at most.
+pub const MAX_ROUNDED_TURN: f64 = std::f64::consts::FRAC_PI_2;
+
+/// The furthest the trailing torch, a point of the chassis, may be carried off a seam's corner
+/// by the platform's turn, m: what a sharp bend of [`MAX_BEND`] gives (about 1.47 mm per degree),
+/// which the arm takes up sideways.
+pub const MAX_TORCH_SWING: f64 = 0.030;
+
+/// Each corner's turn (positive to the left), rad, of a polyline through `points`.
+pub fn corner_turns(points: &[Vector2<f64>]) -> Vec<f64> {
+    let dirs: Vec<Vector2<f64>> = points.windows(2).map(|w| (w[1] - w[0]).normalize()).collect();
+    dirs.windows(2)
+        .map(|w| (w[0].x * w[1].y - w[0].y * w[1].x).atan2(w[0].dot(&w[1])))
+        .collect()
+}
+
 /// The platform's path along a seam drawn through `points`: from `start` (a pose on the first
 /// segment's line, heading along it, `offset` to its left, as the torch's offset on the chassis
-/// puts the centre) along each segment's line `offset` to its left, each bend rounded by the
-/// arc that takes `tangent` (m) of straight from either side, on past the last point by
-/// `beyond`. The centre, ahead of the trailing torch, turns before the torch gets to the bend;
-/// the arm takes up what the torch would miss. Pieces for [`ferroclimb_model::PresetPath`].
+/// puts the centre) along each segment's line `offset` to its left, each corner turned on the
+/// arc that takes `tangents[i]` (m) of straight from either side, on past the last point by
+/// `beyond` (`tangents` holds one per corner). A corner the seam rounds (`radii[i]` > 0) may turn up to [`MAX_ROUNDED_TURN`], a
+/// sharp one up to [`MAX_BEND`]. The centre, ahead of the trailing torch, turns before the torch
+/// gets to the corner; the arm takes up what the torch would miss. Pieces for
+/// [`ferroclimb_model::PresetPath`].
 pub fn seam_path(
     points: &[Vector2<f64>],
+    tangents: &[f64],
+    radii: &[f64],
     start: &Pose,
     offset: f64,
-    tangent: f64,
     beyond: f64,
 ) -> Result<Vec<PathPiece>, SeamPathError> {
     let n = points.len();
@@ -303,17 +335,23 @@ pub fn seam_path(
     if n < 2 || 2 * n - 3 > MAX_SEGMENTS {
         return Err(SeamPathError::TooManyPoints(n));
     }
+    assert_eq!(tangents.len(), n - 2, "one tangent per corner");
     let dirs: Vec<Vector2<f64>> = points.windows(2).map(|w| (w[1] - w[0]).normalize()).collect();
     let lateral = |t: &Vector2<f64>| Vector2::new(-t.y, t.x) * offset;
     // Each bend: where the two offset lines meet, the turn (positive to the left) and the
     // straight its arc takes from either side.
     let mut bends = Vec::with_capacity(n.saturating_sub(2));
-    for i in 1..n - 1 {
-        let (a, b) = (dirs[i - 1], dirs[i]);
-        let turn = (a.x * b.y - a.y * b.x).atan2(a.dot(&b));
-        if turn.abs() > MAX_BEND {
-            return Err(SeamPathError::TooSharp(i, turn.abs()));
+    for (k, turn) in corner_turns(points).into_iter().enumerate() {
+        let i = k + 1;
+        let rounded = radii.get(k).is_some_and(|r| *r > 0.0);
+        if turn.abs() > if rounded { MAX_ROUNDED_TURN } else { MAX_BEND } {
+            return Err(if rounded {
+                SeamPathError::TooTight(i, turn.abs(), 0.0)
+            } else {
+                SeamPathError::TooSharp(i, turn.abs())
+            });
         }
+        let (a, b) = (dirs[i - 1], dirs[i]);
         // The offset lines through P_i: P_i + l_a + λa and P_i + l_b + μb.
         let (pa, pb) = (points[i] + lateral(&a), points[i] + lateral(&b));
         let cross = a.x * b.y - a.y * b.x;
@@ -324,6 +362,7 @@ pub fn seam_path(
             pa + a * ((d.x * b.y - d.y * b.x) / cross)
         };
         // No arc for a bend too small to turn (its radius would be beyond any use).
+        let tangent = tangents[k];
         let arc = (turn.abs() > 1e-6).then(|| tangent / (turn.abs() / 2.0).tan());
         bends.push((corner, turn, arc.map_or(0.0, |_| tangent), arc));
     }
@@ -349,6 +388,77 @@ pub fn seam_path(
     }
     pieces.push(PathPiece::Line(straight - taken));
     Ok(pieces)
+}
+
+/// How far the trailing torch gets from a seam's corner of `turn` (rad) rounded at `radius`
+/// (m, 0: sharp), with the chassis centre exactly on the platform's path that turns on the arc
+/// taking `tangent` of straight either side: the torch is the chassis point `trail` behind the
+/// centre and `-offset` to its left. Walks the path in 5 mm steps; m.
+pub fn torch_swing(radius: f64, turn: f64, tangent: f64, trail: f64, offset: f64) -> f64 {
+    use ferroclimb_model::seam::{FitUp, Groove, Seam};
+    let reach = 3.0 * (tangent + radius * (turn.abs() / 2.0).tan() + trail);
+    let points = vec![
+        Vector2::new(-reach, 0.0),
+        Vector2::zeros(),
+        Vector2::new(turn.cos(), turn.sin()) * reach,
+    ];
+    let groove = Groove {
+        width: 1.0,
+        depth: 1.0,
+        gap: 0.0,
+    };
+    let Ok(seam) = Seam::rounded(points.clone(), vec![radius], groove, FitUp::none()) else {
+        return f64::INFINITY;
+    };
+    let start = Pose::new(-reach + trail, offset, 0.0);
+    let Some(path) = seam_path(&points, &[tangent], &[radius], &start, offset, 0.0)
+        .ok()
+        .and_then(|pieces| ferroclimb_model::PresetPath::new(start, &pieces, 1.0, 0.0))
+    else {
+        return f64::INFINITY;
+    };
+    let steps = (path.duration() / 0.005) as usize;
+    (0..steps)
+        .map(|k| {
+            let pose = path.at(k as f64 * 0.005).pose;
+            let (sin, cos) = pose.z.sin_cos();
+            let h = Vector2::new(cos, sin);
+            let torch = Vector2::new(pose.x, pose.y) - h * trail - Vector2::new(-h.y, h.x) * offset;
+            seam.locate(torch).lateral.abs()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The straight (m) the platform's arc through a rounded corner (`radius` m, `turn` rad)
+/// takes from either side, chosen to keep the trailing torch nearest the seam's arc (the least
+/// [`torch_swing`]), and that swing (m). The arc the seam itself takes (its tangent plus
+/// the torch's trail) bounds the search: a coarse scan, then a golden section round its best.
+pub fn corner_tangent(radius: f64, turn: f64, trail: f64, offset: f64) -> (f64, f64) {
+    let own = radius * (turn.abs() / 2.0).tan();
+    let (lo, hi) = (0.25 * own.min(trail), own + 3.0 * trail);
+    let swing = |t: f64| torch_swing(radius, turn, t, trail, offset);
+    const SCAN: usize = 24;
+    let at = |k: usize| lo + (hi - lo) * k as f64 / SCAN as f64;
+    let best = (0..=SCAN)
+        .map(|k| (k, swing(at(k))))
+        .fold((0, f64::INFINITY), |b, x| if x.1 < b.1 { x } else { b });
+    let (mut a, mut b) = (at(best.0.saturating_sub(1)), at((best.0 + 1).min(SCAN)));
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (swing(c), swing(d));
+    for _ in 0..24 {
+        if fc < fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - g * (b - a);
+            fc = swing(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + g * (b - a);
+            fd = swing(d);
+        }
+    }
+    let (t, f) = if fc < fd { (c, fc) } else { (d, fd) };
+    if f < best.1 { (t, f) } else { (at(best.0), best.1) }
 }
 
 /// Splits a joint rate `dq` of the arm at `q` into `(rest, across)`: `across` moves the tip

@@ -366,7 +366,7 @@ pub fn seam(spec: &schema::SeamSpec, real: bool) -> Option<ferroclimb_model::sea
         }
         _ => FitUp::none(),
     };
-    Seam::new(points, groove, fit_up).ok()
+    Seam::rounded(points, spec.radii.iter().map(|r| r.get()).collect(), groove, fit_up).ok()
 }
 
 /// The steel's shape in the surface frame the poses and seams are in.

@@ -276,24 +276,32 @@ fn a_seam_path_refuses_what_the_platform_cannot_follow() {
     // 30° at point 1.
     let sharp = [p(0.0, 0.0), p(1.0, 0.0), p(1.866, 0.5)];
     assert_eq!(
-        seam_path(&sharp, &start, 0.0, 0.3, 0.5).map_err(|e| matches!(e, SeamPathError::TooSharp(1, _))),
+        seam_path(&sharp, &[0.3], &[], &start, 0.0, 0.5).map_err(|e| matches!(e, SeamPathError::TooSharp(1, _))),
         Err(true)
     );
     // Two bends of 10° whose turns take 0.3 m either side: the 0.5 m between them is short.
     let tight = [p(0.0, 0.0), p(1.0, 0.0), p(1.492, 0.087), p(2.5, 0.087)];
-    let e = seam_path(&tight, &start, 0.0, 0.3, 0.5).unwrap_err();
+    let e = seam_path(&tight, &[0.3; 2], &[], &start, 0.0, 0.5).unwrap_err();
     assert!(matches!(e, SeamPathError::TooShort(2, ..)), "{e}");
     assert!(e.to_string().contains("before point 2"), "{e}");
     let many: Vec<_> = (0..7).map(|i| p(i as f64, 0.01 * (i % 2) as f64)).collect();
     assert!(matches!(
-        seam_path(&many, &start, 0.0, 0.1, 0.5),
+        seam_path(&many, &[0.1; 5], &[], &start, 0.0, 0.5),
         Err(SeamPathError::TooManyPoints(7))
     ));
     // A bend of nothing is no turn.
-    let flat = seam_path(&[p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)], &start, 0.0, 0.3, 0.5).unwrap();
+    let flat = seam_path(&[p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)], &[0.3], &[], &start, 0.0, 0.5).unwrap();
     assert_eq!(flat, vec![PathPiece::Line(1.0), PathPiece::Line(1.5)]);
     // A straight seam is one line, on past its end.
-    let straight = seam_path(&[p(0.0, 0.0), p(2.0, 0.0)], &Pose::new(0.5, 0.0, 0.0), 0.0, 1.0, 0.25).unwrap();
+    let straight = seam_path(
+        &[p(0.0, 0.0), p(2.0, 0.0)],
+        &[],
+        &[],
+        &Pose::new(0.5, 0.0, 0.0),
+        0.0,
+        0.25,
+    )
+    .unwrap();
     assert_eq!(straight, vec![PathPiece::Line(1.75)]);
 }
 
@@ -308,7 +316,7 @@ fn torch_off_a_bend(degrees: f64, tangent: f64) -> f64 {
         Vector2::new(2.0 + 2.0 * turn.cos(), 2.0 * turn.sin()),
     ];
     let start = Pose::new(0.5, 0.0, 0.0);
-    let pieces = seam_path(&points, &start, 0.0, tangent * trail, 0.3).unwrap();
+    let pieces = seam_path(&points, &[tangent * trail], &[0.0], &start, 0.0, 0.3).unwrap();
     let path = ferroclimb_model::PresetPath::new(start, &pieces, 0.01, 0.0).unwrap();
     let to_seam = |p: Vector2<f64>| {
         points
@@ -368,7 +376,7 @@ proptest! {
         let left0 = Vector2::new(-t0.y, t0.x);
         let s0 = points[0] + t0 * 0.2 + left0 * offset;
         let start = Pose::new(s0.x, s0.y, heading);
-        let pieces = seam_path(&points, &start, offset, tangent, 0.3).unwrap();
+        let pieces = seam_path(&points, &[tangent; 2], &[0.0; 2], &start, offset, 0.3).unwrap();
         let path = ferroclimb_model::PresetPath::new(start, &pieces, 0.01, 0.0).unwrap();
         let end = path.end();
         let t = (points[3] - points[2]).normalize();
@@ -875,4 +883,31 @@ proptest! {
         let (lo, hi) = within.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| (a.min(*z), b.max(*z)));
         prop_assert!(got >= lo - 1e-15 && got <= hi + 1e-15, "{got} not in [{lo}, {hi}]");
     }
+}
+
+/// A rounded corner's platform arc is searched for, not set: it keeps the trailing torch
+/// nearer the seam's arc than the arc concentric with it (the seam's own tangent), the swing
+/// falls as the corner opens, and a corner rounded by next to nothing is turned as a sharp bend
+/// is, over about 1.4 trails (`BEND_TANGENT_PER_TRAIL`, found the same way).
+#[test]
+fn a_rounded_corner_is_turned_on_the_arc_that_keeps_the_torch_nearest_its_seam() {
+    let (trail, turn) = (0.47, -20f64.to_radians());
+    let mut last = f64::INFINITY;
+    for radius in [2.0, 3.0, 4.0] {
+        let (tangent, swing) = corner_tangent(radius, turn, trail, 0.0);
+        let own = radius * 10f64.to_radians().tan();
+        let concentric = torch_swing(radius, turn, own, trail, 0.0);
+        assert!(swing < 0.7 * concentric, "R {radius}: {swing} against {concentric} m");
+        assert!(tangent > own, "R {radius}: the platform's arc begins before the seam's");
+        assert!(swing < last, "R {radius}: {swing} m, more than at a smaller radius");
+        // Its neighbours along the search do worse.
+        for t in [tangent - 0.05, tangent + 0.05] {
+            assert!(torch_swing(radius, turn, t, trail, 0.0) > swing);
+        }
+        last = swing;
+    }
+    let (tangent, swing) = corner_tangent(1e-4, turn, trail, 0.0);
+    assert!((1.35..1.5).contains(&(tangent / trail)), "{} trails", tangent / trail);
+    let sharp = torch_swing(0.0, turn, BEND_TANGENT_PER_TRAIL * trail, trail, 0.0);
+    assert!(swing <= sharp && sharp - swing < 1e-3, "{swing} against {sharp} m");
 }

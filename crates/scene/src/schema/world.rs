@@ -36,6 +36,10 @@ pub struct SeamSpec {
     pub name: String,
     /// The drawn line's points (x, y), m: at least two, consecutive points apart.
     pub points: Vec<(Real, Real)>,
+    /// Each interior point's corner radius, m: the corner is rounded by an arc of that radius
+    /// tangent to both segments (0 keeps it sharp). One per interior point, or none (all sharp).
+    #[serde(default)]
+    pub radii: Vec<NonNegative>,
     /// The groove.
     pub groove: GrooveSpec,
     /// The fit-up: how the real joint departs from the drawn line (none if absent).

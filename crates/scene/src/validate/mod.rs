@@ -541,8 +541,8 @@ fn camera(latency_ms: f64, width: u32, height: u32, dt: f64) -> Result<(), Strin
     Ok(())
 }
 
-/// Seams: unique file-safe names, two or more points with no two in a row alike, a root gap
-/// narrower than the groove.
+/// Seams: unique file-safe names, two or more points with no two in a row alike, corner
+/// radii that fit their segments, a root gap narrower than the groove.
 fn seams(scene: &Scene) -> Result<(), (Vec<&'static str>, String)> {
     let mut names = BTreeSet::new();
     for seam in &scene.world.seams {
@@ -567,6 +567,20 @@ fn seams(scene: &Scene) -> Result<(), (Vec<&'static str>, String)> {
                     points.len()
                 ),
             ));
+        }
+        // The corners' arcs must fit their segments (the groove does not shape the line).
+        let groove = ferroclimb_model::seam::Groove {
+            width: 1.0,
+            depth: 1.0,
+            gap: 0.0,
+        };
+        if let Err(e) = ferroclimb_model::seam::Seam::rounded(
+            points.iter().map(|(x, y)| nalgebra::Vector2::new(*x, *y)).collect(),
+            seam.radii.iter().map(|r| r.get()).collect(),
+            groove,
+            ferroclimb_model::seam::FitUp::none(),
+        ) {
+            return Err((vec!["world", "seams", "radii"], format!("world.seams `{name}`: {e}")));
         }
         if let Some(skew) = seam.fit_up.as_ref().map(|f| f.skew_deg.get())
             && skew.abs() >= MAX_SEAM_SKEW_DEG
