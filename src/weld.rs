@@ -105,35 +105,42 @@ fn run_in(scene: &Scene) -> f64 {
 }
 
 /// The platform's path along a bent seam from `start` (where the torch, at its starting
-/// posture, puts the centre at the run-in): each sharp bend turned through over
-/// `BEND_TANGENT_PER_TRAIL` times the torch's trail, each rounded corner on the arc that keeps
-/// the trailing torch nearest the seam (`corner_tangent`).
-fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose) -> Result<Vec<PathPiece>, String> {
+/// posture, puts the centre at the run-in, `from` along the drawn line): each sharp bend
+/// turned through over `BEND_TANGENT_PER_TRAIL` times the torch's trail, each rounded corner
+/// on the arc that keeps the trailing torch nearest the seam (`corner_tangent`). Corners
+/// before the segment the torch starts on are behind it; a torch that starts on a corner's
+/// arc is refused.
+fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose, from: f64) -> Result<Vec<PathPiece>, String> {
     let torch = torch_on_chassis(scene).ok_or("the robot has no five-joint arm")?;
     let trail = torch.x.abs();
     let offset = -torch.y;
-    let turns = corner_turns(seam.points());
+    let first = seam.straight_of(from).map_err(|corner| {
+        format!("the torch starts at s = {from:.3} m, on the arc round point {corner}; expected a start on a straight")
+    })?;
+    let (points, radii) = (&seam.points()[first..], &seam.radii()[first.min(seam.radii().len())..]);
+    let turns = corner_turns(points);
     let mut tangents = Vec::with_capacity(turns.len());
-    for (k, (turn, radius)) in turns.iter().zip(seam.radii()).enumerate() {
+    for (k, (turn, radius)) in turns.iter().zip(radii).enumerate() {
         if *radius > 0.0 && turn.abs() <= MAX_ROUNDED_TURN {
             let (tangent, swing) = corner_tangent(*radius, *turn, trail, offset);
             if swing > MAX_TORCH_SWING {
-                return Err(SeamPathError::TooTight(k + 1, turn.abs(), swing).to_string());
+                return Err(SeamPathError::TooTight(first + k + 1, turn.abs(), swing).to_string());
             }
             tangents.push(tangent);
         } else {
             tangents.push(BEND_TANGENT_PER_TRAIL * trail);
         }
     }
-    seam_path(
-        seam.points(),
-        &tangents,
-        seam.radii(),
-        start,
-        offset,
-        trail + PATH_BEYOND_END,
-    )
-    .map_err(|e| e.to_string())
+    seam_path(points, &tangents, radii, start, offset, trail + PATH_BEYOND_END).map_err(|e| {
+        // Its points are counted from the seam's first.
+        match e {
+            SeamPathError::TooSharp(i, a) => SeamPathError::TooSharp(first + i, a),
+            SeamPathError::TooShort(i, have, need) => SeamPathError::TooShort(first + i, have, need),
+            SeamPathError::TooTight(i, a, s) => SeamPathError::TooTight(first + i, a, s),
+            SeamPathError::TooManyPoints(n) => SeamPathError::TooManyPoints(n),
+        }
+        .to_string()
+    })
 }
 
 /// How far the platform's path along a bent seam goes on past where the torch ends it, m (the
@@ -179,7 +186,7 @@ impl ControllerPlugin for WeldController {
                 p.d_hat0.get(),
             ))
         } else {
-            let pieces = seam_path_of(scene, &seam, &path_start).map_err(RunError::Plugin)?;
+            let pieces = seam_path_of(scene, &seam, &path_start, start - run_in).map_err(RunError::Plugin)?;
             ReferenceTrajectory::Preset(
                 PresetPath::new(path_start, &pieces, speed, p.d_hat0.get())
                     .ok_or_else(|| RunError::Plugin(format!("weld `{}`: no path along its seam", self.name)))?,
@@ -333,7 +340,7 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
     let drawn = drawn_seam(scene, &w.seam);
     if let Some(seam) = &drawn
         && let Some(start) = pose_for_torch_at(scene, seam, w.start.get() - run_in(scene))
-        && let Err(e) = seam_path_of(scene, seam, &start)
+        && let Err(e) = seam_path_of(scene, seam, &start, w.start.get() - run_in(scene))
     {
         return Err(at(
             &["controllers", "seam"],

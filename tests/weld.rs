@@ -483,6 +483,46 @@ fn a_curved_seam_is_welded_round_its_arc() {
 }
 
 #[test]
+fn a_weld_may_start_past_a_bend_but_not_on_an_arc() {
+    // weld_bend.ron bends at s = 1.2 m: a weld from 1.3 m starts on its second segment, the
+    // platform's path that segment's line alone (the robot set down with the torch at the
+    // run-in, 1.25 m, heading along the segment).
+    let run = run_weld(&scene_edited(
+        "weld_bend.ron",
+        "weld-bend-late",
+        20.0,
+        &[
+            ("speed_mm_min: 600.0", "speed_mm_min: 1800.0, start: 1.3"),
+            (
+                "start: Pose(x: 1.0, y: 0.72, theta: 1.5707963267948966)",
+                "start: Pose(x: 1.072347, y: 2.014943, theta: 1.431215)",
+            ),
+        ],
+    ));
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let (from, to) = m.span.expect("it welded");
+    assert!((from - 1.3).abs() < 1e-3 && to > 1.5, "welded {from}–{to} m");
+    let lateral = m.lateral.unwrap();
+    assert!(lateral.rms_mm < 0.1 && lateral.max_mm < 0.3, "lateral {lateral:?}");
+    // weld_arc.ron's arc runs from s = 0.92 m to 1.97 m: a weld cannot set off on it.
+    let dir = scene_dir("weld-arc-start");
+    let weights = root().join("scenes/weights/cnn_init_seed0.ron");
+    let parts = root().join("scenes/parts");
+    let text = std::fs::read_to_string(root().join("scenes/weld_arc.ron"))
+        .unwrap()
+        .replace("weights/cnn_init_seed0.ron", &weights.display().to_string())
+        .replace("file: \"parts/", &format!("file: \"{}/", parts.display()))
+        .replace("speed_mm_min: 600.0", "speed_mm_min: 600.0, start: 1.2");
+    std::fs::write(dir.join("weld.ron"), &text).unwrap();
+    let err = ferroclimb::load(dir.join("weld.ron")).unwrap_err().to_string();
+    assert!(
+        err.contains("on the arc round point 1; expected a start on a straight"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_seam_set_off_its_drawing_is_welded_by_the_arm_reaching_for_it() {
     // The real joint turned 5° off its drawn line (plates set down off their layout): 35 mm
     // off it 0.4 m up the seam. The platform follows the drawn line; the arm takes the rest.

@@ -234,6 +234,8 @@ pub struct Seam {
     /// Each interior point's corner radius, m (0: sharp).
     radii: Vec<f64>,
     pieces: Vec<Piece>,
+    /// The segment each straight piece lies on, or the point whose corner an arc rounds.
+    segments: Vec<Result<usize, usize>>,
     /// Arc length at each piece's start, and the end's.
     at: Vec<f64>,
     /// The groove cut along it.
@@ -309,11 +311,12 @@ impl Seam {
                 return Err(SeamError::RadiusTooLarge(i, need, *l));
             }
         }
-        let (mut pieces, mut at) = (Vec::new(), vec![0.0]);
-        let mut push = |piece: Piece, length: f64| {
+        let (mut pieces, mut segments, mut at) = (Vec::new(), Vec::new(), vec![0.0]);
+        let mut push = |piece: Piece, segment: Result<usize, usize>, length: f64| {
             if length > 1e-12 {
                 at.push(at.last().expect("a start") + length);
                 pieces.push(piece);
+                segments.push(segment);
             }
         };
         let mut from = points[0];
@@ -321,24 +324,25 @@ impl Seam {
             let corner = points[k + 1];
             match arc {
                 Some((_, start, end, piece)) => {
-                    push(Piece::Line { a: from, b: *start }, (start - from).norm());
+                    push(Piece::Line { a: from, b: *start }, Ok(k), (start - from).norm());
                     if let Piece::Arc { radius, sweep, .. } = piece {
-                        push(*piece, radius * sweep.abs());
+                        push(*piece, Err(k + 1), radius * sweep.abs());
                     }
                     from = *end;
                 }
                 None => {
-                    push(Piece::Line { a: from, b: corner }, (corner - from).norm());
+                    push(Piece::Line { a: from, b: corner }, Ok(k), (corner - from).norm());
                     from = corner;
                 }
             }
         }
         let last = points[points.len() - 1];
-        push(Piece::Line { a: from, b: last }, (last - from).norm());
+        push(Piece::Line { a: from, b: last }, Ok(corners), (last - from).norm());
         Ok(Self {
             points,
             radii,
             pieces,
+            segments,
             at,
             groove,
             fit_up,
@@ -376,6 +380,12 @@ impl Seam {
     pub fn drawn_at(&self, s: f64) -> (Vector2<f64>, Vector2<f64>) {
         let (p, t, _) = self.drawn_curve(s);
         (p, t)
+    }
+
+    /// The segment (from point i to i + 1) whose straight holds `s` (clamped), or, where `s`
+    /// is on a corner's arc, `Err` with the point it rounds.
+    pub fn straight_of(&self, s: f64) -> Result<usize, usize> {
+        self.segments[self.piece(s.clamp(0.0, self.length()))]
     }
 
     /// The drawn line's signed curvature at `s` (clamped), 1/m, positive turning left.
@@ -536,6 +546,10 @@ mod tests {
                 "the tangent is square to the radius"
             );
         }
+        assert_eq!(seam.straight_of(-1.0), Ok(0));
+        assert_eq!(seam.straight_of(start - 1e-6), Ok(0));
+        assert_eq!(seam.straight_of(start + 1e-6), Err(1));
+        assert_eq!(seam.straight_of(start + arc + 1e-6), Ok(1));
         let (end, t) = seam.drawn_at(start + arc);
         assert!((t - Vector2::new(30f64.to_radians().sin(), 30f64.to_radians().cos())).norm() < 1e-12);
         let corner = Vector2::new(0.5, 1.0);
