@@ -416,25 +416,32 @@ fn a_far_first_goal_is_reached_within_the_joint_bounds() {
     );
 }
 
-/// A seam that bends by 8° 1.2 m up the wall (`weld_bend.ron`, at 1800 mm/min): the platform
-/// turns through the bend and the arm takes up the corner the trailing torch would cut (12 mm
-/// at 600 mm/min), the torch staying on the joint through it.
-#[test]
-fn a_bent_seam_is_welded_through_its_bend() {
+/// `file` welded at 1800 mm/min for `seconds`: no fault, no gap, the torch on the joint
+/// (lateral 0.1 / 0.3 mm RMS / max, standoff 0.1 mm RMS); the run and how far it welded.
+fn welded_fast(file: &str, test: &str, seconds: f64) -> (FinishedRun, f64) {
     let run = run_weld(&scene_edited(
-        "weld_bend.ron",
-        "weld-bend",
-        45.0,
+        file,
+        test,
+        seconds,
         &[("speed_mm_min: 600.0", "speed_mm_min: 1800.0")],
     ));
     assert!(run.fault.is_none(), "{:?}", run.fault);
     let m = WeldMetrics::compute(&run.weld, 0.001, None);
     let (_, to) = m.span.expect("it welded");
-    assert!(to > 1.25, "welded only to s = {to} m: not through the bend at 1.2 m");
     assert!(m.gaps.is_empty(), "{:?}", m.gaps);
     let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
     assert!(lateral.rms_mm < 0.1 && lateral.max_mm < 0.3, "lateral {lateral:?}");
     assert!(standoff.rms_mm < 0.1, "standoff {standoff:?}");
+    (run, to)
+}
+
+/// A seam that bends by 8° 1.2 m up the wall (`weld_bend.ron`, at 1800 mm/min): the platform
+/// turns through the bend and the arm takes up the corner the trailing torch would cut (12 mm
+/// at 600 mm/min), the torch staying on the joint through it.
+#[test]
+fn a_bent_seam_is_welded_through_its_bend() {
+    let (run, to) = welded_fast("weld_bend.ron", "weld-bend", 45.0);
+    assert!(to > 1.25, "welded only to s = {to} m: not through the bend at 1.2 m");
     // The chassis turns with the seam, 8° to the right over 1.3 m: 7.4° by the run's end.
     let turned = run
         .platform
@@ -446,20 +453,8 @@ fn a_bent_seam_is_welded_through_its_bend() {
 #[test]
 fn a_curved_seam_is_welded_round_its_arc() {
     // weld_arc.ron: 20° to the right on a 3 m arc from s = 0.92 m to 1.97 m.
-    let run = run_weld(&scene_edited(
-        "weld_arc.ron",
-        "weld-arc",
-        75.0,
-        &[("speed_mm_min: 600.0", "speed_mm_min: 1800.0")],
-    ));
-    assert!(run.fault.is_none(), "{:?}", run.fault);
-    let m = WeldMetrics::compute(&run.weld, 0.001, None);
-    let (_, to) = m.span.expect("it welded");
+    let (run, to) = welded_fast("weld_arc.ron", "weld-arc", 75.0);
     assert!(to > 2.0, "welded only to s = {to} m: not round the arc");
-    assert!(m.gaps.is_empty(), "{:?}", m.gaps);
-    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
-    assert!(lateral.rms_mm < 0.1 && lateral.max_mm < 0.3, "lateral {lateral:?}");
-    assert!(standoff.rms_mm < 0.1, "standoff {standoff:?}");
     // The torch went round the arc: its truth is on the arc's radius about its centre.
     let centre = nalgebra::Vector2::new(4.0, 1.75 - 3.0 * 10f64.to_radians().tan());
     let on_arc: Vec<f64> = run

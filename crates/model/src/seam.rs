@@ -158,63 +158,61 @@ impl std::fmt::Display for SeamError {
 enum Piece {
     /// From `a` to `b`.
     Line { a: Vector2<f64>, b: Vector2<f64> },
-    /// About `centre` at `radius`, from the radius vector at angle `from` (rad), turning the
-    /// heading by `sweep` (rad, positive to the left, counter-clockwise).
-    Arc {
-        centre: Vector2<f64>,
-        radius: f64,
-        from: f64,
-        sweep: f64,
-    },
+    /// An arc rounding a corner.
+    Arc(CornerArc),
+}
+
+/// An arc about `centre` at `radius`, from the radius vector at angle `from` (rad), turning
+/// the heading by `sweep` (rad, positive to the left, counter-clockwise).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct CornerArc {
+    centre: Vector2<f64>,
+    radius: f64,
+    from: f64,
+    sweep: f64,
+}
+
+impl CornerArc {
+    fn at(&self, u: f64) -> (Vector2<f64>, Vector2<f64>, f64) {
+        let turn = self.sweep.signum();
+        let (sin, cos) = (self.from + turn * u / self.radius).sin_cos();
+        (
+            self.centre + Vector2::new(cos, sin) * self.radius,
+            Vector2::new(-sin, cos) * turn,
+            turn / self.radius,
+        )
+    }
+
+    fn nearest(&self, p: Vector2<f64>) -> (f64, f64) {
+        let v = p - self.centre;
+        let off = wrap(v.y.atan2(v.x) - (self.from + self.sweep / 2.0));
+        let angle = (self.sweep.signum() * off + self.sweep.abs() / 2.0).clamp(0.0, self.sweep.abs());
+        let u = angle * self.radius;
+        (u, (p - self.at(u).0).norm())
+    }
 }
 
 impl Piece {
     /// Point, unit tangent and signed curvature (positive turning left) at `u` (m) along it.
     fn at(&self, u: f64, length: f64) -> (Vector2<f64>, Vector2<f64>, f64) {
-        match *self {
+        match self {
             Self::Line { a, b } => {
                 let tangent = (b - a) / length;
                 (a + tangent * u, tangent, 0.0)
             }
-            Self::Arc {
-                centre,
-                radius,
-                from,
-                sweep,
-            } => {
-                let turn = sweep.signum();
-                let (sin, cos) = (from + turn * u / radius).sin_cos();
-                (
-                    centre + Vector2::new(cos, sin) * radius,
-                    Vector2::new(-sin, cos) * turn,
-                    turn / radius,
-                )
-            }
+            Self::Arc(arc) => arc.at(u),
         }
     }
 
     /// The point of this piece nearest `p`: how far along it (m) and the distance to it.
     fn nearest(&self, p: Vector2<f64>, length: f64) -> (f64, f64) {
-        match *self {
+        match self {
             Self::Line { a, b } => {
                 let d = b - a;
                 let u = ((p - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
                 (u * length, (p - (a + d * u)).norm())
             }
-            Self::Arc {
-                centre,
-                radius,
-                from,
-                sweep,
-            } => {
-                let v = p - centre;
-                let middle = from + sweep / 2.0;
-                let off = wrap(v.y.atan2(v.x) - middle);
-                let angle = (sweep.signum() * off + sweep.abs() / 2.0).clamp(0.0, sweep.abs());
-                let u = angle * radius;
-                let (point, _, _) = self.at(u, length);
-                (u, (p - point).norm())
-            }
+            Self::Arc(arc) => arc.nearest(p),
         }
     }
 }
@@ -295,7 +293,7 @@ impl Seam {
                     tangent,
                     start,
                     end,
-                    Piece::Arc {
+                    CornerArc {
                         centre,
                         radius: *r,
                         from: v.y.atan2(v.x),
@@ -323,11 +321,9 @@ impl Seam {
         for (k, arc) in arcs.iter().enumerate() {
             let corner = points[k + 1];
             match arc {
-                Some((_, start, end, piece)) => {
+                Some((_, start, end, arc)) => {
                     push(Piece::Line { a: from, b: *start }, Ok(k), (start - from).norm());
-                    if let Piece::Arc { radius, sweep, .. } = piece {
-                        push(*piece, Err(k + 1), radius * sweep.abs());
-                    }
+                    push(Piece::Arc(*arc), Err(k + 1), arc.radius * arc.sweep.abs());
                     from = *end;
                 }
                 None => {
