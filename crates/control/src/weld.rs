@@ -432,7 +432,8 @@ pub fn torch_swing(radius: f64, turn: f64, tangent: f64, trail: f64, offset: f64
 /// The straight (m) the platform's arc through a rounded corner (`radius` m, `turn` rad)
 /// takes from either side, chosen to keep the trailing torch nearest the seam's arc (the least
 /// [`torch_swing`]), and that swing (m). The arc the seam itself takes (its tangent plus
-/// the torch's trail) bounds the search: a coarse scan, then a golden section round its best.
+/// the torch's trail) bounds the search: a coarse scan, then a golden section round its best;
+/// the arc concentric with the seam's and the sharp bend's are candidates too.
 pub fn corner_tangent(radius: f64, turn: f64, trail: f64, offset: f64) -> (f64, f64) {
     let own = radius * (turn.abs() / 2.0).tan();
     let (lo, hi) = (0.25 * own.min(trail), own + 3.0 * trail);
@@ -457,8 +458,12 @@ pub fn corner_tangent(radius: f64, turn: f64, trail: f64, offset: f64) -> (f64, 
             fd = swing(d);
         }
     }
-    let (t, f) = if fc < fd { (c, fc) } else { (d, fd) };
-    if f < best.1 { (t, f) } else { (at(best.0), best.1) }
+    // The best of the search, the scan, and the two obvious arcs (the seam's own, the sharp
+    // bend's), so it is never worse than either.
+    [(c, fc), (d, fd), (at(best.0), best.1)]
+        .into_iter()
+        .chain([own, BEND_TANGENT_PER_TRAIL * trail].map(|t| (t, swing(t))))
+        .fold((0.0, f64::INFINITY), |b, x| if x.1 < b.1 { x } else { b })
 }
 
 /// Splits a joint rate `dq` of the arm at `q` into `(rest, across)`: `across` moves the tip

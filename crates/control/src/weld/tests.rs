@@ -911,3 +911,28 @@ fn a_rounded_corner_is_turned_on_the_arc_that_keeps_the_torch_nearest_its_seam()
     let sharp = torch_swing(0.0, turn, BEND_TANGENT_PER_TRAIL * trail, trail, 0.0);
     assert!(swing <= sharp && sharp - swing < 1e-3, "{swing} against {sharp} m");
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    /// Whatever the corner (radius, turn either way, the torch off the centre line), the arc
+    /// found carries the trailing torch no further off the seam than the arc concentric with
+    /// the seam's own, the sharp bend's 1.4 trails, or its neighbours 2 cm either side.
+    #[test]
+    fn a_rounded_corners_arc_is_never_worse_than_the_obvious_ones(
+        radius in 0.5..6.0f64,
+        degrees in 3.0..60.0f64,
+        left in any::<bool>(),
+        offset in -0.02..0.02f64,
+    ) {
+        let turn = if left { degrees } else { -degrees }.to_radians();
+        let trail = 0.47;
+        let (tangent, swing) = corner_tangent(radius, turn, trail, offset);
+        prop_assert!(swing.is_finite() && tangent > 0.0);
+        let own = radius * (turn.abs() / 2.0).tan();
+        for other in [own, BEND_TANGENT_PER_TRAIL * trail, tangent - 0.02, tangent + 0.02] {
+            let theirs = torch_swing(radius, turn, other, trail, offset);
+            prop_assert!(swing <= theirs + 1e-6, "{swing} against {theirs} m at a tangent of {other} m");
+        }
+    }
+}
