@@ -121,9 +121,9 @@ fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose, from: f64) -> Result<V
     let turns = corner_turns(points);
     let mut tangents = Vec::with_capacity(turns.len());
     for (k, (turn, radius)) in turns.iter().zip(radii).enumerate() {
-        if *radius > 0.0 && turn.abs() <= MAX_ROUNDED_TURN {
+        if *radius > 0.0 {
             let (tangent, swing) = corner_tangent(*radius, *turn, trail, offset);
-            if swing > MAX_TORCH_SWING {
+            if swing > MAX_TORCH_SWING || turn.abs() > MAX_ROUNDED_TURN {
                 return Err(SeamPathError::TooTight(first + k + 1, turn.abs(), swing).to_string());
             }
             tangents.push(tangent);

@@ -247,8 +247,8 @@ pub enum SeamPathError {
     /// More bends than a preset path holds.
     TooManyPoints(usize),
     /// A rounded corner (its point's index) turns by more than [`MAX_ROUNDED_TURN`], rad, or
-    /// its best arc leaves the trailing torch this far (m) off the seam, more than
-    /// [`MAX_TORCH_SWING`].
+    /// its best arc leaves the trailing torch this far (m; 0 if not computed) off the seam,
+    /// more than [`MAX_TORCH_SWING`].
     TooTight(usize, f64, f64),
 }
 
@@ -273,14 +273,22 @@ impl std::fmt::Display for SeamPathError {
                 (MAX_SEGMENTS + 3) / 2,
                 MAX_SEGMENTS
             ),
-            Self::TooTight(i, turn, swing) => write!(
-                f,
-                "the seam turns by {:.1}° round point {i}, leaving the trailing torch {:.0} mm off it on the platform's best arc; the platform turns at most {:.0}° round a corner, with the torch at most {:.0} mm off",
-                turn.to_degrees(),
-                swing * 1e3,
-                MAX_ROUNDED_TURN.to_degrees(),
-                MAX_TORCH_SWING * 1e3
-            ),
+            Self::TooTight(i, turn, swing) => {
+                write!(f, "the seam turns by {:.1}° round point {i}", turn.to_degrees())?;
+                if swing > 0.0 {
+                    write!(
+                        f,
+                        ", leaving the trailing torch {:.0} mm off it on the platform's best arc",
+                        swing * 1e3
+                    )?;
+                }
+                write!(
+                    f,
+                    "; the platform turns at most {:.0}° round a corner, with the torch at most {:.0} mm off",
+                    MAX_ROUNDED_TURN.to_degrees(),
+                    MAX_TORCH_SWING * 1e3
+                )
+            }
         }
     }
 }

@@ -289,6 +289,15 @@ fn a_seam_path_refuses_what_the_platform_cannot_follow() {
         seam_path(&many, &[0.1; 5], &[], &start, 0.0, 0.5),
         Err(SeamPathError::TooManyPoints(7))
     ));
+    // Rounded, a corner may turn more than a sharp bend, but not past a quarter turn.
+    let round = [p(0.0, 0.0), p(3.0, 0.0), p(3.0 - 0.174, 0.985)];
+    let e = seam_path(&round, &[2.0], &[5.0], &start, 0.0, 0.5).unwrap_err();
+    assert!(matches!(e, SeamPathError::TooTight(1, ..)), "{e}");
+    assert_eq!(
+        e.to_string(),
+        "the seam turns by 100.0° round point 1; the platform turns at most 90° round a corner, with the torch at most 30 mm off"
+    );
+    assert!(seam_path(&sharp, &[0.3], &[2.0], &start, 0.0, 0.5).is_ok(), "30° rounded");
     // A bend of nothing is no turn.
     let flat = seam_path(&[p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)], &[0.3], &[], &start, 0.0, 0.5).unwrap();
     assert_eq!(flat, vec![PathPiece::Line(1.0), PathPiece::Line(1.5)]);
