@@ -5,7 +5,7 @@
 use bevy_app::App;
 use ferroclimb_control::weld::{
     BEND_TANGENT_PER_TRAIL, Hop, MAX_ROUNDED_TURN, MAX_TORCH_SWING, SeamPathError, WeldMachine, WeldSettings,
-    corner_tangent, corner_turns, mount_in_chassis, seam_path,
+    corner_tangent, corner_turns, mount_in_chassis, seam_path, torch_swing,
 };
 use ferroclimb_core::weld::{ArcCommand, SeamWorld, WeldController as WeldComponent, WeldState, WeldTelemetry};
 use ferroclimb_model::{
@@ -104,34 +104,69 @@ fn run_in(scene: &Scene) -> f64 {
     seam_camera(scene).map_or(0.0, |(lead, _)| lead) + RUN_IN_MARGIN
 }
 
-/// The platform's path along a bent seam from `start` (where the torch, at its starting
-/// posture, puts the centre at the run-in, `from` along the drawn line): each sharp bend
-/// turned through over `BEND_TANGENT_PER_TRAIL` times the torch's trail, each rounded corner
-/// on the arc that keeps the trailing torch nearest the seam (`corner_tangent`). Corners
-/// before the segment the torch starts on are behind it; a torch that starts on a corner's
-/// arc is refused.
-fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose, from: f64) -> Result<Vec<PathPiece>, String> {
+/// A corner of a weld's seam as the platform turns through it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CornerPlan {
+    /// The seam's point it is at.
+    pub point: usize,
+    /// Its turn, rad, positive to the left.
+    pub turn: f64,
+    /// The seam's radius there, m (0: a sharp bend).
+    pub radius: f64,
+    /// The straight the platform's arc takes either side of it, m.
+    pub tangent: f64,
+    /// How far the trailing torch, a point of the chassis, is carried off the seam there with
+    /// the chassis exactly on its path, m: what the arm takes up.
+    pub swing: f64,
+}
+
+/// The corners ahead of a torch starting at `from` (m along the drawn line) that the
+/// platform turns through, and the segment the torch starts on: each sharp bend over
+/// `BEND_TANGENT_PER_TRAIL` times the torch's trail, each rounded corner on the arc that keeps
+/// the trailing torch nearest the seam (`corner_tangent`). A rounded corner whose best arc
+/// carries the torch too far off, or that turns too far, is refused, as is a start on a
+/// corner's arc.
+pub fn corner_plans(scene: &Scene, seam: &Seam, from: f64) -> Result<(usize, Vec<CornerPlan>), String> {
     let torch = torch_on_chassis(scene).ok_or("the robot has no five-joint arm")?;
-    let trail = torch.x.abs();
-    let offset = -torch.y;
+    let (trail, offset) = (torch.x.abs(), -torch.y);
     let first = seam.straight_of(from).map_err(|corner| {
         format!("the torch starts at s = {from:.3} m, on the arc round point {corner}; expected a start on a straight")
     })?;
-    let (points, radii) = (&seam.points()[first..], &seam.radii()[first.min(seam.radii().len())..]);
-    let turns = corner_turns(points);
-    let mut tangents = Vec::with_capacity(turns.len());
-    for (k, (turn, radius)) in turns.iter().zip(radii).enumerate() {
-        if *radius > 0.0 {
-            let (tangent, swing) = corner_tangent(*radius, *turn, trail, offset);
+    let radii = &seam.radii()[first.min(seam.radii().len())..];
+    let mut plans = Vec::with_capacity(radii.len());
+    for (k, (turn, radius)) in corner_turns(&seam.points()[first..]).into_iter().zip(radii).enumerate() {
+        let point = first + k + 1;
+        let (tangent, swing) = if *radius > 0.0 {
+            let (tangent, swing) = corner_tangent(*radius, turn, trail, offset);
             if swing > MAX_TORCH_SWING || turn.abs() > MAX_ROUNDED_TURN {
-                return Err(SeamPathError::TooTight(first + k + 1, turn.abs(), swing).to_string());
+                return Err(SeamPathError::TooTight(point, turn.abs(), swing).to_string());
             }
-            tangents.push(tangent);
+            (tangent, swing)
         } else {
-            tangents.push(BEND_TANGENT_PER_TRAIL * trail);
-        }
+            let tangent = BEND_TANGENT_PER_TRAIL * trail;
+            (tangent, torch_swing(0.0, turn, tangent, trail, offset))
+        };
+        plans.push(CornerPlan {
+            point,
+            turn,
+            radius: *radius,
+            tangent,
+            swing,
+        });
     }
-    seam_path(points, &tangents, radii, start, offset, trail + PATH_BEYOND_END).map_err(|e| {
+    Ok((first, plans))
+}
+
+/// The platform's path along a bent seam from `start` (where the torch, at its starting
+/// posture, puts the centre at the run-in, `from` along the drawn line), through the corners
+/// of [`corner_plans`]; those before the segment the torch starts on are behind it.
+fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose, from: f64) -> Result<Vec<PathPiece>, String> {
+    let torch = torch_on_chassis(scene).ok_or("the robot has no five-joint arm")?;
+    let (first, plans) = corner_plans(scene, seam, from)?;
+    let tangents: Vec<f64> = plans.iter().map(|c| c.tangent).collect();
+    let (points, radii) = (&seam.points()[first..], &seam.radii()[first.min(seam.radii().len())..]);
+    let beyond = torch.x.abs() + PATH_BEYOND_END;
+    seam_path(points, &tangents, radii, start, -torch.y, beyond).map_err(|e| {
         // Its points are counted from the seam's first.
         match e {
             SeamPathError::TooSharp(i, a) => SeamPathError::TooSharp(first + i, a),
@@ -141,6 +176,37 @@ fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose, from: f64) -> Result<V
         }
         .to_string()
     })
+}
+
+/// A weld controller's seam and the corners its platform turns through.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WeldPlan {
+    /// The controller's name.
+    pub name: String,
+    /// Its seam's name.
+    pub seam: String,
+    /// The seam's drawn length, m.
+    pub length: f64,
+    /// The corners ahead of its start, or why its platform cannot turn through them.
+    pub corners: Result<Vec<CornerPlan>, String>,
+}
+
+/// Each weld controller of the scene with its seam's corners.
+pub fn weld_plans(scene: &Scene) -> Vec<WeldPlan> {
+    scene
+        .controllers
+        .iter()
+        .filter_map(|c| c.get::<WeldController>())
+        .filter_map(|w| {
+            let seam = drawn_seam(scene, &w.seam)?;
+            Some(WeldPlan {
+                name: w.name.clone(),
+                seam: w.seam.clone(),
+                length: seam.length(),
+                corners: corner_plans(scene, &seam, w.start.get() - run_in(scene)).map(|(_, p)| p),
+            })
+        })
+        .collect()
 }
 
 /// How far the platform's path along a bent seam goes on past where the torch ends it, m (the

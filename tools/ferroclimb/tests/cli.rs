@@ -48,6 +48,19 @@ fn run_writes_csvs_metrics_plots_and_prints_the_claims() {
 }
 
 #[test]
+fn check_says_where_a_welds_platform_turns_and_what_the_arm_takes_up() {
+    let o = ferroclimb(&["check", "scenes/weld_arc.ron"]);
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains(
+            "  weld `weld`: seam `butt`, 2.639 m, 1 corner(s) ahead of its start\n    point 1: turns -20.0°, rounded at 3.00 m; the platform's arc takes 0.982 m either side, the trailing torch carried 19.8 mm off the seam"
+        ),
+        "{out}"
+    );
+}
+
+#[test]
 fn check_accepts_the_paper_scene_and_refuses_a_bad_one_with_its_position() {
     let o = ferroclimb(&["check", "scenes/paper_platform.ron"]);
     assert!(o.status.success());

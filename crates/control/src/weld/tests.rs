@@ -297,7 +297,10 @@ fn a_seam_path_refuses_what_the_platform_cannot_follow() {
         e.to_string(),
         "the seam turns by 100.0° round point 1; the platform turns at most 90° round a corner, with the torch at most 30 mm off"
     );
-    assert!(seam_path(&sharp, &[0.3], &[2.0], &start, 0.0, 0.5).is_ok(), "30° rounded");
+    assert!(
+        seam_path(&sharp, &[0.3], &[2.0], &start, 0.0, 0.5).is_ok(),
+        "30° rounded"
+    );
     // A bend of nothing is no turn.
     let flat = seam_path(&[p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)], &[0.3], &[], &start, 0.0, 0.5).unwrap();
     assert_eq!(flat, vec![PathPiece::Line(1.0), PathPiece::Line(1.5)]);

@@ -18,6 +18,31 @@ pub(crate) fn run(path: &Path) -> Result<(), String> {
         ferroclimb::plan::ticks(s),
         s.run.dt
     );
+    // A weld's corners: where the platform turns and what the arm is left to take up.
+    for weld in ferroclimb::weld::weld_plans(s) {
+        let Ok(plans) = weld.corners else { continue };
+        outln!(
+            "  weld `{}`: seam `{}`, {:.3} m, {} corner(s) ahead of its start",
+            weld.name,
+            weld.seam,
+            weld.length,
+            plans.len()
+        );
+        for c in plans {
+            let shape = if c.radius > 0.0 {
+                format!("rounded at {:.2} m", c.radius)
+            } else {
+                "sharp".to_string()
+            };
+            outln!(
+                "    point {}: turns {:+.1}°, {shape}; the platform's arc takes {:.3} m either side, the trailing torch carried {:.1} mm off the seam (the arm takes it up)",
+                c.point,
+                c.turn.to_degrees(),
+                c.tangent,
+                c.swing * 1e3
+            );
+        }
+    }
     Ok(())
 }
 
