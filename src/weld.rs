@@ -163,10 +163,9 @@ pub fn corner_plans(scene: &Scene, seam: &Seam, from: f64) -> Result<(usize, Vec
 fn seam_path_of(scene: &Scene, seam: &Seam, start: &Pose, from: f64) -> Result<Vec<PathPiece>, String> {
     let torch = torch_on_chassis(scene).ok_or("the robot has no five-joint arm")?;
     let (first, plans) = corner_plans(scene, seam, from)?;
-    let tangents: Vec<f64> = plans.iter().map(|c| c.tangent).collect();
-    let (points, radii) = (&seam.points()[first..], &seam.radii()[first.min(seam.radii().len())..]);
+    let (tangents, radii): (Vec<f64>, Vec<f64>) = plans.iter().map(|c| (c.tangent, c.radius)).unzip();
     let beyond = torch.x.abs() + PATH_BEYOND_END;
-    seam_path(points, &tangents, radii, start, -torch.y, beyond).map_err(|e| {
+    seam_path(&seam.points()[first..], &tangents, &radii, start, -torch.y, beyond).map_err(|e| {
         // Its points are counted from the seam's first.
         match e {
             SeamPathError::TooSharp(i, a) => SeamPathError::TooSharp(first + i, a),

@@ -326,10 +326,10 @@ pub fn corner_turns(points: &[Vector2<f64>]) -> Vec<f64> {
 /// segment's line, heading along it, `offset` to its left, as the torch's offset on the chassis
 /// puts the centre) along each segment's line `offset` to its left, each corner turned on the
 /// arc that takes `tangents[i]` (m) of straight from either side, on past the last point by
-/// `beyond` (`tangents` holds one per corner). A corner the seam rounds (`radii[i]` > 0) may turn up to [`MAX_ROUNDED_TURN`], a
-/// sharp one up to [`MAX_BEND`]. The centre, ahead of the trailing torch, turns before the torch
-/// gets to the corner; the arm takes up what the torch would miss. Pieces for
-/// [`ferroclimb_model::PresetPath`].
+/// `beyond` (`tangents` holds one per corner). A corner the seam rounds (`radii[i]` > 0) may
+/// turn up to [`MAX_ROUNDED_TURN`], a sharp one up to [`MAX_BEND`]. The centre, ahead of the
+/// trailing torch, turns before the torch gets to the corner; the arm takes up what the torch
+/// would miss. Pieces for [`ferroclimb_model::PresetPath`].
 pub fn seam_path(
     points: &[Vector2<f64>],
     tangents: &[f64],

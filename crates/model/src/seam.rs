@@ -573,6 +573,14 @@ mod tests {
                 .unwrap()
                 .locate(p(0.3, 0.8))
         );
+        assert_eq!(
+            build(vec![-0.1]).unwrap_err().to_string(),
+            "the corner at point 1 has radius -0.1; expected 0 or more"
+        );
+        assert_eq!(
+            build(vec![1.0, 1.0]).unwrap_err().to_string(),
+            "2 radii for 1 corners; expected one per corner, or none"
+        );
         let text = build(vec![1.01]).unwrap_err().to_string();
         assert_eq!(
             text,

@@ -317,35 +317,11 @@ fn a_seam_path_refuses_what_the_platform_cannot_follow() {
     assert_eq!(straight, vec![PathPiece::Line(1.75)]);
 }
 
-/// The torch's largest distance from a seam bent by `degrees` at (2, 0), the chassis centre
-/// exactly on the path `seam_path` gives with `tangent` per metre of a 0.47 m trail.
+/// The torch's largest distance from a seam bent by `degrees`, the chassis centre exactly on
+/// the path `seam_path` gives with `tangent` per metre of a 0.47 m trail (`torch_swing`).
 fn torch_off_a_bend(degrees: f64, tangent: f64) -> f64 {
     let trail = 0.47;
-    let turn = degrees.to_radians();
-    let points = [
-        Vector2::new(0.0, 0.0),
-        Vector2::new(2.0, 0.0),
-        Vector2::new(2.0 + 2.0 * turn.cos(), 2.0 * turn.sin()),
-    ];
-    let start = Pose::new(0.5, 0.0, 0.0);
-    let pieces = seam_path(&points, &[tangent * trail], &[0.0], &start, 0.0, 0.3).unwrap();
-    let path = ferroclimb_model::PresetPath::new(start, &pieces, 0.01, 0.0).unwrap();
-    let to_seam = |p: Vector2<f64>| {
-        points
-            .windows(2)
-            .map(|w| {
-                let d = w[1] - w[0];
-                let u = ((p - w[0]).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
-                (p - (w[0] + d * u)).norm()
-            })
-            .fold(f64::INFINITY, f64::min)
-    };
-    (0..(path.duration() / 0.1) as usize)
-        .map(|k| {
-            let pose = path.at(k as f64 * 0.1).pose;
-            to_seam(Vector2::new(pose.x, pose.y) - Vector2::new(pose.z.cos(), pose.z.sin()) * trail)
-        })
-        .fold(0.0, f64::max)
+    torch_swing(0.0, degrees.to_radians(), tangent * trail, trail, 0.0)
 }
 
 /// Why a bend's arc takes 1.4 trails of straight either side: the trailing torch (a point of
