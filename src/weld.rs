@@ -5,7 +5,7 @@
 use bevy_app::App;
 use ferroclimb_control::weld::{
     BEND_TANGENT_PER_TRAIL, Hop, MAX_ROUNDED_TURN, MAX_TORCH_SWING, SeamPathError, WeldMachine, WeldSettings,
-    corner_tangent, corner_turns, mount_in_chassis, seam_path, torch_swing,
+    corner_tangent, corner_turns, lane::LaneKeeper, mount_in_chassis, seam_path, torch_swing,
 };
 use ferroclimb_core::weld::{ArcCommand, SeamWorld, WeldController as WeldComponent, WeldState, WeldTelemetry};
 use ferroclimb_model::{
@@ -244,14 +244,21 @@ impl ControllerPlugin for WeldController {
             .ok_or_else(|| RunError::Plugin("the robot has no five-joint arm".into()))?;
         crate::controllers::platform_plugins(app, scene, p);
         app.add_plugins((ArmControlPlugin, WeldPlugin));
-        let path = if seam.points().len() == 2 {
+        let path = if seam.points().len() == 2 && self.lane_change.is_none() {
             ReferenceTrajectory::Consistent(ConstantTwistPath::new(
                 path_start,
                 Twist::new(speed, 0.0),
                 p.d_hat0.get(),
             ))
         } else {
-            let pieces = seam_path_of(scene, &seam, &path_start, start - run_in).map_err(RunError::Plugin)?;
+            // A path that may change lane is a preset one; along a straight seam it is the same
+            // line as the constant twist's, to its end and beyond.
+            let pieces = if seam.points().len() == 2 {
+                let torch = torch_on_chassis(scene).map_or(0.0, |t| t.x.abs());
+                vec![PathPiece::Line(end - (start - run_in) + torch + PATH_BEYOND_END)]
+            } else {
+                seam_path_of(scene, &seam, &path_start, start - run_in).map_err(RunError::Plugin)?
+            };
             ReferenceTrajectory::Preset(
                 PresetPath::new(path_start, &pieces, speed, p.d_hat0.get())
                     .ok_or_else(|| RunError::Plugin(format!("weld `{}`: no path along its seam", self.name)))?,
@@ -281,6 +288,7 @@ impl ControllerPlugin for WeldController {
                     .crossing
                     .as_ref()
                     .map_or(DEFAULT_OBSTACLE_DEPTH, |c| c.obstacle_depth.get()),
+                home: initial_joints(scene),
             },
             WeldState {
                 machine: WeldMachine::new(
@@ -316,6 +324,10 @@ impl ControllerPlugin for WeldController {
                 integral: ferroclimb_control::weld::JointIntegral::new(JOINT_INTEGRAL_GAIN, JOINT_INTEGRAL_LIMIT),
                 obstacle: None,
                 down_since: 0,
+                lane: self
+                    .lane_change
+                    .as_ref()
+                    .map(|l| LaneKeeper::new(l.band.get(), l.radius.get(), ms(l.smoothing_ms.get()))),
             },
             WeldTelemetry::default(),
         ));
@@ -327,6 +339,11 @@ impl ControllerPlugin for WeldController {
 /// bandwidth (2·10⁴ N·m/rad on links of about 1 kg·m²), up to 10 mrad.
 const JOINT_INTEGRAL_GAIN: f64 = 10.0;
 const JOINT_INTEGRAL_LIMIT: f64 = 0.01;
+
+/// The tightest arcs a weld's path may move over on, m: the trailing torch, 0.47 m behind the
+/// centre, swings about 0.47·a the wrong way while the first arc turns by a, and with a 2 m
+/// radius a 20 mm move already turns 4°.
+const MIN_LANE_RADIUS: f64 = 2.0;
 
 /// An obstacle's depth along the seam without a crossing to say it, m (the paper's 90 mm).
 const DEFAULT_OBSTACLE_DEPTH: f64 = 0.09;
@@ -410,6 +427,17 @@ fn check_weld(w: &WeldController, scene: &Scene) -> Result<(), Problem> {
         return Err(at(
             &["controllers", "seam"],
             format!("weld `{name}`: seam `{}`: {e}", w.seam),
+        ));
+    }
+    if let Some(lane) = &w.lane_change
+        && lane.radius.get() < MIN_LANE_RADIUS
+    {
+        return Err(at(
+            &["controllers", "lane_change", "radius"],
+            format!(
+                "weld `{name}`: lane_change radius {} m; expected at least {MIN_LANE_RADIUS} m (tighter arcs swing the trailing torch further off the seam than they bring it back)",
+                lane.radius.get()
+            ),
         ));
     }
     let length = drawn.map_or(0.0, |s| s.length());

@@ -358,6 +358,13 @@ fn bad_weld_scenes_are_refused_where_they_are_wrong() {
         "world.seams `butt`: fit-up skew 40 degrees; expected less than 30 either way",
     );
     refused(
+        "weld-lane-tight",
+        "hop_lift: 0.095,",
+        "hop_lift: 0.095, lane_change: LaneChange(radius: 0.5),",
+        "radius: 0.5",
+        "weld `weld`: lane_change radius 0.5 m; expected at least 2 m",
+    );
+    refused(
         "weld-end",
         "speed_mm_min: 600.0,",
         "speed_mm_min: 600.0, end: 2.5,",
@@ -514,6 +521,63 @@ fn a_weld_may_start_past_a_bend_but_not_on_an_arc() {
     assert!(
         err.contains("on the arc round point 1; expected a start on a straight"),
         "{err}"
+    );
+}
+
+/// How far across the seam (left of the drawn line, which runs up the wall) the arm holds the
+/// torch from where its starting posture puts it, at sample `k`: the true tip against the
+/// chassis's measured pose, the posture taken from the first sample.
+fn reach_across(run: &FinishedRun, k: usize) -> f64 {
+    let tip = |k: usize| nalgebra::Vector2::new(run.weld[k].tip[0], run.weld[k].tip[1]);
+    let pose = |k: usize| run.platform[k].pose;
+    let turn = |th: f64| nalgebra::Rotation2::new(th);
+    let [x0, y0, th0] = pose(0);
+    let home = turn(-th0) * (tip(0) - nalgebra::Vector2::new(x0, y0));
+    let [x, y, th] = pose(k);
+    let home_now = nalgebra::Vector2::new(x, y) + turn(th) * home;
+    // Up the wall, the seam's left is −x.
+    -(tip(k) - home_now).x
+}
+
+/// The same joint 5° off its drawing, with `lane_change`: once the arm reaches 10 mm across,
+/// the platform's path turns along the joint and moves over onto it, so the arm's reach stops
+/// growing with the joint's offset.
+#[test]
+fn a_seam_set_off_its_drawing_moves_the_platforms_path_onto_it() {
+    let run = run_weld(&weld_scene_edited(
+        "weld-skew-lane",
+        40.0,
+        &[
+            ("seed: 7)", "seed: 7, skew_deg: 5.0)"),
+            ("speed_mm_min: 600.0", "speed_mm_min: 1800.0"),
+            (
+                "hop_lift: 0.095,",
+                "hop_lift: 0.095, lane_change: LaneChange(band: 0.01),",
+            ),
+            (
+                "obstacles: [Bar(centre: (1.0, 1.9), size: (2.0, 0.09), height: 0.09)]",
+                "obstacles: []",
+            ),
+        ],
+    ));
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let lateral = m.lateral.unwrap();
+    assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
+    assert!(m.standoff.unwrap().rms_mm <= 0.3, "{:?}", m.standoff);
+    // The path turned toward the joint by about its skew, and moved over toward it.
+    let (first, last) = (run.platform[0], *run.platform.last().unwrap());
+    let turned = (last.pose_d[2] - first.pose_d[2]).to_degrees();
+    assert!((3.0..7.0).contains(&turned), "the path turned {turned}°");
+    let over = first.pose_d[0] - last.pose_d[0];
+    assert!(over > 0.03, "the path moved {over} m over");
+    // Where the run ends the joint is 0.1 m off its drawing; the arm reaches across less than
+    // 60 % of that (50 mm; without the lane change 93 mm, 91 %).
+    let end = run.weld.len() - 1;
+    let (reach, off) = (reach_across(&run, end), run.weld[end].wander);
+    assert!(
+        off > 0.09 && reach.abs() < 0.6 * off,
+        "reach {reach} m for a joint {off} m off"
     );
 }
 

@@ -21,6 +21,7 @@ use ferroclimb_model::{
     reference::MAX_SEGMENTS,
     surface::Shape,
 };
+pub mod lane;
 pub mod tilt;
 pub use tilt::ChassisTilt;
 
@@ -944,6 +945,11 @@ impl WeldMachine {
             crater: None,
             ending: None,
         }
+    }
+
+    /// The weld's settings.
+    pub fn settings(&self) -> &WeldSettings {
+        &self.settings
     }
 
     /// The present phase.

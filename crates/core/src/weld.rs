@@ -5,7 +5,7 @@
 
 use bevy_ecs::prelude::*;
 use ferroclimb_control::weld::{
-    ChassisTilt, JointIntegral, JointPrefilter, LiveHeight, SeamMap, WeldMachine, WeldPhase,
+    ChassisTilt, JointIntegral, JointPrefilter, LiveHeight, SeamMap, WeldMachine, WeldPhase, lane::LaneKeeper,
 };
 use ferroclimb_model::{arm5::Joints5, seam::Seam, surface::Shape};
 use ferroclimb_vision::{DetectError, Exposure, Optics, SeamReading};
@@ -116,6 +116,9 @@ pub struct WeldController {
     /// How deep an obstacle across the seam is along it, m (the crossing's): where the seam
     /// resumes when the lifted camera cannot see past it.
     pub obstacle_depth: f64,
+    /// The arm's starting posture: the torch's home, from which its reach across the seam is
+    /// measured.
+    pub home: Joints5,
 }
 
 /// The weld controller's state: the sequence, the seam map, the joint prefilter and the
@@ -143,6 +146,9 @@ pub struct WeldState {
     pub previous_goal: Option<(ferroclimb_model::Pose, [f64; 3], f64)>,
     /// The integral parts of joints 1, 4 and 5's position loops.
     pub integral: JointIntegral,
+    /// Moves the platform's path over when the arm reaches too far across (none: the path
+    /// stays on the drawn line).
+    pub lane: Option<LaneKeeper>,
     /// An obstacle across the seam the camera saw (its laser found no stripe there): where it
     /// starts along the seam and, once seen past, where the seam resumes, m.
     pub obstacle: Option<(f64, Option<f64>)>,

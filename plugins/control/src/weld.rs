@@ -7,23 +7,26 @@
 //! Reads measurements only (the pose, the joints, the detector's readings) and the seam as
 //! drawn; never the world's truth.
 
-use ferroclimb_control::weld::{
-    JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, split_rate,
-    tilt::{chassis_sink, tilted},
-    torch_goal,
+use ferroclimb_control::{
+    crossing::Phase,
+    weld::{
+        JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, split_rate,
+        tilt::{chassis_sink, tilted},
+        torch_goal,
+    },
 };
 use ferroclimb_core::{
     ControlClock, ControlStage, FaultCause, Safety, Tick, TickSet,
     arm::{ArmKinematics, ArmMount, ArmReference},
     ecs::*,
-    platform::ReferenceClock,
+    platform::{CrossingTelemetry, PlatformReference, ReferenceClock},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LiftLeg, LiftLegExtension, PoseMeasurement, Robot, Wheel,
     },
     weld::{ArcCommand, SeamCamera, SeamMeasurement, WeldController, WeldState, WeldTelemetry, WeldTelemetrySample},
 };
 use ferroclimb_model::{
-    Pose,
+    Pose, ReferenceTrajectory,
     arm::JointReferenceSample,
     arm5::Joints5,
     seam::{Seam, left},
@@ -87,15 +90,18 @@ fn torch_in_world(
 
 /// The laser's reading placed on the surface: the sheet point (u, w) from the laser's pose
 /// when the frame was exposed, located against the drawn line.
-fn place_reading(c: &WeldController, laser: &Isometry3<f64>, lateral: f64, range: f64) -> SeamPoint {
+/// Also how far beyond the drawn line's ends it lies (0 between them, negative before the
+/// start).
+fn place_reading(c: &WeldController, laser: &Isometry3<f64>, lateral: f64, range: f64) -> (SeamPoint, f64) {
     let p = laser * Point3::new(0.0, lateral, range);
     let (x, y, h) = c.shape.unroll(&p.coords);
     let at = c.drawn.locate(Vector2::new(x, y));
-    SeamPoint {
+    let point = SeamPoint {
         s: at.s,
         lateral: at.lateral,
         height: h,
-    }
+    };
+    (point, at.beyond)
 }
 
 /// Whether a frame exposed at `tick` was taken with the torch down on the seam.
@@ -119,6 +125,7 @@ fn plan_weld(
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     mut path: ResMut<ReferenceClock>,
+    (mut references, crossing): (Query<&mut PlatformReference>, Option<Res<CrossingTelemetry>>),
 ) {
     let (Ok((arm, mount)), Ok(pose)) = (robot.single(), poses.single()) else {
         return;
@@ -188,7 +195,7 @@ fn plan_weld(
             let laser = torch * Isometry3::translation(camera.lead, 0.0, -camera.rise);
             match det.reading {
                 Ok(reading) => {
-                    let point = place_reading(c, &laser, reading.lateral, reading.range);
+                    let (point, beyond) = place_reading(c, &laser, reading.lateral, reading.range);
                     // Seen past it with the torch still down (a short obstacle); lifted, the
                     // camera sees the plate again only where the torch comes down.
                     if let Some((from, None)) = state.obstacle
@@ -197,14 +204,21 @@ fn plan_weld(
                     {
                         state.obstacle = Some((from, Some(point.s)));
                     }
-                    state.map.insert(point);
+                    // Past the drawn line's end the camera sees no joint of this seam: what it
+                    // finds there (the groove's end, bare plate) would be mapped at the end,
+                    // every reading on the same s, and pull the torch off as it gets there.
+                    // (Before the start the readings stand in for the joint the run-in has not
+                    // reached: the map's first point is where the arc strikes.)
+                    if beyond <= 0.0 {
+                        state.map.insert(point);
+                    }
                     state.live.push(det.exposed as f64 * dt, point.height);
                     detected = Some((point.s, point.lateral));
                 }
                 // Only while the torch is down on the seam: lifted or being lowered, the camera
                 // is out of range of the plate anyway.
                 Err(DetectError::NoStripe(_)) if down(state, det.exposed) => {
-                    let here = place_reading(c, &laser, 0.0, c.standoff + camera.rise).s;
+                    let here = place_reading(c, &laser, 0.0, c.standoff + camera.rise).0.s;
                     let seen_past = matches!(state.obstacle, Some((_, Some(end))) if here > end);
                     if state.obstacle.is_none() || seen_past {
                         // It starts where the seam was last seen before it.
@@ -320,6 +334,43 @@ fn plan_weld(
             }));
         }
         path.paused = !out.travel;
+        // The workspace edge: an arm reaching too far across moves the path over.
+        if let (Some(keeper), Ok(mut reference)) = (state.lane.as_mut(), references.single_mut()) {
+            let t = path.ticks as f64 * dt;
+            let reach = (base.rotation * (goal.tip - arm.0.tip(&c.home))).dot(&left3);
+            let r = reference.0.at(t);
+            let speed = r.twist.v;
+            let heading_error =
+                (pose.z - r.pose.z + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            let judge = matches!(state.machine.phase(), WeldPhase::Welding | WeldPhase::Hopping { .. })
+                && out.travel
+                && path.running
+                && !path.held
+                && crossing.as_ref().is_none_or(|c| c.phase == Phase::Driving);
+            let room = state.machine.settings().end - out.s;
+            if let Some(m) = keeper.step(reach, heading_error, t, dt, speed, judge, room) {
+                let moved = match reference.0 {
+                    ReferenceTrajectory::Preset(p) => p.lane_change(t, m.shift, m.turn, keeper.radius),
+                    _ => None,
+                };
+                match moved {
+                    Some(moved) => {
+                        reference.0 = ReferenceTrajectory::Preset(moved);
+                        keeper.changed(m, t, speed);
+                        tracing::info!(
+                            weld = %c.name,
+                            t = clock.now(),
+                            s = out.s,
+                            reach_mm = reach * 1e3,
+                            shift_mm = m.shift * 1e3,
+                            turn_deg = m.turn.to_degrees(),
+                            "the arm reaches far across the seam: the platform's path moves over"
+                        );
+                    }
+                    None => keeper.refused(t),
+                }
+            }
+        }
         if !was_down && matches!(state.machine.phase(), WeldPhase::Welding | WeldPhase::Approach) {
             state.down_since = clock.tick;
         }

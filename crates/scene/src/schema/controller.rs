@@ -539,11 +539,48 @@ pub struct WeldController {
     /// (the baseline that shows what the arm buys).
     #[serde(default)]
     pub hold_arm: bool,
+    /// Keep the torch inside the arm's reach: when the arm holds it further across the seam
+    /// than `band` from where its starting posture puts it, the platform's path changes lane
+    /// toward the seam (docs/welding.md, "The workspace edge"). Absent: the path stays on the
+    /// drawn line.
+    #[serde(default)]
+    pub lane_change: Option<LaneChangeSpec>,
     /// The platform controller: a `Platform(...)` entry with `reference: Seam`.
     pub platform: Controller,
     /// The arm controller of joints 2 and 3: an `Arm(...)` entry with `reference: Torch`;
     /// joints 1, 4 and 5 are held by their drives' position loops.
     pub arm: Controller,
+}
+
+/// When and how a weld's platform path moves over toward the seam.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[serde(rename = "LaneChange")]
+pub struct LaneChangeSpec {
+    /// How far across the seam the arm may hold the torch from where its starting posture
+    /// puts it before the path moves over, m.
+    #[serde(default = "default_lane_band")]
+    pub band: Positive,
+    /// The radius of the lane change's two arcs, m: the larger, the less the heading turns
+    /// (and the trailing torch swings), the longer the straight it takes.
+    #[serde(default = "default_lane_radius")]
+    pub radius: Positive,
+    /// The reach across is averaged over this long before it is judged, ms (the chassis's
+    /// heading wobble swings the trailing torch).
+    #[serde(default = "default_lane_smoothing_ms")]
+    pub smoothing_ms: Positive,
+}
+
+fn default_lane_band() -> Positive {
+    Positive::new(0.02).expect("positive")
+}
+
+fn default_lane_radius() -> Positive {
+    Positive::new(4.0).expect("positive")
+}
+
+fn default_lane_smoothing_ms() -> Positive {
+    Positive::new(1000.0).expect("positive")
 }
 
 fn zero_non_negative() -> NonNegative {
