@@ -382,12 +382,14 @@ fn a_weld_is_started_from_the_console_which_shows_the_seam_the_torch_and_the_arc
         let x = p[0].as_f64().unwrap();
         assert!((x - 1.0).abs() < 0.004, "the torch at x = {x} with the arc on");
     }
-    // And against the drawn line, for the close view: within the fit-up's 3 mm wander.
+    // And against the drawn line, for the close view: within the fit-up's 3 mm wander. The arc
+    // strikes once the tip is within the weld's tolerance (0.5 mm) of the seam's start, so a
+    // tip a fraction of a millimetre short of it may burn (on the wall clock: −0.04 mm seen).
     let on_seam = w["trail_on_seam"].as_array().unwrap();
     assert!(on_seam.len() == trail.len(), "{} of {}", on_seam.len(), trail.len());
     for p in on_seam.iter().filter(|p| p[2] == json!(1.0)) {
         let (s, lateral) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
-        assert!((0.0..0.2).contains(&s) && lateral.abs() < 0.004, "{p:?}");
+        assert!((-0.0005..0.2).contains(&s) && lateral.abs() < 0.004, "{p:?}");
     }
     // The camera's findings, on the seam too.
     let found = w["found"].as_array().unwrap();
