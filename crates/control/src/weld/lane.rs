@@ -5,9 +5,11 @@
 //! endless, and the platform's lateral loop (eq. 5's s2 = θ_e + arctan(v_d y_e)) brings a
 //! lateral error back only at about v_d² per second. So when the arm holds the torch further
 //! across than a band from where its starting posture puts it, the path itself changes lane
-//! toward the seam: two opposite arcs ([`ferroclimb_model::PresetPath::lane_change`]), a
-//! heading the platform follows with its ω surface, where moving the straight line alone was
-//! tried and not followed (docs/welding.md, "The workspace edge").
+//! toward the seam: an arc turning toward it and one turning back
+//! ([`ferroclimb_model::PresetPath::lane_change`]), a heading the platform follows with its ω
+//! surface, where moving the straight line alone was tried and not followed (docs/welding.md,
+//! "The workspace edge"). Reads only the reach the weld computes from measurements; never the
+//! world's truth, and never the path itself (the weld applies the move).
 //!
 //! [`LaneKeeper`] decides when, how far and how much to turn. The reach is low-passed (the
 //! chassis's heading wobble swings the trailing torch) and its rate taken from the filter. A
