@@ -96,30 +96,38 @@ impl PresetPath {
         if pieces.is_empty() || pieces.len() > MAX_SEGMENTS || speed.is_nan() || speed <= 0.0 {
             return None;
         }
-        let first = ConstantTwistPath::new(start, Twist::new(0.0, 0.0), d);
-        let mut segments = [PathSegment {
-            path: first,
-            t0: 0.0,
-            duration: 0.0,
-        }; MAX_SEGMENTS];
-        let (mut at, mut t0) = (start, 0.0);
-        for (i, piece) in pieces.iter().enumerate() {
-            let (twist, duration) = match *piece {
+        let mut chain = [(Twist::new(0.0, 0.0), 0.0); MAX_SEGMENTS];
+        for (slot, piece) in chain.iter_mut().zip(pieces) {
+            *slot = match *piece {
                 PathPiece::Line(l) if l > 0.0 => (Twist::new(speed, 0.0), l / speed),
                 PathPiece::Arc(r, a) if r > 0.0 && a != 0.0 => {
                     (Twist::new(speed, speed / r * a.signum()), a.abs() * r / speed)
                 }
                 _ => return None,
             };
+        }
+        Some(Self::chained(start, 0.0, &chain[..pieces.len()], d))
+    }
+
+    /// The path from `start` at time `t0` through `pieces`, each a twist held for a duration,
+    /// one after another (at most [`MAX_SEGMENTS`]).
+    fn chained(start: Pose, t0: f64, pieces: &[(Twist, f64)], d: f64) -> Self {
+        let mut segments = [PathSegment {
+            path: ConstantTwistPath::new(start, Twist::new(0.0, 0.0), d),
+            t0,
+            duration: 0.0,
+        }; MAX_SEGMENTS];
+        let (mut at, mut t0) = (start, t0);
+        for (segment, &(twist, duration)) in segments.iter_mut().zip(pieces) {
             let path = ConstantTwistPath::new(at, twist, d);
-            segments[i] = PathSegment { path, t0, duration };
+            *segment = PathSegment { path, t0, duration };
             at = path.pose(duration);
             t0 += duration;
         }
-        Some(Self {
+        Self {
             segments,
             len: pieces.len(),
-        })
+        }
     }
 
     /// The segments in order.
@@ -179,21 +187,7 @@ impl PresetPath {
         if pieces.len() > MAX_SEGMENTS {
             return None;
         }
-        let d = on.path.d;
-        let mut out = *self;
-        let (mut at, mut t0) = (on.path.pose(t - on.t0), t);
-        for (k, (twist, duration)) in pieces.iter().enumerate() {
-            let path = ConstantTwistPath::new(at, *twist, d);
-            out.segments[k] = PathSegment {
-                path,
-                t0,
-                duration: *duration,
-            };
-            at = path.pose(*duration);
-            t0 += duration;
-        }
-        out.len = pieces.len();
-        Some(out)
+        Some(Self::chained(on.path.pose(t - on.t0), t, &pieces, on.path.d))
     }
 
     /// The reference at time t: the segment's pose and twist; standing at the end after it.

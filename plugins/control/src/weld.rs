@@ -19,7 +19,7 @@ use ferroclimb_core::{
     ControlClock, ControlStage, FaultCause, Safety, Tick, TickSet,
     arm::{ArmKinematics, ArmMount, ArmReference},
     ecs::*,
-    platform::{CrossingTelemetry, PlatformReference, ReferenceClock},
+    platform::{CrossingTelemetry, PlatformReference, PlatformTelemetry, ReferenceClock},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LiftLeg, LiftLegExtension, PoseMeasurement, Robot, Wheel,
     },
@@ -89,9 +89,8 @@ fn torch_in_world(
 }
 
 /// The laser's reading placed on the surface: the sheet point (u, w) from the laser's pose
-/// when the frame was exposed, located against the drawn line.
-/// Also how far beyond the drawn line's ends it lies (0 between them, negative before the
-/// start).
+/// when the frame was exposed, located against the drawn line; and how far beyond the line's
+/// ends it lies (0 between them, negative before the start).
 fn place_reading(c: &WeldController, laser: &Isometry3<f64>, lateral: f64, range: f64) -> (SeamPoint, f64) {
     let p = laser * Point3::new(0.0, lateral, range);
     let (x, y, h) = c.shape.unroll(&p.coords);
@@ -125,7 +124,10 @@ fn plan_weld(
     clock: Res<ControlClock>,
     safety: Res<Safety>,
     mut path: ResMut<ReferenceClock>,
-    (mut references, crossing): (Query<&mut PlatformReference>, Option<Res<CrossingTelemetry>>),
+    (mut platforms, crossing): (
+        Query<(&mut PlatformReference, &PlatformTelemetry)>,
+        Option<Res<CrossingTelemetry>>,
+    ),
 ) {
     let (Ok((arm, mount)), Ok(pose)) = (robot.single(), poses.single()) else {
         return;
@@ -335,13 +337,14 @@ fn plan_weld(
         }
         path.paused = !out.travel;
         // The workspace edge: an arm reaching too far across moves the path over.
-        if let (Some(keeper), Ok(mut reference)) = (state.lane.as_mut(), references.single_mut()) {
+        if let (Some(keeper), Ok((mut reference, platform))) = (state.lane.as_mut(), platforms.single_mut()) {
             let t = path.ticks as f64 * dt;
             let reach = (base.rotation * (goal.tip - arm.0.tip(&c.home))).dot(&left3);
-            let r = reference.0.at(t);
-            let speed = r.twist.v;
-            let heading_error =
-                (pose.z - r.pose.z + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            // The platform controller's last step (it tracks after this plans): its θ_e and
+            // v_d; none yet, or faulted, and nothing is judged.
+            let (heading_error, speed) = platform
+                .0
+                .map_or((f64::NAN, 0.0), |p| (p.step.error[2], p.reference.twist.v));
             let judge = matches!(state.machine.phase(), WeldPhase::Welding | WeldPhase::Hopping { .. })
                 && out.travel
                 && path.running

@@ -121,9 +121,10 @@ impl LaneKeeper {
         judge: bool,
         room: f64,
     ) -> Option<LaneMove> {
-        if !reach.is_finite() || !heading_error.is_finite() {
+        if !reach.is_finite() {
             return None;
         }
+        // A heading not known (NaN: the platform has not stepped yet) is not settled.
         self.settled_since = (heading_error.abs() < HEADING_SETTLED).then(|| self.settled_since.unwrap_or(t));
         let settled = self
             .settled_since
@@ -301,5 +302,7 @@ mod tests {
         assert_eq!(turning.step(0.05, 0.0, 1.0, 1e-3, 0.01, true, 10.0), None);
         assert_eq!(turning.step(0.05, 0.0, 1.29, 1e-3, 0.01, true, 10.0), None);
         assert!(turning.step(0.05, 0.0, 1.3, 1e-3, 0.01, true, 10.0).is_some());
+        // A heading not known (the platform has not stepped) is not settled either.
+        assert_eq!(turning.step(0.05, f64::NAN, 1.301, 1e-3, 0.01, true, 10.0), None);
     }
 }
