@@ -70,9 +70,16 @@ fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
     assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
     let travel = m.travel.unwrap();
     assert!(travel.worst_pct <= 5.0, "{travel:?}");
-    // The camera saw the joint it welded (25 frames a second) and placed it well.
+    // The camera saw the joint it welded (25 frames a second), the detector found it in each
+    // frame to a fraction of the ±0.13 mm K-TIG trackers publish, and the measured pose placed
+    // it well on the surface.
     assert!(m.detections > 150, "{}", m.detections);
-    assert!(m.detector.unwrap().rms_mm <= 0.3, "{:?}", m.detector);
+    let (detector, range) = (m.detector.unwrap(), m.detector_range.unwrap());
+    assert!(
+        detector.rms_mm <= 0.05 && range.rms_mm <= 0.05,
+        "{detector:?} {range:?}"
+    );
+    assert!(m.placement.unwrap().rms_mm <= 0.3, "{:?}", m.placement);
     // Nothing unwelded behind the torch but the tick it struck in.
     let unwelded: f64 = m.gaps.iter().map(|(a, b)| b - a).sum();
     assert!(unwelded < 0.001, "{:?}", m.gaps);
@@ -183,11 +190,16 @@ fn on_the_hull_the_chassis_tilt_puts_the_camera_readings_on_the_joint() {
         &[("speed_mm_min: 600.0,", "speed_mm_min: 600.0, tilt_highpass_ms: 0,")],
     );
     assert!(tilted.arc_seconds > 5.0, "{tilted:?}");
-    let (with, without) = (tilted.detector.unwrap(), flat.detector.unwrap());
+    let (with, without) = (tilted.placement.unwrap(), flat.placement.unwrap());
     assert!(
         with.rms_mm <= 0.2 && without.rms_mm >= 0.5,
         "{with:?} against {without:?}"
     );
+    // The detector reads each frame as well either way: the bias was the frame's that placed
+    // its readings, not the camera's.
+    for m in [&tilted, &flat] {
+        assert!(m.detector.unwrap().rms_mm <= 0.05, "{:?}", m.detector);
+    }
     let lateral = tilted.lateral.unwrap();
     assert!(lateral.rms_mm <= 0.3, "{lateral:?}");
 }
@@ -571,6 +583,9 @@ fn a_seam_set_off_its_drawing_moves_the_platforms_path_onto_it() {
     assert!((3.0..7.0).contains(&turned), "the path turned {turned}°");
     let over = first.pose_d[0] - last.pose_d[0];
     assert!(over > 0.03, "the path moved {over} m over");
+    // The record tallies the moves as the path took them.
+    assert!(m.lane.moves >= 1 && m.lane.shift_mm > 30.0, "{:?}", m.lane);
+    assert!((3.0..7.0).contains(&m.lane.turn_deg), "{:?}", m.lane);
     // Where the run ends the joint is 0.1 m off its drawing; the arm reaches across less than
     // 60 % of that (50 mm; without the lane change 93 mm, 91 %).
     let end = run.weld.len() - 1;
@@ -579,6 +594,32 @@ fn a_seam_set_off_its_drawing_moves_the_platforms_path_onto_it() {
         off > 0.09 && reach.abs() < 0.6 * off,
         "reach {reach} m for a joint {off} m off"
     );
+}
+
+/// The same joint with the bead across it: the crossing creeps straight ahead, so no move may
+/// be under way when it begins. From 20 s on the arm reaches past the band, and the lidar sees the
+/// bead 0.45 m ahead of where the crossing would begin; a move (about 0.6 m of path, and
+/// 0.2 m to settle) would run into it, so none is made.
+#[test]
+fn no_lane_move_runs_into_a_crossing() {
+    let run = run_weld(&weld_scene_edited(
+        "weld-lane-crossing",
+        30.0,
+        &[
+            ("seed: 7)", "seed: 7, skew_deg: 5.0)"),
+            (
+                "hop_lift: 0.095,",
+                "hop_lift: 0.095, lane_change: LaneChange(band: 0.01),",
+            ),
+        ],
+    ));
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let reach = reach_across(&run, run.weld.len() - 1);
+    assert!(reach.abs() > 0.015, "the arm reaches {reach} m across: a move was due");
+    let seen = run.crossing.iter().map(|c| c.lidar).fold(f64::INFINITY, f64::min);
+    assert!(seen < 1.0, "the lidar saw the bead {seen} m ahead");
+    assert_eq!(m.lane.moves, 0, "{:?}", m.lane);
 }
 
 #[test]

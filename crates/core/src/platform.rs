@@ -97,6 +97,10 @@ pub struct CrossingTelemetry {
     pub phase: ferroclimb_control::crossing::Phase,
     /// Adhesion margin of the pairs on the wall (of the others while one is lifted).
     pub margin: f64,
+    /// How far the robot may drive before the next crossing can begin, m: the lidar's range
+    /// less the range that begins one, its largest range less it when it sees nothing (an
+    /// obstacle may stand just beyond), infinite without a lidar.
+    pub clear_ahead: f64,
 }
 
 /// An operator asked to leave the safe state and any hold this tick (`ferroclimb reset`);

@@ -220,8 +220,15 @@ pub struct WeldSample {
     pub estimate: [f64; 2],
     /// The latest detection placed on the surface: (s, lateral left of the drawn line), m.
     pub detected: [f64; 2],
-    /// The detection's error against the real joint, m (truth).
-    pub detector_error: f64,
+    /// That placed detection against the real joint at its s, m (truth): the detector's error
+    /// and the measured pose's that placed it.
+    pub placement_error: f64,
+    /// The detector's own error in the frame delivered this tick: its (across the sheet,
+    /// range) against where the sheet really crossed the joint, m (truth).
+    pub detector_error: [f64; 2],
+    /// The platform's path moved over so far: moves made, their summed shift (m, left
+    /// positive) and turn (rad).
+    pub lane: [f64; 3],
 }
 
 /// All weld samples of a run.

@@ -177,12 +177,33 @@ pub struct WeldTelemetrySample {
     /// The torch tip as the controller sees it (measured pose and joints through the
     /// kinematics): surface coordinates (x, y) and height above the plate, m.
     pub tip: [f64; 3],
+    /// The platform's path moved over so far (`lane_change`): the moves made, and their
+    /// summed shift (m, left positive) and turn (rad).
+    pub lane: (u32, f64, f64),
 }
 
 /// Where the torch tip really is against the seam nearest it, each tick (the simulated
 /// camera's plugin writes it; the record reads it).
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
 pub struct WeldTruth(pub Option<WeldTruthSample>);
+
+/// Where the real joint lies in the frame the seam camera delivered this tick, in the
+/// detector's own terms: written by the simulated camera beside the frame, read by the record
+/// only, so the detector's error is its own and not the pose estimate's that places a reading
+/// on the surface.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameTruth(pub Option<FrameTruthSample>);
+
+/// The joint in one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameTruthSample {
+    /// The frame's number (`CameraImage::seq`).
+    pub seq: u64,
+    /// The joint's centre across the laser sheet (`SeamReading::lateral`), m.
+    pub lateral: f64,
+    /// The plate's range along the laser's rays there (`SeamReading::range`), m.
+    pub range: f64,
+}
 
 /// The torch against the real joint.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -8,8 +8,9 @@ use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample, WeldSample};
 
 use crate::run::{FinishedRun, RunFault, RunKind};
 
-/// Version 3: the fault as tick, time and cause.
-const MAGIC: &[u8; 8] = b"FCTRACE4";
+/// Version 5: the weld's placement error, the detector's own (across, range) and the path's
+/// lane moves.
+const MAGIC: &[u8; 8] = b"FCTRACE5";
 
 fn platform_values(s: &PlatformSample) -> [f64; 18] {
     let mut v = [0.0; 18];
@@ -65,7 +66,7 @@ fn arm_sample(v: &[f64]) -> ArmSample {
 
 const CROSSING_VALUES: usize = 30;
 
-const WELD_VALUES: usize = 19;
+const WELD_VALUES: usize = 23;
 
 fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
     [
@@ -86,8 +87,12 @@ fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
         s.estimate[1],
         s.detected[0],
         s.detected[1],
-        s.detector_error,
-        0.0,
+        s.placement_error,
+        s.detector_error[0],
+        s.detector_error[1],
+        s.lane[0],
+        s.lane[1],
+        s.lane[2],
     ]
 }
 
@@ -105,7 +110,9 @@ fn weld_sample(v: &[f64]) -> WeldSample {
         angles: [v[11], v[12]],
         estimate: [v[13], v[14]],
         detected: [v[15], v[16]],
-        detector_error: v[17],
+        placement_error: v[17],
+        detector_error: [v[18], v[19]],
+        lane: [v[20], v[21], v[22]],
     }
 }
 
@@ -378,7 +385,9 @@ mod tests {
             angles: [0.01, -0.02],
             estimate: [1.1e-4, f64::NAN],
             detected: [f64::NAN, f64::NAN],
-            detector_error: f64::NAN,
+            placement_error: f64::NAN,
+            detector_error: [2e-5, f64::NAN],
+            lane: [1.0, 0.08, 0.066],
         };
         let trace = FinishedRun {
             name: "weld".into(),

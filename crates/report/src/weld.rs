@@ -25,7 +25,8 @@ impl Timed for WeldSample {
 /// The header of `<run>_weld.csv`: lengths in m, angles in rad; empty cells where a value
 /// does not exist that tick.
 pub const WELD_HEADER: &str = "t,phase,arc,s,tip_x,tip_y,tip_h,seam_s,lateral_error,standoff_error,wander,\
-travel_angle,work_angle,estimate_lateral,estimate_standoff,detected_s,detected_lateral,detector_error";
+travel_angle,work_angle,estimate_lateral,estimate_standoff,detected_s,detected_lateral,placement_error,\
+detector_lateral_error,detector_range_error,lane_moves,lane_shift,lane_turn";
 
 /// The phase's name for the record.
 pub fn phase_name(code: u8) -> &'static str {
@@ -49,7 +50,9 @@ pub fn weld_csv(samples: &[WeldSample]) -> String {
             .chain(&s.angles)
             .chain(&s.estimate)
             .chain(&s.detected)
-            .chain([&s.detector_error]);
+            .chain([&s.placement_error])
+            .chain(&s.detector_error)
+            .chain(&s.lane);
         for v in cells {
             out.push(',');
             if v.is_finite() {
@@ -132,15 +135,34 @@ pub struct WeldMetrics {
     pub backtrack_mm: f64,
     /// Camera detections placed on the seam.
     pub detections: usize,
-    /// The detections' lateral error against the real joint.
+    /// The detector's own error across the laser sheet, each frame against where the sheet
+    /// really crossed the joint (the extraction error seam trackers publish).
     pub detector: Option<ErrorStats>,
+    /// The same for the plate's range.
+    pub detector_range: Option<ErrorStats>,
+    /// The detections placed on the surface against the real joint at their s: the detector's
+    /// error and the measured pose's that placed them.
+    pub placement: Option<ErrorStats>,
     /// The controller's estimate of the lateral error against the truth while the arc burns.
     pub estimate_error: Option<ErrorStats>,
+    /// How the platform's path moved over (`lane_change`), by the end of the run.
+    pub lane: LaneStats,
     /// Travel and work angles while the arc burns: mean, degrees.
     pub angles_deg: Option<[f64; 2]>,
     /// The fault that ended the run, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fault: Option<String>,
+}
+
+/// The platform's path moved over toward a joint the arm reaches far across for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct LaneStats {
+    /// Moves made.
+    pub moves: u32,
+    /// Their summed shift across the path, mm (left positive).
+    pub shift_mm: f64,
+    /// Their summed turn, degrees (left positive).
+    pub turn_deg: f64,
 }
 
 /// Gaps narrower than this are the sampling of one tick, not an unwelded stretch, m.
@@ -232,9 +254,16 @@ impl WeldMetrics {
             overlap_mm: (beads - covered).max(0.0) * 1e3,
             backtrack_mm: backtrack * 1e3,
             detections: detections.len(),
-            detector: ErrorStats::of(detections.iter().map(|s| s.detector_error)),
+            detector: ErrorStats::of(samples.iter().map(|s| s.detector_error[0])),
+            detector_range: ErrorStats::of(samples.iter().map(|s| s.detector_error[1])),
+            placement: ErrorStats::of(detections.iter().map(|s| s.placement_error)),
             estimate_error: ErrorStats::of(on.iter().map(|s| s.estimate[0] - s.lateral)),
             angles_deg: angles.filter(|a| a.iter().all(|v| v.is_finite())),
+            lane: samples.last().map_or(LaneStats::default(), |s| LaneStats {
+                moves: s.lane[0] as u32,
+                shift_mm: s.lane[1] * 1e3,
+                turn_deg: s.lane[2].to_degrees(),
+            }),
             fault,
         }
     }
@@ -377,7 +406,9 @@ mod tests {
             angles: [0.0; 2],
             estimate: [lateral; 2],
             detected: [f64::NAN; 2],
-            detector_error: f64::NAN,
+            placement_error: f64::NAN,
+            detector_error: [f64::NAN; 2],
+            lane: [0.0; 3],
         }
     }
 

@@ -6,14 +6,15 @@
 //! controller's queue when state k is: its detector sees every frame in the same tick as in
 //! one process, and the run's numbers are the same. On the wall clock the newest frame wins.
 //!
-//! The truth (where the torch really is against the joint) goes only to the controller's
-//! recorder, for the weld's truth columns; no controller system reads it, as in one process.
+//! The truth (where the torch really is against the joint, and where each delivered frame's
+//! sheet really crossed it) goes only to the controller's recorder, for the weld's truth
+//! columns; no controller system reads it, as in one process.
 
 use bevy_ecs::prelude::*;
 use ferroclimb_core::{
     ControlClock, FaultCause, Safety, TickSet,
     ecs::{App, Plugin},
-    weld::{CameraImage, SeamCamera, SeamWorld, WeldTruth, WeldTruthSample},
+    weld::{CameraImage, FrameTruth, FrameTruthSample, SeamCamera, SeamWorld, WeldTruth, WeldTruthSample},
 };
 use ferroclimb_ipc::{
     IpcError, TopicSet, WeldTruth as WeldTruthMsg,
@@ -32,7 +33,7 @@ pub enum CameraEnd {
     /// Beside the backend: publishes the frames and the truth.
     Simulator,
     /// Beside the detector: takes them. The world's seams come along for the record's
-    /// detector error (truth, as in one process).
+    /// placement error (truth, as in one process).
     Controller {
         /// The world's seams as they are.
         world: SeamWorld,
@@ -90,7 +91,9 @@ impl Plugin for CameraBridgePlugin {
                     .before(crate::sim::publish_state),
             ),
             CameraEnd::Controller { world } => {
-                app.init_resource::<WeldTruth>().insert_resource(world.clone());
+                app.init_resource::<WeldTruth>()
+                    .init_resource::<FrameTruth>()
+                    .insert_resource(world.clone());
                 crate::install(
                     app,
                     ctrl_link(&self.topics, &self.process),
@@ -102,7 +105,12 @@ impl Plugin for CameraBridgePlugin {
 }
 
 /// The message of a tick's truth.
-fn truth_message(tick: u64, stamp_ns: u64, truth: Option<WeldTruthSample>) -> WeldTruthMsg {
+fn truth_message(
+    tick: u64,
+    stamp_ns: u64,
+    truth: Option<WeldTruthSample>,
+    frame: Option<FrameTruthSample>,
+) -> WeldTruthMsg {
     let t = truth.unwrap_or(WeldTruthSample {
         tip: [0.0; 3],
         s: 0.0,
@@ -117,7 +125,18 @@ fn truth_message(tick: u64, stamp_ns: u64, truth: Option<WeldTruthSample>) -> We
         tip: t.tip,
         s_lateral_wander: [t.s, t.lateral, t.wander],
         angles: t.angles,
+        frame_seq: frame.map_or(0, |f| f.seq),
+        frame: frame.map_or([0.0; 2], |f| [f.lateral, f.range]),
     }
+}
+
+/// The frame's truth a message holds.
+fn frame_truth_of(m: &WeldTruthMsg) -> Option<FrameTruthSample> {
+    (m.frame_seq != 0).then_some(FrameTruthSample {
+        seq: m.frame_seq,
+        lateral: m.frame[0],
+        range: m.frame[1],
+    })
 }
 
 /// The truth a message holds.
@@ -136,6 +155,7 @@ fn publish_frames(
     link: NonSend<SimCameraLink>,
     cameras: Query<(&SeamCamera, &CameraImage)>,
     truth: Option<Res<WeldTruth>>,
+    frame_truth: Option<Res<FrameTruth>>,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
 ) {
@@ -160,7 +180,12 @@ fn publish_frames(
             );
         }
     }
-    let message = truth_message(k, crate::stamp_ns(&clock), truth.and_then(|t| t.0));
+    let message = truth_message(
+        k,
+        crate::stamp_ns(&clock),
+        truth.and_then(|t| t.0),
+        frame_truth.and_then(|t| t.0),
+    );
     if let Err(e) = link.truth.send_copy(message) {
         tracing::debug!("weld truth not published: {e:?}");
     }
@@ -171,6 +196,7 @@ fn take_frames(
     link: NonSend<CtrlCameraLink>,
     mut cameras: Query<&mut CameraImage, With<SeamCamera>>,
     mut truth: ResMut<WeldTruth>,
+    mut frame_truth: ResMut<FrameTruth>,
     clock: Res<ControlClock>,
 ) {
     // One camera per deployment: the topic has one publisher.
@@ -187,9 +213,14 @@ fn take_frames(
         image.exposed = header.exposed;
         image.fresh = true;
     }
+    frame_truth.0 = None;
     while let Ok(Some(m)) = link.truth.receive() {
         if m.seq <= clock.tick {
             truth.0 = truth_of(&m);
+            // A frame's truth stays with its frame: the newest of those that came.
+            if let Some(f) = frame_truth_of(&m) {
+                frame_truth.0 = Some(f);
+            }
         }
     }
 }
@@ -207,7 +238,14 @@ mod tests {
             wander: 2e-3,
             angles: [0.1, -0.05],
         };
-        assert_eq!(truth_of(&truth_message(7, 7_000_000, Some(t))), Some(t));
-        assert_eq!(truth_of(&truth_message(7, 7_000_000, None)), None);
+        let f = FrameTruthSample {
+            seq: 3,
+            lateral: -2e-3,
+            range: 0.101,
+        };
+        let m = truth_message(7, 7_000_000, Some(t), Some(f));
+        assert_eq!((truth_of(&m), frame_truth_of(&m)), (Some(t), Some(f)));
+        let m = truth_message(7, 7_000_000, None, None);
+        assert_eq!((truth_of(&m), frame_truth_of(&m)), (None, None));
     }
 }

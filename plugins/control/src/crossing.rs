@@ -10,8 +10,8 @@ use ferroclimb_core::{
     ecs::*,
     platform::{CrossingTelemetry, OperatorReset, ReferenceClock},
     robot::{
-        Body, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, PoseMeasurement,
-        Wheel, WheelPair, WheelSpeedCommand,
+        Body, LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap,
+        PoseMeasurement, Wheel, WheelPair, WheelSpeedCommand,
     },
 };
 use ferroclimb_model::adhesion::{AdhesionLoad, SupportPoint, margin, weight_in_body};
@@ -135,6 +135,7 @@ impl Plugin for CrossingPlugin {
             .insert_resource(CrossingTelemetry {
                 phase: Phase::Driving,
                 margin: f64::INFINITY,
+                clear_ahead: 0.0,
             })
             .add_systems(bevy_app::Startup, init_crossing)
             .add_systems(Tick, cross_obstacles.in_set(TickSet::Actuate).after(WheelCommands));
@@ -204,13 +205,20 @@ fn init_crossing(
     });
 }
 
+/// How far the robot may drive before an obstacle begins a crossing, m: the lidar's `range`
+/// less the `trigger` range; when it sees nothing, its largest range less the trigger (an
+/// obstacle may stand just beyond it), and infinite if that is not known either.
+pub fn clear_ahead(range: Option<f64>, max_range: Option<f64>, trigger: f64) -> f64 {
+    range.or(max_range).map_or(f64::INFINITY, |r| (r - trigger).max(0.0))
+}
+
 /// A released pair's magnets engage again when its leg is within this of down, m (the
 /// measured extension of a pair on the steel is a few µm).
 const ENGAGE_BELOW: f64 = 0.0002;
 
 type Inputs<'w, 's> = (
     Query<'w, 's, &'static PoseMeasurement>,
-    Query<'w, 's, &'static LidarRange>,
+    Query<'w, 's, (&'static LidarRange, Option<&'static LidarMaxRange>)>,
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension, &'static mut LiftLegTarget)>,
     Query<'w, 's, (&'static Magnet, &'static MagnetGap, &'static mut MagnetCommand)>,
     Query<'w, 's, (&'static Wheel, &'static mut WheelSpeedCommand)>,
@@ -255,7 +263,7 @@ fn cross_obstacles(
         None => now,
     };
     let input = CrossingInput {
-        lidar: lidars.iter().find_map(|l| l.0),
+        lidar: lidars.iter().find_map(|(l, _)| l.0),
         travelled: c.travelled,
         extension,
         attached,
@@ -306,5 +314,25 @@ fn cross_obstacles(
     *telemetry = CrossingTelemetry {
         phase: after,
         margin: c.margin_now,
+        clear_ahead: lidars.iter().next().map_or(f64::INFINITY, |(range, max)| {
+            clear_ahead(range.0, max.map(|m| m.0), setup.0.settings.trigger_range)
+        }),
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::clear_ahead;
+
+    /// An obstacle seen 1.2 m ahead leaves 0.9 m before a 0.3 m trigger begins its crossing;
+    /// nothing seen leaves the lidar's reach less the trigger; one already within the trigger
+    /// leaves nothing; without a known reach nothing limits the drive.
+    #[test]
+    fn the_way_clear_ahead_is_what_the_lidar_leaves_before_a_crossing() {
+        assert!((clear_ahead(Some(1.2), Some(2.0), 0.3) - 0.9).abs() < 1e-12);
+        assert!((clear_ahead(None, Some(2.0), 0.3) - 1.7).abs() < 1e-12);
+        assert_eq!(clear_ahead(Some(0.2), Some(2.0), 0.3), 0.0);
+        assert_eq!(clear_ahead(Some(f64::NAN), Some(2.0), 0.3), 0.0);
+        assert_eq!(clear_ahead(None, None, 0.3), f64::INFINITY);
+    }
 }

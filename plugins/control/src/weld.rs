@@ -176,6 +176,7 @@ fn plan_weld(
                 estimate: None,
                 detected: None,
                 tip,
+                lane: lane_tally(state),
             });
             for mut r in &mut arms {
                 *r = ArmReference::Setpoint(None);
@@ -350,7 +351,11 @@ fn plan_weld(
                 && path.running
                 && !path.held
                 && crossing.as_ref().is_none_or(|c| c.phase == Phase::Driving);
-            let room = state.machine.settings().end - out.s;
+            // The move must be over before the weld ends and before the next crossing can
+            // begin (the crossing creeps straight ahead: a path turning under it would leave
+            // the robot off it when the crossing hands back).
+            let room =
+                (state.machine.settings().end - out.s).min(crossing.as_ref().map_or(f64::INFINITY, |c| c.clear_ahead));
             if let Some(m) = keeper.step(reach, heading_error, t, dt, speed, judge, room) {
                 let moved = match reference.0 {
                     ReferenceTrajectory::Preset(p) => p.lane_change(t, m.shift, m.turn, keeper.radius),
@@ -389,8 +394,17 @@ fn plan_weld(
             estimate,
             detected,
             tip,
+            lane: lane_tally(state),
         });
     }
+}
+
+/// The moves the path made so far, their shift and turn (none without lane changes).
+fn lane_tally(state: &WeldState) -> (u32, f64, f64) {
+    state
+        .lane
+        .as_ref()
+        .map_or((0, 0.0, 0.0), |k| (k.changes, k.shift, k.turn))
 }
 
 /// Joints 1, 4 and 5 to their drives' position loops at the prefilter's q_d with the weld's

@@ -11,7 +11,7 @@ use ferroclimb_core::{
     ecs::*,
     platform::{CrossingTelemetry, PlatformTelemetry},
     robot::{LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed},
-    weld::{ArcCommand, SeamWorld, WeldController, WeldTelemetry, WeldTruth},
+    weld::{ArcCommand, FrameTruth, SeamMeasurement, SeamWorld, WeldController, WeldTelemetry, WeldTruth},
 };
 
 /// Records one sample per tick in which a controller produced a step.
@@ -122,13 +122,22 @@ fn record_crossing(
     trace.samples.push(s);
 }
 
+/// What a simulator knows of the weld and a controller does not: the torch against the joint,
+/// where each frame's sheet crossed it, and the joint itself.
+type WeldTruths<'w> = (
+    Option<Res<'w, WeldTruth>>,
+    Option<Res<'w, FrameTruth>>,
+    Option<Res<'w, SeamWorld>>,
+);
+
 /// The weld: the controller's telemetry, the arc as commanded after the safe state, and, where
-/// the backend simulates it, the torch against the real joint.
+/// the backend simulates it, the truth: the torch against the real joint, the readings against
+/// where the camera's sheet crossed it.
 fn record_weld(
     welds: Query<(&WeldController, &WeldTelemetry)>,
     arcs: Query<&ArcCommand>,
-    truth: Option<Res<WeldTruth>>,
-    seams: Option<Res<SeamWorld>>,
+    (truth, frame_truth, seams): WeldTruths,
+    measurements: Query<&SeamMeasurement>,
     clock: Res<ControlClock>,
     mut trace: ResMut<WeldTrace>,
 ) {
@@ -137,12 +146,24 @@ fn record_weld(
     let nan2 = [f64::NAN; 2];
     let truth = truth.and_then(|t| t.0);
     let detected = sample.detected.map_or(nan2, |(s, l)| [s, l]);
-    // The detection against the real joint of the welded seam at the detected s.
-    let detector_error = seams
+    // The detection placed on the surface against the real joint of the welded seam at its s.
+    let placement_error = seams
         .as_ref()
         .and_then(|w| w.seams.iter().find(|(n, _)| *n == weld.seam_name))
         .filter(|_| detected[0].is_finite())
         .map_or(f64::NAN, |(_, seam)| detected[1] - seam.fit_up.at(detected[0]).0);
+    // The detector's reading of this tick's frame against where its sheet crossed the joint.
+    let detector_error = frame_truth
+        .and_then(|t| t.0)
+        .and_then(|truth| {
+            let reading = measurements
+                .iter()
+                .find_map(|m| m.0.filter(|d| d.seq == truth.seq))?
+                .reading
+                .ok()?;
+            Some([reading.lateral - truth.lateral, reading.range - truth.range])
+        })
+        .unwrap_or([f64::NAN; 2]);
     trace.samples.push(WeldSample {
         t: clock.now(),
         phase: sample.phase.code(),
@@ -156,6 +177,8 @@ fn record_weld(
         angles: truth.map_or(nan2, |t| t.angles),
         estimate: sample.estimate.map_or(nan2, |(l, h)| [l, h]),
         detected,
+        placement_error,
         detector_error,
+        lane: [f64::from(sample.lane.0), sample.lane.1, sample.lane.2],
     });
 }

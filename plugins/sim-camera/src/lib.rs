@@ -21,7 +21,7 @@ use std::{
 use ferroclimb_core::{
     ControlClock, SenseStage, Tick,
     ecs::*,
-    weld::{CameraImage, SeamCamera, SeamWorld, TorchTruth, WeldTruth, WeldTruthSample},
+    weld::{CameraImage, FrameTruth, FrameTruthSample, SeamCamera, SeamWorld, TorchTruth, WeldTruth, WeldTruthSample},
 };
 use ferroclimb_model::{
     seam::{Seam, left},
@@ -43,11 +43,22 @@ pub struct SeamCameraSimPlugin {
 struct Renderer {
     camera: Entity,
     darkroom: Darkroom,
-    /// (deliver at tick, exposed at tick, frame number) of the frames in the darkroom, oldest
-    /// first (the darkroom gives them back in this order).
-    in_flight: VecDeque<(u64, u64, u64)>,
+    /// The frames in the darkroom, oldest first (the darkroom gives them back in this order).
+    in_flight: VecDeque<InFlight>,
     spare: Vec<Vec<u8>>,
     seq: u64,
+}
+
+/// A frame on its way.
+struct InFlight {
+    /// Delivered at this tick.
+    due: u64,
+    /// Exposed at this tick.
+    exposed: u64,
+    /// Its number.
+    seq: u64,
+    /// Where the sheet crossed the joint as it was exposed: (across the sheet, range), m.
+    joint: Option<(f64, f64)>,
 }
 
 /// The longest a due frame is waited for (a render takes about a millisecond; a darkroom that
@@ -111,6 +122,7 @@ impl Plugin for SeamCameraSimPlugin {
         app.insert_resource(self.world.clone())
             .init_resource::<TorchTruth>()
             .init_resource::<WeldTruth>()
+            .init_resource::<FrameTruth>()
             .init_resource::<Renderers>()
             .add_systems(bevy_app::Startup, move |world: &mut World| start(world, seed))
             .add_systems(Tick, (tell_truth, expose).chain().in_set(SenseStage::Simulated));
@@ -205,42 +217,104 @@ fn to_plate(shape: Shape, origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f
     }
 }
 
-/// The range along the laser's ray at each point u of its sheet to the steel, grooves cut in:
-/// the sheet meets the joint nearest its centre; over the few millimetres of a frame the joint
-/// is straight (its wander bends it by less than a micrometre there).
-fn lit_profile<'a>(world: &'a SeamWorld, laser: &Isometry3<f64>) -> Option<impl Fn(f64) -> Option<f64> + use<'a>> {
-    let shape = world.shape;
-    let origin = laser.translation.vector;
-    let (across, along) = (laser.rotation * Vector3::y(), laser.rotation * Vector3::z());
-    let t0 = to_plate(shape, &origin, &along)?;
-    let centre = origin + along * t0;
-    let (x, y, _) = shape.unroll(&centre);
-    let (seam, at) = nearest(world, Vector2::new(x, y))?;
-    let (_, tangent) = seam.joint_at(at.s);
-    let frame = shape.frame(x, y);
-    let l = left(tangent);
-    let left3 = frame.column(0) * l.x + frame.column(1) * l.y;
-    let normal = frame.column(2).into_owned();
-    let groove = seam.groove;
-    let (lateral0, cos) = (at.lateral, -along.dot(&normal));
-    let bars = &world.bars;
-    Some(move |u: f64| {
-        let start = origin + across * u;
+/// The laser's sheet against the steel: its rays, and the joint nearest its centre, which over
+/// the few millimetres of a frame is straight (its wander bends it by less than a micrometre
+/// there).
+struct Sheet<'a> {
+    shape: Shape,
+    bars: &'a [([f64; 2], [f64; 2], f64)],
+    groove: ferroclimb_model::seam::Groove,
+    origin: Vector3<f64>,
+    across: Vector3<f64>,
+    along: Vector3<f64>,
+    /// Where the central ray meets the plate.
+    centre: Vector3<f64>,
+    /// The joint's left across the plate there.
+    left: Vector3<f64>,
+    /// The central ray's distance left of the joint, m.
+    lateral0: f64,
+    /// The rays' incidence on the plate (cosine).
+    cos: f64,
+}
+
+impl<'a> Sheet<'a> {
+    fn new(world: &'a SeamWorld, laser: &Isometry3<f64>) -> Option<Self> {
+        let shape = world.shape;
+        let origin = laser.translation.vector;
+        let (across, along) = (laser.rotation * Vector3::y(), laser.rotation * Vector3::z());
+        let centre = origin + along * to_plate(shape, &origin, &along)?;
+        let (x, y, _) = shape.unroll(&centre);
+        let (seam, at) = nearest(world, Vector2::new(x, y))?;
+        let (_, tangent) = seam.joint_at(at.s);
+        let frame = shape.frame(x, y);
+        let l = left(tangent);
+        let normal = frame.column(2).into_owned();
+        Some(Self {
+            shape,
+            bars: &world.bars,
+            groove: seam.groove,
+            origin,
+            across,
+            along,
+            centre,
+            left: frame.column(0) * l.x + frame.column(1) * l.y,
+            lateral0: at.lateral,
+            cos: -along.dot(&normal),
+        })
+    }
+
+    /// The ray at u across the sheet: its range to the plate (no groove) and how far left of
+    /// the joint it meets it.
+    fn plate(&self, u: f64) -> Option<(f64, f64)> {
+        let start = self.origin + self.across * u;
+        let t = to_plate(self.shape, &start, &self.along)?;
+        let hit = start + self.along * t;
+        Some((t, self.lateral0 + (hit - self.centre).dot(&self.left)))
+    }
+
+    /// The range along the ray at u to the steel, the groove cut in and the bars standing on it.
+    fn lit(&self, u: f64) -> Option<f64> {
+        let start = self.origin + self.across * u;
         // A bar's top face, if the ray meets it (bars stand on planes only).
-        let on_bar = bars.iter().find_map(|([cx, cy], [sx, sy], height)| {
-            let t = (height - start.z) / along.z.min(-1e-9);
-            let p = start + along * t;
+        let on_bar = self.bars.iter().find_map(|([cx, cy], [sx, sy], height)| {
+            let t = (height - start.z) / self.along.z.min(-1e-9);
+            let p = start + self.along * t;
             ((p.x - cx).abs() <= sx / 2.0 && (p.y - cy).abs() <= sy / 2.0 && t > 0.0).then_some(t)
         });
         if on_bar.is_some() {
             return on_bar;
         }
-        let t = to_plate(shape, &start, &along)?;
-        let hit = start + along * t;
-        let lateral = lateral0 + (hit - centre).dot(&left3);
-        let depth = groove.depth_at(lateral)?;
-        Some(t + depth / cos.max(1e-6))
-    })
+        let (t, lateral) = self.plate(u)?;
+        let depth = self.groove.depth_at(lateral)?;
+        Some(t + depth / self.cos.max(1e-6))
+    }
+
+    /// Where the sheet crosses the joint: (u, the plate's range there), what a perfect detector
+    /// reads. The lateral is affine in u on a plane and nearly so on a hull: a few secant steps.
+    fn joint(&self) -> Option<(f64, f64)> {
+        let (mut u0, mut f0) = (0.0, self.lateral0);
+        let mut u1 = 1e-3;
+        for _ in 0..6 {
+            let f1 = self.plate(u1)?.1;
+            if (f1 - f0).abs() < 1e-15 {
+                break;
+            }
+            let u2 = u1 - f1 * (u1 - u0) / (f1 - f0);
+            (u0, f0, u1) = (u1, f1, u2);
+            if (u1 - u0).abs() < 1e-12 {
+                break;
+            }
+        }
+        let (t, lateral) = self.plate(u1)?;
+        (lateral.abs() < 1e-9).then_some((u1, t))
+    }
+}
+
+/// The range along the laser's ray at each point u of its sheet to the steel, grooves cut in:
+/// the sheet meets the joint nearest its centre.
+fn lit_profile<'a>(world: &'a SeamWorld, laser: &Isometry3<f64>) -> Option<impl Fn(f64) -> Option<f64> + use<'a>> {
+    let sheet = Sheet::new(world, laser)?;
+    Some(move |u: f64| sheet.lit(u))
 }
 
 /// Exposes a frame on every camera's tick (sends it to its darkroom) and delivers those whose
@@ -248,10 +322,13 @@ fn lit_profile<'a>(world: &'a SeamWorld, laser: &Isometry3<f64>) -> Option<impl 
 fn expose(
     clock: Res<ControlClock>,
     torch: Res<TorchTruth>,
+    world: Res<SeamWorld>,
     mut renderers: ResMut<Renderers>,
     mut cameras: Query<(&SeamCamera, &mut CameraImage)>,
+    mut truth: ResMut<FrameTruth>,
 ) {
     let k = clock.tick;
+    truth.0 = None;
     for r in &mut renderers.0 {
         let Ok((camera, mut image)) = cameras.get_mut(r.camera) else {
             continue;
@@ -263,16 +340,25 @@ fn expose(
             && let Some(frame) = r.spare.pop()
         {
             let laser = tip * Isometry3::translation(camera.lead, 0.0, -camera.rise);
+            let joint = Sheet::new(&world, &laser).and_then(|sheet| sheet.joint());
             if sender.send((laser, frame)).is_ok() {
                 r.seq += 1;
-                r.in_flight.push_back((k + u64::from(camera.latency), k, r.seq));
+                r.in_flight.push_back(InFlight {
+                    due: k + u64::from(camera.latency),
+                    exposed: k,
+                    seq: r.seq,
+                    joint,
+                });
             } else {
                 tracing::error!("the seam camera's thread has ended; no more frames");
                 r.darkroom.expose = None;
             }
         }
-        while r.in_flight.front().is_some_and(|f| f.0 <= k) {
-            let Some((_, exposed, seq)) = r.in_flight.pop_front() else {
+        while r.in_flight.front().is_some_and(|f| f.due <= k) {
+            let Some(InFlight {
+                exposed, seq, joint, ..
+            }) = r.in_flight.pop_front()
+            else {
                 break;
             };
             let developed = r
@@ -288,6 +374,7 @@ fn expose(
                     image.seq = seq;
                     image.exposed = exposed;
                     image.fresh = true;
+                    truth.0 = joint.map(|(lateral, range)| FrameTruthSample { seq, lateral, range });
                 }
                 // Buffers are made the optics' size, so this does not happen; were it to, the
                 // frame is lost, not shown.
@@ -356,6 +443,46 @@ mod tests {
         )
         .unwrap();
         assert!((over(0.01).unwrap() - 0.01).abs() < 1e-12);
+    }
+
+    /// Where the sheet crosses the joint is what a perfect detector reads: across a joint 2 mm
+    /// to one side, straight and with the sheet turned 20° about the rays (u = −2 mm / cos 20°);
+    /// and the detector, on the frame rendered there, reads it to 0.02 mm.
+    #[test]
+    fn the_frame_truth_is_where_the_sheet_crosses_the_joint() {
+        use ferroclimb_vision::{DetectScratch, Detection, Exposure, Optics, detect};
+        let w = world();
+        let (u, range) = Sheet::new(&w, &laser(1.002)).unwrap().joint().unwrap();
+        assert!((u + 0.002).abs() < 1e-12 && (range - 0.1).abs() < 1e-12, "{u} {range}");
+        let turned = laser(1.002) * Isometry3::rotation(Vector3::z() * 20f64.to_radians());
+        let (u, range) = Sheet::new(&w, &turned).unwrap().joint().unwrap();
+        assert!((u + 0.002 / 20f64.to_radians().cos()).abs() < 1e-12, "{u}");
+        assert!((range - 0.1).abs() < 1e-12, "{range}");
+        let optics = Optics {
+            width: 1024,
+            height: 1024,
+            focal_px: 2400.0,
+            baseline: 0.06,
+            nominal_range: 0.1,
+        };
+        let exposure = Exposure::default();
+        let mut frame = vec![0u8; optics.pixels()];
+        let mut noise = SensorNoise::new(optics.pixels(), exposure.noise_std, 3);
+        render(
+            &optics,
+            &exposure,
+            lit_profile(&w, &turned).unwrap(),
+            &mut noise,
+            &mut frame,
+        )
+        .unwrap();
+        let reading = detect(&optics, &Detection::default(), &frame, &mut DetectScratch::default()).unwrap();
+        assert!((reading.lateral - u).abs() < 2e-5, "{} against {u}", reading.lateral);
+        assert!(
+            (reading.range - range).abs() < 2e-5,
+            "{} against {range}",
+            reading.range
+        );
     }
 
     #[test]

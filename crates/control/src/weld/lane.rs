@@ -47,7 +47,7 @@ pub struct LaneKeeper {
     quiet_until: f64,
     /// Since when the platform's heading has been on its path's, path time (none: it is not).
     settled_since: Option<f64>,
-    /// Moves made.
+    /// Moves made (the record's `lane_moves`).
     pub changes: u32,
     /// The path's lateral shift so far, m (the sum of the moves made).
     pub shift: f64,
@@ -104,12 +104,13 @@ impl LaneKeeper {
 
     /// One tick: the arm's reach across the seam from the torch's home (m), the platform's
     /// heading less its path's (rad), the path's time `t` (s) and the tick's `dt`. `judge`:
-    /// whether a move may start now (the arc burns, the path moves); `room`: how much of the
-    /// seam is left to weld, m. Returns the move to ask of the path when the smoothed reach is
+    /// whether a move may start now (the arc burns, the path moves); `room`: how far the path
+    /// may go before a move must be over (what is left of the weld, or of the way to where the
+    /// next crossing can begin), m. Returns the move to ask of the path when the smoothed reach is
     /// beyond the band and the heading has been settled on the path's for
     /// [`SETTLED_SMOOTHINGS`] smoothing times: turned by the reach's rate over the travel
     /// `speed` (m/s), over by the reach predicted for when its arcs end, if they end
-    /// [`LANE_END_MARGIN`] before the weld does (near the end, the largest move that fits).
+    /// [`LANE_END_MARGIN`] within the room (near its end, the largest move that fits).
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
