@@ -324,6 +324,8 @@ impl ControllerPlugin for WeldController {
                 integral: ferroclimb_control::weld::JointIntegral::new(JOINT_INTEGRAL_GAIN, JOINT_INTEGRAL_LIMIT),
                 obstacle: None,
                 down_since: 0,
+                refused: 0,
+                refused_total: 0,
                 lane: self
                     .lane_change
                     .as_ref()

@@ -40,6 +40,18 @@ pub struct SeamPoint {
     pub height: f64,
 }
 
+/// How far across a new reading may lie from the nearest seen, m: four times the largest step
+/// from one frame's reading to the next in the shipped scenes (0.07 mm, on the hull; the
+/// fit-up wanders by 0.024 m a metre at most there, a joint laid 5° off its drawing by 0.09).
+pub const GATE_LATERAL: f64 = 0.0003;
+/// How far in height, m.
+pub const GATE_HEIGHT: f64 = 0.003;
+/// How much wider either gets per metre between the reading and the nearest point seen.
+pub const GATE_SLOPE: f64 = 0.2;
+/// Readings refused in a row after which the next is taken whatever it says: the seam really
+/// went somewhere else (a step in the plates), and a map that never follows it would be worse.
+pub const GATE_RUN: u32 = 5;
+
 /// The seam as the camera found it, ordered by s, with room fixed at construction.
 #[derive(Clone, Debug, Default)]
 pub struct SeamMap {
@@ -101,6 +113,17 @@ impl SeamMap {
             let (first, last) = (self.points.first()?, self.points.last()?);
             Some(if s < first.s { *first } else { *last })
         })
+    }
+
+    /// Whether a new reading `p` agrees with what was seen: within [`GATE_LATERAL`] across and
+    /// [`GATE_HEIGHT`] in height of the nearest point seen, each widened by [`GATE_SLOPE`] per
+    /// metre between them (a joint wanders, a plate bends, slowly). A reading that does not is
+    /// not the joint: spatter against the stripe, a bead's top mistaken for plate. Anything
+    /// agrees with an empty map.
+    pub fn agrees(&self, p: &SeamPoint) -> bool {
+        let Some(q) = self.nearest(p.s) else { return true };
+        let wider = GATE_SLOPE * (p.s - q.s).abs();
+        (p.lateral - q.lateral).abs() <= GATE_LATERAL + wider && (p.height - q.height).abs() <= GATE_HEIGHT + wider
     }
 
     /// Points held.

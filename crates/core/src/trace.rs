@@ -229,6 +229,8 @@ pub struct WeldSample {
     /// The platform's path moved over so far: moves made, their summed shift (m, left
     /// positive) and turn (rad).
     pub lane: [f64; 3],
+    /// Camera readings the seam map refused so far.
+    pub refused: f64,
 }
 
 /// All weld samples of a run.

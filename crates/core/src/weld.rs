@@ -155,6 +155,10 @@ pub struct WeldState {
     /// The tick from which the torch has been down on the seam (welding or running in): a frame
     /// exposed before it (lifted, lowering) says nothing of obstacles.
     pub down_since: u64,
+    /// Readings the map refused in a row (`SeamMap::agrees`).
+    pub refused: u32,
+    /// Readings the map refused in all.
+    pub refused_total: u32,
 }
 
 /// What the weld controller did this tick, for the record.
@@ -180,6 +184,8 @@ pub struct WeldTelemetrySample {
     /// The platform's path moved over so far (`lane_change`): the moves made, and their
     /// summed shift (m, left positive) and turn (rad).
     pub lane: (u32, f64, f64),
+    /// Camera readings the seam map refused so far (far from the seam seen).
+    pub refused: u32,
 }
 
 /// Where the torch tip really is against the seam nearest it, each tick (the simulated

@@ -9,7 +9,7 @@ use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample, WeldSample};
 use crate::run::{FinishedRun, RunFault, RunKind};
 
 /// Version 5: the weld's placement error, the detector's own (across, range) and the path's
-/// lane moves.
+/// lane moves, the readings the map refused.
 const MAGIC: &[u8; 8] = b"FCTRACE5";
 
 fn platform_values(s: &PlatformSample) -> [f64; 18] {
@@ -66,7 +66,7 @@ fn arm_sample(v: &[f64]) -> ArmSample {
 
 const CROSSING_VALUES: usize = 30;
 
-const WELD_VALUES: usize = 23;
+const WELD_VALUES: usize = 24;
 
 fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
     [
@@ -93,6 +93,7 @@ fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
         s.lane[0],
         s.lane[1],
         s.lane[2],
+        s.refused,
     ]
 }
 
@@ -113,6 +114,7 @@ fn weld_sample(v: &[f64]) -> WeldSample {
         placement_error: v[17],
         detector_error: [v[18], v[19]],
         lane: [v[20], v[21], v[22]],
+        refused: v[23],
     }
 }
 
@@ -388,6 +390,7 @@ mod tests {
             placement_error: f64::NAN,
             detector_error: [2e-5, f64::NAN],
             lane: [1.0, 0.08, 0.066],
+            refused: 2.0,
         };
         let trace = FinishedRun {
             name: "weld".into(),

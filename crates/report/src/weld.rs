@@ -26,7 +26,7 @@ impl Timed for WeldSample {
 /// does not exist that tick.
 pub const WELD_HEADER: &str = "t,phase,arc,s,tip_x,tip_y,tip_h,seam_s,lateral_error,standoff_error,wander,\
 travel_angle,work_angle,estimate_lateral,estimate_standoff,detected_s,detected_lateral,placement_error,\
-detector_lateral_error,detector_range_error,lane_moves,lane_shift,lane_turn";
+detector_lateral_error,detector_range_error,lane_moves,lane_shift,lane_turn,refused_readings";
 
 /// The phase's name for the record.
 pub fn phase_name(code: u8) -> &'static str {
@@ -52,7 +52,8 @@ pub fn weld_csv(samples: &[WeldSample]) -> String {
             .chain(&s.detected)
             .chain([&s.placement_error])
             .chain(&s.detector_error)
-            .chain(&s.lane);
+            .chain(&s.lane)
+            .chain([&s.refused]);
         for v in cells {
             out.push(',');
             if v.is_finite() {
@@ -140,6 +141,8 @@ pub struct WeldMetrics {
     pub detector: Option<ErrorStats>,
     /// The same for the plate's range.
     pub detector_range: Option<ErrorStats>,
+    /// Readings the seam map refused as far from the seam seen (spatter, a bead's top).
+    pub refused_readings: u32,
     /// The detections placed on the surface against the real joint at their s: the detector's
     /// error and the measured pose's that placed them.
     pub placement: Option<ErrorStats>,
@@ -257,6 +260,7 @@ impl WeldMetrics {
             detector: ErrorStats::of(samples.iter().map(|s| s.detector_error[0])),
             detector_range: ErrorStats::of(samples.iter().map(|s| s.detector_error[1])),
             placement: ErrorStats::of(detections.iter().map(|s| s.placement_error)),
+            refused_readings: samples.last().map_or(0, |s| s.refused as u32),
             estimate_error: ErrorStats::of(on.iter().map(|s| s.estimate[0] - s.lateral)),
             angles_deg: angles.filter(|a| a.iter().all(|v| v.is_finite())),
             lane: samples.last().map_or(LaneStats::default(), |s| LaneStats {
@@ -409,6 +413,7 @@ mod tests {
             placement_error: f64::NAN,
             detector_error: [f64::NAN; 2],
             lane: [0.0; 3],
+            refused: 0.0,
         }
     }
 

@@ -313,6 +313,8 @@ pub fn seam_camera(s: &SensorSpec, dt: f64) -> Option<ferroclimb_core::weld::Sea
         rise,
         blur_px,
         noise_std,
+        speckle_px,
+        spatter,
     } = s
     else {
         return None;
@@ -328,6 +330,8 @@ pub fn seam_camera(s: &SensorSpec, dt: f64) -> Option<ferroclimb_core::weld::Sea
         exposure: ferroclimb_vision::Exposure {
             blur_px: blur_px.get(),
             noise_std: noise_std.get(),
+            speckle_px: speckle_px.get(),
+            spatter: spatter.get(),
             ..ferroclimb_vision::Exposure::default()
         },
         lead: lead.get(),
@@ -564,4 +568,23 @@ pub fn arm_geometry(scene: &schema::Scene) -> Option<ferroclimb_model::arm5::Arm
         tool: len(3) + len(4),
         limits: std::array::from_fn(|i| (j[i].limits.0.get(), j[i].limits.1.get())),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The camera's speckle and spatter reach its exposure; absent, there are none.
+    #[test]
+    fn a_seam_camera_takes_its_speckle_and_spatter_from_the_scene() {
+        let spec: schema::SensorSpec =
+            ron::from_str("SeamCamera(rate_hz: 25.0, speckle_px: 0.3, spatter: 30.0)").unwrap();
+        let camera = seam_camera(&spec, 0.001).unwrap();
+        assert_eq!((camera.exposure.speckle_px, camera.exposure.spatter), (0.3, 30.0));
+        assert_eq!(camera.divider, 40);
+        let plain: schema::SensorSpec = ron::from_str("SeamCamera(rate_hz: 25.0)").unwrap();
+        let camera = seam_camera(&plain, 0.001).unwrap();
+        assert_eq!((camera.exposure.speckle_px, camera.exposure.spatter), (0.0, 0.0));
+        assert!(ron::from_str::<schema::SensorSpec>("SeamCamera(rate_hz: 25.0, spatter: -1.0)").is_err());
+    }
 }

@@ -33,7 +33,8 @@ pub struct Optics {
     pub nominal_range: f64,
 }
 
-/// How the stripe looks: blur, brightness and the sensor's noise.
+/// How the stripe looks: blur, brightness, the sensor's noise, and what a welding camera sees
+/// beside the stripe (laser speckle, spatter).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Exposure {
     /// Grey level of the unlit steel.
@@ -44,7 +45,18 @@ pub struct Exposure {
     pub blur_px: f64,
     /// Standard deviation of the pixels' noise, grey levels.
     pub noise_std: f64,
+    /// Laser speckle: the standard deviation of the stripe's centre row, px, varying along the
+    /// stripe over a speckle grain ([`SPECKLE_GRAIN_PX`]). The coherent light's interference on
+    /// rough steel moves the lit line's apparent centre; it is the classic floor of a
+    /// triangulation sensor. 0: none.
+    pub speckle_px: f64,
+    /// Spatter: the mean number of saturated spots a frame shows (molten droplets and arc
+    /// light, drawn by Poisson), each a disc of radius 1 or 2 px anywhere in the image. 0: none.
+    pub spatter: f64,
 }
+
+/// The length along the stripe over which speckle's displacement stays alike, px.
+pub const SPECKLE_GRAIN_PX: f64 = 2.0;
 
 impl Default for Exposure {
     fn default() -> Self {
@@ -53,6 +65,8 @@ impl Default for Exposure {
             stripe: 180.0,
             blur_px: 1.5,
             noise_std: 4.0,
+            speckle_px: 0.0,
+            spatter: 0.0,
         }
     }
 }
@@ -125,6 +139,9 @@ impl Optics {
 pub struct SensorNoise {
     table: Vec<i8>,
     draw: NoiseSource,
+    /// Speckle and spatter, a stream of their own: an exposure without them draws nothing
+    /// from it, so its frames are the bytes they were before these existed.
+    artifacts: NoiseSource,
 }
 
 impl SensorNoise {
@@ -134,7 +151,22 @@ impl SensorNoise {
         let table = (0..pixels * 2)
             .map(|_| draw.gaussian(std).round().clamp(-127.0, 127.0) as i8)
             .collect();
-        Self { table, draw }
+        Self {
+            table,
+            draw,
+            artifacts: NoiseSource::new(seed, 0x5BA7),
+        }
+    }
+
+    /// A Poisson count of mean `mean` (Knuth's product of uniforms; means of a few tens).
+    fn poisson(&mut self, mean: f64) -> usize {
+        let limit = (-mean.min(500.0)).exp();
+        let (mut n, mut product) = (0, self.artifacts.uniform(0.0, 1.0));
+        while product > limit {
+            n += 1;
+            product *= self.artifacts.uniform(0.0, 1.0);
+        }
+        n
     }
 
     fn frame(&mut self, pixels: usize) -> &[i8] {
@@ -208,12 +240,25 @@ fn render_profile(
     let gain = exposure.stripe / 4.0;
     let mut across = [0.0f64; 2 * MAX_REACH as usize + 1];
     let reach = reach.min(MAX_REACH);
+    // Speckle: an AR(1) walk along the samples (four a column) of unit variance, correlated
+    // over the grain.
+    let keep = (-1.0 / (4.0 * SPECKLE_GRAIN_PX)).exp();
+    let fresh = (1.0 - keep * keep).sqrt();
+    let mut speckle = if exposure.speckle_px > 0.0 {
+        noise.artifacts.gaussian(1.0)
+    } else {
+        0.0
+    };
     for i in 0..samples {
         let u = u_left + (u_right - u_left) * (i as f64 + 0.5) / samples as f64;
+        if exposure.speckle_px > 0.0 {
+            speckle = keep * speckle + fresh * noise.artifacts.gaussian(1.0);
+        }
         let Some(range) = lit(u) else { continue };
         let Some((col, row)) = optics.project(u, range) else {
             continue;
         };
+        let row = row + exposure.speckle_px * speckle;
         let c0 = (col - 0.5).floor();
         let frac = col - 0.5 - c0;
         let r0 = row.round() as isize;
@@ -233,6 +278,24 @@ fn render_profile(
                 }
                 let px = &mut frame[r as usize * w + c as usize];
                 *px = (f64::from(*px) + share * weight + 0.5).min(255.0) as u8;
+            }
+        }
+    }
+    if exposure.spatter > 0.0 {
+        for _ in 0..noise.poisson(exposure.spatter) {
+            let x = noise.artifacts.uniform(0.0, w as f64) as isize;
+            let y = noise.artifacts.uniform(0.0, h as f64) as isize;
+            let radius: isize = if noise.artifacts.uniform(0.0, 1.0) < 0.5 { 1 } else { 2 };
+            for dy in -radius..=radius {
+                for dx in -radius..=radius {
+                    let (c, r) = (x + dx, y + dy);
+                    if dx * dx + dy * dy <= radius * radius
+                        && (0..w as isize).contains(&c)
+                        && (0..h as isize).contains(&r)
+                    {
+                        frame[r as usize * w + c as usize] = 255;
+                    }
+                }
             }
         }
     }
@@ -302,6 +365,58 @@ pub struct DetectScratch {
     points: Vec<Option<(f64, f64)>>,
     best: Vec<u32>,
     sample: Vec<u8>,
+    /// Columns whose point its neighbours disown (a spot of spatter, not the stripe).
+    disowned: Vec<bool>,
+}
+
+/// A point is the stripe if it lies on a run of at least this many columns, each within
+/// [`DISOWN_RANGE`] in range of the one before: the stripe runs on over the plate, down a flank
+/// and up to the root gap from one side; a spot of spatter is at most 5 columns wide, and
+/// spots that happen to fall in one row beside each other make runs of 5, 10, 15.
+const MIN_RUN: usize = 16;
+/// The run may step over this many columns without a point near it (a spot on the stripe, a
+/// column too dim), no more.
+const MAX_STEP: usize = 5;
+/// A groove spans at least this many columns (0.3 mm at these optics; the grooves welded here
+/// span about 190): a shorter dip is a spot of spatter against the stripe, or noise.
+const MIN_GROOVE_COLUMNS: usize = 8;
+/// The most the range moves from one column of the stripe to the next, m (a groove's flank
+/// about 0.05 mm a column at these optics).
+const DISOWN_RANGE: f64 = 0.0005;
+
+/// The columns of the run through `col` on one side (`step` ±1), up to [`MIN_RUN`].
+fn run_beside(points: &[Option<(f64, f64)>], col: usize, step: isize) -> usize {
+    let Some((_, mut last)) = points[col] else { return 0 };
+    let (mut n, mut missed, mut c) = (0, 0, col as isize);
+    while n < MIN_RUN && missed <= MAX_STEP {
+        c += step;
+        match usize::try_from(c).ok().and_then(|c| points.get(c)) {
+            None => break,
+            Some(Some((_, r))) if (r - last).abs() <= DISOWN_RANGE => {
+                (n, missed, last) = (n + 1, 0, *r);
+            }
+            Some(_) => missed += 1,
+        }
+    }
+    n
+}
+
+/// Marks the points a spot of spatter put there: on no run of the stripe. Only columns that
+/// jump from a point three columns away are judged, so a continuous stripe costs two
+/// comparisons a column.
+fn disown_outliers(points: &[Option<(f64, f64)>], disowned: &mut Vec<bool>) {
+    let w = points.len();
+    disowned.clear();
+    disowned.resize(w, false);
+    let near =
+        |a: f64, b: Option<&Option<(f64, f64)>>| b.and_then(|p| *p).is_some_and(|(_, r)| (r - a).abs() <= DISOWN_RANGE);
+    for col in 0..w {
+        let Some((_, r)) = points[col] else { continue };
+        if near(r, col.checked_sub(3).map(|c| &points[c])) && near(r, points.get(col + 3)) {
+            continue;
+        }
+        disowned[col] = run_beside(points, col, -1) + 1 + run_beside(points, col, 1) < MIN_RUN;
+    }
 }
 
 /// The most rows [`detect`] takes (a row's number fits [`brightest_rows`]'s 17 bits).
@@ -345,7 +460,10 @@ pub fn unpack_brightest(key: u32) -> (u8, usize) {
 /// Finds the groove in `frame` and measures its centre and the plate's range there.
 ///
 /// Per column: the brightest row, if it stands `min_contrast` above the background, refined
-/// to the intensity centroid of its neighbourhood and triangulated onto the sheet. The plate
+/// to the intensity centroid of its neighbourhood and triangulated onto the sheet; a point on
+/// no run of 16 columns whose range steps by at most 0.5 mm from one to the next is a spot of
+/// spatter, not the stripe, and is dropped without counting as groove; a dip of fewer than 8
+/// columns is not a groove. The plate
 /// is a line w = w0 + k·u fitted by least squares to the points not deeper than it (three
 /// rounds, each dropping what lies `min_depth` beyond the last fit). The groove is the widest
 /// run of columns deeper than the plate or with no stripe (the root gap), the run holding the
@@ -385,6 +503,12 @@ pub fn detect(
             scratch.points[col] = optics.triangulate(col as f64 + 0.5, moment / sum);
         }
     }
+    disown_outliers(&scratch.points, &mut scratch.disowned);
+    for (p, gone) in scratch.points.iter_mut().zip(&scratch.disowned) {
+        if *gone {
+            *p = None;
+        }
+    }
     let found = scratch.points.iter().flatten().count() as u32;
     if found < (w as u32) / 4 {
         return Err(DetectError::NoStripe(found));
@@ -415,12 +539,18 @@ pub fn detect(
     // The groove is the run holding the most depth; noise makes only shallow, short runs.
     let (mut deepest, mut start) = (None::<(usize, usize, f64)>, None);
     for col in 0..=w {
-        let in_groove = col < w && groove(&scratch.points[col]);
+        // A disowned column is neither plate nor groove: it goes on as its run does.
+        let in_groove = col < w
+            && if scratch.disowned[col] {
+                start.is_some()
+            } else {
+                groove(&scratch.points[col])
+            };
         match (in_groove, start) {
             (true, None) => start = Some(col),
             (false, Some(s)) => {
                 let total: f64 = (s..col).filter_map(|c| depth(&scratch.points[c])).sum();
-                if total > 0.0 && deepest.is_none_or(|(_, _, d)| total > d) {
+                if col - s >= MIN_GROOVE_COLUMNS && total > 0.0 && deepest.is_none_or(|(_, _, d)| total > d) {
                     deepest = Some((s, col, total));
                 }
                 start = None;

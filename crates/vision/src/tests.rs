@@ -175,3 +175,50 @@ fn the_packed_scan_keeps_the_last_row_a_frame_may_have() {
     assert_eq!(unpack_brightest(best[0]), (0, 0));
     assert_eq!(unpack_brightest(best[1]), (9, h - 1));
 }
+
+/// What a welding camera sees beside the stripe: speckle moving the lit line's centre by
+/// 0.3 px (σ) and 30 spots of spatter a frame, brighter than the stripe. The detector finds the
+/// groove to 0.05 mm all the same (speckle alone: 0.015 mm): a spot is some columns'
+/// brightest pixels off the stripe, on no run of it, and is dropped. Without that, every one of
+/// these 40 frames failed: 30 put the groove 1.7–26.5 mm off, 10 found it at the image's edge.
+#[test]
+fn speckle_and_spatter_leave_the_groove_where_it_is() {
+    let exposure = Exposure {
+        speckle_px: 0.3,
+        spatter: 30.0,
+        ..Exposure::default()
+    };
+    let mut worst = (0.0f64, 0.0f64);
+    for seed in 0..40u64 {
+        let centre = -0.01 + 0.0005 * seed as f64;
+        let (range, tilt) = (0.095 + 0.0002 * seed as f64, 0.1 - 0.005 * seed as f64);
+        let frame = shot(plates(centre, range, tilt), &exposure, seed);
+        let spots = frame.iter().filter(|&&p| p == 255).count();
+        assert!(spots > 50, "the frame shows its spatter ({spots} saturated pixels)");
+        let r = detect(&optics(), &Detection::default(), &frame, &mut DetectScratch::default()).unwrap();
+        worst.0 = worst.0.max((r.lateral - centre).abs());
+        worst.1 = worst.1.max((r.range - (range + tilt * centre)).abs());
+    }
+    assert!(
+        worst.0 < 5e-5 && worst.1 < 5e-5,
+        "worst lateral {} m, range {} m",
+        worst.0,
+        worst.1
+    );
+}
+
+/// Plain plate under spatter (the top of a bead the torch hops): spots beside the stripe make
+/// short dips, which are no groove.
+#[test]
+fn spatter_on_plain_plate_shows_no_groove() {
+    let exposure = Exposure {
+        speckle_px: 0.3,
+        spatter: 30.0,
+        ..Exposure::default()
+    };
+    for seed in 0..40u64 {
+        let frame = shot(|u| Some(0.1 + 0.05 * u), &exposure, seed);
+        let r = detect(&optics(), &Detection::default(), &frame, &mut DetectScratch::default());
+        assert_eq!(r.err(), Some(DetectError::NoGroove), "seed {seed}");
+    }
+}

@@ -10,7 +10,8 @@
 use ferroclimb_control::{
     crossing::Phase,
     weld::{
-        JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch, split_rate,
+        GATE_RUN, JointPrefilter, SeamPoint, WeldInputs, WeldPhase, chassis_in_world, mount_in_chassis, solve_torch,
+        split_rate,
         tilt::{chassis_sink, tilted},
         torch_goal,
     },
@@ -177,6 +178,7 @@ fn plan_weld(
                 detected: None,
                 tip,
                 lane: lane_tally(state),
+                refused: state.refused_total,
             });
             for mut r in &mut arms {
                 *r = ArmReference::Setpoint(None);
@@ -199,6 +201,22 @@ fn plan_weld(
             match det.reading {
                 Ok(reading) => {
                     let (point, beyond) = place_reading(c, &laser, reading.lateral, reading.range);
+                    // A reading far from what was seen is not the joint (GATE_RUN of them in a
+                    // row, and the seam did move): it is left out, as a frame without one is.
+                    if !state.map.agrees(&point) && state.refused < GATE_RUN {
+                        state.refused += 1;
+                        state.refused_total += 1;
+                        tracing::debug!(
+                            weld = %c.name,
+                            t = clock.now(),
+                            s = point.s,
+                            lateral_mm = point.lateral * 1e3,
+                            height_mm = point.height * 1e3,
+                            "a camera reading far from the seam seen is left out"
+                        );
+                        continue;
+                    }
+                    state.refused = 0;
                     // Seen past it with the torch still down (a short obstacle); lifted, the
                     // camera sees the plate again only where the torch comes down.
                     if let Some((from, None)) = state.obstacle
@@ -395,6 +413,7 @@ fn plan_weld(
             detected,
             tip,
             lane: lane_tally(state),
+            refused: state.refused_total,
         });
     }
 }

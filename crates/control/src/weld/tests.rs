@@ -924,3 +924,25 @@ proptest! {
         }
     }
 }
+
+/// A reading agrees with the map near what was seen, within 0.3 mm across and 3 mm in height,
+/// more the farther it lies from the nearest point; a bead's top 90 mm up, or a joint 0.5 mm
+/// over, does not. An empty map takes anything.
+#[test]
+fn the_map_refuses_a_reading_far_from_the_seam_seen() {
+    let point = |s: f64, lateral: f64, height: f64| SeamPoint { s, lateral, height };
+    let mut map = SeamMap::with_room(16);
+    assert!(map.agrees(&point(0.5, 0.1, 0.1)));
+    map.insert(point(0.0, 0.001, 0.0));
+    map.insert(point(0.1, 0.002, 0.0));
+    assert!(map.agrees(&point(0.1004, 0.0022, 0.002)));
+    assert!(!map.agrees(&point(0.1004, 0.0025, 0.0)));
+    assert!(!map.agrees(&point(0.1004, 0.002, 0.09)));
+    assert!(
+        !map.agrees(&point(0.05, 0.002, 0.0)),
+        "inside what was seen, against its interpolation"
+    );
+    // 0.1 m beyond the last point seen the gates are 2 cm wider.
+    assert!(map.agrees(&point(0.2, 0.022, 0.0)));
+    assert!(!map.agrees(&point(0.2, 0.023, 0.0)));
+}

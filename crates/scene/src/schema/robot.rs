@@ -255,6 +255,12 @@ pub enum SensorSpec {
         /// Pixel noise, grey levels (σ).
         #[serde(default = "default_camera_noise")]
         noise_std: NonNegative,
+        /// Laser speckle: σ of the stripe's centre row, px (0: none).
+        #[serde(default = "zero")]
+        speckle_px: NonNegative,
+        /// Spatter: the mean number of saturated spots a frame shows (0: none).
+        #[serde(default = "zero")]
+        spatter: NonNegative,
     },
 }
 
