@@ -93,6 +93,41 @@ fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
     assert!(wander > 0.0005, "{wander}");
 }
 
+/// The camera's frames with laser speckle (0.3 px) and spatter (30 spots a frame): the detector
+/// drops the spots, the map refuses what gets through, and the torch stays on the joint.
+#[test]
+fn the_torch_stays_on_the_joint_through_speckle_and_spatter() {
+    // The robot's part with those frames, beside the others so its includes resolve.
+    let part = root().join(format!("scenes/parts/.weld_robot_spatter_{}.ron", std::process::id()));
+    let robot = std::fs::read_to_string(root().join("scenes/parts/weld_robot.ron")).unwrap();
+    let camera = "SeamCamera(rate_hz: 25.0, latency_ms: 20.0)";
+    assert!(robot.contains(camera));
+    std::fs::write(
+        &part,
+        robot.replace(
+            camera,
+            "SeamCamera(rate_hz: 25.0, latency_ms: 20.0, speckle_px: 0.3, spatter: 30.0)",
+        ),
+    )
+    .unwrap();
+    let plain = root().join("scenes/parts/weld_robot.ron").display().to_string();
+    let scene = weld_scene_edited("weld-spatter", 20.0, &[(plain.as_str(), &part.display().to_string())]);
+    let _ = std::fs::remove_file(&part);
+    let run = run_weld(&scene);
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    assert!(m.arc_seconds > 12.0, "{m:?}");
+    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
+    assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
+    assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
+    // The frames did show speckle: the detector's own error is well above a clean frame's
+    // 0.001 mm RMS.
+    let detector = m.detector.unwrap();
+    assert!(detector.rms_mm > 0.003, "{detector:?}");
+    let unwelded: f64 = m.gaps.iter().map(|(a, b)| b - a).sum();
+    assert!(unwelded < 0.001, "{:?}", m.gaps);
+}
+
 #[test]
 fn the_arc_goes_out_in_the_safe_state() {
     let scene = weld_scene("weld-safe", SHORT, None);
