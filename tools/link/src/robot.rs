@@ -17,7 +17,11 @@ use ferroclimb_ipc::{
 };
 use ferroclimb_scene::schema::ZenohLink;
 use iceoryx2::port::update_connections::UpdateConnections;
-use zenoh::{Wait, handlers::RingChannel, qos::CongestionControl};
+use zenoh::{
+    Wait,
+    handlers::RingChannel,
+    qos::{CongestionControl, Priority},
+};
 
 use crate::{
     LinkError, LinkReport,
@@ -82,17 +86,27 @@ pub fn run(
 
     // To the station: dropped, never queued, when the network is slow (the newest state
     // matters, and the link must never hold anything up on the robot).
-    let out = |topic| {
+    // Every put drops rather than waits when zenoh's queue is full: nothing on the robot may
+    // block on the network. States and telemetry go at once, each its own batch (a state is
+    // news for a few ms only); statuses and heartbeats, a few a second and each one counted
+    // by the station, go in a queue of their own above them and may share a batch, so a
+    // starved sender drops states first (a loaded CI run lost two heartbeats at once while
+    // they shared the states' queue of four express batches).
+    let out = |topic, priority, express| {
         session
             .declare_publisher(keys::key(&prefix, topic))
             .congestion_control(CongestionControl::Drop)
-            // Sent at once, not held for a fuller batch: a state is news for a few ms only.
-            .express(true)
+            .priority(priority)
+            .express(express)
             .wait()
             .map_err(zerr("declare a publisher"))
     };
-    let (z_state, z_telemetry, z_status, z_heartbeat) =
-        (out(&STATE)?, out(&TELEMETRY)?, out(&STATUS)?, out(&HEARTBEAT)?);
+    let (z_state, z_telemetry, z_status, z_heartbeat) = (
+        out(&STATE, Priority::Data, true)?,
+        out(&TELEMETRY, Priority::Data, true)?,
+        out(&STATUS, Priority::InteractiveHigh, false)?,
+        out(&HEARTBEAT, Priority::InteractiveHigh, false)?,
+    );
     let z_operator = session
         .declare_subscriber(keys::key(&prefix, &OPERATOR))
         .with(RingChannel::new(64))
