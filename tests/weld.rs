@@ -632,9 +632,10 @@ fn a_seam_set_off_its_drawing_moves_the_platforms_path_onto_it() {
 }
 
 /// The same joint with the bead across it: the crossing creeps straight ahead, so no move may
-/// be under way when it begins. From 20 s on the arm reaches past the band, and the lidar sees the
-/// bead 0.45 m ahead of where the crossing would begin; a move (about 0.6 m of path, and
-/// 0.2 m to settle) would run into it, so none is made.
+/// be under way when it begins. The arm reaches past the band, but the lidar sees the bead
+/// 0.69 m ahead at 5 s and 0.46 m at 29 s: at most 0.4 m before a crossing can begin, and the
+/// move it would take (58 mm over, 3.8°: 0.77 m of path, and 0.2 m to settle) would run into
+/// it, so none is made.
 #[test]
 fn no_lane_move_runs_into_a_crossing() {
     let run = run_weld(&weld_scene_edited(
