@@ -759,3 +759,21 @@ fn a_welds_references_outside_a_weld_are_refused_where_they_are() {
         "{err}"
     );
 }
+
+/// A camera's spatter is a mean count of spots: a negative one is refused where it is written.
+#[test]
+fn a_seam_camera_with_negative_spatter_is_refused_at_its_value() {
+    let (err, robot) = robot_error_of(
+        "negative-spatter",
+        "Lidar(rate_hz: 50.0, range: 2.0),",
+        "Lidar(rate_hz: 50.0, range: 2.0), SeamCamera(rate_hz: 25.0, spatter: -1.0),",
+    );
+    let (l, c) = position_of(&robot, "-1.0");
+    let (sl, sc) = position_of(&common::paper_platform_text(), "\"parts/paper_robot.ron\"");
+    assert_eq!(
+        err,
+        format!(
+            "parts/paper_robot.ron:{l}:{c}: `spatter`: found -1, expected a finite number >= 0\n  note: included from scene.ron:{sl}:{sc}"
+        )
+    );
+}

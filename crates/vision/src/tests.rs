@@ -176,6 +176,15 @@ fn the_packed_scan_keeps_the_last_row_a_frame_may_have() {
     assert_eq!(unpack_brightest(best[1]), (9, h - 1));
 }
 
+/// The stripe's speckle (0.3 px) and 30 spots of spatter a frame.
+fn welding_light() -> Exposure {
+    Exposure {
+        speckle_px: 0.3,
+        spatter: 30.0,
+        ..Exposure::default()
+    }
+}
+
 /// What a welding camera sees beside the stripe: speckle moving the lit line's centre by
 /// 0.3 px (σ) and 30 spots of spatter a frame, brighter than the stripe. The detector finds the
 /// groove to 0.05 mm all the same (speckle alone: 0.015 mm): a spot is some columns'
@@ -183,11 +192,7 @@ fn the_packed_scan_keeps_the_last_row_a_frame_may_have() {
 /// these 40 frames failed: 30 put the groove 1.7–26.5 mm off, 10 found it at the image's edge.
 #[test]
 fn speckle_and_spatter_leave_the_groove_where_it_is() {
-    let exposure = Exposure {
-        speckle_px: 0.3,
-        spatter: 30.0,
-        ..Exposure::default()
-    };
+    let exposure = welding_light();
     let mut worst = (0.0f64, 0.0f64);
     for seed in 0..40u64 {
         let centre = -0.01 + 0.0005 * seed as f64;
@@ -211,11 +216,7 @@ fn speckle_and_spatter_leave_the_groove_where_it_is() {
 /// short dips, which are no groove.
 #[test]
 fn spatter_on_plain_plate_shows_no_groove() {
-    let exposure = Exposure {
-        speckle_px: 0.3,
-        spatter: 30.0,
-        ..Exposure::default()
-    };
+    let exposure = welding_light();
     for seed in 0..40u64 {
         let frame = shot(|u| Some(0.1 + 0.05 * u), &exposure, seed);
         let r = detect(&optics(), &Detection::default(), &frame, &mut DetectScratch::default());
