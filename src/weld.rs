@@ -312,6 +312,7 @@ impl ControllerPlugin for WeldController {
                 ),
                 map: ferroclimb_control::weld::SeamMap::with_room(SEAM_MAP_ROOM),
                 live: ferroclimb_control::weld::LiveHeight::new(ms(self.height_window_ms.get()), frame_rate),
+                ride: ferroclimb_control::weld::RideHeight::new(ms(self.ride_height_ms.get()), RIDE_HEIGHT_BOUND),
                 prefilter: None,
                 tilt: ferroclimb_control::weld::ChassisTilt::new(
                     ms(self.tilt_highpass_ms.get()),
@@ -352,6 +353,11 @@ const DEFAULT_OBSTACLE_DEPTH: f64 = 0.09;
 
 /// Camera readings a weld keeps (at 25 frames a second, 160 s of them).
 const SEAM_MAP_ROOM: usize = 4096;
+
+/// The camera's part of the chassis's sink is at most this either way, m: the wheels' contacts
+/// and the magnets' pull on the shipped hull come to 1.9 mm; more is something else (a plate
+/// standing proud, something on the steel taken for it).
+const RIDE_HEIGHT_BOUND: f64 = 0.005;
 
 /// The cross-value checks of a weld: its seam, its platform and arm entries, the camera and a
 /// detector, the physics that simulates the arm, and the span it welds.

@@ -239,6 +239,34 @@ fn on_the_hull_the_chassis_tilt_puts_the_camera_readings_on_the_joint() {
     assert!(lateral.rms_mm <= 0.3, "{lateral:?}");
 }
 
+/// On the hull the chassis stands 1.9 mm lower than its legs say (the wheels' contacts, the
+/// magnets' pull), and the trailing torch, where the steel's normal leans 0.16 rad from the
+/// chassis's, sits that much times 0.16 behind where the weld thinks it along the seam. The
+/// camera sees the plate that much higher: with the ride height taken from it the tip is
+/// where the weld thinks it; without (`ride_height_ms: 0`) 0.2–0.3 mm behind.
+#[test]
+fn on_the_hull_the_camera_finds_how_low_the_chassis_stands() {
+    let along = |test: &str, edits: &[(&str, &str)]| {
+        let run = run_weld(&scene_edited("weld_girth.ron", test, 14.0, edits));
+        assert!(run.fault.is_none(), "{:?}", run.fault);
+        // The tip against its goal along the seam once the strike's lead has passed.
+        let late: Vec<_> = run.weld.iter().filter(|w| w.arc && w.t >= 11.0).collect();
+        assert!(late.len() > 2000, "{} ticks welded after 11 s", late.len());
+        let bias = late.iter().map(|w| w.seam_s - w.s).sum::<f64>() / late.len() as f64;
+        (bias, late.last().unwrap().stance)
+    };
+    let (with, stance) = along("weld-hull-ride", &[]);
+    let (without, flat) = along(
+        "weld-hull-no-ride",
+        &[("speed_mm_min: 600.0,", "speed_mm_min: 600.0, ride_height_ms: 0,")],
+    );
+    assert!((0.0014..=0.0024).contains(&stance[3]), "the camera's sink {stance:?}");
+    assert!((0.014..=0.016).contains(&stance[2]), "the legs' sink {stance:?}");
+    assert_eq!(flat[3], 0.0);
+    assert!(with.abs() <= 1e-4, "the tip {with} m along its goal");
+    assert!(without <= -1.5e-4, "the tip {without} m along its goal without");
+}
+
 /// The bead across the seam at y = 1.55 m, the weld at 1200 mm/min: the platform crosses it
 /// with the Fig. 2 sequence (the arc pausing while pairs lift and lower), then the torch hops
 /// it and welds on beyond.

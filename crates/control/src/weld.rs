@@ -194,6 +194,71 @@ impl LiveHeight {
     }
 }
 
+/// How much lower on the steel the chassis stands than its legs say, from the camera: the
+/// plate's height in the readings, taken as the chassis's and low-passed.
+///
+/// The legs' sink (`tilt::chassis_sink`) is geometry: the pairs on the curve. What the
+/// wheels' contacts and the magnets' pull add to it is not known to the controller, yet it
+/// moves the torch: on a hull the trailing torch stands where the steel's normal leans away
+/// from the chassis's, so a chassis lower than thought puts the tip behind where the weld
+/// thinks it along the seam (h sin of that lean). The camera measures the steel in the
+/// chassis's frame; on steel of the nominal shape (the surface the wheels stand on, a
+/// wall or a hull) a plate seen higher than nominal is the chassis standing lower.
+///
+/// What it cannot tell apart: a plate genuinely proud of its nominal surface, which is
+/// taken for the chassis's height over the time constant (a slow bow of the steel, not a
+/// joint's wander, which is lateral).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RideHeight {
+    /// The low-pass time constant, s; 0: off (the legs' sink only).
+    pub time_constant: f64,
+    /// The estimate's bound either way, m.
+    pub bound: f64,
+    estimate: f64,
+    /// When the last reading was exposed, s.
+    last: Option<f64>,
+    /// Readings taken.
+    readings: u32,
+}
+
+impl RideHeight {
+    /// Nothing seen yet: the chassis where its legs say.
+    pub fn new(time_constant: f64, bound: f64) -> Self {
+        Self {
+            time_constant,
+            bound,
+            estimate: 0.0,
+            last: None,
+            readings: 0,
+        }
+    }
+
+    /// The chassis's extra sink, m (positive: lower than its legs say).
+    pub fn sink(&self) -> f64 {
+        self.estimate
+    }
+
+    /// A reading exposed at `t` (s) of plate height `height` (m above the nominal surface),
+    /// placed with the chassis sunk by `placed_with` (this estimate when the frame was
+    /// exposed). It says the chassis stood `placed_with + height` lower; the estimate moves
+    /// toward that by the time since the last reading over the time constant; until a time
+    /// constant's worth of readings has come, it is their mean (a first estimate in a few
+    /// frames, not a time constant's lag). Non-finite input is ignored.
+    pub fn update(&mut self, t: f64, placed_with: f64, height: f64) {
+        let seen = placed_with + height;
+        if !(seen.is_finite() && t.is_finite()) || self.time_constant <= 0.0 {
+            return;
+        }
+        let dt = self.last.replace(t).map_or(0.0, |last| t - last);
+        if dt < 0.0 {
+            return;
+        }
+        self.readings = self.readings.saturating_add(1);
+        let k = (dt / self.time_constant).max(1.0 / f64::from(self.readings)).min(1.0);
+        self.estimate = (self.estimate + k * (seen - self.estimate)).clamp(-self.bound, self.bound);
+    }
+}
+
 /// The chassis's pose in the world from its measured surface pose (x, y, θ) and the height of
 /// its geometric centre above the steel: x forward, z out of the steel. The measurement has no
 /// tilt, so the chassis is taken as standing parallel to the surface.
@@ -1036,10 +1101,14 @@ impl WeldMachine {
         match self.phase {
             WeldPhase::Approach => {
                 let out = self.outputs();
+                // The first strike stands half a tolerance short of the start and the arc goes
+                // on with the tip at most half a tolerance past that: never past the start
+                // (what a tip settling back onto it overshot would stay bare).
+                let strike_at = c.start - c.tolerance / 2.0;
                 if input.platform_moving {
-                    self.advance(dt, c.start);
+                    self.advance(dt, strike_at);
                 }
-                if self.s >= c.start {
+                if self.s >= strike_at {
                     self.phase = WeldPhase::Striking { hold: true };
                 }
                 return out;
@@ -1048,7 +1117,14 @@ impl WeldMachine {
                 // Standing, the torch must be on its point; travelling (the platform's crossing
                 // drives on), it strikes on the seam wherever its lag along it puts it: the
                 // restart began a restart's overlap back.
-                let on = within == Some(true) && (!hold || input.along.abs() <= c.tolerance);
+                // The first strike (standing short of the start) never past the start; the
+                // others within a tolerance of their point.
+                let placed = if self.s < c.start {
+                    (-c.tolerance..=c.tolerance / 2.0).contains(&input.along)
+                } else {
+                    input.along.abs() <= c.tolerance
+                };
+                let on = within == Some(true) && (!hold || placed);
                 if on && input.platform_moving {
                     let since = *self.since.get_or_insert(input.t);
                     if input.t - since >= c.settle_time {

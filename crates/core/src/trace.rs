@@ -231,6 +231,9 @@ pub struct WeldSample {
     pub lane: [f64; 3],
     /// Camera readings the seam map refused so far.
     pub refused: f64,
+    /// The chassis's estimated stance the torch was placed with: roll, pitch (rad), the legs'
+    /// sink and the camera's part of it (m, positive lower).
+    pub stance: [f64; 4],
 }
 
 /// All weld samples of a run.

@@ -5,7 +5,8 @@
 
 use bevy_ecs::prelude::*;
 use ferroclimb_control::weld::{
-    ChassisTilt, JointIntegral, JointPrefilter, LiveHeight, SeamMap, WeldMachine, WeldPhase, lane::LaneKeeper,
+    ChassisTilt, JointIntegral, JointPrefilter, LiveHeight, RideHeight, SeamMap, WeldMachine, WeldPhase,
+    lane::LaneKeeper,
 };
 use ferroclimb_model::{arm5::Joints5, seam::Seam, surface::Shape};
 use ferroclimb_vision::{DetectError, Exposure, Optics, SeamReading};
@@ -135,9 +136,10 @@ pub struct WeldState {
     pub prefilter: Option<JointPrefilter>,
     /// The chassis's tilt against the steel, from the IMU.
     pub tilt: ChassisTilt,
-    /// (tick, pose x, y, θ, joints, the chassis's roll, pitch and sink) of the last ticks,
-    /// newest last, fixed room.
-    pub history: std::collections::VecDeque<(u64, [f64; 3], Joints5, [f64; 3])>,
+    /// The last ticks' poses, joints and stances, newest last, fixed room.
+    pub history: std::collections::VecDeque<WeldHistory>,
+    /// How much lower than its legs say the chassis stands, from the camera.
+    pub ride: RideHeight,
     /// The last joint targets solved.
     pub target: Option<Joints5>,
     /// The measured pose, the chassis's roll, pitch and sink and the weld's s the last tick's
@@ -160,6 +162,10 @@ pub struct WeldState {
     /// Readings the map refused in all.
     pub refused_total: u32,
 }
+
+/// One tick the camera's readings are placed with: (tick, pose x, y, θ, joints, the chassis's
+/// roll, pitch and sink, the camera's part of that sink).
+pub type WeldHistory = (u64, [f64; 3], Joints5, [f64; 3], f64);
 
 /// What the weld controller did this tick, for the record.
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
@@ -186,6 +192,10 @@ pub struct WeldTelemetrySample {
     pub lane: (u32, f64, f64),
     /// Camera readings the seam map refused so far (far from the seam seen).
     pub refused: u32,
+    /// The chassis's stance against the steel as the weld places the torch with it: roll and
+    /// pitch (rad, the IMU's), the sink its legs' lifts give and the rest of its sink that the
+    /// camera sees (m, positive lower).
+    pub stance: [f64; 4],
 }
 
 /// Where the torch tip really is against the seam nearest it, each tick (the simulated

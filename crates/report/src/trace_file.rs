@@ -8,9 +8,9 @@ use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample, WeldSample};
 
 use crate::run::{FinishedRun, RunFault, RunKind};
 
-/// Version 5: the weld's placement error, the detector's own (across, range) and the path's
-/// lane moves, the readings the map refused.
-const MAGIC: &[u8; 8] = b"FCTRACE5";
+/// Version 6: the weld's placement error, the detector's own (across, range) and the path's
+/// lane moves, the readings the map refused, the chassis's estimated stance.
+const MAGIC: &[u8; 8] = b"FCTRACE6";
 
 fn platform_values(s: &PlatformSample) -> [f64; 18] {
     let mut v = [0.0; 18];
@@ -66,7 +66,7 @@ fn arm_sample(v: &[f64]) -> ArmSample {
 
 const CROSSING_VALUES: usize = 30;
 
-const WELD_VALUES: usize = 24;
+const WELD_VALUES: usize = 28;
 
 fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
     [
@@ -94,6 +94,10 @@ fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
         s.lane[1],
         s.lane[2],
         s.refused,
+        s.stance[0],
+        s.stance[1],
+        s.stance[2],
+        s.stance[3],
     ]
 }
 
@@ -115,6 +119,7 @@ fn weld_sample(v: &[f64]) -> WeldSample {
         detector_error: [v[18], v[19]],
         lane: [v[20], v[21], v[22]],
         refused: v[23],
+        stance: [v[24], v[25], v[26], v[27]],
     }
 }
 
@@ -391,6 +396,7 @@ mod tests {
             detector_error: [2e-5, f64::NAN],
             lane: [1.0, 0.08, 0.066],
             refused: 2.0,
+            stance: [1e-3, -2e-3, 0.015, 0.0019],
         };
         let trace = FinishedRun {
             name: "weld".into(),

@@ -26,7 +26,8 @@ impl Timed for WeldSample {
 /// does not exist that tick.
 pub const WELD_HEADER: &str = "t,phase,arc,s,tip_x,tip_y,tip_h,seam_s,lateral_error,standoff_error,wander,\
 travel_angle,work_angle,estimate_lateral,estimate_standoff,detected_s,detected_lateral,placement_error,\
-detector_lateral_error,detector_range_error,lane_moves,lane_shift,lane_turn,refused_readings";
+detector_lateral_error,detector_range_error,lane_moves,lane_shift,lane_turn,refused_readings,\
+chassis_roll,chassis_pitch,legs_sink,ride_sink";
 
 /// The phase's name for the record.
 pub fn phase_name(code: u8) -> &'static str {
@@ -53,7 +54,8 @@ pub fn weld_csv(samples: &[WeldSample]) -> String {
             .chain([&s.placement_error])
             .chain(&s.detector_error)
             .chain(&s.lane)
-            .chain([&s.refused]);
+            .chain([&s.refused])
+            .chain(&s.stance);
         for v in cells {
             out.push(',');
             if v.is_finite() {
@@ -117,7 +119,9 @@ pub struct WeldMetrics {
     pub standoff: Option<ErrorStats>,
     /// Travel speed while welding.
     pub travel: Option<TravelStats>,
-    /// The weld's span along the joint (where it was set to start and end), m.
+    /// The weld's span along the joint, m: from where its first strike stood (half a
+    /// tolerance before the set start, never before the seam's start) to where it was set to
+    /// end.
     pub span: Option<(f64, f64)>,
     /// Joint length covered by the arc within the span, mm.
     pub welded_mm: f64,
@@ -180,7 +184,9 @@ impl WeldMetrics {
             welding.first(),
             samples.iter().rev().find(|s| s.phase == 1 || s.phase == 2),
         ) {
-            (Some(a), Some(b)) => Some((a.s, b.s)),
+            // The first strike stands half a tolerance before the weld's set start, so the span
+            // begins there; but no seam lies before its own start, s = 0.
+            (Some(a), Some(b)) => Some((a.s.max(0.0), b.s)),
             _ => None,
         };
         // What the arc covered: the tip's real s through each tick it burned, merged.
@@ -414,6 +420,7 @@ mod tests {
             detector_error: [f64::NAN; 2],
             lane: [0.0; 3],
             refused: 0.0,
+            stance: [0.0; 4],
         }
     }
 

@@ -160,8 +160,9 @@ fn plan_weld(
                 .filter_map(|(leg, lift)| wheels.iter().find(|w| w.pair == leg.pair).map(|w| (w.axle_x, lift.0))),
         );
         let tilt = state.tilt.tilt();
-        let stance = [tilt.x, tilt.y, sink];
-        state.history.push_back((clock.tick, pose.into(), q, stance));
+        let ride = state.ride.sink();
+        let stance = [tilt.x, tilt.y, sink + ride];
+        state.history.push_back((clock.tick, pose.into(), q, stance, ride));
         let base = arm_base(c, mount, pose, stance);
         // The torch tip where the measured pose and joints put it (telemetry and the error).
         let tip_in_world = base * Point3::from(arm.0.tip(&q));
@@ -179,6 +180,7 @@ fn plan_weld(
                 tip,
                 lane: lane_tally(state),
                 refused: state.refused_total,
+                stance: [tilt.x, tilt.y, sink, ride],
             });
             for mut r in &mut arms {
                 *r = ArmReference::Setpoint(None);
@@ -193,7 +195,8 @@ fn plan_weld(
         let mut detected = None;
         for (camera, measurement) in &cameras {
             let Some(det) = measurement.0 else { continue };
-            let Some((_, p, qe, stance_e)) = state.history.iter().rev().find(|(k, ..)| *k == det.exposed) else {
+            let Some((_, p, qe, stance_e, ride_e)) = state.history.iter().rev().find(|(k, ..)| *k == det.exposed)
+            else {
                 continue;
             };
             let torch = torch_in_world(c, arm, mount, Pose::from(*p), *stance_e, qe);
@@ -234,6 +237,9 @@ fn plan_weld(
                         state.map.insert(point);
                     }
                     state.live.push(det.exposed as f64 * dt, point.height);
+                    if beyond <= 0.0 {
+                        state.ride.update(det.exposed as f64 * dt, *ride_e, point.height);
+                    }
                     detected = Some((point.s, point.lateral));
                 }
                 // Only while the torch is down on the seam: lifted or being lowered, the camera
@@ -253,7 +259,13 @@ fn plan_weld(
         // The goal: the mapped joint where the weld is (the drawn line before the camera has
         // seen it), the torch lifted when parked.
         let s = state.machine.s();
-        let mapped = state.map.at(s);
+        // Within a tolerance before the first point seen (the first strike stands short of
+        // the start) that point stands for the joint.
+        let tolerance = state.machine.settings().tolerance;
+        let mapped = state
+            .map
+            .at(s)
+            .or_else(|| state.map.nearest(s).filter(|p| (0.0..=tolerance).contains(&(p.s - s))));
         let (at, tangent) = drawn(&c.drawn, s);
         // Before the camera has seen where the torch is (the run-in), the nearest it has seen:
         // the plate's height there is in the same measured chassis frame as the torch. The
@@ -414,6 +426,7 @@ fn plan_weld(
             tip,
             lane: lane_tally(state),
             refused: state.refused_total,
+            stance: [tilt.x, tilt.y, sink, ride],
         });
     }
 }

@@ -181,5 +181,6 @@ fn record_weld(
         detector_error,
         lane: [f64::from(sample.lane.0), sample.lane.1, sample.lane.2],
         refused: f64::from(sample.refused),
+        stance: sample.stance,
     });
 }

@@ -501,11 +501,42 @@ fn a_weld_approaches_strikes_travels_and_parks_at_the_end() {
             arc_on_at = Some(t);
         }
     }
-    // Struck after 10 mm of run-in at 10 mm/s and the settle time; 0.1 m took 10 s more.
-    assert!((arc_on_at.unwrap() - 1.2).abs() < 3e-3, "{arc_on_at:?}");
+    // Struck half a tolerance short of the start (9.75 mm of run-in at 10 mm/s) after the
+    // settle time; 0.1 m took 10 s more.
+    assert!((arc_on_at.unwrap() - 1.175).abs() < 3e-3, "{arc_on_at:?}");
     assert_eq!(m.phase(), WeldPhase::Parked);
     let out = m.step(&on_seam(30.0), dt);
     assert!(!out.arc && out.lift == 0.05 && !out.travel && out.s == 0.2);
+}
+
+/// The first strike stands half a tolerance short of the start and waits while the tip is
+/// past that by more than half a tolerance (it would strike past the start and leave what it
+/// overshot bare); behind its point by up to a tolerance it strikes.
+#[test]
+fn the_first_strike_is_never_past_the_start() {
+    let c = settings();
+    let strike = |along: f64| {
+        let mut m = WeldMachine::new(c, hop(), 0.05);
+        let ahead = |t| WeldInputs { along, ..on_seam(t) };
+        let t = run_while(&mut m, 0.0, ahead, |m| m.phase() == WeldPhase::Approach);
+        assert!((m.s() - (c.start - c.tolerance / 2.0)).abs() < 1e-12, "{}", m.s());
+        let t = run_while(&mut m, t, ahead, |m| {
+            !m.outputs().arc && m.phase() != WeldPhase::Welding
+        });
+        (m.phase(), t)
+    };
+    for along in [-c.tolerance, -0.0001, 0.0, 0.0002, c.tolerance / 2.0] {
+        let (phase, t) = strike(along);
+        assert_eq!(phase, WeldPhase::Welding, "the tip {along} m along its point");
+        assert!(t < 1.2, "struck at {t} s");
+    }
+    for along in [0.0003, c.tolerance, -0.0006] {
+        let (phase, _) = strike(along);
+        assert!(
+            matches!(phase, WeldPhase::Striking { .. }),
+            "the tip {along} m along its point: {phase:?}"
+        );
+    }
 }
 
 /// At the seam's end the arc burns on until the tip, trailing its target, gets there; a tip
@@ -945,4 +976,72 @@ fn the_map_refuses_a_reading_far_from_the_seam_seen() {
     // 0.1 m beyond the last point seen the gates are 2 cm wider.
     assert!(map.agrees(&point(0.2, 0.022, 0.0)));
     assert!(!map.agrees(&point(0.2, 0.023, 0.0)));
+}
+
+/// The camera sees the chassis's sink through readings placed with the estimate of their
+/// exposure: closed round that loop, one frame late, it settles on the true sink.
+#[test]
+fn the_ride_height_settles_on_the_sink_the_readings_show() {
+    let sink = 0.0019;
+    let mut ride = RideHeight::new(2.0, 0.005);
+    assert_eq!(ride.sink(), 0.0);
+    let mut placed_with = 0.0;
+    for k in 0..500 {
+        // The plate seen as high as the chassis stands lower than was assumed.
+        ride.update(k as f64 * 0.04, placed_with, sink - placed_with);
+        placed_with = ride.sink();
+    }
+    assert!((ride.sink() - sink).abs() < 1e-9, "{}", ride.sink());
+    // Until a time constant's worth of frames (50 at 25 Hz) it is their mean: the first
+    // estimate is there in a frame, not 2 s later.
+    let mut first = RideHeight::new(2.0, 0.005);
+    for (k, h) in [0.0018, 0.0020, 0.0019].iter().enumerate() {
+        first.update(k as f64 * 0.04, 0.0, *h);
+    }
+    assert!((first.sink() - 0.0019).abs() < 1e-15, "{}", first.sink());
+    // Past that, a step in what is seen moves it by the time between frames over the time
+    // constant: 2 % a frame.
+    let mut step = RideHeight::new(2.0, 0.005);
+    for k in 0..100 {
+        step.update(k as f64 * 0.04, 0.0, 0.0);
+    }
+    step.update(4.0, 0.0, 0.001);
+    assert!((step.sink() - 0.00002).abs() < 1e-12, "{}", step.sink());
+}
+
+#[test]
+fn the_ride_height_ignores_bad_readings_is_bounded_and_may_be_off() {
+    let mut ride = RideHeight::new(2.0, 0.005);
+    ride.update(0.0, 0.0, f64::NAN);
+    ride.update(0.04, f64::INFINITY, 0.001);
+    ride.update(f64::NAN, 0.0, 0.001);
+    assert_eq!(ride.sink(), 0.0);
+    // Something standing on the plate, seen as plate: no more than the bound.
+    for k in 0..10 {
+        ride.update(k as f64 * 0.04, 0.0, 0.09);
+    }
+    assert_eq!(ride.sink(), 0.005);
+    // A reading from before the last is dropped.
+    ride.update(0.0, 0.0, -0.09);
+    assert_eq!(ride.sink(), 0.005);
+    let mut off = RideHeight::new(0.0, 0.005);
+    off.update(0.0, 0.0, 0.001);
+    off.update(0.04, 0.0, 0.001);
+    assert_eq!(off.sink(), 0.0);
+}
+
+proptest! {
+    /// Whatever the camera shows, the estimate is finite and within its bound.
+    #[test]
+    fn the_ride_height_stays_within_its_bound(
+        seen in proptest::collection::vec((-1.0f64..1.0, 0.0f64..0.2), 1..200),
+    ) {
+        let mut ride = RideHeight::new(2.0, 0.005);
+        let mut t = 0.0;
+        for (height, gap) in seen {
+            t += gap;
+            ride.update(t, ride.sink(), height);
+            prop_assert!(ride.sink().is_finite() && ride.sink().abs() <= 0.005);
+        }
+    }
 }

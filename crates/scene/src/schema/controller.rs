@@ -505,6 +505,13 @@ pub struct WeldController {
     /// the torch was placed with the frame of 3 s before). 0: the map's height only.
     #[serde(default = "default_height_window_ms")]
     pub height_window_ms: NonNegative,
+    /// How much lower on the steel the chassis stands than its legs say (the wheels' contacts
+    /// and the magnets' pull) is taken from the plate's height in the camera's readings,
+    /// low-passed over this long, ms (a trailing torch on a hull stands where the steel's normal
+    /// leans from the chassis's: a chassis lower than thought puts it behind where the weld
+    /// thinks it along the seam). 0: the legs' sink only.
+    #[serde(default = "default_ride_height_ms")]
+    pub ride_height_ms: NonNegative,
     /// The joint prefilter's natural frequency, rad/s.
     #[serde(default = "default_prefilter")]
     pub prefilter: Positive,
@@ -629,6 +636,10 @@ fn default_longest_obstacle() -> Positive {
 
 fn default_height_window_ms() -> NonNegative {
     NonNegative::new(200.0).expect("non-negative")
+}
+
+fn default_ride_height_ms() -> NonNegative {
+    NonNegative::new(2000.0).expect("non-negative")
 }
 
 fn default_prefilter() -> Positive {
