@@ -249,10 +249,13 @@ impl RideHeight {
         if !(seen.is_finite() && t.is_finite()) || self.time_constant <= 0.0 {
             return;
         }
-        let dt = self.last.replace(t).map_or(0.0, |last| t - last);
-        if dt < 0.0 {
-            return;
-        }
+        // A reading from before the last is dropped, the clock left where it was.
+        let dt = match self.last {
+            Some(last) if t < last => return,
+            Some(last) => t - last,
+            None => 0.0,
+        };
+        self.last = Some(t);
         self.readings = self.readings.saturating_add(1);
         let k = (dt / self.time_constant).max(1.0 / f64::from(self.readings)).min(1.0);
         self.estimate = (self.estimate + k * (seen - self.estimate)).clamp(-self.bound, self.bound);

@@ -1021,9 +1021,17 @@ fn the_ride_height_ignores_bad_readings_is_bounded_and_may_be_off() {
         ride.update(k as f64 * 0.04, 0.0, 0.09);
     }
     assert_eq!(ride.sink(), 0.005);
-    // A reading from before the last is dropped.
+    // A reading from before the last is dropped, and the clock stays on the last: the next
+    // frame moves the estimate by its own 40 ms.
     ride.update(0.0, 0.0, -0.09);
     assert_eq!(ride.sink(), 0.005);
+    let mut late = RideHeight::new(2.0, 0.005);
+    for k in 0..100 {
+        late.update(k as f64 * 0.04, 0.0, 0.0);
+    }
+    late.update(1.0, 0.0, 0.001);
+    late.update(4.0, 0.0, 0.001);
+    assert!((late.sink() - 0.00002).abs() < 1e-12, "{}", late.sink());
     let mut off = RideHeight::new(0.0, 0.005);
     off.update(0.0, 0.0, 0.001);
     off.update(0.04, 0.0, 0.001);
