@@ -243,7 +243,8 @@ fn on_the_hull_the_chassis_tilt_puts_the_camera_readings_on_the_joint() {
 /// magnets' pull), and the trailing torch, where the steel's normal leans 0.16 rad from the
 /// chassis's, sits that much times 0.16 behind where the weld thinks it along the seam. The
 /// camera sees the plate that much higher: with the ride height taken from it the tip is
-/// where the weld thinks it; without (`ride_height_ms: 0`) 0.2–0.3 mm behind.
+/// where the weld thinks it; without (`ride_height_ms: 0`) 0.2–0.3 mm behind. The record's
+/// true stance (the simulator's chassis) says the same of the estimate itself.
 #[test]
 fn on_the_hull_the_camera_finds_how_low_the_chassis_stands() {
     let along = |test: &str, edits: &[(&str, &str)]| {
@@ -253,10 +254,22 @@ fn on_the_hull_the_camera_finds_how_low_the_chassis_stands() {
         let late: Vec<_> = run.weld.iter().filter(|w| w.arc && w.t >= 11.0).collect();
         assert!(late.len() > 2000, "{} ticks welded after 11 s", late.len());
         let bias = late.iter().map(|w| w.seam_s - w.s).sum::<f64>() / late.len() as f64;
-        (bias, late.last().unwrap().stance)
+        // The estimated stance against the simulator's truth: the largest errors of roll and
+        // pitch (rad) and the mean of the sink's (m).
+        let worst = |i: usize| {
+            late.iter()
+                .map(|w| (w.stance[i] - w.true_stance[i]).abs())
+                .fold(0.0, f64::max)
+        };
+        let sink = late
+            .iter()
+            .map(|w| w.stance[2] + w.stance[3] - w.true_stance[2])
+            .sum::<f64>()
+            / late.len() as f64;
+        (bias, late.last().unwrap().stance, [worst(0), worst(1), sink])
     };
-    let (with, stance) = along("weld-hull-ride", &[]);
-    let (without, flat) = along(
+    let (with, stance, errors) = along("weld-hull-ride", &[]);
+    let (without, flat, flat_errors) = along(
         "weld-hull-no-ride",
         &[("speed_mm_min: 600.0,", "speed_mm_min: 600.0, ride_height_ms: 0,")],
     );
@@ -265,6 +278,15 @@ fn on_the_hull_the_camera_finds_how_low_the_chassis_stands() {
     assert_eq!(flat[3], 0.0);
     assert!(with.abs() <= 1e-4, "the tip {with} m along its goal");
     assert!(without <= -1.5e-4, "the tip {without} m along its goal without");
+    // Against the truth (measured: 0.21 and 0.32 mrad at most, the sink 0.016 mm high on
+    // average; without the camera's part 1.98 mm short): the IMU's tilt within 0.6 mrad, the
+    // sink within 0.2 mm with the camera's part and short by it without.
+    assert!(errors[0] <= 6e-4 && errors[1] <= 6e-4, "tilt errors {errors:?}");
+    assert!(errors[2].abs() <= 2e-4, "sink error {errors:?}");
+    assert!(
+        flat_errors[2] <= -1.4e-3,
+        "sink error without the camera's part {flat_errors:?}"
+    );
 }
 
 /// The bead across the seam at y = 1.55 m, the weld at 1200 mm/min: the platform crosses it

@@ -234,6 +234,10 @@ pub struct WeldSample {
     /// The chassis's estimated stance the torch was placed with: roll, pitch (rad), the legs'
     /// sink and the camera's part of it (m, positive lower).
     pub stance: [f64; 4],
+    /// The chassis's true stance against the steel under it: roll, pitch (rad) and its sink
+    /// below its nominal height (m, positive lower), to compare with `stance` (its legs' and
+    /// the camera's parts summed) (truth).
+    pub true_stance: [f64; 3],
 }
 
 /// All weld samples of a run.

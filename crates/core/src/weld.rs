@@ -83,6 +83,11 @@ pub struct SeamWorld {
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
 pub struct TorchTruth(pub Option<Isometry3<f64>>);
 
+/// The chassis's true pose in the world (its geometric centre; x forward, z out of the steel),
+/// from a simulating backend. For the record only: the weld's estimated stance against it.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct ChassisTruth(pub Option<Isometry3<f64>>);
+
 /// A weld controller: the seam it welds (as drawn: no wander), the arm's placement and the
 /// weld's settings.
 #[derive(Component, Clone, Debug)]
@@ -236,4 +241,8 @@ pub struct WeldTruthSample {
     /// The torch axis's lean along the joint (travel, push positive) and across it to its left
     /// (work), from the plate's inward normal, rad.
     pub angles: [f64; 2],
+    /// The chassis's stance against the steel under its centre (`Shape::stance`): roll and
+    /// pitch (rad) and the centre's height above the steel (m); NaN where the backend does
+    /// not tell the chassis's pose.
+    pub chassis: [f64; 3],
 }

@@ -56,7 +56,8 @@ pub fn telemetry_json(t: &crate::Telemetry) -> Value {
 /// The message as JSON, as the log writes it.
 pub fn weld_truth_json(t: &crate::WeldTruth) -> Value {
     json!({"seq": t.seq, "stamp_ns": t.stamp_ns, "valid": t.valid, "tip": t.tip,
-           "s_lateral_wander": t.s_lateral_wander, "angles": t.angles, "frame_seq": t.frame_seq,
+           "s_lateral_wander": t.s_lateral_wander, "angles": t.angles, "chassis": t.chassis,
+           "frame_seq": t.frame_seq,
            "frame": t.frame})
 }
 
@@ -170,7 +171,7 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 8] {
             crate::topics::WELD_TRUTH.name,
             schema(
                 "WeldTruth",
-                &["tip", "s_lateral_wander", "angles", "frame"],
+                &["tip", "s_lateral_wander", "angles", "chassis", "frame"],
                 &["seq", "stamp_ns", "valid", "frame_seq"],
                 &[],
             ),

@@ -176,6 +176,9 @@ pub struct WeldTruth {
     pub s_lateral_wander: [f64; 3],
     /// The torch's travel and work angles from the plate's normal, rad.
     pub angles: [f64; 2],
+    /// The chassis's roll and pitch against the steel under it (rad) and its centre's height
+    /// above the steel (m); NaN when the backend does not tell the chassis's pose.
+    pub chassis: [f64; 3],
     /// The number of the camera frame delivered at tick k whose truth `frame` holds; 0 when
     /// none was (or the sheet crossed no joint).
     pub frame_seq: u64,
@@ -386,7 +389,7 @@ mod tests {
             std::mem::size_of::<ActuatorCommand>(),
             8 * (2 + 6 + 3 + 5 + 5 + 5) + 8 + 8 + 8
         );
-        assert_eq!(std::mem::size_of::<WeldTruth>(), 8 * (2 + 1 + 3 + 3 + 2 + 1 + 2));
+        assert_eq!(std::mem::size_of::<WeldTruth>(), 8 * (2 + 1 + 3 + 3 + 2 + 3 + 1 + 2));
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 + 4 + 4 + 8 + 128 + 128);
         assert_eq!(std::mem::size_of::<Heartbeat>(), 8 * (3 + 1 + 4 + 4 + 1) + 128);
         assert_eq!(std::mem::size_of::<Reset>(), 8 + 8 + 128);

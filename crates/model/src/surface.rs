@@ -4,7 +4,7 @@
 //! the distance outward from the steel. These are the coordinates the platform's pose and the
 //! seams are given in.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 /// The shape of the steel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -60,6 +60,42 @@ impl Shape {
                 let (a, b) = (p.x, p.z + radius);
                 (radius * a.atan2(b), p.y, a.hypot(b) - radius)
             }
+        }
+    }
+}
+
+/// How a body stands on the steel (`Shape::stance`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stance {
+    /// The surface point under its origin (x, y) and the origin's height above the steel, m.
+    pub at: [f64; 3],
+    /// The heading of its forward axis (+x) in the tangent plane there, rad from the surface's
+    /// +x.
+    pub heading: f64,
+    /// Its turn away from the frame standing parallel to the steel at that point and heading
+    /// (x forward, z out of the steel), as a rotation vector in that frame, rad: x its roll, y
+    /// its pitch, z what little yaw is left (second order in roll and pitch).
+    pub tilt: Vector3<f64>,
+}
+
+impl Shape {
+    /// Where a body (x forward, z out of the steel) stands and how it leans against the
+    /// steel under it: the stance the weld estimates for the chassis, from a pose the
+    /// simulator knows.
+    pub fn stance(self, body: &Isometry3<f64>) -> Stance {
+        let (x, y, h) = self.unroll(&body.translation.vector);
+        let frame = self.frame(x, y);
+        let (e_x, e_y, n) = (frame.column(0), frame.column(1), frame.column(2));
+        let forward = body.rotation * Vector3::x();
+        let heading = forward.dot(&e_y).atan2(forward.dot(&e_x));
+        let (s, c) = heading.sin_cos();
+        let ahead = (e_x * c + e_y * s).into_owned();
+        let level = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[ahead, n.cross(&ahead), n.into_owned()]));
+        let tilt = (UnitQuaternion::from_rotation_matrix(&level).inverse() * body.rotation).scaled_axis();
+        Stance {
+            at: [x, y, h],
+            heading,
+            tilt,
         }
     }
 }

@@ -8,9 +8,9 @@ use ferroclimb_core::{ArmSample, CrossingSample, PlatformSample, WeldSample};
 
 use crate::run::{FinishedRun, RunFault, RunKind};
 
-/// Version 6: the weld's placement error, the detector's own (across, range) and the path's
-/// lane moves, the readings the map refused, the chassis's estimated stance.
-const MAGIC: &[u8; 8] = b"FCTRACE6";
+/// Version 7: the weld's placement error, the detector's own (across, range) and the path's
+/// lane moves, the readings the map refused, the chassis's estimated stance and its true one.
+const MAGIC: &[u8; 8] = b"FCTRACE7";
 
 fn platform_values(s: &PlatformSample) -> [f64; 18] {
     let mut v = [0.0; 18];
@@ -66,7 +66,7 @@ fn arm_sample(v: &[f64]) -> ArmSample {
 
 const CROSSING_VALUES: usize = 30;
 
-const WELD_VALUES: usize = 28;
+const WELD_VALUES: usize = 31;
 
 fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
     [
@@ -98,6 +98,9 @@ fn weld_values(s: &WeldSample) -> [f64; WELD_VALUES] {
         s.stance[1],
         s.stance[2],
         s.stance[3],
+        s.true_stance[0],
+        s.true_stance[1],
+        s.true_stance[2],
     ]
 }
 
@@ -120,6 +123,7 @@ fn weld_sample(v: &[f64]) -> WeldSample {
         lane: [v[20], v[21], v[22]],
         refused: v[23],
         stance: [v[24], v[25], v[26], v[27]],
+        true_stance: [v[28], v[29], v[30]],
     }
 }
 
@@ -397,6 +401,7 @@ mod tests {
             lane: [1.0, 0.08, 0.066],
             refused: 2.0,
             stance: [1e-3, -2e-3, 0.015, 0.0019],
+            true_stance: [1.1e-3, -2.1e-3, f64::NAN],
         };
         let trace = FinishedRun {
             name: "weld".into(),

@@ -27,7 +27,7 @@ impl Timed for WeldSample {
 pub const WELD_HEADER: &str = "t,phase,arc,s,tip_x,tip_y,tip_h,seam_s,lateral_error,standoff_error,wander,\
 travel_angle,work_angle,estimate_lateral,estimate_standoff,detected_s,detected_lateral,placement_error,\
 detector_lateral_error,detector_range_error,lane_moves,lane_shift,lane_turn,refused_readings,\
-chassis_roll,chassis_pitch,legs_sink,ride_sink";
+chassis_roll,chassis_pitch,legs_sink,ride_sink,true_roll,true_pitch,true_sink";
 
 /// The phase's name for the record.
 pub fn phase_name(code: u8) -> &'static str {
@@ -55,7 +55,8 @@ pub fn weld_csv(samples: &[WeldSample]) -> String {
             .chain(&s.detector_error)
             .chain(&s.lane)
             .chain([&s.refused])
-            .chain(&s.stance);
+            .chain(&s.stance)
+            .chain(&s.true_stance);
         for v in cells {
             out.push(',');
             if v.is_finite() {
@@ -152,6 +153,9 @@ pub struct WeldMetrics {
     pub placement: Option<ErrorStats>,
     /// The controller's estimate of the lateral error against the truth while the arc burns.
     pub estimate_error: Option<ErrorStats>,
+    /// The chassis's stance the weld placed the torch with against its true one, while the
+    /// arc burns (none without the backend's truth).
+    pub stance_error: Option<StanceErrors>,
     /// How the platform's path moved over (`lane_change`), by the end of the run.
     pub lane: LaneStats,
     /// Travel and work angles while the arc burns: mean, degrees.
@@ -159,6 +163,31 @@ pub struct WeldMetrics {
     /// The fault that ended the run, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fault: Option<String>,
+}
+
+/// The weld's estimate of the chassis's stance (its roll, pitch and sink: the IMU's tilt, the
+/// legs' and the camera's sink) against the simulator's truth.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StanceErrors {
+    /// Roll: RMS and largest |error|, mrad.
+    pub roll_mrad: [f64; 2],
+    /// Pitch, mrad.
+    pub pitch_mrad: [f64; 2],
+    /// Sink, mm.
+    pub sink_mm: [f64; 2],
+}
+
+impl StanceErrors {
+    fn of(samples: &[&WeldSample]) -> Option<Self> {
+        let stats = |error: &dyn Fn(&WeldSample) -> f64| {
+            ErrorStats::of(samples.iter().map(|s| error(s))).map(|e| [e.rms_mm, e.max_mm])
+        };
+        Some(Self {
+            roll_mrad: stats(&|s| s.stance[0] - s.true_stance[0])?,
+            pitch_mrad: stats(&|s| s.stance[1] - s.true_stance[1])?,
+            sink_mm: stats(&|s| s.stance[2] + s.stance[3] - s.true_stance[2])?,
+        })
+    }
 }
 
 /// The platform's path moved over toward a joint the arm reaches far across for.
@@ -268,6 +297,7 @@ impl WeldMetrics {
             placement: ErrorStats::of(detections.iter().map(|s| s.placement_error)),
             refused_readings: samples.last().map_or(0, |s| s.refused as u32),
             estimate_error: ErrorStats::of(on.iter().map(|s| s.estimate[0] - s.lateral)),
+            stance_error: StanceErrors::of(&on),
             angles_deg: angles.filter(|a| a.iter().all(|v| v.is_finite())),
             lane: samples.last().map_or(LaneStats::default(), |s| LaneStats {
                 moves: s.lane[0] as u32,
@@ -421,6 +451,7 @@ mod tests {
             lane: [0.0; 3],
             refused: 0.0,
             stance: [0.0; 4],
+            true_stance: [0.0; 3],
         }
     }
 
@@ -476,6 +507,32 @@ mod tests {
         assert!(m.overlap_mm < 1e-9, "{}", m.overlap_mm);
         assert!((m.backtrack_mm - 0.02).abs() < 1e-9, "{}", m.backtrack_mm);
         assert!(m.gaps.is_empty(), "{:?}", m.gaps);
+    }
+
+    #[test]
+    fn the_stance_is_judged_against_the_truth_while_the_arc_burns() {
+        let mut samples: Vec<WeldSample> = (0..=100)
+            .map(|k| {
+                let mut s = sample(k, k >= 50, k as f64 * 1e-4, 0.0);
+                // The legs' 15 mm and the camera's 2 mm against 17.3 mm true; the roll 0.4 mrad
+                // high, the pitch 0.1 mrad low on every other tick.
+                s.stance = [2.9e-3, if k % 2 == 0 { -1e-4 } else { 0.0 }, 0.015, 0.002];
+                s.true_stance = [2.5e-3, 0.0, 0.0173];
+                s
+            })
+            .collect();
+        // Off the arc the stance is not judged.
+        samples[10].true_stance = [1.0; 3];
+        let m = WeldMetrics::compute(&samples, 0.001, None).stance_error.unwrap();
+        let near = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9;
+        assert!(near(m.roll_mrad, [0.4, 0.4]), "{m:?}");
+        assert!(near(m.pitch_mrad, [(26.0f64 / 51.0).sqrt() * 0.1, 0.1]), "{m:?}");
+        assert!(near(m.sink_mm, [0.3, 0.3]), "{m:?}");
+        // Without the truth (a hardware run), no judgement.
+        for s in &mut samples {
+            s.true_stance = [f64::NAN; 3];
+        }
+        assert_eq!(WeldMetrics::compute(&samples, 0.001, None).stance_error, None);
     }
 
     #[test]

@@ -117,6 +117,7 @@ fn truth_message(
         lateral: 0.0,
         wander: 0.0,
         angles: [0.0; 2],
+        chassis: [0.0; 3],
     });
     WeldTruthMsg {
         seq: tick,
@@ -125,6 +126,7 @@ fn truth_message(
         tip: t.tip,
         s_lateral_wander: [t.s, t.lateral, t.wander],
         angles: t.angles,
+        chassis: t.chassis,
         frame_seq: frame.map_or(0, |f| f.seq),
         frame: frame.map_or([0.0; 2], |f| [f.lateral, f.range]),
     }
@@ -147,6 +149,7 @@ fn truth_of(m: &WeldTruthMsg) -> Option<WeldTruthSample> {
         lateral: m.s_lateral_wander[1],
         wander: m.s_lateral_wander[2],
         angles: m.angles,
+        chassis: m.chassis,
     })
 }
 
@@ -237,6 +240,7 @@ mod tests {
             lateral: -1.5e-4,
             wander: 2e-3,
             angles: [0.1, -0.05],
+            chassis: [2.5e-3, -4e-4, 0.0831],
         };
         let f = FrameTruthSample {
             seq: 3,

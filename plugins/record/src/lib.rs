@@ -182,5 +182,8 @@ fn record_weld(
         lane: [f64::from(sample.lane.0), sample.lane.1, sample.lane.2],
         refused: f64::from(sample.refused),
         stance: sample.stance,
+        true_stance: truth.map_or([f64::NAN; 3], |t| {
+            [t.chassis[0], t.chassis[1], weld.chassis_height - t.chassis[2]]
+        }),
     });
 }

@@ -21,7 +21,10 @@ use std::{
 use ferroclimb_core::{
     ControlClock, SenseStage, Tick,
     ecs::*,
-    weld::{CameraImage, FrameTruth, FrameTruthSample, SeamCamera, SeamWorld, TorchTruth, WeldTruth, WeldTruthSample},
+    weld::{
+        CameraImage, ChassisTruth, FrameTruth, FrameTruthSample, SeamCamera, SeamWorld, TorchTruth, WeldTruth,
+        WeldTruthSample,
+    },
 };
 use ferroclimb_model::{
     seam::{Seam, left},
@@ -176,8 +179,17 @@ fn nearest(world: &SeamWorld, at: Vector2<f64>) -> Option<(&Seam, ferroclimb_mod
         .min_by(|a, b| a.1.lateral.abs().total_cmp(&b.1.lateral.abs()))
 }
 
-/// Where the torch tip is against the nearest joint.
-fn tell_truth(world: Res<SeamWorld>, torch: Res<TorchTruth>, mut truth: ResMut<WeldTruth>) {
+/// Where the torch tip is against the nearest joint, and how the chassis stands.
+fn tell_truth(
+    world: Res<SeamWorld>,
+    torch: Res<TorchTruth>,
+    chassis: Option<Res<ChassisTruth>>,
+    mut truth: ResMut<WeldTruth>,
+) {
+    let chassis = chassis.and_then(|c| c.0).map_or([f64::NAN; 3], |c| {
+        let stance = world.shape.stance(&c);
+        [stance.tilt.x, stance.tilt.y, stance.at[2]]
+    });
     truth.0 = torch.0.and_then(|t| {
         let (x, y, h) = world.shape.unroll(&t.translation.vector);
         let (seam, at) = nearest(&world, Vector2::new(x, y))?;
@@ -198,6 +210,7 @@ fn tell_truth(world: Res<SeamWorld>, torch: Res<TorchTruth>, mut truth: ResMut<W
                 axis.dot(&along).atan2(axis.dot(&inward)),
                 axis.dot(&across).atan2(axis.dot(&inward)),
             ],
+            chassis,
         })
     });
 }

@@ -20,7 +20,7 @@ use ferroclimb_core::{
         LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Robot,
         Sensor, SensorKind, Side, Wheel, WheelSpeed, WheelSpeedCommand,
     },
-    weld::TorchTruth,
+    weld::{ChassisTruth, TorchTruth},
 };
 use ferroclimb_model::{Pose, noise::NoiseSource};
 use physics::Physics;
@@ -65,6 +65,7 @@ impl Plugin for RapierBackendPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(Setup(self.clone()))
             .init_resource::<TorchTruth>()
+            .init_resource::<ChassisTruth>()
             .add_systems(bevy_app::Startup, init_world)
             .add_systems(
                 Tick,
@@ -266,26 +267,31 @@ fn measure(
     }
 }
 
+/// A rapier pose (f32) in nalgebra's f64.
+fn isometry(p: rapier3d::prelude::Pose3) -> nalgebra::Isometry3<f64> {
+    let (t, r) = (p.translation, p.rotation);
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            f64::from(r.w),
+            f64::from(r.x),
+            f64::from(r.y),
+            f64::from(r.z),
+        )),
+    )
+}
+
 /// Sense: the arm's joints, where the arm is simulated (else they keep what the scene set),
-/// and the torch's true pose for the simulated camera and the record.
+/// and the torch's and the chassis's true poses for the simulated camera and the record.
 fn measure_arm(
     world: Option<Res<RapierWorld>>,
     mut joints: Query<(&ArmJoint, &mut JointState)>,
     mut truth: ResMut<TorchTruth>,
+    mut chassis: ResMut<ChassisTruth>,
 ) {
     let Some(world) = world else { return };
-    truth.0 = world.physics.torch().map(|p| {
-        let (t, r) = (p.translation, p.rotation);
-        nalgebra::Isometry3::from_parts(
-            nalgebra::Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                f64::from(r.w),
-                f64::from(r.x),
-                f64::from(r.y),
-                f64::from(r.z),
-            )),
-        )
-    });
+    truth.0 = world.physics.torch().map(isometry);
+    chassis.0 = Some(isometry(world.physics.chassis_pose()));
     let Some(measured) = world.physics.arm_joints() else {
         return;
     };

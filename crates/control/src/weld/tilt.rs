@@ -329,5 +329,31 @@ mod tests {
             prop_assert!(e.iter().all(|v| v.is_finite()));
             prop_assert!((e.dot(&seen) - truth.dot(&seen)).abs() < 2e-4 * truth.norm().max(1e-3), "{e} vs {truth}");
         }
+
+        /// The simulator's stance of a body (`Shape::stance`, the record's truth) reads back
+        /// the stance the weld places the chassis with: its pose, height and tilt.
+        #[test]
+        fn the_true_stance_reads_back_the_placed_one(
+            x in -2.0..2.0f64,
+            y in -2.0..2.0f64,
+            heading in -3.1..3.1f64,
+            height in 0.05..0.2f64,
+            roll in -0.02..0.02f64,
+            pitch in -0.02..0.02f64,
+            hull in proptest::bool::ANY,
+        ) {
+            use ferroclimb_model::{Pose, surface::Shape};
+            let shape = if hull { Shape::Cylinder { radius: 1.5 } } else { Shape::Plane };
+            let pose = Pose::new(x, y, heading);
+            let body = tilted(super::super::chassis_in_world(shape, pose, height), Vector2::new(roll, pitch));
+            let stance = shape.stance(&body);
+            prop_assert!((stance.at[0] - x).abs() < 1e-9 && (stance.at[1] - y).abs() < 1e-9);
+            prop_assert!((stance.at[2] - height).abs() < 1e-9);
+            // The forward axis pitched by p leaves the heading by second order, the tilt read
+            // in the frame of that heading by third.
+            let turn = (stance.heading - heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            prop_assert!(turn.abs() < (roll.abs() + pitch.abs()).powi(2) + 1e-12, "{turn}");
+            prop_assert!((stance.tilt.x - roll).abs() < 1e-5 && (stance.tilt.y - pitch).abs() < 1e-5, "{}", stance.tilt);
+        }
     }
 }
