@@ -14,6 +14,11 @@ use ferroclimb::{
 
 /// `scenes/paper_paths.ron` with only its `new_turn` run, `seconds` long, `turning` added to it.
 fn turn_scene(test: &str, turning: Option<&str>, seconds: f64) -> Scene {
+    turn_scene_edited(test, turning, seconds, &[])
+}
+
+/// [`turn_scene`] with each (from, to) of `edits` replaced once in its text.
+fn turn_scene_edited(test: &str, turning: Option<&str>, seconds: f64, edits: &[(&str, &str)]) -> Scene {
     let dir = scene_dir(test);
     let text = std::fs::read_to_string(root().join("scenes/paper_paths.ron")).unwrap();
     let start = text.find("        Platform(\n            name: \"new_turn\"").unwrap();
@@ -33,6 +38,10 @@ fn turn_scene(test: &str, turning: Option<&str>, seconds: f64) -> Scene {
         &format!("duration: {seconds:?}"),
         1,
     );
+    let scene = edits.iter().fold(scene, |text, (from, to)| {
+        assert!(text.contains(from), "{from}");
+        text.replacen(from, to, 1)
+    });
     let path = dir.join("turn.ron");
     std::fs::write(&path, scene).unwrap();
     ferroclimb::load(&path).unwrap().scene
@@ -108,6 +117,37 @@ fn refused(test: &str, text_edit: (&str, &str), turning: &str) -> (String, (usiz
         // The first controller's, not the scene's comment that names the key.
         position_of(&text, "turning: LiftEnds(mm"),
     )
+}
+
+/// The same turn to the left (its mirror image across the wall's vertical): the robot heads
+/// along −x at its end, where a heading measured from the body's axis jumps from +π to −π while
+/// the reference's goes on past π. Taken the plain way the heading error jumped by 2π there and
+/// the controller spun the robot off its path (the turn ended 0.59 m off, sliding down the
+/// wall); taken the short way round, the left turn ends as the right one does (3.0 mm against
+/// 3.3 mm, measured).
+#[test]
+fn a_left_turn_through_heading_pi_ends_like_the_right_turn() {
+    let scene = turn_scene_edited(
+        "turn-left",
+        Some("LiftEnds(mm: 2.5)"),
+        31.0,
+        &[("degrees: -90.0", "degrees: 90.0")],
+    );
+    let (_, off) = run(&scene);
+    assert!(off < 0.01, "the left turn ends {off} m from its end");
+    // And it is the left turn: the reference ends heading along −x.
+    let p = plan(&scene).into_iter().next().unwrap();
+    let mut sim = Simulation::planned(&scene, &p).unwrap();
+    for _ in 0..31_000 {
+        sim.step();
+    }
+    let last = *sim.finish().platform.last().unwrap();
+    assert!(
+        (last.pose_d[2].abs() - std::f64::consts::PI).abs() < 1e-6,
+        "{:?}",
+        last.pose_d
+    );
+    assert!(last.pose[0] < 0.85, "ends left of its start: {:?}", last.pose);
 }
 
 #[test]

@@ -62,11 +62,24 @@ pub fn nonholonomic_residual(q: &Pose, q_dot: &Pose, d: f64) -> f64 {
 pub type TrackingError = Vector3<f64>;
 
 /// Tracking error, eq. (3): x_e = cosθ (x_d−x) + sinθ (y_d−y), y_e = −sinθ (x_d−x) + cosθ (y_d−y),
-/// θ_e = θ_d − θ.
+/// θ_e = θ_d − θ taken the short way round ([`short_way`]): a heading measured from the body's
+/// axis (a physics backend's, a drive's) comes in (−π, π], while the reference's turns on past
+/// ±π, so the plain difference jumps by 2π where the robot heads along −x.
 pub fn tracking_error(q: &Pose, q_d: &Pose) -> TrackingError {
     let (sin, cos) = q.z.sin_cos();
     let (dx, dy) = (q_d.x - q.x, q_d.y - q.y);
-    Vector3::new(cos * dx + sin * dy, -sin * dx + cos * dy, q_d.z - q.z)
+    Vector3::new(cos * dx + sin * dy, -sin * dx + cos * dy, short_way(q_d.z - q.z))
+}
+
+/// An angle difference in [−π, π], the same direction as `a` modulo 2π. Within that range it is
+/// `a` itself, bit for bit.
+pub fn short_way(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if (-PI..=PI).contains(&a) {
+        a
+    } else {
+        a - TAU * (a / TAU).round()
+    }
 }
 
 /// Error dynamics, eq. (4), for a reference driven by (v_d, ω_d) through the same model:
@@ -151,9 +164,34 @@ mod tests {
             // Step both systems back and forth by h with RK4 from the same point.
             let fwd = closed_form_error(h, q0, qd0, u, u_d, d);
             let back = closed_form_error(h, q0, qd0, Twist::new(-v, -w), Twist::new(-vd, -wd), d);
-            let numeric = (fwd - back) / (2.0 * h);
+            let mut numeric = (fwd - back) / (2.0 * h);
+            // θ_e's two sides of ±π are the same heading.
+            numeric.z = short_way(fwd.z - back.z) / (2.0 * h);
             let analytic = error_dynamics(&tracking_error(&q0, &qd0), u, u_d, d);
             prop_assert!((numeric - analytic).norm() < 1e-6, "numeric {numeric} analytic {analytic}");
+        }
+
+        /// The short way round keeps the direction, stays within ±π, and leaves an angle
+        /// already there as it is.
+        #[test]
+        fn the_short_way_round_is_the_same_direction(a in -40.0..40.0f64) {
+            let w = short_way(a);
+            prop_assert!((-std::f64::consts::PI..=std::f64::consts::PI).contains(&w), "{w}");
+            prop_assert!((w.sin() - a.sin()).abs() < 1e-12 && (w.cos() - a.cos()).abs() < 1e-12);
+            if a.abs() <= std::f64::consts::PI {
+                prop_assert_eq!(w.to_bits(), a.to_bits());
+            }
+        }
+
+        /// A robot heading just short of +π with its reference just past it (or a heading
+        /// measured as −π + ε): the heading error is the small angle between them.
+        #[test]
+        fn the_heading_error_across_pi_is_small(eps in 1e-6..0.1f64, past in 1e-6..0.1f64) {
+            let pi = std::f64::consts::PI;
+            let e = tracking_error(&Pose::new(0.0, 0.0, -pi + eps), &Pose::new(0.0, 0.0, pi + past));
+            prop_assert!((e.z - (past - eps)).abs() < 1e-9, "{}", e.z);
+            let e = tracking_error(&Pose::new(0.0, 0.0, pi - eps), &Pose::new(0.0, 0.0, -pi + past));
+            prop_assert!((e.z - (past + eps)).abs() < 1e-9, "{}", e.z);
         }
 
         #[test]
