@@ -150,6 +150,41 @@ fn a_left_turn_through_heading_pi_ends_like_the_right_turn() {
     assert!(last.pose[0] < 0.85, "ends left of its start: {:?}", last.pose);
 }
 
+/// Raised 3.5 mm, the end pairs leave the robot turning about its middle axle, under its
+/// geometric centre; with the reference and the controller's offset there too (`d: 0.0`,
+/// `d_hat0: 0.0`) the turn ends on its end in every orientation on the wall: started heading
+/// up, down or along +x, turning either way (measured at 40 s: 1.7–4.9 mm; with the paper's offsets only
+/// the turns started heading up end within 10 mm, the others 32–371 mm off). A 20 mm straight
+/// first lets the robot settle on the wall before its legs rise.
+#[test]
+fn turning_about_the_middle_axle_ends_the_turn_in_every_orientation() {
+    let up = "theta: 1.5707963267948966";
+    for (name, heading, degrees) in [
+        ("up-right", "1.5707963267948966", "-90.0"),
+        ("up-left", "1.5707963267948966", "90.0"),
+        ("down-right", "-1.5707963267948966", "-90.0"),
+        ("down-left", "-1.5707963267948966", "90.0"),
+        ("along-x-left", "0.0", "90.0"),
+        ("along-x-right", "0.0", "-90.0"),
+    ] {
+        let theta = format!("theta: {heading}");
+        let pieces = format!("pieces: [Line(mm: 20.0), Arc(radius_mm: 200.0, degrees: {degrees})], d: 0.0)");
+        let scene = turn_scene_edited(
+            &format!("turn-pivot-{name}"),
+            Some("LiftEnds(mm: 3.5)"),
+            31.0,
+            &[
+                (up, &theta),
+                (up, &theta),
+                ("pieces: [Arc(radius_mm: 200.0, degrees: -90.0)], d: 0.025)", &pieces),
+                ("d_hat0: 0.06", "d_hat0: 0.0"),
+            ],
+        );
+        let (_, off) = run(&scene);
+        assert!(off < 0.01, "{name}: {off} m from the end");
+    }
+}
+
 #[test]
 fn turning_settings_the_robot_cannot_do_are_refused_at_their_key() {
     let (err, (l, c)) = refused(

@@ -193,8 +193,9 @@ pub struct PlatformController {
     #[serde(default)]
     pub crossing: Option<CrossingSpec>,
     /// What the lift legs do while the reference turns: `Skid` (nothing: the default) or
-    /// `LiftEnds(mm: 2.5)` (an experiment, docs/physics.md: the front and rear legs raise their
-    /// pairs by `mm` while ω_d ≠ 0).
+    /// `LiftEnds(mm: 3.5)` (an experiment, docs/physics.md: the front and rear legs raise their
+    /// pairs by `mm` while ω_d ≠ 0, and the robot turns about its middle axle, so the
+    /// reference's `d` and `d_hat0` belong there: 0 for the paper's robot).
     #[serde(default)]
     pub turning: Turning,
 }
