@@ -153,9 +153,10 @@ fn a_left_turn_through_heading_pi_ends_like_the_right_turn() {
 /// Raised 3.5 mm, the end pairs leave the robot turning about its middle axle, under its
 /// geometric centre; with the reference and the controller's offset there too (`d: 0.0`,
 /// `d_hat0: 0.0`) the turn ends on its end in every orientation on the wall: started heading
-/// up, down or along +x, turning either way (measured at 40 s: 1.7–4.9 mm; with the paper's offsets only
-/// the turns started heading up end within 10 mm, the others 32–371 mm off). A 20 mm straight
-/// first lets the robot settle on the wall before its legs rise.
+/// up, down or along +x, turning either way, each set on the wall turning at once (measured at
+/// 40 s: 3.1–5.9 mm; with the paper's offsets only the turns started heading up end within
+/// 10 mm, the others 32–371 mm off). The legs wait for the robot to settle on its magnets and
+/// back off where a raised pair works off the steel.
 #[test]
 fn turning_about_the_middle_axle_ends_the_turn_in_every_orientation() {
     let up = "theta: 1.5707963267948966";
@@ -168,7 +169,7 @@ fn turning_about_the_middle_axle_ends_the_turn_in_every_orientation() {
         ("along-x-right", "0.0", "-90.0"),
     ] {
         let theta = format!("theta: {heading}");
-        let pieces = format!("pieces: [Line(mm: 20.0), Arc(radius_mm: 200.0, degrees: {degrees})], d: 0.0)");
+        let pieces = format!("pieces: [Arc(radius_mm: 200.0, degrees: {degrees})], d: 0.0)");
         let scene = turn_scene_edited(
             &format!("turn-pivot-{name}"),
             Some("LiftEnds(mm: 3.5)"),

@@ -6,12 +6,17 @@
 //! whose wheels roll rather than scrub. They must stay on the wall: the middle pair alone is a
 //! line of support, about which the weight tips the robot off (its adhesion margin is 0). So a
 //! raised pair whose magnets' measured gap leaves their rest gap by `LEFT_THE_WALL` is put down
-//! at once and kept down until the reference turns again, and the log says so.
+//! at once and kept down until the reference turns again, and the log says so. Before that, a
+//! raised pair's magnet half as far off (`BACK_OFF`) lowers the lift, at `BACK_OFF_SPEED`,
+//! for the rest of the turn: with more friction the scrub works a raised pair off the steel, and
+//! a little less lift keeps it on. And pairs are raised only from a robot that has stood
+//! steadily on its magnets for `SETTLE_S`: set on the wall and turning at once, it still rocks
+//! onto the steel, and a pair raised then lifts off with it.
 //!
 //! Reads the controller's reference and the magnets' gaps; writes leg targets.
 
 use ferroclimb_core::{
-    Tick, TickSet,
+    ControlClock, Tick, TickSet,
     ecs::*,
     platform::PlatformTelemetry,
     robot::{LiftLeg, LiftLegTarget, Magnet, MagnetGap},
@@ -21,6 +26,21 @@ use crate::WheelCommands;
 
 /// A magnet this much farther from the steel than its rest gap has left the wall, m.
 pub const LEFT_THE_WALL: f64 = 0.001;
+
+/// The robot stands steadily on the wall while every magnet is within this of its rest gap, m.
+pub const STEADY: f64 = 1e-4;
+
+/// How long the robot must have stood steadily before a turn raises its pairs, s: raised while
+/// it still rocks onto its magnets (set on the wall and turning at once), a pair lifts off with
+/// it.
+pub const SETTLE_S: f64 = 0.2;
+
+/// A raised pair's magnet this much farther from the steel than its rest gap lowers the lift, m.
+pub const BACK_OFF: f64 = 0.5e-3;
+
+/// How fast the lift comes down while a raised pair's magnet is beyond `BACK_OFF`, m/s (the
+/// legs' own speed).
+pub const BACK_OFF_SPEED: f64 = 0.02;
 
 /// Raises the pairs in `lift` by `height` while the reference turns (ω_d ≠ 0), and lowers them
 /// on its straights, or as soon as a raised pair leaves the wall.
@@ -41,6 +61,12 @@ pub struct TurnLegs {
     pub put_down: bool,
     /// Turns in which that happened.
     pub put_down_turns: u32,
+    /// Ticks the robot has stood steadily on the wall (`STEADY`), up to now.
+    pub steady_ticks: u64,
+    /// How much this turn has taken off the lift (`BACK_OFF`), m.
+    pub lowered: f64,
+    /// Turns in which the lift came down that way.
+    pub backed_off_turns: u32,
 }
 
 impl Plugin for TurnLegsPlugin {
@@ -49,17 +75,36 @@ impl Plugin for TurnLegsPlugin {
             settings: *self,
             put_down: false,
             put_down_turns: 0,
+            steady_ticks: 0,
+            lowered: 0.0,
+            backed_off_turns: 0,
         })
         .add_systems(Tick, lift_while_turning.in_set(TickSet::Actuate).after(WheelCommands));
     }
 }
 
-/// One tick's decision from whether the reference turns, whether this turn already put the
-/// pairs down, and whether a raised pair's magnet is off the wall now: (raise the pairs, put
-/// down from now until the turn ends).
-fn decide(turning: bool, put_down: bool, off_wall: bool) -> (bool, bool) {
-    let put_down = turning && (put_down || off_wall);
-    (turning && !put_down, put_down)
+/// One tick's decision from whether the reference turns, whether the robot has stood steadily
+/// long enough to raise pairs (`settled`), whether the pairs were raised last tick, whether
+/// this turn already put them down, and whether a pair to be raised has a magnet off the wall
+/// now: (raise the pairs, put down from now until the turn ends). Until the robot has settled
+/// the pairs stay down and nothing is latched: a magnet off the wall then is the robot rocking
+/// onto the steel, not a raised pair leaving it.
+fn decide(turning: bool, settled: bool, raised: bool, put_down: bool, off_wall: bool) -> (bool, bool) {
+    let put_down = turning && (put_down || (off_wall && (raised || settled)));
+    (turning && !put_down && (raised || settled), put_down)
+}
+
+/// How much a turn has taken off the lift after this tick, m: nothing out of a turn; within
+/// one, `BACK_OFF_SPEED` more each tick the pairs are up with a magnet beyond `BACK_OFF`, never
+/// more than the whole `height`, never given back.
+fn back_off(lowered: f64, turning: bool, up: bool, warned: bool, height: f64, dt: f64) -> f64 {
+    if !turning {
+        0.0
+    } else if up && warned {
+        (lowered + BACK_OFF_SPEED * dt).min(height)
+    } else {
+        lowered
+    }
 }
 
 fn lift_while_turning(
@@ -67,6 +112,7 @@ fn lift_while_turning(
     telemetry: Query<&PlatformTelemetry>,
     magnets: Query<(&Magnet, &MagnetGap)>,
     mut legs: Query<(&LiftLeg, &mut LiftLegTarget)>,
+    clock: Res<ControlClock>,
 ) {
     let settings = state.settings;
     let turning = telemetry
@@ -76,7 +122,13 @@ fn lift_while_turning(
     let off = magnets
         .iter()
         .find(|(m, g)| settings.lift[m.pair.slot()] && (g.0.is_nan() || g.0 > m.rest_gap + LEFT_THE_WALL));
-    let (up, put_down) = decide(turning, state.put_down, off.is_some());
+    let steady = magnets.iter().all(|(m, g)| (g.0 - m.rest_gap).abs() <= STEADY);
+    state.steady_ticks = if steady { state.steady_ticks + 1 } else { 0 };
+    let settled = state.steady_ticks as f64 * clock.dt >= SETTLE_S;
+    let raised = legs
+        .iter()
+        .any(|(leg, target)| settings.lift[leg.pair.slot()] && target.0 > 0.0);
+    let (up, put_down) = decide(turning, settled, raised, state.put_down, off.is_some());
     if put_down
         && !state.put_down
         && let Some((m, gap)) = off
@@ -90,9 +142,26 @@ fn lift_while_turning(
         );
     }
     state.put_down = put_down;
+    let warned = magnets
+        .iter()
+        .find(|(m, g)| settings.lift[m.pair.slot()] && g.0 > m.rest_gap + BACK_OFF);
+    let lowered = back_off(state.lowered, turning, up, warned.is_some(), settings.height, clock.dt);
+    if state.lowered == 0.0
+        && lowered > 0.0
+        && let Some((m, gap)) = warned
+    {
+        state.backed_off_turns += 1;
+        tracing::info!(
+            pair = ?m.pair,
+            gap_mm = gap.0 * 1e3,
+            rest_mm = m.rest_gap * 1e3,
+            "a raised pair is working off the wall: the lift comes down for the rest of this turn"
+        );
+    }
+    state.lowered = lowered;
     for (leg, mut target) in &mut legs {
         target.0 = if up && settings.lift[leg.pair.slot()] {
-            settings.height.min(leg.stroke)
+            (settings.height - lowered).min(leg.stroke)
         } else {
             0.0
         };
@@ -101,7 +170,7 @@ fn lift_while_turning(
 
 #[cfg(test)]
 mod tests {
-    use super::decide;
+    use super::{BACK_OFF_SPEED, back_off, decide};
     use proptest::prelude::*;
 
     proptest! {
@@ -109,16 +178,42 @@ mod tests {
         /// where a raised pair is off the wall; once one was, they stay down until the turn ends;
         /// a new turn raises them again.
         #[test]
-        fn raised_pairs_never_stay_off_the_wall(ticks in prop::collection::vec((any::<bool>(), any::<bool>()), 1..200)) {
-            let mut put_down = false;
+        fn raised_pairs_never_stay_off_the_wall(
+            ticks in prop::collection::vec((any::<bool>(), any::<bool>(), any::<bool>()), 1..200),
+        ) {
+            let (mut put_down, mut raised) = (false, false);
             let mut off_this_turn = false;
-            for (turning, off) in ticks {
-                off_this_turn = turning && (off_this_turn || off);
-                let (up, now) = decide(turning, put_down, off);
+            for (turning, settled, off) in ticks {
+                // Off the wall counts once the pairs are up or may rise.
+                off_this_turn = turning && (off_this_turn || (off && (raised || settled)));
+                let (up, now) = decide(turning, settled, raised, put_down, off);
                 prop_assert!(!up || turning);
                 prop_assert!(!(up && off));
-                prop_assert_eq!(up, turning && !off_this_turn);
+                // Never raised from an unsettled stance: only kept up once raised.
+                prop_assert!(!up || raised || settled);
+                prop_assert_eq!(up, turning && !off_this_turn && (raised || settled));
                 put_down = now;
+                raised = up;
+            }
+        }
+
+        /// Within a turn the lift only comes down, by at most the legs' speed a tick and never
+        /// below nothing; a new turn starts from the whole lift.
+        #[test]
+        fn a_backed_off_lift_never_rises_within_a_turn(
+            ticks in prop::collection::vec((any::<bool>(), any::<bool>(), any::<bool>()), 1..400),
+        ) {
+            let (height, dt) = (0.0035, 0.001);
+            let mut lowered = 0.0;
+            for (turning, up, warned) in ticks {
+                let next = back_off(lowered, turning, up, warned, height, dt);
+                if turning {
+                    prop_assert!(next >= lowered && next - lowered <= BACK_OFF_SPEED * dt + 1e-15);
+                } else {
+                    prop_assert_eq!(next, 0.0);
+                }
+                prop_assert!((0.0..=height).contains(&next));
+                lowered = next;
             }
         }
     }
