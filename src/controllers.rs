@@ -144,9 +144,18 @@ pub(crate) fn platform_plugins(app: &mut App, scene: &Scene, p: &PlatformControl
         app.add_plugins(crossing_plugin(scene, c));
     }
     if let ferroclimb_scene::schema::Turning::LiftEnds { mm } = p.turning {
+        // The middle pair stays down; the robot turns about its axle.
+        let pivot = scene
+            .robot
+            .wheel_pairs
+            .iter()
+            .filter_map(validate::inline)
+            .find(|w| w.pair == ferroclimb_scene::schema::PairName::Middle)
+            .map_or(0.0, |w| w.axle_x.get());
         app.add_plugins(TurnLegsPlugin {
             lift: [true, false, true],
             height: mm.get() / 1000.0,
+            pivot,
         });
     }
 }

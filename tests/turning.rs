@@ -151,10 +151,11 @@ fn a_left_turn_through_heading_pi_ends_like_the_right_turn() {
 }
 
 /// Raised 3.5 mm, the end pairs leave the robot turning about its middle axle, under its
-/// geometric centre; with the reference and the controller's offset there too (`d: 0.0`,
-/// `d_hat0: 0.0`) the turn ends on its end in every orientation on the wall: started heading
+/// geometric centre; the controller steers by that axle while they are up, and with the
+/// reference path the centre's too (`d: 0.0`; the controller's d̂ from the paper's 0.06) the
+/// turn ends on its end in every orientation on the wall: started heading
 /// up, down or along +x, turning either way, each set on the wall turning at once (measured at
-/// 40 s: 3.1–5.9 mm; with the paper's offsets only the turns started heading up end within
+/// 40 s: 3.5–5.9 mm; with the paper's offsets only the turns started heading up end within
 /// 10 mm, the others 32–371 mm off). The legs wait for the robot to settle on its magnets and
 /// back off where a raised pair works off the steel.
 #[test]
@@ -178,7 +179,6 @@ fn turning_about_the_middle_axle_ends_the_turn_in_every_orientation() {
                 (up, &theta),
                 (up, &theta),
                 ("pieces: [Arc(radius_mm: 200.0, degrees: -90.0)], d: 0.025)", &pieces),
-                ("d_hat0: 0.06", "d_hat0: 0.0"),
             ],
         );
         let (_, off) = run(&scene);

@@ -83,7 +83,12 @@ pub(crate) fn track_reference(
     clock: Res<ControlClock>,
     mut path: Option<ResMut<ReferenceClock>>,
     safety: Res<Safety>,
+    turn: Option<Res<crate::TurnLegs>>,
 ) {
+    // With its end pairs raised the robot turns about the axle that stays down: that axle's
+    // offset is the kinematic one (eq. 1's d) until they come down, and the estimate of the
+    // all-down robot's waits (docs/physics.md, steering by the middle axle).
+    let pivot = turn.filter(|t| t.raised).map(|t| t.settings.pivot);
     let Ok(pose) = poses.single() else { return };
     // Reference time: the path's clock, which waits while the robot is held or paused.
     let t = path
@@ -96,14 +101,17 @@ pub(crate) fn track_reference(
             continue;
         }
         let r = reference.0.at(t);
-        match platform_smc::step(&ctrl.gains, &pose.0, &r, d_hat.0, clock.dt()) {
+        let d = pivot.unwrap_or(d_hat.0);
+        match platform_smc::step(&ctrl.gains, &pose.0, &r, d, clock.dt()) {
             Ok(out) => {
                 telemetry.0 = Some(TelemetrySample {
                     step: out,
-                    d_hat_used: d_hat.0,
+                    d_hat_used: d,
                     reference: r,
                 });
-                d_hat.0 = out.d_hat;
+                if pivot.is_none() {
+                    d_hat.0 = out.d_hat;
+                }
                 cmd.0 = out.twist;
             }
             Err(fault) => {

@@ -50,6 +50,10 @@ pub struct TurnLegsPlugin {
     pub lift: [bool; 3],
     /// How far, m.
     pub height: f64,
+    /// Where the axle that stays down stands along the forward axis from the geometric centre,
+    /// m: raised ends leave the robot turning about it, so the platform controller steers with
+    /// it as the offset (eq. 7's d̂) while they are up.
+    pub pivot: f64,
 }
 
 /// Where the turning legs are: whether this turn gave up lifting (a pair left the wall).
@@ -65,6 +69,8 @@ pub struct TurnLegs {
     pub steady_ticks: u64,
     /// How much this turn has taken off the lift (`BACK_OFF`), m.
     pub lowered: f64,
+    /// The pairs were commanded up this tick.
+    pub raised: bool,
     /// Turns in which the lift came down that way.
     pub backed_off_turns: u32,
 }
@@ -77,6 +83,7 @@ impl Plugin for TurnLegsPlugin {
             put_down_turns: 0,
             steady_ticks: 0,
             lowered: 0.0,
+            raised: false,
             backed_off_turns: 0,
         })
         .add_systems(Tick, lift_while_turning.in_set(TickSet::Actuate).after(WheelCommands));
@@ -159,6 +166,7 @@ fn lift_while_turning(
         );
     }
     state.lowered = lowered;
+    state.raised = up;
     for (leg, mut target) in &mut legs {
         target.0 = if up && settings.lift[leg.pair.slot()] {
             (settings.height - lowered).min(leg.stroke)

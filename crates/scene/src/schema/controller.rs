@@ -194,8 +194,9 @@ pub struct PlatformController {
     pub crossing: Option<CrossingSpec>,
     /// What the lift legs do while the reference turns: `Skid` (nothing: the default) or
     /// `LiftEnds(mm: 3.5)` (an experiment, docs/physics.md: the front and rear legs raise their
-    /// pairs by `mm` while ω_d ≠ 0, and the robot turns about its middle axle, so the
-    /// reference's `d` and `d_hat0` belong there: 0 for the paper's robot).
+    /// pairs by `mm` while ω_d ≠ 0, and the robot turns about its middle axle: the controller
+    /// steers by that axle meanwhile, and the reference's `d` belongs there, 0 for the paper's
+    /// robot).
     #[serde(default)]
     pub turning: Turning,
 }
