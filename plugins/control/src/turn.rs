@@ -69,7 +69,7 @@ pub struct TurnLegs {
     pub steady_ticks: u64,
     /// How much this turn has taken off the lift (`BACK_OFF`), m.
     pub lowered: f64,
-    /// The pairs were commanded up this tick.
+    /// The pairs were commanded up this tick (the next tick's "raised").
     pub raised: bool,
     /// Turns in which the lift came down that way.
     pub backed_off_turns: u32,
@@ -132,9 +132,7 @@ fn lift_while_turning(
     let steady = magnets.iter().all(|(m, g)| (g.0 - m.rest_gap).abs() <= STEADY);
     state.steady_ticks = if steady { state.steady_ticks + 1 } else { 0 };
     let settled = state.steady_ticks as f64 * clock.dt >= SETTLE_S;
-    let raised = legs
-        .iter()
-        .any(|(leg, target)| settings.lift[leg.pair.slot()] && target.0 > 0.0);
+    let raised = state.raised;
     let (up, put_down) = decide(turning, settled, raised, state.put_down, off.is_some());
     if put_down
         && !state.put_down
