@@ -25,7 +25,7 @@ pub mod lane;
 pub mod tilt;
 pub use tilt::ChassisTilt;
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 
 /// One point the camera found: arc length along the drawn line, the joint's distance to the
 /// left of the drawn line, and the plate's height there (its departure from the nominal
@@ -266,15 +266,7 @@ impl RideHeight {
 /// its geometric centre above the steel: x forward, z out of the steel. The measurement has no
 /// tilt, so the chassis is taken as standing parallel to the surface.
 pub fn chassis_in_world(shape: Shape, pose: Pose, height: f64) -> Isometry3<f64> {
-    let frame = shape.frame(pose.x, pose.y);
-    let (e_x, e_y, n) = (
-        frame.column(0).into_owned(),
-        frame.column(1).into_owned(),
-        frame.column(2).into_owned(),
-    );
-    let (s, c) = pose.z.sin_cos();
-    let forward = e_x * c + e_y * s;
-    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[forward, n.cross(&forward), n]));
+    let rotation = shape.level(pose.x, pose.y, pose.z);
     Isometry3::from_parts(
         Translation3::from(shape.point(pose.x, pose.y, height)),
         UnitQuaternion::from_rotation_matrix(&rotation),

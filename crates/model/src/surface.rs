@@ -79,19 +79,27 @@ pub struct Stance {
 }
 
 impl Shape {
+    /// The frame standing parallel to the steel at (x, y) with its x along the surface
+    /// direction `heading` (rad from the surface's +x) and its z out of the steel: the
+    /// chassis's nominal frame.
+    pub fn level(self, x: f64, y: f64, heading: f64) -> Rotation3<f64> {
+        let frame = self.frame(x, y);
+        let (e_x, e_y, n) = (frame.column(0), frame.column(1), frame.column(2).into_owned());
+        let (s, c) = heading.sin_cos();
+        let forward = e_x * c + e_y * s;
+        Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[forward, n.cross(&forward), n]))
+    }
+
     /// Where a body (x forward, z out of the steel) stands and how it leans against the
     /// steel under it: the stance the weld estimates for the chassis, from a pose the
     /// simulator knows.
     pub fn stance(self, body: &Isometry3<f64>) -> Stance {
         let (x, y, h) = self.unroll(&body.translation.vector);
         let frame = self.frame(x, y);
-        let (e_x, e_y, n) = (frame.column(0), frame.column(1), frame.column(2));
         let forward = body.rotation * Vector3::x();
-        let heading = forward.dot(&e_y).atan2(forward.dot(&e_x));
-        let (s, c) = heading.sin_cos();
-        let ahead = (e_x * c + e_y * s).into_owned();
-        let level = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[ahead, n.cross(&ahead), n.into_owned()]));
-        let tilt = (UnitQuaternion::from_rotation_matrix(&level).inverse() * body.rotation).scaled_axis();
+        let heading = forward.dot(&frame.column(1)).atan2(forward.dot(&frame.column(0)));
+        let level = UnitQuaternion::from_rotation_matrix(&self.level(x, y, heading));
+        let tilt = (level.inverse() * body.rotation).scaled_axis();
         Stance {
             at: [x, y, h],
             heading,
