@@ -45,8 +45,11 @@ impl Driver {
             .local_addr()
             .unwrap()
             .port();
+        std::fs::create_dir_all(profile).unwrap();
+        // Its log beside the profile, which a failing test keeps.
         let child = Command::new(CHROMEDRIVER)
             .arg(format!("--port={port}"))
+            .arg(format!("--log-path={}", profile.join("chromedriver.log").display()))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -74,7 +77,17 @@ impl Driver {
         .collect::<Vec<_>>();
         let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome",
             "goog:chromeOptions": {"binary": CHROMIUM, "args": args}}}});
-        let (status, v) = http(&addr, "POST", "/session", &caps.to_string());
+        // Listening is not yet serving: on a loaded machine chromedriver has reset the first
+        // connection it accepted. Retry a dropped connection, for a bounded time.
+        let (status, v) = loop {
+            match common::try_http_with(&addr, "POST", "/session", &caps.to_string(), &[]) {
+                Ok(answer) => break answer,
+                Err(e) => {
+                    assert!(t0.elapsed() < Duration::from_secs(60), "chromedriver: {e}");
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+            }
+        };
         assert_eq!(status, 200, "{v}");
         let session = v["value"]["sessionId"].as_str().unwrap().to_string();
         Self {

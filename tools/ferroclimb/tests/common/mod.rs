@@ -159,9 +159,21 @@ pub fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
 
 /// [`http`] with extra headers; a `Host` or `Content-Type` among them replaces the default.
 pub fn http_with(addr: &str, method: &str, path: &str, body: &str, extra: &[(&str, &str)]) -> (u16, Value) {
-    let s = TcpStream::connect(addr).unwrap();
-    s.set_read_timeout(Some(std::time::Duration::from_secs(60))).unwrap();
-    let mut w = s.try_clone().unwrap();
+    try_http_with(addr, method, path, body, extra).unwrap_or_else(|e| panic!("{method} http://{addr}{path}: {e}"))
+}
+
+/// [`http_with`], giving the connection's error back: for a server that may drop a
+/// connection it has just accepted (chromedriver, still starting on a loaded machine).
+pub fn try_http_with(
+    addr: &str,
+    method: &str,
+    path: &str,
+    body: &str,
+    extra: &[(&str, &str)],
+) -> std::io::Result<(u16, Value)> {
+    let s = TcpStream::connect(addr)?;
+    s.set_read_timeout(Some(std::time::Duration::from_secs(60)))?;
+    let mut w = s.try_clone()?;
     let given = |name: &str| extra.iter().any(|(k, _)| k.eq_ignore_ascii_case(name));
     let mut head = format!("{method} {path} HTTP/1.1\r\n");
     if !given("host") {
@@ -177,16 +189,15 @@ pub fn http_with(addr: &str, method: &str, path: &str, body: &str, extra: &[(&st
         w,
         "{head}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
         body.len()
-    )
-    .unwrap();
+    )?;
     let mut r = BufReader::new(s);
     let mut line = String::new();
-    r.read_line(&mut line).unwrap();
+    r.read_line(&mut line)?;
     let status = line.get(9..12).and_then(|c| c.parse().ok()).unwrap_or(0);
     let mut length = None;
     loop {
         line.clear();
-        r.read_line(&mut line).unwrap();
+        r.read_line(&mut line)?;
         let l = line.trim_end();
         if l.is_empty() {
             break;
@@ -201,14 +212,14 @@ pub fn http_with(addr: &str, method: &str, path: &str, body: &str, extra: &[(&st
     match length {
         Some(n) => {
             bytes.resize(n, 0);
-            r.read_exact(&mut bytes).unwrap();
+            r.read_exact(&mut bytes)?;
         }
         None => {
-            r.read_to_end(&mut bytes).unwrap();
+            r.read_to_end(&mut bytes)?;
         }
     }
     let text = String::from_utf8_lossy(&bytes).into_owned();
-    (status, serde_json::from_str(&text).unwrap_or(Value::String(text)))
+    Ok((status, serde_json::from_str(&text).unwrap_or(Value::String(text))))
 }
 
 /// Writes a secret file readable by its owner only (the link refuses others).
