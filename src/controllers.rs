@@ -3,7 +3,8 @@
 
 use bevy_app::App;
 use ferroclimb_plugin_control::{
-    ArmControlPlugin, CrossingPlugin, CrossingSettings, HullLegsPlugin, PlatformControlPlugin, TurnLegsPlugin,
+    AdhesionWatchPlugin, ArmControlPlugin, CrossingPlugin, CrossingSettings, HullLegsPlugin, PlatformControlPlugin,
+    TurnLegsPlugin,
 };
 use ferroclimb_report::RunKind;
 use ferroclimb_scene::{
@@ -143,7 +144,16 @@ pub(crate) fn platform_plugins(app: &mut App, scene: &Scene, p: &PlatformControl
     if let Some(c) = &p.crossing {
         app.add_plugins(crossing_plugin(scene, c));
     }
-    if let ferroclimb_scene::schema::Turning::LiftEnds { mm } = p.turning {
+    // The margin as the robot stands, wherever the backend measures the magnets' gaps on a
+    // plane (a hull's gravity turns with the robot's place around it).
+    if scene.backend.kind().geometry && matches!(scene.world.surface, Surface::Plane { .. }) {
+        let g = spawn::surface_gravity(scene);
+        app.add_plugins(AdhesionWatchPlugin {
+            gravity: [g.x, g.y, g.z],
+            friction: scene.world.friction.get(),
+        });
+    }
+    if let ferroclimb_scene::schema::Turning::LiftEnds { mm, min_margin } = p.turning {
         // The middle pair stays down; the robot turns about its axle.
         let pivot = scene
             .robot
@@ -156,6 +166,7 @@ pub(crate) fn platform_plugins(app: &mut App, scene: &Scene, p: &PlatformControl
             lift: [true, false, true],
             height: mm.get() / 1000.0,
             pivot,
+            min_margin: min_margin.get(),
         });
     }
 }
@@ -232,7 +243,7 @@ pub(crate) fn check_platform_in(p: &PlatformController, scene: &Scene, in_weld: 
             ));
         }
     }
-    if let ferroclimb_scene::schema::Turning::LiftEnds { mm } = p.turning {
+    if let ferroclimb_scene::schema::Turning::LiftEnds { mm, .. } = p.turning {
         let why = if !physics {
             Some(format!(
                 "expected a backend with legs and wheels on the steel, e.g. Rapier(...) (the {} backend has none)",

@@ -263,3 +263,33 @@ fn a_raised_pair_that_leaves_the_wall_is_put_down_for_the_rest_of_the_turn() {
     );
     assert!(last.iter().all(|e| e.abs() < 1e-4), "not down at the end: {last:?}");
 }
+
+/// The adhesion check, end to end: the robot stands on its magnets with a margin of 2.86 (μ·N
+/// against its weight); asked to keep 3.0 the pairs never rise, the turn is put down once and
+/// no tick counts as raised. With the default 1.5 they rise, and every tick they are up was
+/// checked (the least margin then is a number, not the ∞ of none).
+#[test]
+fn pairs_rise_only_while_the_adhesion_margin_keeps_the_least_allowed() {
+    let legs_and_state = |test: &str, turning: &str| {
+        let scene = turn_scene(test, Some(turning), 6.0);
+        let p = plan(&scene).into_iter().next().unwrap();
+        let mut sim = Simulation::planned(&scene, &p).unwrap();
+        let mut highest = 0.0f64;
+        for _ in 0..6000 {
+            sim.step();
+            let w = sim.world_mut();
+            for (_, ext) in w.query::<(&LiftLeg, &LiftLegExtension)>().iter(w) {
+                highest = highest.max(ext.0);
+            }
+        }
+        (highest, *sim.world().resource::<ferroclimb_plugin_control::TurnLegs>())
+    };
+    let (highest, state) = legs_and_state("turn-margin-high", "LiftEnds(mm: 3.5, min_margin: 3.0)");
+    assert!(highest < 1e-4, "raised to {highest} m with too little margin");
+    assert_eq!(state.put_down_turns, 1, "{state:?}");
+    assert_eq!(state.least_margin_raised, f64::INFINITY, "{state:?}");
+    let (highest, state) = legs_and_state("turn-margin-default", "LiftEnds(mm: 3.5)");
+    assert!(highest > 0.003, "not raised: {highest} m");
+    assert_eq!(state.put_down_turns, 0, "{state:?}");
+    assert!((1.5..3.0).contains(&state.least_margin_raised), "{state:?}");
+}

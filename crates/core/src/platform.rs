@@ -90,6 +90,16 @@ impl ReferenceClock {
     }
 }
 
+/// The adhesion margin of the magnets holding the robot this tick (`ferroclimb_model::
+/// adhesion`), from their measured gaps: a magnet off the steel or released holds nothing.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct AdhesionNow {
+    /// Slide, pull-off and tip margins; `min()` decides.
+    pub margin: ferroclimb_model::adhesion::AdhesionMargin,
+    /// Magnets counted as holding.
+    pub holding: u8,
+}
+
 /// What the crossing sequence did this tick, for the record.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct CrossingTelemetry {

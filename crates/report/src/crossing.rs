@@ -59,8 +59,9 @@ pub struct CrossingMetrics {
     pub crossings: u32,
     /// From the first phase that is not driving to driving again after the rear pair, s.
     pub crossing_time_s: Option<f64>,
-    /// The least adhesion margin of the pairs on the wall over the run (`None` without a
-    /// crossing machine, which computes it).
+    /// The least adhesion margin of the pairs on the wall over the run: the crossing machine's
+    /// (of the pairs left on the wall while one is lifted), else the margin as the robot stands
+    /// (`AdhesionWatchPlugin`); `None` where neither is computed (a hull).
     pub min_adhesion_margin: Option<f64>,
     /// The largest distance the robot lost down the wall (along gravity) from the highest point
     /// it had reached, m.

@@ -6,6 +6,7 @@
 //! turn their outputs into actuator set-points (Actuate). They read only measurements and
 //! write only commands; they never touch a backend's state.
 
+mod adhesion;
 mod arm;
 pub mod crossing;
 mod hull;
@@ -14,6 +15,7 @@ mod seam;
 mod turn;
 mod weld;
 
+pub use adhesion::AdhesionWatchPlugin;
 pub use arm::ArmControlPlugin;
 pub use crossing::{Crossing, CrossingPlugin, CrossingSettings};
 pub use hull::HullLegsPlugin;

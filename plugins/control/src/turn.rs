@@ -11,14 +11,17 @@
 //! for the rest of the turn: with more friction the scrub works a raised pair off the steel, and
 //! a little less lift keeps it on. And pairs are raised only from a robot that has stood
 //! steadily on its magnets for `SETTLE_S`: set on the wall and turning at once, it still rocks
-//! onto the steel, and a pair raised then lifts off with it.
+//! onto the steel, and a pair raised then lifts off with it. Every tick the pairs are up, the
+//! adhesion margin of the magnets as they hold now (`AdhesionNow`) is checked against the
+//! scene's least margin; below it the pairs are put down as if one had left the wall.
 //!
-//! Reads the controller's reference and the magnets' gaps; writes leg targets.
+//! Reads the controller's reference, the magnets' gaps and the adhesion margin; writes leg
+//! targets.
 
 use ferroclimb_core::{
     ControlClock, Tick, TickSet,
     ecs::*,
-    platform::PlatformTelemetry,
+    platform::{AdhesionNow, PlatformTelemetry},
     robot::{LiftLeg, LiftLegTarget, Magnet, MagnetGap},
 };
 
@@ -54,6 +57,8 @@ pub struct TurnLegsPlugin {
     /// m: raised ends leave the robot turning about it, so the platform controller steers with
     /// it as the offset (eq. 7's d̂) while they are up.
     pub pivot: f64,
+    /// The least adhesion margin the pairs may stay up with.
+    pub min_margin: f64,
 }
 
 /// Where the turning legs are: whether this turn gave up lifting (a pair left the wall).
@@ -73,6 +78,8 @@ pub struct TurnLegs {
     pub raised: bool,
     /// Turns in which the lift came down that way.
     pub backed_off_turns: u32,
+    /// The least adhesion margin of a tick the pairs were up (∞ before any).
+    pub least_margin_raised: f64,
 }
 
 impl Plugin for TurnLegsPlugin {
@@ -85,6 +92,7 @@ impl Plugin for TurnLegsPlugin {
             lowered: 0.0,
             raised: false,
             backed_off_turns: 0,
+            least_margin_raised: f64::INFINITY,
         })
         .add_systems(Tick, lift_while_turning.in_set(TickSet::Actuate).after(WheelCommands));
     }
@@ -99,6 +107,11 @@ impl Plugin for TurnLegsPlugin {
 fn decide(turning: bool, settled: bool, raised: bool, put_down: bool, off_wall: bool) -> (bool, bool) {
     let put_down = turning && (put_down || (off_wall && (raised || settled)));
     (turning && !put_down && (raised || settled), put_down)
+}
+
+/// Whether a margin lets the pairs stay up: at least `least`, and a number.
+fn holds(margin: f64, least: f64) -> bool {
+    margin >= least
 }
 
 /// How much a turn has taken off the lift after this tick, m: nothing out of a turn; within
@@ -119,7 +132,7 @@ fn lift_while_turning(
     telemetry: Query<&PlatformTelemetry>,
     magnets: Query<(&Magnet, &MagnetGap)>,
     mut legs: Query<(&LiftLeg, &mut LiftLegTarget)>,
-    clock: Res<ControlClock>,
+    (clock, adhesion): (Res<ControlClock>, Option<Res<AdhesionNow>>),
 ) {
     let settings = state.settings;
     let turning = telemetry
@@ -132,19 +145,30 @@ fn lift_while_turning(
     let steady = magnets.iter().all(|(m, g)| (g.0 - m.rest_gap).abs() <= STEADY);
     state.steady_ticks = if steady { state.steady_ticks + 1 } else { 0 };
     let settled = state.steady_ticks as f64 * clock.dt >= SETTLE_S;
+    // Not known is not enough: a NaN margin fails the check.
+    let margin = adhesion.map_or(f64::NAN, |a| a.margin.min());
+    let low = !holds(margin, settings.min_margin);
     let raised = state.raised;
-    let (up, put_down) = decide(turning, settled, raised, state.put_down, off.is_some());
-    if put_down
-        && !state.put_down
-        && let Some((m, gap)) = off
-    {
+    let (up, put_down) = decide(turning, settled, raised, state.put_down, off.is_some() || low);
+    if put_down && !state.put_down {
         state.put_down_turns += 1;
-        tracing::warn!(
-            pair = ?m.pair,
-            gap_mm = gap.0 * 1e3,
-            rest_mm = m.rest_gap * 1e3,
-            "a raised pair left the wall while turning: all pairs down for the rest of this turn"
-        );
+        match off {
+            Some((m, gap)) => tracing::warn!(
+                pair = ?m.pair,
+                gap_mm = gap.0 * 1e3,
+                rest_mm = m.rest_gap * 1e3,
+                "a raised pair left the wall while turning: all pairs down for the rest of this turn"
+            ),
+            None => tracing::warn!(
+                margin,
+                least = settings.min_margin,
+                "the adhesion margin fell below the least allowed while turning: all pairs down for the rest of this turn"
+            ),
+        }
+    }
+    if raised {
+        // What the raised pairs were checked against: the margin of a tick they stood up.
+        state.least_margin_raised = state.least_margin_raised.min(margin);
     }
     state.put_down = put_down;
     let warned = magnets
@@ -176,7 +200,7 @@ fn lift_while_turning(
 
 #[cfg(test)]
 mod tests {
-    use super::{BACK_OFF_SPEED, back_off, decide};
+    use super::{BACK_OFF_SPEED, back_off, decide, holds};
     use proptest::prelude::*;
 
     proptest! {
@@ -198,6 +222,29 @@ mod tests {
                 // Never raised from an unsettled stance: only kept up once raised.
                 prop_assert!(!up || raised || settled);
                 prop_assert_eq!(up, turning && !off_this_turn && (raised || settled));
+                put_down = now;
+                raised = up;
+            }
+        }
+
+        /// The adhesion check: over any sequence of turning ticks with any margins (NaN
+        /// among them), the pairs are never up in a tick whose margin is below the least
+        /// allowed or not known, and once it was they stay down for the rest of the turn.
+        #[test]
+        fn no_tick_raised_below_the_least_margin(
+            ticks in prop::collection::vec(
+                (any::<bool>(), any::<bool>(), prop_oneof![4 => 0.0f64..4.0, 1 => Just(f64::NAN)]),
+                1..300,
+            ),
+        ) {
+            let least = 1.5;
+            let (mut put_down, mut raised, mut low_this_turn) = (false, false, false);
+            for (turning, settled, margin) in ticks {
+                let low = !holds(margin, least);
+                low_this_turn = turning && (low_this_turn || (low && (raised || settled)));
+                let (up, now) = decide(turning, settled, raised, put_down, low);
+                prop_assert!(!up || margin >= least);
+                prop_assert!(!(up && low_this_turn));
                 put_down = now;
                 raised = up;
             }

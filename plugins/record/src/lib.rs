@@ -9,7 +9,7 @@ use ferroclimb_core::{
     WeldSample, WeldTrace,
     arm::ArmTelemetry,
     ecs::*,
-    platform::{CrossingTelemetry, PlatformTelemetry},
+    platform::{AdhesionNow, CrossingTelemetry, PlatformTelemetry},
     robot::{LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed},
     weld::{ArcCommand, FrameTruth, SeamMeasurement, SeamWorld, WeldController, WeldTelemetry, WeldTruth},
 };
@@ -85,7 +85,7 @@ type CrossingQueries<'w, 's> = (
 );
 
 fn record_crossing(
-    telemetry: Option<Res<CrossingTelemetry>>,
+    (telemetry, adhesion): (Option<Res<CrossingTelemetry>>, Option<Res<AdhesionNow>>),
     (poses, wheels, legs, magnets, lidars): CrossingQueries,
     clock: Res<ControlClock>,
     mut trace: ResMut<CrossingTrace>,
@@ -93,10 +93,15 @@ fn record_crossing(
     let Ok(pose) = poses.single() else {
         return;
     };
-    // A physics run without a crossing machine records its robot all the same.
-    let (phase, margin) = telemetry.map_or((ferroclimb_core::trace::NO_MACHINE, f64::NAN), |t| {
-        (ferroclimb_core::trace::phase_code(t.phase), t.margin)
-    });
+    // A physics run without a crossing machine records its robot all the same, with the
+    // margin as it stands where that is watched.
+    let (phase, margin) = telemetry.map_or(
+        (
+            ferroclimb_core::trace::NO_MACHINE,
+            adhesion.map_or(f64::NAN, |a| a.margin.min()),
+        ),
+        |t| (ferroclimb_core::trace::phase_code(t.phase), t.margin),
+    );
     let mut s = CrossingSample {
         t: clock.now(),
         pose: pose.0.into(),

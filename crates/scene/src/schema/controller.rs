@@ -213,6 +213,11 @@ pub enum Turning {
     LiftEnds {
         /// How far, mm.
         mm: Positive,
+        /// The least adhesion margin of the magnets as they hold, checked every tick the pairs
+        /// are up; below it they are put down for the rest of the turn (default 1.5, as for a
+        /// crossing's lift).
+        #[serde(default = "default_min_margin")]
+        min_margin: Positive,
     },
 }
 
