@@ -9,6 +9,7 @@ use ferroclimb::{
     Simulation,
     core::robot::{LiftLeg, LiftLegExtension},
     plan,
+    report::contacts::{PairContacts, WheelContacts},
     scene::Scene,
 };
 
@@ -47,9 +48,10 @@ fn turn_scene_edited(test: &str, turning: Option<&str>, seconds: f64, edits: &[(
     ferroclimb::load(&path).unwrap().scene
 }
 
-/// Runs the scene's one run: per tick the front, middle and rear legs' extension; and the
-/// distance of the controlled point from the reference's end at the end, m.
-fn run(scene: &Scene) -> (Vec<[f64; 3]>, f64) {
+/// Runs the scene's one run: per tick the front, middle and rear legs' extension; the distance
+/// of the controlled point from the reference's end at the end, m; and what the wheels'
+/// contacts carried while the reference turned, with the magnets' mean total pull then, N.
+fn run(scene: &Scene) -> (Vec<[f64; 3]>, f64, (PairContacts, f64)) {
     let p = plan(scene).into_iter().next().unwrap();
     let mut sim = Simulation::planned(scene, &p).unwrap();
     let ticks = (scene.run.duration.get() / scene.run.dt.get()).round() as u64;
@@ -66,17 +68,47 @@ fn run(scene: &Scene) -> (Vec<[f64; 3]>, f64) {
     let finished = sim.finish();
     let last = finished.platform.last().unwrap();
     let off = (last.pose[0] - last.pose_d[0]).hypot(last.pose[1] - last.pose_d[1]);
-    (out, off)
+    let contacts = WheelContacts::compute(&finished.crossing, &finished.platform)
+        .and_then(|c| c.turning)
+        .expect("the rapier backend measures the contacts, and the reference turns");
+    let pulls: Vec<f64> = finished.crossing.iter().map(|s| s.magnet_pull.iter().sum()).collect();
+    let pull = pulls.iter().sum::<f64>() / pulls.len() as f64;
+    (out, off, (contacts, pull))
 }
 
 #[test]
 fn lifting_the_end_pairs_while_turning_ends_the_turn_on_its_end_where_skidding_slides_off_it() {
     // The arc takes 26.9 s at 700 mm/min; 4 s more for the robot to settle on its end.
-    let (lifted, lifted_off) = run(&turn_scene("turn-lifted", Some("LiftEnds(mm: 2.5)"), 31.0));
-    let (_, skid_off) = run(&turn_scene("turn-skid", None, 31.0));
+    let (lifted, lifted_off, (lifted_contacts, pull)) =
+        run(&turn_scene("turn-lifted", Some("LiftEnds(mm: 2.5)"), 31.0));
+    let (_, skid_off, (skid_contacts, _)) = run(&turn_scene("turn-skid", None, 31.0));
     // Within the 10 mm (3.3 mm measured); skidding ends some 0.3 m off (357 mm at 130 s).
     assert!(lifted_off < 0.01, "lifting: {lifted_off} m from the end");
     assert!(skid_off > 0.2, "skidding: {skid_off} m from the end");
+    // The wheels carry the magnets' whole pull (the weight lies in the wall), within the
+    // contacts' give; skidding each pair carries about a third, raised the end pairs hand most
+    // of theirs to the middle pair (measured: 1298 / 1546 / 1839 N skidding, about 320 / 3510 /
+    // 850 N raised 3.5 mm).
+    for c in [&lifted_contacts, &skid_contacts] {
+        let load: f64 = c.mean_load_n.iter().sum();
+        assert!(
+            (load - pull).abs() < 0.03 * pull,
+            "{load} N carried of {pull} N pulled: {c:?}"
+        );
+    }
+    assert!(
+        skid_contacts
+            .mean_load_n
+            .iter()
+            .all(|l| (0.2..0.45).contains(&(l / pull))),
+        "{skid_contacts:?}"
+    );
+    let [front, middle, rear] = lifted_contacts.mean_load_n;
+    assert!(middle > 0.5 * pull, "{lifted_contacts:?}");
+    assert!(
+        front < 0.5 * skid_contacts.mean_load_n[0] && rear < skid_contacts.mean_load_n[2],
+        "{lifted_contacts:?}"
+    );
     // Raised while turning (from 1 s into the arc to 1 s before its end), the middle pair
     // down; all down again once the reference stands at its end.
     for (k, legs) in lifted.iter().enumerate() {
@@ -133,7 +165,7 @@ fn a_left_turn_through_heading_pi_ends_like_the_right_turn() {
         31.0,
         &[("degrees: -90.0", "degrees: 90.0")],
     );
-    let (_, off) = run(&scene);
+    let (_, off, _) = run(&scene);
     assert!(off < 0.01, "the left turn ends {off} m from its end");
     // And it is the left turn: the reference ends heading along −x.
     let p = plan(&scene).into_iter().next().unwrap();
@@ -181,7 +213,7 @@ fn turning_about_the_middle_axle_ends_the_turn_in_every_orientation() {
                 ("pieces: [Arc(radius_mm: 200.0, degrees: -90.0)], d: 0.025)", &pieces),
             ],
         );
-        let (_, off) = run(&scene);
+        let (_, off, _) = run(&scene);
         assert!(off < 0.01, "{name}: {off} m from the end");
     }
 }

@@ -255,6 +255,25 @@ pub struct LidarRange(pub Option<f64>);
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct LidarMaxRange(pub f64);
 
+/// A wheel's contact with the steel over the last tick, from a physics backend's contact
+/// solver: the truth of a simulation, for the record; no controller reads it.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct WheelContact {
+    /// Normal force, N (0 off the steel; NaN not measured).
+    pub load: f64,
+    /// The share of its friction it used, |F_t| / (μ·F_n): 1 is sliding (NaN off the steel or
+    /// not measured).
+    pub grip: f64,
+}
+
+impl WheelContact {
+    /// Not measured.
+    pub const UNKNOWN: Self = Self {
+        load: f64::NAN,
+        grip: f64::NAN,
+    };
+}
+
 /// A magnet's pull at its measured gap, N (physics backends; 0 while switched off).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
 pub struct MagnetPull(pub f64);

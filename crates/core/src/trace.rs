@@ -134,6 +134,11 @@ pub struct CrossingSample {
     pub magnet_gap: [f64; 6],
     /// Magnet pulls, N.
     pub magnet_pull: [f64; 6],
+    /// Each wheel's normal contact force, N (a physics backend's truth; NaN not measured).
+    pub wheel_load: [f64; 6],
+    /// The share of its friction each wheel used, |F_t| / (μ·F_n) (a physics backend's truth;
+    /// NaN off the steel or not measured).
+    pub wheel_grip: [f64; 6],
     /// The crossing phase as (kind, pair): see [`phase_code`].
     pub phase: (u8, u8),
     /// Adhesion margin of the pairs on the wall.

@@ -14,7 +14,7 @@ pub fn state_json(s: &RobotState) -> Value {
     json!({"seq": s.seq, "stamp_ns": s.stamp_ns, "pose": s.pose, "wheel_speed": s.wheel_speed,
            "lift_leg_extension": s.lift_leg_extension, "magnet_gap": s.magnet_gap, "joint_q": s.joint_q,
            "joint_dq": s.joint_dq, "imu": s.imu, "imu_valid": s.imu_valid, "magnet_pull": s.magnet_pull,
-           "lidar_range": s.lidar_range, "lidar_valid": s.lidar_valid,
+           "wheel_load": s.wheel_load, "wheel_grip": s.wheel_grip, "lidar_range": s.lidar_range, "lidar_valid": s.lidar_valid,
            // -1: no command applied (`NONE_APPLIED`).
            "applied": if s.applied == crate::messages::NONE_APPLIED { -1 } else { s.applied as i64 }})
 }
@@ -95,6 +95,8 @@ pub fn schemas() -> [(&'static str, &'static str, Vec<u8>); 8] {
                     "joint_dq",
                     "imu",
                     "magnet_pull",
+                    "wheel_load",
+                    "wheel_grip",
                 ],
                 &["seq", "stamp_ns", "imu_valid", "lidar_range", "lidar_valid", "applied"],
                 &[],
@@ -234,6 +236,15 @@ pub fn state_from_json(v: &Value) -> Result<RobotState, String> {
         imu: array(v, "imu", w)?,
         imu_valid: uint(v, "imu_valid", w)? as u32,
         magnet_pull: array(v, "magnet_pull", w)?,
+        // Logs from before the wheels' contacts did not measure them.
+        wheel_load: match v.get("wheel_load") {
+            None => [f64::NAN; 6],
+            Some(_) => array(v, "wheel_load", w)?,
+        },
+        wheel_grip: match v.get("wheel_grip") {
+            None => [f64::NAN; 6],
+            Some(_) => array(v, "wheel_grip", w)?,
+        },
         lidar_range: number(field(v, "lidar_range", w)?, "lidar_range", w)?,
         lidar_valid: uint(v, "lidar_valid", w)? as u32,
         applied: match applied.as_i64() {
@@ -276,6 +287,11 @@ impl<'de> serde::Deserialize<'de> for Logged {
     }
 }
 
+/// A logged state from before the wheels' contacts: not measured.
+fn unmeasured() -> [Logged; 6] {
+    [Logged(f64::NAN); 6]
+}
+
 /// A logged command from before the drives' velocity feed-forward: its held joints stand still.
 fn still() -> [Logged; 5] {
     [Logged(0.0); 5]
@@ -299,6 +315,10 @@ struct StateRow {
     imu: [Logged; 6],
     imu_valid: u32,
     magnet_pull: [Logged; 6],
+    #[serde(default = "unmeasured")]
+    wheel_load: [Logged; 6],
+    #[serde(default = "unmeasured")]
+    wheel_grip: [Logged; 6],
     lidar_range: Logged,
     lidar_valid: u32,
     applied: i64,
@@ -337,6 +357,8 @@ pub fn state_from_slice(bytes: &[u8]) -> Result<RobotState, String> {
             imu: floats(r.imu),
             imu_valid: r.imu_valid,
             magnet_pull: floats(r.magnet_pull),
+            wheel_load: floats(r.wheel_load),
+            wheel_grip: floats(r.wheel_grip),
             lidar_range: r.lidar_range.0,
             lidar_valid: r.lidar_valid,
             applied: match r.applied {
@@ -391,6 +413,8 @@ mod decode_tests {
             s.imu.copy_from_slice(&xs[14..20]);
             s.magnet_pull.copy_from_slice(&xs[20..26]);
             s.lidar_range = xs[26];
+            s.wheel_grip.copy_from_slice(&xs[27..33]);
+            s.wheel_load.copy_from_slice(&xs[33..39]);
             s.applied = if seq % 2 == 0 { crate::messages::NONE_APPLIED } else { seq - 1 };
             let text = serde_json::to_string(&state_json(&s)).unwrap();
             let back = state_from_json(&serde_json::from_str(&text).unwrap()).unwrap();
@@ -399,6 +423,8 @@ mod decode_tests {
             proptest::prop_assert_eq!(bits(back.joint_q), bits(s.joint_q));
             proptest::prop_assert_eq!(bits(back.imu), bits(s.imu));
             proptest::prop_assert_eq!(bits(back.magnet_pull), bits(s.magnet_pull));
+            proptest::prop_assert_eq!(bits(back.wheel_grip), bits(s.wheel_grip));
+            proptest::prop_assert_eq!(bits(back.wheel_load), bits(s.wheel_load));
             proptest::prop_assert_eq!(back.lidar_range.to_bits(), s.lidar_range.to_bits());
             proptest::prop_assert_eq!((back.seq, back.stamp_ns, back.applied), (s.seq, s.stamp_ns, s.applied));
             // The typed reader is the tree's, bit for bit.

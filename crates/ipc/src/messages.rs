@@ -64,6 +64,13 @@ pub struct RobotState {
     pub imu: [f64; 6],
     /// Magnet pulls at their gaps, N (0 from a backend that does not model forces).
     pub magnet_pull: [f64; 6],
+    /// Each wheel's normal contact force over the last tick, N (a physics backend's truth; NaN
+    /// from a backend that does not model it, 0 in a state no backend filled).
+    pub wheel_load: [f64; 6],
+    /// The share of its friction each wheel used over the last tick, |F_t| / (μ·F_n) (a
+    /// physics backend's truth; NaN off the steel and from a backend that does not model it, 0
+    /// in a state no backend filled).
+    pub wheel_grip: [f64; 6],
     /// Forward lidar range to an obstacle, m (valid when `lidar_valid` is 1).
     pub lidar_range: f64,
     /// 1 if `imu` holds a measurement, 0 if this backend has no IMU.
@@ -94,6 +101,8 @@ impl RobotState {
             joint_dq: [0.0; 5],
             imu: [0.0; 6],
             magnet_pull: [0.0; 6],
+            wheel_load: [0.0; 6],
+            wheel_grip: [0.0; 6],
             lidar_range: 0.0,
             imu_valid: 0,
             lidar_valid: 0,
@@ -383,7 +392,7 @@ mod tests {
         assert_eq!(std::mem::size_of::<Text>(), 128);
         assert_eq!(
             std::mem::size_of::<RobotState>(),
-            8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6 + 6 + 1) + 8 + 8
+            8 * (2 + 3 + 6 + 3 + 6 + 5 + 5 + 6 + 6 + 6 + 6 + 1) + 8 + 8
         );
         assert_eq!(
             std::mem::size_of::<ActuatorCommand>(),

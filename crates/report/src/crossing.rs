@@ -19,11 +19,15 @@ wheel_fl,wheel_fr,wheel_ml,wheel_mr,wheel_rl,wheel_rr,\
 leg_front,leg_middle,leg_rear,\
 gap_fl,gap_fr,gap_ml,gap_mr,gap_rl,gap_rr,\
 pull_fl,pull_fr,pull_ml,pull_mr,pull_rl,pull_rr,\
+load_fl,load_fr,load_ml,load_mr,load_rl,load_rr,\
+grip_fl,grip_fr,grip_ml,grip_mr,grip_rl,grip_rr,\
 margin,lidar,phase";
 
 /// The crossing trace as CSV text (the phase as words, `none` without a crossing machine, an
 /// empty lidar cell when nothing is in range, an empty margin cell where no machine computed
-/// one, `inf` for the margin on a surface where nothing can slide or tip).
+/// one, `inf` for the margin on a surface where nothing can slide or tip, an empty grip cell for
+/// a wheel off the steel, and empty load and grip cells from a backend that does not measure
+/// them).
 pub fn crossing_csv(samples: &[CrossingSample]) -> String {
     let mut out = String::with_capacity(64 + samples.len() * 300);
     out.push_str(CROSSING_HEADER);
@@ -39,6 +43,12 @@ pub fn crossing_csv(samples: &[CrossingSample]) -> String {
             .chain(&s.magnet_pull);
         for v in numbers {
             let _ = write!(out, "{v},");
+        }
+        for v in s.wheel_load.iter().chain(&s.wheel_grip) {
+            if !v.is_nan() {
+                let _ = write!(out, "{v}");
+            }
+            out.push(',');
         }
         if !s.margin.is_nan() {
             let _ = write!(out, "{}", s.margin);
@@ -72,6 +82,9 @@ pub struct CrossingMetrics {
     pub max_lift_m: f64,
     /// The phase at the end of the run.
     pub final_phase: String,
+    /// What the wheels' contacts carried and spent, where the backend measured them (set by
+    /// the caller, which has the platform's record: `contacts::WheelContacts::compute`).
+    pub wheel_contacts: Option<crate::contacts::WheelContacts>,
 }
 
 impl CrossingMetrics {
@@ -124,6 +137,7 @@ impl CrossingMetrics {
             max_gap_on_wall_m: gap,
             max_lift_m: lift,
             final_phase: samples.last().map_or("none".into(), |s| phase_name(s.phase)),
+            wheel_contacts: None,
         }
     }
 }
@@ -160,6 +174,8 @@ mod tests {
             leg_extension: legs,
             magnet_gap: [gap; 6],
             magnet_pull: [0.0; 6],
+            wheel_load: [f64::NAN; 6],
+            wheel_grip: [f64::NAN; 6],
             phase,
             margin: 2.0 - legs[0],
             lidar: f64::NAN,

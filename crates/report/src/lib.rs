@@ -8,6 +8,7 @@
 
 pub mod arm;
 pub mod claims;
+pub mod contacts;
 pub mod crossing;
 pub mod csv;
 pub mod metrics;
@@ -173,10 +174,9 @@ pub fn write_outputs(
                 crossing::crossing_csv(&r.crossing).as_bytes(),
                 &mut files,
             )?;
-            crossing_metrics.insert(
-                r.name.to_string(),
-                crossing::CrossingMetrics::compute(&r.crossing, gravity),
-            );
+            let mut m = crossing::CrossingMetrics::compute(&r.crossing, gravity);
+            m.wheel_contacts = contacts::WheelContacts::compute(&r.crossing, &r.platform);
+            crossing_metrics.insert(r.name.to_string(), m);
             let png = dir.join(format!("{}_legs.png", r.name));
             crossing::leg_timeline(
                 &png,

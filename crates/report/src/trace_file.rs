@@ -10,7 +10,7 @@ use crate::run::{FinishedRun, RunFault, RunKind};
 
 /// Version 7: the weld's placement error, the detector's own (across, range) and the path's
 /// lane moves, the readings the map refused, the chassis's estimated stance and its true one.
-const MAGIC: &[u8; 8] = b"FCTRACE7";
+const MAGIC: &[u8; 8] = b"FCTRACE8";
 
 fn platform_values(s: &PlatformSample) -> [f64; 18] {
     let mut v = [0.0; 18];
@@ -64,7 +64,7 @@ fn arm_sample(v: &[f64]) -> ArmSample {
     }
 }
 
-const CROSSING_VALUES: usize = 30;
+const CROSSING_VALUES: usize = 41;
 
 const WELD_VALUES: usize = 31;
 
@@ -139,6 +139,8 @@ fn crossing_values(s: &CrossingSample) -> [f64; CROSSING_VALUES] {
     v[26] = f64::from(s.phase.1);
     v[27] = s.margin;
     v[28] = s.lidar;
+    v[29..35].copy_from_slice(&s.wheel_grip);
+    v[35..41].copy_from_slice(&s.wheel_load);
     v
 }
 
@@ -151,6 +153,8 @@ fn crossing_sample(v: &[f64]) -> CrossingSample {
         leg_extension: [v[10], v[11], v[12]],
         magnet_gap: [0.0; 6],
         magnet_pull: [0.0; 6],
+        wheel_load: [0.0; 6],
+        wheel_grip: [0.0; 6],
         phase: (v[25] as u8, v[26] as u8),
         margin: v[27],
         lidar: v[28],
@@ -158,6 +162,8 @@ fn crossing_sample(v: &[f64]) -> CrossingSample {
     s.wheel_speed.copy_from_slice(&take(4, 10));
     s.magnet_gap.copy_from_slice(&take(13, 19));
     s.magnet_pull.copy_from_slice(&take(19, 25));
+    s.wheel_grip.copy_from_slice(&take(29, 35));
+    s.wheel_load.copy_from_slice(&take(35, 41));
     s
 }
 
@@ -334,6 +340,8 @@ mod tests {
                 leg_extension: [0.095, 0.0, -1e-9],
                 magnet_gap: [0.1, 0.003, 0.003, 0.003, 0.003, 0.003],
                 magnet_pull: [0.0, 781.25, 1.0, 2.0, 3.0, 4.0],
+                wheel_load: [10.0, 20.0, 30.0, 0.0, 50.0, 781.0],
+                wheel_grip: [0.2, 1.0, 0.25, 0.0, 0.5, 0.999],
                 phase: (3, 0),
                 margin: 1.83,
                 lidar: 0.7,

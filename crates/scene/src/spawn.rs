@@ -7,7 +7,8 @@ use ferroclimb_core::{
     robot::{
         ArmJoint, ArmJointCommand, Body, DriveGeometry, ImuMeasurement, InitialPose, JointKind, JointState,
         LidarMaxRange, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap,
-        MagnetPull, PoseMeasurement, Robot, Sensor, SensorKind, Side, Wheel, WheelPair, WheelSpeed, WheelSpeedCommand,
+        MagnetPull, PoseMeasurement, Robot, Sensor, SensorKind, Side, Wheel, WheelContact, WheelPair, WheelSpeed,
+        WheelSpeedCommand,
     },
 };
 use ferroclimb_model::{
@@ -216,7 +217,7 @@ pub fn spawn_robot(world: &mut World, scene: &schema::Scene, dt: f64) -> Entity 
                 lateral_y: sign * w.track.get() / 2.0,
                 driven: w.driven,
             };
-            let mut e = world.spawn((wheel, WheelSpeed(0.0)));
+            let mut e = world.spawn((wheel, WheelSpeed(0.0), WheelContact::UNKNOWN));
             if w.driven {
                 e.insert(WheelSpeedCommand(0.0));
             }

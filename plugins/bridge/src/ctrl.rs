@@ -9,7 +9,8 @@ use ferroclimb_core::{
     platform::{CrossingTelemetry, OperatorReset, PlatformTelemetry, ReferenceClock},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
-        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
+        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelContact, WheelSpeed,
+        WheelSpeedCommand,
     },
     weld::{ArcCommand, WeldTelemetry},
 };
@@ -95,7 +96,15 @@ pub(crate) fn ctrl_status(
 
 pub(crate) type MeasuredQueries<'w, 's> = (
     Query<'w, 's, &'static mut PoseMeasurement>,
-    Query<'w, 's, (&'static Wheel, &'static mut WheelSpeed)>,
+    Query<
+        'w,
+        's,
+        (
+            &'static Wheel,
+            &'static mut WheelSpeed,
+            Option<&'static mut WheelContact>,
+        ),
+    >,
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
     Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
     Query<'w, 's, (&'static ArmJoint, &'static mut JointState)>,
@@ -173,8 +182,14 @@ pub(crate) fn write_state(s: &RobotState, measured: &mut MeasuredQueries) {
     for mut p in poses.iter_mut() {
         p.0 = s.pose.into();
     }
-    for (w, mut speed) in wheels.iter_mut() {
+    for (w, mut speed, grip) in wheels.iter_mut() {
         speed.0 = s.wheel_speed[w.pair.wheel_slot(w.side)];
+        if let Some(mut c) = grip {
+            *c = WheelContact {
+                load: s.wheel_load[w.pair.wheel_slot(w.side)],
+                grip: s.wheel_grip[w.pair.wheel_slot(w.side)],
+            };
+        }
     }
     for (l, mut ext) in legs.iter_mut() {
         ext.0 = s.lift_leg_extension[l.pair.slot()];

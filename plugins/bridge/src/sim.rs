@@ -8,7 +8,8 @@ use ferroclimb_core::{
     ControlClock, FaultCause, Safety,
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
-        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed, WheelSpeedCommand,
+        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelContact, WheelSpeed,
+        WheelSpeedCommand,
     },
     weld::ArcCommand,
 };
@@ -143,7 +144,7 @@ pub(crate) fn sim_status(
 
 type StateQueries<'w, 's> = (
     Query<'w, 's, &'static PoseMeasurement>,
-    Query<'w, 's, (&'static Wheel, &'static WheelSpeed)>,
+    Query<'w, 's, (&'static Wheel, &'static WheelSpeed, Option<&'static WheelContact>)>,
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension)>,
     Query<'w, 's, (&'static Magnet, &'static MagnetGap, Option<&'static MagnetPull>)>,
     Query<'w, 's, (&'static ArmJoint, &'static JointState)>,
@@ -167,8 +168,11 @@ pub(crate) fn publish_state(
     if let Ok(p) = poses.single() {
         s.pose = p.0.into();
     }
-    for (w, speed) in &wheels {
+    for (w, speed, grip) in &wheels {
         s.wheel_speed[w.pair.wheel_slot(w.side)] = speed.0;
+        let contact = grip.copied().unwrap_or(WheelContact::UNKNOWN);
+        s.wheel_load[w.pair.wheel_slot(w.side)] = contact.load;
+        s.wheel_grip[w.pair.wheel_slot(w.side)] = contact.grip;
     }
     for (l, ext) in &legs {
         s.lift_leg_extension[l.pair.slot()] = ext.0;

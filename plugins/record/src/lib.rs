@@ -10,7 +10,10 @@ use ferroclimb_core::{
     arm::ArmTelemetry,
     ecs::*,
     platform::{AdhesionNow, CrossingTelemetry, PlatformTelemetry},
-    robot::{LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelSpeed},
+    robot::{
+        LidarRange, LiftLeg, LiftLegExtension, Magnet, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelContact,
+        WheelSpeed,
+    },
     weld::{ArcCommand, FrameTruth, SeamMeasurement, SeamWorld, WeldController, WeldTelemetry, WeldTruth},
 };
 
@@ -78,7 +81,7 @@ fn record_arm(telemetry: Query<&ArmTelemetry>, clock: Res<ControlClock>, mut tra
 
 type CrossingQueries<'w, 's> = (
     Query<'w, 's, &'static PoseMeasurement>,
-    Query<'w, 's, (&'static Wheel, &'static WheelSpeed)>,
+    Query<'w, 's, (&'static Wheel, &'static WheelSpeed, Option<&'static WheelContact>)>,
     Query<'w, 's, (&'static LiftLeg, &'static LiftLegExtension)>,
     Query<'w, 's, (&'static Magnet, &'static MagnetGap, Option<&'static MagnetPull>)>,
     Query<'w, 's, &'static LidarRange>,
@@ -109,12 +112,17 @@ fn record_crossing(
         leg_extension: [0.0; 3],
         magnet_gap: [0.0; 6],
         magnet_pull: [0.0; 6],
+        wheel_load: [f64::NAN; 6],
+        wheel_grip: [f64::NAN; 6],
         phase,
         margin,
         lidar: lidars.iter().find_map(|l| l.0).unwrap_or(f64::NAN),
     };
-    for (w, speed) in &wheels {
+    for (w, speed, grip) in &wheels {
         s.wheel_speed[w.pair.wheel_slot(w.side)] = speed.0;
+        let contact = grip.copied().unwrap_or(WheelContact::UNKNOWN);
+        s.wheel_load[w.pair.wheel_slot(w.side)] = contact.load;
+        s.wheel_grip[w.pair.wheel_slot(w.side)] = contact.grip;
     }
     for (l, e) in &legs {
         s.leg_extension[l.pair.slot()] = e.0;

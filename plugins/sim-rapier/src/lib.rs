@@ -18,7 +18,7 @@ use ferroclimb_core::{
     robot::{
         ArmJoint, ArmJointCommand, Body, ImuMeasurement, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
         LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Robot,
-        Sensor, SensorKind, Side, Wheel, WheelSpeed, WheelSpeedCommand,
+        Sensor, SensorKind, Side, Wheel, WheelContact, WheelSpeed, WheelSpeedCommand,
     },
     weld::{ChassisTruth, TorchTruth},
 };
@@ -201,7 +201,15 @@ fn init_world(world: &mut World) {
 type Measured<'w, 's> = (
     Query<'w, 's, &'static mut ImuMeasurement>,
     Query<'w, 's, &'static mut PoseMeasurement>,
-    Query<'w, 's, (&'static Wheel, &'static mut WheelSpeed)>,
+    Query<
+        'w,
+        's,
+        (
+            &'static Wheel,
+            &'static mut WheelSpeed,
+            Option<&'static mut WheelContact>,
+        ),
+    >,
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
     Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
     Query<'w, 's, (&'static mut LidarRange, Option<&'static LidarMaxRange>)>,
@@ -224,8 +232,16 @@ fn measure(
         }
     }
     let speeds = w.physics.wheel_speeds();
-    for (wheel, mut speed) in &mut wheels {
-        speed.0 = speeds[wheel.pair.wheel_slot(wheel.side)];
+    let physics::Readings { grip, load, .. } = w.physics.readings();
+    for (wheel, mut speed, contact) in &mut wheels {
+        let i = wheel.pair.wheel_slot(wheel.side);
+        speed.0 = speeds[i];
+        if let Some(mut c) = contact {
+            *c = WheelContact {
+                load: load[i],
+                grip: grip[i],
+            };
+        }
     }
     let ext = w.physics.leg_extensions();
     for (leg, mut e) in &mut legs {

@@ -20,6 +20,7 @@
 use ferroclimb_model::{Pose, magnet::PullCurve};
 use rapier3d::prelude::*;
 
+mod grip;
 mod legs;
 mod magnets;
 mod steel;
@@ -50,6 +51,11 @@ pub struct Readings {
     pub gaps: [f64; 6],
     /// Magnet pulls, N.
     pub pulls: [f64; 6],
+    /// The share of its friction each wheel used over the last tick (`grip`; NaN off the
+    /// steel).
+    pub grip: [f64; 6],
+    /// Each wheel's normal contact force over the last tick, N.
+    pub load: [f64; 6],
 }
 
 /// The rapier sets a robot is built into.
@@ -75,6 +81,8 @@ pub struct Physics {
     pipeline: PhysicsPipeline,
     params: IntegrationParameters,
     gravity: Vector,
+    /// Wheel–steel friction, the colliders' μ.
+    friction: f64,
     steel: Steel,
     settings: PhysicsSettings,
     chassis: RigidBodyHandle,
@@ -153,6 +161,7 @@ impl Physics {
             pipeline: PhysicsPipeline::new(),
             params,
             gravity: v(world.gravity[0], world.gravity[1], world.gravity[2]),
+            friction: f64::from(mu),
             steel: world.steel,
             settings,
             chassis,
@@ -164,7 +173,10 @@ impl Physics {
             leg_speed: robot.pairs.each_ref().map(|p| p.leg_speed),
             stroke: robot.pairs.each_ref().map(|p| p.stroke),
             lidar: v(robot.size[0] / 2.0, 0.0, robot.lidar_height - centre_z),
-            readings: Readings::default(),
+            readings: Readings {
+                grip: [f64::NAN; 6],
+                ..Readings::default()
+            },
             arm,
             steps: 0,
         };
@@ -250,12 +262,15 @@ impl Physics {
                 }
             }
         }
+        let mut impulses = [grip::Impulses::default(); 6];
         for _ in 0..self.settings.substeps.max(1) {
             self.apply_magnets();
             self.steps += 1;
             self.pipeline_step();
             self.measure_gaps();
+            self.add_wheel_impulses(&mut impulses);
         }
+        (self.readings.grip, self.readings.load) = self.contacts_of(&impulses, dt);
     }
 
     /// What drives the arm's joints from the next step on (nothing without a simulated arm).

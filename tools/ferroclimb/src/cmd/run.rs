@@ -187,6 +187,20 @@ pub(crate) fn print_summary(executed: Executed) -> Result<(), String> {
                 }
                 None => outln!("  {:<24} physics: {physics}", ""),
             }
+            if let Some(w) = &c.wheel_contacts {
+                let (label, p) = match &w.turning {
+                    Some(t) => ("while turning", t),
+                    None => ("over the run", &w.run),
+                };
+                let three = |a: [f64; 3], f: &dyn Fn(f64) -> String| a.map(f).join("/");
+                outln!(
+                    "  {:<24} wheels {label} (front/middle/rear): load {} N, friction used {}, sliding {} % of ticks",
+                    "",
+                    three(p.mean_load_n, &|x| format!("{x:.0}")),
+                    three(p.mean_grip, &|x| format!("{x:.2}")),
+                    three(p.sliding, &|x| format!("{:.0}", x * 100.0)),
+                );
+            }
         }
     }
     if !outputs.claims.is_empty() {
