@@ -266,6 +266,18 @@ pub struct WheelContact {
     pub grip: f64,
 }
 
+/// What a backend writes of each wheel every tick: its speed and, where it measures it, its
+/// contact with the steel.
+pub type WheelReadings<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static Wheel,
+        &'static mut WheelSpeed,
+        Option<&'static mut WheelContact>,
+    ),
+>;
+
 impl WheelContact {
     /// Not measured.
     pub const UNKNOWN: Self = Self {

@@ -9,7 +9,7 @@ use ferroclimb_core::{
     platform::{CrossingTelemetry, OperatorReset, PlatformTelemetry, ReferenceClock},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
-        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelContact, WheelSpeed,
+        Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelContact, WheelReadings,
         WheelSpeedCommand,
     },
     weld::{ArcCommand, WeldTelemetry},
@@ -96,15 +96,7 @@ pub(crate) fn ctrl_status(
 
 pub(crate) type MeasuredQueries<'w, 's> = (
     Query<'w, 's, &'static mut PoseMeasurement>,
-    Query<
-        'w,
-        's,
-        (
-            &'static Wheel,
-            &'static mut WheelSpeed,
-            Option<&'static mut WheelContact>,
-        ),
-    >,
+    WheelReadings<'w, 's>,
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
     Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
     Query<'w, 's, (&'static ArmJoint, &'static mut JointState)>,

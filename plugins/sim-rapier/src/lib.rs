@@ -18,7 +18,7 @@ use ferroclimb_core::{
     robot::{
         ArmJoint, ArmJointCommand, Body, ImuMeasurement, InitialPose, JointKind, JointState, LidarMaxRange, LidarRange,
         LiftLeg, LiftLegExtension, LiftLegTarget, Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Robot,
-        Sensor, SensorKind, Side, Wheel, WheelContact, WheelSpeed, WheelSpeedCommand,
+        Sensor, SensorKind, Side, Wheel, WheelContact, WheelReadings, WheelSpeedCommand,
     },
     weld::{ChassisTruth, TorchTruth},
 };
@@ -201,15 +201,7 @@ fn init_world(world: &mut World) {
 type Measured<'w, 's> = (
     Query<'w, 's, &'static mut ImuMeasurement>,
     Query<'w, 's, &'static mut PoseMeasurement>,
-    Query<
-        'w,
-        's,
-        (
-            &'static Wheel,
-            &'static mut WheelSpeed,
-            Option<&'static mut WheelContact>,
-        ),
-    >,
+    WheelReadings<'w, 's>,
     Query<'w, 's, (&'static LiftLeg, &'static mut LiftLegExtension)>,
     Query<'w, 's, (&'static Magnet, &'static mut MagnetGap, Option<&'static mut MagnetPull>)>,
     Query<'w, 's, (&'static mut LidarRange, Option<&'static LidarMaxRange>)>,

@@ -274,6 +274,15 @@ pub(crate) fn run_text(
                     let c = report::crossing::CrossingMetrics::compute(&r.crossing, [g.x, g.y, g.z]);
                     metrics.push(("min_adhesion_margin", c.min_adhesion_margin));
                     metrics.push(("max_slip_down_m", Some(c.max_slip_down_m)));
+                    // What the turn spent of the friction budget, pair by pair.
+                    let turning =
+                        report::contacts::WheelContacts::compute(&r.crossing, &r.platform).and_then(|w| w.turning);
+                    if let Some(t) = turning {
+                        for p in 0..3 {
+                            metrics.push((TURNING_LOAD[p], Some(t.mean_load_n[p])));
+                            metrics.push((TURNING_GRIP[p], Some(t.mean_grip[p])));
+                        }
+                    }
                 }
                 row(&p.name, r.fault.as_ref().map(ToString::to_string), metrics)
             }
@@ -281,6 +290,12 @@ pub(crate) fn run_text(
         })
         .collect()
 }
+
+/// A physics run's sweep columns of the pairs' mean load while the reference turns, N.
+const TURNING_LOAD: [&str; 3] = ["turning_load_front_n", "turning_load_middle_n", "turning_load_rear_n"];
+
+/// ... and of the share of their friction the pairs' wheels used meanwhile.
+const TURNING_GRIP: [&str; 3] = ["turning_grip_front", "turning_grip_middle", "turning_grip_rear"];
 
 /// What every worker shares.
 struct Job {
