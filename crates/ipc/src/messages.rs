@@ -259,7 +259,8 @@ pub struct Telemetry {
     pub d_hat: f64,
     /// Time along the path, s (stands still while paused or crossing).
     pub path_time: f64,
-    /// Adhesion margin of the crossing (0 without a crossing).
+    /// Adhesion margin of the crossing; without one, of the magnets as they hold (the
+    /// controller's `AdhesionNow`, on a plane wall with a physics backend); 0 where neither.
     pub margin: f64,
     /// Crossing phase (`ferroclimb_core::trace::phase_code`; 0 without a crossing).
     pub crossing_phase: u32,

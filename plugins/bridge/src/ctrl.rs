@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use bevy_ecs::prelude::*;
 use ferroclimb_core::{
     ControlClock, FaultCause, Safety,
-    platform::{CrossingTelemetry, OperatorReset, PlatformTelemetry, ReferenceClock},
+    platform::{AdhesionNow, CrossingTelemetry, OperatorReset, PlatformTelemetry, ReferenceClock},
     robot::{
         ArmJoint, ArmJointCommand, ImuMeasurement, JointState, LidarRange, LiftLeg, LiftLegExtension, LiftLegTarget,
         Magnet, MagnetCommand, MagnetGap, MagnetPull, PoseMeasurement, Wheel, WheelContact, WheelReadings,
@@ -221,7 +221,7 @@ pub(crate) type SetPointQueries<'w, 's> = (
 
 type TelemetryInputs<'w, 's> = (
     Query<'w, 's, &'static PlatformTelemetry>,
-    Option<Res<'w, CrossingTelemetry>>,
+    (Option<Res<'w, CrossingTelemetry>>, Option<Res<'w, AdhesionNow>>),
     Option<Res<'w, ReferenceClock>>,
     Query<'w, 's, &'static WeldTelemetry>,
 );
@@ -233,7 +233,7 @@ pub(crate) fn publish_command(
     set_points: SetPointQueries,
     clock: Res<ControlClock>,
     safety: Res<Safety>,
-    (platform, crossing, path, weld): TelemetryInputs,
+    (platform, (crossing, adhesion), path, weld): TelemetryInputs,
     mut timing: ResMut<LinkTiming>,
 ) {
     if let Ok(p) = platform.single() {
@@ -245,7 +245,9 @@ pub(crate) fn publish_command(
             twist: [0.0; 2],
             d_hat: 0.0,
             path_time: path.as_ref().map_or(clock.now(), |p| p.ticks as f64 * clock.dt()),
-            margin: crossing.as_ref().map_or(0.0, |c| c.margin),
+            margin: crossing
+                .as_ref()
+                .map_or_else(|| adhesion.as_ref().map_or(0.0, |a| a.margin.min()), |c| c.margin),
             crossing_phase: crossing.as_ref().map_or(0, |c| {
                 let (kind, pair) = ferroclimb_core::trace::phase_code(c.phase);
                 u32::from(kind) | u32::from(pair) << 8

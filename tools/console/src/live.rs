@@ -421,7 +421,9 @@ fn drain(
         l.path_time = t.path_time;
         l.margin = t.margin;
         l.paused = t.flags & telemetry::PAUSED != 0;
-        l.crossing = if t.crossing_phase == 0 && t.margin == 0.0 {
+        // 0 is no crossing machine (its driving phase is (0, 255)); the margin may still be
+        // the magnets' as they hold.
+        l.crossing = if t.crossing_phase == 0 {
             "no crossing".into()
         } else {
             ferroclimb_core::trace::phase_name(((t.crossing_phase & 0xFF) as u8, (t.crossing_phase >> 8) as u8))
