@@ -52,6 +52,15 @@ impl Plugin for AdhesionWatchPlugin {
 #[derive(Resource, Clone, Copy)]
 struct Watch(AdhesionWatchPlugin);
 
+/// What the magnets hold: the weight of the robot with its payload, N, for gravity `g`, and its
+/// centroid in the body frame, m (ahead by the body's offset, half the chassis above its belly).
+pub(crate) fn held_load(body: &Body, g: Vector3<f64>) -> (f64, Vector3<f64>) {
+    (
+        body.mass * g.norm() + body.payload,
+        Vector3::new(body.centroid_offset, 0.0, body.belly + body.size[2] / 2.0),
+    )
+}
+
 /// What a magnet holds now: its pull at the measured `gap`, at its wheel `at`, or nothing when
 /// it is released, its gap is not a number or it stands `LEFT_THE_WALL` beyond `rest`.
 pub fn holding(at: Vector2<f64>, pull: &PullCurve, rest: f64, gap: f64, engaged: bool) -> Option<SupportPoint> {
@@ -92,9 +101,10 @@ fn watch_adhesion(
     }
     let g = Vector3::from(watch.0.gravity);
     let theta = if pose.0.z.is_finite() { pose.0.z } else { 0.0 };
+    let (weight, centroid) = held_load(body, g);
     let load = AdhesionLoad {
-        weight: weight_in_body(g, Vector3::z(), theta, body.mass * g.norm() + body.payload),
-        centroid: Vector3::new(body.centroid_offset, 0.0, body.belly + body.size[2] / 2.0),
+        weight: weight_in_body(g, Vector3::z(), theta, weight),
+        centroid,
     };
     *now = AdhesionNow {
         margin: margin(&points[..n], &load, watch.0.friction),

@@ -175,6 +175,7 @@ fn init_crossing(
         };
     }
     let g = Vector3::from(s.gravity);
+    let (weight, centroid) = crate::adhesion::held_load(body, g);
     let config = CrossingConfig {
         axle_x: [front.axle_x, middle.axle_x, rear.axle_x],
         wheel_radius: front.radius,
@@ -193,8 +194,8 @@ fn init_crossing(
         machine: CrossingMachine::new(config),
         load: AdhesionModel {
             gravity: g,
-            weight: body.mass * g.norm() + body.payload,
-            centroid: Vector3::new(body.centroid_offset, 0.0, body.belly + body.size[2] / 2.0),
+            weight,
+            centroid,
             friction: s.friction,
             pairs,
         },
