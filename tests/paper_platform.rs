@@ -87,3 +87,65 @@ fn claims_table_reports_every_claim_with_a_verdict() {
     use report::Verdict::{DoesNotHold, Holds};
     assert_eq!(verdicts, [DoesNotHold, DoesNotHold, DoesNotHold, Holds, Holds]);
 }
+
+/// The §4.1 run `new` of a scene, after setting the numbers at `changes` (scene paths).
+fn new_run_of(file: &str, changes: &[(&str, f64)]) -> report::PlatformMetrics {
+    use scene::path::{Change, ScenePath, set};
+    let path = common::root().join(file);
+    let text = scene::expand(&ferroclimb::load(&path).expect("scene").scene);
+    let edits: Vec<_> = changes
+        .iter()
+        .map(|(p, v)| (ScenePath::parse(p).unwrap(), Change::To(*v)))
+        .collect();
+    let edited = set(&text, &edits).unwrap();
+    let s = ferroclimb::Registry::paper()
+        .load_str(&path, &edited)
+        .expect("edited scene");
+    let runs = run_scene(&s.scene).unwrap();
+    let r = runs.iter().find(|r| r.name == "new").unwrap();
+    assert!(r.fault.is_none(), "{file} {changes:?}: {:?}", r.fault);
+    report::PlatformMetrics::compute(&r.platform, 1e-3, s.scene.robot.body.centroid_offset.get(), None)
+}
+
+#[test]
+fn the_tuned_gains_settle_within_two_seconds_and_chatter_no_more_than_the_papers() {
+    let slowest = |m: &report::PlatformMetrics| {
+        ["x_e", "y_e", "theta_e"]
+            .iter()
+            .map(|sig| m.settling_at(sig, 0.01).and_then(|s| s.time()).unwrap_or(f64::INFINITY))
+            .fold(0.0, f64::max)
+    };
+    let paper = new_run_of("scenes/paper_platform.ron", &[]);
+    let tuned = new_run_of("scenes/paper_platform_tuned.ron", &[]);
+    assert!(slowest(&paper) > 3.0, "the paper's gains: {}", slowest(&paper));
+    assert!(slowest(&tuned) < 2.0, "tuned: {}", slowest(&tuned));
+    for k in ["v", "omega"] {
+        for (what, p, t) in [
+            (
+                "after 2 s",
+                paper.hf_rms_above_50hz_after_2s[k],
+                tuned.hf_rms_above_50hz_after_2s[k],
+            ),
+            ("whole run", paper.hf_rms_above_50hz[k], tuned.hf_rms_above_50hz[k]),
+        ] {
+            assert!(t <= p, "HFrms of {k} {what}: tuned {t:e} against the paper's {p:e}");
+        }
+    }
+    // Within the range it was tuned for: another true offset, its reference the path that
+    // offset makes (eq. 4's premise), still within 2 s.
+    for d in [0.0, 0.05] {
+        let m = new_run_of(
+            "scenes/paper_platform_tuned.ron",
+            &[("robot.body.centroid_offset", d), ("controllers[new].reference.d", d)],
+        );
+        assert!(slowest(&m) < 2.0, "d = {d}: {}", slowest(&m));
+    }
+    // A reference built for another d than the robot's cannot be followed to 0.01: with
+    // s1 = x_e → 0, θ_e keeps about |d − d_ref| ω_d / v_d = 0.0167 rad.
+    let off = new_run_of(
+        "scenes/paper_platform_tuned.ron",
+        &[("robot.body.centroid_offset", 0.0)],
+    );
+    let theta = off.max_error_after_2s["theta_e"].unwrap();
+    assert!((0.015..0.019).contains(&theta), "θ_e after 2 s {theta}");
+}

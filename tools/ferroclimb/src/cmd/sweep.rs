@@ -34,7 +34,8 @@ use ferroclimb::{
 
 /// Names that stand for paths of the expanded scene.
 const ALIASES: [(&str, &[&str], bool); 4] = [
-    // The true centroid offset d that the platform's controller estimates (eq. 1–4).
+    // The true centroid offset d that the platform's controller estimates (eq. 1–4), and the
+    // `d` of every `Consistent` reference with it (`reference_ds`).
     ("d", &["robot.body.centroid_offset"], false),
     // A factor on every mass of the robot: body, payload and arm links.
     (
@@ -128,6 +129,10 @@ fn dim(item: &str, base: &str) -> Result<Dim, String> {
             if found.is_empty() {
                 return Err(bad(format!("this scene has none of {}", paths.join(", "))));
             }
+            let mut found = found;
+            if name == "d" {
+                found.extend(reference_ds(base));
+            }
             (found, *factor || times)
         }
         // `a&b`: one value set at several paths (the front and rear pairs' pull, say).
@@ -149,6 +154,33 @@ fn dim(item: &str, base: &str) -> Result<Dim, String> {
         factor,
         domain,
     })
+}
+
+/// The `d` of each controller's `Consistent` reference: the path the model with that offset
+/// takes at (v_d, ω_d). Eq. (4) assumes the reference obeys eq. (2) with the robot's own d; with
+/// another d the robot cannot follow it (ω = ω_d leaves a lateral speed of (d − d_ref) ω_d that
+/// only a standing error pays for), so varying the true d varies these with it. Other
+/// references (a preset path about a pivot, the literal circle) keep theirs.
+fn reference_ds(base: &str) -> Vec<ScenePath> {
+    let mut out = Vec::new();
+    let path = |p: String| ScenePath::parse(&p).expect("a valid path");
+    for i in 0.. {
+        if scene::path::locate(base, &path(format!("controllers[{i}]"))).is_err() {
+            break;
+        }
+        // An arm's controller has no reference: skipped, not the end of the list.
+        let Ok(spans) = scene::path::locate(base, &path(format!("controllers[{i}].reference"))) else {
+            continue;
+        };
+        let consistent = spans
+            .iter()
+            .all(|r| base[r.clone()].trim_start().starts_with("Consistent"));
+        let d = path(format!("controllers[{i}].reference.d"));
+        if consistent && scene::path::numbers(base, &d).is_ok() {
+            out.push(d);
+        }
+    }
+    out
 }
 
 /// Every `--vary` item (each argument may hold several, comma-separated).
@@ -525,6 +557,24 @@ mod tests {
             m.paths.iter().map(ScenePath::as_str).collect::<Vec<_>>(),
             ["robot.body.mass", "robot.body.payload"]
         );
+        // `d` moves each consistent reference's d with the robot's; other references keep theirs.
+        let with_refs = "Scene(robot: Inline(body: Body(centroid_offset: 0.025)), controllers: [\
+            Platform(name: \"a\", reference: Consistent(v_d: 1.5, d: 0.025)), \
+            Cnn(name: \"arm\", lambda: [1.0, 1.0]), \
+            Platform(name: \"b\", reference: Preset(path: Turn, d: 0.0)), \
+            Platform(name: \"c\", reference: Consistent(v_d: 1.0, d: 0.025))])";
+        let dd = dim("d=0..0.05", with_refs).unwrap();
+        assert_eq!(
+            dd.paths.iter().map(ScenePath::as_str).collect::<Vec<_>>(),
+            [
+                "robot.body.centroid_offset",
+                "controllers[0].reference.d",
+                "controllers[3].reference.d"
+            ]
+        );
+        let text = sample_text(with_refs, &[dd], &[0.04]).unwrap();
+        assert_eq!(text.matches("d: 0.04").count(), 2, "{text}");
+        assert!(text.contains("centroid_offset: 0.04") && text.contains("Preset(path: Turn, d: 0.0)"));
         let c = dim("world.friction=0.4|0.6|0.8", BASE).unwrap();
         assert_eq!(c.domain, Domain::Choice(vec![0.4, 0.6, 0.8]));
         assert!(dim("robot.body.mass*=0.9..1.1", BASE).unwrap().factor);

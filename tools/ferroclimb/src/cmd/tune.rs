@@ -10,7 +10,9 @@
 //!   (`report::sweep::SETTLING`; one that never settles counts 1.5 T),
 //! * plus T × Σ max(0, chatter / bound − 1) over the chattering measures
 //!   (`report::sweep::CHATTER`: after the transient and over the whole run), each bound
-//!   `--max-chatter` × the scene's own gains' value,
+//!   `--max-chatter` × the scene's own gains' value in the same case (a robustness sample
+//!   with pose noise chatters more whatever the gains: its bound is the own gains' chattering
+//!   under that noise, not the noiseless scene's),
 //!
 //! plus a penalty for leaving the parameters' box (the search runs in the unit cube, clamped
 //! for the run). The scene's own gains are evaluated first and are the best until beaten.
@@ -106,7 +108,8 @@ struct Saved {
     /// The best point of the unit cube and its cost.
     best: (Vec<f64>, f64),
     baseline: f64,
-    bounds: Vec<(String, f64)>,
+    /// The chattering bounds of each case (0: nominal).
+    bounds: Vec<Vec<(String, f64)>>,
     log: Vec<String>,
 }
 
@@ -119,7 +122,8 @@ struct Problem {
     robust: Vec<Dim>,
     robust_values: Vec<Vec<f64>>,
     duration: f64,
-    bounds: Vec<(String, f64)>,
+    /// The chattering bounds of each case (0: nominal, k: robustness sample k − 1).
+    bounds: Vec<Vec<(String, f64)>>,
 }
 
 fn range(d: &Dim) -> (f64, f64) {
@@ -169,7 +173,7 @@ impl Problem {
     }
 
     /// One case's cost (see the module's doc).
-    fn case_cost(&self, row: &SampleRow) -> f64 {
+    fn case_cost(&self, row: &SampleRow, case: usize) -> f64 {
         let t = self.duration;
         if row.fault.is_some() {
             return 3.0 * t;
@@ -180,8 +184,7 @@ impl Problem {
             .filter(|(k, _)| SETTLING.contains(k))
             .map(|(_, v)| v.unwrap_or(1.5 * t))
             .fold(0.0, f64::max);
-        let chatter: f64 = self
-            .bounds
+        let chatter: f64 = self.bounds[case]
             .iter()
             .filter_map(|(k, bound)| row.get(k).map(|v| (v / bound - 1.0).max(0.0)))
             .sum();
@@ -195,13 +198,12 @@ impl Problem {
     }
 }
 
-/// The costs of `points` (each over every case), in parallel on `threads`.
-fn costs(problem: &Problem, points: &[Vec<f64>], threads: usize) -> Vec<f64> {
+/// The rows of `points`, each over every case (point-major), in parallel on `threads`.
+fn rows(problem: &Problem, points: &[Vec<f64>], threads: usize) -> Vec<SampleRow> {
     let cases = problem.cases();
     let jobs = points.len() * cases;
     let next = AtomicUsize::new(0);
-    let mut case_costs = vec![f64::NAN; jobs];
-    let results = std::sync::Mutex::new(&mut case_costs);
+    let results = std::sync::Mutex::new(vec![None; jobs]);
     std::thread::scope(|scope| {
         for _ in 0..threads.min(jobs) {
             scope.spawn(|| {
@@ -212,12 +214,23 @@ fn costs(problem: &Problem, points: &[Vec<f64>], threads: usize) -> Vec<f64> {
                     }
                     let (p, case) = (j / cases, j % cases);
                     let row = problem.evaluate(&problem.physical(&points[p]), case);
-                    let c = problem.case_cost(&row);
-                    results.lock().expect("no worker panics holding it")[j] = c;
+                    results.lock().expect("no worker panics holding it")[j] = Some(row);
                 }
             });
         }
     });
+    let rows = results.into_inner().expect("no worker panicked");
+    rows.into_iter().map(|r| r.expect("every job ran")).collect()
+}
+
+/// The costs of `points` (each over every case), in parallel on `threads`.
+fn costs(problem: &Problem, points: &[Vec<f64>], threads: usize) -> Vec<f64> {
+    let cases = problem.cases();
+    let case_costs: Vec<f64> = rows(problem, points, threads)
+        .iter()
+        .enumerate()
+        .map(|(j, row)| problem.case_cost(row, j % cases))
+        .collect();
     points
         .iter()
         .enumerate()
@@ -329,20 +342,30 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
         let es = Cmaes::from_state(&saved.search).map_err(|e| format!("--resume: {e}"))?;
         (es, saved.best, saved.baseline, saved.log)
     } else {
-        // The scene's own gains: the chattering bounds, and the best until beaten.
-        let row = problem.evaluate(&problem.physical(&own), 0);
+        // The scene's own gains: the chattering bounds of every case, and the best until beaten.
         // The whole run's measures bound the transient too, unless told otherwise.
         let transient = ["hf_rms_v", "hf_rms_omega"];
-        problem.bounds = CHATTER
+        let own_rows = rows(&problem, std::slice::from_ref(&own), threads);
+        problem.bounds = own_rows
             .iter()
-            .filter(|k| !(o.ignore_transient && transient.contains(k)))
-            .filter_map(|k| {
-                row.get(k)
-                    .filter(|v| *v > 0.0)
-                    .map(|v| (k.to_string(), o.max_chatter * v))
+            .map(|row| {
+                CHATTER
+                    .iter()
+                    .filter(|k| !(o.ignore_transient && transient.contains(k)))
+                    .filter_map(|k| {
+                        row.get(k)
+                            .filter(|v| *v > 0.0)
+                            .map(|v| (k.to_string(), o.max_chatter * v))
+                    })
+                    .collect()
             })
             .collect();
-        let baseline = problem.cost(&own, &costs(&problem, std::slice::from_ref(&own), threads)[..1]);
+        let own_costs: Vec<f64> = own_rows
+            .iter()
+            .enumerate()
+            .map(|(c, r)| problem.case_cost(r, c))
+            .collect();
+        let baseline = problem.cost(&own, &own_costs);
         let es = match o.population {
             Some(l) => Cmaes::with_population(&own, 0.3, o.seed, l),
             None => Cmaes::new(&own, 0.3, o.seed),
@@ -450,8 +473,14 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
         }
     );
     outln!("cost: the scene's gains {baseline:.4} s, tuned {:.4} s", best.1);
-    for (k, v) in &problem.bounds {
+    for (k, v) in &problem.bounds[0] {
         outln!("  bound: {k} ≤ {v:.4e}");
+    }
+    if problem.bounds.len() > 1 {
+        outln!(
+            "  (each of the {} robustness samples bounded by the scene's gains in that sample)",
+            problem.bounds.len() - 1
+        );
     }
     outln!("\n| parameter | scene | tuned | range |\n|---|---|---|---|");
     let own_values = problem.physical(&own);
@@ -475,7 +504,7 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
 mod tests {
     use super::*;
 
-    fn problem(bounds: Vec<(String, f64)>) -> Problem {
+    fn problem(bounds: Vec<Vec<(String, f64)>>) -> Problem {
         Problem {
             scene: PathBuf::new(),
             base: String::new(),
@@ -505,13 +534,24 @@ mod tests {
 
     #[test]
     fn a_case_costs_its_slowest_settling_plus_its_chattering_over_the_bound() {
-        let p = problem(vec![("hf_rms_v_after_2s".into(), 0.1)]);
-        assert_eq!(p.case_cost(&row([Some(1.0), Some(2.5), Some(2.0)], 0.05, false)), 2.5);
+        let p = problem(vec![
+            vec![("hf_rms_v_after_2s".into(), 0.1)],
+            vec![("hf_rms_v_after_2s".into(), 0.2)],
+        ]);
+        assert_eq!(
+            p.case_cost(&row([Some(1.0), Some(2.5), Some(2.0)], 0.05, false), 0),
+            2.5
+        );
         // 20 % over the bound: + 0.2 T.
-        let c = p.case_cost(&row([Some(1.0), Some(2.5), Some(2.0)], 0.12, false));
+        let c = p.case_cost(&row([Some(1.0), Some(2.5), Some(2.0)], 0.12, false), 0);
         assert!((c - 4.5).abs() < 1e-12, "{c}");
-        assert_eq!(p.case_cost(&row([Some(1.0), None, Some(2.0)], 0.05, false)), 15.0);
-        assert_eq!(p.case_cost(&row([Some(1.0); 3], 0.05, true)), 30.0);
+        // The same chattering within a noisier case's own bound.
+        assert_eq!(
+            p.case_cost(&row([Some(1.0), Some(2.5), Some(2.0)], 0.12, false), 1),
+            2.5
+        );
+        assert_eq!(p.case_cost(&row([Some(1.0), None, Some(2.0)], 0.05, false), 0), 15.0);
+        assert_eq!(p.case_cost(&row([Some(1.0); 3], 0.05, true), 0), 30.0);
         // The worst case, and a point outside the box pays for it.
         assert_eq!(p.cost(&[0.5, 0.5], &[2.0, 3.0]), 3.0);
         assert!((p.cost(&[1.1, -0.1], &[2.0]) - 4.0).abs() < 1e-12);
