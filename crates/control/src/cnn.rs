@@ -261,6 +261,8 @@ pub struct CnnCompensator {
     v1_sum: Vec<f64>,
     back1: Vec<f64>,
     bn: f64,
+    /// Table 3's shape runs with its sizes as constants (`forward`).
+    unrolled: bool,
 }
 
 impl CnnCompensator {
@@ -290,7 +292,15 @@ impl CnnCompensator {
             v1_sum: vec![0.0; w],
             back1: vec![0.0; w],
             bn: learning.batch_norm.map_or(1.0, |eps| 1.0 / (1.0 + eps).sqrt()),
+            unrolled: shape == CnnShape::PAPER,
         })
+    }
+
+    /// The same network with its shape read at run time even if it is Table 3's: the baseline
+    /// `ferroclimb bench` measures the constant-shape kernels against. Same results, bit for bit.
+    pub fn with_runtime_shape(mut self) -> Self {
+        self.unrolled = false;
+        self
     }
 
     /// The shape.
@@ -325,14 +335,26 @@ impl CnnCompensator {
     /// Σ_j V1(j, p): the map sum is formed once. Loops run over the independent output
     /// positions innermost, so the additions do not wait on each other.
     pub fn forward(&mut self) -> &[f64] {
+        // Table 3's shape as constants: the same loops, unrolled by the compiler, the same
+        // operations in the same order (so the same bits) at about half the time.
+        if self.unrolled {
+            self.forward_as(CnnShape::PAPER)
+        } else {
+            self.forward_as(self.shape)
+        }
+    }
+
+    /// `forward` for `shape` (the network's own), inlined so a constant shape unrolls.
+    #[inline(always)]
+    fn forward_as(&mut self, shape: CnnShape) -> &[f64] {
         let CnnShape {
             joints: n,
             delays: z,
             conv1_kernels: m1,
             conv1_width: k,
             conv2_kernels: m2,
-        } = self.shape;
-        let w = self.shape.map_width();
+        } = shape;
+        let w = shape.map_width();
         let wt = &self.weights;
         for j in 0..m1 {
             let z1 = &mut self.z1[j * w..(j + 1) * w];
@@ -371,14 +393,24 @@ impl CnnCompensator {
 
     /// ∂L/∂θ for the last forward pass with ∂L/∂V_D = −s, into the internal gradient buffer.
     fn backward(&mut self, s: &[f64]) {
+        if self.unrolled {
+            self.backward_as(CnnShape::PAPER, s)
+        } else {
+            self.backward_as(self.shape, s)
+        }
+    }
+
+    /// `backward` for `shape` (the network's own), inlined so a constant shape unrolls.
+    #[inline(always)]
+    fn backward_as(&mut self, shape: CnnShape, s: &[f64]) {
         let CnnShape {
             joints: n,
             delays: z,
             conv1_kernels: m1,
             conv1_width: k,
             conv2_kernels: m2,
-        } = self.shape;
-        let w = self.shape.map_width();
+        } = shape;
+        let w = shape.map_width();
         let (wt, g) = (&self.weights, &mut self.grad);
         for i in 0..n {
             for kk in 0..m2 {
@@ -548,6 +580,35 @@ mod tests {
                 prop_assume!((numeric - g).abs() < 1e-5 || (numeric - g).abs() > 1e-1);
                 prop_assert!((numeric - g).abs() < 1e-5, "parameter {i}: numeric {numeric}, analytic {g}");
             }
+        }
+    }
+
+    proptest! {
+        /// Table 3's constant-shape kernels give the runtime-shape loops' results bit for bit,
+        /// outputs and learnt weights, over a run of learning steps.
+        #[test]
+        fn the_constant_shape_kernels_are_the_runtime_loops_bit_for_bit(
+            seed in 0u64..1000,
+            steps in proptest::collection::vec(
+                (proptest::array::uniform2(-1.0..1.0f64), proptest::array::uniform2(-2.0..2.0f64)),
+                1..40,
+            ),
+            bn in proptest::option::of(1e-3..0.5f64),
+        ) {
+            let mut fast = net(seed, bn);
+            let mut general = net(seed, bn).with_runtime_shape();
+            prop_assert!(fast.unrolled && !general.unrolled);
+            for (e, s) in &steps {
+                fast.push_error(e);
+                general.push_error(e);
+                let (a, b) = (fast.forward().to_vec(), general.forward().to_vec());
+                prop_assert_eq!(a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    b.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+                fast.learn(s, 1e-3).unwrap();
+                general.learn(s, 1e-3).unwrap();
+            }
+            let bits = |n: &CnnCompensator| flat(n.weights()).iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&fast), bits(&general));
         }
     }
 

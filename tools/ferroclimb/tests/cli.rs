@@ -175,3 +175,25 @@ fn output_into_a_closed_pipe_ends_quietly_instead_of_panicking() {
     assert!(o.status.success(), "{:?}: {stderr}", o.status);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn bench_of_the_arm_times_the_cnn_against_its_runtime_shape_in_one_process() {
+    let o = ferroclimb(&["bench", "scenes/paper_arm.ron", "--runs", "1"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    for line in [
+        "CNN forward + backward + update, 62 parameters",
+        "  CnnCompensator ",
+        "  the same, shape at run time ",
+        "ECS / bare = ",
+    ] {
+        assert!(stdout.contains(line), "`{line}` missing:\n{stdout}");
+    }
+    let ratio: f64 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("  Table 3's shape as constants: "))
+        .and_then(|r| r.strip_suffix("x faster"))
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("no ratio:\n{stdout}"));
+    assert!(ratio.is_finite() && ratio > 0.0, "{ratio}");
+}

@@ -5,6 +5,7 @@ use std::{hint::black_box, path::Path, time::Instant};
 
 use ferroclimb::{
     Simulation, bare,
+    control::cnn::{CnnCompensator, CnnShape},
     scene::{
         self,
         schema::{ArmController, Compensator, PlatformController, WeldController},
@@ -102,29 +103,43 @@ pub fn run(path: &Path, runs: usize) -> Result<(), String> {
     Ok(())
 }
 
-/// One CNN tick (push e, forward, gradient step) on the scene's network, bare.
+/// One CNN tick (push e, forward, gradient step) on the scene's network, bare; for Table 3's
+/// shape also with the shape read at run time (the baseline of its constant-shape kernels),
+/// batches of the two interleaved so that the machine's load falls on both alike.
 fn cnn_tick(spec: &scene::schema::CnnSpec, runs: usize) -> Result<(), String> {
     const BATCH: usize = 1000;
-    let mut cnn = scene::spawn::cnn(spec).map_err(|e| e.to_string())?;
-    let mut ns = Vec::new();
-    let mut k = 0u64;
-    for _ in 0..runs.max(3) * 10 {
-        let t0 = Instant::now();
-        for _ in 0..BATCH {
-            // Small, varying errors keep the network in its operating range.
-            let x = (k as f64 * 1e-3).sin() * 1e-2;
-            cnn.push_error(&[x, -x]);
-            black_box(cnn.compensate().map_err(|e| e.to_string())?);
-            cnn.learn(&[x, 0.5 * x], 1e-3).map_err(|e| e.to_string())?;
-            k += 1;
-        }
-        ns.push(t0.elapsed().as_nanos() as f64 / BATCH as f64);
+    let built = scene::spawn::cnn(spec).map_err(|e| e.to_string())?;
+    let parameters = built.shape().parameters();
+    let baseline = (*built.shape() == CnnShape::PAPER).then(|| built.clone().with_runtime_shape());
+    let mut nets: Vec<(&str, CnnCompensator, Vec<f64>)> = vec![("  CnnCompensator", built, Vec::new())];
+    if let Some(b) = baseline {
+        nets.push(("  the same, shape at run time", b, Vec::new()));
     }
-    outln!(
-        "CNN forward + backward + update, {} parameters (mean of {BATCH}-tick batches):",
-        cnn.shape().parameters()
-    );
-    show("  CnnCompensator", "ns", 1.0, &stats(ns));
+    for round in 0..runs.max(3) * 10 {
+        for (_, cnn, ns) in &mut nets {
+            let t0 = Instant::now();
+            for i in 0..BATCH {
+                // Small, varying errors keep the network in its operating range.
+                let x = ((round * BATCH + i) as f64 * 1e-3).sin() * 1e-2;
+                cnn.push_error(&[x, -x]);
+                black_box(cnn.compensate().map_err(|e| e.to_string())?);
+                cnn.learn(&[x, 0.5 * x], 1e-3).map_err(|e| e.to_string())?;
+            }
+            ns.push(t0.elapsed().as_nanos() as f64 / BATCH as f64);
+        }
+    }
+    outln!("CNN forward + backward + update, {parameters} parameters (mean of {BATCH}-tick batches):");
+    let medians: Vec<f64> = nets
+        .into_iter()
+        .map(|(name, _, ns)| {
+            let st = stats(ns);
+            show(name, "ns", 1.0, &st);
+            st.median
+        })
+        .collect();
+    if let [fast, general] = medians[..] {
+        outln!("  Table 3's shape as constants: {:.2}x faster", general / fast);
+    }
     outln!();
     Ok(())
 }
