@@ -339,6 +339,24 @@ fn open_part(path: &Path, foxglove: bool, metadata: &BTreeMap<String, String>) -
     Ok(Part { w, ch, fox })
 }
 
+/// Hands the allocator's free memory back to the OS. A long recording builds and drops a JSON
+/// text per message and, at each file split, a whole summary; glibc keeps freed memory in its
+/// arenas, and in 10-minute soaks the logger's resident floor rose by a megabyte or two at some
+/// splits (its private memory: the shared and file-backed parts stay flat). Trimmed at every
+/// split and every [`TRIM_EVERY`], resident memory is closer to what the logger holds. Messages
+/// wait in the subscribers' queues meanwhile.
+fn give_back_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns free pages of the allocator's own heaps to the OS; it
+    // is thread-safe (it takes each arena's lock).
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
+/// How often a recording trims its free memory besides at file splits.
+const TRIM_EVERY: Duration = Duration::from_secs(10);
+
 /// Subscribes to every topic of `topics`, calls `ready`, and records to `path` until `stop`.
 pub fn record(topics: &TopicSet, path: &Path, stop: StopRule, ready: impl FnOnce()) -> Result<Recorded, LogError> {
     record_with(topics, path, stop, RecordOptions::default(), ready)
@@ -430,6 +448,7 @@ pub fn record_with(
         })
     };
     let (mut last_message, mut seen_any, mut done) = (Instant::now(), false, false);
+    let mut last_trim = Instant::now();
     let mut last_stamp = 0u64;
     // After the last command, one more pass over every topic: a state published just before
     // it may have arrived after this pass read the state topic.
@@ -451,6 +470,8 @@ pub fn record_with(
                     part_no += 1;
                     file = part_path(path, part_no);
                     Part { w, ch, fox } = open_part(&file, foxglove.is_some(), &part_metadata(part_no))?;
+                    give_back_free_memory();
+                    last_trim = Instant::now();
                     let skipped = (s.stamp_ns - next) / every;
                     next_part_ns = Some(next.saturating_add(every.saturating_mul(skipped + 1)));
                 }
@@ -541,6 +562,10 @@ pub fn record_with(
         if done {
             last_pass = true;
             continue;
+        }
+        if last_trim.elapsed() >= TRIM_EVERY {
+            give_back_free_memory();
+            last_trim = Instant::now();
         }
         if got {
             last_message = Instant::now();

@@ -96,11 +96,15 @@ fn members(prefix: &str) -> Vec<(String, u32)> {
     out
 }
 
-/// A process's resident memory, KiB.
-fn rss_kib(pid: u32) -> Option<u64> {
+/// A process's resident memory and the private (anonymous) part of it, KiB. The rest is its
+/// binary's pages and the shared memory it maps, which a leak does not raise.
+fn rss_kib(pid: u32) -> Option<(u64, u64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    line.split_whitespace().nth(1)?.parse().ok()
+    let field = |name: &str| -> Option<u64> {
+        let line = status.lines().find(|l| l.starts_with(name))?;
+        line.split_whitespace().nth(1)?.parse().ok()
+    };
+    Some((field("VmRSS:")?, field("RssAnon:")?))
 }
 
 /// Waits for a child, at most `limit`; kills it past that.
@@ -161,10 +165,11 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     // before back on the first minute's floor). Every sample goes to `rss.csv`.
     let mut first: BTreeMap<String, u64> = BTreeMap::new();
     let mut last: BTreeMap<String, u64> = BTreeMap::new();
+    let (mut first_anon, mut last_anon): (BTreeMap<String, u64>, BTreeMap<String, u64>) = Default::default();
     let mut peak: BTreeMap<String, u64> = BTreeMap::new();
     let run_ends = Duration::from_secs_f64((minutes * 60.0 - 2.0).max(10.0));
     let (warm, first_ends) = (Duration::from_secs(30), Duration::from_secs(90));
-    let mut samples = String::from("t_s,process,rss_kib\n");
+    let mut samples = String::from("t_s,process,rss_kib,anon_kib\n");
     let last_starts = (run_ends / 2)
         .max(first_ends)
         .min(run_ends.saturating_sub(Duration::from_secs(10)));
@@ -181,18 +186,20 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
             break;
         }
         for (name, pid) in members(&prefix) {
-            if let Some(kib) = rss_kib(pid) {
+            if let Some((kib, anon)) = rss_kib(pid) {
                 let at = started.elapsed();
-                samples += &format!("{:.1},{name},{kib}\n", at.as_secs_f64());
-                let floor = |m: &mut BTreeMap<String, u64>| {
+                samples += &format!("{:.1},{name},{kib},{anon}\n", at.as_secs_f64());
+                let floor = |m: &mut BTreeMap<String, u64>, kib: u64| {
                     let f = m.entry(name.clone()).or_insert(kib);
                     *f = (*f).min(kib);
                 };
                 if (warm..first_ends).contains(&at) {
-                    floor(&mut first);
+                    floor(&mut first, kib);
+                    floor(&mut first_anon, anon);
                 }
                 if (last_starts..run_ends).contains(&at) {
-                    floor(&mut last);
+                    floor(&mut last, kib);
+                    floor(&mut last_anon, anon);
                 }
                 let top = peak.entry(name.clone()).or_insert(kib);
                 *top = (*top).max(kib);
@@ -212,7 +219,7 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
     // A trip latches the backend's fault until a reset, which a soak never sends.
     let trips = usize::from(said.contains("watchdog: no fresh command"));
     let mut table = format!(
-        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS floor, first minute → second half KiB | growth KiB | peak KiB (with the exit) |\n|---|---|---|---|---|---|---|---|\n",
+        "soak of `{}`: {minutes} min on the wall clock, launch exit {}\n\n| process | ticks timed | deadline misses | late p99 / max µs | exec p99 / max µs | RSS floor, first minute → second half KiB | growth KiB | of it private (RssAnon) KiB | peak KiB (with the exit) |\n|---|---|---|---|---|---|---|---|---|\n",
         loaded.scene.name,
         code.map_or("none (killed)".to_string(), |c| c.to_string())
     );
@@ -226,8 +233,12 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
         let (late, exec) = (&t["late"], &t["exec"]);
         let misses = late["deadline_misses"].as_u64().unwrap_or(0) + exec["deadline_misses"].as_u64().unwrap_or(0);
         let (a, b) = (first.get(name), last.get(name));
+        let growth = |a: Option<&u64>, b: Option<&u64>| match (a, b) {
+            (Some(a), Some(b)) => (*b as i64 - *a as i64).to_string(),
+            _ => "—".into(),
+        };
         table += &format!(
-            "| {name} | {} | {misses} | {} / {} | {} / {} | {} → {} | {} | {} |\n",
+            "| {name} | {} | {misses} | {} / {} | {} / {} | {} → {} | {} | {} | {} |\n",
             exec["ticks"].as_u64().unwrap_or(0),
             num(&late["p99_us"]),
             num(&late["max_us"]),
@@ -235,10 +246,8 @@ pub(crate) fn soak(path: &Path, minutes: f64, emulate: bool, out: &Path) -> Resu
             num(&exec["max_us"]),
             a.map_or("—".into(), u64::to_string),
             b.map_or("—".into(), u64::to_string),
-            match (a, b) {
-                (Some(a), Some(b)) => (*b as i64 - *a as i64).to_string(),
-                _ => "—".into(),
-            },
+            growth(a, b),
+            growth(first_anon.get(name), last_anon.get(name)),
             peak.get(name).map_or("—".into(), u64::to_string)
         );
     }
@@ -479,4 +488,14 @@ pub(crate) fn chaos(path: &Path, kills: u32, seed: u64, emulate: bool, out: &Pat
         kills_seen.iter().map(|k| k.left).sum::<usize>()
     );
     crate::print_out(&table)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_process_memory_reads_as_its_resident_and_private_parts() {
+        let (rss, anon) = super::rss_kib(std::process::id()).expect("this process's /proc status");
+        assert!(anon > 0 && anon <= rss, "RssAnon {anon} KiB of VmRSS {rss} KiB");
+        assert_eq!(super::rss_kib(u32::MAX), None);
+    }
 }
