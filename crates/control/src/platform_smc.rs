@@ -296,6 +296,28 @@ mod tests {
         }
     }
 
+    proptest! {
+        /// Why §4.1's d̂ does not converge to d: on any reference that obeys eq. (2), zero
+        /// tracking error is an equilibrium for *any* d̂. Eq. (7) then commands (v_d, ω_d); with
+        /// ω = ω_d the true d drops out of eq. (4), so the errors stay zero and eq. (8)'s d̂̇
+        /// is zero. Once the transient has passed, nothing informs d̂ of d.
+        #[test]
+        fn zero_error_holds_whatever_the_estimate(
+            vd in 0.1..2.0f64, wd in -1.5..1.5f64, dvd in -0.5..0.5f64,
+            d in 0.0..0.1f64, d_hat in -0.3..0.3f64,
+            k in prop::sample::select(vec![1.0, 7.0]),
+        ) {
+            let g = PlatformGains { lateral_gain: k, ..paper_gains(AdaptiveLaw::Derived) };
+            let e = TrackingError::zeros();
+            let r = reference(vd, wd, dvd);
+            let (u, sf) = control(&g, &e, &r, d_hat).unwrap();
+            prop_assert!((u.v - vd).abs() < 1e-12 && (u.omega - wd).abs() < 1e-12, "{u:?}");
+            let e_dot = error_dynamics(&e, u, r.twist, d);
+            prop_assert!(e_dot.iter().all(|x| x.abs() < 1e-12), "{e_dot:?}");
+            prop_assert_eq!(adaptive_rate(&g, &e, &sf, u, &r), 0.0);
+        }
+    }
+
     /// The projection of eq. 8: d̂ never leaves its interval, says when it holds it there,
     /// and leaves a step inside the interval untouched.
     #[test]
