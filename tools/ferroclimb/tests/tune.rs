@@ -81,6 +81,28 @@ fn a_resume_of_another_tune_and_bad_parameters_are_refused() {
         !o.status.success() && err.contains("tune_state.json is the state of another tune"),
         "{err}"
     );
+    // A state whose chattering bounds do not cover this tune's cases (as written before each
+    // robustness sample had its own) is refused, not indexed past its end.
+    let state = out.join("tune_state.json");
+    let mut saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&state).unwrap()).unwrap();
+    saved["bounds"] = serde_json::json!([]);
+    std::fs::write(&state, saved.to_string()).unwrap();
+    let mut args = vec!["tune", "scenes/paper_platform.ron", "--run", "new", "--params", PARAMS];
+    args.extend([
+        "--budget",
+        "6",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--resume",
+    ]);
+    let o = ferroclimb(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("holds chattering bounds for 0 case(s), this tune has 1"),
+        "{err}"
+    );
     for (args, says) in [
         (
             vec!["--run", "new", "--params", "controllers[new].law_v.k1=1|2"],

@@ -121,7 +121,7 @@ fn dim(item: &str, base: &str) -> Result<Dim, String> {
         Some((_, paths, factor)) => {
             // An alias sets the paths of it that this scene has (a robot without an arm has
             // no link masses), at least one.
-            let found: Vec<ScenePath> = paths
+            let mut found: Vec<ScenePath> = paths
                 .iter()
                 .map(|p| ScenePath::parse(p).expect("the aliases are valid paths"))
                 .filter(|p| scene::path::numbers(base, p).is_ok())
@@ -129,7 +129,6 @@ fn dim(item: &str, base: &str) -> Result<Dim, String> {
             if found.is_empty() {
                 return Err(bad(format!("this scene has none of {}", paths.join(", "))));
             }
-            let mut found = found;
             if name == "d" {
                 found.extend(reference_ds(base));
             }

@@ -338,6 +338,14 @@ pub(crate) fn tune(o: Tune) -> Result<(), String> {
                 spec
             ));
         }
+        if saved.bounds.len() != problem.cases() {
+            return Err(format!(
+                "--resume: {} holds chattering bounds for {} case(s), this tune has {} (a state written before each robustness sample had its own)",
+                state_file.display(),
+                saved.bounds.len(),
+                problem.cases()
+            ));
+        }
         problem.bounds = saved.bounds.clone();
         let es = Cmaes::from_state(&saved.search).map_err(|e| format!("--resume: {e}"))?;
         (es, saved.best, saved.baseline, saved.log)
