@@ -84,6 +84,28 @@ fn reproduction_keeps_its_measured_behaviour() {
 }
 
 #[test]
+fn the_tuned_cnn_smc_settles_within_half_a_second_and_chatters_no_more_than_the_papers() {
+    let tuned = ferroclimb::load(root().join("scenes/paper_arm_tuned.ron")).expect("tuned arm scene");
+    let (paper, tuned) = (
+        metrics(&run(&paper_arm().scene, "cnn")),
+        metrics(&run(&tuned.scene, "cnn")),
+    );
+    let settles = |m: &report::arm::ArmMetrics| m.settling_at("e", 0.01).unwrap_or(f64::INFINITY);
+    assert!(settles(&paper) > 0.5, "the paper's values: {}", settles(&paper));
+    assert!(settles(&tuned) <= 0.5, "tuned: {}", settles(&tuned));
+    for (joint, p) in &paper.hf_rms_tau_above_50hz_1_10s {
+        let t = tuned.hf_rms_tau_above_50hz_1_10s[joint];
+        assert!(
+            t <= *p,
+            "HFrms of {joint} on [1, 10] s: tuned {t:?} against the paper's {p:?}"
+        );
+    }
+    // The worse joint's RMS error on [1, 10] s (the claims' measure) is no larger.
+    let worst = |m: &report::arm::ArmMetrics| m.rms_error_1_10s.values().map(|v| v.unwrap()).fold(0.0, f64::max);
+    assert!(worst(&tuned) <= worst(&paper), "{} vs {}", worst(&tuned), worst(&paper));
+}
+
+#[test]
 fn warm_start_from_saved_weights_shrinks_the_first_half_second() {
     // Learn on the paper's run, save the weights as a file, start a run on the reference from them.
     let s = paper_arm();
