@@ -336,7 +336,7 @@ impl CnnCompensator {
     /// positions innermost, so the additions do not wait on each other.
     pub fn forward(&mut self) -> &[f64] {
         // Table 3's shape as constants: the same loops, unrolled by the compiler, the same
-        // operations in the same order (so the same bits) at about half the time.
+        // operations in the same order (so the same bits), 1.5–1.6× faster (`ferroclimb bench`).
         if self.unrolled {
             self.forward_as(CnnShape::PAPER)
         } else {
