@@ -139,6 +139,31 @@ fn seqs(log: &std::path::Path, topic: &str) -> Vec<u64> {
     lines.map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect()
 }
 
+/// The ranges of state numbers a log says its logger lost (`loss` channel: `lost` states
+/// before state `before`).
+fn robot_state_gaps(log: &std::path::Path) -> Vec<std::ops::Range<u64>> {
+    let o = ferroclimb(&["log", "csv", log.to_str().unwrap(), "loss"]);
+    // A log that lost nothing has no `loss` channel messages, and says so.
+    if !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("no messages on topic `loss`") {
+        return Vec::new();
+    }
+    let text = ok(&o);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().map_or(Vec::new(), |h| h.split(',').collect());
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let (Some(before), Some(lost), Some(topic)) = (col("before"), col("lost"), col("topic")) else {
+        return Vec::new();
+    };
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[topic] == "\"state\"")
+        .map(|f| {
+            let (b, n): (u64, u64) = (f[before].parse().unwrap(), f[lost].parse().unwrap());
+            b.saturating_sub(n)..b
+        })
+        .collect()
+}
+
 #[test]
 fn a_station_log_holds_every_state_the_link_forwarded_after_it_joined() {
     // The watchdog is not this test's subject: at 50 ms a stall of the whole VM (100 ms seen
@@ -195,7 +220,22 @@ fn a_station_log_holds_every_state_the_link_forwarded_after_it_joined() {
     assert!(remote.len() > 100, "{} states", remote.len());
     assert!(remote.windows(2).all(|w| w[1] == w[0] + 10), "{remote:?}");
     let here: std::collections::BTreeSet<u64> = here.into_iter().collect();
-    assert!(remote.iter().all(|k| here.contains(k)));
+    // The robot's own logger may lose states on a loaded machine (a wall-clock log counts
+    // them and says where, on its `loss` channel: 422 in one CI run). A station state missing
+    // from the robot's log must lie in such a counted gap; any other is not the robot's.
+    let gaps = robot_state_gaps(&out.join("out").join("new.mcap"));
+    let unexplained: Vec<&u64> = remote
+        .iter()
+        .filter(|k| !here.contains(k) && !gaps.iter().any(|g| g.contains(*k)))
+        .collect();
+    assert!(
+        unexplained.is_empty(),
+        "not in the robot's log nor in its counted losses: {unexplained:?}"
+    );
+    assert!(
+        remote.iter().filter(|k| here.contains(k)).count() * 2 > remote.len(),
+        "most of the station's states are in the robot's own log"
+    );
     // The robot's last forwarded state is in the station's log.
     let last_forwarded = here.iter().rev().find(|k| *k % 10 == 0).unwrap();
     assert_eq!(remote.last(), Some(last_forwarded));
