@@ -530,7 +530,9 @@ pub struct WeldController {
     /// The part of that rate that moves the torch across the seam (the robot slipping
     /// sideways: 1 mm in 40 ms down a hull) is low-passed over this long instead, ms: it must
     /// be followed fast, while the chassis's jolts along the seam, fed forward as fast, make
-    /// the travel speed uneven. Used only with `rate_feedforward_ms` above 0.
+    /// the travel speed uneven. A slower low-pass carries the slip's rate on after the chassis
+    /// sticks again (5 ms: 0.5–0.6 mm across on three hull seeds of eight; 2 ms: at most 0.44).
+    /// Used only with `rate_feedforward_ms` above 0.
     #[serde(default = "default_lateral_feedforward_ms")]
     pub lateral_feedforward_ms: NonNegative,
     /// The chassis's roll and pitch against the steel from the IMU, turning the frame the
@@ -662,7 +664,7 @@ fn default_lateral_gain() -> Positive {
 }
 
 fn default_lateral_feedforward_ms() -> NonNegative {
-    NonNegative::new(5.0).expect("non-negative")
+    NonNegative::new(2.0).expect("non-negative")
 }
 
 fn default_tilt_highpass_ms() -> NonNegative {
