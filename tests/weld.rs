@@ -93,6 +93,28 @@ fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
     assert!(wander > 0.0005, "{wander}");
 }
 
+/// The same short weld with the arm stepped by its own dynamics beside rapier's chassis
+/// (`Rapier(arm: Articulated)`): the torch stays on the joint, and the run is deterministic.
+#[test]
+fn a_short_weld_with_the_articulated_arm_keeps_the_torch_on_the_joint() {
+    let scene = weld_scene(
+        "weld-articulated",
+        SHORT,
+        Some(("backend: Rapier(),", "backend: Rapier(arm: Articulated),")),
+    );
+    let run = run_weld(&scene);
+    assert!(run.fault.is_none(), "{:?}", run.fault);
+    let m = WeldMetrics::compute(&run.weld, 0.001, None);
+    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
+    assert!(m.arc_seconds > 3.5, "{m:?}");
+    assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
+    assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
+    assert!(m.travel.unwrap().worst_pct <= 5.0, "{:?}", m.travel);
+    let bits =
+        |r: &FinishedRun| ferroclimb::report::weld::weld_csv(&r.weld) + &ferroclimb::report::arm::arm_csv(&r.arm);
+    assert!(bits(&run) == bits(&run_weld(&scene)), "two runs of one scene differ");
+}
+
 /// The camera's frames with laser speckle (0.3 px) and spatter (30 spots a frame): the detector
 /// drops the spots, the map refuses what gets through, and the torch stays on the joint.
 #[test]

@@ -4,7 +4,7 @@
 use bevy_app::App;
 use ferroclimb_scene::{
     Scene,
-    schema::{LegModel, Obstacle, RapierBackend, Surface},
+    schema::{ArmModel, LegModel, Obstacle, RapierBackend, Surface},
     spawn::surface_gravity,
 };
 
@@ -25,7 +25,7 @@ impl BackendPlugin for RapierBackend {
 }
 use ferroclimb_sim_rapier::{
     RapierBackendPlugin,
-    spec::{Bar, LegJoints, PhysicsSettings, Steel, WorldSpec},
+    spec::{ArmJoints, Bar, LegJoints, PhysicsSettings, Steel, WorldSpec},
 };
 
 /// The rapier backend for `scene`, or `None` if its backend is not `Rapier`; with `arm`, the
@@ -40,6 +40,7 @@ pub fn plugin(scene: &Scene, arm: bool) -> Option<RapierBackendPlugin> {
         legs,
         leg_motor,
         lidar_height,
+        arm: arm_model,
     } = scene.backend.get::<RapierBackend>()?;
     let g = surface_gravity(scene);
     let world = WorldSpec {
@@ -71,6 +72,10 @@ pub fn plugin(scene: &Scene, arm: bool) -> Option<RapierBackendPlugin> {
         legs: match legs {
             LegModel::Anchored => LegJoints::Anchored,
             LegModel::Multibody => LegJoints::Multibody,
+        },
+        arm: match arm_model {
+            ArmModel::Multibody => ArmJoints::Multibody,
+            ArmModel::Articulated => ArmJoints::Articulated,
         },
     };
     Some(RapierBackendPlugin {

@@ -2,7 +2,7 @@
 //!
 //! Owns the platform kinematics and error dynamics (eq. 1–4), the reference trajectories of
 //! §4.1, the wheel/unicycle conversion, the arm's joint-2/3 dynamics M, C, G (eq. 10), the
-//! 5-DOF arm's forward and inverse kinematics, magnet pull curves, weld seams (drawn line, fit-up wander, groove) and the surface's
+//! 5-DOF arm's forward and inverse kinematics and its Newton–Euler dynamics, magnet pull curves, weld seams (drawn line, fit-up wander, groove) and the surface's
 //! unrolled coordinates, the adhesion margin of the
 //! pairs on the wall (slide, pull-off, tip), the legs that keep a chassis on a hull, seeded
 //! noise and a fixed-step RK4 integrator.
@@ -13,6 +13,7 @@
 pub mod adhesion;
 pub mod arm;
 pub mod arm5;
+pub mod arm_dynamics;
 pub mod hull;
 pub mod integrate;
 pub mod magnet;

@@ -55,7 +55,7 @@ pub enum JointDrive {
 }
 
 /// A held joint's position loop: stiffness N·m/rad, damping N·m·s/rad, torque limit N·m.
-const HOLD: [f32; 3] = [2.0e4, 2.0e2, 500.0];
+pub(crate) const HOLD: [f32; 3] = [2.0e4, 2.0e2, 500.0];
 /// A torque drive's unreachable speed, rad/s, and its gain, N·m·s/rad.
 const TORQUE_SPEED: f32 = 1.0e3;
 const TORQUE_GAIN: f32 = 1.0e6;

@@ -7,6 +7,7 @@
 //! controller state.
 
 pub mod arm;
+mod articulated;
 pub mod physics;
 pub mod spec;
 

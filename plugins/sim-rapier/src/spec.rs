@@ -110,6 +110,8 @@ pub struct PhysicsSettings {
     pub leg_motor: [f64; 3],
     /// How the lift legs are joined to the chassis.
     pub legs: LegJoints,
+    /// How the arm is simulated.
+    pub arm: ArmJoints,
 }
 
 /// How the lift legs are modelled.
@@ -136,6 +138,21 @@ impl Default for PhysicsSettings {
             wheel_torque: 40.0,
             leg_motor: [1.0e6, 2.0e4, 1.0e4],
             legs: LegJoints::default(),
+            arm: ArmJoints::default(),
         }
     }
+}
+
+/// How the 5-DOF arm is simulated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ArmJoints {
+    /// The links as rapier multibody links rooted on the chassis: rapier factorises the whole
+    /// multibody's mass matrix, the chassis's 6 degrees of freedom with the arm's 5, and
+    /// couples every wheel's axle to it (`crate::arm::ArmBodies`).
+    #[default]
+    Multibody,
+    /// The arm's own recursive Newton–Euler dynamics on the moving chassis, stepped beside
+    /// rapier's: the chassis carries the arm's locked inertia at its present posture, and the
+    /// arm's motion within it as a wrench (`crate::articulated`).
+    Articulated,
 }

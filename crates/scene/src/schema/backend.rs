@@ -47,6 +47,9 @@ pub struct RapierBackend {
     /// Height of the forward lidar above the surface, m.
     #[serde(default = "default_lidar_height")]
     pub lidar_height: Positive,
+    /// How the 5-DOF arm is simulated, when a run simulates it.
+    #[serde(default)]
+    pub arm: ArmModel,
 }
 
 impl Default for RapierBackend {
@@ -59,6 +62,7 @@ impl Default for RapierBackend {
             legs: LegModel::default(),
             leg_motor: default_leg_motor(),
             lidar_height: default_lidar_height(),
+            arm: ArmModel::default(),
         }
     }
 }
@@ -73,6 +77,18 @@ pub enum LegModel {
     /// Leg bodies on multibody prismatic joints with the `leg_motor` position servo (about
     /// three times the step time).
     Multibody,
+}
+
+/// The rapier backend's arm.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ArmModel {
+    /// The links as rapier multibody links rooted on the chassis.
+    #[default]
+    Multibody,
+    /// The arm's own Newton–Euler dynamics stepped beside rapier's chassis, which carries the
+    /// arm's inertia at its posture and the wrench of its motion (docs/physics.md, "The arm's
+    /// own dynamics"; a weld scene's step in about a third of the time).
+    Articulated,
 }
 
 /// A disturbance torque d(t) on arm joints 2 and 3.

@@ -29,8 +29,16 @@ use legs::{Lift, PairBodies};
 
 use crate::{
     arm::{ArmBodies, JointDrive},
+    articulated::ArticulatedArm,
     spec::*,
 };
+
+/// The simulated arm, as `PhysicsSettings::arm` says.
+enum Arm {
+    Multibody(ArmBodies),
+    // Boxed: its state (links, joints, filtered accelerations) is 14 times the handles'.
+    Articulated(Box<ArticulatedArm>),
+}
 
 /// A lift leg with its servo and magnets, and a wheel, kg (part of the robot's mass). Lighter
 /// parts (1 kg and 0.5 kg were tried) make rapier's solver diverge when a pair lands and its
@@ -96,7 +104,7 @@ pub struct Physics {
     stroke: [f64; 3],
     lidar: Vector,
     readings: Readings,
-    arm: Option<ArmBodies>,
+    arm: Option<Arm>,
     /// Physics steps taken.
     steps: u64,
 }
@@ -139,9 +147,10 @@ impl Physics {
             impulse_joints,
             mut multibody_joints,
         } = sets;
-        let arm = robot
-            .arm
-            .map(|spec| ArmBodies::new(&spec, chassis, &mut bodies, &mut multibody_joints));
+        let arm = robot.arm.map(|spec| match settings.arm {
+            ArmJoints::Multibody => Arm::Multibody(ArmBodies::new(&spec, chassis, &mut bodies, &mut multibody_joints)),
+            ArmJoints::Articulated => Arm::Articulated(Box::new(ArticulatedArm::new(&spec, chassis, &mut bodies))),
+        });
         let params = IntegrationParameters {
             dt: (dt / f64::from(settings.substeps.max(1))) as f32,
             num_solver_iterations: settings.solver_iterations,
@@ -265,6 +274,9 @@ impl Physics {
         let mut impulses = [grip::Impulses::default(); 6];
         for _ in 0..self.settings.substeps.max(1) {
             self.apply_magnets();
+            if let Some(Arm::Articulated(arm)) = &mut self.arm {
+                arm.step(self.chassis, &mut self.bodies, self.gravity, f64::from(self.params.dt));
+            }
             self.steps += 1;
             self.pipeline_step();
             self.measure_gaps();
@@ -275,20 +287,28 @@ impl Physics {
 
     /// What drives the arm's joints from the next step on (nothing without a simulated arm).
     pub fn drive_arm(&mut self, drives: [JointDrive; 5]) {
-        if let Some(arm) = &mut self.arm {
-            arm.drive(drives, &mut self.multibody_joints);
+        match &mut self.arm {
+            Some(Arm::Multibody(arm)) => arm.drive(drives, &mut self.multibody_joints),
+            Some(Arm::Articulated(arm)) => arm.drive(drives),
+            None => {}
         }
     }
 
     /// The arm's joints (q, q̇), rad and rad/s, if it is simulated.
     pub fn arm_joints(&self) -> Option<[(f64, f64); 5]> {
-        self.arm.as_ref().map(|a| a.joints(&self.multibody_joints))
+        self.arm.as_ref().map(|a| match a {
+            Arm::Multibody(a) => a.joints(&self.multibody_joints),
+            Arm::Articulated(a) => a.joints(),
+        })
     }
 
     /// The torch tip's pose in the world (the surface frame), if the arm is simulated: its
     /// position and its orientation, z along the torch axis.
     pub fn torch(&self) -> Option<Pose3> {
-        self.arm.as_ref().map(|a| a.torch(&self.bodies))
+        self.arm.as_ref().map(|a| match a {
+            Arm::Multibody(a) => a.torch(&self.bodies),
+            Arm::Articulated(a) => a.torch(&self.bodies[self.chassis]),
+        })
     }
 
     /// The chassis's pose in the world (its geometric centre and axes).

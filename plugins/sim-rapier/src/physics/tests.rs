@@ -48,6 +48,7 @@ fn run(p: &mut Physics, seconds: f64, wheel: f64, legs: [f64; 3]) {
 }
 
 const BOTH: [LegJoints; 2] = [LegJoints::Anchored, LegJoints::Multibody];
+const ARMS: [ArmJoints; 2] = [ArmJoints::Multibody, ArmJoints::Articulated];
 
 fn with(legs: LegJoints) -> PhysicsSettings {
     PhysicsSettings {
@@ -273,7 +274,7 @@ fn around_a_tank_hull_with_the_middle_pair_raised_by_the_sag_all_six_wheels_hold
 
 /// The paper's arm (§4.3 links 2 and 3) on the robot heading up the wall; links 1, 4 and 5
 /// as light as rapier takes them, or as the shared robot has them.
-fn arm_on_the_wall(light: bool, q0: [f64; 2]) -> Physics {
+fn arm_on_the_wall(light: bool, q0: [f64; 2], arm: ArmJoints) -> Physics {
     use crate::arm::{ArmLink, ArmSpec};
     let link = |pitch, length, mass, initial| ArmLink {
         pitch,
@@ -300,12 +301,26 @@ fn arm_on_the_wall(light: bool, q0: [f64; 2]) -> Physics {
             link(false, l5.0, l5.1, 0.0),
         ],
     });
-    Physics::new(&wall(vec![]), &robot, PhysicsSettings::default(), 1e-3)
+    Physics::new(
+        &wall(vec![]),
+        &robot,
+        PhysicsSettings {
+            arm,
+            ..PhysicsSettings::default()
+        },
+        1e-3,
+    )
 }
 
 #[test]
 fn the_arm_starts_where_the_scene_puts_it_and_holds_there() {
-    let mut p = arm_on_the_wall(false, [1.0, 1.0]);
+    for arm in ARMS {
+        the_arm_holds(arm);
+    }
+}
+
+fn the_arm_holds(arm: ArmJoints) {
+    let mut p = arm_on_the_wall(false, [1.0, 1.0], arm);
     let q = p.arm_joints().unwrap();
     assert!((q[1].0 - 1.0).abs() < 1e-6 && (q[2].0 - 1.0).abs() < 1e-6, "{q:?}");
     run(&mut p, 1.0, 0.0, [0.0; 3]);
@@ -325,9 +340,15 @@ fn the_arm_starts_where_the_scene_puts_it_and_holds_there() {
 /// the motion (10 ms).
 #[test]
 fn a_drive_given_the_rate_follows_a_moving_position_without_lag() {
+    for arm in ARMS {
+        a_drive_follows(arm);
+    }
+}
+
+fn a_drive_follows(arm: ArmJoints) {
     let rate = 0.2;
     let lag = |track: bool| {
-        let mut p = arm_on_the_wall(false, [1.0, 1.0]);
+        let mut p = arm_on_the_wall(false, [1.0, 1.0], arm);
         run(&mut p, 0.3, 0.0, [0.0; 3]);
         let start = p.arm_joints().unwrap()[0].0;
         let mut worst = 0.0f64;
@@ -362,8 +383,14 @@ fn a_drive_given_the_rate_follows_a_moving_position_without_lag() {
 
 #[test]
 fn with_light_outer_links_the_rapier_arm_swings_as_eq_10_says() {
+    for arm in ARMS {
+        swings_as_eq_10(arm);
+    }
+}
+
+fn swings_as_eq_10(arm: ArmJoints) {
     use ferroclimb_model::arm::{self as model, Joints2, TwoLinkArm};
-    let mut p = arm_on_the_wall(true, [0.5, 0.3]);
+    let mut p = arm_on_the_wall(true, [0.5, 0.3], arm);
     // Set on the wall (the magnets ramp in) with the arm held, then let go.
     run(&mut p, 0.3, 0.0, [0.0; 3]);
     let j = p.arm_joints().unwrap();
@@ -396,7 +423,11 @@ fn with_light_outer_links_the_rapier_arm_swings_as_eq_10_says() {
     }
     // It has moved: the comparison is not of two arms standing still.
     assert!((x[0] - 0.5).abs() > 0.1 || (x[1] - 0.3).abs() > 0.1, "{x:?}");
-    assert!(worst < 0.005, "the rapier arm left eq. (10)'s by {worst} rad");
+    // Eq. (10)'s base stands still; the robot's chassis rocks on the wall under the swing
+    // (measured: 3.1 mrad with the multibody arm, 4.7 with the articulated one, which feels
+    // the chassis's motion low-passed; the two arms against each other:
+    // `the_articulated_arm_swings_as_the_multibody_arm_does`).
+    assert!(worst < 0.005, "the {arm:?} arm left eq. (10)'s by {worst} rad");
 }
 
 #[test]
@@ -427,7 +458,8 @@ fn the_rapier_torch_is_where_the_arm_kinematics_puts_it() {
         tool: lengths[3] + lengths[4],
         limits: [(-3.0, 3.0); 5],
     };
-    for (q, yaw) in [([0.3, 1.2, 1.1, 0.7, 0.5], 0.0), ([-0.4, 0.6, 1.4, 1.0, -1.2], 2.5)] {
+    let cases = [([0.3, 1.2, 1.1, 0.7, 0.5], 0.0), ([-0.4, 0.6, 1.4, 1.0, -1.2], 2.5)];
+    for ((q, yaw), arm) in cases.into_iter().flat_map(|c| ARMS.map(|a| (c, a))) {
         let mut robot = paper_robot(true);
         robot.initial = Pose::new(0.2, 0.1, 1.2);
         robot.arm = Some(ArmSpec {
@@ -441,7 +473,11 @@ fn the_rapier_torch_is_where_the_arm_kinematics_puts_it() {
                 mass: 1.0,
             }),
         });
-        let p = Physics::new(&wall(vec![]), &robot, PhysicsSettings::default(), 1e-3);
+        let settings = PhysicsSettings {
+            arm,
+            ..PhysicsSettings::default()
+        };
+        let p = Physics::new(&wall(vec![]), &robot, settings, 1e-3);
         let (chassis, torch) = (p.chassis_pose(), p.torch().unwrap());
         let f = |v: Vector| Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z));
         let quat = |r: Rotation| UnitQuaternion::from_quaternion(Quaternion::new(r.w, r.x, r.y, r.z).cast::<f64>());
@@ -458,4 +494,49 @@ fn the_rapier_torch_is_where_the_arm_kinematics_puts_it() {
         let rapier = quat(torch.rotation).to_rotation_matrix();
         assert!((axes.matrix() - rapier.matrix()).norm() < 1e-5, "{axes} vs {rapier}");
     }
+}
+
+/// The arm's own dynamics on the chassis (`ArmJoints::Articulated`) moves as rapier's
+/// multibody arm does: the shared robot's arm on the robot standing on the wall, joints 2 and
+/// 3 driven by torque from a PD law on each plant's own joints (as the arm's controller
+/// drives them) through a swing of 0.3 rad, joint 1 turning on its drive, 4 and 5 held.
+#[test]
+fn the_articulated_arm_swings_as_the_multibody_arm_does() {
+    let mut plants = ARMS.map(|arm| arm_on_the_wall(false, [0.5, 0.3], arm));
+    for p in &mut plants {
+        run(p, 0.3, 0.0, [0.0; 3]);
+    }
+    let mut worst = [0.0f64; 5];
+    let mut chassis = 0.0f64;
+    for k in 0..1000 {
+        let t = k as f64 * 1e-3;
+        let goal = [
+            (0.5 + 0.3 * (3.0 * t).sin(), 0.9 * (3.0 * t).cos()),
+            (0.3 - 0.3 * (2.0 * t).sin(), -0.6 * (2.0 * t).cos()),
+        ];
+        for p in &mut plants {
+            let j = p.arm_joints().unwrap();
+            let tau = |i: usize, (q, dq): (f64, f64)| 400.0 * (q - j[i].0) + 40.0 * (dq - j[i].1);
+            p.drive_arm([
+                JointDrive::Track(0.3 * t, 0.3),
+                JointDrive::Torque(tau(1, goal[0])),
+                JointDrive::Torque(tau(2, goal[1])),
+                JointDrive::Hold(0.0),
+                JointDrive::Hold(0.0),
+            ]);
+            p.step([Some(0.0); 6], [0.0; 3], 1e-3);
+        }
+        let [a, b] = plants.each_ref().map(|p| p.arm_joints().unwrap());
+        for i in 0..5 {
+            worst[i] = worst[i].max((a[i].0 - b[i].0).abs());
+        }
+        let [ca, cb] = plants.each_ref().map(|p| p.chassis_pose().translation);
+        chassis = chassis.max(f64::from((ca - cb).length()));
+    }
+    let moved = plants[0].arm_joints().unwrap();
+    // Measured: the joints within 1.15 mrad (joint 2), the chassis within 0.90 mm. Unfiltered
+    // the chassis's jolts loaded it by tens of newtons at rest (docs/physics.md).
+    assert!((moved[0].0 - 0.3).abs() < 0.01, "{moved:?}");
+    assert!(worst.iter().all(|w| *w < 2e-3), "{worst:?}");
+    assert!(chassis < 2e-3, "the chassis apart by {chassis} m");
 }

@@ -251,7 +251,7 @@ fn physics(
 ) -> Result<(), String> {
     use ferroclimb_sim_rapier::{
         physics::Physics,
-        spec::{LegJoints, PhysicsSettings},
+        spec::{ArmJoints, LegJoints, PhysicsSettings},
     };
     let dt = s.run.dt.get();
     // The robot exactly as the backend builds it: from the entities of the scene's first run.
@@ -270,7 +270,17 @@ fn physics(
         legs: other,
         ..plugin.settings
     };
+    // With a simulated arm, the other arm model too.
+    let other_arm = match plugin.settings.arm {
+        ArmJoints::Multibody => ArmJoints::Articulated,
+        ArmJoints::Articulated => ArmJoints::Multibody,
+    };
+    let arm_settings = robot.arm.is_some().then_some(PhysicsSettings {
+        arm: other_arm,
+        ..plugin.settings
+    });
     let (mut step, mut baseline, mut rays, mut tick) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut arm_baseline = Vec::new();
     for _ in 0..runs {
         // Climb straight at 0.03 m/s, as the scene's path does before its obstacle.
         let w = 0.03 / robot.pairs[1].radius;
@@ -279,6 +289,14 @@ fn physics(
             let t0 = Instant::now();
             b.step([Some(w); 6], [0.0; 3], dt);
             baseline.push(t0.elapsed().as_nanos() as f64);
+        }
+        if let Some(settings) = arm_settings {
+            let mut b = Physics::new(&plugin.world, &robot, settings, dt);
+            for _ in 0..ticks {
+                let t0 = Instant::now();
+                b.step([Some(w); 6], [0.0; 3], dt);
+                arm_baseline.push(t0.elapsed().as_nanos() as f64);
+            }
         }
         let mut p = Physics::new(&plugin.world, &robot, plugin.settings, dt);
         for _ in 0..ticks {
@@ -298,12 +316,21 @@ fn physics(
         }
     }
     let (step, baseline, rays, tick) = (stats(step), stats(baseline), stats(rays), stats(tick));
+    let arm_baseline = arm_settings.map(|_| stats(arm_baseline));
     outln!(
-        "{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick), {:?} legs\n",
+        "{ticks} ticks × {runs} runs at dt = {dt} s ({} physics substep(s) per tick), {:?} legs{}\n",
         plugin.settings.substeps,
-        plugin.settings.legs
+        plugin.settings.legs,
+        if robot.arm.is_some() {
+            format!(", {:?} arm", plugin.settings.arm)
+        } else {
+            String::new()
+        }
     );
     show(&format!("rapier step, {other:?} legs (baseline)"), "µs", 1e3, &baseline);
+    if let Some(b) = &arm_baseline {
+        show(&format!("rapier step, {other_arm:?} arm (baseline)"), "µs", 1e3, b);
+    }
     show("rapier step (solver + 6 magnet ray casts)", "µs", 1e3, &step);
     show("  of it: 6 magnet rays + the lidar ray", "µs", 1e3, &rays);
     show(
@@ -324,6 +351,13 @@ fn physics(
         plugin.settings.legs,
         step.median / baseline.median
     );
+    if let Some(b) = &arm_baseline {
+        outln!(
+            "step with the {:?} arm / with the {other_arm:?} arm (medians): {:.2}×",
+            plugin.settings.arm,
+            step.median / b.median
+        );
+    }
     Ok(())
 }
 
