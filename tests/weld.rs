@@ -59,9 +59,9 @@ fn run_weld(scene: &Scene) -> FinishedRun {
 /// 5 s of run-in, the arc struck, 4 s of welding.
 const SHORT: f64 = 9.5;
 
-#[test]
-fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
-    let run = run_weld(&weld_scene("weld-short", SHORT, None));
+/// A short weld's run: no fault, the arc on for most of its welding, the torch within the
+/// issue's goals (lateral RMS / max 0.3 / 0.5 mm, standoff RMS 0.3 mm, travel ±5 %).
+fn short_weld_within_the_goals(run: &FinishedRun) -> WeldMetrics {
     assert!(run.fault.is_none(), "{:?}", run.fault);
     let m = WeldMetrics::compute(&run.weld, 0.001, None);
     let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
@@ -70,6 +70,13 @@ fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
     assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
     let travel = m.travel.unwrap();
     assert!(travel.worst_pct <= 5.0, "{travel:?}");
+    m
+}
+
+#[test]
+fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
+    let run = run_weld(&weld_scene("weld-short", SHORT, None));
+    let m = short_weld_within_the_goals(&run);
     // The camera saw the joint it welded (25 frames a second), the detector found it in each
     // frame to a fraction of the ±0.13 mm K-TIG trackers publish, and the measured pose placed
     // it well on the surface.
@@ -103,13 +110,7 @@ fn a_short_weld_with_the_articulated_arm_keeps_the_torch_on_the_joint() {
         Some(("backend: Rapier(),", "backend: Rapier(arm: Articulated),")),
     );
     let run = run_weld(&scene);
-    assert!(run.fault.is_none(), "{:?}", run.fault);
-    let m = WeldMetrics::compute(&run.weld, 0.001, None);
-    let (lateral, standoff) = (m.lateral.unwrap(), m.standoff.unwrap());
-    assert!(m.arc_seconds > 3.5, "{m:?}");
-    assert!(lateral.rms_mm <= 0.3 && lateral.max_mm <= 0.5, "{lateral:?}");
-    assert!(standoff.rms_mm <= 0.3, "{standoff:?}");
-    assert!(m.travel.unwrap().worst_pct <= 5.0, "{:?}", m.travel);
+    short_weld_within_the_goals(&run);
     let bits =
         |r: &FinishedRun| ferroclimb::report::weld::weld_csv(&r.weld) + &ferroclimb::report::arm::arm_csv(&r.arm);
     assert!(bits(&run) == bits(&run_weld(&scene)), "two runs of one scene differ");
