@@ -25,7 +25,10 @@ use ferroclimb_model::{
 use nalgebra::{Isometry3, Matrix3, Matrix5, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 
-use crate::arm::{ArmSpec, HOLD, JointDrive, MIN_LINK_MASS};
+use crate::{
+    arm::{ArmSpec, HOLD, JointDrive, MIN_LINK_MASS},
+    isometry,
+};
 
 /// The arm's state and its coupling to the chassis.
 pub(crate) struct ArticulatedArm {
@@ -55,19 +58,6 @@ fn f64v(v: Vector) -> Vector3<f64> {
 
 fn f32v(v: &Vector3<f64>) -> Vector {
     Vector::new(v.x as f32, v.y as f32, v.z as f32)
-}
-
-fn isometry(p: &Pose3) -> Isometry3<f64> {
-    let (t, r) = (p.translation, p.rotation);
-    Isometry3::from_parts(
-        Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            f64::from(r.w),
-            f64::from(r.x),
-            f64::from(r.y),
-            f64::from(r.z),
-        )),
-    )
 }
 
 fn pose3(p: &Isometry3<f64>) -> Pose3 {
@@ -137,12 +127,12 @@ impl ArticulatedArm {
     pub(crate) fn torch(&self, chassis: &RigidBody) -> Pose3 {
         let (tip, rotation) = self.links.tip(&self.q);
         let local = Isometry3::from_parts(Translation3::from(tip), UnitQuaternion::from_rotation_matrix(&rotation));
-        pose3(&(isometry(chassis.position()) * self.mount * local))
+        pose3(&(isometry(*chassis.position()) * self.mount * local))
     }
 
     /// The arm's base in the world.
     fn base(&self, chassis: &RigidBody) -> Isometry3<f64> {
-        isometry(chassis.position()) * self.mount
+        isometry(*chassis.position()) * self.mount
     }
 
     /// Before a physics step of `h` s (after the step's other forces are set on the chassis):
@@ -279,7 +269,7 @@ impl ArticulatedArm {
         let total = self.chassis_own + arm;
         let body = &mut bodies[chassis];
         let before = f64v(body.center_of_mass());
-        let after = isometry(body.position()) * nalgebra::Point3::from(f64v(total.local_com));
+        let after = isometry(*body.position()) * nalgebra::Point3::from(f64v(total.local_com));
         let w = f64v(body.angvel());
         let v = f64v(body.linvel()) + w.cross(&(after.coords - before));
         body.set_additional_mass_properties(total, true);

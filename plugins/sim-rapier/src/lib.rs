@@ -277,7 +277,7 @@ fn measure(
 }
 
 /// A rapier pose (f32) in nalgebra's f64.
-fn isometry(p: rapier3d::prelude::Pose3) -> nalgebra::Isometry3<f64> {
+pub(crate) fn isometry(p: rapier3d::prelude::Pose3) -> nalgebra::Isometry3<f64> {
     let (t, r) = (p.translation, p.rotation);
     nalgebra::Isometry3::from_parts(
         nalgebra::Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
