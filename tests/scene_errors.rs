@@ -379,6 +379,24 @@ fn scene_error_of(file: &str, test: &str, from: &str, to: &str) -> (String, Stri
 }
 
 #[test]
+fn an_unknown_arm_model_is_refused_naming_the_two_there_are() {
+    let (err, text) = scene_error_of(
+        "weld_wall.ron",
+        "arm-model",
+        "backend: Rapier(),",
+        "backend: Rapier(arm: Rigid),",
+    );
+    let (l, c) = position_of(&text, "Rigid");
+    assert!(
+        err.starts_with(&format!("scene.ron:{l}:{c}: "))
+            && err.contains("`Rigid`")
+            && err.contains("`Multibody`")
+            && err.contains("`Articulated`"),
+        "{err}"
+    );
+}
+
+#[test]
 fn physics_settings_are_checked_against_the_backend_and_the_robot() {
     let (err, text) = wall_seam_error_of("obstacles-model", "backend: Rapier(),", "backend: Model(),");
     let (l, c) = position_of(&text, "obstacles");

@@ -68,6 +68,15 @@ fn pose3(p: &Isometry3<f64>) -> Pose3 {
     )
 }
 
+/// A position loop's (q_d, q̇_d), or `None` for a torque drive.
+fn loop_target(drive: JointDrive) -> Option<(f64, f64)> {
+    match drive {
+        JointDrive::Hold(q) => Some((q, 0.0)),
+        JointDrive::Track(q, dq) => Some((q, dq)),
+        JointDrive::Torque(_) => None,
+    }
+}
+
 impl ArticulatedArm {
     /// The arm on `chassis` at its initial positions, every joint held there; the chassis
     /// takes on the arm's locked inertia.
@@ -146,18 +155,17 @@ impl ArticulatedArm {
         let v = f64v(body.linvel()) + w.cross(&(at - f64v(body.center_of_mass())));
         // The chassis's accelerations over the last step, low-passed: the contacts' solver
         // jolts it from one step to the next, and fed to the arm unfiltered (a step late)
-        // those jolts came back from the arm as tens of newtons at 500 Hz.
+        // those jolts came back from the arm as tens of newtons (55 N standing still).
         if let Some((v0, w0)) = self.last.filter(|_| h > 0.0) {
             let k = h / (BASE_ACCELERATION_TAU + h);
             self.base_acceleration += ((v - v0) / h - self.base_acceleration) * k;
             self.base_angular_acceleration += ((w - w0) / h - self.base_angular_acceleration) * k;
         }
-        let (acceleration, angular_acceleration) = (self.base_acceleration, self.base_angular_acceleration);
         self.last = Some((v, w));
         let motion = BaseMotion {
             angular_velocity: turn.inverse_transform_vector(&w),
-            angular_acceleration: turn.inverse_transform_vector(&angular_acceleration),
-            acceleration: turn.inverse_transform_vector(&acceleration),
+            angular_acceleration: turn.inverse_transform_vector(&self.base_angular_acceleration),
+            acceleration: turn.inverse_transform_vector(&self.base_acceleration),
             gravity: turn.inverse_transform_vector(&f64v(gravity)),
         };
         let frames = self.links.frames(&self.q);
@@ -208,17 +216,13 @@ impl ArticulatedArm {
             let mut a: Matrix5<f64> = m;
             let mut b = -bias;
             for i in 0..5 {
-                let loop_target = match (self.drives[i], saturated[i]) {
-                    (_, Some(tau)) | (JointDrive::Torque(tau), None) => {
-                        b[i] += tau;
-                        None
+                match (loop_target(self.drives[i]), saturated[i], self.drives[i]) {
+                    (_, Some(tau), _) | (None, None, JointDrive::Torque(tau)) => b[i] += tau,
+                    (Some((q, dq)), None, _) => {
+                        a[(i, i)] += h * d + h * h * k;
+                        b[i] += k * (q - self.q[i] - h * self.dq[i]) + d * (dq - self.dq[i]);
                     }
-                    (JointDrive::Hold(q), None) => Some((q, 0.0)),
-                    (JointDrive::Track(q, dq), None) => Some((q, dq)),
-                };
-                if let Some((q, dq)) = loop_target {
-                    a[(i, i)] += h * d + h * h * k;
-                    b[i] += k * (q - self.q[i] - h * self.dq[i]) + d * (dq - self.dq[i]);
+                    (None, None, _) => {}
                 }
             }
             ddq = a
@@ -229,14 +233,9 @@ impl ArticulatedArm {
             // The loops' torques as solved: one beyond its limit is held at it, and solved again.
             let mut changed = false;
             for i in 0..5 {
-                let target = match self.drives[i] {
-                    JointDrive::Hold(q) => (q, 0.0),
-                    JointDrive::Track(q, dq) => (q, dq),
-                    JointDrive::Torque(_) => continue,
-                };
-                if saturated[i].is_some() {
+                let Some(target) = loop_target(self.drives[i]).filter(|_| saturated[i].is_none()) else {
                     continue;
-                }
+                };
                 let dq = self.dq[i] + h * ddq[i];
                 let tau = k * (target.0 - self.q[i] - h * dq) + d * (target.1 - dq);
                 if tau.abs() > limit {

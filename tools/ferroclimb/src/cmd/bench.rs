@@ -281,22 +281,20 @@ fn physics(
     });
     let (mut step, mut baseline, mut rays, mut tick) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut arm_baseline = Vec::new();
-    for _ in 0..runs {
-        // Climb straight at 0.03 m/s, as the scene's path does before its obstacle.
-        let w = 0.03 / robot.pairs[1].radius;
-        let mut b = Physics::new(&plugin.world, &robot, baseline_settings, dt);
+    // Climb straight at 0.03 m/s, as the scene's path does before its obstacle.
+    let w = 0.03 / robot.pairs[1].radius;
+    let time_steps = |settings: PhysicsSettings, into: &mut Vec<f64>| {
+        let mut b = Physics::new(&plugin.world, &robot, settings, dt);
         for _ in 0..ticks {
             let t0 = Instant::now();
             b.step([Some(w); 6], [0.0; 3], dt);
-            baseline.push(t0.elapsed().as_nanos() as f64);
+            into.push(t0.elapsed().as_nanos() as f64);
         }
+    };
+    for _ in 0..runs {
+        time_steps(baseline_settings, &mut baseline);
         if let Some(settings) = arm_settings {
-            let mut b = Physics::new(&plugin.world, &robot, settings, dt);
-            for _ in 0..ticks {
-                let t0 = Instant::now();
-                b.step([Some(w); 6], [0.0; 3], dt);
-                arm_baseline.push(t0.elapsed().as_nanos() as f64);
-            }
+            time_steps(settings, &mut arm_baseline);
         }
         let mut p = Physics::new(&plugin.world, &robot, plugin.settings, dt);
         for _ in 0..ticks {
