@@ -380,12 +380,7 @@ fn scene_error_of(file: &str, test: &str, from: &str, to: &str) -> (String, Stri
 
 #[test]
 fn an_unknown_arm_model_is_refused_naming_the_two_there_are() {
-    let (err, text) = scene_error_of(
-        "weld_wall.ron",
-        "arm-model",
-        "backend: Rapier(),",
-        "backend: Rapier(arm: Rigid),",
-    );
+    let (err, text) = scene_error_of("weld_wall.ron", "arm-model", "arm: Articulated,", "arm: Rigid,");
     let (l, c) = position_of(&text, "Rigid");
     assert!(
         err.starts_with(&format!("scene.ron:{l}:{c}: "))

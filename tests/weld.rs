@@ -100,14 +100,18 @@ fn a_short_weld_keeps_the_torch_on_the_wandering_joint() {
     assert!(wander > 0.0005, "{wander}");
 }
 
-/// The same short weld with the arm stepped by its own dynamics beside rapier's chassis
-/// (`Rapier(arm: Articulated)`): the torch stays on the joint, and the run is deterministic.
+/// The same short weld with the arm as rapier multibody links rooted on the chassis
+/// (`Rapier(arm: Multibody)`, the default; the weld scenes step it by its own dynamics): the
+/// torch stays on the joint, and the run is deterministic.
 #[test]
-fn a_short_weld_with_the_articulated_arm_keeps_the_torch_on_the_joint() {
+fn a_short_weld_with_the_multibody_arm_keeps_the_torch_on_the_joint() {
     let scene = weld_scene(
-        "weld-articulated",
+        "weld-multibody",
         SHORT,
-        Some(("backend: Rapier(),", "backend: Rapier(arm: Articulated),")),
+        Some((
+            "backend: Rapier(arm: Articulated, solver_iterations: 5),",
+            "backend: Rapier(),",
+        )),
     );
     let run = run_weld(&scene);
     short_weld_within_the_goals(&run);
