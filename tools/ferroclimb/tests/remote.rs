@@ -212,7 +212,19 @@ fn a_station_log_holds_every_state_the_link_forwarded_after_it_joined() {
     assert!(logger.wait().unwrap().success());
     let _ = mirror.kill();
     let _ = mirror.wait();
-    assert!(summary.contains("lost nothing"), "{summary}");
+    // The station's logger lost nothing of states, statuses or commands. Heartbeats cross the
+    // network with `CongestionControl::Drop` (nothing on the robot waits for the network), and
+    // a starved link drops them by design; the log counts such a drop per process on its `loss`
+    // channel. A loaded CI run (2026-12-25) lost 17 of each process's heartbeats within 1.8 s
+    // while every state arrived (docs/remote.md). The states are checked one by one below.
+    let lost = summary
+        .lines()
+        .find_map(|l| l.strip_prefix("lost "))
+        .unwrap_or_default();
+    assert!(
+        lost == "nothing" || lost.split(", ").all(|t| t.starts_with("heartbeat ")),
+        "{summary}"
+    );
     // Every 10th tick, none missing from the first the station logged to its last, each one
     // the robot's own.
     let remote = seqs(&station_log, "state");
