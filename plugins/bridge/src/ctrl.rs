@@ -236,6 +236,24 @@ pub(crate) fn publish_command(
     (platform, (crossing, adhesion), path, weld): TelemetryInputs,
     mut timing: ResMut<LinkTiming>,
 ) {
+    // The command first: the plant waits for it, the telemetry's readers do not (it is off
+    // the state → command path, which `exec` times).
+    let mut c = command_of(&set_points, &clock);
+    c.sent = link.sent;
+    if let Err(e) = link.command.send_copy(c) {
+        safety.report(
+            FaultCause::Link {
+                message: format!("cannot publish command: {e:?}"),
+            },
+            &clock,
+        );
+    } else {
+        link.sent += 1;
+        if let Some(w) = &link.wakes {
+            let _ = w.ring.notify();
+        }
+    }
+    timing.end(clock.dt);
     if let Ok(p) = platform.single() {
         let mut t = Telemetry {
             seq: clock.tick,
@@ -295,22 +313,6 @@ pub(crate) fn publish_command(
             tracing::debug!("telemetry not published: {e:?}");
         }
     }
-    let mut c = command_of(&set_points, &clock);
-    c.sent = link.sent;
-    if let Err(e) = link.command.send_copy(c) {
-        safety.report(
-            FaultCause::Link {
-                message: format!("cannot publish command: {e:?}"),
-            },
-            &clock,
-        );
-    } else {
-        link.sent += 1;
-        if let Some(w) = &link.wakes {
-            let _ = w.ring.notify();
-        }
-    }
-    timing.end(clock.dt);
 }
 
 /// This tick's set-points as command k (`sent` left 0 for the caller).
