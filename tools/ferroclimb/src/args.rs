@@ -152,6 +152,9 @@ pub(crate) enum Command {
         /// Round trips of each ping-pong.
         #[arg(long, default_value_t = 20_000)]
         rounds: u64,
+        /// Framework runs, each between two raw iceoryx2 runs.
+        #[arg(long, default_value_t = 5)]
+        runs: u32,
     },
     /// Benchmark the zenoh link: a state's latency from the robot's shared memory to the
     /// station's through the link and its mirror, against a raw zenoh put of the same bytes

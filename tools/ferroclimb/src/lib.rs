@@ -251,7 +251,7 @@ fn dispatch(command: Command) -> Result<(), String> {
             })
         }),
         Command::Bench { scene, runs } => cmd::bench::run(&scene, runs),
-        Command::BenchIpc { scene, rounds } => cmd::bench_ipc::run(&scene, rounds),
+        Command::BenchIpc { scene, rounds, runs } => cmd::bench_ipc::run(&scene, rounds, runs),
         Command::BenchLink { seconds } => cmd::bench_link::run(seconds),
         Command::BenchWake { seconds, period_us } => cmd::bench_wake::run(seconds, period_us),
         Command::BenchModbus { scene, rounds } => cmd::bench_modbus::run(&scene, rounds),

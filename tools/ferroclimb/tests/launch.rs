@@ -965,20 +965,25 @@ fn soak_and_chaos_refuse_a_lockstep_scene_and_say_why() {
 /// its ping-pongs and the framework's processes, and reads the controller's share back.
 #[test]
 fn bench_ipc_runs_every_round_trip_and_reads_the_controllers_work() {
-    let o = ferroclimb(&["bench-ipc", "--rounds", "300"]);
+    let o = ferroclimb(&["bench-ipc", "--rounds", "300", "--runs", "2"]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
     for line in [
         "raw iceoryx2 ping-pong, polling:",
         "Unix socket ping-pong, blocking:",
+        "  run 1: raw ",
+        "  run 2: raw ",
         "framework tick sim ↔ ctrl (`new`):",
-        "raw iceoryx2 again, after it:",
+        "raw iceoryx2, every run:",
+        "(median of 2 runs;",
         "the controller's work per tick",
         "iceoryx2 zero-copy, polling:",
         "Unix socket / iceoryx2",
     ] {
         assert!(stdout.contains(line), "`{line}` missing from:\n{stdout}");
     }
-    // 10 000 ticks of the scene's run, each a round trip the simulator timed.
-    assert!(stdout.contains("(10000 round trips)"), "{stdout}");
+    // Twice 10 000 ticks of the scene's run, each a round trip the simulator timed, and the
+    // raw ping-pong three times: before, between and after.
+    assert!(stdout.contains("(20000 round trips)"), "{stdout}");
+    assert!(stdout.contains("(900 round trips)"), "{stdout}");
 }

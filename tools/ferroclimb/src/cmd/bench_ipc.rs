@@ -224,9 +224,72 @@ fn raw_iox(rounds: u64, pin: &impl Fn(usize)) -> Result<Vec<u64>, String> {
     Ok(iox)
 }
 
-pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
+/// One launch of the framework's processes: the simulator of the scene's first run in
+/// lockstep with its controller, each on its own core. Returns each tick's round trip (state
+/// sent → command received, ns, as the simulator timed it) and the controller's own work per
+/// tick (its median, µs, from its timing).
+fn framework_run(scene: &Path, plan: &str, run: u32, pin: &impl Fn(usize)) -> Result<(Vec<u64>, Option<f64>), String> {
+    let dir = std::env::temp_dir().join(format!("ferroclimb-bench-ipc-{}-{run}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let times = dir.join("round_trips.txt");
+    let prefix = format!("bench/{plan}/{}/{run}", std::process::id());
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let base = |role: &str| {
+        let mut c = Command::new(&exe);
+        c.args(["process", role])
+            .arg(scene)
+            .args(["--run", plan, "--prefix", &prefix, "--without-logger"]);
+        c.arg("--out").arg(&dir);
+        c
+    };
+    pin(1);
+    let ctrl = base("ctrl").stderr(Stdio::null()).spawn();
+    pin(0);
+    let mut ctrl = ctrl.map_err(|e| e.to_string())?;
+    let sim = base("sim").env("FERROCLIMB_ROUND_TRIPS", &times).spawn();
+    let mut sim = match sim {
+        Ok(sim) => sim,
+        Err(e) => {
+            let _ = ctrl.kill();
+            let _ = ctrl.wait();
+            return Err(e.to_string());
+        }
+    };
+    let (c, s) = (
+        ctrl.wait().map_err(|e| e.to_string())?,
+        sim.wait().map_err(|e| e.to_string())?,
+    );
+    if !(c.success() && s.success()) {
+        let _ = std::fs::remove_dir_all(&dir);
+        return Err(format!("the framework run failed (ctrl {c}, sim {s})"));
+    }
+    let text = std::fs::read_to_string(&times).map_err(|e| e.to_string())?;
+    let trips: Vec<u64> = text.lines().filter_map(|l| l.parse().ok()).collect();
+    // The controller's own work per tick (state k received → command k sent), which the raw
+    // ping-pong's echo does not do: its median, as the controller process measured it.
+    let work = std::fs::read_to_string(super::launch::timing_path(&dir, plan, "ctrl"))
+        .ok()
+        .and_then(|t| super::launch::timing_json(&t)["exec"]["p50_us"].as_f64());
+    let _ = std::fs::remove_dir_all(&dir);
+    if trips.is_empty() {
+        return Err("the framework run timed no round trip".into());
+    }
+    Ok((trips, work))
+}
+
+/// The median of `v` (not empty).
+fn median_of(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+pub fn run(scene: &Path, rounds: u64, runs: u32) -> Result<(), String> {
     if cfg!(debug_assertions) {
         outln!("warning: debug build; build with --release for meaningful numbers");
+    }
+    if runs == 0 {
+        return Err("--runs must be at least 1".into());
     }
     outln!("{rounds} round trips each; state {STATE_BYTES} B, command {COMMAND_BYTES} B\n");
 
@@ -244,7 +307,6 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
     if cpus >= 2 {
         outln!("pinned: the pinging side (and the simulator) on CPU 0, the echo (and the controller) on CPU 1\n");
     }
-    // Raw iceoryx2 before and after the framework, so a drift of the machine shows.
     let iox = raw_iox(rounds, &pin)?;
     outln!("raw iceoryx2 ping-pong, polling:   {}", stats(iox.clone()));
 
@@ -252,69 +314,66 @@ pub fn run(scene: &Path, rounds: u64) -> Result<(), String> {
     let uds = uds_ping_pong(rounds, STATE_BYTES, &pin, |_, _| {})?;
     outln!("Unix socket ping-pong, blocking:   {}", stats(uds.clone()));
 
-    // The framework: the simulator process of the scene's first run, in lockstep with its
-    // controller process; each tick's round trip from state sent to command received.
+    // The framework, alternating with raw iceoryx2: this VM's raw round trip moved by up to
+    // 3.5× from one second to the next (2026-12-25), so each framework run is set against
+    // the raw runs just before and just after it, and the ratio is the median over the runs.
     let loaded = crate::registry().load(scene).map_err(|e| e.to_string())?;
     let plan = ferroclimb::plan(&loaded.scene)
         .into_iter()
         .next()
         .ok_or("the scene has no run")?;
-    let dir = std::env::temp_dir().join(format!("ferroclimb-bench-ipc-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
-    let times = dir.join("round_trips.txt");
-    let prefix = format!("bench/{}/{}", plan.name, std::process::id());
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let base = |role: &str| {
-        let mut c = Command::new(&exe);
-        c.args(["process", role])
-            .arg(scene)
-            .args(["--run", &plan.name, "--prefix", &prefix, "--without-logger"]);
-        c.arg("--out").arg(&dir);
-        c
-    };
-    pin(1);
-    let mut ctrl = base("ctrl").stderr(Stdio::null()).spawn().map_err(|e| e.to_string())?;
-    pin(0);
-    let mut sim = base("sim")
-        .env("FERROCLIMB_ROUND_TRIPS", &times)
-        .spawn()
-        .map_err(|e| e.to_string())?;
-    let (c, s) = (
-        ctrl.wait().map_err(|e| e.to_string())?,
-        sim.wait().map_err(|e| e.to_string())?,
+    outln!(
+        "\nthe framework (`{}`: its simulator and controller processes in lockstep) {runs} times, each between two raw iceoryx2 runs:",
+        plan.name
     );
-    if !(c.success() && s.success()) {
-        return Err(format!("the framework run failed (ctrl {c}, sim {s})"));
+    let (mut all_framework, mut all_raw) = (Vec::new(), iox.clone());
+    let (mut ratios, mut transport_ratios, mut works) = (Vec::new(), Vec::new(), Vec::new());
+    let mut before = median(&iox);
+    for run in 1..=runs {
+        let (framework, work) = framework_run(scene, &plan.name, run, &pin)?;
+        let after_run = raw_iox(rounds, &pin)?;
+        let (f, after) = (median(&framework), median(&after_run));
+        let raw = (before + after) / 2.0;
+        ratios.push(f / raw);
+        let work_text = match work {
+            Some(w) => {
+                works.push(w);
+                // Medians do not subtract exactly; this is the transport's share to within
+                // the spread.
+                transport_ratios.push((f / 1e3 - w) / (raw / 1e3));
+                format!("; the controller's work {w:.2} µs")
+            }
+            None => String::new(),
+        };
+        outln!(
+            "  run {run}: raw {:.2} µs, framework {:.2} µs, raw {:.2} µs → {:.2}× their mean{work_text}",
+            before / 1e3,
+            f / 1e3,
+            after / 1e3,
+            f / raw
+        );
+        all_framework.extend(framework);
+        all_raw.extend(after_run);
+        before = after;
     }
-    let text = std::fs::read_to_string(&times).map_err(|e| e.to_string())?;
-    let framework: Vec<u64> = text.lines().filter_map(|l| l.parse().ok()).collect();
-    // The controller's own work per tick (state k received → command k sent), which the raw
-    // ping-pong's echo does not do: its median, as the controller process measured it.
-    let ctrl_work_us = std::fs::read_to_string(super::launch::timing_path(&dir, &plan.name, "ctrl"))
-        .ok()
-        .and_then(|t| super::launch::timing_json(&t)["exec"]["p50_us"].as_f64());
-    let _ = std::fs::remove_dir_all(&dir);
+    outln!("framework tick sim ↔ ctrl (`{}`): {}", plan.name, stats(all_framework));
+    outln!("raw iceoryx2, every run:           {}", stats(all_raw));
     outln!(
-        "framework tick sim ↔ ctrl (`{}`): {}",
-        plan.name,
-        stats(framework.clone())
-    );
-    let after = raw_iox(rounds, &pin)?;
-    outln!("raw iceoryx2 again, after it:      {}", stats(after.clone()));
-    outln!(
-        "  ratio of medians: framework / raw iceoryx2 = {:.2}× (before) and {:.2}× (after), Unix socket / raw iceoryx2 = {:.2}×",
-        median(&framework) / median(&iox),
-        median(&framework) / median(&after),
+        "  ratio of medians, framework / raw iceoryx2 either side of it: {:.2}× (median of {runs} runs; {:.2}–{:.2}×), Unix socket / raw iceoryx2 = {:.2}×",
+        median_of(&ratios),
+        ratios.iter().copied().fold(f64::INFINITY, f64::min),
+        ratios.iter().copied().fold(0.0, f64::max),
         median(&uds) / median(&iox)
     );
-    outln!("  (the framework's round trip includes the controller's whole ECS tick; raw iceoryx2 does none)");
-    if let Some(work) = ctrl_work_us {
-        // Medians do not subtract exactly; this is the transport's share to within the spread.
-        let transport = median(&framework) / 1e3 - work;
-        let raw = (median(&iox) + median(&after)) / 2e3;
+    outln!(
+        "  (the framework's round trip includes the controller's ECS tick up to its command; raw iceoryx2 does none)"
+    );
+    if !works.is_empty() {
         outln!(
-            "  the controller's work per tick (its median, rounded up by at most 6 %): {work:.2} µs; the framework without it: {transport:.2} µs = {:.2}× raw iceoryx2 (mean of before and after, {raw:.2} µs)",
-            transport / raw
+            "  the controller's work per tick (state received → command sent; its median, rounded up by at most 6 %): {:.2} µs; the framework without it: {:.2}× raw iceoryx2 (median of {} runs)",
+            median_of(&works),
+            median_of(&transport_ratios),
+            works.len()
         );
     }
 
