@@ -380,11 +380,9 @@ mod tests {
         write(&dir.join("b.trace"), &trace).unwrap();
         assert_eq!(read(&dir.join("b.trace")).unwrap(), trace);
         std::fs::write(dir.join("c.trace"), b"FCTRACE2\x03").unwrap();
-        assert!(
-            read(&dir.join("c.trace"))
-                .unwrap_err()
-                .ends_with("is not a complete ferroclimb trace")
-        );
+        let cut = read(&dir.join("c.trace"));
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(cut.unwrap_err().ends_with("is not a complete ferroclimb trace"));
     }
 
     #[test]
@@ -422,7 +420,9 @@ mod tests {
             learned: None,
         };
         write(&dir.join("w.trace"), &trace).unwrap();
-        let back = read(&dir.join("w.trace")).unwrap();
+        let back = read(&dir.join("w.trace"));
+        let _ = std::fs::remove_dir_all(&dir);
+        let back = back.unwrap();
         // NaN never equals itself: compare the bits.
         let bits = |t: &FinishedRun| {
             t.weld

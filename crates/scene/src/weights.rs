@@ -133,18 +133,21 @@ pub fn cnn_shape(spec: &schema::CnnShapeSpec) -> ferroclimb_control::cnn::CnnSha
 mod tests {
     use super::*;
 
-    fn temp(name: &str, text: &str) -> std::path::PathBuf {
+    /// Loads `text` as a weights file, as `load_weights` reads one from disk, and removes the
+    /// file again (a test's text is in its source; a suite run leaves nothing in the temp dir).
+    fn load_text(name: &str, text: &str, shape: &CnnShape) -> Result<CnnWeights, SceneError> {
         let p = std::env::temp_dir().join(format!("ferroclimb-weights-{name}-{}.ron", std::process::id()));
         std::fs::write(&p, text).unwrap();
-        p
+        let loaded = load_weights(&p, shape);
+        let _ = std::fs::remove_file(&p);
+        loaded
     }
 
     #[test]
     fn weights_round_trip_through_a_file() {
         let shape = CnnShape::PAPER;
         let w = CnnWeights::uniform(&shape, 9);
-        let p = temp("round-trip", &weights_text(&w, &shape));
-        assert_eq!(load_weights(&p, &shape).unwrap(), w);
+        assert_eq!(load_text("round-trip", &weights_text(&w, &shape), &shape).unwrap(), w);
     }
 
     #[test]
@@ -155,13 +158,13 @@ mod tests {
             conv2_kernels: 4,
             ..shape
         };
-        let err = load_weights(&temp("shape", &good), &small).unwrap_err().to_string();
+        let err = load_text("shape", &good, &small).unwrap_err().to_string();
         assert!(
             err.contains(": layer `w2` is 5 × 4; the CNN shape needs 4 × 4"),
             "{err}"
         );
         let nan = good.replacen("b2: [", "b2: [NaN, ", 1);
-        let err = load_weights(&temp("nan", &nan), &shape).unwrap_err().to_string();
+        let err = load_text("nan", &nan, &shape).unwrap_err().to_string();
         assert!(err.contains("found NaN, expected a finite number"), "{err}");
     }
 }

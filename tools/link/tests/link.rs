@@ -2,7 +2,7 @@
 //! what crosses, what is refused, and the hold when the station falls silent.
 
 use std::{
-    path::PathBuf,
+    path::{Path, PathBuf},
     sync::{
         Arc,
         atomic::{AtomicBool, Ordering},
@@ -26,6 +26,11 @@ use ferroclimb_link::{
 use ferroclimb_scene::schema::{LinkAuth, ZenohLink};
 use zenoh::Wait;
 
+// The workspace tests' own scratch folder, shared rather than copied.
+#[path = "../../../tests/common/scratch.rs"]
+mod scratch;
+use scratch::Scratch;
+
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -34,10 +39,9 @@ fn free_port() -> u16 {
         .port()
 }
 
-fn secret(name: &str, text: &str) -> PathBuf {
+/// Writes a credentials file `name` into `dir`, readable by its owner only.
+fn secret(dir: &Path, name: &str, text: &str) -> PathBuf {
     use std::os::unix::fs::PermissionsExt;
-    let dir = std::env::temp_dir().join(format!("ferroclimb-link-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
@@ -45,6 +49,8 @@ fn secret(name: &str, text: &str) -> PathBuf {
 }
 
 struct Robot {
+    /// The test's credentials files, removed when the test passes.
+    secrets: Scratch,
     topics: TopicSet,
     endpoint: String,
     stop: Arc<AtomicBool>,
@@ -55,7 +61,10 @@ impl Robot {
     fn start(label: &str, station_timeout_ms: u64) -> Self {
         let topics = TopicSet::unique(label);
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-        let users = secret(&format!("{label}-users"), "station:right-password\nother:x\n");
+        let secrets =
+            Scratch::new(std::env::temp_dir().join(format!("ferroclimb-link-test-{label}-{}", std::process::id())));
+        std::fs::create_dir_all(&secrets).unwrap();
+        let users = secret(&secrets, "users", "station:right-password\nother:x\n");
         let link = RobotLink {
             spec: ZenohLink {
                 listen: vec![endpoint.clone()],
@@ -76,11 +85,17 @@ impl Robot {
         rx.recv_timeout(Duration::from_secs(20))
             .expect("the robot link came up");
         Self {
+            secrets,
             topics,
             endpoint,
             stop,
             thread: Some(thread),
         }
+    }
+
+    /// A credentials file for a station of this test.
+    fn secret(&self, name: &str, text: &str) -> PathBuf {
+        secret(&self.secrets, name, text)
     }
 
     fn stop(mut self) -> LinkReport {
@@ -125,7 +140,7 @@ fn within<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
 fn states_reach_the_mirror_and_commands_reach_the_robot_once() {
     let robot = Robot::start("cross", 500);
     let local = TopicSet::unique("cross-station");
-    let creds = secret("cross-creds", "station:right-password\n");
+    let creds = robot.secret("creds", "station:right-password\n");
     let (stop, thread) = start_station(station(&robot, Some(creds), &local));
     let node = open_node("link-test-cross").unwrap();
     // The robot's host: a backend's states, the controller's operator input.
@@ -182,7 +197,7 @@ fn a_station_with_a_wrong_or_no_password_is_refused_and_publishes_nothing() {
     let node = open_node("link-test-auth").unwrap();
     let operator_in = subscriber::<OperatorCommand>(&node, &robot.topics, &OPERATOR).unwrap();
     let local = TopicSet::unique("auth-station");
-    let wrong = secret("auth-wrong", "station:wrong-password\n");
+    let wrong = robot.secret("wrong", "station:wrong-password\n");
     for creds in [Some(wrong), None] {
         let stop = AtomicBool::new(false);
         let e = station::run(&station(&robot, creds, &local), &stop, |_, _| {
@@ -288,7 +303,7 @@ fn a_silent_station_holds_the_robot_until_it_is_back_and_resets() {
     let node = open_node("link-test-silence").unwrap();
     let status = subscriber::<Status>(&node, &robot.topics, &STATUS).unwrap();
     let local = TopicSet::unique("silence-station");
-    let creds = secret("silence-creds", "station:right-password\n");
+    let creds = robot.secret("creds", "station:right-password\n");
     let mut last = None;
     // No station yet: the watch is not armed, the link runs.
     std::thread::sleep(Duration::from_millis(500));

@@ -938,6 +938,8 @@ mod tests {
         assert_eq!(summary.topics[LOSS].count, 1);
         let loss = csv(&path, LOSS).unwrap();
         assert_eq!(loss, "before,lost,publisher,topic\n50,10,\"\",\"state\"\n");
+        // Kept when an assertion above fails, to read; gone when the test passes.
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]
@@ -1060,6 +1062,7 @@ mod tests {
         let summary = info(&path).unwrap();
         assert!(!summary.truncated);
         assert_eq!(summary.topics["state"].count, 50);
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]
@@ -1106,6 +1109,8 @@ mod tests {
         let partial = info(&cut).unwrap();
         assert!(partial.truncated);
         assert!(partial.topics.values().map(|t| t.count).sum::<u64>() < 200);
+        std::fs::remove_file(&cut).unwrap();
+        std::fs::remove_file(&path).unwrap();
         // A record inside the first chunk claiming to run past the chunk's end: mcap 0.26's
         // reader overflows on it (a panic in a debug build); the log is refused by name.
         let mut broken = bytes.clone();
