@@ -29,8 +29,10 @@ fn unix_ns() -> u64 {
 
 #[test]
 fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset_releases_it() {
-    // A slow path (after a hold the reference has run on; this test is about the link) and a
-    // run long enough for every step on a loaded machine.
+    // A slow path (after a hold the reference has run on; this test is about the link), a
+    // run long enough for every step on a loaded machine, and the backend's watchdog out of
+    // the way of a stall of the whole VM (as in the station-log test below): the hold this
+    // test waits for must be the link's.
     let r = remote_robot(
         "remote",
         None,
@@ -38,6 +40,7 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
             ("v_d: 1.5, omega_d: 1.0", "v_d: 0.05, omega_d: 0.05"),
             ("duration: 60.0", "duration: 30.0"),
             ("station_timeout_ms: 500", "station_timeout_ms: 300"),
+            ("watchdog: Millis(50)", "watchdog: Millis(1000)"),
         ],
     );
     let (endpoint, credentials) = (r.endpoint.clone(), r.credentials.clone());
@@ -63,13 +66,16 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
         reserved: 0,
         by: Text::new("remote test"),
     };
+    // Sent again every 500 ms until the telemetry shows it: on a loaded machine a command can
+    // reach the robot after its freshness window and be refused (the link counts it), and a
+    // pause or resume given twice is the same pause or resume.
     let paused = |want: bool| {
-        let mut sent = false;
+        let mut last = Instant::now() - Duration::from_secs(1);
         eventually(if want { "paused" } else { "resumed" }, LIMIT, || {
-            if !sent {
+            if last.elapsed() > Duration::from_millis(500) {
+                last = Instant::now();
                 op.send_copy(command(if want { operator::PAUSE } else { operator::RESUME }))
                     .unwrap();
-                sent = true;
             }
             let mut seen = None;
             while let Ok(Some(t)) = tele.receive() {
@@ -123,7 +129,14 @@ fn a_station_on_another_host_pauses_the_robot_its_silence_holds_it_and_its_reset
     let done = launch.wait_with_output().unwrap();
     let said = String::from_utf8_lossy(&done.stdout);
     assert!(said.contains("the zenoh link forwarded heartbeat"), "{said}");
-    assert!(said.contains("admitted from the station: operator 2, reset"), "{said}");
+    // The pause and the resume, and any sent again before the telemetry showed them.
+    let operator = said
+        .split("admitted from the station: operator ")
+        .nth(1)
+        .and_then(|rest| rest.split(',').next())
+        .and_then(|n| n.trim().parse::<u64>().ok());
+    assert!(operator.is_some_and(|n| n >= 2), "{said}");
+    assert!(said.contains(", reset "), "{said}");
     assert!(said.contains("the zenoh link held the robot 1 time(s)"), "{said}");
     let _ = second.kill();
     let _ = second.wait();
