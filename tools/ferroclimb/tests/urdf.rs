@@ -115,3 +115,35 @@ fn the_urdf_arm_chain_is_arm_geometrys_forward_kinematics() {
         assert!(diff.norm() < 1e-12, "{q:?}");
     }
 }
+
+/// A weld scene's URDF carries the seam camera: a `camera` frame fixed to the torch, whose
+/// optical axis meets the laser's ray at the optics' nominal range, with the image's rows
+/// along the laser line (the torch's y). A scene without a camera has no such frame.
+#[test]
+fn the_weld_robots_urdf_has_the_seam_camera_looking_at_the_laser_line() {
+    let (robot, loaded) = urdf_of("scenes/weld_wall.ron");
+    let s = &loaded.scene;
+    let camera = s
+        .robot
+        .sensors
+        .iter()
+        .find_map(|c| ferroclimb::scene::spawn::seam_camera(c, s.run.dt.get()))
+        .expect("the weld robot has a seam camera");
+    let j = joint(&robot, "torch_camera");
+    assert_eq!(j.joint_type, urdf_rs::JointType::Fixed);
+    assert_eq!((j.parent.link.as_str(), j.child.link.as_str()), ("torch", "camera"));
+    let pose = origin(j);
+    let (b, r) = (camera.optics.baseline, camera.optics.nominal_range);
+    // The laser sits `rise` up the torch's axis (its −z) and `lead` ahead; its ray runs down
+    // the axis, so at the nominal range it is here, in the torch's frame.
+    let lit = Vector3::new(camera.lead, 0.0, r - camera.rise);
+    let along_axis = pose * nalgebra::Point3::new(0.0, 0.0, b.hypot(r));
+    assert!((along_axis.coords - lit).norm() < 1e-9, "{along_axis} against {lit}");
+    let rows = pose.rotation * Vector3::x();
+    assert!((rows - Vector3::y()).norm() < 1e-9, "the image's x is {rows}");
+    // Looking at the plate: the axis has a part down the torch's axis.
+    assert!((pose.rotation * Vector3::z()).z > 0.0);
+
+    let (plain, _) = urdf_of("scenes/paper_platform.ron");
+    assert!(plain.links.iter().all(|l| l.name != "camera"));
+}
