@@ -303,6 +303,13 @@ pub(crate) fn controls(controller: &Controller) -> Result<RunKind, RunError> {
     (code.controls)(controller.spec()).ok_or_else(|| RunError::Plugin(format!("{:?}: wrong parameters", controller)))
 }
 
+/// Whether a scene's controller drives the platform (its kind's [`ControllerPlugin::controls`]
+/// is [`RunKind::Platform`]): the console runs such a controller of a user's kind as the scene
+/// writes it.
+pub fn drives_platform(controller: &Controller) -> bool {
+    controls(controller).is_ok_and(|k| k == RunKind::Platform)
+}
+
 /// Whether a planned run's controller crosses obstacles.
 pub(crate) fn crosses_obstacles(controller: &Controller) -> bool {
     code::<ControllerCode>(controller.kind()).is_ok_and(|c| (c.crosses_obstacles)(controller.spec()))

@@ -255,3 +255,136 @@ fn ferroclimbs_own_binary_does_not_know_the_users_kinds() {
         "{e}"
     );
 }
+
+// The workspace tests' HTTP requests, as the console's page makes them; shared, not copied.
+#[path = "../../../tests/common/http.rs"]
+mod http;
+
+/// A console started on `scene`, stopped (SIGTERM, so its run's launcher stops too) when
+/// dropped; its page's address and token.
+struct Console {
+    child: std::process::Child,
+    page: String,
+    token: String,
+}
+
+impl Console {
+    fn start(scene: &Path, out: &Path) -> Self {
+        use std::io::BufRead;
+        let mut child = Command::new(env!("CARGO_BIN_EXE_ferroclimb-first-plugin"))
+            .arg("console")
+            .arg(scene)
+            .args(["--port", "0", "--no-foxglove", "--out"])
+            .arg(out)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("the console starts");
+        let mut line = String::new();
+        std::io::BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let (page, token) = line
+            .trim()
+            .strip_prefix("console on http://")
+            .and_then(|rest| rest.split_once("/?token="))
+            .unwrap_or_else(|| panic!("{line:?}"));
+        let (page, token) = (page.to_string(), token.to_string());
+        Self { child, page, token }
+    }
+
+    fn api(&self, method: &str, path: &str, body: &str) -> (u16, serde_json::Value) {
+        http::api(&self.page, &self.token, method, path, body)
+    }
+
+    /// Polls the live view until `done` holds (or panics after `secs`).
+    fn wait_for(&self, secs: u64, what: &str, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+        let t0 = std::time::Instant::now();
+        loop {
+            let v = self.api("GET", "/api/live", "").1;
+            if done(&v) {
+                return v;
+            }
+            assert!(t0.elapsed().as_secs() < secs, "{what}: {v:#}");
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Console {
+    fn drop(&mut self) {
+        let _ = Command::new("kill").arg(self.child.id().to_string()).status();
+        let _ = self.child.wait();
+    }
+}
+
+/// The console on a scene whose one platform controller is this crate's `Kanayama`: it runs
+/// as the scene writes it (its own reference, the scene's duration); the operator pauses,
+/// resumes and stops it, and a path or a speed for it is refused, not ignored.
+#[test]
+fn the_console_runs_a_users_platform_controller_as_the_scene_writes_it() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let text = std::fs::read_to_string(dir.join("kanayama.ron")).unwrap();
+    let (smc, kanayama) = (
+        text.find("        Platform(").unwrap(),
+        text.find("        Kanayama(").unwrap(),
+    );
+    // A 500 ms watchdog: this test is about the console, not a loaded machine's stalls.
+    let text = format!("{}{}", &text[..smc], &text[kanayama..]).replacen(
+        "    run: Run(dt: 0.001, duration: 10.0,",
+        "    deployment: Deployment(clock: WallClock, watchdog: Millis(500)),\n    run: Run(dt: 0.001, duration: 8.0,",
+        1,
+    );
+    let scene = dir.join(format!(".console-kanayama-{}.ron", std::process::id()));
+    std::fs::write(&scene, text).unwrap();
+    let out = temp("console");
+    let c = Console::start(&scene, &out);
+
+    let (_, info) = c.api("GET", "/api/scene", "");
+    assert_eq!(info["job"], "as_written", "{info:#}");
+    assert_eq!(
+        (info["controller"].as_str(), info["kind"].as_str()),
+        (Some("kanayama"), Some("Kanayama"))
+    );
+    let (status, refused) = c.api("POST", "/api/start", r#"{"path": "L 100", "speed_mm_min": 700}"#);
+    assert_eq!(status, 422, "{refused}");
+    assert!(
+        refused["error"]
+            .as_str()
+            .unwrap()
+            .contains("runs as the scene writes it"),
+        "{refused}"
+    );
+    assert_eq!(
+        c.wait_for(5, "nothing started", |v| !v["run"].is_null())["run"]["state"],
+        "idle"
+    );
+
+    let (status, started) = c.api("POST", "/api/start", "{}");
+    assert_eq!(status, 200, "{started}");
+    assert_eq!(started["duration_s"], serde_json::json!(8.0));
+    assert_eq!(started["path"]["controller"], "kanayama");
+    c.wait_for(30, "the controller's telemetry", |v| {
+        v["live"]["path_time"].as_f64().unwrap_or(0.0) > 0.5
+    });
+    assert_eq!(c.api("POST", "/api/pause", "").0, 200);
+    let paused = c.wait_for(10, "paused", |v| v["live"]["paused"] == serde_json::json!(true));
+    let at = paused["live"]["path_time"].as_f64().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert_eq!(
+        c.api("GET", "/api/live", "").1["live"]["path_time"].as_f64().unwrap(),
+        at,
+        "its reference stands still"
+    );
+    assert_eq!(c.api("POST", "/api/resume", "").0, 200);
+    c.wait_for(10, "resumed", |v| v["live"]["path_time"].as_f64().unwrap() > at);
+    assert_eq!(c.api("POST", "/api/stop", "").0, 200);
+    let held = c.wait_for(10, "stopped", |v| v["live"]["processes"]["ctrl"]["mode"] == "safe hold");
+    assert_eq!(
+        held["live"]["processes"]["ctrl"]["fault"],
+        "stopped by the operator (console)"
+    );
+    drop(c);
+    let _ = std::fs::remove_file(&scene);
+    done(&out);
+}

@@ -34,7 +34,11 @@ use axum::{
     routing::{get, post},
 };
 use ferroclimb_ipc::messages::operator;
-use ferroclimb_scene::{Scene, kind::Kinds, schema::PlatformController};
+use ferroclimb_scene::{
+    Scene,
+    kind::Kinds,
+    schema::{Controller, PlatformController},
+};
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
@@ -64,6 +68,59 @@ pub struct ConsoleOptions {
     pub allow_origins: Vec<String>,
     /// The wheels' width in the 3-D view, m (the physics backend's).
     pub wheel_width: f64,
+    /// Whether a scene's controller drives the platform (its kind says so in the registry
+    /// that serves the console): one of a kind other than `Platform` runs as the scene
+    /// writes it.
+    pub drives_platform: fn(&Controller) -> bool,
+}
+
+/// What the operator sets for a run of the console's scene.
+#[derive(Clone, Debug)]
+pub enum Job {
+    /// The scene's weld: its travel speed.
+    Weld(Box<WeldJob>),
+    /// ferroclimb's `Platform` controller: its path and speed.
+    Path,
+    /// A platform controller of another kind (a user's): it runs with its own reference and
+    /// the scene's duration; the operator starts, pauses, stops and resets it.
+    AsWritten {
+        /// The controller's name in the scene.
+        controller: String,
+        /// Its kind.
+        kind: String,
+    },
+}
+
+impl Job {
+    /// The job of `scene`: its weld, else its first `Platform` controller, else its first
+    /// controller that `drives_platform`; `None` if it has none of them.
+    pub fn of(scene: &Scene, drives_platform: fn(&Controller) -> bool) -> Option<Self> {
+        if let Some(job) = weld::job_of(scene) {
+            return Some(Self::Weld(Box::new(job)));
+        }
+        if scene
+            .controllers
+            .iter()
+            .any(|c| c.get::<PlatformController>().is_some())
+        {
+            return Some(Self::Path);
+        }
+        scene
+            .controllers
+            .iter()
+            .find(|c| drives_platform(c))
+            .map(|c| Self::AsWritten {
+                controller: c.name().to_string(),
+                kind: c.kind_name().to_string(),
+            })
+    }
+
+    fn weld(&self) -> Option<&WeldJob> {
+        match self {
+            Self::Weld(job) => Some(job),
+            _ => None,
+        }
+    }
 }
 
 /// A launched run.
@@ -89,9 +146,9 @@ struct Ended {
 
 struct Console {
     base: Scene,
-    /// The scene's weld, when it welds (the operator sets its travel speed); else the operator
-    /// sets the platform's path.
-    weld: Option<WeldJob>,
+    /// What the operator sets: a weld's travel speed, the platform's path, or nothing (a
+    /// user's controller as written).
+    job: Job,
     options: ConsoleOptions,
     watcher: Watcher,
     run: Mutex<Option<Run>>,
@@ -115,19 +172,12 @@ pub fn serve(
     ready: impl FnOnce(SocketAddr, Option<SocketAddr>),
 ) -> Result<(), String> {
     let loaded = ferroclimb_scene::load(&options.scene, &options.kinds).map_err(|e| e.to_string())?;
-    let weld = weld::job_of(&loaded.scene);
-    if weld.is_none()
-        && !loaded
-            .scene
-            .controllers
-            .iter()
-            .any(|c| c.get::<PlatformController>().is_some())
-    {
+    let Some(job) = Job::of(&loaded.scene, options.drives_platform) else {
         return Err(format!(
             "{}: the console needs a scene with a platform or a weld controller",
             options.scene.display()
         ));
-    }
+    };
     let (fox_tx, _) = broadcast::channel(1024);
     let forward_tx = fox_tx.clone();
     let watcher = Watcher::start(move |m| {
@@ -135,7 +185,7 @@ pub fn serve(
     })?;
     let console = Arc::new(Console {
         base: loaded.scene,
-        weld,
+        job,
         options: options.clone(),
         watcher,
         run: Mutex::new(None),
@@ -232,31 +282,61 @@ pub struct Planned {
     pub points: Vec<[f64; 2]>,
 }
 
-/// The body as `{"path": "...", "speed_mm_min": ...}` (a weld's needs no path), checked.
+/// The body as `{"path": "...", "speed_mm_min": ...}` (a weld's needs no path, a scene run as
+/// written neither), checked.
 fn plan_request(console: &Console, body: &Bytes) -> Result<Planned, String> {
-    checked_request(&console.base, &console.options.scene, &console.options.kinds, body)
+    checked_request(
+        &console.base,
+        &console.job,
+        &console.options.scene,
+        &console.options.kinds,
+        body,
+    )
 }
 
 /// A request's body checked as the console checks it before anything is launched: JSON, the
 /// path's text (unless the scene welds) and the speed, and the scene they make from `base`
 /// (read from `scene`).
-pub fn checked_request(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Planned, String> {
-    checked(base, scene, kinds, body).map_err(|e| ferroclimb_scene::error::elide(&e).into_owned())
+pub fn checked_request(base: &Scene, job: &Job, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Planned, String> {
+    checked(base, job, scene, kinds, body).map_err(|e| ferroclimb_scene::error::elide(&e).into_owned())
 }
 
-fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Planned, String> {
+fn checked(base: &Scene, job: &Job, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Planned, String> {
     let v: Value = serde_json::from_slice(body).map_err(|e| format!("the request is not JSON: {e}"))?;
-    let planned = match weld::job_of(base) {
-        Some(job) => {
+    let planned = match job {
+        Job::Weld(job) => {
             let speed = weld::speed(&v["speed_mm_min"])?;
-            let preview = weld::preview(&job, speed);
+            let preview = weld::preview(job, speed);
             Planned {
-                scene: weld::scene_for(base, &job, speed)?,
+                scene: weld::scene_for(base, job, speed)?,
                 points: preview.points.clone(),
                 preview: json!(preview),
             }
         }
-        None => {
+        Job::AsWritten { controller, kind } => {
+            // Nothing of the run is the operator's to set: a path or a speed is refused
+            // rather than ignored.
+            if let Some(key) = ["path", "speed_mm_min"].into_iter().find(|k| !v[*k].is_null()) {
+                return Err(format!(
+                    "`{key}`: the scene's controller `{controller}` ({kind}) runs as the scene writes it; the console sets no path or speed for it"
+                ));
+            }
+            let mut scene = base.clone();
+            scene.controllers.retain(|c| c.name() == controller);
+            Planned {
+                preview: json!({
+                    "job": "as_written",
+                    "controller": controller,
+                    "kind": kind,
+                    "duration_s": scene.run.duration.get(),
+                    "length_mm": Value::Null,
+                    "points": [],
+                }),
+                scene,
+                points: Vec::new(),
+            }
+        }
+        Job::Path => {
             let text = v["path"]
                 .as_str()
                 .ok_or("the request has no `path` text (e.g. \"L 700\")")?;
@@ -277,7 +357,20 @@ fn checked(base: &Scene, scene: &Path, kinds: &Kinds, body: &[u8]) -> Result<Pla
 
 async fn scene_info(State(c): State<Arc<Console>>) -> Json<Value> {
     let start = path::start_of(&c.base);
-    if let Some(job) = &c.weld {
+    if let Job::AsWritten { controller, kind } = &c.job {
+        return Json(json!({
+            "scene": c.base.name,
+            "job": "as_written",
+            "controller": controller,
+            "kind": kind,
+            "start": [start.x, start.y, start.z],
+            "max_speed_mm_min": path::MAX_SPEED_MM_MIN,
+            "presets": [
+                {"name": format!("`{controller}` ({kind}) as the scene writes it, {} s", c.base.run.duration.get()), "path": "", "speed_mm_min": 0},
+            ],
+        }));
+    }
+    if let Some(job) = c.job.weld() {
         let speed = job.scene_speed.0;
         return Json(json!({
             "scene": c.base.name,
@@ -361,7 +454,7 @@ fn launch(c: &Console, planned: Planned) -> Result<Value, String> {
     let prefix = format!("{base}/{controller}");
     let view = ferroclimb_frames::foxglove::View::of(&scene, &controller, c.options.wheel_width, Default::default());
     c.watcher
-        .watch(&prefix, Some(view), c.weld.as_ref().map(|j| j.seam.clone()))?;
+        .watch(&prefix, Some(view), c.job.weld().map(|j| j.seam.clone()))?;
     tracing::info!(%prefix, dir = %dir.display(), "run launched");
     *lock(&c.ended) = None;
     *guard = Some(Run {

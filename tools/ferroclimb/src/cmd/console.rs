@@ -70,6 +70,7 @@ pub(crate) fn serve(
         token: token.clone(),
         allow_origins,
         wheel_width: crate::cmd::log::wheel_width(),
+        drives_platform: ferroclimb::registry::drives_platform,
     };
     let failed = std::sync::Mutex::new(None);
     let for_station = stop.clone();

@@ -3,8 +3,7 @@
 #![allow(dead_code)]
 
 use std::{
-    io::{BufRead, BufReader, Read, Write},
-    net::TcpStream,
+    io::{BufRead, BufReader},
     path::{Path, PathBuf},
     process::{Child, Command, Output, Stdio},
 };
@@ -15,6 +14,10 @@ use serde_json::Value;
 #[path = "../../../../tests/common/scratch.rs"]
 mod scratch;
 pub use scratch::Scratch;
+#[path = "../../../../tests/common/http.rs"]
+mod http;
+#[allow(unused_imports)] // each test crate uses some of them
+pub use http::{api, http, http_with, try_http_with};
 
 /// The repository root.
 pub fn root() -> PathBuf {
@@ -82,17 +85,6 @@ impl Console {
     }
 }
 
-/// One API request to the console page at `page` with its `token`, as the page makes it.
-pub fn api(page: &str, token: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
-    http_with(
-        page,
-        method,
-        path,
-        body,
-        &[("Authorization", &format!("Bearer {token}"))],
-    )
-}
-
 impl Drop for Console {
     fn drop(&mut self) {
         // SIGTERM (via kill), so it stops its run's launcher too.
@@ -149,77 +141,6 @@ pub fn console_of(name: &str, scene: &str, edits: &[(&str, &str)]) -> Console {
         out,
         scene: root().join(&scene),
     }
-}
-
-/// One HTTP/1.1 request; (status, JSON body, or the body as a JSON string if it is not
-/// JSON). Reads the body by its Content-Length: some servers keep the connection open.
-pub fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, Value) {
-    http_with(addr, method, path, body, &[])
-}
-
-/// [`http`] with extra headers; a `Host` or `Content-Type` among them replaces the default.
-pub fn http_with(addr: &str, method: &str, path: &str, body: &str, extra: &[(&str, &str)]) -> (u16, Value) {
-    try_http_with(addr, method, path, body, extra).unwrap_or_else(|e| panic!("{method} http://{addr}{path}: {e}"))
-}
-
-/// [`http_with`], giving the connection's error back: for a server that may drop a
-/// connection it has just accepted (chromedriver, still starting on a loaded machine).
-pub fn try_http_with(
-    addr: &str,
-    method: &str,
-    path: &str,
-    body: &str,
-    extra: &[(&str, &str)],
-) -> std::io::Result<(u16, Value)> {
-    let s = TcpStream::connect(addr)?;
-    s.set_read_timeout(Some(std::time::Duration::from_secs(60)))?;
-    let mut w = s.try_clone()?;
-    let given = |name: &str| extra.iter().any(|(k, _)| k.eq_ignore_ascii_case(name));
-    let mut head = format!("{method} {path} HTTP/1.1\r\n");
-    if !given("host") {
-        head += &format!("Host: {addr}\r\n");
-    }
-    if !given("content-type") {
-        head += "Content-Type: application/json\r\n";
-    }
-    for (k, v) in extra {
-        head += &format!("{k}: {v}\r\n");
-    }
-    write!(
-        w,
-        "{head}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    )?;
-    let mut r = BufReader::new(s);
-    let mut line = String::new();
-    r.read_line(&mut line)?;
-    let status = line.get(9..12).and_then(|c| c.parse().ok()).unwrap_or(0);
-    let mut length = None;
-    loop {
-        line.clear();
-        r.read_line(&mut line)?;
-        let l = line.trim_end();
-        if l.is_empty() {
-            break;
-        }
-        if let Some((k, v)) = l.split_once(':')
-            && k.eq_ignore_ascii_case("content-length")
-        {
-            length = v.trim().parse::<usize>().ok();
-        }
-    }
-    let mut bytes = Vec::new();
-    match length {
-        Some(n) => {
-            bytes.resize(n, 0);
-            r.read_exact(&mut bytes)?;
-        }
-        None => {
-            r.read_to_end(&mut bytes)?;
-        }
-    }
-    let text = String::from_utf8_lossy(&bytes).into_owned();
-    Ok((status, serde_json::from_str(&text).unwrap_or(Value::String(text))))
 }
 
 /// Writes a secret file readable by its owner only (the link refuses others).

@@ -210,6 +210,7 @@ impl Target for IncludedPart {
 pub struct ConsoleBody {
     name: &'static str,
     base: Scene,
+    job: ferroclimb_console::Job,
     scene: PathBuf,
     kinds: ferroclimb::scene::kind::Kinds,
 }
@@ -229,9 +230,12 @@ impl ConsoleBody {
         let registry = Registry::paper();
         let scene = root.join(scene);
         let loaded = registry.load(&scene).map_err(|e| e.to_string())?;
+        let job = ferroclimb_console::Job::of(&loaded.scene, ferroclimb::registry::drives_platform)
+            .ok_or_else(|| format!("{}: no console job", scene.display()))?;
         Ok(Self {
             name,
             base: loaded.scene,
+            job,
             scene,
             kinds: registry.kinds().clone(),
         })
@@ -278,7 +282,7 @@ impl Target for ConsoleBody {
         ])
     }
     fn run(&mut self, input: &[u8]) -> Result<(), String> {
-        ferroclimb_console::checked_request(&self.base, &self.scene, &self.kinds, input).map(|_| ())
+        ferroclimb_console::checked_request(&self.base, &self.job, &self.scene, &self.kinds, input).map(|_| ())
     }
     fn clear(&self, message: &str) -> Result<(), String> {
         short_and_said(message, 1000)
