@@ -986,4 +986,11 @@ fn bench_ipc_runs_every_round_trip_and_reads_the_controllers_work() {
     // raw ping-pong three times: before, between and after.
     assert!(stdout.contains("(20000 round trips)"), "{stdout}");
     assert!(stdout.contains("(900 round trips)"), "{stdout}");
+    let none = ferroclimb(&["bench-ipc", "--rounds", "300", "--runs", "0"]);
+    assert!(!none.status.success());
+    assert!(
+        String::from_utf8_lossy(&none.stderr).contains("--runs must be at least 1"),
+        "{}",
+        String::from_utf8_lossy(&none.stderr)
+    );
 }
