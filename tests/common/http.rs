@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use std::{
-    io::{BufRead, BufReader, Read, Write},
+    io::{BufReader, Write},
     net::TcpStream,
 };
 
@@ -49,34 +49,8 @@ pub fn try_http_with(
         "{head}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
         body.len()
     )?;
-    let mut r = BufReader::new(s);
-    let mut line = String::new();
-    r.read_line(&mut line)?;
-    let status = line.get(9..12).and_then(|c| c.parse().ok()).unwrap_or(0);
-    let mut length = None;
-    loop {
-        line.clear();
-        r.read_line(&mut line)?;
-        let l = line.trim_end();
-        if l.is_empty() {
-            break;
-        }
-        if let Some((k, v)) = l.split_once(':')
-            && k.eq_ignore_ascii_case("content-length")
-        {
-            length = v.trim().parse::<usize>().ok();
-        }
-    }
-    let mut bytes = Vec::new();
-    match length {
-        Some(n) => {
-            bytes.resize(n, 0);
-            r.read_exact(&mut bytes)?;
-        }
-        None => {
-            r.read_to_end(&mut bytes)?;
-        }
-    }
+    let (status, bytes) = ferroclimb_cli::http::read_response(&mut BufReader::new(s), usize::MAX)?;
+    let status = status.unwrap_or(0);
     let text = String::from_utf8_lossy(&bytes).into_owned();
     Ok((status, serde_json::from_str(&text).unwrap_or(Value::String(text))))
 }

@@ -33,6 +33,7 @@ macro_rules! outln {
 
 mod args;
 mod cmd;
+pub mod http;
 
 use std::{process::ExitCode, sync::OnceLock};
 

@@ -10,7 +10,7 @@
 //! answers the station's commands, but its reset, with a refusal until it resets.
 
 use std::{
-    io::{BufRead, BufReader, Read, Write},
+    io::{BufReader, Write},
     net::{SocketAddr, TcpStream},
     path::PathBuf,
     sync::{
@@ -75,37 +75,8 @@ fn local_http(page: SocketAddr, token: &str, method: &str, path: &str, body: &st
         body.len()
     )
     .map_err(|e| e.to_string())?;
-    let mut r = BufReader::new(s);
-    let mut line = String::new();
-    r.read_line(&mut line).map_err(|e| e.to_string())?;
-    let status = line
-        .get(9..12)
-        .and_then(|c| c.parse().ok())
-        .ok_or("the console's answer is not HTTP")?;
-    let mut length = None;
-    loop {
-        line.clear();
-        r.read_line(&mut line).map_err(|e| e.to_string())?;
-        let l = line.trim_end();
-        if l.is_empty() {
-            break;
-        }
-        if let Some((k, v)) = l.split_once(':')
-            && k.eq_ignore_ascii_case("content-length")
-        {
-            length = v.trim().parse::<usize>().ok();
-        }
-    }
-    let mut bytes = Vec::new();
-    match length {
-        Some(n) => {
-            bytes.resize(n.min(16 << 20), 0);
-            r.read_exact(&mut bytes).map_err(|e| e.to_string())?;
-        }
-        None => {
-            r.take(16 << 20).read_to_end(&mut bytes).map_err(|e| e.to_string())?;
-        }
-    }
+    let (status, bytes) = crate::http::read_response(&mut BufReader::new(s), 16 << 20).map_err(|e| e.to_string())?;
+    let status = status.ok_or("the console's answer is not HTTP")?;
     Ok((status, String::from_utf8_lossy(&bytes).into_owned()))
 }
 
