@@ -356,8 +356,9 @@ fn the_console_runs_a_users_platform_controller_as_the_scene_writes_it() {
         "{refused}"
     );
     assert_eq!(
-        c.wait_for(5, "nothing started", |v| !v["run"].is_null())["run"]["state"],
-        "idle"
+        c.api("GET", "/api/live", "").1["run"]["state"],
+        "idle",
+        "nothing started"
     );
 
     let (status, started) = c.api("POST", "/api/start", "{}");

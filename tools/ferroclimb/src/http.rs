@@ -13,9 +13,8 @@ pub fn read_response(r: &mut impl BufRead, cap: usize) -> std::io::Result<(Optio
     let mut length = None;
     loop {
         line.clear();
-        if r.read_line(&mut line)? == 0 {
-            break;
-        }
+        r.read_line(&mut line)?;
+        // The blank line, or the end of the answer.
         let l = line.trim_end();
         if l.is_empty() {
             break;
